@@ -1,0 +1,94 @@
+"""The ``simgen`` command line: a thin dispatcher over the library modules.
+
+Each command lives in the module that does its work; that module provides
+``add_arguments(parser)`` and ``main(args) -> int`` (or the names given in :data:`COMMANDS`).
+Only the module of the command being run is imported, so ``simgen render`` never loads torch
+and ``simgen --help`` loads nothing heavy.
+
+Errors: :class:`simgen.errors.UsageError` is printed as one line,
+``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
+flags). Ctrl-C exits with 130 after the command has removed its partial files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from simgen import __version__
+from simgen.errors import UsageError
+
+#: command -> (module, add-arguments function, main function, one-line help)
+COMMANDS: dict[str, tuple[str, str, str, str]] = {
+    "render": ("simgen.render", "add_arguments", "main",
+               "render a multi-drone dataset (RGB, depth, segmentation, poses) into HDF5 shards"),
+    "scene": ("simgen.scene", "add_arguments", "main",
+              "write the harbour scene as MJCF (with its textures) for MuJoCo's viewer"),
+    "corrupt": ("simgen.corrupt", "add_arguments", "main",
+                "perturb the first N cameras of a dataset into a new dataset"),
+    "overlap": ("simgen.overlap", "add_arguments", "main",
+                "field-of-view overlap of the cameras on the ground plane"),
+    "preview": ("simgen.preview", "add_arguments", "main",
+                "a PNG of one frame: RGB, depth and segmentation of every camera"),
+    "info": ("simgen.info", "add_arguments", "main",
+             "summarise a dataset or shard and validate it against the schema"),
+    "train": ("train.cli", "add_train_arguments", "train_main",
+              "train a GNN (baseline, baseline-mp, mp, mp-pose, mp-att) on datasets"),
+    "evaluate": ("train.cli", "add_evaluate_arguments", "evaluate_main",
+                 "evaluate a checkpoint on a dataset (depth errors, mIoU)"),
+    "demo": ("simgen.demo", "add_arguments", "main",
+             "the whole pipeline, small, on the CPU: render, corrupt, train, evaluate, report"),
+    "experiment": ("simgen.experiment", "add_arguments", "main",
+                   "reproduce the paper's tables on generated data"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    lines = "\n".join(f"  {name:<11} {spec[3]}" for name, spec in COMMANDS.items())
+    parser = argparse.ArgumentParser(
+        prog="simgen",
+        description="Multi-drone harbour datasets on MuJoCo, and the GNN trainer.",
+        epilog=f"commands:\n{lines}\n\nRun 'simgen COMMAND --help' for a command's options.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"simgen {__version__}")
+    parser.add_argument("command", choices=list(COMMANDS), metavar="COMMAND")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``simgen`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0].startswith("-") or argv[0] not in COMMANDS:
+        _top_parser().parse_args(argv[:1] or ["--help"])
+        return 2
+    name, rest = argv[0], argv[1:]
+    module_name, add_name, main_name, help_text = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name == "torch":
+            print(f"simgen {name}: error: {e.name} is not installed; "
+                  "install the trainer with: pip install 'simgen[train]'", file=sys.stderr)
+            return 2
+        raise
+    parser = argparse.ArgumentParser(
+        prog=f"simgen {name}", description=help_text,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    getattr(module, add_name)(parser)
+    args = parser.parse_args(rest)
+    try:
+        return int(getattr(module, main_name)(args) or 0)
+    except UsageError as e:
+        print(f"simgen {name}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"simgen {name}: interrupted; partial files were removed", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

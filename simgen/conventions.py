@@ -1,0 +1,79 @@
+"""Conventions shared by every part of simgen (see DESIGN.md, "Conventions").
+
+- World frame: z up, metres; the quay/yard surface is the plane z = 0.
+- Camera frame: OpenCV axes (x right, y down, z forward).
+- ``pose``: 4x4 camera-to-world transform, float64.
+- ``K``: 3x3 pinhole intrinsics; pixel (u = column, v = row) has its centre on ``K^-1 [u, v, 1]``.
+- ``depth``: z-depth along the optical axis in metres, float32, 0 = invalid (sky, beyond far).
+- ``seg``: uint8 class index into :data:`CLASS_NAMES`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Semantic classes, index -> name. Stored in every shard; add classes only at the end.
+CLASS_NAMES: tuple[str, ...] = (
+    "sky",
+    "water",
+    "ground",
+    "road",
+    "container",
+    "building",
+    "crane",
+    "ship",
+    "vehicle",
+    "drone",
+    "clutter",
+)
+CLASS_INDEX: dict[str, int] = {name: i for i, name in enumerate(CLASS_NAMES)}
+SKY = CLASS_INDEX["sky"]
+
+#: MuJoCo cameras look along -z with y up; OpenCV cameras look along +z with y down.
+#: ``R_cv = R_mujoco @ MUJOCO_TO_CV``.
+MUJOCO_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
+    """Pinhole intrinsics of a MuJoCo camera with vertical field of view ``fovy_deg``.
+
+    MuJoCo spreads ``fovy`` over the full image height H, so ``fy = H / (2 tan(fovy / 2))``;
+    pixels are square (``fx = fy``) and the principal point is the image centre in the
+    OpenCV pixel-centre convention, ``((W - 1) / 2, (H - 1) / 2)``.
+
+    Returns:
+        (3, 3) float64.
+    """
+    f = height / (2.0 * np.tan(np.deg2rad(fovy_deg) / 2.0))
+    return np.array(
+        [[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]],
+        dtype=np.float64,
+    )
+
+
+def pose_from_mujoco(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    """Camera-to-world 4x4 (OpenCV axes) from MuJoCo's camera position and 3x3 frame."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.asarray(xmat, dtype=np.float64).reshape(3, 3) @ MUJOCO_TO_CV
+    pose[:3, 3] = xpos
+    return pose
+
+
+def backproject(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World points of every pixel from z-depth.
+
+    Args:
+        depth: (H, W) z-depth in metres (0 = invalid; those rows come back as NaN).
+        K: (3, 3) intrinsics.
+        pose: (4, 4) camera-to-world.
+
+    Returns:
+        (H, W, 3) float64 world coordinates, NaN where depth is 0.
+    """
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T  # (H, W, 3), z = 1
+    cam = rays * depth[..., None].astype(np.float64)  # (H, W, 3) camera frame
+    world = cam @ pose[:3, :3].T + pose[:3, 3]
+    world[depth <= 0] = np.nan
+    return world

@@ -1,0 +1,373 @@
+"""HDF5 shards and ``dataset.json``: the on-disk contract between simgen and its readers.
+
+Schema version 1 (DESIGN.md, "Shard schema"). A dataset is a directory holding
+``shard-00000.h5``, ``shard-00001.h5``, ... and ``dataset.json``. Each shard holds F frames of
+N cameras:
+
+==========  =======  ===============  ==============================================
+dataset     dtype    shape            meaning
+==========  =======  ===============  ==============================================
+rgb         uint8    F, N, H, W, 3    RGB; after ``simgen corrupt`` the perturbed image
+depth       float32  F, N, H, W       z-depth in metres, 0 = invalid
+seg         uint8    F, N, H, W       class index
+pose        float64  F, N, 4, 4       camera-to-world, OpenCV camera axes
+K           float64  N, 3, 3          intrinsics
+time        float64  F                seconds since the trajectory's start
+frame       int64    F                global frame index in the dataset
+noisy       bool     F, N             (corrupt) camera perturbed in this frame
+corruption  uint8    F, N             (corrupt) index into attr ``corruption_names``
+severity    uint8    F, N             (corrupt) 1..5, 0 = none
+==========  =======  ===============  ==============================================
+
+Image datasets are chunked one camera image per chunk, gzip level 1 with shuffle, so a reader
+gets one sample without loading the shard.
+
+Writing follows create -> add_frame -> finalize: :class:`ShardWriter` writes under a hidden
+temporary name (``.shard-00000.h5.partial``) and renames it only when every frame is in, so an
+interrupted run never leaves a file that looks complete. ``dataset.json`` is written last, also
+through a temporary name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from simgen.errors import DatasetError
+
+SCHEMA_VERSION = 1
+DATASET_JSON = "dataset.json"
+SHARD_GLOB = "shard-*.h5"
+PARTIAL_SUFFIX = ".partial"
+
+#: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost.
+COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+
+#: dataset -> (dtype, trailing shape after (F, N, H, W)); images are chunked per camera image.
+IMAGE_DATASETS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
+    "rgb": (np.dtype(np.uint8), (3,)),
+    "depth": (np.dtype(np.float32), ()),
+    "seg": (np.dtype(np.uint8), ()),
+}
+
+#: Root attributes every shard carries (JSON-encoded where the value is a list or dict).
+REQUIRED_ATTRS = (
+    "schema_version",
+    "formation",
+    "num_cameras",
+    "height",
+    "width",
+    "fovy_deg",
+    "seed",
+    "shard_index",
+    "class_names",
+    "scene",
+    "simgen_version",
+    "mujoco_version",
+)
+
+
+def shard_name(index: int) -> str:
+    """File name of shard ``index``: ``shard-00000.h5``."""
+    return f"shard-{index:05d}.h5"
+
+
+def partial_path(path: Path) -> Path:
+    """Hidden temporary name a shard is written under before it is complete."""
+    return path.with_name("." + path.name + PARTIAL_SUFFIX)
+
+
+def sha256_file(path: str | os.PathLike, block: int = 1 << 20) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def create_image_dataset(
+    f: h5py.File, name: str, num_frames: int, num_cameras: int, height: int, width: int
+) -> h5py.Dataset:
+    """Create one of the image datasets (``rgb``, ``depth``, ``seg`` or ``rgb_clean``).
+
+    Chunked one camera image per chunk and compressed per :data:`COMPRESSION`.
+    """
+    key = "rgb" if name == "rgb_clean" else name
+    dtype, trailing = IMAGE_DATASETS[key]
+    shape = (num_frames, num_cameras, height, width, *trailing)
+    chunks = (1, 1, height, width, *trailing)
+    return f.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, **COMPRESSION)
+
+
+def _attr_value(value: Any) -> Any:
+    """HDF5 attributes hold scalars and strings; lists and dicts are stored as JSON."""
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return value
+
+
+def write_attrs(target: h5py.File | h5py.Dataset, attrs: Mapping[str, Any]) -> None:
+    """Write root attributes, JSON-encoding lists and dicts."""
+    for key, value in attrs.items():
+        target.attrs[key] = _attr_value(value)
+
+
+def read_attrs(f: h5py.File) -> dict[str, Any]:
+    """Root attributes as Python values (JSON strings decoded where they are JSON)."""
+    out: dict[str, Any] = {}
+    for key, value in f.attrs.items():
+        if isinstance(value, bytes):
+            value = value.decode()
+        if isinstance(value, str) and value[:1] in "[{":
+            try:
+                value = json.loads(value)
+            except json.JSONDecodeError:
+                pass
+        elif isinstance(value, np.generic):
+            value = value.item()
+        out[key] = value
+    return out
+
+
+class ShardWriter:
+    """Writes one shard frame by frame; complete on :meth:`finalize`, removed on error.
+
+    Use as a context manager::
+
+        with ShardWriter(path, num_frames=F, K=K, attrs=attrs) as w:
+            for f in range(F):
+                w.add_frame(rgb, depth, seg, pose, time=t, frame=g)
+            w.finalize()
+
+    Leaving the block without :meth:`finalize` (an exception, Ctrl-C) deletes the temporary
+    file; the final name only ever holds a complete shard.
+
+    Args:
+        path: final shard path (``.../shard-00003.h5``).
+        num_frames: F, frames the shard will hold.
+        K: (N, 3, 3) intrinsics, float64.
+        height, width: image size.
+        attrs: root attributes (see :data:`REQUIRED_ATTRS`); lists/dicts are stored as JSON.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        num_frames: int,
+        K: np.ndarray,
+        height: int,
+        width: int,
+        attrs: Mapping[str, Any],
+    ) -> None:
+        self.path = Path(path)
+        self.tmp_path = partial_path(self.path)
+        self.num_frames = int(num_frames)
+        self.count = 0
+        self._file: h5py.File | None = None
+        K = np.asarray(K, dtype=np.float64)
+        n = K.shape[0]
+        self.num_cameras, self.height, self.width = n, int(height), int(width)
+        self._file = h5py.File(self.tmp_path, "w")
+        f = self._file
+        self._images = {
+            name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
+            for name in IMAGE_DATASETS
+        }
+        self._pose = f.create_dataset("pose", shape=(self.num_frames, n, 4, 4), dtype=np.float64)
+        self._time = f.create_dataset("time", shape=(self.num_frames,), dtype=np.float64)
+        self._frame = f.create_dataset("frame", shape=(self.num_frames,), dtype=np.int64)
+        f.create_dataset("K", data=K)
+        write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
+
+    def add_frame(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        seg: np.ndarray,
+        pose: np.ndarray,
+        time: float,
+        frame: int,
+    ) -> None:
+        """Append one frame of all cameras.
+
+        Args:
+            rgb: (N, H, W, 3) uint8.
+            depth: (N, H, W) float32, metres, z-depth, 0 = invalid.
+            seg: (N, H, W) uint8 class index.
+            pose: (N, 4, 4) float64 camera-to-world.
+            time: seconds since the trajectory's start.
+            frame: global frame index in the dataset.
+        """
+        if self._file is None:
+            raise RuntimeError(f"{self.path.name}: writer is closed")
+        if self.count >= self.num_frames:
+            raise ValueError(f"{self.path.name}: already holds all {self.num_frames} frames")
+        i = self.count
+        for name, array in (("rgb", rgb), ("depth", depth), ("seg", seg)):
+            dset = self._images[name]
+            expected = dset.shape[1:]
+            if array.shape != expected or array.dtype != dset.dtype:
+                raise ValueError(
+                    f"{name}: got {array.dtype} {array.shape}, expected {dset.dtype} {expected}"
+                )
+            for cam in range(self.num_cameras):
+                # One chunk per camera image: write it whole, straight to its chunk.
+                dset[i, cam] = array[cam]
+        self._pose[i] = pose
+        self._time[i] = time
+        self._frame[i] = frame
+        self.count += 1
+
+    def finalize(self) -> str:
+        """Close the file, move it to its final name and return its sha256.
+
+        Raises:
+            ValueError: if fewer frames than announced were added.
+        """
+        if self._file is None:
+            raise RuntimeError(f"{self.path.name}: writer is closed")
+        if self.count != self.num_frames:
+            raise ValueError(
+                f"{self.path.name}: {self.count} of {self.num_frames} frames written"
+            )
+        self._file.close()
+        self._file = None
+        os.replace(self.tmp_path, self.path)
+        return sha256_file(self.path)
+
+    def abort(self) -> None:
+        """Close and delete the temporary file (safe to call twice)."""
+        if self._file is not None:
+            try:
+                self._file.close()
+            finally:
+                self._file = None
+        self.tmp_path.unlink(missing_ok=True)
+
+    def __enter__(self) -> ShardWriter:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.abort()
+
+
+# ---------------------------------------------------------------------------------------------
+# dataset.json
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON through a temporary file and a rename."""
+    tmp = path.with_name("." + path.name + PARTIAL_SUFFIX)
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def write_dataset_json(directory: Path, meta: Mapping[str, Any], shards: list[dict]) -> dict:
+    """Write ``dataset.json`` (last, once every shard is complete).
+
+    Args:
+        directory: the dataset directory.
+        meta: ``formation``, ``seed``, ``num_cameras``, ``height``, ``width``, ``class_names``
+            and, for corrupted datasets, ``noisy_cameras``, ``corruption_mode``, ``source``.
+        shards: ``[{"file", "frames", "sha256"}, ...]`` in shard order.
+
+    Returns:
+        The written object.
+    """
+    obj = {
+        "schema_version": SCHEMA_VERSION,
+        **meta,
+        "frames": int(sum(s["frames"] for s in shards)),
+        "shards": shards,
+    }
+    write_json_atomic(Path(directory) / DATASET_JSON, obj)
+    return obj
+
+
+def read_dataset_json(directory: str | os.PathLike) -> dict:
+    """Load ``dataset.json`` of a dataset directory.
+
+    Raises:
+        DatasetError: naming what is missing when ``directory`` is not a simgen dataset.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise DatasetError(f"{directory}: no such dataset directory")
+    path = directory / DATASET_JSON
+    if not path.is_file():
+        found = sorted(p.name for p in directory.glob(SHARD_GLOB))
+        hint = (
+            f"it has {len(found)} shard(s) but no {DATASET_JSON}: the render was interrupted; "
+            "rerun it with --resume"
+            if found
+            else "it has no shard-*.h5 files either; make one with: simgen render --formation circle"
+        )
+        raise DatasetError(f"{directory} is not a simgen dataset: missing {DATASET_JSON} ({hint})")
+    try:
+        meta = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+    missing = [k for k in ("schema_version", "shards", "num_cameras") if k not in meta]
+    if missing:
+        raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
+    if meta["schema_version"] != SCHEMA_VERSION:
+        raise DatasetError(
+            f"{path}: schema_version {meta['schema_version']}, this simgen reads {SCHEMA_VERSION}"
+        )
+    return meta
+
+
+def shard_paths(directory: str | os.PathLike) -> list[Path]:
+    """Shard files of a dataset in order, as listed in its ``dataset.json``."""
+    directory = Path(directory)
+    meta = read_dataset_json(directory)
+    paths = [directory / s["file"] for s in meta["shards"]]
+    missing = [p.name for p in paths if not p.is_file()]
+    if missing:
+        raise DatasetError(f"{directory}: dataset.json lists missing shard(s) {', '.join(missing)}")
+    return paths
+
+
+def resolve_shards(path: str | os.PathLike) -> tuple[list[Path], dict | None]:
+    """Shards named by a path that is either a dataset directory or one shard file.
+
+    Returns:
+        (shard paths, dataset.json contents or None for a lone shard).
+    """
+    path = Path(path)
+    if path.is_file():
+        if not h5py.is_hdf5(path):
+            raise DatasetError(f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a dataset directory)")
+        return [path], None
+    meta = read_dataset_json(path)
+    return shard_paths(path), meta
+
+
+def latest_dataset(root: str | os.PathLike = "data", clean: bool = True) -> Path | None:
+    """The dataset most recently written under ``root`` (by its dataset.json's mtime).
+
+    Args:
+        root: directory whose immediate subdirectories are datasets.
+        clean: only datasets that are not themselves corrupted.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        return None
+    candidates = []
+    for meta_path in root.glob(f"*/{DATASET_JSON}"):
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if clean and "noisy_cameras" in meta:
+            continue
+        candidates.append((meta_path.stat().st_mtime, meta_path.parent))
+    return max(candidates)[1] if candidates else None
