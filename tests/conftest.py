@@ -1,0 +1,110 @@
+"""Shared fixtures.
+
+``synthetic_dataset`` writes a small dataset through the real shard writer without rendering:
+cameras on a ring look down at the plane z = 0, so depth is exact ground-plane geometry
+(``depth = -h / d_z`` per ray), seg is ``ground`` with a ``container`` square and sky above the
+horizon, and rgb is a deterministic pattern. Tests of corrupt, info, preview and the trainer use
+it when they need schema-correct shards fast; tests that need real renders use ``simgen.render``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from simgen import __version__  # noqa: E402
+from simgen.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402
+from simgen.shards import ShardWriter, shard_name, write_dataset_json  # noqa: E402
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera-to-world pose (OpenCV axes) at ``eye`` looking at ``target``, world z up."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, y, z], axis=1)
+    pose[:3, 3] = eye
+    return pose
+
+
+def write_synthetic_dataset(
+    out: Path,
+    frames: int = 4,
+    frames_per_shard: int = 2,
+    cameras: int = 5,
+    height: int = 24,
+    width: int = 32,
+    fovy_deg: float = 90.0,
+    seed: int = 0,
+    formation: str = "circle",
+) -> Path:
+    """Write a schema-correct dataset of ground-plane views to ``out`` and return it."""
+    rng = np.random.default_rng(seed)
+    out.mkdir(parents=True, exist_ok=True)
+    K = np.repeat(intrinsics(fovy_deg, height, width)[None], cameras, axis=0)
+    Kinv = np.linalg.inv(K[0])
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ Kinv.T  # (H, W, 3), z = 1
+    attrs = {
+        "formation": formation, "num_cameras": cameras, "height": height, "width": width,
+        "fovy_deg": fovy_deg, "seed": seed, "class_names": list(CLASS_NAMES),
+        "scene": {"synthetic": True}, "simgen_version": __version__, "mujoco_version": "none",
+    }
+    shards = []
+    num_shards = -(-frames // frames_per_shard)
+    for s in range(num_shards):
+        n = min(frames_per_shard, frames - s * frames_per_shard)
+        path = out / shard_name(s)
+        with ShardWriter(path, n, K, height, width, {**attrs, "shard_index": s}) as w:
+            for f in range(n):
+                g = s * frames_per_shard + f
+                centre = np.array([0.5 * g, 0.0, 0.0])
+                rgb = np.empty((cameras, height, width, 3), np.uint8)
+                depth = np.zeros((cameras, height, width), np.float32)
+                seg = np.full((cameras, height, width), CLASS_INDEX["sky"], np.uint8)
+                pose = np.empty((cameras, 4, 4))
+                for i in range(cameras):
+                    a = 2 * np.pi * i / cameras
+                    eye = centre + [8 * np.cos(a), 8 * np.sin(a), 10.0 + i]
+                    pose[i] = _look_at(eye, centre + [2 * np.cos(a), 2 * np.sin(a), 0.0])
+                    d = rays @ pose[i][:3, :3].T  # (H, W, 3) world ray per unit z-depth
+                    z = np.where(d[..., 2] < -1e-6, -eye[2] / np.minimum(d[..., 2], -1e-6), 0.0)
+                    ground = z > 0
+                    hit = eye + d * z[..., None]
+                    depth[i] = z.astype(np.float32)
+                    seg[i][ground] = CLASS_INDEX["ground"]
+                    box = ground & (np.abs(hit[..., 0] - centre[0]) < 2) & (np.abs(hit[..., 1]) < 2)
+                    seg[i][box] = CLASS_INDEX["container"]
+                    checker = ((np.floor(hit[..., 0]) + np.floor(hit[..., 1])) % 2) * 80
+                    rgb[i, ..., 0] = np.where(ground, 90 + checker, 150)
+                    rgb[i, ..., 1] = np.where(ground, 90 + checker, 190)
+                    rgb[i, ..., 2] = np.where(box, 200, np.where(ground, 80, 240))
+                    noise = rng.integers(0, 20, size=(height, width, 3))
+                    rgb[i] = np.clip(rgb[i].astype(int) + noise, 0, 255).astype(np.uint8)
+                w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
+            sha = w.finalize()
+        shards.append({"file": path.name, "frames": n, "sha256": sha})
+    meta = {
+        "formation": formation, "seed": seed, "num_cameras": cameras, "height": height,
+        "width": width, "class_names": list(CLASS_NAMES),
+    }
+    write_dataset_json(out, meta, shards)
+    return out
+
+
+@pytest.fixture
+def synthetic_dataset(tmp_path: Path):
+    """Factory: ``synthetic_dataset(name="clean", **kwargs) -> Path`` under ``tmp_path``."""
+
+    def make(name: str = "clean", **kwargs) -> Path:
+        return write_synthetic_dataset(tmp_path / name, **kwargs)
+
+    return make

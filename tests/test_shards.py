@@ -1,0 +1,61 @@
+"""Shard writer/reader contract: schema, round trip, atomicity."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from simgen.conventions import backproject
+from simgen.errors import DatasetError
+from simgen.shards import (
+    ShardWriter,
+    latest_dataset,
+    partial_path,
+    read_dataset_json,
+    sha256_file,
+    shard_paths,
+)
+
+
+def test_synthetic_dataset_roundtrip(synthetic_dataset):
+    d = synthetic_dataset(frames=5, frames_per_shard=2)
+    meta = read_dataset_json(d)
+    assert meta["frames"] == 5 and [s["frames"] for s in meta["shards"]] == [2, 2, 1]
+    for s, path in zip(meta["shards"], shard_paths(d)):
+        assert sha256_file(path) == s["sha256"]
+        with h5py.File(path, "r") as f:
+            assert f["rgb"].dtype == np.uint8 and f["rgb"].shape[1:] == (5, 24, 32, 3)
+            assert f["rgb"].chunks == (1, 1, 24, 32, 3)
+            assert f["depth"].dtype == np.float32 and f["depth"].compression == "gzip"
+            assert json.loads(f.attrs["class_names"])[0] == "sky"
+            # Ground pixels back-project onto z = 0.
+            world = backproject(f["depth"][0, 1], f["K"][1], f["pose"][0, 1])
+            assert np.nanmax(np.abs(world[..., 2])) < 1e-3
+
+
+def test_interrupted_writer_leaves_no_shard(tmp_path):
+    path = tmp_path / "shard-00000.h5"
+    K = np.eye(3)[None].repeat(2, 0)
+    with pytest.raises(KeyboardInterrupt):
+        with ShardWriter(path, 3, K, 4, 4, {"formation": "circle"}) as w:
+            w.add_frame(np.zeros((2, 4, 4, 3), np.uint8), np.zeros((2, 4, 4), np.float32),
+                        np.zeros((2, 4, 4), np.uint8), np.eye(4)[None].repeat(2, 0), 0.0, 0)
+            raise KeyboardInterrupt
+    assert not path.exists() and not partial_path(path).exists()
+
+
+def test_finalize_refuses_incomplete_shard(tmp_path):
+    path = tmp_path / "shard-00000.h5"
+    with ShardWriter(path, 2, np.eye(3)[None], 4, 4, {}) as w:
+        with pytest.raises(ValueError, match="0 of 2 frames"):
+            w.finalize()
+    assert not path.exists()
+
+
+def test_not_a_dataset_names_what_is_missing(tmp_path):
+    with pytest.raises(DatasetError, match="missing dataset.json"):
+        read_dataset_json(tmp_path)
+    assert latest_dataset(tmp_path / "nothing") is None
