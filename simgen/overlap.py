@@ -1,0 +1,464 @@
+"""Field-of-view overlap of the cameras on the ground plane (``simgen overlap``).
+
+The paper characterises a formation by projecting each robot's field of view onto the ground
+plane and comparing the union of the projected areas with their sum (Industrial-circle 24.4%,
+Industrial-rotation 18.4%). Its wording ("the ratio between the union and the sum") and its
+numbers disagree: the formation with more overlap has the larger number, which fits
+``1 - union / sum``. Both are reported, named for what they are:
+
+- ``union_over_sum = union / sum``: 1 when no two footprints overlap, 1/N when all N coincide;
+- ``overlap_ratio = 1 - union / sum``: 0 without overlap, grows with it (the paper's figures).
+
+Footprint of a camera (:func:`ground_footprint`): the part of the plane z = 0 seen through its
+image rectangle (pixel edges, ``u`` in [-0.5, W - 0.5], ``v`` in [-0.5, H - 0.5], so the
+rectangle spans exactly ``fovy`` vertically). A pinhole maps the image plane to the ground by a
+homography, so the rectangle's corners map to the corners of a convex ground polygon, as long as
+every ray points below the horizon. Rays at or above the horizon never meet the ground, and rays
+just below it meet it arbitrarily far away, so the footprint is clipped at ``max_range``: only
+ground within ``max_range`` metres horizontally of the point below the camera counts (a disk,
+approximated by a polygon of :data:`DISK_SEGMENTS` per quarter circle). A camera that sees no
+ground (looking up, or below the plane) has an empty footprint. Polygon arithmetic is shapely's.
+
+Per frame: ``union_m2`` (area of the union), ``sum_m2`` (sum of the areas), the two ratios, and
+``pairwise_iou[i][j] = |F_i & F_j| / |F_i | F_j|`` (1 on the diagonal, 0 for two empty
+footprints). Every figure reported for a trajectory is the mean over its frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+from shapely.ops import unary_union
+
+from simgen.errors import UsageError
+from simgen.shards import read_attrs, resolve_shards
+
+#: Default clipping range, metres from the point below the camera. The harbour yard the drones
+#: fly over is about this size; ground further away is a sliver of pixels near the horizon.
+DEFAULT_MAX_RANGE = 100.0
+#: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
+DISK_SEGMENTS = 64
+#: The paper's overlap figures (Table I, "Industrial" datasets), reported beside ours.
+PAPER_OVERLAP_RATIO = {"circle": 0.244, "rotation": 0.184}
+
+EMPTY = Polygon()
+
+
+# ---------------------------------------------------------------------------------------------
+# One camera
+
+
+def _image_rectangle(K: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Corners of the image rectangle on the normalised image plane z = 1, camera frame.
+
+    Returns:
+        (4, 2) float64 ``(x, y)`` of the pixel-edge corners, in order around the rectangle.
+    """
+    uv1 = np.array(
+        [[-0.5, -0.5, 1.0], [width - 0.5, -0.5, 1.0],
+         [width - 0.5, height - 0.5, 1.0], [-0.5, height - 0.5, 1.0]]
+    )
+    xy1 = uv1 @ np.linalg.inv(K).T  # (4, 3); z = 1 for intrinsics with last row (0, 0, 1)
+    return xy1[:, :2] / xy1[:, 2:3]
+
+
+def _half_plane(a: float, b: float, c: float, extent: float) -> Polygon:
+    """The half-plane ``a x + b y <= c`` as a polygon covering the square ``|x|, |y| <= extent``."""
+    n = np.array([a, b]) / math.hypot(a, b)
+    c = c / math.hypot(a, b)
+    foot = n * c  # closest point of the line to the origin
+    along = np.array([-n[1], n[0]])
+    big = 4.0 * (extent + abs(c))
+    return Polygon([foot + big * along, foot - big * along,
+                    foot - big * along - big * n, foot + big * along - big * n])
+
+
+def ground_footprint(
+    pose: np.ndarray, K: np.ndarray, height: int, width: int,
+    max_range: float = DEFAULT_MAX_RANGE,
+) -> Polygon:
+    """The part of the ground plane z = 0 a camera sees, within ``max_range``.
+
+    A ray ``d = R [x, y, 1]`` through the normalised image point ``(x, y)`` meets the ground at
+    ``c + t d`` with ``t = -c_z / d_z`` when ``d_z < 0``; its horizontal distance from the point
+    below the camera is ``c_z |d_xy| / -d_z``. Since ``|d_xy| >= sqrt(1 - d_z^2)`` is not linear
+    in ``(x, y)``, the image polygon is first clipped to the half-plane ``-d_z >= delta`` with
+    ``delta = c_z / sqrt(c_z^2 + max_range^2)``: every ray it drops lands beyond ``max_range``,
+    and the exact cut is then the disk of radius ``max_range``.
+
+    Args:
+        pose: (4, 4) camera-to-world, OpenCV axes, metres.
+        K: (3, 3) intrinsics.
+        height, width: image size in pixels.
+        max_range: metres; ground further than this horizontally from the camera is dropped.
+
+    Returns:
+        A convex shapely polygon in world (x, y) metres, empty when no ground is in view.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    R, c = pose[:3, :3], pose[:3, 3]
+    cam_height = c[2]
+    if cam_height <= 0.0 or max_range <= 0.0:
+        return EMPTY
+    corners = _image_rectangle(np.asarray(K, dtype=np.float64), height, width)  # (4, 2)
+    image = Polygon(corners)
+    # d_z = r . (x, y, 1) with r the third row of R; keep -d_z >= delta.
+    r = R[2]
+    delta = cam_height / math.hypot(cam_height, max_range)
+    if math.hypot(r[0], r[1]) < 1e-12:  # optical axis vertical: d_z = r[2] everywhere
+        if -r[2] < delta:
+            return EMPTY
+        below = image
+    else:
+        extent = float(np.abs(corners).max())
+        below = image.intersection(_half_plane(r[0], r[1], -r[2] - delta, extent))
+    if below.is_empty or below.area == 0.0:
+        return EMPTY
+    xy = np.asarray(below.exterior.coords)[:-1]  # (V, 2)
+    d = np.column_stack([xy, np.ones(len(xy))]) @ R.T  # (V, 3) world rays
+    t = -cam_height / d[:, 2]  # (V,) > 0 by the clip
+    ground = c[:2] + t[:, None] * d[:, :2]  # (V, 2) metres
+    footprint = shapely.convex_hull(shapely.MultiPoint(ground))  # exact: homography of convex
+    disk = Point(c[0], c[1]).buffer(max_range, quad_segs=DISK_SEGMENTS)
+    clipped = footprint.intersection(disk)
+    return clipped if isinstance(clipped, Polygon) and clipped.area > 0.0 else EMPTY
+
+
+# ---------------------------------------------------------------------------------------------
+# One frame, a trajectory
+
+
+@dataclass(frozen=True)
+class FrameOverlap:
+    """Overlap of the N footprints of one frame.
+
+    Attributes:
+        areas_m2: (N,) area of each footprint, m^2.
+        union_m2: area of their union, m^2.
+        sum_m2: sum of their areas, m^2.
+        pairwise_iou: (N, N) intersection over union, 1 on the diagonal.
+    """
+
+    areas_m2: np.ndarray
+    union_m2: float
+    sum_m2: float
+    pairwise_iou: np.ndarray
+
+    @property
+    def union_over_sum(self) -> float:
+        """``union / sum`` (NaN when no camera sees ground)."""
+        return self.union_m2 / self.sum_m2 if self.sum_m2 > 0 else float("nan")
+
+    @property
+    def overlap_ratio(self) -> float:
+        """``1 - union / sum``: 0 without overlap (the paper's figure)."""
+        return 1.0 - self.union_over_sum
+
+
+def frame_overlap(footprints: Sequence[Polygon]) -> FrameOverlap:
+    """Union, sum and pairwise IoU of one frame's footprints."""
+    n = len(footprints)
+    areas = np.array([p.area for p in footprints], dtype=np.float64)
+    union = unary_union([p for p in footprints if not p.is_empty])
+    iou = np.eye(n)
+    for i in range(n):
+        for j in range(i + 1, n):
+            a, b = footprints[i], footprints[j]
+            inter = a.intersection(b).area if a.intersects(b) else 0.0
+            both = areas[i] + areas[j] - inter
+            iou[i, j] = iou[j, i] = inter / both if both > 0 else 0.0
+    return FrameOverlap(areas, float(union.area), float(areas.sum()), iou)
+
+
+@dataclass
+class OverlapResult:
+    """Overlap figures of a trajectory, each the mean over its frames.
+
+    Attributes:
+        formation: the formation's name (or what the dataset's attrs say).
+        frames: frames averaged over.
+        cameras: N.
+        max_range_m: the clipping range used.
+        per_frame: the figures of every frame.
+        source: where the poses came from (a dataset path, or ``"trajectory"``).
+        poses: (F, N, 4, 4) the camera-to-world poses measured.
+        K: (N, 3, 3) their intrinsics.
+        height, width: image size in pixels.
+    """
+
+    formation: str
+    frames: int
+    cameras: int
+    max_range_m: float
+    per_frame: list[FrameOverlap] = field(repr=False)
+    source: str
+    poses: np.ndarray = field(repr=False)
+    K: np.ndarray = field(repr=False)
+    height: int
+    width: int
+
+    def footprints(self, frame: int) -> list[Polygon]:
+        """The N footprints of one frame."""
+        return footprints_of_frame(self.poses[frame], self.K, self.height, self.width,
+                                   self.max_range_m)
+
+    def _mean(self, values: Sequence[float]) -> float:
+        values = np.asarray(values, dtype=np.float64)
+        values = values[np.isfinite(values)]
+        return float(values.mean()) if values.size else float("nan")
+
+    def to_json(self) -> dict:
+        """The figures as one JSON-ready object (means over frames; NaN becomes None)."""
+        fr = self.per_frame
+
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else round(float(x), 6)
+
+        iou = np.mean([f.pairwise_iou for f in fr], axis=0)
+        areas = np.mean([f.areas_m2 for f in fr], axis=0)
+        return {
+            "formation": self.formation,
+            "source": self.source,
+            "frames": self.frames,
+            "cameras": self.cameras,
+            "max_range_m": self.max_range_m,
+            "union_m2": num(self._mean([f.union_m2 for f in fr])),
+            "sum_m2": num(self._mean([f.sum_m2 for f in fr])),
+            "union_over_sum": num(self._mean([f.union_over_sum for f in fr])),
+            "overlap_ratio": num(self._mean([f.overlap_ratio for f in fr])),
+            "footprint_m2": [num(a) for a in areas],
+            "pairwise_iou": [[num(x) for x in row] for row in iou],
+            "paper_overlap_ratio": PAPER_OVERLAP_RATIO.get(self.formation),
+        }
+
+
+def footprints_of_frame(
+    pose: np.ndarray, K: np.ndarray, height: int, width: int,
+    max_range: float = DEFAULT_MAX_RANGE,
+) -> list[Polygon]:
+    """Footprints of the N cameras of one frame.
+
+    Args:
+        pose: (N, 4, 4) camera-to-world.
+        K: (N, 3, 3) intrinsics (or one (3, 3) shared by all).
+        height, width: image size in pixels.
+        max_range: clipping range in metres.
+    """
+    K = np.broadcast_to(np.asarray(K, dtype=np.float64), (len(pose), 3, 3))
+    return [ground_footprint(p, k, height, width, max_range) for p, k in zip(pose, K, strict=True)]
+
+
+def overlap_of_poses(
+    poses: np.ndarray, K: np.ndarray, height: int, width: int,
+    max_range: float = DEFAULT_MAX_RANGE, formation: str = "unknown", source: str = "trajectory",
+) -> OverlapResult:
+    """Overlap figures of a trajectory.
+
+    Args:
+        poses: (F, N, 4, 4) camera-to-world, OpenCV axes, metres.
+        K: (N, 3, 3) or (3, 3) intrinsics.
+        height, width: image size in pixels.
+        max_range: clipping range in metres.
+        formation: name reported with the figures.
+        source: where the poses came from, reported with the figures.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 4 or poses.shape[2:] != (4, 4):
+        raise ValueError(f"poses must be (F, N, 4, 4), got {poses.shape}")
+    K = np.broadcast_to(np.asarray(K, dtype=np.float64), (poses.shape[1], 3, 3))
+    per_frame = [frame_overlap(footprints_of_frame(p, K, height, width, max_range))
+                 for p in poses]
+    return OverlapResult(formation, len(poses), poses.shape[1], float(max_range), per_frame,
+                         source, poses, K, int(height), int(width))
+
+
+def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Poses and intrinsics of a dataset directory or shard, without touching the images.
+
+    Returns:
+        poses (F, N, 4, 4), K (N, 3, 3) of the first shard, and its root attributes.
+    """
+    shards, _ = resolve_shards(path)
+    poses, K, attrs = [], None, {}
+    for shard in shards:
+        with h5py.File(shard, "r") as f:
+            for name in ("pose", "K"):
+                if name not in f:
+                    raise UsageError(f"{shard}: no {name!r} dataset; check it with: simgen info "
+                                     f"{shard}")
+            poses.append(f["pose"][()])
+            if K is None:
+                K, attrs = f["K"][()], read_attrs(f)
+    return np.concatenate(poses), K, attrs
+
+
+def overlap_of_dataset(path: str | Path, max_range: float = DEFAULT_MAX_RANGE) -> OverlapResult:
+    """Overlap figures of a rendered dataset (directory or one shard) from its stored poses."""
+    poses, K, attrs = read_poses(path)
+    return overlap_of_poses(poses, K, int(attrs["height"]), int(attrs["width"]), max_range,
+                            formation=str(attrs.get("formation", "unknown")), source=str(path))
+
+
+def overlap_of_formation(config, area: tuple[float, float, float, float],
+                         max_range: float = DEFAULT_MAX_RANGE) -> OverlapResult:
+    """Overlap figures of a formation's trajectory, computed without rendering.
+
+    Args:
+        config: a :class:`simgen.formations.FormationConfig`.
+        area: (xmin, xmax, ymin, ymax) flight area of the ring centre, metres.
+        max_range: clipping range in metres.
+    """
+    from simgen.conventions import intrinsics
+    from simgen.formations import trajectory
+
+    poses, _ = trajectory(config, area)
+    K = intrinsics(config.fovy_deg, config.height, config.width)
+    return overlap_of_poses(poses, K, config.height, config.width, max_range,
+                            formation=config.formation, source="trajectory")
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+
+
+def format_table(result: OverlapResult) -> str:
+    """The figures as a readable table."""
+    j = result.to_json()
+
+    def pct(x: float | None) -> str:
+        return "   n/a" if x is None else f"{100 * x:5.1f}%"
+
+    lines = [
+        f"overlap of {j['formation']} ({j['source']}): {j['frames']} frame(s), "
+        f"{j['cameras']} cameras, footprints clipped at {j['max_range_m']:g} m; means over frames",
+        f"  union of footprints        {j['union_m2']:12.1f} m^2",
+        f"  sum of footprints          {j['sum_m2']:12.1f} m^2",
+        f"  union / sum                {pct(j['union_over_sum']):>12}",
+        f"  overlap 1 - union / sum    {pct(j['overlap_ratio']):>12}"
+        + (f"   (paper: {pct(j['paper_overlap_ratio']).strip()})"
+           if j["paper_overlap_ratio"] is not None else ""),
+        "  footprint per camera (m^2) " + " ".join(f"{a:.0f}" for a in j["footprint_m2"]),
+        "  pairwise IoU:",
+        "        " + "".join(f"{f'cam{i}':>7}" for i in range(j["cameras"])),
+    ]
+    for i, row in enumerate(j["pairwise_iou"]):
+        lines.append(f"    cam{i}" + "".join(f"{x:7.3f}" for x in row))
+    return "\n".join(lines)
+
+
+def plot_footprints(footprints: Sequence[Polygon], poses: np.ndarray, out_png: str | Path,
+                    title: str = "") -> Path:
+    """Draw one frame's footprints on the ground plane, one colour per camera.
+
+    Args:
+        footprints: N polygons (world x, y metres).
+        poses: (N, 4, 4) camera-to-world, for the camera positions.
+        out_png: file to write.
+        title: figure title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=100)
+    try:
+        colours = plt.get_cmap("tab10")
+        for i, (poly, pose) in enumerate(zip(footprints, poses, strict=True)):
+            colour = colours(i % 10)
+            if not poly.is_empty:
+                x, y = poly.exterior.xy
+                ax.fill(x, y, color=colour, alpha=0.25, lw=0)
+                ax.plot(x, y, color=colour, lw=1.5, label=f"camera {i}: {poly.area:.0f} m$^2$")
+            else:
+                ax.plot([], [], color=colour, label=f"camera {i}: no ground")
+            ax.plot(pose[0, 3], pose[1, 3], "^", color=colour, ms=8, mec="black")
+        ax.set_aspect("equal")
+        ax.set_xlabel("world x (m)")
+        ax.set_ylabel("world y (m)")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out_png)
+    finally:
+        plt.close(fig)
+    return Path(out_png)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags of ``simgen overlap``: a dataset, or the formation flags of ``simgen render``."""
+    parser.add_argument("path", nargs="?", metavar="DIR|SHARD",
+                        help="a rendered dataset (or one shard): use its stored poses and K")
+    try:
+        from simgen.formations import add_formation_arguments
+    except ImportError:  # formations not installed yet: only the dataset path works
+        parser.add_argument("--formation", default=None, help="circle|rotation|pose")
+    else:
+        add_formation_arguments(parser)
+    # None tells "--formation given" apart from the render default.
+    parser.set_defaults(formation=None)
+    parser.add_argument("--max-range", type=float, default=DEFAULT_MAX_RANGE,
+                        help="clip footprints at this horizontal distance from the camera, m "
+                        "(rays at or above the horizon never meet the ground)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="OUT.png", default=None,
+                        help="draw the footprints of one frame on the ground plane")
+    parser.add_argument("--plot-frame", type=int, default=0, help="the frame --plot draws")
+
+
+def _flight_area(seed: int) -> tuple[float, float, float, float]:
+    """The scene's flight area for ``seed`` (``simgen.scene.flight_area``)."""
+    from simgen.scene import SceneConfig, flight_area
+
+    return flight_area(SceneConfig(seed=seed))
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``simgen overlap``; returns the exit status."""
+    if args.max_range <= 0:
+        raise UsageError(f"--max-range must be > 0 metres, got {args.max_range}")
+    if args.path is not None and args.formation is not None:
+        raise UsageError("give either a dataset DIR or --formation, not both")
+    if args.path is not None:
+        result = overlap_of_dataset(args.path, args.max_range)
+    elif args.formation is not None:
+        try:
+            from simgen.formations import formation_config_from_args
+        except ImportError:
+            raise UsageError("--formation needs simgen.formations, which is not installed; "
+                             "give a rendered dataset DIR instead") from None
+        config = formation_config_from_args(args)
+        result = overlap_of_formation(config, _flight_area(config.seed), args.max_range)
+    else:
+        raise UsageError("nothing to measure: give a dataset DIR (simgen overlap data/circle) "
+                         "or a formation (simgen overlap --formation circle|rotation|pose)")
+    if args.plot:
+        if not 0 <= args.plot_frame < result.frames:
+            raise UsageError(f"--plot-frame {args.plot_frame} is outside 0..{result.frames - 1}")
+        fo = result.per_frame[args.plot_frame]
+        plot_footprints(result.footprints(args.plot_frame), result.poses[args.plot_frame],
+                        args.plot, title=f"{result.formation}, frame {args.plot_frame}: "
+                        f"overlap 1 - union/sum = {100 * fo.overlap_ratio:.1f}%")
+    if args.json:
+        json.dump(result.to_json(), sys.stdout, indent=2)
+        print()
+    else:
+        print(format_table(result))
+        if args.plot:
+            print(f"footprints of frame {args.plot_frame} drawn in {args.plot}")
+    return 0
