@@ -1,0 +1,301 @@
+"""Five-drone formations flying over the harbour: camera-to-world poses per frame.
+
+A formation is a ring of N drones around a centre that flies a smooth closed path over the
+yard at constant speed. The ring turns with the direction of travel, so the views sweep the
+yard. Three formations, as in the paper's Industrial datasets:
+
+- ``circle``: every camera yawed towards the ring centre and pitched down: a large shared view;
+- ``rotation``: every camera yawed outwards, away from the centre: small overlap;
+- ``pose``: varied relative poses: each drone has its own radius, altitude, yaw and pitch
+  offsets that change smoothly along the path, and the mean altitude is higher.
+
+Each drone is two mocap bodies added to the scene's spec: ``drone_i`` (a small visible
+quadrotor, class ``drone``, kept level and yawed) and ``camera_i`` (the camera, on a gimbal
+below the body, with the full orientation). :func:`trajectory` computes every pose without
+MuJoCo; :func:`add_drones` and :func:`set_frame` place them in a model.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from simgen.errors import UsageError
+
+FORMATIONS = ("circle", "rotation", "pose")
+
+#: Per-formation defaults: ring radius (m), altitude above the yard (m), camera pitch below
+#: the horizon (deg). With the default 90 deg fovy a 45 deg pitch puts the top image row on
+#: the horizon, so no camera sees sky in circle/rotation except past tall structures.
+FORMATION_DEFAULTS = {
+    "circle": {"radius": 10.0, "altitude": 20.0, "pitch_deg": 50.0},
+    "rotation": {"radius": 10.0, "altitude": 20.0, "pitch_deg": 50.0},
+    "pose": {"radius": 12.0, "altitude": 30.0, "pitch_deg": 50.0},
+}
+
+#: ``pose`` formation: amplitudes of the per-drone offsets, which vary smoothly along the path.
+POSE_RADIUS_JITTER = 4.0  # m
+POSE_ALTITUDE_JITTER = 6.0  # m
+POSE_YAW_JITTER_DEG = 35.0
+POSE_PITCH_JITTER_DEG = 12.0
+
+#: The camera hangs on a gimbal this far below the drone body, out of its own view.
+GIMBAL_DROP = 0.35  # m
+#: Independent random streams derived from the run's seed.
+_PATH_STREAM, _POSE_STREAM = 101, 102
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    """How the drones fly and what their cameras are.
+
+    Args:
+        formation: ``circle``, ``rotation`` or ``pose``.
+        frames: total frames of the trajectory.
+        cameras: number of drones (one camera each).
+        height, width: image size in pixels.
+        fovy_deg: vertical field of view (the paper: 90 deg).
+        radius: ring radius in metres (None: the formation's default).
+        altitude: height of the ring above the yard, metres (None: default).
+        pitch_deg: camera pitch below the horizon, degrees (None: default).
+        speed: speed of the ring centre along its path, m/s.
+        fps: frames per second (time between frames is 1 / fps).
+        seed: seed of the path's shape and of the ``pose`` offsets.
+    """
+
+    formation: str = "circle"
+    frames: int = 200
+    cameras: int = 5
+    height: int = 240
+    width: int = 320
+    fovy_deg: float = 90.0
+    radius: float | None = None
+    altitude: float | None = None
+    pitch_deg: float | None = None
+    speed: float = 3.0
+    fps: float = 5.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.formation not in FORMATIONS:
+            raise UsageError(
+                f"unknown formation {self.formation!r}; valid: {', '.join(FORMATIONS)}"
+            )
+        for name in ("frames", "cameras", "height", "width"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value <= 0:
+                raise UsageError(f"--{name} must be a positive integer, got {value!r}")
+        if not 1.0 <= self.fovy_deg <= 170.0:
+            raise UsageError(f"--fovy {self.fovy_deg} is outside 1..170 degrees")
+        if self.speed < 0 or self.fps <= 0:
+            raise UsageError(f"--speed must be >= 0 and --fps > 0, got {self.speed}, {self.fps}")
+        # Unset geometry takes the formation's default; the resolved value is what is stored.
+        for name, value in FORMATION_DEFAULTS[self.formation].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        if self.radius < 0 or self.altitude <= 0:
+            raise UsageError(
+                f"--radius must be >= 0 and --altitude > 0, got {self.radius}, {self.altitude}"
+            )
+        if not -90.0 <= self.pitch_deg <= 90.0:
+            raise UsageError(f"--pitch {self.pitch_deg} is outside -90..90 degrees")
+
+    def to_json(self) -> dict:
+        """All settings, defaults resolved (stored in every shard)."""
+        return asdict(self)
+
+
+# ---------------------------------------------------------------------------------------------
+# The path of the ring centre
+
+
+def _centre_path(
+    config: FormationConfig, area: tuple[float, float, float, float], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre position and heading per frame on a closed, smooth, constant-speed path.
+
+    The path is a Lissajous figure (1:2 frequencies, random phases and amplitudes) inside the
+    flight area, reparametrised by arc length so the centre moves at ``config.speed``.
+
+    Returns:
+        centres (F, 2) metres and headings (F,) radians.
+    """
+    xmin, xmax, ymin, ymax = area
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    ax = (xmax - xmin) / 2 * rng.uniform(0.55, 0.9)
+    ay = (ymax - ymin) / 2 * rng.uniform(0.55, 0.9)
+    phase_x, phase_y = rng.uniform(0, 2 * np.pi, size=2)
+    u = np.linspace(0.0, 2 * np.pi, 4097)
+    curve = np.stack([cx + ax * np.sin(u + phase_x), cy + ay * np.sin(2 * u + phase_y)], axis=1)
+    seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
+    arclen = np.concatenate([[0.0], np.cumsum(seg)])
+    def at(length: np.ndarray) -> np.ndarray:
+        length = length % arclen[-1]
+        return np.stack([np.interp(length, arclen, curve[:, k]) for k in (0, 1)], axis=1)
+
+    s = np.arange(config.frames) / config.fps * config.speed  # (F,) distance travelled, m
+    centres, nxt = at(s), at(s + 1.0)
+    heading = np.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
+    return centres, heading
+
+
+def _look_pose(position: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
+    """Camera-to-world pose (OpenCV axes, no roll) looking along ``yaw`` pitched down by ``pitch``.
+
+    Args:
+        position: (3,) camera centre, metres.
+        yaw: heading of the optical axis in the world xy-plane, radians from +x.
+        pitch: angle of the optical axis below the horizon, radians.
+    """
+    z = np.array([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), -np.sin(pitch)])
+    x = np.array([np.sin(yaw), -np.cos(yaw), 0.0])  # right of the view, horizontal
+    y = np.cross(z, x)  # image down
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, y, z], axis=1)
+    pose[:3, 3] = position
+    return pose
+
+
+def trajectory(
+    config: FormationConfig, area: tuple[float, float, float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera poses of every drone at every frame.
+
+    Args:
+        config: the formation.
+        area: (xmin, xmax, ymin, ymax) over which the ring centre flies (scene.flight_area).
+
+    Returns:
+        poses (F, N, 4, 4) float64 camera-to-world (OpenCV axes) and times (F,) float64 s.
+    """
+    path_rng = np.random.default_rng(np.random.SeedSequence([config.seed, _PATH_STREAM]))
+    centres, heading = _centre_path(config, area, path_rng)
+    n, frames = config.cameras, config.frames
+    times = np.arange(frames) / config.fps
+    ring = 2 * np.pi * np.arange(n) / n  # (N,) angle of each drone on the ring
+    radius = np.full((frames, n), config.radius)
+    altitude = np.full((frames, n), config.altitude)
+    yaw_offset = np.zeros((frames, n))
+    pitch = np.full((frames, n), np.deg2rad(config.pitch_deg))
+    if config.formation == "pose":
+        # Per-drone offsets: slow sinusoids with random frequency and phase, one per quantity.
+        rng = np.random.default_rng(np.random.SeedSequence([config.seed, _POSE_STREAM]))
+        freq = rng.uniform(0.02, 0.08, size=(4, n))  # Hz
+        phase = rng.uniform(0, 2 * np.pi, size=(4, n))
+        wave = np.sin(2 * np.pi * freq[:, None, :] * times[None, :, None] + phase[:, None, :])
+        radius = radius + POSE_RADIUS_JITTER * wave[0]
+        altitude = altitude + POSE_ALTITUDE_JITTER * wave[1]
+        yaw_offset = np.deg2rad(POSE_YAW_JITTER_DEG) * wave[2]
+        pitch = pitch + np.deg2rad(POSE_PITCH_JITTER_DEG) * wave[3]
+    angle = heading[:, None] + ring[None, :]  # (F, N) position of each drone on the ring
+    xy = centres[:, None, :] + radius[..., None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+    inward = angle + np.pi
+    yaw = (inward if config.formation in ("circle", "pose") else angle) + yaw_offset
+    poses = np.empty((frames, n, 4, 4))
+    for f in range(frames):
+        for i in range(n):
+            position = np.array([xy[f, i, 0], xy[f, i, 1], altitude[f, i]])
+            poses[f, i] = _look_pose(position, yaw[f, i], pitch[f, i])
+    return poses, times
+
+
+# ---------------------------------------------------------------------------------------------
+# Drones in the MuJoCo model
+
+
+def add_drones(spec, config: FormationConfig) -> None:
+    """Add ``drone_i`` and ``camera_i`` mocap bodies to a scene spec.
+
+    The body is a small quadrotor (hub, two crossed arms, four rotor discs) with geoms named
+    ``drone/<i>-<part>`` so the scene's class table maps them to ``drone``.
+
+    Args:
+        spec: the scene's ``mujoco.MjSpec`` (modified in place).
+        config: the formation (cameras and fovy).
+    """
+    import mujoco
+
+    dark = [0.12, 0.12, 0.14, 1.0]
+    accent = [0.95, 0.45, 0.1, 1.0]
+    for i in range(config.cameras):
+        body = spec.worldbody.add_body(name=f"drone_{i}", mocap=True)
+        body.add_geom(name=f"drone/{i}-hub", type=mujoco.mjtGeom.mjGEOM_BOX,
+                      size=[0.12, 0.12, 0.05], rgba=accent)
+        for k, quat in enumerate(([0.9239, 0, 0, 0.3827], [0.3827, 0, 0, 0.9239])):
+            body.add_geom(name=f"drone/{i}-arm{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[0.32, 0.02, 0.015], quat=quat, rgba=dark)
+        for k in range(4):
+            a = np.pi / 4 + k * np.pi / 2
+            body.add_geom(name=f"drone/{i}-rotor{k}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                          size=[0.12, 0.005], pos=[0.3 * np.cos(a), 0.3 * np.sin(a), 0.03],
+                          rgba=[0.3, 0.3, 0.32, 0.9])
+        cam_body = spec.worldbody.add_body(name=f"camera_{i}", mocap=True)
+        cam_body.add_camera(name=f"camera_{i}", fovy=config.fovy_deg)
+
+
+def drone_mocap_poses(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mocap positions/quaternions of bodies and cameras for one frame.
+
+    The camera body's frame is the MuJoCo camera frame, ``R_mj = R_cv @ diag(1, -1, -1)``. The
+    drone body sits ``GIMBAL_DROP`` above the camera, level, yawed along the view.
+
+    Args:
+        pose: (N, 4, 4) camera-to-world, OpenCV axes.
+
+    Returns:
+        body_pos (N, 3), body_quat (N, 4), cam_pos (N, 3), cam_quat (N, 4) (w, x, y, z).
+    """
+    import mujoco
+
+    n = pose.shape[0]
+    body_pos = pose[:, :3, 3] + [0.0, 0.0, GIMBAL_DROP]
+    cam_pos = pose[:, :3, 3].copy()
+    body_quat = np.empty((n, 4))
+    cam_quat = np.empty((n, 4))
+    for i in range(n):
+        r_mj = pose[i, :3, :3] @ np.diag([1.0, -1.0, -1.0])
+        mujoco.mju_mat2Quat(cam_quat[i], r_mj.reshape(-1))
+        forward = pose[i, :3, 2]
+        yaw = np.arctan2(forward[1], forward[0])
+        body_quat[i] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    return body_pos, body_quat, cam_pos, cam_quat
+
+
+# ---------------------------------------------------------------------------------------------
+# Command-line flags shared by render and overlap
+
+
+def add_formation_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags of :class:`FormationConfig` (used by ``simgen render`` and ``simgen overlap``)."""
+    d = FormationConfig()
+    g = parser.add_argument_group("formation and cameras")
+    g.add_argument("--formation", default="circle", metavar="|".join(FORMATIONS),
+                   help="circle: cameras face the ring centre (large overlap); rotation: they "
+                   "face outwards (small overlap); pose: varied per-drone radius, altitude, yaw "
+                   "and pitch, flown higher")
+    g.add_argument("--frames", type=int, default=d.frames, help="frames in the trajectory")
+    g.add_argument("--cameras", type=int, default=d.cameras, help="drones, one camera each")
+    g.add_argument("--height", type=int, default=d.height, help="image height, pixels")
+    g.add_argument("--width", type=int, default=d.width, help="image width, pixels")
+    g.add_argument("--fovy", type=float, default=d.fovy_deg,
+                   help="vertical field of view, degrees (the paper: 90)")
+    g.add_argument("--radius", type=float, default=None,
+                   help="ring radius, m (default: circle/rotation 10, pose 12)")
+    g.add_argument("--altitude", type=float, default=None,
+                   help="ring altitude above the yard, m (default: circle/rotation 20, pose 30)")
+    g.add_argument("--pitch", type=float, default=None,
+                   help="camera pitch below the horizon, degrees (default 50)")
+    g.add_argument("--speed", type=float, default=d.speed, help="speed of the ring centre, m/s")
+    g.add_argument("--fps", type=float, default=d.fps, help="frames per second of trajectory time")
+    g.add_argument("--seed", type=int, default=0, help="seed of the scene layout and the path")
+
+
+def formation_config_from_args(args: argparse.Namespace) -> FormationConfig:
+    """:class:`FormationConfig` from the flags of :func:`add_formation_arguments`."""
+    return FormationConfig(
+        formation=args.formation, frames=args.frames, cameras=args.cameras, height=args.height,
+        width=args.width, fovy_deg=args.fovy, radius=args.radius, altitude=args.altitude,
+        pitch_deg=args.pitch, speed=args.speed, fps=args.fps, seed=args.seed,
+    )
