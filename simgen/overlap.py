@@ -366,33 +366,31 @@ def plot_footprints(footprints: Sequence[Polygon], poses: np.ndarray, out_png: s
         out_png: file to write.
         title: figure title.
     """
-    import matplotlib
+    from matplotlib import colormaps
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=100)
-    try:
-        colours = plt.get_cmap("tab10")
-        for i, (poly, pose) in enumerate(zip(footprints, poses, strict=True)):
-            colour = colours(i % 10)
-            if not poly.is_empty:
-                x, y = poly.exterior.xy
-                ax.fill(x, y, color=colour, alpha=0.25, lw=0)
-                ax.plot(x, y, color=colour, lw=1.5, label=f"camera {i}: {poly.area:.0f} m$^2$")
-            else:
-                ax.plot([], [], color=colour, label=f"camera {i}: no ground")
-            ax.plot(pose[0, 3], pose[1, 3], "^", color=colour, ms=8, mec="black")
-        ax.set_aspect("equal")
-        ax.set_xlabel("world x (m)")
-        ax.set_ylabel("world y (m)")
-        ax.set_title(title)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        fig.tight_layout()
-        fig.savefig(out_png)
-    finally:
-        plt.close(fig)
+    fig = Figure(figsize=(6.4, 6.0), dpi=100)
+    FigureCanvasAgg(fig)  # off-screen, no pyplot state
+    ax = fig.add_subplot()
+    colours = colormaps["tab10"]
+    for i, (poly, pose) in enumerate(zip(footprints, poses, strict=True)):
+        colour = colours(i % 10)
+        if not poly.is_empty:
+            x, y = poly.exterior.xy
+            ax.fill(x, y, color=colour, alpha=0.25, lw=0)
+            ax.plot(x, y, color=colour, lw=1.5, label=f"camera {i}: {poly.area:.0f} m$^2$")
+        else:
+            ax.plot([], [], color=colour, label=f"camera {i}: no ground")
+        ax.plot(pose[0, 3], pose[1, 3], "^", color=colour, ms=8, mec="black")
+    ax.set_aspect("equal")
+    ax.set_xlabel("world x (m)")
+    ax.set_ylabel("world y (m)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_png, format="png")
     return Path(out_png)
 
 
