@@ -1,0 +1,91 @@
+r"""Task losses (paper, eq. 10-13), each the mean over robots.
+
+.. math::
+    L = \frac{1}{N} \sum_{i=1}^{N} F_{loss}(x_i, y_i, y_i^*)
+
+Depth: smooth L1 on valid pixels plus :math:`\alpha` times the edge-aware smoothness;
+segmentation: cross entropy; ``--task both`` adds the two.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+#: Label that the loss and the metrics ignore (unused by simgen's class table, which has 11).
+IGNORE_INDEX = 255
+#: beta of the smooth L1 (eq. 12), metres: quadratic below 1 m, linear above (torch default).
+SMOOTH_L1_BETA = 1.0
+
+
+def smooth_l1_valid(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Smooth L1 over pixels with ``gt > 0``, averaged per image (eq. 12).
+
+    An image without a valid pixel contributes 0.
+
+    Shapes:
+        pred, gt (B', H, W) metres -> (B',).
+    """
+    valid = (gt > 0).to(pred.dtype)
+    per_pixel = F.smooth_l1_loss(pred, gt, reduction="none", beta=SMOOTH_L1_BETA)
+    return (per_pixel * valid).sum(dim=(1, 2)) / valid.sum(dim=(1, 2)).clamp(min=1.0)
+
+
+def edge_aware_smoothness(depth: torch.Tensor, rgb: torch.Tensor) -> torch.Tensor:
+    r"""Edge-aware smoothness (eq. 13), per image.
+
+    .. math::
+        L_s = |\partial_x \hat{y}| e^{-|\partial_x x|} + |\partial_y \hat{y}| e^{-|\partial_y x|}
+
+    with :math:`\hat{y} = y / \bar{y}`, the depth divided by its image mean (as monodepth2's
+    ``get_smooth_loss`` does with disparity): the term is then unitless and the same
+    ``--smooth-weight`` suits any scene scale. Image gradients are averaged over channels.
+
+    Shapes:
+        depth (B', H, W) metres, rgb (B', 3, H, W) in [0, 1] -> (B',).
+    """
+    d = depth / depth.mean(dim=(1, 2), keepdim=True).clamp(min=1e-6)
+    dx = (d[:, :, 1:] - d[:, :, :-1]).abs()  # (B', H, W-1)
+    dy = (d[:, 1:, :] - d[:, :-1, :]).abs()  # (B', H-1, W)
+    ix = (rgb[:, :, :, 1:] - rgb[:, :, :, :-1]).abs().mean(dim=1)  # (B', H, W-1)
+    iy = (rgb[:, :, 1:, :] - rgb[:, :, :-1, :]).abs().mean(dim=1)  # (B', H-1, W)
+    return (dx * torch.exp(-ix)).mean(dim=(1, 2)) + (dy * torch.exp(-iy)).mean(dim=(1, 2))
+
+
+def depth_loss(
+    pred: torch.Tensor, gt: torch.Tensor, rgb: torch.Tensor, smooth_weight: float
+) -> torch.Tensor:
+    """Eq. 11, mean over all robots of all frames.
+
+    Shapes:
+        pred, gt (B, N, H, W) metres, rgb (B, N, 3, H, W) in [0, 1] -> scalar.
+    """
+    p, g, x = pred.flatten(0, 1), gt.flatten(0, 1), rgb.flatten(0, 1)
+    per_robot = smooth_l1_valid(p, g)
+    if smooth_weight:
+        per_robot = per_robot + smooth_weight * edge_aware_smoothness(p, x)
+    return per_robot.mean()
+
+
+def seg_loss(logits: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """Cross entropy (eq. 14); every robot image has H x W pixels, so the pixel mean equals the
+    mean over robots of each robot's mean.
+
+    Shapes:
+        logits (B, N, K, H, W), gt (B, N, H, W) int64 -> scalar.
+    """
+    return F.cross_entropy(logits.flatten(0, 1), gt.flatten(0, 1), ignore_index=IGNORE_INDEX)
+
+
+def total_loss(
+    outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], rgb: torch.Tensor,
+    smooth_weight: float,
+) -> dict[str, torch.Tensor]:
+    """Losses of the heads present in ``outputs``, and their sum under ``"loss"``."""
+    parts: dict[str, torch.Tensor] = {}
+    if "depth" in outputs:
+        parts["depth_loss"] = depth_loss(outputs["depth"], batch["depth"], rgb, smooth_weight)
+    if "seg" in outputs:
+        parts["seg_loss"] = seg_loss(outputs["seg"], batch["seg"])
+    parts["loss"] = sum(parts.values())
+    return parts
