@@ -108,7 +108,7 @@ class Report:
             lines.append(f"  {name:<11} {text}")
 
         row("formation", f"{s.get('formation', '?')} (seed {s.get('seed', '?')})")
-        per_shard = ", ".join(str(n) for n in s.get("frames_per_shard", []))
+        per_shard = ", ".join("?" if n is None else str(n) for n in s.get("frames_per_shard", []))
         row("frames", f"{s.get('frames', '?')} in {s.get('shards', '?')} shard(s) ({per_shard})")
         row("cameras", f"{s.get('num_cameras', '?')}, {s.get('height', '?')} x "
                        f"{s.get('width', '?')} px, fovy {s.get('fovy_deg', '?')} deg")
