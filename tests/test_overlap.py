@@ -211,6 +211,16 @@ needs_formations = pytest.mark.skipif(importlib.util.find_spec("simgen.formation
 AREA = (-40.0, 40.0, -30.0, 30.0)
 
 
+def renderer_ready() -> bool:
+    """Whether ``simgen render`` and the scene's flight area can be imported."""
+    try:
+        import simgen.render  # noqa: F401
+        from simgen.scene import flight_area  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 @needs_formations
 def test_circle_overlaps_more_than_rotation_on_the_trajectory():
     from simgen.formations import FormationConfig
@@ -234,9 +244,7 @@ def test_cli_formation_uses_the_trajectory(monkeypatch, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(any(importlib.util.find_spec(m) is None
-                        for m in ("simgen.render", "simgen.scene")),
-                    reason="simgen.render or simgen.scene is not written yet")
+@pytest.mark.skipif(not renderer_ready(), reason="simgen.render / scene.flight_area not there yet")
 def test_circle_overlaps_more_than_rotation_on_rendered_data(tmp_path):
     ratios = {}
     for name in ("circle", "rotation"):
