@@ -43,9 +43,11 @@ from shapely.ops import unary_union
 from simgen.errors import UsageError
 from simgen.shards import read_attrs, resolve_shards
 
-#: Default clipping range, metres from the point below the camera. The harbour yard the drones
-#: fly over is about this size; ground further away is a sliver of pixels near the horizon.
-DEFAULT_MAX_RANGE = 100.0
+#: Default clipping range, metres from the point below the camera: the renderer's far plane
+#: (``simgen.scene.ZFAR``), beyond which the data has no depth, so the footprint is the ground
+#: the dataset can show. The figures depend on it when a camera sees near the horizon (the
+#: default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass --max-range.
+DEFAULT_MAX_RANGE = 1000.0
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64
 #: The paper's overlap figures (Table I, "Industrial" datasets), reported beside ours.
