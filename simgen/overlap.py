@@ -423,8 +423,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _flight_area(seed: int) -> tuple[float, float, float, float]:
     """The scene's flight area for ``seed`` (``simgen.scene.flight_area``)."""
-    from simgen.scene import SceneConfig, flight_area
-
+    try:
+        from simgen.scene import SceneConfig, flight_area
+    except ImportError as e:
+        raise UsageError(f"--formation needs the scene's flight area ({e}); give a rendered "
+                         "dataset DIR instead") from None
     return flight_area(SceneConfig(seed=seed))
 
 
