@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -19,7 +20,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from simgen import __version__  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402
-from simgen.shards import ShardWriter, shard_name, write_dataset_json  # noqa: E402
+from simgen.shards import ShardWriter, sha256_file, shard_name, write_dataset_json  # noqa: E402
 
 
 def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -45,8 +46,14 @@ def write_synthetic_dataset(
     fovy_deg: float = 90.0,
     seed: int = 0,
     formation: str = "circle",
+    noisy_cameras: int = 0,
 ) -> Path:
-    """Write a schema-correct dataset of ground-plane views to ``out`` and return it."""
+    """Write a schema-correct dataset of ground-plane views to ``out`` and return it.
+
+    With ``noisy_cameras=n`` the shards also carry what ``simgen corrupt`` adds (``noisy``,
+    ``corruption``, ``severity`` with the first n cameras flagged in every frame, and the
+    corruption attrs); the images themselves are not perturbed.
+    """
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
     K = np.repeat(intrinsics(fovy_deg, height, width)[None], cameras, axis=0)
@@ -91,13 +98,31 @@ def write_synthetic_dataset(
                     rgb[i] = np.clip(rgb[i].astype(int) + noise, 0, 255).astype(np.uint8)
                 w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
             sha = w.finalize()
+        if noisy_cameras:
+            _mark_noisy(path, n, cameras, noisy_cameras)
+            sha = sha256_file(path)
         shards.append({"file": path.name, "frames": n, "sha256": sha})
     meta = {
         "formation": formation, "seed": seed, "num_cameras": cameras, "height": height,
         "width": width, "class_names": list(CLASS_NAMES),
     }
+    if noisy_cameras:
+        meta.update(noisy_cameras=noisy_cameras, corruption_mode="first-n", source=str(out))
     write_dataset_json(out, meta, shards)
     return out
+
+
+def _mark_noisy(path: Path, frames: int, cameras: int, noisy_cameras: int) -> None:
+    """Add the datasets and attrs of a corrupted shard, first ``noisy_cameras`` flagged."""
+    noisy = np.zeros((frames, cameras), bool)
+    noisy[:, :noisy_cameras] = True
+    with h5py.File(path, "r+") as f:
+        f.create_dataset("noisy", data=noisy)
+        f.create_dataset("corruption", data=noisy.astype(np.uint8))
+        f.create_dataset("severity", data=noisy.astype(np.uint8) * 3)
+        f.attrs["corruption_names"] = '["none", "gaussian_noise"]'
+        f.attrs["noisy_cameras"] = noisy_cameras
+        f.attrs["corruption_mode"] = "first-n"
 
 
 @pytest.fixture

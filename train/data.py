@@ -216,7 +216,10 @@ class FrameDataset(Dataset):
         #: shard file names per dataset in this split (recorded in the run folder).
         self.shards: dict[str, list[str]] = {}
         for spec in specs:
-            chosen = split_shards(len(spec.shards), val_fraction, test_fraction)[split]
+            if split == "all":
+                chosen = list(range(len(spec.shards)))
+            else:
+                chosen = split_shards(len(spec.shards), val_fraction, test_fraction)[split]
             self.shards[str(spec.directory)] = [spec.shards[i].name for i in chosen]
             for i in chosen:
                 self.index += [(str(spec.shards[i]), f) for f in range(spec.frames[i])]
