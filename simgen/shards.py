@@ -47,8 +47,9 @@ DATASET_JSON = "dataset.json"
 SHARD_GLOB = "shard-*.h5"
 PARTIAL_SUFFIX = ".partial"
 
-#: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost.
-COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+#: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost;
+#: fletcher32 checksums every chunk, so a changed byte is caught even in a lone shard.
+COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True, "fletcher32": True}
 
 #: dataset -> (dtype, trailing shape after (F, N, H, W)); images are chunked per camera image.
 IMAGE_DATASETS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
@@ -308,7 +309,7 @@ def read_dataset_json(directory: str | os.PathLike) -> dict:
             f"it has {len(found)} shard(s) but no {DATASET_JSON}: the render was interrupted; "
             "rerun it with --resume"
             if found
-            else "it has no shard-*.h5 files either; make one with: simgen render --formation circle"
+            else "no shard-*.h5 files either; make one with: simgen render --formation circle"
         )
         raise DatasetError(f"{directory} is not a simgen dataset: missing {DATASET_JSON} ({hint})")
     try:
@@ -332,7 +333,9 @@ def shard_paths(directory: str | os.PathLike) -> list[Path]:
     paths = [directory / s["file"] for s in meta["shards"]]
     missing = [p.name for p in paths if not p.is_file()]
     if missing:
-        raise DatasetError(f"{directory}: dataset.json lists missing shard(s) {', '.join(missing)}")
+        raise DatasetError(
+            f"{directory}: dataset.json lists missing shard(s) {', '.join(missing)}"
+        )
     return paths
 
 
@@ -345,7 +348,9 @@ def resolve_shards(path: str | os.PathLike) -> tuple[list[Path], dict | None]:
     path = Path(path)
     if path.is_file():
         if not h5py.is_hdf5(path):
-            raise DatasetError(f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a dataset directory)")
+            raise DatasetError(
+                f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a dataset directory)"
+            )
         return [path], None
     meta = read_dataset_json(path)
     return shard_paths(path), meta
