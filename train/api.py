@@ -229,6 +229,7 @@ def _load_weights(model: torch.nn.Module, state: dict, path: Path | str) -> None
 
 
 def _prepare_out(config: TrainConfig, rank: int) -> Path:
+    """Check the run folder against --resume / --force (raises before anything is written)."""
     out = Path(config.out)
     existing = [n for n in RUN_FILES if (out / n).exists()]
     if config.resume:
@@ -239,12 +240,16 @@ def _prepare_out(config: TrainConfig, rank: int) -> Path:
             f"--out {out} already holds a run ({', '.join(existing)}): pass --resume to "
             "continue it, --force to overwrite it, or another --out"
         )
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        if not config.resume:
-            for name in existing:
-                (out / name).unlink()
     return out
+
+
+def _clear_out(config: TrainConfig) -> None:
+    """Create the run folder; with ``--force``, remove the previous run's files (only those)."""
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not config.resume:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
 
 
 def _checkpoint(model, optimizer, config, epoch, best, class_names, val) -> dict:
@@ -282,10 +287,14 @@ def train(config: TrainConfig) -> Path:
     rank, world, local_rank = _dist_env()
     device = resolve_device(config.device, local_rank)
     config, specs = complete_config(config)
-    out = _prepare_out(config, rank)
+    out = _prepare_out(config, rank)  # every rank checks before any rank writes
     distributed = world > 1
     if distributed and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if rank == 0:
+        _clear_out(config)
+    if distributed:
+        dist.barrier()
     try:
         return _train(config, specs, out, rank, world, device, distributed, tqdm)
     finally:
@@ -323,7 +332,8 @@ def _train(config, specs, out, rank, world, device, distributed, tqdm) -> Path:
     if rank == 0:
         (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
         run_info = {
-            "splits": {"train": train_set.shards, "val": val_set.shards if val_set else {}},
+            "splits": {"train": train_set.shards, "val": val_set.shards if val_set else {},
+                       "test": FrameDataset(specs, "test", **kw).shards},
             "frames": {"train": len(train_set), "val": len(val_set) if val_set else 0},
             "bandwidth": bandwidth(config),
             "parameters": sum(p.numel() for p in model.parameters()),
