@@ -1,0 +1,167 @@
+"""Trainer throughput and memory on this CPU: prints figures, the last line one JSON object.
+
+Measures, for ``mp-pose`` (default widths, both tasks) at 128 x 160 with 5 robots:
+
+- ``train_samples_per_s``: frames (each of all robots) per second through forward, backward and
+  Adam, from the second epoch (warm);
+- ``eval_samples_per_s``: frames per second of ``train.api.evaluate``;
+- ``data_wait_share``: share of training step time spent waiting for the DataLoader with
+  ``--workers 2`` (target at most 0.10);
+- ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
+  a dataset and for one 4x larger, same number of steps (target: within 10%).
+
+The datasets are synthetic shards written with :class:`simgen.shards.ShardWriter` (smooth
+patterns, so gzip is quick), or ``--data DIR`` for the throughput figures on real renders.
+Each training measurement runs in a fresh process so peak memory is its own.
+
+Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 2]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# Run as a script, this file's folder is sys.path[0] and "import train" would find this file
+# (bench/train.py) instead of the trainer package: put the checkout's root there instead.
+_BENCH = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(_BENCH)
+sys.path[:] = [REPO] + [p for p in sys.path if os.path.abspath(p or ".") != _BENCH]
+
+import numpy as np  # noqa: E402
+
+from simgen import __version__  # noqa: E402
+from simgen.conventions import CLASS_NAMES, intrinsics  # noqa: E402
+from simgen.shards import ShardWriter, shard_name, write_dataset_json  # noqa: E402
+
+HEIGHT, WIDTH, CAMERAS = 128, 160, 5
+FRAMES_PER_SHARD = 10
+#: Memory is compared between a dataset and one this many times larger.
+SCALE = 4
+
+
+def write_dataset(out: Path, frames: int, rng: np.random.Generator) -> Path:
+    """Synthetic 128 x 160 shards: smooth colour patterns, plane depth, banded classes."""
+    out.mkdir(parents=True, exist_ok=True)
+    K = np.repeat(intrinsics(60.0, HEIGHT, WIDTH)[None], CAMERAS, axis=0)
+    v, u = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+    attrs = {"formation": "circle", "num_cameras": CAMERAS, "height": HEIGHT, "width": WIDTH,
+             "fovy_deg": 60.0, "seed": 0, "class_names": list(CLASS_NAMES),
+             "scene": {"synthetic": True}, "simgen_version": __version__,
+             "mujoco_version": "none"}
+    shards = []
+    for s in range(-(-frames // FRAMES_PER_SHARD)):
+        n = min(FRAMES_PER_SHARD, frames - s * FRAMES_PER_SHARD)
+        path = out / shard_name(s)
+        with ShardWriter(path, n, K, HEIGHT, WIDTH, {**attrs, "shard_index": s}) as w:
+            for f in range(n):
+                phase = rng.uniform(0, 2 * np.pi, size=(CAMERAS, 1, 1, 3)).astype(np.float32)
+                wave = np.sin(u[None, ..., None] / 9.0 + v[None, ..., None] / 13.0 + phase)
+                rgb = (127 + 100 * wave).astype(np.uint8)  # (N, H, W, 3)
+                depth = np.broadcast_to(5.0 + v / 8.0, (CAMERAS, HEIGHT, WIDTH))
+                depth = np.ascontiguousarray(depth, dtype=np.float32)
+                seg = np.broadcast_to((v // 12 % len(CLASS_NAMES)).astype(np.uint8),
+                                      (CAMERAS, HEIGHT, WIDTH)).copy()
+                pose = np.tile(np.eye(4), (CAMERAS, 1, 1))
+                pose[:, :3, 3] = rng.normal(scale=5.0, size=(CAMERAS, 3))
+                g = s * FRAMES_PER_SHARD + f
+                w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
+            sha = w.finalize()
+        shards.append({"file": path.name, "frames": n, "sha256": sha})
+    meta = {"formation": "circle", "seed": 0, "num_cameras": CAMERAS, "height": HEIGHT,
+            "width": WIDTH, "class_names": list(CLASS_NAMES)}
+    write_dataset_json(out, meta, shards)
+    return out
+
+
+def child(args: argparse.Namespace) -> None:
+    """One training run in this process; prints its figures and peak memory as JSON."""
+    from train.api import TrainConfig, train
+
+    config = TrainConfig(
+        data=(args.data,), model="mp-pose", task="both", out=args.out, epochs=2,
+        batch_size=args.batch_size, workers=args.workers, steps_per_epoch=args.steps,
+        val_fraction=0.0, test_fraction=0.0, device="cpu", progress=False, force=True,
+        resize=(HEIGHT, WIDTH),
+    )
+    run = train(config)
+    last = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
+    print(json.dumps({
+        "train_samples_per_s": last["train_samples_per_s"],
+        "data_wait_share": last["data_wait_share"],
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "worker_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+    }))
+
+
+def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
+    cmd = [sys.executable, __file__, "--child", "--data", str(data), "--out", str(out),
+           "--steps", str(args.steps), "--batch-size", str(args.batch_size),
+           "--workers", str(args.workers)]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default=None, help="real dataset for the throughput figures")
+    parser.add_argument("--frames", type=int, default=40, help="frames of the smaller dataset")
+    parser.add_argument("--steps", type=int, default=10, help="training steps per epoch")
+    parser.add_argument("--batch-size", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(args)
+        return
+
+    import torch
+
+    from train.api import evaluate
+
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory(prefix="bench-train-") as tmp:
+        tmp = Path(tmp)
+        small = write_dataset(tmp / "small", args.frames, rng)
+        large = write_dataset(tmp / "large", SCALE * args.frames, rng)
+        data = Path(args.data) if args.data else small
+        print(f"datasets: {args.frames} and {SCALE * args.frames} frames, "
+              f"{HEIGHT}x{WIDTH}, {CAMERAS} cameras", file=sys.stderr)
+        fig = run_child(data, tmp / "run-small", args)
+        big = run_child(large, tmp / "run-large", args)
+        t0 = time.perf_counter()
+        result = evaluate(tmp / "run-small" / "last.pt", [data], device="cpu",
+                          batch_size=args.batch_size)
+        eval_rate = result["frames"] / (time.perf_counter() - t0)
+    report = {
+        "device": "cpu",
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+        "model": "mp-pose", "task": "both", "image_size": [HEIGHT, WIDTH], "robots": CAMERAS,
+        "batch_size": args.batch_size, "workers": args.workers,
+        "data": "real" if args.data else "synthetic",
+        "train_samples_per_s": round(fig["train_samples_per_s"], 3),
+        "eval_samples_per_s": round(eval_rate, 3),
+        "data_wait_share": round(fig["data_wait_share"], 4),
+        "peak_rss_mb": {"1x": round(fig["peak_rss_mb"], 1),
+                        f"{SCALE}x": round(big["peak_rss_mb"], 1)},
+        "worker_peak_rss_mb": {"1x": round(fig["worker_peak_rss_mb"], 1),
+                               f"{SCALE}x": round(big["worker_peak_rss_mb"], 1)},
+        "peak_rss_ratio": round(big["peak_rss_mb"] / fig["peak_rss_mb"], 4),
+    }
+    for k, v in report.items():
+        print(f"{k:>22}: {v}", file=sys.stderr)
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()
