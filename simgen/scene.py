@@ -95,6 +95,9 @@ SKY_TOP = (0.42, 0.62, 0.86)
 FOG_RGB = (0.80, 0.85, 0.90)
 SKY_HORIZON = FOG_RGB  # the haze band and the fogged far ground meet without a seam
 
+#: Faces of a box drawn by default: all but the bottom, which no camera above sees.
+SIDES = ("+x", "-x", "+y", "-y", "+z")
+
 TEXTURE_CELL = 128  # pixels: height of every atlas tile, width a multiple of it
 ATLAS_WIDTH = 1024
 
@@ -266,12 +269,14 @@ def _paint(rng: np.random.Generator, rgb: Sequence[float], h: int = TEXTURE_CELL
     return _u8(_shade(rgb, f))
 
 
-def _container_side(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
-    """Long side of a 20 ft container: corrugation, rails, corner posts, rust, markings."""
-    h, w = TEXTURE_CELL, 2 * TEXTURE_CELL
+def _container_side(rng: np.random.Generator, rgb: Sequence[float], forty: bool = False
+                    ) -> np.ndarray:
+    """Long side of a 20 ft (or 40 ft) container: corrugation, rails, corner posts, rust,
+    markings. One quad per side, so a 40 ft side has its own, twice as wide, tile."""
+    h, w = TEXTURE_CELL, (4 if forty else 2) * TEXTURE_CELL
     xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
     yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
-    corrugation = np.sin(2 * np.pi * xx * 30 / w)
+    corrugation = np.sin(2 * np.pi * xx * (60 if forty else 30) / w)
     corrugation = np.sign(corrugation) * np.abs(corrugation) ** 0.5  # trapezoid ribs
     f = 1.0 + 0.13 * corrugation + 0.05 * _noise(rng, h, w, beta=1.2)
     f = f * (1 - 0.25 * ((yy < 7) | (yy > h - 9)))  # top and bottom side rails
@@ -614,9 +619,6 @@ _BOX_FACES = {
     "+z": ((0, 0, 1), (1, 0, 0), (0, 1, 0)),
     "-z": ((0, 0, -1), (1, 0, 0), (0, -1, 0)),
 }
-SIDES = ("+x", "-x", "+y", "-y", "+z")
-
-
 def rot_z(yaw: float) -> np.ndarray:
     """(3, 3) rotation about z by ``yaw`` radians."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -778,7 +780,8 @@ class Container:
     along_x: bool
     forty: bool
     colour: int
-    top: bool = True  # nothing stands on it (its roof is drawn)
+    #: faces to draw, in the container's own frame; faces hidden by a neighbour are left out
+    faces: tuple[str, ...] = SIDES
 
     def bounds(self) -> tuple[float, float, float, float, float, float]:
         """(xmin, ymin, zmin, xmax, ymax, zmax) of the container, metres."""
@@ -896,7 +899,64 @@ def plan_layout(config: SceneConfig) -> Layout:
     _plan_ships(config, lay, _stream(config, "ships"))
     _plan_buildings(config, lay, _stream(config, "building"))
     _plan_traffic(config, lay, _stream(config, "traffic"))
+    lay.containers = _hide_faces(lay.containers)
     return lay
+
+
+#: Neighbours closer than this hide a face (yard: 0.35 m between rows, 0.44 or 0.81 m between
+#: ends in a row; ships: 0.11 m between rows). Wider gaps (ship bays, trucks) keep their faces.
+HIDE_GAP = 0.9
+
+
+def _covered(lo: float, hi: float, intervals: list[tuple[float, float]]) -> bool:
+    """Whether ``intervals`` cover [lo, hi], bridging gaps up to HIDE_GAP (narrow slits)."""
+    reach = lo
+    for a, b in sorted(intervals):
+        if a > reach + HIDE_GAP:
+            break
+        reach = max(reach, b)
+    return reach >= hi - 1e-6
+
+
+def _hide_faces(containers: list[Container]) -> list[Container]:
+    """Leave out the faces of along-x containers that a neighbour at the same tier covers.
+
+    In a dense yard most faces touch a neighbour 0.35-0.8 m away and can never be seen
+    except through narrow slits; dropping them halves the geometry every pass must draw.
+    Roofs under another container are always dropped.
+    """
+    boxes = np.array([c.bounds() for c in containers], np.float64).reshape(-1, 6)
+    out = []
+    by_level: dict[float, list[int]] = {}
+    for i, b in enumerate(boxes):
+        by_level.setdefault(round(b[2], 3), []).append(i)
+    for i, c in enumerate(containers):
+        if not c.along_x:
+            out.append(c)
+            continue
+        x0, y0, z0, x1, y1, z1 = boxes[i]
+        same = np.array(by_level[round(z0, 3)])
+        above = np.array(by_level.get(round(z1, 3), []), int)
+        o = boxes[same]
+        faces = []
+        gap_y_hi, gap_y_lo = o[:, 1] - y1, y0 - o[:, 4]
+        gap_x_hi, gap_x_lo = o[:, 0] - x1, x0 - o[:, 3]
+        overlap_x = (o[:, 0] < x1) & (o[:, 3] > x0)
+        overlap_y = (o[:, 1] < y1) & (o[:, 4] > y0)
+        for name, near, along, lo, hi in (
+                ("+y", (gap_y_hi > 0) & (gap_y_hi < HIDE_GAP) & overlap_x, (0, 3), x0, x1),
+                ("-y", (gap_y_lo > 0) & (gap_y_lo < HIDE_GAP) & overlap_x, (0, 3), x0, x1),
+                ("+x", (gap_x_hi > 0) & (gap_x_hi < HIDE_GAP) & overlap_y, (1, 4), y0, y1),
+                ("-x", (gap_x_lo > 0) & (gap_x_lo < HIDE_GAP) & overlap_y, (1, 4), y0, y1)):
+            spans = [(b[along[0]], b[along[1]]) for b in o[near]]
+            if not _covered(lo, hi, spans):
+                faces.append(name)
+        if len(above) == 0 or not any(
+                abs(b[0] - x0) < 1e-6 and abs(b[1] - y0) < 1e-6 and abs(b[3] - x1) < 1e-6
+                for b in boxes[above]):
+            faces.append("+z")
+        out.append(dataclasses.replace(c, faces=tuple(faces)))
+    return out
 
 
 def _cross_roads(config: SceneConfig) -> list[float]:
@@ -958,7 +1018,7 @@ def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator)
                 for t in range(tiers):
                     lay.containers.append(Container(
                         x, y, t * CONTAINER_HEIGHT, True, forty,
-                        int(rng.choice(n_colours, p=colours)), top=t == tiers - 1))
+                        int(rng.choice(n_colours, p=colours))))
 
 
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
@@ -1009,7 +1069,7 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> N
             for t in range(tiers):
                 lay.containers.append(Container(
                     bx, row_y, SHIP_HATCH_TOP + t * CONTAINER_HEIGHT, True, True,
-                    int(rng.integers(n_colours)), top=t == tiers - 1))
+                    int(rng.integers(n_colours))))
     # tug boats off the quay
     for _ in range(int(rng.integers(1, 3))):
         lay.ships.append(Ship(float(rng.uniform(x0, x1)), 26.0, 9.0,
@@ -1174,6 +1234,7 @@ def _atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     a = out["container"]
     for k, rgb in enumerate(pal["container"]):
         a.add(f"side{k}", _container_side(rng, rgb))
+        a.add(f"long{k}", _container_side(rng, rgb, forty=True))
         a.add(f"door{k}", _container_door(rng, rgb))
         a.add(f"roof{k}", _container_roof(rng, rgb))
     a = out["crane"]
@@ -1222,12 +1283,11 @@ def _atlases(rng: np.random.Generator) -> dict[str, Atlas]:
 
 def _add_container(mb: MeshBuilder, c: Container, tiles: dict[str, Tile]) -> None:
     length, width, height = CONTAINER_40FT if c.forty else CONTAINER_20FT
-    side = tiles[f"side{c.colour}"].sized(CONTAINER_20FT[0])
-    roof = tiles[f"roof{c.colour}"].sized(CONTAINER_20FT[0])
-    faces = ("+x", "-x", "+y", "-y", "+z") if c.top else ("+x", "-x", "+y", "-y")
+    side = tiles[f"long{c.colour}" if c.forty else f"side{c.colour}"]
+    roof = tiles[f"roof{c.colour}"]
     mb.box((c.x, c.y, c.z + height / 2), (length / 2, width / 2, height / 2),
            {"+y": side, "-y": side, "+x": tiles[f"door{c.colour}"], "-x": roof, "+z": roof},
-           rot=None if c.along_x else rot_z(np.pi / 2), faces=faces)
+           rot=None if c.along_x else rot_z(np.pi / 2), faces=c.faces)
 
 
 def _add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
@@ -1380,7 +1440,8 @@ def _add_building(mb: MeshBuilder, b: Building, tiles: dict[str, Tile]) -> None:
         r = (x1 - x0) / 2
         mb.cylinder((x0 + x1) / 2, (y0 + y1) / 2, r, 0.0, h, tiles["tank"], tiles["roof"], 16)
         return
-    roof = tiles["roof"].sized(12.0, 12.0)
+    far = b.kind == "industrial"  # beyond the fence, seen from afar: coarse cells
+    roof = tiles["roof"] if far else tiles["roof"].sized(12.0, 12.0)
     if b.kind == "office":
         wall = tiles[f"office{b.style}"]
         mb.span((x0, y0, 0.0), (x1, y1, h), {"*": wall.sized(4.0, 3.6), "+z": roof})
@@ -1399,7 +1460,8 @@ def _add_building(mb: MeshBuilder, b: Building, tiles: dict[str, Tile]) -> None:
         def tile_at(i: int, j: int, front: bool = front) -> Tile:
             return door if front and j == 0 and i % 3 == 1 else clad
 
-        _facade(mb, c + n * half, rt * half, up * half, (4.5, 4.5), tile_at)
+        cell = (16.0, 12.0) if far else (4.5, 4.5)
+        _facade(mb, c + n * half, rt * half, up * half, cell, tile_at)
     mb.face(c + np.array([0, 0, hz]), np.array([hx, 0, 0]), np.array([0, hy, 0]), roof)
     if b.kind == "warehouse":  # roof vents
         for vx in np.linspace(x0 + 8, x1 - 8, max(2, int((x1 - x0) // 15))):
@@ -1430,10 +1492,8 @@ def _add_car(mb: MeshBuilder, car: tuple[float, float, float, int], tiles: dict[
     rot, origin = rot_z(yaw), np.array([x, y, 0.0])
     _local_box(mb, rot, origin, (-2.2, -0.9, 0.25), (2.2, 0.9, 0.95), tiles[f"paint{colour}"])
     _local_box(mb, rot, origin, (-1.3, -0.8, 0.95), (0.9, 0.8, 1.45), tiles["glass"])
-    for ax in (-1.4, 1.4):
-        for sy in (-0.75, 0.75):
-            _local_box(mb, rot, origin, (ax - 0.32, sy - 0.12, 0.0), (ax + 0.32, sy + 0.12, 0.64),
-                       tiles["tyre"])
+    _local_box(mb, rot, origin, (-2.0, -0.8, 0.0), (2.0, 0.8, 0.25), tiles["tyre"],
+               faces=("+x", "-x", "+y", "-y"))  # wheels and shadow gap under the body
 
 
 def _add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
@@ -1460,10 +1520,11 @@ def _add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
             ((x0 - 0.8, terminal_end + 0.8), (x1 + 0.8, terminal_end + 0.8))]
     for (ax, ay), (bx, by) in runs:
         length = math.hypot(bx - ax, by - ay)
-        for s in np.arange(0.0, length + 0.01, 3.0):
+        for s in np.arange(0.0, length + 0.01, 4.0):
             t = s / length
             px, py = ax + t * (bx - ax), ay + t * (by - ay)
-            mb.span((px - 0.05, py - 0.05, 0.0), (px + 0.05, py + 0.05, 2.4), galv)
+            mb.span((px - 0.06, py - 0.06, 0.0), (px + 0.06, py + 0.06, 2.4), galv,
+                    faces=("+x", "-x", "+y", "-y"))
         for z in (1.2, 2.3):
             mb.beam((ax, ay, z), (bx, by, z), 0.05, galv)
     for px, py, layers in lay.pallets:
