@@ -30,6 +30,7 @@ import os
 import shutil
 import signal
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -183,6 +184,25 @@ class CorruptSettings:
 # ---------------------------------------------------------------------------------------------
 # One image
 
+#: uint32 words that seed an image's noise (MT19937 ``init_by_array``): 128 bits.
+NOISE_SEED_WORDS = 4
+_SCRATCH = threading.local()
+
+
+def _legacy_state(words: np.ndarray) -> np.random.RandomState:
+    """This thread's scratch RandomState, reseeded from ``words``.
+
+    ``RandomState(words)`` would give the same stream but costs about 0.1 ms (it first seeds
+    itself from OS entropy), as much as a whole pixelate or JPEG corruption; reseeding an
+    existing one costs about 8 us. ``np.random.seed(words)`` gives the same stream.
+    """
+    state = getattr(_SCRATCH, "state", None)
+    if state is None:
+        state = _SCRATCH.state = np.random.RandomState(0)
+    state.seed(words)
+    return state
+
+
 
 def corrupt_image(
     image: np.ndarray,
@@ -218,7 +238,7 @@ def corrupt_image(
     if isinstance(rng, np.random.RandomState):
         state = rng
     else:
-        state = np.random.RandomState(np.random.MT19937(rng.integers(2**63)))
+        state = _legacy_state(rng.integers(0, 2**32, size=NOISE_SEED_WORDS, dtype=np.uint32))
     if name == "glass_blur":
         return compat.glass_blur(image, severity, state)
     return compat.corrupt(image, name, severity, state)
@@ -266,13 +286,13 @@ class CameraPlan(NamedTuple):
         code: index into :data:`CORRUPTION_NAMES`, 0 = untouched.
         severity: 1..5, 0 = untouched.
         kernel: airsim-map blur kernel size (0 otherwise).
-        noise: seed of the corruption's own random draws.
+        noise: (NOISE_SEED_WORDS,) uint32 seed of the corruption's own random draws.
     """
 
     code: int
     severity: int
     kernel: int
-    noise: np.random.SeedSequence | None
+    noise: np.ndarray | None
 
 
 _UNTOUCHED = CameraPlan(0, 0, 0, None)
@@ -312,10 +332,8 @@ def plan_frame(
         if not perturbed[camera]:
             plans.append(_UNTOUCHED)
             continue
-        choice, noise = np.random.SeedSequence(
-            [settings.seed, shard_index, frame, camera]
-        ).spawn(2)
-        rng = np.random.default_rng(choice)
+        rng = np.random.default_rng([settings.seed, shard_index, frame, camera])
+        noise = rng.integers(0, 2**32, size=NOISE_SEED_WORDS, dtype=np.uint32)
         if settings.mode == "first-n":
             name = settings.corruptions[rng.integers(len(settings.corruptions))]
             severity = settings.severity or int(rng.integers(1, 6))
@@ -333,7 +351,7 @@ def apply_plan(image: np.ndarray, plan: CameraPlan) -> np.ndarray:
         return image
     if plan.code == CORRUPTION_CODE[AIRSIM_CORRUPTION]:
         return airsim_map_corruption(image, plan.kernel, np.random.default_rng(plan.noise))
-    state = np.random.RandomState(np.random.MT19937(plan.noise))
+    state = _legacy_state(plan.noise)
     return corrupt_image(image, CORRUPTION_NAMES[plan.code], plan.severity, state)
 
 
