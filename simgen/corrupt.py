@@ -96,7 +96,7 @@ LIST_NOTES: dict[str, str] = {
     "glass_blur": (
         "slow in imagecorruptions 1.1.2: its per-pixel Python loop takes about 1-2 s per "
         "240x320 image; simgen runs a vectorised equivalent with identical output "
-        "(same random draws), about 15 ms"
+        "(same random draws), about 20 ms"
     ),
     "zoom_blur": "the slowest of the rest: about 0.1 s per 240x320 image",
 }
@@ -735,12 +735,12 @@ def corrupt_dataset(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``simgen corrupt``."""
     parser.add_argument("dir", nargs="?", metavar="DIR",
-                        help="clean dataset (default: the one most recently written under data/)")
+                        help="clean dataset; None: the one most recently written under data/")
     parser.add_argument("--noisy", type=int, metavar="N",
                         help="first-n: perturb cameras 0..N-1 in every frame (required); "
-                             "airsim-map: only cameras 0..N-1 may be perturbed (default all)")
-    parser.add_argument("--out", metavar="DIR2", help="output dataset (default DIR-noisyN, or "
-                        "DIR-airsim-map)")
+                             "airsim-map: only cameras 0..N-1 may be perturbed (None: all)")
+    parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
+                        "(first-n) or DIR-airsim-map")
     parser.add_argument("--corruptions", default=",".join(PAPER_CORRUPTIONS), metavar="A,B,...",
                         help="first-n: corruptions to draw from per image, or 'all' (--list)")
     parser.add_argument("--severity", default="random", metavar="1..5|random",
@@ -748,7 +748,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", default="first-n", choices=MODES,
                         help="first-n: the paper's Industrial noise; airsim-map: When2com's")
     parser.add_argument("--p", type=float, metavar="P",
-                        help=f"airsim-map: probability a camera is perturbed (default {AIRSIM_P})")
+                        help=f"airsim-map: chance a camera is perturbed; None: {AIRSIM_P}")
     parser.add_argument("--seed", type=int, default=0, help="corruption seed")
     parser.add_argument("--workers", type=int, default=1, metavar="K",
                         help="processes that corrupt frames")
