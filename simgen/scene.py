@@ -779,9 +779,8 @@ class Container:
     z: float
     along_x: bool
     forty: bool
-    colour: int
-    #: faces to draw, in the container's own frame; faces hidden by a neighbour are left out
-    faces: tuple[str, ...] = SIDES
+    colour: int  # palette index (= strip[tile])
+    tile: int  # position in the colour strip of the container atlas (see _container_strip)
 
     def bounds(self) -> tuple[float, float, float, float, float, float]:
         """(xmin, ymin, zmin, xmax, ymax, zmax) of the container, metres."""
@@ -850,6 +849,7 @@ class Layout:
 
     terminal: Rect
     yard_end: float  # y where the back road ends and the buildings zone starts
+    strip: np.ndarray  # (STRIP_LEN,) palette index of each tile of the container colour strip
     roads: list[Road] = field(default_factory=list)
     pavement: list[Rect] = field(default_factory=list)
     hinterland: list[Rect] = field(default_factory=list)
@@ -892,71 +892,15 @@ def plan_layout(config: SceneConfig) -> Layout:
     yard_start = APRON_WIDTH + ROAD_WIDTH
     yard_end = yard_start + config.block_rows * band
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
-    lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end)
+    lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
+                 strip=_colour_strip(_stream(config, "strip")))
     _plan_ground(config, lay)
     _plan_containers(config, lay, _stream(config, "yard"))
     _plan_cranes(config, lay, _stream(config, "cranes"))
     _plan_ships(config, lay, _stream(config, "ships"))
     _plan_buildings(config, lay, _stream(config, "building"))
     _plan_traffic(config, lay, _stream(config, "traffic"))
-    lay.containers = _hide_faces(lay.containers)
     return lay
-
-
-#: Neighbours closer than this hide a face (yard: 0.35 m between rows, 0.44 or 0.81 m between
-#: ends in a row; ships: 0.11 m between rows). Wider gaps (ship bays, trucks) keep their faces.
-HIDE_GAP = 0.9
-
-
-def _covered(lo: float, hi: float, intervals: list[tuple[float, float]]) -> bool:
-    """Whether ``intervals`` cover [lo, hi], bridging gaps up to HIDE_GAP (narrow slits)."""
-    reach = lo
-    for a, b in sorted(intervals):
-        if a > reach + HIDE_GAP:
-            break
-        reach = max(reach, b)
-    return reach >= hi - 1e-6
-
-
-def _hide_faces(containers: list[Container]) -> list[Container]:
-    """Leave out the faces of along-x containers that a neighbour at the same tier covers.
-
-    In a dense yard most faces touch a neighbour 0.35-0.8 m away and can never be seen
-    except through narrow slits; dropping them halves the geometry every pass must draw.
-    Roofs under another container are always dropped.
-    """
-    boxes = np.array([c.bounds() for c in containers], np.float64).reshape(-1, 6)
-    out = []
-    by_level: dict[float, list[int]] = {}
-    for i, b in enumerate(boxes):
-        by_level.setdefault(round(b[2], 3), []).append(i)
-    for i, c in enumerate(containers):
-        if not c.along_x:
-            out.append(c)
-            continue
-        x0, y0, z0, x1, y1, z1 = boxes[i]
-        same = np.array(by_level[round(z0, 3)])
-        above = np.array(by_level.get(round(z1, 3), []), int)
-        o = boxes[same]
-        faces = []
-        gap_y_hi, gap_y_lo = o[:, 1] - y1, y0 - o[:, 4]
-        gap_x_hi, gap_x_lo = o[:, 0] - x1, x0 - o[:, 3]
-        overlap_x = (o[:, 0] < x1) & (o[:, 3] > x0)
-        overlap_y = (o[:, 1] < y1) & (o[:, 4] > y0)
-        for name, near, along, lo, hi in (
-                ("+y", (gap_y_hi > 0) & (gap_y_hi < HIDE_GAP) & overlap_x, (0, 3), x0, x1),
-                ("-y", (gap_y_lo > 0) & (gap_y_lo < HIDE_GAP) & overlap_x, (0, 3), x0, x1),
-                ("+x", (gap_x_hi > 0) & (gap_x_hi < HIDE_GAP) & overlap_y, (1, 4), y0, y1),
-                ("-x", (gap_x_lo > 0) & (gap_x_lo < HIDE_GAP) & overlap_y, (1, 4), y0, y1)):
-            spans = [(b[along[0]], b[along[1]]) for b in o[near]]
-            if not _covered(lo, hi, spans):
-                faces.append(name)
-        if len(above) == 0 or not any(
-                abs(b[0] - x0) < 1e-6 and abs(b[1] - y0) < 1e-6 and abs(b[3] - x1) < 1e-6
-                for b in boxes[above]):
-            faces.append("+z")
-        out.append(dataclasses.replace(c, faces=tuple(faces)))
-    return out
 
 
 def _cross_roads(config: SceneConfig) -> list[float]:
@@ -970,6 +914,26 @@ def _bands(config: SceneConfig) -> list[tuple[float, float]]:
     y0 = APRON_WIDTH + ROAD_WIDTH
     band = BLOCK_DEPTH + ROAD_WIDTH
     return [(y0 + k * band, y0 + k * band + BLOCK_DEPTH) for k in range(config.block_rows)]
+
+
+#: Tiles in the container atlas's colour strip (the longest run a stack can use is 7).
+STRIP_LEN = 32
+
+
+def _colour_strip(rng: np.random.Generator) -> np.ndarray:
+    """(STRIP_LEN,) int palette indices: the strip's colour order.
+
+    Shuffled rounds of the whole palette (every colour about equally often), no two
+    neighbours alike, so stacks that use neighbouring runs still differ.
+    """
+    n = len(_palettes()["container"])
+    out: list[int] = []
+    while len(out) < STRIP_LEN:
+        perm = [int(c) for c in rng.permutation(n)]
+        if out and perm[0] == out[-1]:
+            perm = perm[1:] + perm[:1]
+        out += perm
+    return np.array(out[:STRIP_LEN])
 
 
 def _plan_ground(config: SceneConfig, lay: Layout) -> None:
@@ -997,12 +961,11 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
 
 def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
     """Stacks in every block: rows along x, 20 ft in one slot or 40 ft in two, exact tiers."""
-    n_colours = len(_palettes()["container"])
+    strip = lay.strip
     for bx0, by0, bx1, _ in lay.blocks:
         n_slots = int((bx1 - bx0) // SLOT_PITCH)
         sx0 = bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
         fill = float(np.clip(config.fill + rng.normal(0.0, 0.12), 0.0, 1.0))
-        colours = rng.dirichlet(np.full(n_colours, 0.6))
         for row in range(ROWS_PER_BLOCK):
             y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
             s = 0
@@ -1015,10 +978,23 @@ def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator)
                     continue
                 tiers = int(np.clip(config.max_tier - abs(rng.normal(0, config.max_tier / 2.5)),
                                     1, config.max_tier))
-                for t in range(tiers):
-                    lay.containers.append(Container(
-                        x, y, t * CONTAINER_HEIGHT, True, forty,
-                        int(rng.choice(n_colours, p=colours))))
+                _stack(lay, strip, rng, x, y, 0.0, forty, tiers)
+
+
+def _stack(lay: Layout, strip: np.ndarray, rng: np.random.Generator, x: float, y: float,
+           z: float, forty: bool, tiers: int) -> None:
+    """A stack of ``tiers`` containers standing at height ``z``, exactly one on another.
+
+    Its colours are a run of the colour strip, top container first, so each face of the
+    whole stack is one quad textured with that run of the atlas.
+    """
+    if tiers == 0:
+        return
+    start = int(rng.integers(STRIP_LEN - tiers + 1))
+    for t in range(tiers):
+        tile = start + tiers - 1 - t
+        lay.containers.append(Container(x, y, z + t * CONTAINER_HEIGHT, True, forty,
+                                        int(strip[tile]), tile))
 
 
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
@@ -1057,7 +1033,6 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> N
         centres = _spaced(rng, x0 + 10, x1 - 10, lengths, 20.0)
     else:
         lengths, centres = [], []
-    n_colours = len(_palettes()["container"])
     for length, cx in zip(lengths, centres, strict=True):
         beam = float(np.clip(length * 0.14, 22.0, 36.0))
         ship = Ship(cx, length, beam, float(rng.choice([0.0, np.pi])),
@@ -1066,10 +1041,7 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> N
         load = rng.uniform(0.35, 0.95)
         for bx, row_y in _ship_stack_positions(ship):
             tiers = int(rng.integers(0, 7)) if rng.random() < load else 0
-            for t in range(tiers):
-                lay.containers.append(Container(
-                    bx, row_y, SHIP_HATCH_TOP + t * CONTAINER_HEIGHT, True, True,
-                    int(rng.integers(n_colours))))
+            _stack(lay, lay.strip, rng, bx, row_y, SHIP_HATCH_TOP, True, tiers)
     # tug boats off the quay
     for _ in range(int(rng.integers(1, 3))):
         lay.ships.append(Ship(float(rng.uniform(x0, x1)), 26.0, 9.0,
@@ -1185,7 +1157,6 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
             lanes += [(by0 + 1.0, by1 - 1.0, cx + 3.75, "y", -np.pi / 2),
                       (by0 + 1.0, by1 - 1.0, cx + 11.25, "y", np.pi / 2)]
     used: dict[int, list[tuple[float, float]]] = {}
-    n_colours = len(_palettes()["container"])
     for _ in range(config.trucks):
         for _try in range(40):
             li = int(rng.integers(len(lanes)))
@@ -1204,9 +1175,10 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
             if trailer != "none":
                 rot = rot_z(yaw)
                 p = np.array([x, y, 0.0]) + rot @ np.array([-TRUCK_CAB / 2, 0.0, 0.0])
+                tile = int(rng.integers(STRIP_LEN))
                 lay.containers.append(Container(float(p[0]), float(p[1]), TRAILER_DECK,
                                                 axis == "x", trailer == "40",
-                                                int(rng.integers(n_colours))))
+                                                int(lay.strip[tile]), tile))
             break
     for k, cx in enumerate(crosses):
         for j, (by0, by1) in enumerate(_bands(config)):
@@ -1229,14 +1201,7 @@ TRAILER_DECK = 1.45  # trailer deck height: a container's floor
 def _atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     """The tile atlases of the atlas-textured classes (one texture per merged mesh)."""
     pal = _palettes()
-    out = {name: Atlas(name) for name in ("container", "crane", "building", "ship", "vehicle",
-                                          "clutter")}
-    a = out["container"]
-    for k, rgb in enumerate(pal["container"]):
-        a.add(f"side{k}", _container_side(rng, rgb))
-        a.add(f"long{k}", _container_side(rng, rgb, forty=True))
-        a.add(f"door{k}", _container_door(rng, rgb))
-        a.add(f"roof{k}", _container_roof(rng, rgb))
+    out = {name: Atlas(name) for name in ("crane", "building", "ship", "vehicle", "clutter")}
     a = out["crane"]
     for name, rgb in pal["crane"].items():
         a.add(name, _paint(rng, rgb, edge=0.3))
@@ -1281,13 +1246,111 @@ def _atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     return out
 
 
-def _add_container(mb: MeshBuilder, c: Container, tiles: dict[str, Tile]) -> None:
-    length, width, height = CONTAINER_40FT if c.forty else CONTAINER_20FT
-    side = tiles[f"long{c.colour}" if c.forty else f"side{c.colour}"]
-    roof = tiles[f"roof{c.colour}"]
-    mb.box((c.x, c.y, c.z + height / 2), (length / 2, width / 2, height / 2),
-           {"+y": side, "-y": side, "+x": tiles[f"door{c.colour}"], "-x": roof, "+z": roof},
-           rot=None if c.along_x else rot_z(np.pi / 2), faces=c.faces)
+#: Neighbours closer than this hide a face (yard: 0.35 m between rows, 0.44 or 0.81 m between
+#: ends in a row; ships: 0.11 m between rows). Wider gaps (ship bays, trucks) keep their faces.
+HIDE_GAP = 0.9
+
+
+def _covered(lo: float, hi: float, intervals: list[tuple[float, float]]) -> bool:
+    """Whether ``intervals`` cover [lo, hi], bridging gaps up to HIDE_GAP (narrow slits)."""
+    reach = lo
+    for a, b in sorted(intervals):
+        if a > reach + HIDE_GAP:
+            break
+        reach = max(reach, b)
+    return reach >= hi - 1e-6
+
+
+#: Container strip atlas: columns (20 ft side, 40 ft side, door end, blank end / roof) of
+#: STRIP_LEN rows, one container high each; u ranges of the columns in pixels.
+_STRIP_COLUMNS = {"side20": (0, 256), "side40": (256, 768), "door": (768, 896),
+                  "roof": (896, 1024)}
+
+
+def _container_strip(rng: np.random.Generator, strip: np.ndarray) -> np.ndarray:
+    """The container atlas: row i holds every face texture of a container of colour strip[i].
+
+    Returns:
+        (STRIP_LEN * TEXTURE_CELL, 1024, 3) uint8.
+    """
+    pal = _palettes()["container"]
+    rows = []
+    for colour in strip:
+        rgb = pal[int(colour)]
+        rows.append(np.concatenate([_container_side(rng, rgb), _container_side(rng, rgb, True),
+                                    _container_door(rng, rgb), _container_roof(rng, rgb)], 1))
+    return np.concatenate(rows, 0)
+
+
+def _strip_tile(column: str, first: int, last: int) -> Tile:
+    """The rectangle of strip rows first..last (inclusive) in ``column``."""
+    u0, u1 = _STRIP_COLUMNS[column]
+    inset = Atlas.INSET_PX
+    height = STRIP_LEN * TEXTURE_CELL
+    return Tile((u0 + inset) / 1024, (first * TEXTURE_CELL + inset) / height,
+                (u1 - inset) / 1024, ((last + 1) * TEXTURE_CELL - inset) / height)
+
+
+def _add_stacks(mb: MeshBuilder, containers: list[Container]) -> None:
+    """Every container stack as one box whose faces are single quads over a strip run.
+
+    A side is drawn only above the tiers at which neighbours closer than HIDE_GAP cover it
+    (in a dense yard most of them, which halves the triangles every pass must draw).
+    """
+    stacks: dict[tuple, list[Container]] = {}
+    for c in containers:
+        stacks.setdefault((round(c.x, 3), round(c.y, 3), c.along_x, c.forty), []).append(c)
+    keys = list(stacks)
+    cols = [sorted(stacks[k], key=lambda c: c.z) for k in keys]
+    boxes = np.array([[*col[0].bounds()[:5], col[-1].bounds()[5]] for col in cols], np.float64)
+    for col, box in zip(cols, boxes, strict=True):
+        c = col[0]
+        x0, y0, z0, x1, y1, z1 = box
+        k = len(col)
+        length, width, _ = CONTAINER_40FT if c.forty else CONTAINER_20FT
+        top_tile = col[-1].tile
+        assert all(col[i].tile == top_tile + k - 1 - i for i in range(k)), "not a strip run"
+        same = boxes[np.abs(boxes[:, 2] - z0) < 1e-6] if c.along_x else boxes[:0]
+        rot = np.eye(3) if c.along_x else rot_z(np.pi / 2)
+        centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+        half = np.array([length / 2, width / 2, 0.0])
+        for name in ("+x", "-x", "+y", "-y"):
+            covered = _covered_tiers(name, box, same, k)
+            if covered >= k:
+                continue
+            n, rt, up = (np.asarray(a, np.float64) for a in _BOX_FACES[name])
+            column = ("side40" if c.forty else "side20") if name in ("+y", "-y") else (
+                "door" if name == "+x" else "roof")
+            lo, hi = z0 + covered * CONTAINER_HEIGHT, z1
+            fc = centre + rot @ (n * half) + np.array([0, 0, (lo + hi) / 2])
+            mb.face(fc, rot @ (rt * half), np.array([0.0, 0.0, (hi - lo) / 2]),
+                    _strip_tile(column, top_tile, top_tile + k - 1 - covered))
+        mb.face(centre + np.array([0, 0, z1]), rot @ np.array([length / 2, 0, 0]),
+                rot @ np.array([0, width / 2, 0]), _strip_tile("roof", top_tile, top_tile))
+
+
+def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int) -> int:
+    """How many tiers (from the bottom) of a stack's ``face`` neighbouring stacks cover."""
+    x0, y0, z0, x1, y1, _ = box
+    if len(same) == 0:
+        return 0
+    axis = {"+x": 0, "-x": 0, "+y": 1, "-y": 1}[face]
+    if face[0] == "+":
+        gap = same[:, axis] - box[axis + 3]
+    else:
+        gap = box[axis] - same[:, axis + 3]
+    other = 1 - axis
+    overlap = (same[:, other] < box[other + 3]) & (same[:, other + 3] > box[other])
+    near = same[(gap > 0) & (gap < HIDE_GAP) & overlap]
+    lo, hi = (y0, y1) if axis == 0 else (x0, x1)
+    covered = 0
+    for t in range(1, tiers + 1):
+        level = z0 + t * CONTAINER_HEIGHT - 1e-6
+        spans = [(b[other], b[other + 3]) for b in near if b[5] >= level]
+        if not _covered(lo, hi, spans):
+            break
+        covered = t
+    return covered
 
 
 def _add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
@@ -1593,7 +1656,6 @@ _GROUND = {
 }
 #: Atlas classes: atlas name -> (class, specular, shininess)
 _ATLAS_MATERIAL = {
-    "container": ("container", 0.15, 0.25),
     "crane": ("crane", 0.2, 0.3),
     "building": ("building", 0.1, 0.2),
     "ship": ("ship", 0.15, 0.3),
@@ -1742,8 +1804,12 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
     images = {name: atlas.pack() for name, atlas in atlases.items()}
     builders = {name: MeshBuilder() for name in atlases}
     tiles = {name: atlas.tiles for name, atlas in atlases.items()}
-    for c in lay.containers:
-        _add_container(builders["container"], c, tiles["container"])
+    containers = MeshBuilder()
+    _add_stacks(containers, lay.containers)
+    if not containers.empty:
+        material = _add_textured(spec, assets, "container_atlas",
+                                 _container_strip(tex_rng, lay.strip), 0.15, 0.25)
+        _add_mesh_geom(spec, containers, "container", "stacks", material)
     for crane in lay.sts:
         _add_sts(builders["crane"], crane, tiles["crane"])
     for rtg in lay.rtgs:
