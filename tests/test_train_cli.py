@@ -22,6 +22,16 @@ TINY = ["--width-mult", "0.25", "--feature-channels", "16", "--decoder-channels"
 METRIC_KEYS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3", "miou")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
+    down many times over."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def env() -> dict[str, str]:
     """Subprocess environment that finds this checkout's packages, one thread each."""
     path = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
@@ -138,6 +148,7 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
         (["--decoder-channels", "8,8"], "--decoder-channels 8,8: give 5 positive widths"),
     ],
 )
+
 def test_bad_train_flags_are_one_line_exit_2(dataset, tmp_path, capsys, argv, message):
     code = main(["train", "--data", str(dataset), "--out", str(tmp_path / "r"), *argv])
     err = capsys.readouterr().err

@@ -22,6 +22,16 @@ from train.data import (
 )
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
+    down many times over."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def test_sample_layout(synthetic_dataset):
     ds = synthetic_dataset(frames=4, frames_per_shard=2, cameras=3, height=24, width=32)
     data = FrameDataset(open_datasets([str(ds)]), "all")

@@ -10,6 +10,16 @@ from train.losses import depth_loss, edge_aware_smoothness, seg_loss, smooth_l1_
 from train.models import CollaborativeNet
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
+    down many times over."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def test_smooth_l1_ignores_invalid_pixels():
     gt = torch.tensor([[[0.0, 2.0], [2.0, 2.0]]])
     pred = torch.tensor([[[100.0, 2.5], [2.0, 4.0]]])
@@ -57,7 +67,7 @@ def test_tiny_model_overfits_one_batch(synthetic_dataset):
     opt = torch.optim.Adam(net.parameters(), lr=3e-3)
     rgb = denormalize(batch["image"])
     losses = []
-    for _ in range(60):
+    for _ in range(30):
         out = net(batch["image"], batch["p_ij"], batch["adjacency"])
         loss = total_loss(out, batch, rgb, 1e-3)["loss"]
         opt.zero_grad()
