@@ -646,8 +646,9 @@ class MeshBuilder:
         """A planar convex polygon, corners (n, 3) counter-clockwise from outside, uvs (n, 2)."""
         corners = np.asarray(corners, np.float64)
         n = len(corners)
-        normal = np.cross(corners[1] - corners[0], corners[2] - corners[0])
-        normal = normal / (np.linalg.norm(normal) + 1e-12)
+        (ax, ay, az), (bx, by, bz) = corners[1] - corners[0], corners[2] - corners[0]
+        normal = np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+        normal = normal / (math.sqrt(normal @ normal) + 1e-12)
         self._verts.append(corners)
         self._normals.append(np.repeat(normal[None], n, 0))
         self._uvs.append(np.asarray(uvs, np.float64))
