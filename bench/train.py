@@ -83,8 +83,12 @@ def write_dataset(out: Path, frames: int, rng: np.random.Generator) -> Path:
 
 def child(args: argparse.Namespace) -> None:
     """One training run in this process; prints its figures and peak memory as JSON."""
+    import torch
+
     from train.api import TrainConfig, train
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     config = TrainConfig(
         data=(args.data,), model="mp-pose", task="both", out=args.out, epochs=2,
         batch_size=args.batch_size, workers=args.workers, steps_per_epoch=args.steps,
@@ -104,7 +108,7 @@ def child(args: argparse.Namespace) -> None:
 def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
     cmd = [sys.executable, __file__, "--child", "--data", str(data), "--out", str(out),
            "--steps", str(args.steps), "--batch-size", str(args.batch_size),
-           "--workers", str(args.workers)]
+           "--workers", str(args.workers), "--threads", str(args.threads)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -117,6 +121,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10, help="training steps per epoch")
     parser.add_argument("--batch-size", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=0,
+                        help="torch intra-op threads (0 = torch's default, one per core)")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -128,6 +134,8 @@ def main() -> None:
 
     from train.api import evaluate
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory(prefix="bench-train-") as tmp:
         tmp = Path(tmp)
