@@ -10,4 +10,7 @@ PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${PIP[@]}" install --upgrade pip
 "${PIP[@]}" install "torch==2.13.0"
 "${PIP[@]}" install -e ".[train,test]"
+# imagecorruptions declares the GUI build opencv-python, which clashes with the headless cv2
+# simgen depends on; its real needs (numpy, Pillow, scipy, scikit-image, cv2) are ours.
+"${PIP[@]}" install --no-deps "imagecorruptions==1.1.2"
 echo "simgen installed in .venv (activate with: . .venv/bin/activate)"

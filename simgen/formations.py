@@ -27,12 +27,12 @@ from simgen.errors import UsageError
 FORMATIONS = ("circle", "rotation", "pose")
 
 #: Per-formation defaults: ring radius (m), altitude above the yard (m), camera pitch below
-#: the horizon (deg). With the default 90 deg fovy a 45 deg pitch puts the top image row on
-#: the horizon, so no camera sees sky in circle/rotation except past tall structures.
+#: the horizon (deg). 35 m clears the yard cranes (23 m) and floodlight masts (30 m); with
+#: the default 90 deg fovy a 50 deg pitch puts the top image row 5 deg below the horizon.
 FORMATION_DEFAULTS = {
-    "circle": {"radius": 10.0, "altitude": 20.0, "pitch_deg": 50.0},
-    "rotation": {"radius": 10.0, "altitude": 20.0, "pitch_deg": 50.0},
-    "pose": {"radius": 12.0, "altitude": 30.0, "pitch_deg": 50.0},
+    "circle": {"radius": 10.0, "altitude": 35.0, "pitch_deg": 50.0},
+    "rotation": {"radius": 10.0, "altitude": 35.0, "pitch_deg": 50.0},
+    "pose": {"radius": 12.0, "altitude": 45.0, "pitch_deg": 50.0},
 }
 
 #: ``pose`` formation: amplitudes of the per-drone offsets, which vary smoothly along the path.
@@ -122,7 +122,11 @@ def _centre_path(
     Returns:
         centres (F, 2) metres and headings (F,) radians.
     """
+    # Keep the whole ring inside the area, not only its centre.
+    reach = config.radius + (POSE_RADIUS_JITTER if config.formation == "pose" else 0.0)
     xmin, xmax, ymin, ymax = area
+    if xmax - xmin > 2 * reach and ymax - ymin > 2 * reach:
+        xmin, xmax, ymin, ymax = xmin + reach, xmax - reach, ymin + reach, ymax - reach
     cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
     ax = (xmax - xmin) / 2 * rng.uniform(0.55, 0.9)
     ay = (ymax - ymin) / 2 * rng.uniform(0.55, 0.9)
@@ -284,7 +288,7 @@ def add_formation_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--radius", type=float, default=None,
                    help="ring radius, m (default: circle/rotation 10, pose 12)")
     g.add_argument("--altitude", type=float, default=None,
-                   help="ring altitude above the yard, m (default: circle/rotation 20, pose 30)")
+                   help="ring altitude above the yard, m (default: circle/rotation 35, pose 45)")
     g.add_argument("--pitch", type=float, default=None,
                    help="camera pitch below the horizon, degrees (default 50)")
     g.add_argument("--speed", type=float, default=d.speed, help="speed of the ring centre, m/s")

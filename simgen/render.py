@@ -53,9 +53,6 @@ from simgen.shards import (
 #: Largest image side we accept. The offscreen framebuffer is sized to the image, and
 #: llvmpipe's (and most GPUs') maximum renderbuffer size is 8192 or more.
 MAX_IMAGE_SIDE = 8192
-#: The sun is placed this far from the formation along the reverse light direction; MuJoCo
-#: centres a directional light's shadow box on the light, so it follows the drones.
-SUN_DISTANCE = 300.0  # m
 
 
 class RenderError(Exception):
@@ -332,9 +329,10 @@ class FrameSource:
         from simgen.scene import flight_area
 
         self.plan = plan
+        self._scene_config = plan.scene_config()
         self.model, self.geom_class = build_model(plan)
         self.data = mujoco.MjData(self.model)
-        self.poses, self.times = trajectory(plan.formation, flight_area(plan.scene_config()))
+        self.poses, self.times = trajectory(plan.formation, flight_area(self._scene_config))
         f = plan.formation
         self.renderer = MultiCameraRenderer(self.model, f.height, f.width, self.geom_class)
         n = f.cameras
@@ -343,17 +341,11 @@ class FrameSource:
         self._cam_ids = [self.model.camera(f"camera_{i}").id for i in range(n)]
         if self._cam_ids != list(range(n)) or self.model.ncam != n:
             raise RenderError("the scene must not define cameras of its own")
-        self._sun_mocap, self._sun_dir = None, None
+        self._sun_mocap = None
         try:
-            sun = self.model.body("sun")
+            self._sun_mocap = self.model.body("sun").mocapid[0]
         except KeyError:
-            sun = None
-        if sun is not None and sun.mocapid[0] >= 0:
-            lights = np.flatnonzero(self.model.light_bodyid == sun.id)
-            if len(lights):
-                self._sun_mocap = sun.mocapid[0]
-                d = self.model.light_dir[lights[0]]
-                self._sun_dir = d / np.linalg.norm(d)
+            pass
         self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], n, axis=0)
 
     def set_frame(self, frame: int) -> np.ndarray:
@@ -361,15 +353,18 @@ class FrameSource:
         MuJoCo computed them (camera-to-world, OpenCV axes)."""
         import mujoco
 
+        from simgen.scene import sun_position
+
         body_pos, body_quat, cam_pos, cam_quat = drone_mocap_poses(self.poses[frame])
         d = self.data
         d.mocap_pos[self._drone_mocap] = body_pos
         d.mocap_quat[self._drone_mocap] = body_quat
         d.mocap_pos[self._camera_mocap] = cam_pos
         d.mocap_quat[self._camera_mocap] = cam_quat
-        if self._sun_mocap is not None:
+        if self._sun_mocap is not None and self._sun_mocap >= 0:
+            # MuJoCo centres the sun's shadow box on the light: keep it on the formation.
             centre = np.append(cam_pos[:, :2].mean(axis=0), 0.0)
-            d.mocap_pos[self._sun_mocap] = centre - SUN_DISTANCE * self._sun_dir
+            d.mocap_pos[self._sun_mocap] = sun_position(self._scene_config, centre)
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_camlight(self.model, d)
         return np.stack([pose_from_mujoco(d.cam_xpos[i], d.cam_xmat[i])

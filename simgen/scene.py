@@ -67,6 +67,8 @@ BLOCK_DEPTH = 2 * LEG_LANE + TRUCK_LANE + ROWS_PER_BLOCK * ROW_PITCH + 0.5  # 23
 ROAD_WIDTH = 12.0
 CROSS_ROAD_WIDTH = 15.0
 APRON_WIDTH = 45.0
+#: Drones keep this far inland of the apron: the STS cranes' backreach overhangs it.
+STS_BACKREACH_CLEARANCE = 15.0
 STS_RAILS_Y = (6.0, 36.0)  # ship-to-shore crane rails (30 m gauge) on the apron
 BUILDING_ZONE_DEPTH = 70.0
 #: The sea surface lies below the quay; the quay wall shows between.
@@ -1694,11 +1696,12 @@ def flight_area(config: SceneConfig) -> tuple[float, float, float, float]:
     """(xmin, xmax, ymin, ymax), metres: where the formation centre may fly.
 
     The container yard between the quay road and the back road, kept 15 m inside the
-    terminal's ends along the quay.
+    terminal's ends along the quay and STS_BACKREACH_CLEARANCE inland of the apron, where
+    the quay cranes' backreach rises to 55 m.
     """
     half = config.yard_length / 2
     yard_end = APRON_WIDTH + ROAD_WIDTH + config.block_rows * (BLOCK_DEPTH + ROAD_WIDTH)
-    return (-half + 15.0, half - 15.0, APRON_WIDTH, yard_end)
+    return (-half + 15.0, half - 15.0, APRON_WIDTH + STS_BACKREACH_CLEARANCE, yard_end)
 
 
 def container_boxes(config: SceneConfig) -> np.ndarray:

@@ -50,6 +50,8 @@ PARTIAL_SUFFIX = ".partial"
 #: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost;
 #: fletcher32 checksums every chunk, so a changed byte is caught even in a lone shard.
 COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True, "fletcher32": True}
+#: No modification times in the file, so a shard's bytes depend only on its content.
+NO_TIMES = {"track_times": False}
 
 #: dataset -> (dtype, trailing shape after (F, N, H, W)); images are chunked per camera image.
 IMAGE_DATASETS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
@@ -105,7 +107,8 @@ def create_image_dataset(
     dtype, trailing = IMAGE_DATASETS[key]
     shape = (num_frames, num_cameras, height, width, *trailing)
     chunks = (1, 1, height, width, *trailing)
-    return f.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, **COMPRESSION)
+    return f.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, **COMPRESSION,
+                            **NO_TIMES)
 
 
 def _attr_value(value: Any) -> Any:
@@ -182,10 +185,11 @@ class ShardWriter:
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
             for name in IMAGE_DATASETS
         }
-        self._pose = f.create_dataset("pose", shape=(self.num_frames, n, 4, 4), dtype=np.float64)
-        self._time = f.create_dataset("time", shape=(self.num_frames,), dtype=np.float64)
-        self._frame = f.create_dataset("frame", shape=(self.num_frames,), dtype=np.int64)
-        f.create_dataset("K", data=K)
+        frames = self.num_frames
+        self._pose = f.create_dataset("pose", (frames, n, 4, 4), np.float64, **NO_TIMES)
+        self._time = f.create_dataset("time", (frames,), np.float64, **NO_TIMES)
+        self._frame = f.create_dataset("frame", (frames,), np.int64, **NO_TIMES)
+        f.create_dataset("K", data=K, **NO_TIMES)
         write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
 
     def add_frame(
