@@ -122,8 +122,8 @@ def split_shards(
 ) -> dict[str, list[int]]:
     """Assign shard indices to train / val / test, deterministically.
 
-    The test shards are the last ``round(S * test_fraction)``, validation the
-    ``max(1, round(S * val_fraction))`` before them (when ``val_fraction > 0``); training gets
+    The test shards are the last ``S * test_fraction`` (rounded half up), validation the
+    ``max(1, S * val_fraction)`` before them (when ``val_fraction > 0``); training gets
     the rest, at least one. Splitting by index means the same trajectory segment lands in the
     same split in a clean dataset and in its corrupted copies (same shard count), so training
     on 0, 1 and 2 noisy cameras together never validates on frames it trained on.
@@ -131,8 +131,11 @@ def split_shards(
     Raises:
         UsageError: with fewer shards than the split needs.
     """
-    n_test = round(num_shards * test_fraction)
-    n_val = max(1, round(num_shards * val_fraction)) if val_fraction > 0 else 0
+    def half_up(x: float) -> int:  # not round(): banker's rounding makes round(2.5) == 2
+        return int(x + 0.5)
+
+    n_test = half_up(num_shards * test_fraction)
+    n_val = max(1, half_up(num_shards * val_fraction)) if val_fraction > 0 else 0
     if num_shards - n_test - n_val < 1:
         n_test = max(0, num_shards - n_val - 1)
     if num_shards - n_val < 1:
