@@ -45,6 +45,22 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 }
 
 
+#: Commands that render: the OpenGL backend is chosen before their modules import mujoco.
+GL_COMMANDS = {"render", "demo", "experiment"}
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a flag's default unless it is None or the help text already states it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default is None or "default" in text or action.default is argparse.SUPPRESS:
+            return text
+        if isinstance(action.default, bool) and not action.default:
+            return text
+        return super()._get_help_string(action)
+
+
 def _top_parser() -> argparse.ArgumentParser:
     lines = "\n".join(f"  {name:<11} {spec[3]}" for name, spec in COMMANDS.items())
     parser = argparse.ArgumentParser(
@@ -67,6 +83,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     name, rest = argv[0], argv[1:]
     module_name, add_name, main_name, help_text = COMMANDS[name]
     try:
+        if name in GL_COMMANDS:
+            from simgen.render import RenderError, select_gl_backend
+
+            try:
+                select_gl_backend()
+            except RenderError as e:
+                print(f"simgen {name}: error: {e}", file=sys.stderr)
+                return 1
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as e:
         if e.name == "torch":
@@ -76,7 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     parser = argparse.ArgumentParser(
         prog=f"simgen {name}", description=help_text,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_HelpFormatter,
     )
     getattr(module, add_name)(parser)
     args = parser.parse_args(rest)

@@ -610,7 +610,10 @@ def _finish_dataset(plan: RenderPlan) -> dict | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from simgen.scene import add_layout_arguments
+
     add_formation_arguments(parser)
+    add_layout_arguments(parser.add_argument_group("harbour layout (seeded by --seed)"))
     g = parser.add_argument_group("output and scale")
     g.add_argument("--frames-per-shard", type=int, default=50, help="frames per shard file")
     g.add_argument("--out", type=Path, default=None, help="dataset directory (default: "
@@ -630,7 +633,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
-    plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out)
+    from simgen.scene import SceneConfig, layout_from_args
+
+    scene_params = layout_from_args(args)
+    SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
+    plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
+                      scene_params=scene_params)
     try:
         select_gl_backend()
         t0 = time.perf_counter()

@@ -1890,14 +1890,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="harbour.xml",
                         help="MJCF file to write; textures go to <stem>_textures/ beside it")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    add_layout_arguments(parser)
+
+
+def add_layout_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """The layout flags of :class:`SceneConfig` other than the seed (scene and render)."""
+    defaults = SceneConfig()
     for flag, (name, typ, text) in _FLAGS.items():
         parser.add_argument(flag, dest=name, type=typ, default=getattr(defaults, name), help=text)
 
 
+def layout_from_args(args: argparse.Namespace) -> dict:
+    """Keyword arguments of :class:`SceneConfig` (besides the seed) from parsed layout flags."""
+    return {name: getattr(args, name) for name, *_ in _FLAGS.values()}
+
+
 def config_from_args(args: argparse.Namespace) -> SceneConfig:
     """The :class:`SceneConfig` of parsed ``simgen scene`` flags (raises SceneConfigError)."""
-    return SceneConfig(seed=args.seed, **{name: getattr(args, name) for name, *_ in
-                                          _FLAGS.values()})
+    return SceneConfig(seed=args.seed, **layout_from_args(args))
 
 
 def write_mjcf(spec: mujoco.MjSpec, out: Path) -> list[Path]:
