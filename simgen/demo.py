@@ -54,7 +54,7 @@ RUNS: tuple[RunSpec, ...] = (RunSpec(FORMATION, "baseline"), RunSpec(FORMATION, 
 DEMO = Scale(
     name="demo", frames=60, frames_per_shard=10, height=96, width=128, resize=None,
     width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
-    film_hidden=32, epochs=6, steps_per_epoch=100, batch_size=2, lr=1e-3,
+    film_hidden=32, steps=1200, steps_per_epoch=None, batch_size=2, lr=1e-3,
     budget="at most 15 min on a 2-core CPU",
 )
 OUTPUTS: tuple[str, ...] = ("report.png", "table.md", "results.json")

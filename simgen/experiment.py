@@ -103,21 +103,21 @@ SCALES: dict[str, Scale] = {
     "quick": Scale(
         name="quick", frames=60, frames_per_shard=10, height=96, width=128, resize=None,
         width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
-        film_hidden=32, epochs=4, steps_per_epoch=60, batch_size=2, lr=1e-3,
+        film_hidden=32, steps=400, steps_per_epoch=None, batch_size=2, lr=1e-3,
         budget="at most 25 min on a 2-core CPU",
     ),
     "cpu": Scale(
         name="cpu", frames=200, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
-        film_hidden=64, epochs=10, steps_per_epoch=100, batch_size=4, lr=1e-3,
+        film_hidden=64, steps=800, steps_per_epoch=None, batch_size=4, lr=1e-3,
         budget="at most 3 h on a 2-core CPU",
     ),
-    # 256x256, MobileNetV2 at full width and the trainer's defaults (20 epochs of Adam at
-    # 2e-4, batch 4, the whole training split per epoch: the paper gives no schedule).
+    # 256x256, MobileNetV2 at full width, the trainer's default Adam at 2e-4 and batch 4; the
+    # paper gives no schedule: 3000 steps are 20 passes over the clean training split.
     "paper": Scale(
         name="paper", frames=1000, frames_per_shard=50, height=256, width=256, resize=None,
         width_mult=1.0, feature_channels=None, decoder_channels=(256, 128, 64, 32, 16),
-        film_hidden=128, epochs=20, steps_per_epoch=None, batch_size=4, lr=2e-4,
+        film_hidden=128, steps=3000, steps_per_epoch=None, batch_size=4, lr=2e-4,
         budget="hours on one GPU",
     ),
 }
@@ -257,19 +257,19 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
                     header: str) -> str:
     ours = results_value(results)
     ratio = {f: o["overlap_ratio"] for f, o in overlap.items()}
-    note = ("Best in **bold**, second <u>underlined</u> (per dataset and column); "
-            "[k] = number of noisy cameras. Depth errors in metres where they have units.\n")
+    note = ("\nBest in **bold**, second <u>underlined</u> (per dataset and column); "
+            "[k] = number of noisy cameras; RMSE in metres, Sq Rel in metres.\n\n")
     parts = [
-        "# The paper's Tables I and II on simgen data\n", header,
+        "# The paper's Tables I and II on simgen data\n\n", header,
         "\n## Table I: effects of spatial encoding and cross attention (Industrial-pose)\n",
         note, markdown_table(table_rows(TABLE_I), ours),
         "\n## Table II: effect of the overlap between the robots' views\n",
         note, markdown_table(table_rows(TABLE_II), ours),
-        "\n## Overlap of the formations (footprints on the ground plane)\n",
+        "\n## Overlap of the formations (footprints on the ground plane)\n\n",
         overlap_table(overlap),
         "\n## Side by side with the paper (Flightmare data; each source ranked on its own)\n",
-        "\n### Table I\n", side_by_side(TABLE_I, ours),
-        "\n### Table II\n", side_by_side(TABLE_II, ours),
+        "\n### Table I\n\n", side_by_side(TABLE_I, ours),
+        "\n### Table II\n\n", side_by_side(TABLE_II, ours),
         "\n## The paper's claims, counted\n",
         "\nOn our numbers:\n\n", "\n".join(claims(ours, ratio)) + "\n",
         "\nOn the paper's numbers:\n\n", "\n".join(claims(paper_value, PAPER_OVERLAP)) + "\n",
@@ -302,7 +302,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help=f"reduced size and schedule, {SCALES['quick'].budget}")
     size.add_argument("--paper-scale", action="store_const", const="paper", dest="scale",
                       default=argparse.SUPPRESS,
-                      help="256x256 images, full MobileNetV2 width, 20 epochs: for a GPU; "
+                      help="256x256 images, full MobileNetV2 width, 3000 steps: for a GPU; "
                       f"without a size flag: {SCALES['cpu'].budget}")
     parser.add_argument("--out", type=Path, default=argparse.SUPPRESS,
                         help="workspace; without it experiments/paper-<scale>")

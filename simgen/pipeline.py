@@ -72,9 +72,11 @@ _RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers")
 class Scale:
     """Sizes of one workspace: the data rendered and the networks trained on it.
 
-    Every model of a workspace gets the same number of optimiser steps
-    (``epochs * steps_per_epoch``), so ``baseline`` (trained on the clean third of the data)
-    and the message-passing models (trained on all three noise levels) get equal compute.
+    Every model of a workspace gets the same number of optimiser steps, ``steps`` (rounded up
+    to whole epochs), so ``baseline`` (trained on the clean third of the data) and the
+    message-passing models (trained on all three noise levels) get equal compute; an epoch is
+    one pass over a run's training split, or ``steps_per_epoch`` steps of it when that is
+    fewer, and ends with a validation pass that picks ``best.pt``.
 
     Args:
         name: ``tiny``, ``quick``, ... (names the default output directory).
@@ -86,8 +88,8 @@ class Scale:
         feature_channels: node feature channels C (None = MobileNetV2's 1280).
         decoder_channels: widths of the decoder's 5 stages.
         film_hidden: hidden width of mp-pose's FiLM network.
-        epochs: training epochs.
-        steps_per_epoch: optimiser steps per epoch (None = the whole training split).
+        steps: optimiser steps of every run.
+        steps_per_epoch: cap on the steps of one epoch (None = a whole pass).
         batch_size: frames (all robots) per step.
         lr: Adam learning rate.
         val_fraction, test_fraction: shares of shards held out (validation picks best.pt).
@@ -104,7 +106,7 @@ class Scale:
     feature_channels: int | None
     decoder_channels: tuple[int, ...]
     film_hidden: int
-    epochs: int
+    steps: int
     steps_per_epoch: int | None
     batch_size: int
     lr: float = 2e-4
@@ -121,6 +123,20 @@ class Scale:
     def num_shards(self) -> int:
         return -(-self.frames // self.frames_per_shard)
 
+    def train_frames(self) -> int:
+        """Frames of one dataset's training split (the split is by shard, as in training)."""
+        from train.data import split_shards
+
+        split = split_shards(self.num_shards, self.val_fraction, self.test_fraction)
+        return sum(min(self.frames_per_shard, self.frames - i * self.frames_per_shard)
+                   for i in split["train"])
+
+    def schedule(self, datasets: int) -> tuple[int, int]:
+        """(epochs, steps per epoch) that give :attr:`steps` steps on ``datasets`` datasets."""
+        batches = -(-self.train_frames() * datasets // self.batch_size)
+        per_epoch = min(batches, self.steps_per_epoch or batches)
+        return -(-self.steps // per_epoch), per_epoch
+
     def formation_config(self, formation: str, seed: int):
         """The :class:`~simgen.formations.FormationConfig` of one formation's trajectory."""
         from simgen.formations import FormationConfig
@@ -134,13 +150,14 @@ class Scale:
         predicts depth and segmentation, as each row of the paper's tables reports both)."""
         from train.config import TrainConfig
 
+        epochs, per_epoch = self.schedule(len(data))
         return TrainConfig(
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
-            epochs=self.epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
+            epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
             device=device, width_mult=self.width_mult, feature_channels=self.feature_channels,
             encoder_weights=encoder_weights, decoder_channels=self.decoder_channels,
             film_hidden=self.film_hidden, resize=self.resize, val_fraction=self.val_fraction,
-            test_fraction=self.test_fraction, steps_per_epoch=self.steps_per_epoch,
+            test_fraction=self.test_fraction, steps_per_epoch=per_epoch,
             progress=progress,
         )
 
@@ -153,7 +170,7 @@ class Scale:
 TINY = Scale(
     name="tiny", frames=2, frames_per_shard=1, height=32, width=40, resize=None,
     width_mult=0.25, feature_channels=16, decoder_channels=(8, 8, 8, 8, 8), film_hidden=8,
-    epochs=1, steps_per_epoch=1, batch_size=1, lr=1e-3, val_fraction=0.0, test_fraction=0.5,
+    steps=1, steps_per_epoch=1, batch_size=1, lr=1e-3, val_fraction=0.0, test_fraction=0.5,
     budget="seconds",
 )
 
@@ -785,8 +802,8 @@ def report_header(command: str, scale: Scale, seconds: float) -> str:
         f"{scale.height}x{scale.width} in {scale.num_shards} shards (split by shard: test = "
         f"the last {scale.test_fraction:.0%} of the trajectory); networks at "
         f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
-        f"{scale.width_mult}, {scale.epochs} epoch(s) x "
-        f"{scale.steps_per_epoch or 'all'} steps of {scale.batch_size} frames; "
+        f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
+        f"per model; "
         f"wall time {seconds / 60:.1f} min\n"
     )
 

@@ -1,0 +1,163 @@
+"""``simgen experiment paper --tiny``: both tables filled, resuming after an interruption
+without redoing finished runs; the table layout and the claim counts on hand-made numbers."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+
+from simgen.cli import main  # noqa: E402
+from simgen.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
+from simgen.pipeline import NOISE_LEVELS, markdown_table  # noqa: E402
+
+torch = pytest.importorskip("torch")
+
+NUMBER = re.compile(r"^(\*\*|<u>)?\d+\.\d{4}(\*\*|</u>)?$")
+#: The interruption comes after this many runs have trained (the last of them not evaluated).
+INTERRUPT_AT = 4
+
+
+class Interrupted(RuntimeError):
+    pass
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _fingerprint(paths: list[Path]) -> dict[Path, tuple[int, str]]:
+    return {p: (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+            for p in paths}
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory) -> dict:
+    """Run the tiny experiment, interrupt it while its 4th run is being evaluated, then run it
+    again to the end; record which runs the second invocation trained."""
+    import train.api
+
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("exp") / "paper"
+    real_train = train.api.train
+    calls: list[tuple[str, bool]] = []
+
+    def interrupting_train(config):
+        calls.append((Path(config.out).name, config.resume))
+        run = real_train(config)
+        if len(calls) == INTERRUPT_AT:
+            raise Interrupted("stopped after training, before evaluation")
+        return run
+
+    args = ["experiment", "paper", "--tiny", "--out", str(out), "--no-progress"]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(train.api, "train", interrupting_train)
+        with pytest.raises(Interrupted):
+            main(args)
+    first = list(calls)
+    finished = [out / "runs" / name for name, _ in first[:INTERRUPT_AT - 1]]
+    before = _fingerprint([p for d in finished for p in sorted(d.iterdir())]
+                          + sorted((out / "data").glob("*/*")))
+    calls.clear()
+
+    def counting_train(config):
+        calls.append((Path(config.out).name, config.resume))
+        return real_train(config)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(train.api, "train", counting_train)
+        assert main(args) == 0
+    return {"out": out, "first": first, "second": list(calls), "before": before}
+
+
+def test_resume_skips_finished_runs(experiment: dict) -> None:
+    names = [spec.name for spec in RUNS]
+    assert [n for n, _ in experiment["first"]] == names[:INTERRUPT_AT]
+    # The second invocation trains only what was not finished; the interrupted run (trained,
+    # not evaluated) continues from its last.pt instead of starting over.
+    second = experiment["second"]
+    assert [n for n, _ in second] == names[INTERRUPT_AT - 1:]
+    assert second[0] == (names[INTERRUPT_AT - 1], True)
+    assert not any(resume for _, resume in second[1:])
+    # Finished runs and the datasets were not rewritten.
+    before = experiment["before"]
+    assert _fingerprint(list(before)) == before
+    for name in names:
+        assert (experiment["out"] / "runs" / name / "result.json").is_file()
+
+
+def _section(markdown: str, title: str) -> str:
+    start = markdown.index(title)
+    end = markdown.find("\n## ", start + 1)
+    return markdown[start:end if end > 0 else None]
+
+
+def test_tables_have_every_cell(experiment: dict) -> None:
+    out = experiment["out"]
+    text = (out / "tables.md").read_text()
+    expected = {
+        "## Table I": ["baseline", "baseline-mp", "mp-pose", "mp-att", "mp"],
+        "## Table II": ["baseline", "baseline-mp", "mp-pose", "mp"] * 2,
+    }
+    for title, methods in expected.items():
+        rows = [line.strip().strip("|").split("|") for line in _section(text, title).splitlines()
+                if line.startswith("| ") and not line.startswith("| dataset")]
+        assert [r[1].strip() for r in rows] == methods
+        for r in rows:
+            cells = [c.strip() for c in r[2:]]
+            assert len(cells) == 12 and all(NUMBER.match(c) for c in cells), r
+    assert "Industrial-rotation" in _section(text, "## Table II")
+    assert "(paper)" in text and "0.1174" in text  # the paper's mp-pose Abs Rel beside ours
+    results = json.loads((out / "results.json").read_text())
+    assert len(results["runs"]) == len(RUNS)
+    for run in results["runs"]:
+        for k in NOISE_LEVELS:
+            m = run["metrics"][str(k)]
+            assert all(m[key] is not None for key in ("abs_rel", "sq_rel", "rmse", "miou"))
+        assert run["config"]["image_size"] == [32, 40]
+    assert set(results["overlap"]) == {"pose", "circle", "rotation"}
+    assert all(0 <= o["overlap_ratio"] <= 1 for o in results["overlap"].values())
+    assert results["scale"]["name"] == "tiny" and results["machine"]["cpu_count"]
+    assert (out / "chart.png").stat().st_size > 10_000
+
+
+def test_markdown_table_bold_best_underline_second() -> None:
+    values = {("A", "m1"): 0.3, ("A", "m2"): 0.1, ("A", "m3"): 0.2, ("B", "m1"): 0.5}
+
+    def value(dataset, method, noisy, key):
+        v = values.get((dataset, method))
+        return None if v is None else (v if key != "miou" else 1 - v)
+
+    table = markdown_table([("A", "m1"), ("A", "m2"), ("A", "m3"), ("B", "m1")], value,
+                           noise_levels=(0,))
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()[2:]]
+    # Lower is better for the depth errors, higher for mIoU (= 1 - v here).
+    assert rows[0] == ["A", "m1", "0.3000", "0.3000", "0.3000", "0.7000"]
+    assert rows[1] == ["", "m2", "**0.1000**", "**0.1000**", "**0.1000**", "**0.9000**"]
+    assert rows[2] == ["", "m3", "<u>0.2000</u>", "<u>0.2000</u>", "<u>0.2000</u>",
+                       "<u>0.8000</u>"]
+    assert rows[3] == ["B", "m1", "**0.5000**", "**0.5000**", "**0.5000**", "**0.5000**"]
+
+
+def test_claims_on_the_papers_numbers() -> None:
+    lines = claims(paper_value, PAPER_OVERLAP)
+    assert "- Industrial-pose: mp-pose beats baseline in 8 of 8 cells" in lines[0]
+    assert "baseline-mp is the worst method in 12 of 12 cells" in lines[3]
+    assert "overlap more" in lines[-1]
+
+
+def test_unknown_experiment_is_rejected(capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["experiment", "table3", "--tiny"])
+    assert e.value.code == 2
+    assert "invalid choice: 'table3'" in capsys.readouterr().err
