@@ -446,21 +446,21 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
 # 5. Runs
 
 
-def run_key(config) -> dict[str, Any]:
-    """What decides a run's numbers: its TrainConfig without the fields that do not."""
-    d = {k: v for k, v in config.to_dict().items() if k not in _RUN_KEY_IGNORED}
-    return json.loads(json.dumps(d))
+def run_key(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What decides a run's numbers: a TrainConfig dict without the fields that do not, the
+    ones the trainer fills in from the data, and the paths (datasets by name, so a workspace
+    may be moved or named differently on the command line)."""
+    skip = {*_RUN_KEY_IGNORED, "out", "image_size", "num_classes", "num_cameras"}
+    key = {k: v for k, v in config.items() if k not in skip}
+    key["data"] = [Path(d).name for d in config["data"]]
+    return json.loads(json.dumps(key))
 
 
-def _requested(config_path: Path) -> dict[str, Any] | None:
-    """The run key stored in a run folder's ``config.json`` (before the trainer completed it
-    from the data), or None when there is none."""
-    from train.config import TrainConfig
-
+def _stored_key(config_path: Path) -> dict[str, Any] | None:
+    """:func:`run_key` of a run folder's ``config.json``, None when there is none."""
     if not config_path.is_file():
         return None
-    stored = TrainConfig.from_dict(json.loads(config_path.read_text()))
-    return run_key(stored.replace(image_size=None, num_classes=None, num_cameras=None))
+    return run_key(json.loads(config_path.read_text()))
 
 
 @dataclass
@@ -494,8 +494,7 @@ class RunResult:
 
 
 def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
-               encoder_weights: str | None = None,
-               train_fn: Callable | None = None) -> tuple[RunResult, bool]:
+               encoder_weights: str | None = None) -> tuple[RunResult, bool]:
     """Train ``spec`` and evaluate it at every noise level, unless ``result.json`` says done.
 
     An interrupted run with the same config continues from its ``last.pt``; anything else in
@@ -507,7 +506,6 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
         device: ``auto | cpu | cuda``.
         progress: progress bars.
         encoder_weights: torchvision MobileNetV2 weights to start the encoder from.
-        train_fn: the training function (default :func:`train.api.train`; tests inject one).
 
     Returns:
         (result, whether anything was computed now).
@@ -517,22 +515,22 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     """
     from train import api
 
-    train_fn = train_fn or api.train
     out = ws.run_dir(spec)
     data = [ws.dataset(spec.formation, k) for k in spec.train_levels]
     config = ws.scale.train_config(data, spec.model, out, ws.seed, device, progress,
                                    encoder_weights)
-    key = run_key(config)
+    key = run_key(config.to_dict())
     marker = out / RESULT_JSON
     if marker.is_file():
         stored = RunResult.from_json(json.loads(marker.read_text()))
-        if _requested(out / "config.json") == key:
-            return stored, False
-        raise UsageError(f"{out} holds a finished run of other settings; pass --force to "
-                         "start the workspace over, or choose another --out")
-    resume = (out / "last.pt").is_file() and _requested(out / "config.json") == key
+        if run_key(stored.config) != key:
+            raise UsageError(f"{out} holds a finished run of other settings; pass --force to "
+                             "start the workspace over, or choose another --out")
+        stored.directory = out  # where it is now, if the workspace was moved
+        return stored, False
+    resume = (out / "last.pt").is_file() and _stored_key(out / "config.json") == key
     t0 = time.perf_counter()
-    run_dir = Path(train_fn(config.replace(resume=resume, force=not resume)))
+    run_dir = Path(api.train(config.replace(resume=resume, force=not resume)))
     t1 = time.perf_counter()
     metrics = {}
     for k in NOISE_LEVELS:
