@@ -759,6 +759,7 @@ def qualitative_rows(fig, grid_rows, predictions: Mapping[int, Mapping[str, Pred
         camera: the robot shown (camera 0 is noisy whenever any camera is).
     """
     import matplotlib
+    from matplotlib.colors import LogNorm
 
     from simgen.preview import colorize_seg
 
@@ -770,7 +771,7 @@ def qualitative_rows(fig, grid_rows, predictions: Mapping[int, Mapping[str, Pred
         lo, hi = (float(valid.min()), float(valid.max())) if valid.size else (0.0, 1.0)
         panels = [(first.rgb[camera], f"input, {k} noisy"
                    + (" (this camera noisy)" if first.noisy[camera] else "")),
-                  (np.ma.masked_equal(gt, 0), "GT depth"),
+                  (np.ma.masked_equal(gt, 0), f"GT depth ({lo:.0f}-{hi:.0f} m, log)"),
                   (colorize_seg(first.seg[camera]), "GT segmentation")]
         for model, p in by_model.items():
             panels.append((np.ma.masked_where(gt <= 0, p.pred_depth[camera]), f"{model} depth"))
@@ -779,7 +780,9 @@ def qualitative_rows(fig, grid_rows, predictions: Mapping[int, Mapping[str, Pred
         for c, (img, title) in enumerate(panels):
             ax = fig.add_subplot(cells[0, c])
             if img.ndim == 2:
-                ax.imshow(img, cmap=cmap, vmin=lo, vmax=hi, interpolation="nearest")
+                # Log scale: depths span 20..300+ m, and the near field is what shows detail.
+                ax.imshow(img, cmap=cmap, norm=LogNorm(max(lo, 0.1), max(hi, lo * 1.01, 0.2)),
+                          interpolation="nearest")
             else:
                 ax.imshow(img, interpolation="nearest")
             ax.set_title(title, fontsize=8)
