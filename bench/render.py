@@ -7,8 +7,8 @@ A frame is all cameras x (RGB + depth + segmentation). Measured, on one compiled
 - ``fps_1``: the whole pipeline in one process (mocap update, passes, depth linearisation,
   segmentation lookup, compressed HDF5 writing), model build excluded;
 - ``overhead``: ``bare_fps / fps_1 - 1`` (target <= 0.15);
-- ``fps_2``: ``--workers 2`` end to end, one build per worker excluded; ``speedup_2`` = fps_2 /
-  fps_1 (target >= 1.6);
+- ``fps_2``: ``--workers 2`` through ``render_dataset``, steady state (the time of a 2F-frame
+  run minus that of an F-frame run); ``speedup_2`` = fps_2 / fps_1 (target >= 1.6);
 - ``rss_mb_short`` / ``rss_mb_long``: peak resident memory of a ``simgen render`` process for
   F and 3F frames (flat: frames are streamed to disk).
 
@@ -87,6 +87,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=320)
     args = parser.parse_args()
     f = args.frames
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         config = FormationConfig(frames=f, height=args.height, width=args.width)
@@ -99,10 +100,16 @@ def main() -> None:
         fps_1 = pipeline(source, f, plan.out)
         source.close()
 
-        plan2 = RenderPlan(config, frames_per_shard=f // 2, out=tmp / "two")
-        t0 = time.perf_counter()
-        render_dataset(plan2, workers=2, progress=False)
-        fps_2 = f / max(1e-9, time.perf_counter() - t0 - build_s)
+        # Two workers, steady state: the difference of an F-frame and a 2F-frame run cancels
+        # process start-up and the per-worker model build.
+        seconds = {}
+        for frames in (f, 2 * f):
+            cfg = FormationConfig(frames=frames, height=args.height, width=args.width)
+            plan2 = RenderPlan(cfg, frames_per_shard=max(1, f // 4), out=tmp / f"two{frames}")
+            t0 = time.perf_counter()
+            render_dataset(plan2, workers=2, progress=False)
+            seconds[frames] = time.perf_counter() - t0
+        fps_2 = f / max(1e-9, seconds[2 * f] - seconds[f])
 
         rss_short = peak_rss_mb(20, args.height, args.width, tmp / "rss20")
         rss_long = peak_rss_mb(60, args.height, args.width, tmp / "rss60")
@@ -112,6 +119,7 @@ def main() -> None:
         "overhead": round(bare / fps_1 - 1, 3), "fps_2": round(fps_2, 2),
         "speedup_2": round(fps_2 / fps_1, 2), "rss_mb_short": round(rss_short, 1),
         "rss_mb_long": round(rss_long, 1), "cpus": os.cpu_count(),
+        "loadavg_before": round(load_before, 2),
     }
     print(json.dumps(figures))
 

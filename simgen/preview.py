@@ -191,6 +191,7 @@ class PreviewFigure:
                  depth_range: tuple[float, float]) -> None:
         import matplotlib
         from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.colors import LogNorm
         from matplotlib.figure import Figure
         from matplotlib.patches import Patch
 
@@ -214,8 +215,11 @@ class PreviewFigure:
                                         (PANEL_WIDTH - 6) / px_w, panel_h / px_h])
                 ax.set_axis_off()
                 if name == "depth":
-                    im = ax.imshow(np.ma.masked_equal(blank, 0), cmap=cmap,
-                                   vmin=depth_range[0], vmax=depth_range[1],
+                    # Log scale: a perspective view spans ~20 m below to ~1 km at the horizon;
+                    # a linear map would paint everything near in one colour.
+                    norm = LogNorm(vmin=max(depth_range[0], 0.1),
+                                   vmax=max(depth_range[1], depth_range[0] * 1.01, 0.2))
+                    im = ax.imshow(np.ma.masked_equal(blank, 0), cmap=cmap, norm=norm,
                                    interpolation="nearest")
                     cax = self.fig.add_axes([(x0 + PANEL_WIDTH) / px_w,
                                              1 - (y0 + panel_h) / px_h,

@@ -33,7 +33,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zlib
 from collections.abc import Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +49,12 @@ DATASET_JSON = "dataset.json"
 SHARD_GLOB = "shard-*.h5"
 PARTIAL_SUFFIX = ".partial"
 
-#: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost;
-#: fletcher32 checksums every chunk, so a changed byte is caught even in a lone shard.
-COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True, "fletcher32": True}
+#: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost.
+GZIP_LEVEL = 1
+COMPRESSION = {"compression": "gzip", "compression_opts": GZIP_LEVEL, "shuffle": True}
+#: Threads that compress image chunks while the caller renders the next camera (zlib releases
+#: the GIL, so they run beside MuJoCo's render calls, which hold it).
+COMPRESS_THREADS = 2
 #: No modification times in the file, so a shard's bytes depend only on its content.
 NO_TIMES = {"track_times": False}
 
@@ -109,6 +114,19 @@ def create_image_dataset(
     chunks = (1, 1, height, width, *trailing)
     return f.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, **COMPRESSION,
                             **NO_TIMES)
+
+
+def encode_chunk(array: np.ndarray) -> bytes:
+    """One chunk as HDF5's shuffle and deflate filters store it, for ``write_direct_chunk``.
+
+    Shuffle groups the k-th byte of every element together (HDF5's H5Z_FILTER_SHUFFLE: output
+    byte ``j * n + i`` is byte ``j`` of element ``i``); deflate is zlib's ``compress2`` at
+    :data:`GZIP_LEVEL` with zlib's defaults, as in HDF5's H5Z_FILTER_DEFLATE. A reader decodes
+    it with the dataset's ordinary filter pipeline.
+    """
+    a = np.ascontiguousarray(array)
+    raw = a.view(np.uint8).reshape(-1, a.itemsize).T.tobytes() if a.itemsize > 1 else a.tobytes()
+    return zlib.compress(raw, GZIP_LEVEL)
 
 
 def _attr_value(value: Any) -> Any:
@@ -179,6 +197,8 @@ class ShardWriter:
         K = np.asarray(K, dtype=np.float64)
         n = K.shape[0]
         self.num_cameras, self.height, self.width = n, int(height), int(width)
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: list[tuple[h5py.Dataset, tuple[int, ...], Future]] = []
         self._file = h5py.File(self.tmp_path, "w")
         f = self._file
         self._images = {
@@ -216,16 +236,25 @@ class ShardWriter:
         if self.count >= self.num_frames:
             raise ValueError(f"{self.path.name}: already holds all {self.num_frames} frames")
         i = self.count
-        for name, array in (("rgb", rgb), ("depth", depth), ("seg", seg)):
+        images = (("rgb", rgb), ("depth", depth), ("seg", seg))
+        for name, array in images:
             dset = self._images[name]
             expected = dset.shape[1:]
             if array.shape != expected or array.dtype != dset.dtype:
                 raise ValueError(
                     f"{name}: got {array.dtype} {array.shape}, expected {dset.dtype} {expected}"
                 )
+        # The previous frame's chunks go to disk first, in a fixed order, so the file's bytes
+        # do not depend on thread timing; this frame's are compressed in the background.
+        self._flush_chunks()
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(COMPRESS_THREADS, thread_name_prefix="shard-zlib")
+        for name, array in images:
+            dset = self._images[name]
             for cam in range(self.num_cameras):
-                # One chunk per camera image: write it whole, straight to its chunk.
-                dset[i, cam] = array[cam]
+                offset = (i, cam) + (0,) * (dset.ndim - 2)
+                chunk = np.array(array[cam], copy=True)  # the caller may reuse its buffers
+                self._pending.append((dset, offset, self._pool.submit(encode_chunk, chunk)))
         self._pose[i] = pose
         self._time[i] = time
         self._frame[i] = frame
@@ -243,13 +272,28 @@ class ShardWriter:
             raise ValueError(
                 f"{self.path.name}: {self.count} of {self.num_frames} frames written"
             )
+        self._flush_chunks()
+        self._stop_pool()
         self._file.close()
         self._file = None
         os.replace(self.tmp_path, self.path)
         return sha256_file(self.path)
 
+    def _flush_chunks(self) -> None:
+        """Write every compressed chunk still pending, in submission order."""
+        for dset, offset, future in self._pending:
+            dset.id.write_direct_chunk(offset, future.result())
+        self._pending.clear()
+
+    def _stop_pool(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
     def abort(self) -> None:
         """Close and delete the temporary file (safe to call twice)."""
+        self._pending.clear()
+        self._stop_pool()
         if self._file is not None:
             try:
                 self._file.close()

@@ -59,3 +59,18 @@ def test_not_a_dataset_names_what_is_missing(tmp_path):
     with pytest.raises(DatasetError, match="missing dataset.json"):
         read_dataset_json(tmp_path)
     assert latest_dataset(tmp_path / "nothing") is None
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_background_compressed_chunks_equal_hdf5s_own_filters(tmp_path, dtype):
+    """ShardWriter compresses chunks itself; they must be the bytes HDF5's filters make."""
+    from simgen.shards import COMPRESSION, encode_chunk
+
+    rng = np.random.default_rng(0)
+    image = (rng.random((24, 32, 3)) * 200).astype(dtype)
+    with h5py.File(tmp_path / "x.h5", "w") as f:
+        d = f.create_dataset("x", (2, 24, 32, 3), dtype, chunks=(1, 24, 32, 3), **COMPRESSION)
+        d[0] = image
+        d.id.write_direct_chunk((1, 0, 0, 0), encode_chunk(image))
+        assert d.id.read_direct_chunk((0, 0, 0, 0))[1] == d.id.read_direct_chunk((1, 0, 0, 0))[1]
+        np.testing.assert_array_equal(d[1], image)
