@@ -133,3 +133,15 @@ def synthetic_dataset(tmp_path: Path):
         return write_synthetic_dataset(tmp_path / name, **kwargs)
 
     return make
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """One intra-op torch thread for a test module: on a small shared CPU, OpenMP's spinning
+    threads slow tiny models down many times over."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

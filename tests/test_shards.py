@@ -24,7 +24,7 @@ def test_synthetic_dataset_roundtrip(synthetic_dataset):
     d = synthetic_dataset(frames=5, frames_per_shard=2)
     meta = read_dataset_json(d)
     assert meta["frames"] == 5 and [s["frames"] for s in meta["shards"]] == [2, 2, 1]
-    for s, path in zip(meta["shards"], shard_paths(d)):
+    for s, path in zip(meta["shards"], shard_paths(d), strict=True):
         assert sha256_file(path) == s["sha256"]
         with h5py.File(path, "r") as f:
             assert f["rgb"].dtype == np.uint8 and f["rgb"].shape[1:] == (5, 24, 32, 3)

@@ -9,15 +9,7 @@ from train.data import FrameDataset, denormalize, open_datasets
 from train.losses import depth_loss, edge_aware_smoothness, seg_loss, smooth_l1_valid, total_loss
 from train.models import CollaborativeNet
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
-    down many times over."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_smooth_l1_ignores_invalid_pixels():

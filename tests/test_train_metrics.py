@@ -9,15 +9,7 @@ import torch
 
 from train.metrics import DEPTH_KEYS, ConfusionMatrix, DepthErrors, depth_errors
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
-    down many times over."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_perfect_depth():

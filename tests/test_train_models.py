@@ -19,15 +19,7 @@ from train.models.message import (
     softmax_incoming,
 )
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """One intra-op thread: on a small shared CPU, OpenMP's spinning threads slow tiny models
-    down many times over."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 # torchvision.models.mobilenet_v2().features, transcribed from torchvision's module tree:
 # "<key> conv <out> <in/groups> <kh> <kw>" is a Conv2d weight; "<key> bn <C>" a BatchNorm2d,
