@@ -57,6 +57,11 @@ METRICS: tuple[tuple[str, str, bool], ...] = (
 DATASET_LABELS: dict[str, str] = {
     "pose": "Industrial-pose", "circle": "Industrial-circle", "rotation": "Industrial-rotation",
 }
+#: One colour per model in every chart (matplotlib's tab10), so rows and reports compare.
+MODEL_COLOURS: dict[str, str] = {
+    "baseline": "tab:blue", "baseline-mp": "tab:orange", "mp-pose": "tab:green",
+    "mp-att": "tab:red", "mp": "tab:purple",
+}
 #: Marker files: a finished workspace step writes these last, atomically.
 WORKSPACE_JSON = "workspace.json"
 RESULT_JSON = "result.json"
@@ -671,7 +676,8 @@ def plot_metrics(axes_row, results: Mapping[RunSpec, RunResult], formation: str,
                 continue
             ys = [r.value(k, key) for k in NOISE_LEVELS]
             ys = [np.nan if y is None else y for y in ys]
-            ax.plot(NOISE_LEVELS, ys, marker="o", label=spec.model)
+            ax.plot(NOISE_LEVELS, ys, marker="o", label=spec.model,
+                    color=MODEL_COLOURS.get(spec.model))
         ax.set_xticks(NOISE_LEVELS)
         ax.set_xlabel("noisy cameras")
         ax.set_title(f"{title + ': ' if title else ''}{label}", fontsize=9)
