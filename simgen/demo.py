@@ -116,7 +116,8 @@ def main(args: argparse.Namespace) -> int:
     seconds = stages.elapsed()
     table = markdown_table([(DATASET_LABELS[FORMATION], s.model) for s in RUNS],
                            results_value(results))
-    header = report_header("demo" + (" --tiny" if args.tiny else ""), scale, seconds)
+    header = report_header("demo" + (" --tiny" if args.tiny else ""), scale, seconds,
+                           results)
     write_text_atomic(args.out / "table.md",
                       "# simgen demo\n\n" + header + "\n[k] = number of noisy cameras\n\n" + table)
     write_json_atomic(args.out / "results.json", results_document(ws, results, seconds))

@@ -332,9 +332,8 @@ def main(args: argparse.Namespace) -> int:
     stages.begin(f"overlap, tables, chart -> {out}")
     overlap = overlap_figures(ws)
     seconds = stages.elapsed()
-    header = report_header(f"experiment {args.name} --{scale.name}"
-                           if scale.name != "cpu" else f"experiment {args.name}",
-                           scale, seconds)
+    flag = {"tiny": " --tiny", "quick": " --quick", "paper": " --paper-scale"}.get(scale.name, "")
+    header = report_header(f"experiment {args.name}{flag}", scale, seconds, results)
     text = tables_markdown(results, overlap, header)
     write_text_atomic(out / "tables.md", text)
     doc = results_document(ws, results, seconds)

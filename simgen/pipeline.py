@@ -796,22 +796,32 @@ def qualitative_rows(fig, grid_rows, predictions: Mapping[int, Mapping[str, Pred
             ax.set_yticks([])
 
 
-def report_header(command: str, scale: Scale, seconds: float) -> str:
-    """Markdown lines: the command, the date, the machine, the scale, the wall time."""
+def report_header(command: str, scale: Scale, seconds: float,
+                  results: Mapping[RunSpec, RunResult]) -> str:
+    """Markdown lines: the command, the date, the machine, the scale, the times.
+
+    ``seconds`` is this invocation's wall time; a resumed workspace also reports the training
+    and evaluation time its runs recorded when they were made.
+    """
+    import torch
+
     m = machine_description()
     when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     hw = f"{m['cpu_count']} CPU cores" + (f", GPU {m['gpu']}" if m.get("gpu") else ", no GPU")
+    run_seconds = sum(sum(r.seconds.values()) for r in results.values())
     return (
         f"Command: `simgen {command}`  \n"
-        f"Date: {when}; machine: {m['platform']}, {hw}; simgen {__version__}, "
-        f"torch {m.get('torch_version', '?')}  \n"
+        f"Date: {when}; machine: {m['platform']}, {hw}, torch threads "
+        f"{torch.get_num_threads()}; simgen {__version__}, torch {m.get('torch_version', '?')}"
+        "  \n"
         f"Scale `{scale.name}`: {scale.frames} frames per formation at "
         f"{scale.height}x{scale.width} in {scale.num_shards} shards (split by shard: test = "
         f"the last {scale.test_fraction:.0%} of the trajectory); networks at "
         f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
         f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
-        f"per model; "
-        f"wall time {seconds / 60:.1f} min\n"
+        f"per model  \n"
+        f"Wall time of this invocation {seconds / 60:.1f} min; training and evaluation of the "
+        f"{len(results)} runs {run_seconds / 60:.1f} min as recorded by each run\n"
     )
 
 
