@@ -6,9 +6,12 @@ A frame is all cameras x (RGB + depth + segmentation). Measured, on one compiled
   per camera), no decoding, no writing;
 - ``fps_1``: the whole pipeline in one process (mocap update, passes, depth linearisation,
   segmentation lookup, compressed HDF5 writing), model build excluded;
-- ``overhead``: ``bare_fps / fps_1 - 1`` (target <= 0.15);
+- ``overhead``: ``bare_fps / fps_1 - 1`` (target <= 0.15), median of alternating rounds;
+- ``fps_1_one_thread``: the pipeline in a process with one llvmpipe thread, as each worker
+  runs (one process alone already spreads over about 1.5 cores);
 - ``fps_2``: ``--workers 2`` through ``render_dataset``, steady state (the time of a 2F-frame
-  run minus that of an F-frame run); ``speedup_2`` = fps_2 / fps_1 (target >= 1.6);
+  run minus that of an F-frame run); ``speedup_2`` = fps_2 / fps_1 (target >= 1.6), and
+  ``speedup_2_per_process`` = fps_2 / fps_1_one_thread;
 - ``rss_mb_short`` / ``rss_mb_long``: peak resident memory of a ``simgen render`` process for
   F and 3F frames (flat: frames are streamed to disk).
 
@@ -32,6 +35,9 @@ import numpy as np  # noqa: E402
 
 from simgen.formations import FormationConfig  # noqa: E402
 from simgen.render import FrameSource, RenderPlan, render_dataset  # noqa: E402
+
+#: Alternating rounds of bare passes and full pipeline; the figures are their medians.
+ROUNDS = 3
 
 
 def bare_passes(source: FrameSource, frames: int) -> float:
@@ -68,6 +74,20 @@ def pipeline(source: FrameSource, frames: int, out: Path) -> float:
     return frames / (time.perf_counter() - t0)
 
 
+def one_thread_fps(frames: int, height: int, width: int, out: Path) -> float:
+    """Pipeline frames/s of a fresh process with one llvmpipe thread (a worker's setting)."""
+    code = (
+        "import sys, time; sys.path.insert(0, 'bench'); from pathlib import Path; "
+        "from render import pipeline, FrameSource, RenderPlan, FormationConfig; "
+        f"plan = RenderPlan(FormationConfig(frames={frames}, height={height}, width={width}), "
+        f"{frames}, Path({str(out)!r})); s = FrameSource(plan); "
+        f"print(pipeline(s, {frames}, plan.out))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                          text=True, cwd=Path(__file__).resolve().parent.parent)
+    return float(done.stdout.split()[-1])
+
+
 def peak_rss_mb(frames: int, height: int, width: int, out: Path) -> float:
     """Peak RSS (MB) of one ``simgen render`` process (measured by a fresh parent)."""
     cmd = [sys.executable, "-m", "simgen", "render", "--frames", str(frames), "--height",
@@ -96,9 +116,19 @@ def main() -> None:
         source = FrameSource(plan)
         build_s = time.perf_counter() - t0
         bare_passes(source, 2)  # warm-up
-        bare = bare_passes(source, f)
-        fps_1 = pipeline(source, f, plan.out)
+        # Alternate the two measurements so that a change in machine load hits both alike.
+        bares, pipes = [], []
+        for _ in range(ROUNDS):
+            bares.append(bare_passes(source, f))
+            pipes.append(pipeline(source, f, plan.out))
+            (plan.out / "shard-00000.h5").unlink()
+        bare, fps_1 = float(np.median(bares)), float(np.median(pipes))
+        overhead = float(np.median(np.array(bares) / np.array(pipes))) - 1
         source.close()
+        # One llvmpipe thread, as each worker process runs: what one core does alone.
+        os.environ["LP_NUM_THREADS"] = "1"
+        fps_1_thread = one_thread_fps(f, args.height, args.width, tmp / "lp1")
+        del os.environ["LP_NUM_THREADS"]
 
         # Two workers, steady state: the difference of an F-frame and a 2F-frame run cancels
         # process start-up and the per-worker model build.
@@ -116,8 +146,10 @@ def main() -> None:
     figures = {
         "height": args.height, "width": args.width, "cameras": config.cameras, "frames": f,
         "build_s": round(build_s, 2), "bare_fps": round(bare, 2), "fps_1": round(fps_1, 2),
-        "overhead": round(bare / fps_1 - 1, 3), "fps_2": round(fps_2, 2),
-        "speedup_2": round(fps_2 / fps_1, 2), "rss_mb_short": round(rss_short, 1),
+        "overhead": round(overhead, 3), "fps_1_one_thread": round(fps_1_thread, 2),
+        "fps_2": round(fps_2, 2), "speedup_2": round(fps_2 / fps_1, 2),
+        "speedup_2_per_process": round(fps_2 / fps_1_thread, 2),
+        "rss_mb_short": round(rss_short, 1),
         "rss_mb_long": round(rss_long, 1), "cpus": os.cpu_count(),
         "loadavg_before": round(load_before, 2),
     }
