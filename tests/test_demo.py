@@ -18,23 +18,16 @@ from simgen.cli import main  # noqa: E402
 from simgen.errors import UsageError  # noqa: E402
 from simgen.pipeline import NOISE_LEVELS, TINY, Workspace  # noqa: E402
 
-torch = pytest.importorskip("torch")
+pytest.importorskip("torch")
 
 NUMBER = re.compile(r"^(\*\*|<u>)?\d+\.\d{4}(\*\*|</u>)?$")
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One torch thread: on a small shared CPU, OpenMP threads waiting on each other make
-    tiny networks several times slower."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
-def demo_dir(tmp_path_factory) -> Path:
+def demo_dir(tmp_path_factory, one_torch_thread) -> Path:
     out = tmp_path_factory.mktemp("demo") / "demo"
     assert main(["demo", "--tiny", "--out", str(out), "--no-progress"]) == 0
     return out

@@ -17,7 +17,7 @@ from simgen.cli import main  # noqa: E402
 from simgen.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
 from simgen.pipeline import NOISE_LEVELS, markdown_table  # noqa: E402
 
-torch = pytest.importorskip("torch")
+pytest.importorskip("torch")
 
 NUMBER = re.compile(r"^(\*\*|<u>)?\d+\.\d{4}(\*\*|</u>)?$")
 #: The interruption comes after this many runs have trained (the last of them not evaluated).
@@ -28,12 +28,7 @@ class Interrupted(RuntimeError):
     pass
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _fingerprint(paths: list[Path]) -> dict[Path, tuple[int, str]]:
@@ -42,12 +37,11 @@ def _fingerprint(paths: list[Path]) -> dict[Path, tuple[int, str]]:
 
 
 @pytest.fixture(scope="module")
-def experiment(tmp_path_factory) -> dict:
+def experiment(tmp_path_factory, one_torch_thread) -> dict:
     """Run the tiny experiment, interrupt it while its 4th run is being evaluated, then run it
     again to the end; record which runs the second invocation trained."""
     import train.api
 
-    torch.set_num_threads(1)
     out = tmp_path_factory.mktemp("exp") / "paper"
     real_train = train.api.train
     calls: list[tuple[str, bool]] = []
