@@ -67,3 +67,12 @@ def test_tiny_model_overfits_one_batch(synthetic_dataset):
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < 0.5 * losses[0], losses[::10]
+
+
+def test_depth_loss_in_units_of_the_depth_scale():
+    """An error of 30 m everywhere: smooth L1 29.5 in metres, 2.5 in units of 10 m."""
+    gt = torch.full((1, 2, 4, 4), 50.0)
+    pred = gt + 30.0
+    rgb = torch.zeros(1, 2, 3, 4, 4)
+    assert depth_loss(pred, gt, rgb, smooth_weight=0.0).item() == pytest.approx(29.5)
+    assert depth_loss(pred, gt, rgb, 0.0, depth_unit=10.0).item() == pytest.approx(2.5)

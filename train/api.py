@@ -153,7 +153,8 @@ class GroupMetrics:
 @torch.no_grad()
 def run_evaluation(model: torch.nn.Module, loader: Iterable, tasks: tuple[str, ...],
                    num_classes: int, smooth_weight: float, device: torch.device,
-                   progress: bool = False, desc: str = "eval") -> GroupMetrics:
+                   progress: bool = False, desc: str = "eval",
+                   depth_unit: float = 1.0) -> GroupMetrics:
     """Metrics and mean loss of ``model`` over ``loader`` (reduced over DDP processes)."""
     from tqdm import tqdm
 
@@ -162,7 +163,8 @@ def run_evaluation(model: torch.nn.Module, loader: Iterable, tasks: tuple[str, .
     for batch in tqdm(loader, desc=desc, disable=not progress, leave=False, dynamic_ncols=True):
         batch = _to(batch, device)
         out = model(batch["image"], batch["p_ij"], batch["adjacency"])
-        loss = total_loss(out, batch, denormalize(batch["image"]), smooth_weight)["loss"]
+        loss = total_loss(out, batch, denormalize(batch["image"]), smooth_weight,
+                          depth_unit)["loss"]
         n = batch["image"].shape[0]
         acc.loss_sum += float(loss) * n
         acc.frames += n
@@ -370,7 +372,7 @@ def _train(config, specs, out, rank, world, device, distributed, tqdm) -> Path:
             wait += time.perf_counter() - t_wait
             out_ = net(batch["image"], batch["p_ij"], batch["adjacency"])
             loss = total_loss(out_, batch, denormalize(batch["image"]),
-                              config.smooth_weight)["loss"]
+                              config.smooth_weight, config.depth_scale)["loss"]
             value = loss.detach().clone()
             if distributed:
                 dist.all_reduce(value)
@@ -396,7 +398,7 @@ def _train(config, specs, out, rank, world, device, distributed, tqdm) -> Path:
         val = None
         if val_loader is not None:
             acc = run_evaluation(model, val_loader, config.tasks, config.num_classes,
-                                 config.smooth_weight, device)
+                                 config.smooth_weight, device, depth_unit=config.depth_scale)
             val = _val_record(acc, class_names)
             record.update(val)
         score = record.get("val_loss", record["train_loss"])
@@ -482,7 +484,8 @@ def evaluate(
     model.to(dev)
     loader = _loader(dataset, batch_size or config.batch_size, workers, dev)
     acc = run_evaluation(model, loader, config.tasks, config.num_classes,
-                         config.smooth_weight, dev, progress=progress)
+                         config.smooth_weight, dev, progress=progress,
+                         depth_unit=config.depth_scale)
     result: dict[str, Any] = acc.result("all", ckpt["class_names"])
     for g in ("noisy", "clean"):
         result[g] = acc.result(g, ckpt["class_names"])

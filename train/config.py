@@ -66,7 +66,9 @@ class TrainConfig:
         comm_range: metres; keep only edges between robots closer than this (None = all).
         decoder_channels: output channels of the 5 transposed-conv stages.
         smooth_weight: alpha of the edge-aware smoothness term (eq. 11).
-        depth_scale: metres; the depth head outputs ``depth_scale * softplus(x)`` so a fresh
+        depth_scale: metres; the depth loss is measured in this unit (so it weighs like the
+            cross entropy under ``task="both"``), and the depth head outputs
+            ``depth_scale * softplus(x)`` so a fresh
             network starts in the scene's range instead of at 0.7 m.
         resize: (H, W) images are resized to, None = the datasets' native size.
         val_fraction: share of shards (trajectory segments) held out for validation.

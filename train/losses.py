@@ -53,15 +53,21 @@ def edge_aware_smoothness(depth: torch.Tensor, rgb: torch.Tensor) -> torch.Tenso
 
 
 def depth_loss(
-    pred: torch.Tensor, gt: torch.Tensor, rgb: torch.Tensor, smooth_weight: float
+    pred: torch.Tensor, gt: torch.Tensor, rgb: torch.Tensor, smooth_weight: float,
+    depth_unit: float = 1.0,
 ) -> torch.Tensor:
     """Eq. 11, mean over all robots of all frames.
+
+    The smooth L1 is taken on depths in units of ``depth_unit`` metres (the trainer passes
+    ``--depth-scale``, 10 m). In metres, a harbour's depths (20 m below the drone to 1 km at
+    the horizon) give an L1 of tens, which drowns the cross entropy (about 1-2) of ``--task
+    both`` and leaves segmentation at two or three classes; in 10 m units both are O(1).
 
     Shapes:
         pred, gt (B, N, H, W) metres, rgb (B, N, 3, H, W) in [0, 1] -> scalar.
     """
     p, g, x = pred.flatten(0, 1), gt.flatten(0, 1), rgb.flatten(0, 1)
-    per_robot = smooth_l1_valid(p, g)
+    per_robot = smooth_l1_valid(p / depth_unit, g / depth_unit)
     if smooth_weight:
         per_robot = per_robot + smooth_weight * edge_aware_smoothness(p, x)
     return per_robot.mean()
@@ -79,12 +85,13 @@ def seg_loss(logits: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
 
 def total_loss(
     outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], rgb: torch.Tensor,
-    smooth_weight: float,
+    smooth_weight: float, depth_unit: float = 1.0,
 ) -> dict[str, torch.Tensor]:
     """Losses of the heads present in ``outputs``, and their sum under ``"loss"``."""
     parts: dict[str, torch.Tensor] = {}
     if "depth" in outputs:
-        parts["depth_loss"] = depth_loss(outputs["depth"], batch["depth"], rgb, smooth_weight)
+        parts["depth_loss"] = depth_loss(outputs["depth"], batch["depth"], rgb, smooth_weight,
+                                         depth_unit)
     if "seg" in outputs:
         parts["seg_loss"] = seg_loss(outputs["seg"], batch["seg"])
     parts["loss"] = sum(parts.values())
