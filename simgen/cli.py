@@ -74,6 +74,13 @@ def _top_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _no_torch(command: str) -> int:
+    print(f"simgen {command}: error: torch is not installed; install the trainer with: "
+          "pip install torch==2.13.0 'simgen[train]' (scripts/setup.sh does this)",
+          file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -94,9 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as e:
         if e.name == "torch":
-            print(f"simgen {name}: error: {e.name} is not installed; "
-                  "install the trainer with: pip install 'simgen[train]'", file=sys.stderr)
-            return 2
+            return _no_torch(name)
         raise
     parser = argparse.ArgumentParser(
         prog=f"simgen {name}", description=help_text,
@@ -106,6 +111,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(rest)
     try:
         return int(getattr(module, main_name)(args) or 0)
+    except ModuleNotFoundError as e:
+        if e.name != "torch":
+            raise
+        return _no_torch(name)
     except UsageError as e:
         print(f"simgen {name}: error: {e}", file=sys.stderr)
         return 2
