@@ -248,3 +248,25 @@ def test_rotation_overlaps_less_than_circle(tmp_path, circle):
     render_dataset(small_plan(rotation, formation="rotation", frames=1, per_shard=1),
                    progress=False)
     assert shared_ground_fraction(rotation) < shared_ground_fraction(circle)
+
+
+def test_backend_error_names_both_backends(monkeypatch):
+    import simgen.render as render
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)  # restored afterwards too
+    monkeypatch.delitem(sys.modules, "mujoco")  # as in a fresh process (restored afterwards)
+    monkeypatch.setattr(render, "_probe_backend", lambda name: f"no {name} here")
+    with pytest.raises(render.RenderError, match=r"MUJOCO_GL=egl failed \(no egl here\); "
+                                                 r"MUJOCO_GL=osmesa failed \(no osmesa here\)"):
+        render.select_gl_backend()
+    monkeypatch.setattr(render, "_probe_backend", lambda name: None if name == "osmesa" else "x")
+    assert render.select_gl_backend() == "osmesa" and os.environ["MUJOCO_GL"] == "osmesa"
+
+
+def test_users_backend_wins(monkeypatch):
+    import simgen.render as render
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    monkeypatch.setattr(render, "_probe_backend", lambda name: pytest.fail("probed"))
+    assert render.select_gl_backend() == "egl"
