@@ -21,7 +21,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -516,8 +516,13 @@ def render_dataset(
     existing = [out / shard_name(i) for i in mine if (out / shard_name(i)).exists()]
     has_json = (out / DATASET_JSON).exists()
     if force and out.is_dir():
-        for p in [*out.glob(SHARD_GLOB), *out.glob(".shard-*" + PARTIAL_SUFFIX)]:
-            p.unlink()
+        if num_shards > 1:  # a slice clears only its own shards: others may be writing theirs
+            victims = [p for i in mine for p in (out / shard_name(i),
+                                                 partial_path(out / shard_name(i)))]
+        else:
+            victims = [*out.glob(SHARD_GLOB), *out.glob(".shard-*" + PARTIAL_SUFFIX)]
+        for p in victims:
+            p.unlink(missing_ok=True)
         (out / DATASET_JSON).unlink(missing_ok=True)
     elif not resume and (has_json or existing):
         what = "a dataset" if has_json else f"{len(existing)} shard(s) of an interrupted render"
@@ -582,8 +587,6 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
             for f in futures:
                 f.cancel()
             raise
-    for f in as_completed(futures):
-        f.result()
 
 
 def _finish_dataset(plan: RenderPlan) -> dict | None:

@@ -270,3 +270,12 @@ def test_users_backend_wins(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "egl")
     monkeypatch.setattr(render, "_probe_backend", lambda name: pytest.fail("probed"))
     assert render.select_gl_backend() == "egl"
+
+
+def test_force_on_a_slice_keeps_the_other_slices_shards(tmp_path):
+    out = tmp_path / "sliced"
+    render_dataset(small_plan(out), shard_index=1, num_shards=2, progress=False)
+    other = sha256_file(out / "shard-00001.h5")
+    render_dataset(small_plan(out), shard_index=0, num_shards=2, force=True, progress=False)
+    assert sha256_file(out / "shard-00001.h5") == other
+    assert read_dataset_json(out)["frames"] == 4
