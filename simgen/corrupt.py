@@ -47,6 +47,8 @@ from simgen.shards import (
     DATASET_JSON,
     PARTIAL_SUFFIX,
     SHARD_GLOB,
+    encode_chunk,
+    has_standard_image_layout,
     latest_dataset,
     partial_path,
     read_dataset_json,
@@ -371,9 +373,13 @@ class _FrameTask(NamedTuple):
 class _FrameResult(NamedTuple):
     codes: np.ndarray  # (N,) uint8
     severities: np.ndarray  # (N,) uint8
-    images: dict[int, np.ndarray]  # camera -> (H, W, 3) uint8 corrupted image
+    # camera -> corrupted image: (H, W, 3) uint8, or its chunk already compressed as the
+    # shard's filters would (workers compress, so the writing process only copies bytes)
+    images: dict[int, np.ndarray | bytes]
 
 
+#: Frames handed to a worker per message.
+IMAP_CHUNK = 4
 #: Clean shards opened read-only by this process, by path.
 _INPUTS: dict[str, h5py.File] = {}
 
@@ -393,8 +399,9 @@ def _corrupt_frame(task: _FrameTask) -> _FrameResult:
     """Plan one frame and corrupt its perturbed cameras (reads the clean shard)."""
     plans = plan_frame(task.settings, task.shard_index, task.frame, task.num_cameras)
     rgb = _open_input(task.path)["rgb"]
+    encode = encode_chunk if has_standard_image_layout(rgb) else (lambda image: image)
     images = {
-        camera: apply_plan(rgb[task.local_frame, camera], plan)
+        camera: encode(apply_plan(rgb[task.local_frame, camera], plan))
         for camera, plan in enumerate(plans)
         if plan.code
     }
@@ -425,7 +432,8 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
         return
     context = multiprocessing.get_context("spawn")
     with context.Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
-        yield pool.imap(_corrupt_frame, tasks)  # leaving the block terminates the workers
+        # Several frames per message: fewer round trips between the processes.
+        yield pool.imap(_corrupt_frame, tasks, chunksize=IMAP_CHUNK)  # block exit ends workers
 
 
 # ---------------------------------------------------------------------------------------------
@@ -484,8 +492,11 @@ class _CorruptedShardWriter:
         """Store local frame ``frame``: perturbed images, clean chunks, masks and codes."""
         src_rgb = self._src["rgb"]
         for camera in range(src_rgb.shape[1]):
-            if camera in result.images:
-                self._rgb[frame, camera] = result.images[camera]
+            image = result.images.get(camera)
+            if isinstance(image, bytes):  # compressed by the worker, as the filters would
+                self._rgb.id.write_direct_chunk((frame, camera, 0, 0, 0), image)
+            elif image is not None:
+                self._rgb[frame, camera] = image
             elif self._raw_chunks:
                 # The clean camera's compressed chunk, byte for byte.
                 offset = (frame, camera, 0, 0, 0)

@@ -129,6 +129,19 @@ def encode_chunk(array: np.ndarray) -> bytes:
     return zlib.compress(raw, GZIP_LEVEL)
 
 
+def has_standard_image_layout(dset: h5py.Dataset) -> bool:
+    """True if ``dset`` is chunked one image per chunk with exactly :data:`COMPRESSION`'s
+    filters, so :func:`encode_chunk` output can be written to it raw."""
+    return (
+        dset.chunks == (1, 1, *dset.shape[2:])
+        and dset.compression == "gzip"
+        and dset.compression_opts == GZIP_LEVEL
+        and bool(dset.shuffle)
+        and not dset.fletcher32
+        and dset.scaleoffset is None
+    )
+
+
 def _attr_value(value: Any) -> Any:
     """HDF5 attributes hold scalars and strings; lists and dicts are stored as JSON."""
     if isinstance(value, (list, tuple, dict)):
