@@ -537,17 +537,18 @@ def render_dataset(
     total = sum(len(plan.shard_frames(i)) for i in todo)
     bar = tqdm(total=total, unit="frame", desc=f"render {out}", disable=not progress,
                dynamic_ncols=True)
+    hashes: dict[int, str] = {}  # shard index -> sha256 computed when it was finalized
     try:
         if workers == 1 or len(todo) <= 1:
             source = FrameSource(plan) if todo else None
             try:
                 for i in todo:
-                    render_shard(source, i, tick=bar.update)
+                    hashes[i] = render_shard(source, i, tick=bar.update)["sha256"]
             finally:
                 if source is not None:
                     source.close()
         else:
-            _render_in_workers(plan, todo, min(workers, len(todo)), bar)
+            hashes = _render_in_workers(plan, todo, min(workers, len(todo)), bar)
     except BaseException:
         _remove_partials(out, todo)
         if created and not any(out.iterdir()):
@@ -555,25 +556,27 @@ def render_dataset(
         raise
     finally:
         bar.close()
-    return _finish_dataset(plan)
+    return _finish_dataset(plan, hashes)
 
 
-def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> None:
+def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> dict[int, str]:
+    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index."""
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")  # forking after a GL context exists hangs
     queue = ctx.Queue()
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(plan, queue, True)) as pool:
-        futures = [pool.submit(_worker_render, i) for i in todo]
+        futures = {pool.submit(_worker_render, i): i for i in todo}
         pending = set(futures)
+        hashes: dict[int, str] = {}
         try:
             while pending:
                 while not queue.empty():
                     bar.update(queue.get())
                 done = {f for f in pending if f.done()}
                 for f in done:
-                    f.result()  # re-raises a worker's exception
+                    hashes[futures[f]] = f.result()["sha256"]  # re-raises a worker's error
                 pending -= done
                 time.sleep(0.05)
             while not queue.empty():
@@ -587,17 +590,22 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
             for f in futures:
                 f.cancel()
             raise
+    return hashes
 
 
-def _finish_dataset(plan: RenderPlan) -> dict | None:
-    """Write ``dataset.json`` if every shard is complete; return it (None if not yet)."""
+def _finish_dataset(plan: RenderPlan, hashes: dict[int, str]) -> dict | None:
+    """Write ``dataset.json`` if every shard is complete; return it (None if not yet).
+
+    ``hashes`` holds the sha256 of the shards this process just wrote; only the others (kept
+    by ``--resume``, or written by other slices) are read again to hash them.
+    """
     shards = []
     for i in range(plan.num_shards):
         path = plan.out / shard_name(i)
         if not path.exists():
             return None
         shards.append({"file": path.name, "frames": len(plan.shard_frames(i)),
-                       "sha256": sha256_file(path)})
+                       "sha256": hashes.get(i) or sha256_file(path)})
     f = plan.formation
     meta = {
         "formation": f.formation, "seed": f.seed, "num_cameras": f.cameras,
@@ -643,7 +651,7 @@ def main(args: argparse.Namespace) -> int:
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params)
     try:
-        select_gl_backend()
+        select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()
         meta = render_dataset(plan, workers=args.workers, shard_index=args.shard_index,
                               num_shards=args.num_shards, resume=args.resume, force=args.force,
