@@ -32,6 +32,7 @@ from simgen.pipeline import (
     Workspace,
     add_common_arguments,
     check_split,
+    job_threads,
     markdown_table,
     new_figure,
     plot_metrics,
@@ -104,7 +105,8 @@ def main(args: argparse.Namespace) -> int:
     stages.say(f"simgen demo ({scale.budget}) in {args.out}: render, corrupt, train baseline "
                "and mp-pose, test, report")
     prepare_datasets(ws, (FORMATION,), stages, progress)
-    results = run_all(ws, RUNS, stages, args.device, progress)
+    results = run_all(ws, RUNS, stages, args.device, progress, jobs=args.jobs,
+                      threads=job_threads(args))
 
     stages.begin(f"predict one test frame per noise level and draw {args.out / 'report.png'}")
     predictions = {

@@ -38,6 +38,7 @@ from simgen.pipeline import (
     add_common_arguments,
     chart,
     check_split,
+    job_threads,
     markdown_table,
     prepare_datasets,
     report_header,
@@ -328,7 +329,8 @@ def main(args: argparse.Namespace) -> int:
                "kept, so an interrupted experiment continues where it stopped")
     prepare_datasets(ws, FORMATIONS, stages, progress)
     weights = getattr(args, "encoder_weights", None)
-    results = run_all(ws, RUNS, stages, args.device, progress, weights)
+    results = run_all(ws, RUNS, stages, args.device, progress, weights, jobs=args.jobs,
+                      threads=job_threads(args))
     stages.begin(f"overlap, tables, chart -> {out}")
     overlap = overlap_figures(ws)
     seconds = stages.elapsed()

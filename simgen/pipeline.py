@@ -241,6 +241,11 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CPU threads of torch; without it torch's choice (one per core); "
                              "on a machine busy with other jobs, 1 is often several times "
                              "faster (OpenMP threads wait on each other)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="training runs at once, each in its own process (default 1); "
+                             "on a CPU, --jobs 2 on two cores finishes sooner than one run "
+                             "with two threads; each job gets --threads threads (default: "
+                             "the cores divided among the jobs)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of rendering, corruption and training")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -270,6 +275,18 @@ def setup(args: argparse.Namespace) -> None:
         import torch
 
         torch.set_num_threads(threads)
+    jobs = getattr(args, "jobs", 1)
+    if jobs < 1:
+        raise UsageError(f"--jobs {jobs} must be at least 1")
+
+
+def job_threads(args: argparse.Namespace) -> int:
+    """Torch threads of each training job: ``--threads``, else the cores divided among
+    ``--jobs`` (at least one)."""
+    threads = getattr(args, "threads", None)
+    if threads is not None:
+        return threads
+    return max(1, (os.cpu_count() or 1) // max(1, getattr(args, "jobs", 1)))
 
 
 
@@ -548,21 +565,70 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     return result, True
 
 
+def _run_line(ws: Workspace, spec: RunSpec) -> str:
+    levels = ",".join(map(str, spec.train_levels))
+    return (f"train {spec.model} on {spec.formation} (noisy cameras {levels}), then test at "
+            f"{', '.join(map(str, NOISE_LEVELS))} noisy -> {ws.run_dir(spec)}")
+
+
+def _result_line(result: RunResult, made: bool) -> str:
+    summary = "; ".join(
+        f"{k} noisy: abs_rel {fmt(result.value(k, 'abs_rel'))} "
+        f"mIoU {fmt(result.value(k, 'miou'))}" for k in NOISE_LEVELS)
+    return f"{'done' if made else 'finished earlier; kept'}: {summary}"
+
+
+def _run_job(ws: Workspace, spec: RunSpec, device: str, encoder_weights: str | None,
+             threads: int) -> tuple[RunResult, bool]:
+    """:func:`ensure_run` in a worker process of ``run_all(jobs > 1)``."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return ensure_run(ws, spec, device, False, encoder_weights)
+
+
 def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str,
-            progress: bool, encoder_weights: str | None = None) -> dict[RunSpec, RunResult]:
-    """:func:`ensure_run` of every spec, one stage each; prints each run's test metrics."""
-    results = {}
-    for spec in specs:
-        levels = ",".join(map(str, spec.train_levels))
-        stages.begin(f"train {spec.model} on {spec.formation} (noisy cameras {levels}), then "
-                     f"test at {', '.join(map(str, NOISE_LEVELS))} noisy -> {ws.run_dir(spec)}")
-        result, made = ensure_run(ws, spec, device, progress, encoder_weights)
-        results[spec] = result
-        summary = "; ".join(
-            f"{k} noisy: abs_rel {fmt(result.value(k, 'abs_rel'))} "
-            f"mIoU {fmt(result.value(k, 'miou'))}" for k in NOISE_LEVELS)
-        stages.say(f"  {'done' if made else 'finished earlier; kept'}: {summary}")
-    return results
+            progress: bool, encoder_weights: str | None = None, jobs: int = 1,
+            threads: int = 1) -> dict[RunSpec, RunResult]:
+    """:func:`ensure_run` of every spec, one stage each; prints each run's test metrics.
+
+    With ``jobs > 1`` that many runs train at once, each in a spawned process with ``threads``
+    torch threads and no progress bar; a line marks each start and end. Runs are independent
+    (own folder, own seed), so the results are those of ``jobs = 1``.
+    """
+    results: dict[RunSpec, RunResult] = {}
+    if jobs <= 1:
+        for spec in specs:
+            stages.begin(_run_line(ws, spec))
+            result, made = ensure_run(ws, spec, device, progress, encoder_weights)
+            results[spec] = result
+            stages.say(f"  {_result_line(result, made)}")
+        return results
+
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    todo = list(specs)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        running: dict[Any, RunSpec] = {}
+        try:
+            while todo or running:
+                while todo and len(running) < jobs:
+                    spec = todo.pop(0)
+                    stages.begin(f"{_run_line(ws, spec)} (job started)")
+                    future = pool.submit(_run_job, ws, spec, device, encoder_weights, threads)
+                    running[future] = spec
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    spec = running.pop(future)
+                    result, made = future.result()
+                    results[spec] = result
+                    stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
+        except BaseException:
+            for future in running:
+                future.cancel()
+            raise
+    return {spec: results[spec] for spec in specs}
 
 
 # ---------------------------------------------------------------------------------------------

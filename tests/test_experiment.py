@@ -155,3 +155,32 @@ def test_unknown_experiment_is_rejected(capsys) -> None:
         main(["experiment", "table3", "--tiny"])
     assert e.value.code == 2
     assert "invalid choice: 'table3'" in capsys.readouterr().err
+
+
+def test_jobs_give_the_same_numbers_as_one_run_at_a_time(experiment: dict, tmp_path) -> None:
+    out = tmp_path / "jobs"
+    args = ["experiment", "paper", "--tiny", "--out", str(out), "--no-progress", "--jobs", "2",
+            "--threads", "1"]
+    assert main(args) == 0
+
+    def metrics(root: Path) -> dict:
+        runs = json.loads((root / "results.json").read_text())["runs"]
+        return {(r["formation"], r["model"]): r["metrics"] for r in runs}
+
+    # The same runs to float rounding (another process may sum in another order).
+    ours, theirs = metrics(out), metrics(experiment["out"])
+    assert ours.keys() == theirs.keys()
+    for key, levels in ours.items():
+        for k, m in levels.items():
+            for name in ("abs_rel", "sq_rel", "rmse", "miou"):
+                assert m[name] == pytest.approx(theirs[key][k][name], rel=1e-6), (key, k, name)
+    assert [line for line in (out / "tables.md").read_text().splitlines() if "| " in line] == \
+        [line for line in (experiment["out"] / "tables.md").read_text().splitlines()
+         if "| " in line]
+
+
+def test_bad_jobs_is_a_usage_error(tmp_path: Path, capsys) -> None:
+    assert main(["experiment", "paper", "--tiny", "--out", str(tmp_path / "e"),
+                 "--jobs", "0"]) == 2
+    assert "--jobs 0 must be at least 1" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
