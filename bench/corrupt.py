@@ -35,6 +35,7 @@ from simgen import _imagecorruptions_compat as compat
 from simgen.corrupt import (
     LIBRARY_CORRUPTIONS,
     CorruptSettings,
+    _init_worker,
     _legacy_state,
     apply_plan,
     corrupt_dataset,
@@ -138,6 +139,34 @@ def cpu_parallel_ceiling() -> float:
     return round(serial / parallel, 2)
 
 
+def _corrupt_images(frames: range) -> float:
+    """Seconds to corrupt the noisy cameras of ``frames`` as a --noisy 2 run does, without any
+    file I/O."""
+    image = _image()
+    settings = CorruptSettings(noisy=2, seed=0)
+    start = time.perf_counter()
+    for frame in frames:
+        for plan in plan_frame(settings, 0, frame, 2):
+            apply_plan(image, plan)
+    return time.perf_counter() - start
+
+
+def corruption_parallel_ceiling(frames: int) -> float:
+    """Speed-up of 2 processes over 1 on the corruptions alone (the same images, no files, no
+    messages; one OpenCV thread per process, as in simgen's workers): what the machine allows
+    for this work, which is memory-heavy numpy and OpenCV."""
+    with multiprocessing.get_context("spawn").Pool(2, initializer=_init_worker) as pool:
+        pool.map(_corrupt_images, [range(2), range(2)], chunksize=1)  # start-up, imports
+        start = time.perf_counter()
+        pool.map(_corrupt_images, [range(frames)])
+        serial = time.perf_counter() - start
+        half = frames // 2
+        start = time.perf_counter()
+        pool.map(_corrupt_images, [range(half), range(half, frames)], chunksize=1)
+        parallel = time.perf_counter() - start
+    return round(serial / parallel, 2)
+
+
 def whole_run(frames: int, frames_per_shard: int) -> dict[str, float]:
     """Corrupted images per second of a --noisy 2 run with 1 and 2 workers."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -160,8 +189,10 @@ def whole_run(frames: int, frames_per_shard: int) -> dict[str, float]:
     figures["speedup_2_vs_1"] = round(figures["images_per_s_2_workers"]
                                       / figures["images_per_s_1_worker"], 2)
     figures["cpu_parallel_ceiling_2_vs_1"] = cpu_parallel_ceiling()
-    print(f"  speed-up {figures['speedup_2_vs_1']}x; a pure-Python loop gets "
-          f"{figures['cpu_parallel_ceiling_2_vs_1']}x on this machine now", file=sys.stderr)
+    figures["corruption_parallel_ceiling_2_vs_1"] = corruption_parallel_ceiling(frames)
+    print(f"  speed-up {figures['speedup_2_vs_1']}x; on this machine now a pure-Python loop "
+          f"gets {figures['cpu_parallel_ceiling_2_vs_1']}x and the corruptions alone (no "
+          f"files) {figures['corruption_parallel_ceiling_2_vs_1']}x", file=sys.stderr)
     return figures
 
 

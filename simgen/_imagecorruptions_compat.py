@@ -61,6 +61,27 @@ _STATE: contextvars.ContextVar[np.random.RandomState | None] = contextvars.Conte
 )
 
 
+#: The corruptions of 1.1.2 that draw no random numbers: their output depends on the image and
+#: the severity only, so a call needs no seeded state (tests run each with
+#: :data:`NO_RANDOMNESS` and every other corruption fails with it).
+DRAWS_NOTHING: frozenset[str] = frozenset({
+    "defocus_blur", "zoom_blur", "gaussian_blur", "brightness", "contrast", "saturate",
+    "pixelate", "jpeg_compression",
+})
+
+
+class _NoRandomness:
+    """The random state of a :data:`DRAWS_NOTHING` call: any draw from it is an error, so a
+    corruption that does draw can never take an unseeded, history-dependent stream."""
+
+    def __getattr__(self, name: str) -> Any:
+        raise RuntimeError(f"imagecorruptions drew np.random.{name} in a corruption that simgen "
+                           "lists as drawing nothing (DRAWS_NOTHING)")
+
+
+NO_RANDOMNESS: Any = _NoRandomness()
+
+
 class LibraryMissingError(ImportError):
     """imagecorruptions is not installed (the message says how to install it)."""
 
@@ -267,7 +288,8 @@ def corrupt(
         name: one of :func:`corruption_names`.
         severity: 1..5.
         random_state: the random state the library draws from (``np.random.RandomState(s)``
-            reproduces ``np.random.seed(s)`` on the original stack).
+            reproduces ``np.random.seed(s)`` on the original stack); :data:`NO_RANDOMNESS`
+            for a corruption in :data:`DRAWS_NOTHING`.
 
     Returns:
         (H, W, 3) uint8, the corrupted image.

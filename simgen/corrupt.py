@@ -220,7 +220,9 @@ def corrupt_image(
         severity: 1..5.
         rng: a Generator (a RandomState is seeded from it), or a RandomState the library draws
             from directly: ``np.random.RandomState(s)`` gives what ``np.random.seed(s)``
-            followed by ``imagecorruptions.corrupt`` gave on its original stack.
+            followed by ``imagecorruptions.corrupt`` gave on its original stack. Not used
+            (nor drawn from) by the corruptions that draw nothing
+            (:data:`~simgen._imagecorruptions_compat.DRAWS_NOTHING`, e.g. pixelate).
 
     Returns:
         (H, W, 3) uint8, the corrupted image. numpy's global random state is not touched.
@@ -237,7 +239,9 @@ def corrupt_image(
         raise ValueError(f"unknown corruption {name!r}; valid: {', '.join(LIBRARY_CORRUPTIONS)}")
     if severity not in SEVERITIES:
         raise ValueError(f"severity {severity}: must be 1..5")
-    if isinstance(rng, np.random.RandomState):
+    if name in compat.DRAWS_NOTHING:  # nothing to seed (and ``rng`` is not drawn from)
+        state = compat.NO_RANDOMNESS
+    elif isinstance(rng, np.random.RandomState):
         state = rng
     else:
         state = _legacy_state(rng.integers(0, 2**32, size=NOISE_SEED_WORDS, dtype=np.uint32))
@@ -353,8 +357,9 @@ def apply_plan(image: np.ndarray, plan: CameraPlan) -> np.ndarray:
         return image
     if plan.code == CORRUPTION_CODE[AIRSIM_CORRUPTION]:
         return airsim_map_corruption(image, plan.kernel, np.random.default_rng(plan.noise))
-    state = _legacy_state(plan.noise)
-    return corrupt_image(image, CORRUPTION_NAMES[plan.code], plan.severity, state)
+    name = CORRUPTION_NAMES[plan.code]
+    state = compat.NO_RANDOMNESS if name in compat.DRAWS_NOTHING else _legacy_state(plan.noise)
+    return corrupt_image(image, name, plan.severity, state)
 
 
 # ---------------------------------------------------------------------------------------------

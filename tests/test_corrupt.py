@@ -572,3 +572,22 @@ def test_cli_rejects_a_shard_missing_datasets(synthetic_dataset, tmp_path, capsy
     (broken / "dataset.json").write_text(json.dumps(meta))
     _bad([str(broken), "--noisy", "1"], capsys, "not a simgen shard: missing depth, seg")
     assert not (tmp_path / "broken-noisy1").exists()
+
+
+@pytest.mark.parametrize("name", compat.corruption_names())
+def test_draws_nothing_is_exactly_the_corruptions_without_randomness(name):
+    # A corruption listed as drawing nothing runs without any random state and gives what it
+    # gives with a seeded one; every other corruption fails without one, so the list is exact.
+    image = _image((64, 80))
+    if name in compat.DRAWS_NOTHING:
+        out = compat.corrupt(image, name, 3, compat.NO_RANDOMNESS)
+        np.testing.assert_array_equal(out, compat.corrupt(image, name, 3,
+                                                          np.random.RandomState(7)))
+        a = corrupt_image(image, name, 3, np.random.default_rng(1))
+        np.testing.assert_array_equal(a, corrupt_image(image, name, 3, np.random.default_rng(2)))
+        np.testing.assert_array_equal(a, out)
+    else:
+        call = compat.glass_blur if name == "glass_blur" else \
+            (lambda *a: compat.corrupt(image, name, *a[1:]))
+        with pytest.raises(RuntimeError, match="drew np.random"):
+            call(image, 3, compat.NO_RANDOMNESS)
