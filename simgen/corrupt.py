@@ -486,10 +486,9 @@ class _CorruptedShardWriter:
             dst.attrs[key] = value
         write_attrs(dst, attrs)
         frames, cameras = src["rgb"].shape[:2]
-        masks = {"shape": (frames, cameras), "track_times": False}  # (F, N); no timestamps
-        self._noisy = dst.create_dataset("noisy", dtype=bool, **masks)
-        self._codes = dst.create_dataset("corruption", dtype=np.uint8, **masks)
-        self._severity = dst.create_dataset("severity", dtype=np.uint8, **masks)
+        # (F, N) codes and severities, kept here and written once on finalize
+        self._codes = np.zeros((frames, cameras), dtype=np.uint8)
+        self._severity = np.zeros((frames, cameras), dtype=np.uint8)
         self._written = np.zeros(frames, dtype=bool)
         self._raw_chunks = src["rgb"].chunks == (1, 1, *src["rgb"].shape[2:])
 
@@ -509,7 +508,6 @@ class _CorruptedShardWriter:
                 self._rgb.id.write_direct_chunk(offset, chunk, mask)
             else:
                 self._rgb[frame, camera] = src_rgb[frame, camera]
-        self._noisy[frame] = result.codes > 0
         self._codes[frame] = result.codes
         self._severity[frame] = result.severities
         self._written[frame] = True
@@ -519,6 +517,9 @@ class _CorruptedShardWriter:
         if not self._written.all():
             missing = np.flatnonzero(~self._written)
             raise RuntimeError(f"{self.path.name}: frames {missing.tolist()} not written")
+        for name, values in (("noisy", self._codes > 0), ("corruption", self._codes),
+                             ("severity", self._severity)):
+            self._dst.create_dataset(name, data=values, track_times=False)  # no timestamps
         self._close()
         os.replace(self.tmp_path, self.path)
         return sha256_file(self.path)
