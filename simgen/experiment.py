@@ -13,7 +13,8 @@ and 2 noisy cameras with Abs Rel, Sq Rel, RMSE (depth) and mIoU (segmentation).
 Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md`` (both tables in
 the paper's layout, the paper's numbers beside ours, the formations' overlap, and the paper's
 claims checked on our numbers and on the paper's), ``results.json`` (every number with its
-config), ``chart.png``, and ``data/`` and ``runs/``. Rerunning the command skips what is
+config), ``chart.png``, ``curves.png`` (training and validation curves), and ``data/`` and
+``runs/``. Rerunning the command skips what is
 finished (see :mod:`simgen.pipeline`).
 """
 
@@ -39,6 +40,7 @@ from simgen.pipeline import (
     chart,
     check_split,
     job_threads,
+    learning_curves,
     markdown_table,
     prepare_datasets,
     report_header,
@@ -122,7 +124,7 @@ SCALES: dict[str, Scale] = {
         budget="hours on one GPU",
     ),
 }
-OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png")
+OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png", "curves.png")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -342,9 +344,9 @@ def main(args: argparse.Namespace) -> int:
     doc.update(overlap=overlap, paper=paper_json())
     write_json_atomic(out / "results.json", doc)
     chart(results, FORMATIONS, out / "chart.png")
+    learning_curves(results, FORMATIONS, out / "curves.png")
     print(text)
-    print(f"wrote {out / 'tables.md'}, {out / 'results.json'}, {out / 'chart.png'} "
-          f"in {seconds / 60:.1f} min")
+    print(f"wrote {', '.join(str(out / name) for name in OUTPUTS)} in {seconds / 60:.1f} min")
     return 0
 
 

@@ -762,6 +762,47 @@ def chart(results: Mapping[RunSpec, RunResult], formations: Sequence[str], path:
     save_figure(fig, path)
 
 
+#: Validation curves of :func:`learning_curves`: (metrics.jsonl key, heading).
+CURVES: tuple[tuple[str, str], ...] = (
+    ("train_loss", "training loss"), ("val_loss", "validation loss"),
+    ("val_abs_rel", "validation Abs Rel"), ("val_miou", "validation mIoU"),
+)
+
+
+def read_curves(run_dir: Path) -> list[dict[str, Any]]:
+    """The per-epoch records of a run's ``metrics.jsonl`` (empty when there is none)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def learning_curves(results: Mapping[RunSpec, RunResult], formations: Sequence[str],
+                    path: Path) -> None:
+    """``curves.png``: per formation (row) training and validation curves over optimiser
+    steps, a line per model: whether a run had converged when it stopped, at a glance."""
+    fig = new_figure(4 * 300, 260 * len(formations) + 40)
+    axes = fig.subplots(len(formations), len(CURVES), squeeze=False)
+    for row, formation in zip(axes, formations, strict=True):
+        for ax, (key, label) in zip(row, CURVES, strict=True):
+            for spec, r in results.items():
+                if spec.formation != formation:
+                    continue
+                records = read_curves(r.directory)
+                per_epoch = r.config.get("steps_per_epoch") or 1
+                steps = [rec["epoch"] * per_epoch for rec in records if key in rec]
+                values = [rec[key] for rec in records if key in rec]
+                ax.plot(steps, values, label=spec.model, color=MODEL_COLOURS.get(spec.model),
+                        marker="o", markersize=2)
+            ax.set_xlabel("optimiser steps")
+            ax.set_title(f"{DATASET_LABELS.get(formation, formation)}: {label}", fontsize=9)
+            ax.grid(alpha=0.3)
+        if row[-1].get_legend_handles_labels()[0]:
+            row[-1].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 @dataclass
 class Prediction:
     """One test frame through one model, all robots.

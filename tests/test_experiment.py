@@ -123,6 +123,7 @@ def test_tables_have_every_cell(experiment: dict) -> None:
     assert all(0 <= o["overlap_ratio"] <= 1 for o in results["overlap"].values())
     assert results["scale"]["name"] == "tiny" and results["machine"]["cpu_count"]
     assert (out / "chart.png").stat().st_size > 10_000
+    assert (out / "curves.png").stat().st_size > 10_000
 
 
 def test_markdown_table_bold_best_underline_second() -> None:
