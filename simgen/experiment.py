@@ -14,8 +14,7 @@ Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md`` (bot
 the paper's layout, the paper's numbers beside ours, the formations' overlap, and the paper's
 claims checked on our numbers and on the paper's), ``results.json`` (every number with its
 config), ``chart.png``, ``curves.png`` (training and validation curves), and ``data/`` and
-``runs/``. Rerunning the command skips what is
-finished (see :mod:`simgen.pipeline`).
+``runs/``. Rerunning the command skips what is finished (see :mod:`simgen.pipeline`).
 """
 
 from __future__ import annotations
