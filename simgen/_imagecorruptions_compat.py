@@ -246,6 +246,13 @@ def _gaussian_accepting_multichannel(gaussian: Callable[..., np.ndarray]) -> Cal
 # Loading
 
 
+def check_installed() -> None:
+    """Raise :class:`LibraryMissingError` (saying how to install it) if the package is absent;
+    imports nothing."""
+    if importlib.util.find_spec(LIBRARY) is None:
+        raise LibraryMissingError(f"{LIBRARY} is not installed; install it with: {INSTALL_HINT}")
+
+
 @functools.cache
 def load() -> types.ModuleType:
     """Import imagecorruptions with its imports provided and its calls translated.
@@ -256,8 +263,7 @@ def load() -> types.ModuleType:
     Raises:
         LibraryMissingError: if the package is not installed.
     """
-    if importlib.util.find_spec(LIBRARY) is None:
-        raise LibraryMissingError(f"{LIBRARY} is not installed; install it with: {INSTALL_HINT}")
+    check_installed()
     with _import_shims():
         package = importlib.import_module(LIBRARY)
     lib = package.corruptions

@@ -383,8 +383,10 @@ class _FrameResult(NamedTuple):
     images: dict[int, np.ndarray | bytes]
 
 
-#: Frames handed to a worker per message.
-IMAP_CHUNK = 4
+#: Most frames handed to a worker per message (fewer messages: less work in every process;
+#: 16 measured best at 240x320, see bench/corrupt.py); small runs get smaller batches so that
+#: each worker still gets several.
+IMAP_CHUNK = 16
 #: Clean shards opened read-only by this process, by path.
 _INPUTS: dict[str, h5py.File] = {}
 
@@ -418,12 +420,15 @@ def _corrupt_frame(task: _FrameTask) -> _FrameResult:
 
 
 def _init_worker() -> None:
-    """Worker start: Ctrl-C is the parent's to handle; one OpenCV thread per process."""
+    """Worker start: Ctrl-C is the parent's to handle; one OpenCV thread per process.
+
+    The library is imported by the first task, not here: an error there reaches the parent as
+    the task's exception (an initializer that raises makes the pool start workers forever).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     import cv2
 
     cv2.setNumThreads(1)
-    compat.load()
 
 
 @contextlib.contextmanager
@@ -438,7 +443,8 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
     context = multiprocessing.get_context("spawn")
     with context.Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
         # Several frames per message: fewer round trips between the processes.
-        yield pool.imap(_corrupt_frame, tasks, chunksize=IMAP_CHUNK)  # block exit ends workers
+        chunk = max(1, min(IMAP_CHUNK, len(tasks) // (4 * workers)))
+        yield pool.imap(_corrupt_frame, tasks, chunksize=chunk)  # block exit ends workers
 
 
 # ---------------------------------------------------------------------------------------------
@@ -689,7 +695,10 @@ def corrupt_dataset(
     noisy_cameras = settings.noisy_cameras(num_cameras)
     if settings.mode == "first-n" and noisy_cameras:
         try:
-            compat.load()
+            if workers > 1:  # the workers import it themselves: here only whether it is there
+                compat.check_installed()
+            else:
+                compat.load()
         except compat.LibraryMissingError as e:
             raise UsageError(str(e)) from None
 

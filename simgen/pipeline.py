@@ -928,7 +928,8 @@ def report_header(command: str, scale: Scale, seconds: float,
         f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
         f"per model  \n"
         f"Wall time of this invocation {seconds / 60:.1f} min; training and evaluation of the "
-        f"{len(results)} runs {run_seconds / 60:.1f} min as recorded by each run\n"
+        f"{len(results)} runs {run_seconds / 60:.1f} min, summed over the runs as each recorded "
+        "it (runs trained side by side with --jobs overlap)\n"
     )
 
 
