@@ -357,7 +357,7 @@ class Workspace:
                 shutil.rmtree(p) if p.is_dir() else p.unlink()
             return
         old = json.loads(marker.read_text())
-        if old != self.settings:
+        if _settings_key(old) != _settings_key(self.settings):
             what = [k for k in ("command", "scale", "seed") if old.get(k) != self.settings[k]]
             scale = old.get("scale", {}).get("name", "?")
             raise UsageError(
@@ -367,7 +367,8 @@ class Workspace:
             )
 
     def open(self) -> None:
-        """Create the directory and its ``workspace.json``."""
+        """Create the directory and its ``workspace.json`` (rewritten: a resumed workspace takes
+        this version's wording of the scale)."""
         self.root.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.root / WORKSPACE_JSON, self.settings)
 
@@ -378,6 +379,13 @@ class Workspace:
 
     def run_dir(self, spec: RunSpec) -> Path:
         return self.root / "runs" / spec.name
+
+
+def _settings_key(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """What must match to resume a workspace: its settings without the scale's ``budget``
+    (a description, which may be reworded between versions)."""
+    scale = {k: v for k, v in settings.get("scale", {}).items() if k != "budget"}
+    return {**settings, "scale": scale}
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -185,3 +185,20 @@ def test_bad_jobs_is_a_usage_error(tmp_path: Path, capsys) -> None:
                  "--jobs", "0"]) == 2
     assert "--jobs 0 must be at least 1" in capsys.readouterr().err
     assert not (tmp_path / "e").exists()
+
+
+def test_workspace_resumes_across_a_reworded_budget_but_not_another_scale(tmp_path) -> None:
+    from dataclasses import replace
+
+    from simgen.errors import UsageError
+    from simgen.pipeline import TINY, Workspace
+
+    root = tmp_path / "ws"
+    Workspace(root, "experiment paper", TINY, 0, False, ()).open()
+    marker = root / "workspace.json"
+    old = json.loads(marker.read_text())
+    old["scale"]["budget"] = "an older version's wording"
+    marker.write_text(json.dumps(old))
+    Workspace(root, "experiment paper", TINY, 0, False, ())  # accepted
+    with pytest.raises(UsageError, match="another scale"):
+        Workspace(root, "experiment paper", replace(TINY, steps=2), 0, False, ())
