@@ -100,10 +100,11 @@ def per_corruption(repeats: int) -> dict[str, dict[str, float]]:
 
 
 def fixed_cost_us() -> float:
-    """simgen's own cost per image, without the corruption: plan, reseed, checks (best of 9)."""
+    """simgen's own cost per image, without the corruption: plan and reseed (best of 9), for a
+    corruption that draws random numbers (the others skip the reseed)."""
     import timeit
 
-    settings = CorruptSettings(noisy=1, corruptions=("pixelate",), severity=3)
+    settings = CorruptSettings(noisy=1, corruptions=("gaussian_noise",), severity=3)
     number = 2000
 
     def plan_and_seed() -> None:

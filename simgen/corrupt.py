@@ -694,11 +694,8 @@ def corrupt_dataset(
     num_cameras = int(meta["num_cameras"])
     noisy_cameras = settings.noisy_cameras(num_cameras)
     if settings.mode == "first-n" and noisy_cameras:
-        try:
-            if workers > 1:  # the workers import it themselves: here only whether it is there
-                compat.check_installed()
-            else:
-                compat.load()
+        try:  # whoever corrupts imports it on first use; here only whether it is there
+            compat.check_installed()
         except compat.LibraryMissingError as e:
             raise UsageError(str(e)) from None
 

@@ -618,24 +618,20 @@ def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str
 
     todo = list(specs)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        # Submitted one at a time as jobs free up, so that each start line is true; on an
+        # error nothing is queued beyond the runs already training.
         running: dict[Any, RunSpec] = {}
-        try:
-            while todo or running:
-                while todo and len(running) < jobs:
-                    spec = todo.pop(0)
-                    stages.begin(f"{_run_line(ws, spec)} (job started)")
-                    future = pool.submit(_run_job, ws, spec, device, encoder_weights, threads)
-                    running[future] = spec
-                finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    spec = running.pop(future)
-                    result, made = future.result()
-                    results[spec] = result
-                    stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
-        except BaseException:
-            for future in running:
-                future.cancel()
-            raise
+        while todo or running:
+            while todo and len(running) < jobs:
+                spec = todo.pop(0)
+                stages.begin(f"{_run_line(ws, spec)} (job started)")
+                running[pool.submit(_run_job, ws, spec, device, encoder_weights, threads)] = spec
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                spec = running.pop(future)
+                result, made = future.result()
+                results[spec] = result
+                stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
     return {spec: results[spec] for spec in specs}
 
 
