@@ -1,6 +1,6 @@
 """Draw cost of the harbour scene: ms per RGB (with shadows) and per segmentation pass.
 
-Compiles :func:`simgen.scene.build_spec`, adds a camera 25 m above the yard pitched down
+Compiles :func:`simgen.build_spec`, adds a camera 25 m above the yard pitched down
 45 degrees, and times ``mujoco.Renderer`` passes at 240x320; the same for a plain scene
 (ground plane + 30 boxes) to show the fixed cost of a pass. Prints one JSON object last.
 
@@ -19,7 +19,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from simgen import scene  # noqa: E402
+from simgen.harbour import SceneConfig, flight_area, sun_direction, sun_position  # noqa: E402
+from simgen.harbour import config as harbour  # noqa: E402
+from simgen.harbour.build import build_spec  # noqa: E402
 
 
 def _camera(spec: mujoco.MjSpec, pos: list[float], yaw_deg: float, pitch_deg: float) -> None:
@@ -30,16 +32,16 @@ def _camera(spec: mujoco.MjSpec, pos: list[float], yaw_deg: float, pitch_deg: fl
     spec.worldbody.add_camera(name="bench", pos=pos, xyaxes=[*right, *up], fovy=90.0)
 
 
-def _plain_spec(config: scene.SceneConfig) -> mujoco.MjSpec:
+def _plain_spec(config: SceneConfig) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
-    spec.stat.extent = scene.EXTENT
-    spec.visual.map.znear = scene.ZNEAR / scene.EXTENT
-    spec.visual.map.zfar = scene.ZFAR / scene.EXTENT
-    spec.visual.map.shadowclip = scene.SHADOW_HALF_WIDTH / scene.EXTENT
+    spec.stat.extent = harbour.EXTENT
+    spec.visual.map.znear = harbour.ZNEAR / harbour.EXTENT
+    spec.visual.map.zfar = harbour.ZFAR / harbour.EXTENT
+    spec.visual.map.shadowclip = harbour.SHADOW_HALF_WIDTH / harbour.EXTENT
     spec.visual.quality.shadowsize = config.shadow_size
     sun = spec.worldbody.add_body(name="sun", mocap=True, pos=[0, 0, 100])
     sun.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                  dir=scene.sun_direction(config).tolist(), castshadow=True)
+                  dir=sun_direction(config).tolist(), castshadow=True)
     spec.worldbody.add_geom(name="ground/plane", type=mujoco.mjtGeom.mjGEOM_PLANE,
                             size=[500, 500, 1])
     rng = np.random.default_rng(0)
@@ -50,16 +52,16 @@ def _plain_spec(config: scene.SceneConfig) -> mujoco.MjSpec:
     return spec
 
 
-def time_passes(spec: mujoco.MjSpec, config: scene.SceneConfig, repeats: int,
+def time_passes(spec: mujoco.MjSpec, config: SceneConfig, repeats: int,
                 height: int = 240, width: int = 320) -> dict:
     """Compile ``spec`` with the bench camera and time RGB and segmentation passes (ms)."""
-    xmin, xmax, ymin, ymax = scene.flight_area(config)
+    xmin, xmax, ymin, ymax = flight_area(config)
     centre = [(xmin + xmax) / 2, (ymin + ymax) / 2]
     _camera(spec, [centre[0], centre[1] - 25.0, 25.0], 90.0, 45.0)
     model = spec.compile()
     data = mujoco.MjData(model)
     sun = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "sun")
-    data.mocap_pos[model.body_mocapid[sun]] = scene.sun_position(config, [*centre, 0.0])
+    data.mocap_pos[model.body_mocapid[sun]] = sun_position(config, [*centre, 0.0])
     mujoco.mj_forward(model, data)
     out = {"ngeom": int(model.ngeom), "nmeshvert": int(model.nmeshvert),
            "nmeshface": int(model.nmeshface)}
@@ -87,9 +89,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=40)
     args = parser.parse_args()
-    config = scene.SceneConfig(seed=args.seed)
+    config = SceneConfig(seed=args.seed)
     start = time.perf_counter()
-    spec = scene.build_spec(config)
+    spec = build_spec(config)
     build_s = time.perf_counter() - start
     harbour = time_passes(spec, config, args.repeats)
     plain = time_passes(_plain_spec(config), config, args.repeats)

@@ -22,9 +22,9 @@ from simgen.errors import UsageError
 
 #: command -> (module, add-arguments function, main function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
-    "render": ("simgen.render", "add_arguments", "main",
+    "render": ("simgen.render.cli", "add_arguments", "main",
                "render a multi-drone dataset (RGB, depth, segmentation, poses) into HDF5 shards"),
-    "scene": ("simgen.scene", "add_arguments", "main",
+    "scene": ("simgen.harbour.cli", "add_arguments", "main",
               "write the harbour scene as MJCF (with its textures) for MuJoCo's viewer"),
     "corrupt": ("simgen.corrupt", "add_arguments", "main",
                 "perturb the first N cameras of a dataset into a new dataset"),
@@ -91,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     module_name, add_name, main_name, help_text = COMMANDS[name]
     try:
         if name in GL_COMMANDS:
-            from simgen.render import RenderError, select_gl_backend
+            from simgen.render.backend import RenderError, select_gl_backend
 
             try:
                 select_gl_backend()

@@ -41,11 +41,12 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
 
 from simgen.errors import UsageError
+from simgen.harbour import SceneConfig, flight_area
 from simgen.shards import read_attrs, resolve_shards
 
 #: Default clipping range, metres from the point below the camera: the renderer's far plane
-#: (``simgen.scene.ZFAR``), beyond which the data has no depth, so the footprint is the ground
-#: the dataset can show. The figures depend on it when a camera sees near the horizon (the
+#: (``simgen.harbour.config.ZFAR``), beyond which the data has no depth, so the footprint is
+#: the ground the dataset can show. The figures depend on it when a camera sees near the horizon (the
 #: default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass --max-range.
 DEFAULT_MAX_RANGE = 1000.0
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
@@ -421,16 +422,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot-frame", type=int, default=0, help="the frame --plot draws")
 
 
-def _flight_area(seed: int) -> tuple[float, float, float, float]:
-    """The scene's flight area for ``seed`` (``simgen.scene.flight_area``)."""
-    try:
-        from simgen.scene import SceneConfig, flight_area
-    except ImportError as e:
-        raise UsageError(f"--formation needs the scene's flight area ({e}); give a rendered "
-                         "dataset DIR instead") from None
-    return flight_area(SceneConfig(seed=seed))
-
-
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen overlap``; returns the exit status."""
     if args.max_range <= 0:
@@ -446,7 +437,8 @@ def main(args: argparse.Namespace) -> int:
             raise UsageError("--formation needs simgen.formations, which is not installed; "
                              "give a rendered dataset DIR instead") from None
         config = formation_config_from_args(args)
-        result = overlap_of_formation(config, _flight_area(config.seed), args.max_range)
+        area = flight_area(SceneConfig(seed=config.seed))
+        result = overlap_of_formation(config, area, args.max_range)
     else:
         raise UsageError("nothing to measure: give a dataset DIR (simgen overlap data/circle) "
                          "or a formation (simgen overlap --formation circle|rotation|pose)")

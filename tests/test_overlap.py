@@ -211,16 +211,6 @@ needs_formations = pytest.mark.skipif(importlib.util.find_spec("simgen.formation
 AREA = (-40.0, 40.0, -30.0, 30.0)
 
 
-def renderer_ready() -> bool:
-    """Whether ``simgen render`` and the scene's flight area can be imported."""
-    try:
-        import simgen.render  # noqa: F401
-        from simgen.scene import flight_area  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 @needs_formations
 def test_circle_overlaps_more_than_rotation_on_the_trajectory():
     from simgen.formations import FormationConfig
@@ -235,7 +225,7 @@ def test_circle_overlaps_more_than_rotation_on_the_trajectory():
 def test_cli_formation_uses_the_trajectory(monkeypatch, capsys):
     import simgen.overlap
 
-    monkeypatch.setattr(simgen.overlap, "_flight_area", lambda seed: AREA)
+    monkeypatch.setattr(simgen.overlap, "flight_area", lambda config: AREA)
     argv = ["overlap", "--formation", "rotation", "--frames", "3", "--json"]
     assert cli_main(argv) == 0
     j = json.loads(capsys.readouterr().out)
@@ -244,7 +234,6 @@ def test_cli_formation_uses_the_trajectory(monkeypatch, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not renderer_ready(), reason="simgen.render / scene.flight_area not there yet")
 def test_circle_overlaps_more_than_rotation_on_rendered_data(tmp_path):
     ratios = {}
     for name in ("circle", "rotation"):

@@ -17,8 +17,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from simgen import cli  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
 from simgen.formations import FormationConfig, trajectory  # noqa: E402
+from simgen.harbour import flight_area  # noqa: E402
 from simgen.render import RenderPlan, render_dataset  # noqa: E402
-from simgen.scene import flight_area  # noqa: E402
 from simgen.shards import REQUIRED_ATTRS, partial_path, read_dataset_json, sha256_file  # noqa: E402
 
 H, W = 60, 80
@@ -186,9 +186,9 @@ def test_interrupt_leaves_no_complete_looking_shard_and_resume_finishes(tmp_path
                                                                        circle):
     out = tmp_path / "interrupted"
     plan = small_plan(out)
-    import simgen.render as render
+    from simgen.shards import ShardWriter
 
-    original = render.ShardWriter.add_frame
+    original = ShardWriter.add_frame
     calls = {"n": 0}
 
     def add_frame_then_interrupt(self, *args, **kwargs):
@@ -197,10 +197,10 @@ def test_interrupt_leaves_no_complete_looking_shard_and_resume_finishes(tmp_path
             raise KeyboardInterrupt
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(render.ShardWriter, "add_frame", add_frame_then_interrupt)
+    monkeypatch.setattr(ShardWriter, "add_frame", add_frame_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         render_dataset(plan, progress=False)
-    monkeypatch.setattr(render.ShardWriter, "add_frame", original)
+    monkeypatch.setattr(ShardWriter, "add_frame", original)
     assert sorted(p.name for p in out.iterdir()) == ["shard-00000.h5"]
     first = sha256_file(out / "shard-00000.h5")
     meta = render_dataset(plan, resume=True, progress=False)
@@ -251,7 +251,7 @@ def test_rotation_overlaps_less_than_circle(tmp_path, circle):
 
 
 def test_backend_error_names_both_backends(monkeypatch):
-    import simgen.render as render
+    import simgen.render.backend as render
 
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)  # restored afterwards too
@@ -265,7 +265,7 @@ def test_backend_error_names_both_backends(monkeypatch):
 
 
 def test_users_backend_wins(monkeypatch):
-    import simgen.render as render
+    import simgen.render.backend as render
 
     monkeypatch.setenv("MUJOCO_GL", "egl")
     monkeypatch.setattr(render, "_probe_backend", lambda name: pytest.fail("probed"))

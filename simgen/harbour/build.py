@@ -1,0 +1,224 @@
+"""The harbour as one MuJoCo model: textures, merged meshes per class, lights, sky and fog.
+
+:func:`build_spec` assembles an :class:`mujoco.MjSpec` from the layout, the materials and
+the geometry; :func:`geom_classes` is the geom -> class table segmentation uses (every geom
+is named ``"<class>/<part>"``); :func:`write_mjcf` writes the scene for MuJoCo's viewer.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from simgen.conventions import CLASS_INDEX, CLASS_NAMES
+from simgen.harbour.config import (
+    EXTENT,
+    FOG_END,
+    FOG_RGB,
+    FOG_START,
+    SHADOW_HALF_WIDTH,
+    SKY_AMBIENT,
+    SKY_DIFFUSE,
+    SKY_FILL_DIR,
+    SKY_HORIZON,
+    SKY_TOP,
+    SUN_DIFFUSE,
+    ZFAR,
+    ZNEAR,
+    SceneConfig,
+)
+from simgen.harbour.geometry import (
+    add_building,
+    add_car,
+    add_clutter,
+    add_rtg,
+    add_ship,
+    add_stacks,
+    add_sts,
+    add_truck,
+    ground_meshes,
+)
+from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
+from simgen.harbour.materials import (
+    ATLAS_MATERIALS,
+    GROUND_MATERIALS,
+    class_atlases,
+    container_strip,
+)
+from simgen.harbour.mesh import MeshBuilder
+from simgen.harbour.textures import png
+
+
+def _add_textured(spec: mujoco.MjSpec, assets: dict[str, bytes], name: str, image: np.ndarray,
+                  specular: float, shininess: float) -> str:
+    """Register ``image`` as texture + material ``name`` (file ``<name>.png`` in ``assets``)."""
+    file = f"{name}.png"
+    assets[file] = png(image)
+    spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, file=file)
+    mat = spec.add_material(name=name, specular=specular, shininess=shininess, rgba=[1, 1, 1, 1])
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+    return name
+
+
+def _add_mesh_geom(spec: mujoco.MjSpec, mb: MeshBuilder, cls: str, part: str,
+                   material: str) -> None:
+    """One merged, static, collision-free mesh geom named ``"<cls>/<part>"``."""
+    if cls not in CLASS_INDEX:
+        raise ValueError(f"unknown class {cls!r}; valid: {', '.join(CLASS_NAMES)}")
+    verts, normals, uvs, faces = mb.arrays()
+    mesh = spec.add_mesh(name=f"{cls}_{part}")
+    mesh.uservert = verts.astype(np.float32).ravel().tolist()
+    mesh.usernormal = normals.astype(np.float32).ravel().tolist()
+    mesh.usertexcoord = uvs.astype(np.float32).ravel().tolist()
+    mesh.userface = faces.ravel().tolist()
+    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat parts have no volume
+    spec.worldbody.add_geom(name=f"{cls}/{part}", type=mujoco.mjtGeom.mjGEOM_MESH,
+                            meshname=mesh.name, material=material, contype=0, conaffinity=0)
+
+
+def _setup_visual(spec: mujoco.MjSpec, config: SceneConfig) -> None:
+    """Near/far planes, shadow box, fog and haze, dim headlight, gradient sky."""
+    xmin, xmax, ymin, ymax = flight_area(config)
+    spec.stat.extent = EXTENT
+    spec.stat.center = [(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0]
+    vis = spec.visual
+    vis.map.znear = ZNEAR / EXTENT
+    vis.map.zfar = ZFAR / EXTENT
+    vis.map.shadowclip = SHADOW_HALF_WIDTH / EXTENT
+    vis.map.fogstart = FOG_START / EXTENT
+    vis.map.fogend = FOG_END / EXTENT
+    vis.map.haze = 0.35
+    vis.quality.shadowsize = config.shadow_size
+    vis.rgba.fog = [*FOG_RGB, 1.0]
+    vis.rgba.haze = [*SKY_HORIZON, 1.0]
+    vis.headlight.ambient = [0.06, 0.06, 0.06]
+    vis.headlight.diffuse = [0.10, 0.10, 0.10]
+    vis.headlight.specular = [0.0, 0.0, 0.0]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=list(SKY_TOP),
+                     rgb2=list(SKY_HORIZON), width=256, height=256)
+    centre = [(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0]
+    sun = spec.worldbody.add_body(name="sun", mocap=True,
+                                  pos=sun_position(config, centre).tolist())
+    sun.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                  dir=sun_direction(config).tolist(), castshadow=True,
+                  diffuse=list(SUN_DIFFUSE), ambient=[0.0, 0.0, 0.0], specular=[0.35, 0.35, 0.33])
+    # MuJoCo draws a shadow-casting light in an additive pass that the shadow blocks entirely
+    # (ambient included), so the skylight that fills shadows is a second, shadowless light.
+    spec.worldbody.add_light(name="sky", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             dir=list(SKY_FILL_DIR), castshadow=False, diffuse=list(SKY_DIFFUSE),
+                             ambient=list(SKY_AMBIENT), specular=[0.0, 0.0, 0.0])
+
+
+def build_spec(config: SceneConfig) -> mujoco.MjSpec:
+    """The static harbour of ``config`` as an MjSpec (same seed -> identical spec).
+
+    The spec holds: a mocap body "sun" with the one shadow-casting directional light, a dim
+    headlight, a gradient skybox, fog and haze, and one merged mesh geom per (class, texture)
+    named ``"<class>/<part>"`` (see :func:`geom_classes`). Textures are PNG bytes in
+    ``spec.assets`` under the file names the textures refer to (``<name>.png``).
+
+    Args:
+        config: the layout parameters and seed.
+
+    Returns:
+        An uncompiled :class:`mujoco.MjSpec`; the caller adds drones and cameras and compiles.
+    """
+    lay = plan_layout(config)
+    spec = mujoco.MjSpec()
+    spec.modelname = "harbour"
+    spec.compiler.degree = False
+    _setup_visual(spec, config)
+    assets: dict[str, bytes] = {}
+    tex_rng = stream(config, "textures")
+
+    # ---- ground, water, roads: repeating textures
+    for name, mb in ground_meshes(lay).items():
+        cls, make, specular, shininess = GROUND_MATERIALS[name]
+        material = _add_textured(spec, assets, name, make(tex_rng), specular, shininess)
+        _add_mesh_geom(spec, mb, cls, name, material)
+
+    # ---- everything else: one atlas and one merged mesh per class
+    atlases = class_atlases(tex_rng)
+    images = {name: atlas.pack() for name, atlas in atlases.items()}
+    builders = {name: MeshBuilder() for name in atlases}
+    tiles = {name: atlas.tiles for name, atlas in atlases.items()}
+    containers = MeshBuilder()
+    add_stacks(containers, lay.containers)
+    if not containers.empty:
+        material = _add_textured(spec, assets, "container_atlas",
+                                 container_strip(tex_rng, lay.strip), 0.15, 0.25)
+        _add_mesh_geom(spec, containers, "container", "stacks", material)
+    for crane in lay.sts:
+        add_sts(builders["crane"], crane, tiles["crane"])
+    for rtg in lay.rtgs:
+        add_rtg(builders["crane"], rtg, tiles["crane"])
+    for ship in lay.ships:
+        add_ship(builders["ship"], ship, tiles["ship"])
+    for b in lay.buildings:
+        add_building(builders["building"], b, tiles["building"])
+    for t in lay.trucks:
+        add_truck(builders["vehicle"], t, tiles["vehicle"])
+    for car in lay.cars:
+        add_car(builders["vehicle"], car, tiles["vehicle"])
+    add_clutter(builders["clutter"], lay, tiles["clutter"])
+    for name, mb in builders.items():
+        if mb.empty:
+            continue
+        cls, specular, shininess = ATLAS_MATERIALS[name]
+        material = _add_textured(spec, assets, f"{name}_atlas", images[name], specular, shininess)
+        _add_mesh_geom(spec, mb, cls, name, material)
+    spec.assets = assets
+    return spec
+
+
+def geom_classes(model: mujoco.MjModel) -> np.ndarray:
+    """Semantic class of every geom, from its name ``"<classname>/<anything>"``.
+
+    Args:
+        model: a compiled model whose geoms are all named that way (the harbour's merged
+            meshes, the drones' ``"drone/<i>..."`` parts).
+
+    Returns:
+        (model.ngeom,) uint8 index into :data:`simgen.conventions.CLASS_NAMES`.
+
+    Raises:
+        ValueError: a geom without a name, or whose prefix is not a class; the message names
+            the geom and the valid classes.
+    """
+    out = np.zeros(model.ngeom, np.uint8)
+    for i in range(model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i)
+        prefix = (name or "").split("/", 1)[0]
+        if not name or "/" not in name or prefix not in CLASS_INDEX:
+            shown = repr(name) if name else "(unnamed)"
+            raise ValueError(f"geom {i} {shown} has no class prefix; name it '<class>/...' "
+                             f"with class one of: {', '.join(CLASS_NAMES)}")
+        out[i] = CLASS_INDEX[prefix]
+    return out
+
+
+def write_mjcf(spec: mujoco.MjSpec, out: Path) -> list[Path]:
+    """Write ``spec`` as ``out`` (MJCF) plus its textures under ``<stem>_textures/``.
+
+    Returns:
+        The paths written, XML first.
+    """
+    tex_dir = f"{out.stem}_textures"
+    assets = dict(spec.assets)
+    renamed: dict[str, bytes] = {}
+    for tex in spec.textures:
+        if tex.file:
+            tex.file = f"{tex_dir}/{tex.file}"
+            renamed[tex.file] = assets[tex.file.split("/", 1)[1]]
+    spec.assets = renamed
+    (out.parent / tex_dir).mkdir(parents=True, exist_ok=True)
+    written = [out]
+    out.write_text(spec.to_xml())
+    for file, data in renamed.items():
+        path = out.parent / file
+        path.write_bytes(data)
+        written.append(path)
+    return written

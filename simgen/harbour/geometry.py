@@ -1,0 +1,411 @@
+"""The harbour's geometry: layout objects -> quads in merged meshes.
+
+Each ``add_*`` function adds one kind of object of a :class:`~simgen.harbour.layout.Layout`
+to a :class:`~simgen.harbour.mesh.MeshBuilder`, textured with tiles of its class's atlas;
+:func:`ground_meshes` builds water, apron, pavement, hinterland, quay wall and roads.
+Faces that neighbours hide are left out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+
+import numpy as np
+
+from simgen.harbour.config import (
+    APRON_WIDTH,
+    CONTAINER_20FT,
+    CONTAINER_40FT,
+    CONTAINER_HEIGHT,
+    SIDES,
+    STS_RAILS_Y,
+    WATER_Z,
+    WORLD_HALF,
+)
+from simgen.harbour.layout import (
+    SHIP_DECK_Z,
+    SHIP_HATCH_TOP,
+    TRAILER_DECK,
+    TRUCK_CAB,
+    Building,
+    Container,
+    Layout,
+    Rect,
+    RtgCrane,
+    Ship,
+    StsCrane,
+    Truck,
+    ship_bays,
+    ship_frame,
+)
+from simgen.harbour.materials import strip_tile
+from simgen.harbour.mesh import BOX_FACES, MeshBuilder, Tile, rot_z
+
+#: Neighbours closer than this hide a face (yard: 0.35 m between rows, 0.44 or 0.81 m between
+#: ends in a row; ships: 0.11 m between rows). Wider gaps (ship bays, trucks) keep their faces.
+HIDE_GAP = 0.9
+
+
+def _covered(lo: float, hi: float, intervals: list[tuple[float, float]]) -> bool:
+    """Whether ``intervals`` cover [lo, hi], bridging gaps up to HIDE_GAP (narrow slits)."""
+    reach = lo
+    for a, b in sorted(intervals):
+        if a > reach + HIDE_GAP:
+            break
+        reach = max(reach, b)
+    return reach >= hi - 1e-6
+
+def add_stacks(mb: MeshBuilder, containers: list[Container]) -> None:
+    """Every container stack as one box whose faces are single quads over a strip run.
+
+    A side is drawn only above the tiers at which neighbours closer than HIDE_GAP cover it
+    (in a dense yard most of them, which halves the triangles every pass must draw).
+    """
+    stacks: dict[tuple, list[Container]] = {}
+    for c in containers:
+        stacks.setdefault((round(c.x, 3), round(c.y, 3), c.along_x, c.forty), []).append(c)
+    keys = list(stacks)
+    cols = [sorted(stacks[k], key=lambda c: c.z) for k in keys]
+    boxes = np.array([[*col[0].bounds()[:5], col[-1].bounds()[5]] for col in cols], np.float64)
+    for col, box in zip(cols, boxes, strict=True):
+        c = col[0]
+        x0, y0, z0, x1, y1, z1 = box
+        k = len(col)
+        length, width, _ = CONTAINER_40FT if c.forty else CONTAINER_20FT
+        top_tile = col[-1].tile
+        assert all(col[i].tile == top_tile + k - 1 - i for i in range(k)), "not a strip run"
+        same = boxes[np.abs(boxes[:, 2] - z0) < 1e-6] if c.along_x else boxes[:0]
+        rot = np.eye(3) if c.along_x else rot_z(np.pi / 2)
+        centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
+        half = np.array([length / 2, width / 2, 0.0])
+        for name in ("+x", "-x", "+y", "-y"):
+            covered = _covered_tiers(name, box, same, k)
+            if covered >= k:
+                continue
+            n, rt, up = (np.asarray(a, np.float64) for a in BOX_FACES[name])
+            column = ("side40" if c.forty else "side20") if name in ("+y", "-y") else (
+                "door" if name == "+x" else "roof")
+            lo, hi = z0 + covered * CONTAINER_HEIGHT, z1
+            fc = centre + rot @ (n * half) + np.array([0, 0, (lo + hi) / 2])
+            mb.face(fc, rot @ (rt * half), np.array([0.0, 0.0, (hi - lo) / 2]),
+                    strip_tile(column, top_tile, top_tile + k - 1 - covered))
+        mb.face(centre + np.array([0, 0, z1]), rot @ np.array([length / 2, 0, 0]),
+                rot @ np.array([0, width / 2, 0]), strip_tile("roof", top_tile, top_tile))
+
+
+def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int) -> int:
+    """How many tiers (from the bottom) of a stack's ``face`` neighbouring stacks cover."""
+    x0, y0, z0, x1, y1, _ = box
+    if len(same) == 0:
+        return 0
+    axis = {"+x": 0, "-x": 0, "+y": 1, "-y": 1}[face]
+    if face[0] == "+":
+        gap = same[:, axis] - box[axis + 3]
+    else:
+        gap = box[axis] - same[:, axis + 3]
+    other = 1 - axis
+    overlap = (same[:, other] < box[other + 3]) & (same[:, other + 3] > box[other])
+    near = same[(gap > 0) & (gap < HIDE_GAP) & overlap]
+    lo, hi = (y0, y1) if axis == 0 else (x0, x1)
+    covered = 0
+    for t in range(1, tiers + 1):
+        level = z0 + t * CONTAINER_HEIGHT - 1e-6
+        spans = [(b[other], b[other + 3]) for b in near if b[5] >= level]
+        if not _covered(lo, hi, spans):
+            break
+        covered = t
+    return covered
+
+
+def add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
+    """Ship-to-shore gantry: portal on the apron rails, boom over the water, A-frame, stays."""
+    xc = crane.x
+    main, white, dark = tiles[crane.colour], tiles["white"], tiles["dark"]
+    sea, land = STS_RAILS_Y
+    top = 46.0
+    for sx in (-8.0, 8.0):
+        x = xc + sx
+        for y in (sea, land):
+            mb.span((x - 3.0, y - 0.8, 0.0), (x + 3.0, y + 0.8, 1.6), dark)  # bogie
+            mb.span((x - 0.8, y - 0.8, 1.6), (x + 0.8, y + 0.8, top), main)  # leg
+        mb.span((x - 0.7, sea + 0.4, 12.0), (x + 0.7, land - 0.4, 14.5), main)  # sill beam
+        mb.beam((x, sea + 0.4, 14.5), (x, land - 0.4, top - 2.0), 0.8, main)  # portal brace
+    for y in (sea, land):
+        mb.span((xc - 8.6, y - 0.9, top - 2.0), (xc + 8.6, y + 0.9, top + 0.5), main)
+    boom_lo, boom_hi = top + 0.5, top + 3.5
+    hinge = 4.0
+    if crane.boom_raised:  # idle crane: outreach folded up at 80 degrees
+        reach = 62.0
+        tip_y = hinge - reach * math.cos(math.radians(80))
+        tip_z = (boom_lo + boom_hi) / 2 + reach * math.sin(math.radians(80))
+        trolley_y, spreader_z = 42.0, 40.0
+    else:
+        tip_y, tip_z = -58.0, boom_hi
+        trolley_y, spreader_z = crane.trolley_y, crane.spreader_z
+    for bx in (-4.0, 4.0):
+        x = xc + bx
+        mb.span((x - 0.7, hinge, boom_lo), (x + 0.7, 52.0, boom_hi), white)  # backreach
+        if crane.boom_raised:
+            mb.beam((x, hinge + 0.5, (boom_lo + boom_hi) / 2), (x, tip_y, tip_z), 1.4, white,
+                    depth=3.0)
+        else:
+            mb.span((x - 0.7, tip_y, boom_lo), (x + 0.7, hinge, boom_hi), white)  # outreach
+        apex = (x, 30.0, 73.0)
+        mb.beam((xc + 2 * bx, sea, top), apex, 1.1, main)  # A-frame front post
+        mb.beam((xc + 2 * bx, land, top), apex, 1.1, main)  # A-frame rear strut
+        mb.beam(apex, (x, tip_y + 1.0, tip_z), 0.35, dark)  # forestays
+        if not crane.boom_raised:
+            mb.beam(apex, (x, -22.0, boom_hi), 0.35, dark)
+        mb.beam(apex, (x, 51.0, boom_hi), 0.4, dark)  # backstay
+    mb.span((xc - 4.8, 29.2, 72.2), (xc + 4.8, 30.8, 74.0), main)  # apex tie
+    ys = np.arange(-54.0 if not crane.boom_raised else 8.0, 50.0, 8.0)
+    for y in ys:
+        if abs(y - trolley_y) > 5.0:
+            mb.span((xc - 3.4, y - 0.3, boom_lo), (xc + 3.4, y + 0.3, boom_lo + 0.6), white)
+    mb.span((xc - 5.5, 38.0, boom_hi), (xc + 5.5, 51.0, boom_hi + 5.5), tiles["house"])
+    mb.span((xc - 4.8, trolley_y - 3.5, boom_lo - 1.2), (xc + 4.8, trolley_y + 3.5, boom_hi - 1.0),
+            white)  # trolley
+    mb.span((xc + 0.6, trolley_y - 1.6, boom_lo - 4.4), (xc + 3.6, trolley_y + 1.6, boom_lo - 1.2),
+            tiles["cabin"], faces=("+x", "-x", "+y", "-y", "-z"))
+    mb.span((xc - 6.1, trolley_y - 1.3, spreader_z), (xc + 6.1, trolley_y + 1.3, spreader_z + 0.8),
+            tiles["yellow"])
+    for rx in (-3.0, 3.0):
+        for ry in (-1.0, 1.0):
+            mb.beam((xc + rx, trolley_y + ry, spreader_z + 0.7),
+                    (xc + rx * 0.8, trolley_y + ry, boom_lo - 1.1), 0.12, dark)
+
+
+def add_rtg(mb: MeshBuilder, r: RtgCrane, tiles: dict[str, Tile]) -> None:
+    """Rubber-tyred gantry over a block: two leg frames on tyres, girders, trolley."""
+    main, white, dark = tiles[r.colour], tiles["white"], tiles["dark"]
+    ya, yb = r.y0 + 0.6, r.y1 - 0.6
+    for y in (ya, yb):
+        for sx in (-3.2, 3.2):
+            x = r.x + sx
+            mb.span((x - 1.8, y - 0.45, 0.0), (x + 1.8, y + 0.45, 1.1), dark)
+            mb.span((x - 0.45, y - 0.45, 1.1), (x + 0.45, y + 0.45, 19.0), main)
+        mb.span((r.x - 3.5, y - 0.4, 2.0), (r.x + 3.5, y + 0.4, 2.8), main)
+        mb.span((r.x - 3.5, y - 0.5, 18.2), (r.x + 3.5, y + 0.5, 19.6), main)
+        mb.beam((r.x - 3.2, y, 3.0), (r.x + 3.2, y, 17.8), 0.35, main)
+    for sx in (-3.2, 3.2):
+        mb.span((r.x + sx - 0.5, ya - 0.4, 19.6), (r.x + sx + 0.5, yb + 0.4, 21.0), main)
+    mb.span((r.x - 3.8, r.trolley_y - 2.0, 21.0), (r.x + 3.8, r.trolley_y + 2.0, 22.8), white)
+    mb.span((r.x + 0.6, r.trolley_y - 1.2, 18.0), (r.x + 2.4, r.trolley_y + 1.2, 20.6),
+            tiles["cabin"])
+    mb.span((r.x - 2.2, yb - 0.5, 3.0), (r.x + 2.2, yb + 0.55, 5.6), white)  # diesel house
+    mb.span((r.x - 6.1, r.trolley_y - 1.25, r.spreader_z),
+            (r.x + 6.1, r.trolley_y + 1.25, r.spreader_z + 0.6), tiles["yellow"])
+    for rx in (-2.5, 2.5):
+        for ry in (-0.9, 0.9):
+            mb.beam((r.x + rx, r.trolley_y + ry, r.spreader_z + 0.5),
+                    (r.x + rx, r.trolley_y + ry, 21.1), 0.1, dark)
+
+
+def _local_box(mb: MeshBuilder, rot: np.ndarray, origin: np.ndarray, lo: Sequence[float],
+               hi: Sequence[float], tiles: Tile | dict[str, Tile],
+               faces: Iterable[str] = SIDES) -> None:
+    """An axis-aligned box of a body frame (``rot``, ``origin``) given by local corners."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    mb.box(origin + rot @ ((lo + hi) / 2), (hi - lo) / 2, tiles, rot=rot, faces=faces)
+
+
+def add_ship(mb: MeshBuilder, ship: Ship, tiles: dict[str, Tile]) -> None:
+    """Hull with a raked bow, deck, hatch covers, accommodation, bridge and funnel."""
+    rot, origin = ship_frame(ship)
+
+    def world(outline: list[tuple[float, float]]) -> np.ndarray:
+        pts = np.asarray(outline, np.float64)
+        return pts @ rot[:2, :2].T + origin[:2]
+
+    lh, bh = ship.length / 2, ship.beam / 2
+    hull, plain = tiles[f"hull{ship.hull}"].sized(20.0), tiles[f"hullplain{ship.hull}"]
+    if ship.house_height == 0.0:  # tug
+        outline = [(-lh + 1, -bh), (lh - 5, -bh), (lh, 0), (lh - 5, bh), (-lh + 1, bh),
+                   (-lh, bh - 1), (-lh, -bh + 1)]
+        mb.prism(world(outline), WATER_Z - 1.5, WATER_Z + 2.0, plain, tiles["deck"])
+        _local_box(mb, rot, origin, (-7, -3, WATER_Z + 2.0), (2, 3, WATER_Z + 4.5),
+                   tiles["super"].sized(6.0, 2.5))
+        _local_box(mb, rot, origin, (-4, -2.6, WATER_Z + 4.5), (1, 2.6, WATER_Z + 6.5),
+                   tiles["bridge"])
+        return
+    bow = 0.18 * ship.length
+    outline = [(-lh + 3, -bh), (lh - bow, -bh), (lh, 0), (lh - bow, bh), (-lh + 3, bh),
+               (-lh, bh - 3), (-lh, -bh + 3)]
+    mb.prism(world(outline), -6.0, SHIP_DECK_Z, hull, tiles["deck"])
+    fore = [(lh - bow - 10, -bh + 0.3), (lh - bow, -bh + 0.3), (lh - 0.6, 0.0),
+            (lh - bow, bh - 0.3), (lh - bow - 10, bh - 0.3)]
+    mb.prism(world(fore), SHIP_DECK_Z, SHIP_DECK_Z + 2.5, plain, tiles["deck"])
+    for bx in ship_bays(ship):
+        _local_box(mb, rot, origin, (bx - 6.4, -bh + 1.6, SHIP_DECK_Z),
+                   (bx + 6.4, bh - 1.6, SHIP_HATCH_TOP), tiles["hatch"])
+    hz = SHIP_DECK_Z + ship.house_height
+    _local_box(mb, rot, origin, (-lh + 10, -bh + 2, SHIP_DECK_Z), (-lh + 22, bh - 2, hz),
+               {"*": tiles["super"].sized(8.0, 3.0), "+z": tiles["white"]})
+    _local_box(mb, rot, origin, (-lh + 13, -bh - 1.5, hz), (-lh + 21, bh + 1.5, hz + 3.2),
+               {"*": tiles["bridge"].sized(6.0), "+z": tiles["white"]},
+               faces=("+x", "-x", "+y", "-y", "+z", "-z"))
+    _local_box(mb, rot, origin, (-lh + 3.5, -3.2, SHIP_DECK_Z), (-lh + 9, 3.2, hz + 7.0),
+               tiles["funnel"])
+
+
+def _facade(mb: MeshBuilder, center: np.ndarray, right: np.ndarray, up: np.ndarray,
+            cell: tuple[float, float], tile_at: Callable[[int, int], Tile]) -> None:
+    """A wall split into cells of about ``cell`` metres, each textured by ``tile_at(i, j)``."""
+    nu = max(1, round(2 * np.linalg.norm(right) / cell[0]))
+    nv = max(1, round(2 * np.linalg.norm(up) / cell[1]))
+    origin = center - right - up
+    for i in range(nu):
+        for j in range(nv):
+            c = origin + (2 * i + 1) * right / nu + (2 * j + 1) * up / nv
+            mb.face(c, right / nu, up / nv, tile_at(i, j))
+
+
+def add_building(mb: MeshBuilder, b: Building, tiles: dict[str, Tile]) -> None:
+    x0, y0, x1, y1 = b.rect
+    h = b.height
+    if b.kind == "tank":
+        r = (x1 - x0) / 2
+        mb.cylinder((x0 + x1) / 2, (y0 + y1) / 2, r, 0.0, h, tiles["tank"], tiles["roof"], 16)
+        return
+    far = b.kind == "industrial"  # beyond the fence, seen from afar: coarse cells
+    roof = tiles["roof"] if far else tiles["roof"].sized(12.0, 12.0)
+    if b.kind == "office":
+        wall = tiles[f"office{b.style}"]
+        mb.span((x0, y0, 0.0), (x1, y1, h), {"*": wall.sized(4.0, 3.6), "+z": roof})
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        mb.span((cx - 4, cy - 3, h), (cx + 4, cy + 3, h + 2.5), tiles["clad1"].sized(4, 4))
+        return
+    clad, door = tiles[f"clad{b.style}"], tiles["door"]
+    c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, h / 2])
+    hx, hy, hz = (x1 - x0) / 2, (y1 - y0) / 2, h / 2
+    doors = b.kind in ("warehouse", "workshop")
+    for name in ("+x", "-x", "+y", "-y"):
+        n, rt, up = (np.asarray(a, np.float64) for a in BOX_FACES[name])
+        half = np.array([hx, hy, hz])
+        front = doors and name == "-y"
+
+        def tile_at(i: int, j: int, front: bool = front) -> Tile:
+            return door if front and j == 0 and i % 3 == 1 else clad
+
+        cell = (16.0, 12.0) if far else (4.5, 4.5)
+        _facade(mb, c + n * half, rt * half, up * half, cell, tile_at)
+    mb.face(c + np.array([0, 0, hz]), np.array([hx, 0, 0]), np.array([0, hy, 0]), roof)
+    if b.kind == "warehouse":  # roof vents
+        for vx in np.linspace(x0 + 8, x1 - 8, max(2, int((x1 - x0) // 15))):
+            mb.span((vx - 1.2, c[1] - 1.2, h), (vx + 1.2, c[1] + 1.2, h + 1.2), tiles["clad1"])
+
+
+def add_truck(mb: MeshBuilder, t: Truck, tiles: dict[str, Tile]) -> None:
+    rot, origin = rot_z(t.yaw), np.array([t.x, t.y, 0.0])
+    trailer = 7.2 if t.trailer == "20" else 13.0
+    half = (TRUCK_CAB + trailer) / 2
+    cab, paint = tiles[f"cab{t.cab}"], tiles[f"paint{t.cab}"]
+    tyre, chassis = tiles["tyre"], tiles["chassis"]
+    front = half - 2.4
+    _local_box(mb, rot, origin, (front, -1.25, 1.0), (half, 1.25, 3.6),
+               {"*": cab, "+z": paint, "-x": paint})
+    _local_box(mb, rot, origin, (front - 0.8, -1.0, 0.5), (half, 1.0, 1.0), chassis)
+    deck_end = half - TRUCK_CAB
+    _local_box(mb, rot, origin, (-half, -1.22, TRAILER_DECK - 0.3), (deck_end, 1.22, TRAILER_DECK),
+               chassis)
+    for ax in (half - 1.4, front - 0.4, -half + 1.2, -half + 2.6):
+        for sy in (-1.0, 1.0):
+            _local_box(mb, rot, origin, (ax - 0.5, sy - 0.24, 0.0), (ax + 0.5, sy + 0.24, 1.0),
+                       tyre)
+
+
+def add_car(mb: MeshBuilder, car: tuple[float, float, float, int], tiles: dict[str, Tile]) -> None:
+    x, y, yaw, colour = car
+    rot, origin = rot_z(yaw), np.array([x, y, 0.0])
+    _local_box(mb, rot, origin, (-2.2, -0.9, 0.25), (2.2, 0.9, 0.95), tiles[f"paint{colour}"])
+    _local_box(mb, rot, origin, (-1.3, -0.8, 0.95), (0.9, 0.8, 1.45), tiles["glass"])
+    _local_box(mb, rot, origin, (-2.0, -0.8, 0.0), (2.0, 0.8, 0.25), tiles["tyre"],
+               faces=("+x", "-x", "+y", "-y"))  # wheels and shadow gap under the body
+
+
+def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
+    """Bollards, fenders, floodlight masts, street lamps, the perimeter fence, pallets."""
+    x0, _, x1, terminal_end = lay.terminal
+    galv = tiles["galv"]
+    for x in np.arange(x0 + 8.0, x1 - 4.0, 16.0):
+        mb.cylinder(float(x), 0.9, 0.32, 0.0, 0.85, tiles["rubber"], tiles["yellow"], 8)
+        fx = float(x) + 8.0
+        mb.span((fx - 1.0, -0.9, WATER_Z + 0.4), (fx + 1.0, -0.05, -0.3), tiles["rubber"],
+                faces=("+x", "-x", "-y", "+z", "-z"))
+    for mx, my in lay.masts:
+        mb.cylinder(mx, my, 0.4, 0.0, 30.0, galv, galv, 8)
+        mb.span((mx - 1.8, my - 1.8, 29.2), (mx + 1.8, my + 1.8, 30.4),
+                {"*": tiles["lamp"], "+z": galv}, faces=SIDES + ("-z",))
+    for lx, ly, d in lay.lamps:
+        mb.cylinder(lx, ly, 0.14, 0.0, 10.0, galv, galv, 6)
+        mb.beam((lx, ly, 9.8), (lx, ly + 2.6 * d, 9.9), 0.14, galv)
+        mb.span((lx - 0.3, ly + 2.2 * d - 0.45, 9.6), (lx + 0.3, ly + 2.2 * d + 0.45, 9.8),
+                {"*": galv, "-z": tiles["lamp"]}, faces=SIDES + ("-z",))
+    # perimeter fence just outside the terminal (posts and rails)
+    runs = [((x0 - 0.8, APRON_WIDTH), (x0 - 0.8, terminal_end + 0.8)),
+            ((x1 + 0.8, APRON_WIDTH), (x1 + 0.8, terminal_end + 0.8)),
+            ((x0 - 0.8, terminal_end + 0.8), (x1 + 0.8, terminal_end + 0.8))]
+    for (ax, ay), (bx, by) in runs:
+        length = math.hypot(bx - ax, by - ay)
+        for s in np.arange(0.0, length + 0.01, 4.0):
+            t = s / length
+            px, py = ax + t * (bx - ax), ay + t * (by - ay)
+            mb.span((px - 0.06, py - 0.06, 0.0), (px + 0.06, py + 0.06, 2.4), galv,
+                    faces=("+x", "-x", "+y", "-y"))
+        for z in (1.2, 2.3):
+            mb.beam((ax, ay, z), (bx, by, z), 0.05, galv)
+    for px, py, layers in lay.pallets:
+        mb.span((px - 0.6, py - 0.5, 0.0), (px + 0.6, py + 0.5, 0.15 * layers), tiles["wood"])
+        if layers < 3:
+            mb.span((px - 0.55, py - 0.45, 0.15 * layers), (px + 0.55, py + 0.45,
+                                                             0.15 * layers + 1.1), tiles["wrap"])
+
+
+def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
+    """Water, apron, pavement, hinterland, quay wall and roads, with repeating texcoords.
+
+    Texcoords are world metres over each texture's tile size, so the textures repeat
+    seamlessly; large areas are split into cells so per-vertex fog and specular stay smooth.
+    """
+    x0, _, x1, _ = lay.terminal
+    w = WORLD_HALF
+    out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
+                                            "quay_wall", "road")}
+
+    def tiled(mb: MeshBuilder, rect: Rect, z: float, tile_m: float, cell: float) -> None:
+        rx0, ry0, rx1, ry1 = rect
+        xs = np.linspace(rx0, rx1, max(1, math.ceil((rx1 - rx0) / cell)) + 1)
+        ys = np.linspace(ry0, ry1, max(1, math.ceil((ry1 - ry0) / cell)) + 1)
+        for a, b in zip(xs[:-1], xs[1:], strict=True):
+            for c, d in zip(ys[:-1], ys[1:], strict=True):
+                mb.quad_uv((a, c), (b, d), z, (a / tile_m, c / tile_m), (b / tile_m, d / tile_m))
+
+    tiled(out["water"], (-w, -w, w, 0.0), WATER_Z, 40.0, 150.0)
+    for rect in lay.hinterland:
+        tiled(out["hinterland"], rect, 0.0, 60.0, 300.0)
+    for rect in lay.pavement:
+        tiled(out["pavement"], rect, 0.0, 10.0, 200.0)
+    out["apron"].quad_uv((x0, 0.0), (x1, APRON_WIDTH), 0.0, (x0 / 10.0, 0.0),
+                         (x1 / 10.0, 1.0))
+    out["quay_wall"].polygon(
+        np.array([[-w, 0, WATER_Z - 0.5], [w, 0, WATER_Z - 0.5], [w, 0, 0.0], [-w, 0, 0.0]]),
+        np.array([[-w / 10, 1.0], [w / 10, 1.0], [w / 10, 0.0], [-w / 10, 0.0]]))
+    # road texture: v in [0, 0.5] = the marked road across its width, [0.5, 1] = plain asphalt
+    eps = 0.004
+    for road in lay.roads:
+        rx0, ry0, rx1, ry1 = road.rect
+        mb = out["road"]
+        if road.axis == "x":
+            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / 12.0, eps), (rx1 / 12.0, 0.5 - eps))
+        elif road.axis == "y":  # travel along y: u runs along y, v across x
+            pts = np.array([[rx0, ry0, 0], [rx1, ry0, 0], [rx1, ry1, 0], [rx0, ry1, 0]], float)
+            uv = np.array([[ry0 / 12.0, 0.5 - eps], [ry0 / 12.0, eps], [ry1 / 12.0, eps],
+                           [ry1 / 12.0, 0.5 - eps]])
+            mb.polygon(pts, uv)
+        else:
+            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / 12.0, 0.5 + 4 * eps),
+                       (rx1 / 12.0, 1.0 - 4 * eps))
+    return out
+
+

@@ -1,0 +1,362 @@
+"""Procedural textures of the harbour: numpy -> (H, W, 3) uint8 RGB images -> PNG bytes.
+
+Every texture is drawn from a seeded :class:`numpy.random.Generator` passed in, so the same
+seed gives the same pixels. Noise is tileable (spectral synthesis), so textures repeat
+without seams.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+from PIL import Image
+
+from simgen.harbour.config import APRON_WIDTH, ROAD_WIDTH, STS_RAILS_Y, TEXTURE_CELL, WATER_Z
+
+
+def _noise(rng: np.random.Generator, h: int, w: int, beta: float = 2.0,
+           stretch: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
+    """Tileable fractal noise (spectral synthesis: power ~ 1/f^beta), zero mean, unit std.
+
+    Args:
+        rng: source of the random phases.
+        h, w: size in pixels.
+        beta: spectral slope; 2 = cloudy, 1 = grainy.
+        stretch: frequency scale along (rows, columns); > 1 stretches features across that
+            axis (e.g. (0.1, 1) gives vertical streaks).
+
+    Returns:
+        (h, w) float32; periodic in both axes, so textures built on it tile seamlessly.
+    """
+    fy = np.fft.fftfreq(h)[:, None] * stretch[0]
+    fx = np.fft.rfftfreq(w)[None, :] * stretch[1]
+    f = np.sqrt(fx * fx + fy * fy)
+    f[0, 0] = 1.0
+    spectrum = (rng.standard_normal(f.shape) + 1j * rng.standard_normal(f.shape)) * f ** (-beta / 2)
+    spectrum[0, 0] = 0.0
+    n = np.fft.irfft2(spectrum, s=(h, w))
+    return (n / (n.std() + 1e-12)).astype(np.float32)
+
+
+def _shade(rgb: Sequence[float], factor: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float image: a base colour times a per-pixel brightness factor."""
+    return np.asarray(rgb, np.float32)[None, None, :] * factor[..., None]
+
+
+def _mix(a: np.ndarray, b: np.ndarray | Sequence[float], t: np.ndarray | float) -> np.ndarray:
+    """Per-pixel blend ``a * (1 - t) + b * t``; ``t`` (H, W) or scalar in [0, 1]."""
+    t = np.asarray(t, np.float32)
+    if t.ndim == 2:
+        t = t[..., None]
+    return a * (1.0 - t) + np.asarray(b, np.float32) * t
+
+
+def u8(img: np.ndarray) -> np.ndarray:
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def png(img: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 image."""
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def _smooth01(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def paint(rng: np.random.Generator, rgb: Sequence[float], h: int = TEXTURE_CELL,
+           w: int = TEXTURE_CELL, grain: float = 0.05, edge: float = 0.25,
+           grime: float = 0.08) -> np.ndarray:
+    """A painted steel or plastic surface: base colour, grain, grime, darkened rim.
+
+    The rim darkening outlines the faces of beams and boxes, which keeps merged geometry
+    readable without per-geom colours.
+    """
+    f = 1.0 + grain * _noise(rng, h, w, beta=1.0) + grime * _noise(rng, h, w, beta=2.5)
+    yy, xx = np.mgrid[0:h, 0:w]
+    d = np.minimum(np.minimum(yy, h - 1 - yy) / h, np.minimum(xx, w - 1 - xx) / w)
+    f = f * (1.0 - edge * (1.0 - _smooth01(d, 0.0, 0.06)))
+    return u8(_shade(rgb, f))
+
+
+def container_side(rng: np.random.Generator, rgb: Sequence[float], forty: bool = False
+                    ) -> np.ndarray:
+    """Long side of a 20 ft (or 40 ft) container: corrugation, rails, corner posts, rust,
+    markings. One quad per side, so a 40 ft side has its own, twice as wide, tile."""
+    h, w = TEXTURE_CELL, (4 if forty else 2) * TEXTURE_CELL
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    corrugation = np.sin(2 * np.pi * xx * (60 if forty else 30) / w)
+    corrugation = np.sign(corrugation) * np.abs(corrugation) ** 0.5  # trapezoid ribs
+    f = 1.0 + 0.13 * corrugation + 0.05 * _noise(rng, h, w, beta=1.2)
+    f = f * (1 - 0.25 * ((yy < 7) | (yy > h - 9)))  # top and bottom side rails
+    f = f * (1 - 0.3 * ((xx < 6) | (xx > w - 7)))  # corner posts
+    f = f * (1 - 0.18 * _smooth01(yy, h * 0.7, h))  # road dirt near the bottom
+    img = _shade(rgb, f)
+    rust = _noise(rng, h, w, beta=2.2, stretch=(0.25, 1.0))
+    rust_amount = _smooth01(rust + 0.8 * (np.abs(yy - h / 2) / (h / 2)) ** 4, 1.3, 2.4)
+    img = _mix(img, np.array([112, 62, 36], np.float32)[None, None] * (0.8 + 0.2 * f[..., None]),
+               0.85 * rust_amount)
+    # owner code (fake text) top right and sometimes a big pale logo
+    code = rng.random((2, 11)) < 0.6
+    block = np.kron(code, np.ones((4, 3), bool))
+    img[13:13 + block.shape[0], w - 48:w - 48 + block.shape[1]][block] = 235
+    if rng.random() < 0.5:
+        logo = np.kron(rng.random((3, 9)) < 0.55, np.ones((10, 12), bool))
+        y0, x0 = 44, (w - logo.shape[1]) // 2
+        sub = img[y0:y0 + logo.shape[0], x0:x0 + logo.shape[1]]
+        sub[logo] = sub[logo] * 0.25 + 0.75 * np.array([232, 232, 226], np.float32)
+    return u8(img)
+
+
+def container_door(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """Door end of a container: two leaves, four locking bars, frame."""
+    h = w = TEXTURE_CELL
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    ribs = np.sin(2 * np.pi * yy * 5 / h)
+    f = 1.0 + 0.06 * ribs + 0.05 * _noise(rng, h, w, beta=1.2)
+    frame = (xx < 7) | (xx > w - 8) | (yy < 8) | (yy > h - 9)
+    f = f * (1 - 0.3 * frame)
+    f = f * (1 - 0.5 * (np.abs(xx - w / 2) < 1.2))  # gap between the leaves
+    img = _shade(rgb, f)
+    for bx in (18, 44, 84, 110):  # locking bars and handles
+        img[8:h - 8, bx - 1:bx + 2] = (150, 150, 146)
+        img[60:66, bx - 4:bx + 4] = (120, 120, 116)
+    rust = _smooth01(_noise(rng, h, w, beta=2.0, stretch=(0.3, 1.0)), 1.4, 2.4)
+    return u8(_mix(img, (110, 60, 35), 0.8 * rust))
+
+
+def container_roof(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """Roof (and blank front end) of a container: shallow ribs, rust patches, dirt."""
+    h = w = TEXTURE_CELL
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    f = 1.0 + 0.06 * np.sin(2 * np.pi * xx * 12 / w) + 0.06 * _noise(rng, h, w, beta=1.5)
+    f = f * (1 - 0.12 * _smooth01(_noise(rng, h, w, beta=2.5), 0.5, 2.0))
+    img = _shade(rgb, f)
+    rust = _smooth01(_noise(rng, h, w, beta=2.2), 1.2, 2.3)
+    return u8(_mix(img, (105, 60, 36), 0.8 * rust))
+
+
+def concrete(rng: np.random.Generator, h: int, w: int, rgb: Sequence[float],
+              slab_px: tuple[int, int] | None, stains: float = 0.12) -> np.ndarray:
+    """Tileable concrete pavement: tone variation, grain, stains and slab joints."""
+    f = (1.0 + 0.05 * _noise(rng, h, w, beta=0.8) + 0.07 * _noise(rng, h, w, beta=2.2)
+         - stains * _smooth01(_noise(rng, h, w, beta=2.6), 0.8, 2.5))
+    if slab_px is not None:
+        yy, xx = np.mgrid[0:h, 0:w]
+        joints = ((yy % slab_px[0]) < 2) | ((xx % slab_px[1]) < 2)
+        f = f * (1 - 0.28 * joints)
+        # each slab a slightly different tone
+        tone = rng.normal(0, 0.035, (h // slab_px[0] + 1, w // slab_px[1] + 1))
+        f = f * (1 + tone[yy // slab_px[0], xx // slab_px[1]])
+    return _shade(rgb, f)
+
+
+def _asphalt(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    f = (1.0 + 0.10 * _noise(rng, h, w, beta=0.3) + 0.06 * _noise(rng, h, w, beta=2.0)
+         - 0.10 * _smooth01(_noise(rng, h, w, beta=2.5), 1.0, 2.5))
+    return _shade((74, 75, 78), f)
+
+
+def road_texture(rng: np.random.Generator) -> np.ndarray:
+    """Road strip, 12 m along (u) x 12 m across; top half with markings, bottom half plain.
+
+    Rows 0..255: a two-lane road across its width (edge lines, dashed centre line, tyre
+    tracks); rows 256..511: plain asphalt for intersections.
+    """
+    w, h = 256, 512
+    img = _asphalt(rng, h, w)
+    px = 256 / ROAD_WIDTH  # pixels per metre across the road
+    yy = np.arange(256, dtype=np.float32)[:, None] / px  # metres across
+    xx = np.arange(w, dtype=np.float32)[None, :] * (12.0 / w)  # metres along
+    tracks = np.zeros((256, w), np.float32)
+    for lane in (3.0, 9.0):
+        for off in (-0.9, 0.9):
+            tracks += np.exp(-((yy - lane - off) / 0.35) ** 2)
+    img[:256] *= (1 - 0.12 * np.clip(tracks, 0, 1))[..., None]
+    paint = np.zeros((256, w), np.float32)
+    paint += (np.abs(yy - 0.45) < 0.075) + (np.abs(yy - (ROAD_WIDTH - 0.45)) < 0.075)
+    paint += (np.abs(yy - ROAD_WIDTH / 2) < 0.075) & ((xx % 6.0) < 3.0)
+    wear = np.clip(1.0 - 0.35 * _smooth01(_noise(rng, 256, w, beta=1.0), 0.5, 2.0), 0, 1)
+    img[:256] = _mix(img[:256], (228, 228, 220), np.clip(paint, 0, 1) * wear)
+    return u8(img)
+
+
+def apron_texture(rng: np.random.Generator) -> np.ndarray:
+    """Quay apron strip: 10 m along (u) x APRON_WIDTH across (v, row 0 at the quay edge).
+
+    Concrete slabs, a yellow safety line at the edge, the two STS crane rails in their
+    channels and dashed white truck lanes between them.
+    """
+    w, h = 256, 1024
+    px = h / APRON_WIDTH
+    img = concrete(rng, h, w, (150, 150, 146), (int(5 * px), 128))
+    y = np.arange(h, dtype=np.float32)[:, None] / px + np.zeros((1, w), np.float32)
+    x = np.arange(w, dtype=np.float32)[None, :] * (10.0 / w) + np.zeros((h, 1), np.float32)
+    img = _mix(img, (60, 60, 62), np.abs(y - 0.3) < 0.3)  # rubbing strip at the edge
+    img = _mix(img, (222, 180, 40), np.abs(y - 1.5) < 0.12)
+    for ry in STS_RAILS_Y:
+        img = _mix(img, (70, 68, 66), np.abs(y - ry) < 0.35)  # rail channel
+        img = _mix(img, (168, 168, 172), np.abs(y - ry) < 0.07)  # polished rail head
+    for ly in (12.0, 18.0, 24.0, 30.0):
+        img = _mix(img, (226, 226, 220), (np.abs(y - ly) < 0.08) & ((x % 5.0) < 2.5))
+    img = _mix(img, (226, 226, 220), np.abs(y - (APRON_WIDTH - 0.5)) < 0.08)
+    return u8(img)
+
+
+def water_texture(rng: np.random.Generator) -> np.ndarray:
+    n = 512
+    waves = _noise(rng, n, n, beta=1.6, stretch=(1.0, 0.35))
+    swell = _noise(rng, n, n, beta=3.0)
+    f = 1.0 + 0.10 * waves + 0.08 * swell
+    img = _shade((44, 78, 92), f)
+    glint = _smooth01(waves, 1.8, 3.0)
+    return u8(_mix(img, (170, 190, 196), 0.5 * glint))
+
+
+def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
+    """Quay wall face: 10 m along x 4 m down (row 0 at the quay top)."""
+    w, h = 256, 128
+    img = concrete(rng, h, w, (140, 138, 132), (h, 64), stains=0.05)
+    yy = np.arange(h, dtype=np.float32)[:, None] + np.zeros((1, w), np.float32)
+    streaks = _noise(rng, h, w, beta=2.0, stretch=(0.1, 1.0))
+    img *= (1 - 0.25 * _smooth01(yy, h * 0.3, h) - 0.06 * streaks)[..., None]
+    img = _mix(img, (46, 62, 44), 0.7 * _smooth01(yy, h * 0.8, h))  # algae at the waterline
+    return u8(img)
+
+
+def hinterland_texture(rng: np.random.Generator) -> np.ndarray:
+    """Gravel, dirt and dry grass beyond the terminal fence (tiles every 60 m)."""
+    n = 512
+    base = concrete(rng, n, n, (138, 132, 118), None, stains=0.1)
+    grass = _smooth01(_noise(rng, n, n, beta=2.4), 0.2, 1.2)
+    img = _mix(base, np.array([98, 112, 70], np.float32) * (
+        1 + 0.15 * _noise(rng, n, n, beta=0.8))[..., None], 0.8 * grass)
+    return u8(img)
+
+
+def cladding(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """Corrugated steel wall cladding, one 4 m x 4 m panel."""
+    h = w = TEXTURE_CELL
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    f = 1.0 + 0.10 * np.sign(np.sin(2 * np.pi * xx * 16 / w)) + 0.04 * _noise(rng, h, w, 1.2)
+    f = f * (1 - 0.2 * (yy < 3)) * (1 - 0.1 * _smooth01(yy, h * 0.75, h))
+    return u8(_shade(rgb, f))
+
+
+def roller_door(rng: np.random.Generator) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    f = 1.0 + 0.12 * np.sin(2 * np.pi * yy * 24 / h) + 0.04 * _noise(rng, h, w, 1.0)
+    frame = (xx < 12) | (xx > w - 13) | (yy < 14)
+    img = _shade((150, 152, 150), f)
+    img[frame] = (70, 72, 76)
+    img[h - 6:, 12:w - 12] = (210, 170, 40)  # yellow kick plate
+    return u8(img)
+
+
+def office_window(rng: np.random.Generator, wall: Sequence[float],
+                   glass: Sequence[float]) -> np.ndarray:
+    """One office bay: a 4 m x 3.6 m floor with a window band and a spandrel."""
+    h = w = TEXTURE_CELL
+    img = _shade(wall, 1.0 + 0.05 * _noise(rng, h, w, beta=1.5))
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    win = (yy > 16) & (yy < 82) & (xx > 8) & (xx < w - 8)
+    sky = 1.15 - 0.5 * (yy - 16) / 66 + 0.08 * _noise(rng, h, w, beta=2.5)
+    img[win] = _shade(glass, sky)[win]
+    mullion = win & ((np.abs(xx - w / 2) < 2) | (np.abs(xx - w / 4) < 1) |
+                     (np.abs(xx - 3 * w / 4) < 1))
+    img[mullion] = (60, 62, 66)
+    return u8(img)
+
+
+def roof(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    f = 1.0 + 0.08 * _noise(rng, h, w, 1.0) - 0.08 * _smooth01(_noise(rng, h, w, 2.4), 0.6, 2)
+    return u8(_shade(rgb, f))
+
+
+def hull(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """A 20 m stretch of hull side, deck edge (row 0) down to below the waterline.
+
+    The side spans z = +7 .. -6; the red antifouling shows from 0.6 m above the waterline.
+    """
+    h, w = TEXTURE_CELL, 2 * TEXTURE_CELL
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    f = 1.0 + 0.05 * _noise(rng, h, w, 1.2) + 0.05 * _noise(rng, h, w, 2.5, (0.2, 1.0))
+    f = f * (1 - 0.12 * ((xx % 64) < 1.5)) * (1 - 0.12 * (np.abs(yy - 40) < 1))  # plating
+    img = _shade(rgb, f)
+    img[:4] = (210, 210, 204)  # white sheer line
+    water_row = int(h * (7.0 - (WATER_Z + 0.6)) / 13.0)
+    img[water_row:] = _shade((142, 40, 34), f[water_row:])
+    return u8(img)
+
+
+def superstructure(rng: np.random.Generator) -> np.ndarray:
+    """Accommodation block: white, one deck (3 m) of windows per tile."""
+    h = w = TEXTURE_CELL
+    img = _shade((224, 224, 218), 1.0 + 0.04 * _noise(rng, h, w, 1.5))
+    yy, xx = np.mgrid[0:h, 0:w]
+    win = (yy > 34) & (yy < 74) & ((xx % 32) > 6) & ((xx % 32) < 26)
+    img[win] = (48, 60, 72)
+    img[yy > h - 4] = (170, 170, 164)
+    return u8(img)
+
+
+def bridge(rng: np.random.Generator) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    img = _shade((224, 224, 218), 1.0 + 0.04 * _noise(rng, h, w, 1.5))
+    yy, xx = np.mgrid[0:h, 0:w]
+    img[(yy > 30) & (yy < 96) & ((xx % 16) > 1)] = (38, 52, 66)
+    return u8(img)
+
+
+def hatch(rng: np.random.Generator) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    f = 1.0 + 0.08 * np.sign(np.sin(2 * np.pi * xx * 6 / w)) + 0.06 * _noise(rng, h, w, 1.5)
+    return u8(_shade((62, 82, 70), f))
+
+
+def funnel(rng: np.random.Generator, band: Sequence[float]) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    img = _shade((196, 60, 40), 1.0 + 0.04 * _noise(rng, h, w, 1.5))
+    img[:22] = (30, 30, 32)
+    img[44:76] = band
+    return u8(img)
+
+
+def cab(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """Truck cab side/front: paint with a window in the upper half."""
+    img = paint(rng, rgb, edge=0.2).astype(np.float32)
+    h = w = TEXTURE_CELL
+    yy, xx = np.mgrid[0:h, 0:w]
+    win = (yy > 14) & (yy < 54) & (xx > 14) & (xx < w - 14)
+    img[win] = _shade((50, 62, 74), 1.1 - 0.4 * (yy - 14) / 40)[win]
+    return u8(img)
+
+
+def wood(rng: np.random.Generator) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    yy, xx = np.mgrid[0:h, 0:w]
+    f = 1.0 + 0.08 * _noise(rng, h, w, 1.0, (1.0, 0.1))
+    f = f * (1 - 0.5 * ((yy % 32) < 6))  # gaps between planks
+    return u8(_shade((168, 128, 84), f))
+
+
+def hazard(rng: np.random.Generator) -> np.ndarray:
+    h = w = TEXTURE_CELL
+    yy, xx = np.mgrid[0:h, 0:w]
+    stripes = ((xx + yy) % 64) < 32
+    img = np.where(stripes[..., None], np.float32([226, 186, 30]), np.float32([30, 30, 30]))
+    return u8(img * (1 + 0.05 * _noise(rng, h, w, 1.0))[..., None])

@@ -1,0 +1,185 @@
+"""One shard: the plan of a dataset, the compiled model and trajectory, and its frames."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from simgen import __version__
+from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
+from simgen.errors import UsageError
+from simgen.formations import FormationConfig, drone_mocap_poses, trajectory
+from simgen.render.backend import RenderError
+from simgen.render.classic import MultiCameraRenderer
+from simgen.shards import ShardWriter, shard_name
+
+#: Largest image side we accept. The offscreen framebuffer is sized to the image, and
+#: llvmpipe's (and most GPUs') maximum renderbuffer size is 8192 or more.
+MAX_IMAGE_SIDE = 8192
+
+
+@dataclass(frozen=True)
+class RenderPlan:
+    """Everything that decides a dataset's bytes, plus where it goes.
+
+    Args:
+        formation: drones, cameras, trajectory.
+        frames_per_shard: frames per shard file (the last shard may hold fewer).
+        out: dataset directory.
+        scene_params: keyword arguments of :class:`simgen.harbour.SceneConfig` besides the seed.
+    """
+
+    formation: FormationConfig
+    frames_per_shard: int = 50
+    out: Path = Path("data/circle")
+    scene_params: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f = self.formation
+        if not isinstance(self.frames_per_shard, int) or self.frames_per_shard <= 0:
+            raise UsageError(
+                f"--frames-per-shard must be a positive integer, got {self.frames_per_shard!r}"
+            )
+        for name, value in (("height", f.height), ("width", f.width)):
+            if value > MAX_IMAGE_SIDE:
+                raise UsageError(
+                    f"--{name} {value} exceeds the offscreen buffer limit of {MAX_IMAGE_SIDE} px"
+                )
+        object.__setattr__(self, "out", Path(self.out))
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.formation.frames // self.frames_per_shard)
+
+    def shard_frames(self, index: int) -> range:
+        """Global frame indices of shard ``index``."""
+        start = index * self.frames_per_shard
+        return range(start, min(start + self.frames_per_shard, self.formation.frames))
+
+    def scene_config(self):
+        from simgen.harbour import SceneConfig
+
+        return SceneConfig(seed=self.formation.seed, **self.scene_params)
+
+    def settings_json(self) -> dict:
+        """What a shard's bytes depend on (compared on ``--resume``)."""
+        return {"formation": self.formation.to_json(), "frames_per_shard": self.frames_per_shard,
+                "scene": self.scene_config().to_json()}
+
+
+def build_model(plan: RenderPlan):
+    """Compile the harbour with the formation's drones.
+
+    Returns:
+        (model, geom_class (ngeom,) uint8).
+    """
+    from simgen.harbour.build import build_spec, geom_classes
+
+    spec = build_spec(plan.scene_config())
+    from simgen.formations import add_drones
+
+    add_drones(spec, plan.formation)
+    spec.visual.global_.offwidth = max(plan.formation.width, spec.visual.global_.offwidth)
+    spec.visual.global_.offheight = max(plan.formation.height, spec.visual.global_.offheight)
+    model = spec.compile()
+    return model, geom_classes(model)
+
+
+class FrameSource:
+    """A compiled model, its renderer and the trajectory: renders frames by global index."""
+
+    def __init__(self, plan: RenderPlan) -> None:
+        import mujoco
+
+        from simgen.harbour import flight_area
+
+        self.plan = plan
+        self._scene_config = plan.scene_config()
+        self.model, self.geom_class = build_model(plan)
+        self.data = mujoco.MjData(self.model)
+        self.poses, self.times = trajectory(plan.formation, flight_area(self._scene_config))
+        f = plan.formation
+        self.renderer = MultiCameraRenderer(self.model, f.height, f.width, self.geom_class)
+        n = f.cameras
+        self._drone_mocap = [self.model.body(f"drone_{i}").mocapid[0] for i in range(n)]
+        self._camera_mocap = [self.model.body(f"camera_{i}").mocapid[0] for i in range(n)]
+        self._cam_ids = [self.model.camera(f"camera_{i}").id for i in range(n)]
+        if self._cam_ids != list(range(n)) or self.model.ncam != n:
+            raise RenderError("the scene must not define cameras of its own")
+        self._sun_mocap = None
+        try:
+            self._sun_mocap = self.model.body("sun").mocapid[0]
+        except KeyError:
+            pass
+        self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], n, axis=0)
+
+    def set_frame(self, frame: int) -> np.ndarray:
+        """Move drones, cameras and sun to ``frame``; return the cameras' (N, 4, 4) poses as
+        MuJoCo computed them (camera-to-world, OpenCV axes)."""
+        import mujoco
+
+        from simgen.harbour import sun_position
+
+        body_pos, body_quat, cam_pos, cam_quat = drone_mocap_poses(self.poses[frame])
+        d = self.data
+        d.mocap_pos[self._drone_mocap] = body_pos
+        d.mocap_quat[self._drone_mocap] = body_quat
+        d.mocap_pos[self._camera_mocap] = cam_pos
+        d.mocap_quat[self._camera_mocap] = cam_quat
+        if self._sun_mocap is not None and self._sun_mocap >= 0:
+            # MuJoCo centres the sun's shadow box on the light: keep it on the formation.
+            centre = np.append(cam_pos[:, :2].mean(axis=0), 0.0)
+            d.mocap_pos[self._sun_mocap] = sun_position(self._scene_config, centre)
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_camlight(self.model, d)
+        return np.stack([pose_from_mujoco(d.cam_xpos[i], d.cam_xmat[i])
+                         for i in range(self.plan.formation.cameras)])
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def shard_attrs(plan: RenderPlan, index: int) -> dict:
+    """Root attributes of shard ``index`` (DESIGN's list plus ``render``, the full settings)."""
+    import mujoco
+
+    f = plan.formation
+    return {
+        "formation": f.formation, "num_cameras": f.cameras, "height": f.height,
+        "width": f.width, "fovy_deg": f.fovy_deg, "seed": f.seed, "shard_index": index,
+        "class_names": list(CLASS_NAMES), "scene": plan.scene_config().to_json(),
+        "simgen_version": __version__, "mujoco_version": mujoco.__version__,
+        "render": plan.settings_json(),
+    }
+
+
+def render_shard(
+    source: FrameSource, index: int, tick: Callable[[int], None] | None = None
+) -> dict:
+    """Render shard ``index`` of ``source.plan`` to its final path, atomically.
+
+    Args:
+        source: the model, renderer and trajectory.
+        index: shard index.
+        tick: called with 1 after each frame (progress).
+
+    Returns:
+        ``{"file", "frames", "sha256"}`` of the finished shard.
+    """
+    plan = source.plan
+    frames = plan.shard_frames(index)
+    path = plan.out / shard_name(index)
+    f = plan.formation
+    with ShardWriter(path, len(frames), source.K, f.height, f.width,
+                     shard_attrs(plan, index)) as writer:
+        for g in frames:
+            pose = source.set_frame(g)
+            rgb, depth, seg = source.renderer.render(source.data)
+            writer.add_frame(rgb, depth, seg, pose, time=source.times[g], frame=g)
+            if tick is not None:
+                tick(1)
+        sha = writer.finalize()
+    return {"file": path.name, "frames": len(frames), "sha256": sha}
