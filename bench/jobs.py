@@ -24,16 +24,11 @@ from pathlib import Path
 # bench/train.py would shadow the trainer package `train` (this folder is sys.path[0])
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
-from simgen.pipeline import (  # noqa: E402
-    RunSpec,
-    Scale,
-    Stages,
-    Workspace,
-    check_split,
-    prepare_datasets,
-    run_all,
-)
-from simgen.render import select_gl_backend  # noqa: E402
+from lab.runs import run_all  # noqa: E402
+from lab.scale import RunSpec, Scale  # noqa: E402
+from lab.session import Stages  # noqa: E402
+from lab.workspace import Workspace, check_split, prepare_datasets  # noqa: E402
+from simgen.render.backend import select_gl_backend  # noqa: E402
 
 MODELS = ("baseline", "mp-pose", "mp", "baseline-mp")
 

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 
 from simgen import __version__
-from simgen.errors import UsageError
+from simgen.errors import UsageError, WorkerError
 
 #: command -> (module, add-arguments function, main function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
@@ -38,9 +38,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
               "train a GNN (baseline, baseline-mp, mp, mp-pose, mp-att) on datasets"),
     "evaluate": ("train.cli", "add_evaluate_arguments", "evaluate_main",
                  "evaluate a checkpoint on a dataset (depth errors, mIoU)"),
-    "demo": ("simgen.demo", "add_arguments", "main",
+    "demo": ("lab.demo", "add_arguments", "main",
              "the whole pipeline, small, on the CPU: render, corrupt, train, evaluate, report"),
-    "experiment": ("simgen.experiment", "add_arguments", "main",
+    "experiment": ("lab.experiment", "add_arguments", "main",
                    "reproduce the paper's tables on generated data"),
 }
 
@@ -118,6 +118,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as e:
         print(f"simgen {name}: error: {e}", file=sys.stderr)
         return 2
+    except WorkerError as e:
+        print(f"simgen {name}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"simgen {name}: interrupted; partial files were removed", file=sys.stderr)
         return 130

@@ -1,4 +1,4 @@
-"""Conventions shared by every part of simgen (see DESIGN.md, "Conventions").
+"""Conventions shared by every part of simgen (docs/schema.md, "Conventions").
 
 - World frame: z up, metres; the quay/yard surface is the plane z = 0.
 - Camera frame: OpenCV axes (x right, y down, z forward).

@@ -9,7 +9,7 @@ dataset (from When2com) blurs and adds noise to random cameras. Both are here:
 - ``airsim-map``: each camera perturbed with probability ``p`` (at least one per frame) by a
   Gaussian blur with a random odd kernel of 1..99 pixels plus Gaussian noise (OpenCV).
 
-Output (DESIGN.md, "Shard schema"): a new dataset whose shards are the clean shards with ``rgb``
+Output (docs/schema.md): a new dataset whose shards are the clean shards with ``rgb``
 replaced, ``noisy``/``corruption``/``severity`` (F, N) added, the attrs ``corruption_names``,
 ``noisy_cameras``, ``corruption_mode``, ``source`` and ``corruption_settings`` added, and
 ``rgb_clean`` with ``keep_clean``. Every other dataset and attr is copied unchanged (HDF5 object
@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import multiprocessing
 import os
 import shutil
 import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -42,15 +42,16 @@ from tqdm import tqdm
 
 from simgen import __version__
 from simgen import _imagecorruptions_compat as compat
-from simgen.errors import DatasetError, UsageError
+from simgen.errors import DatasetError, UsageError, WorkerError
+from simgen.files import PARTIAL_SUFFIX, partial_path
+from simgen.parallel import process_pool
+from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
 from simgen.shards import (
     DATASET_JSON,
-    PARTIAL_SUFFIX,
     SHARD_GLOB,
     encode_chunk,
     has_standard_image_layout,
     latest_dataset,
-    partial_path,
     read_dataset_json,
     sha256_file,
     shard_paths,
@@ -102,10 +103,6 @@ LIST_NOTES: dict[str, str] = {
     ),
     "zoom_blur": "the slowest of the rest: about 0.1 s per 240x320 image",
 }
-
-#: Datasets a clean shard must hold (DESIGN.md, "Shard schema").
-_REQUIRED_DATASETS = ("rgb", "depth", "seg", "pose", "K", "time", "frame")
-_ADDED_DATASETS = ("noisy", "corruption", "severity", "rgb_clean")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -440,11 +437,17 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
         finally:
             _close_inputs()
         return
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
+    with process_pool(min(workers, len(tasks)), _init_worker) as pool:
         # Several frames per message: fewer round trips between the processes.
         chunk = max(1, min(IMAP_CHUNK, len(tasks) // (4 * workers)))
-        yield pool.imap(_corrupt_frame, tasks, chunksize=chunk)  # block exit ends workers
+        try:
+            yield pool.map(_corrupt_frame, tasks, chunksize=chunk)
+        except BrokenProcessPool:
+            raise WorkerError("a corrupt worker died (killed, or out of memory); the shard it "
+                              "was writing was removed; run the same command again") from None
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
 
 
 # ---------------------------------------------------------------------------------------------
@@ -584,10 +587,10 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
     infos = []
     for path in shard_paths(source):
         with h5py.File(path, "r") as f:
-            missing = [name for name in _REQUIRED_DATASETS if name not in f]
+            missing = [name for name in CLEAN_DATASETS if name not in f]
             if missing:
                 raise DatasetError(f"{path}: not a simgen shard: missing {', '.join(missing)}")
-            present = [name for name in _ADDED_DATASETS if name in f]
+            present = [name for name in ADDED_DATASETS if name in f]
             if present:
                 raise UsageError(f"{path} is already corrupted (it has {', '.join(present)})")
             rgb = f["rgb"]

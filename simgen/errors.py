@@ -11,3 +11,8 @@ class UsageError(Exception):
 
 class DatasetError(UsageError):
     """A path that is not a simgen dataset or shard (the message names what is missing)."""
+
+
+class WorkerError(Exception):
+    """A worker process died (a signal, the OOM killer): the message names what was lost and
+    how to finish (``--resume``). The CLI prints it as one line and exits with status 1."""

@@ -3,7 +3,7 @@
 The summary: formation, frames, cameras, image size, bytes, classes with their pixel shares,
 and what corruption (if any) the data went through.
 
-The validation checks everything DESIGN.md's schema (version 1) promises, reading the shards
+The validation checks everything the schema (docs/schema.md, version 1) promises, reading the shards
 one camera image at a time:
 
 - ``dataset.json``: its keys, the listed shards exist, their frame counts, their sha256, the
@@ -34,10 +34,19 @@ import numpy as np
 
 from simgen.conventions import CLASS_NAMES, SKY, intrinsics
 from simgen.errors import DatasetError
-from simgen.shards import (
-    DATASET_JSON,
+from simgen.schema import (
+    CORRUPTED_JSON_KEYS,
+    CORRUPTION_ATTRS,
+    CORRUPTION_DATASETS,
+    DATASET_JSON_KEYS,
+    FIELD,
     REQUIRED_ATTRS,
     SCHEMA_VERSION,
+    SHARED_KEYS,
+    expected_shapes,
+)
+from simgen.shards import (
+    DATASET_JSON,
     SHARD_GLOB,
     read_attrs,
     read_dataset_json,
@@ -51,14 +60,6 @@ ROTATION_TOL = 1e-6
 INTRINSICS_RTOL = 1e-6
 #: Severity of a perturbed camera is 1..5 (imagecorruptions' scale), 0 = none.
 MAX_SEVERITY = 5
-#: Keys every dataset.json has (a corrupted dataset adds CORRUPTED_JSON_KEYS).
-DATASET_JSON_KEYS = ("schema_version", "formation", "seed", "num_cameras", "height", "width",
-                     "class_names", "frames", "shards")
-CORRUPTED_JSON_KEYS = ("noisy_cameras", "corruption_mode", "source")
-CORRUPTION_DATASETS = ("noisy", "corruption", "severity")
-CORRUPTION_ATTRS = ("corruption_names", "noisy_cameras", "corruption_mode", "source")
-#: dataset.json keys that must equal the same-named attr of every shard.
-SHARED_KEYS = ("formation", "seed", "num_cameras", "height", "width", "class_names")
 
 
 @dataclass(frozen=True)
@@ -239,21 +240,11 @@ class _ShardChecker:
         self.frames = frames
         if "frames" in self.expect and frames != self.expect["frames"]:
             self.problem("frames", f"{frames} but dataset.json says {self.expect['frames']}")
-        spec = {
-            "rgb": (np.uint8, (frames, n, h, w, 3)),
-            "depth": (np.float32, (frames, n, h, w)),
-            "seg": (np.uint8, (frames, n, h, w)),
-            "pose": (np.float64, (frames, n, 4, 4)),
-            "K": (np.float64, (n, 3, 3)),
-            "time": (np.float64, (frames,)),
-            "frame": (np.int64, (frames,)),
-        }
+        corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in a
+        spec = expected_shapes(frames, n, h, w, corrupted)
         if "rgb_clean" in f:
-            spec["rgb_clean"] = spec["rgb"]
-        corrupted = [k for k in CORRUPTION_DATASETS if k in f]
-        if corrupted or "corruption_names" in a:
-            spec.update(noisy=(np.bool_, (frames, n)), corruption=(np.uint8, (frames, n)),
-                        severity=(np.uint8, (frames, n)))
+            spec["rgb_clean"] = (FIELD["rgb_clean"].dtype,
+                                 FIELD["rgb_clean"].shape(frames, n, h, w))
         ok = True
         for name, (dtype, shape) in spec.items():
             if name not in f:

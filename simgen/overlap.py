@@ -46,8 +46,9 @@ from simgen.shards import read_attrs, resolve_shards
 
 #: Default clipping range, metres from the point below the camera: the renderer's far plane
 #: (``simgen.harbour.config.ZFAR``), beyond which the data has no depth, so the footprint is
-#: the ground the dataset can show. The figures depend on it when a camera sees near the horizon (the
-#: default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass --max-range.
+#: the ground the dataset can show. The figures depend on it when a camera sees near the
+#: horizon (the default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass
+#: --max-range.
 DEFAULT_MAX_RANGE = 1000.0
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64

@@ -33,6 +33,7 @@ from PIL import Image
 
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
+from simgen.files import atomic_path
 from simgen.shards import read_attrs, read_dataset_json, resolve_shards
 
 #: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
@@ -291,15 +292,6 @@ def _check_overwrite(out: Path, force: bool) -> None:
                          "choose another --out or pass --force to replace it")
 
 
-def _replace(tmp: Path, out: Path) -> Path:
-    os.replace(tmp, out)
-    return out
-
-
-def _tmp(out: Path) -> Path:
-    return out.with_name("." + out.name + ".partial")
-
-
 def _open_clean(shard: Path, f: h5py.File) -> h5py.File | None:
     if "rgb_clean" in f or not _is_corrupted(f):
         return None
@@ -342,13 +334,9 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
     n, h, w = view.depth.shape
     fig = PreviewFigure(n, h, w, view.clean is not None, _depth_range(view.depth))
     fig.update(view)
-    tmp = _tmp(out)
-    try:
+    with atomic_path(out) as tmp:
         fig.save_png(tmp)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return _replace(tmp, out)
+    return out
 
 
 def _views(shard: Path) -> Iterator[tuple[FrameView, tuple[float, float]]]:
@@ -390,14 +378,10 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
             fig = PreviewFigure(n, h, w, view.clean is not None, depth_range)
         fig.update(view)
         pictures.append(Image.fromarray(fig.to_array()).quantize(256))
-    tmp = _tmp(out)
-    try:
+    with atomic_path(out) as tmp:
         pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:],
                          duration=round(1000 / fps), loop=0, comment=SOFTWARE_TAG)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return _replace(tmp, out)
+    return out
 
 
 def locate_frame(path: str | os.PathLike, frame: int) -> tuple[Path, int]:

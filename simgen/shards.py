@@ -1,23 +1,8 @@
 """HDF5 shards and ``dataset.json``: the on-disk contract between simgen and its readers.
 
-Schema version 1 (DESIGN.md, "Shard schema"). A dataset is a directory holding
-``shard-00000.h5``, ``shard-00001.h5``, ... and ``dataset.json``. Each shard holds F frames of
-N cameras:
-
-==========  =======  ===============  ==============================================
-dataset     dtype    shape            meaning
-==========  =======  ===============  ==============================================
-rgb         uint8    F, N, H, W, 3    RGB; after ``simgen corrupt`` the perturbed image
-depth       float32  F, N, H, W       z-depth in metres, 0 = invalid
-seg         uint8    F, N, H, W       class index
-pose        float64  F, N, 4, 4       camera-to-world, OpenCV camera axes
-K           float64  N, 3, 3          intrinsics
-time        float64  F                seconds since the trajectory's start
-frame       int64    F                global frame index in the dataset
-noisy       bool     F, N             (corrupt) camera perturbed in this frame
-corruption  uint8    F, N             (corrupt) index into attr ``corruption_names``
-severity    uint8    F, N             (corrupt) 1..5, 0 = none
-==========  =======  ===============  ==============================================
+Schema version 1: the datasets and attributes are declared in :mod:`simgen.schema` and
+described in ``docs/schema.md``. A dataset is a directory holding ``shard-00000.h5``,
+``shard-00001.h5``, ... and ``dataset.json``.
 
 Image datasets are chunked one camera image per chunk, gzip level 1 with shuffle, so a reader
 gets one sample without loading the shard.
@@ -43,11 +28,11 @@ import h5py
 import numpy as np
 
 from simgen.errors import DatasetError
+from simgen.files import partial_path, write_json_atomic
+from simgen.schema import FIELD, IMAGE_DATASETS, SCHEMA_VERSION, expected_shapes
 
-SCHEMA_VERSION = 1
 DATASET_JSON = "dataset.json"
 SHARD_GLOB = "shard-*.h5"
-PARTIAL_SUFFIX = ".partial"
 
 #: gzip level 1 + shuffle: depth compresses about 2x, seg about 20x, at little CPU cost.
 GZIP_LEVEL = 1
@@ -58,38 +43,9 @@ COMPRESS_THREADS = 2
 #: No modification times in the file, so a shard's bytes depend only on its content.
 NO_TIMES = {"track_times": False}
 
-#: dataset -> (dtype, trailing shape after (F, N, H, W)); images are chunked per camera image.
-IMAGE_DATASETS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
-    "rgb": (np.dtype(np.uint8), (3,)),
-    "depth": (np.dtype(np.float32), ()),
-    "seg": (np.dtype(np.uint8), ()),
-}
-
-#: Root attributes every shard carries (JSON-encoded where the value is a list or dict).
-REQUIRED_ATTRS = (
-    "schema_version",
-    "formation",
-    "num_cameras",
-    "height",
-    "width",
-    "fovy_deg",
-    "seed",
-    "shard_index",
-    "class_names",
-    "scene",
-    "simgen_version",
-    "mujoco_version",
-)
-
-
 def shard_name(index: int) -> str:
     """File name of shard ``index``: ``shard-00000.h5``."""
     return f"shard-{index:05d}.h5"
-
-
-def partial_path(path: Path) -> Path:
-    """Hidden temporary name a shard is written under before it is complete."""
-    return path.with_name("." + path.name + PARTIAL_SUFFIX)
 
 
 def sha256_file(path: str | os.PathLike, block: int = 1 << 20) -> str:
@@ -108,11 +64,10 @@ def create_image_dataset(
 
     Chunked one camera image per chunk and compressed per :data:`COMPRESSION`.
     """
-    key = "rgb" if name == "rgb_clean" else name
-    dtype, trailing = IMAGE_DATASETS[key]
-    shape = (num_frames, num_cameras, height, width, *trailing)
-    chunks = (1, 1, height, width, *trailing)
-    return f.create_dataset(name, shape=shape, dtype=dtype, chunks=chunks, **COMPRESSION,
+    field = FIELD[name]
+    shape = field.shape(num_frames, num_cameras, height, width)
+    chunks = (1, 1, *shape[2:])
+    return f.create_dataset(name, shape=shape, dtype=field.dtype, chunks=chunks, **COMPRESSION,
                             **NO_TIMES)
 
 
@@ -218,11 +173,11 @@ class ShardWriter:
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
             for name in IMAGE_DATASETS
         }
-        frames = self.num_frames
-        self._pose = f.create_dataset("pose", (frames, n, 4, 4), np.float64, **NO_TIMES)
-        self._time = f.create_dataset("time", (frames,), np.float64, **NO_TIMES)
-        self._frame = f.create_dataset("frame", (frames,), np.int64, **NO_TIMES)
-        f.create_dataset("K", data=K, **NO_TIMES)
+        shapes = expected_shapes(self.num_frames, n, self.height, self.width, corrupted=False)
+        self._pose, self._time, self._frame = (
+            f.create_dataset(name, shapes[name][1], shapes[name][0], **NO_TIMES)
+            for name in ("pose", "time", "frame"))
+        f.create_dataset("K", data=K.astype(FIELD["K"].dtype), **NO_TIMES)
         write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
 
     def add_frame(
@@ -323,13 +278,6 @@ class ShardWriter:
 
 # ---------------------------------------------------------------------------------------------
 # dataset.json
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON through a temporary file and a rename."""
-    tmp = path.with_name("." + path.name + PARTIAL_SUFFIX)
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 def write_dataset_json(directory: Path, meta: Mapping[str, Any], shards: list[dict]) -> dict:

@@ -11,6 +11,7 @@ from PIL import Image
 
 from simgen.cli import main as cli_main
 from simgen.conventions import CLASS_NAMES
+from simgen.files import write_json_atomic
 from simgen.preview import (
     PALETTE,
     _clean_source,
@@ -20,7 +21,7 @@ from simgen.preview import (
     preview_size,
     read_frame,
 )
-from simgen.shards import read_dataset_json, sha256_file, write_attrs, write_json_atomic
+from simgen.shards import read_dataset_json, sha256_file, write_attrs
 
 H, W = 24, 32
 NAMES = ["none", "gaussian_noise", "motion_blur"]

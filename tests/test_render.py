@@ -16,10 +16,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from simgen import cli  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
+from simgen.files import partial_path  # noqa: E402
 from simgen.formations import FormationConfig, trajectory  # noqa: E402
 from simgen.harbour import flight_area  # noqa: E402
 from simgen.render import RenderPlan, render_dataset  # noqa: E402
-from simgen.shards import REQUIRED_ATTRS, partial_path, read_dataset_json, sha256_file  # noqa: E402
+from simgen.schema import REQUIRED_ATTRS  # noqa: E402
+from simgen.shards import read_dataset_json, sha256_file  # noqa: E402
 
 H, W = 60, 80
 

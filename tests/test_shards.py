@@ -10,10 +10,10 @@ import pytest
 
 from simgen.conventions import backproject
 from simgen.errors import DatasetError
+from simgen.files import partial_path
 from simgen.shards import (
     ShardWriter,
     latest_dataset,
-    partial_path,
     read_dataset_json,
     sha256_file,
     shard_paths,

@@ -7,19 +7,18 @@ import os
 import shutil
 import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError
+from simgen.files import PARTIAL_SUFFIX, partial_path
+from simgen.parallel import process_pool, spawn_context
 from simgen.render.backend import RenderError
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
 from simgen.shards import (
     DATASET_JSON,
-    PARTIAL_SUFFIX,
     SHARD_GLOB,
-    partial_path,
     read_attrs,
     sha256_file,
     shard_name,
@@ -166,12 +165,8 @@ def render_dataset(
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> dict[int, str]:
     """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index."""
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")  # forking after a GL context exists hangs
-    queue = ctx.Queue()
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(plan, queue, True)) as pool:
+    queue = spawn_context().Queue()
+    with process_pool(workers, _init_worker, (plan, queue, True)) as pool:
         futures = {pool.submit(_worker_render, i): i for i in todo}
         pending = set(futures)
         hashes: dict[int, str] = {}

@@ -143,7 +143,7 @@ class FrameSource:
 
 
 def shard_attrs(plan: RenderPlan, index: int) -> dict:
-    """Root attributes of shard ``index`` (DESIGN's list plus ``render``, the full settings)."""
+    """Root attributes of shard ``index``: docs/schema.md's list plus ``render`` (all settings)."""
     import mujoco
 
     f = plan.formation

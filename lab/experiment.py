@@ -14,7 +14,7 @@ Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md`` (bot
 the paper's layout, the paper's numbers beside ours, the formations' overlap, and the paper's
 claims checked on our numbers and on the paper's), ``results.json`` (every number with its
 config), ``chart.png``, ``curves.png`` (training and validation curves), and ``data/`` and
-``runs/``. Rerunning the command skips what is finished (see :mod:`simgen.pipeline`).
+``runs/``. Rerunning the command skips what is finished (see :mod:`lab`).
 """
 
 from __future__ import annotations
@@ -25,31 +25,21 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from simgen.pipeline import (
-    DATASET_LABELS,
-    METRICS,
-    NOISE_LEVELS,
-    TINY,
-    RunResult,
-    RunSpec,
-    Scale,
+from lab.figures import chart, learning_curves
+from lab.runs import RunResult, run_all
+from lab.scale import DATASET_LABELS, NOISE_LEVELS, TINY, RunSpec, Scale
+from lab.session import (
     Stages,
-    Workspace,
     add_common_arguments,
-    chart,
-    check_split,
     job_threads,
-    learning_curves,
-    markdown_table,
-    prepare_datasets,
     report_header,
     results_document,
-    results_value,
-    run_all,
     setup,
-    write_text_atomic,
 )
-from simgen.shards import write_json_atomic
+from lab.tables import METRICS, markdown_table, results_value
+from lab.workspace import Workspace, check_split, prepare_datasets
+from simgen.files import write_json_atomic, write_text_atomic
+from simgen.overlap import PAPER_OVERLAP_RATIO
 
 EXPERIMENTS: tuple[str, ...] = ("paper",)
 FORMATIONS: tuple[str, ...] = ("pose", "circle", "rotation")
@@ -96,8 +86,8 @@ PAPER: dict[tuple[str, str], tuple[float, ...]] = {
     ("rotation", "mp"): (0.1157, 0.1349, 0.7432, 0.7639, 0.2115, 0.2893, 0.9812, 0.7368,
                          0.2307, 0.2706, 1.0404, 0.7212),
 }
-#: The paper's overlap figures of the formations (Sec. V-A), ``1 - union / sum``.
-PAPER_OVERLAP: dict[str, float] = {"circle": 0.244, "rotation": 0.184}
+#: The paper's overlap ratios (Sec. V-A), as ``simgen overlap`` reports them beside ours.
+PAPER_OVERLAP: dict[str, float] = PAPER_OVERLAP_RATIO
 
 #: Scales. Every model gets the same number of optimiser steps at a scale (see Scale).
 SCALES: dict[str, Scale] = {

@@ -13,9 +13,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest  # noqa: E402
 
+from lab.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
+from lab.scale import NOISE_LEVELS  # noqa: E402
+from lab.tables import markdown_table  # noqa: E402
 from simgen.cli import main  # noqa: E402
-from simgen.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
-from simgen.pipeline import NOISE_LEVELS, markdown_table  # noqa: E402
 
 pytest.importorskip("torch")
 
@@ -190,8 +191,9 @@ def test_bad_jobs_is_a_usage_error(tmp_path: Path, capsys) -> None:
 def test_workspace_resumes_across_a_reworded_budget_but_not_another_scale(tmp_path) -> None:
     from dataclasses import replace
 
+    from lab.scale import TINY
+    from lab.workspace import Workspace
     from simgen.errors import UsageError
-    from simgen.pipeline import TINY, Workspace
 
     root = tmp_path / "ws"
     Workspace(root, "experiment paper", TINY, 0, False, ()).open()

@@ -10,7 +10,7 @@
 Everything goes under ``--out`` (default ``demo/``): ``report.png``, ``table.md``,
 ``results.json``, ``data/`` and ``runs/``. Running it again reuses what is finished (the
 report is drawn again); ``--force`` starts over. ``--tiny`` is the same in seconds (two frames,
-one training step), for the tests. The machinery is :mod:`simgen.pipeline`, shared with
+one training step), for the tests. The machinery is :mod:`lab`, shared with
 ``simgen experiment``.
 """
 
@@ -20,34 +20,21 @@ import argparse
 from collections.abc import Mapping
 from pathlib import Path
 
-from simgen.pipeline import (
-    DATASET_LABELS,
-    NOISE_LEVELS,
-    TINY,
-    Prediction,
-    RunResult,
-    RunSpec,
-    Scale,
+from lab.figures import new_figure, plot_metrics, qualitative_rows, save_figure
+from lab.runs import RunResult, run_all
+from lab.scale import DATASET_LABELS, NOISE_LEVELS, TINY, RunSpec, Scale
+from lab.session import (
     Stages,
-    Workspace,
     add_common_arguments,
-    check_split,
     job_threads,
-    markdown_table,
-    new_figure,
-    plot_metrics,
-    predict,
-    prepare_datasets,
-    qualitative_rows,
     report_header,
     results_document,
-    results_value,
-    run_all,
-    save_figure,
     setup,
-    write_text_atomic,
 )
-from simgen.shards import write_json_atomic
+from lab.tables import markdown_table, results_value
+from lab.workspace import Workspace, check_split, prepare_datasets
+from simgen.files import write_json_atomic, write_text_atomic
+from train.predict import Prediction, predict
 
 FORMATION = "circle"
 RUNS: tuple[RunSpec, ...] = (RunSpec(FORMATION, "baseline"), RunSpec(FORMATION, "mp-pose"))

@@ -14,9 +14,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from lab.scale import NOISE_LEVELS, TINY  # noqa: E402
+from lab.workspace import Workspace  # noqa: E402
 from simgen.cli import main  # noqa: E402
 from simgen.errors import UsageError  # noqa: E402
-from simgen.pipeline import NOISE_LEVELS, TINY, Workspace  # noqa: E402
 
 pytest.importorskip("torch")
 

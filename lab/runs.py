@@ -1,0 +1,185 @@
+"""Training runs of a workspace: train, evaluate at every noise level, resume, ``--jobs``.
+
+A run's ``result.json`` (training config, metrics of every noise level, seconds) is its
+marker; an interrupted run with the same config continues from its ``last.pt``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
+from lab.session import Stages
+from lab.tables import fmt
+from lab.workspace import RESULT_JSON, Workspace
+from simgen.errors import UsageError
+from simgen.files import write_json_atomic
+from simgen.parallel import process_pool
+
+#: TrainConfig fields that do not change what a run computes (ignored when resuming).
+_RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers")
+
+
+def run_key(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What decides a run's numbers: a TrainConfig dict without the fields that do not, the
+    ones the trainer fills in from the data, and the paths (datasets by name, so a workspace
+    may be moved or named differently on the command line)."""
+    skip = {*_RUN_KEY_IGNORED, "out", "image_size", "num_classes", "num_cameras"}
+    key = {k: v for k, v in config.items() if k not in skip}
+    key["data"] = [Path(d).name for d in config["data"]]
+    return json.loads(json.dumps(key))
+
+
+def _stored_key(config_path: Path) -> dict[str, Any] | None:
+    """:func:`run_key` of a run folder's ``config.json``, None when there is none."""
+    if not config_path.is_file():
+        return None
+    return run_key(json.loads(config_path.read_text()))
+
+
+@dataclass
+class RunResult:
+    """A finished run: its spec, config and the test metrics of every noise level."""
+
+    spec: RunSpec
+    directory: Path
+    config: dict[str, Any]
+    metrics: dict[int, dict[str, Any]]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def value(self, noisy: int, key: str) -> float | None:
+        v = self.metrics[noisy].get(key)
+        return None if v is None or not math.isfinite(v) else float(v)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "formation": self.spec.formation, "model": self.spec.model,
+            "dataset": DATASET_LABELS.get(self.spec.formation, self.spec.formation),
+            "trained_on_noise_levels": list(self.spec.train_levels),
+            "directory": str(self.directory), "config": self.config,
+            "metrics": {str(k): v for k, v in self.metrics.items()}, "seconds": self.seconds,
+        }
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any]) -> RunResult:
+        return cls(RunSpec(obj["formation"], obj["model"]), Path(obj["directory"]),
+                   obj["config"], {int(k): v for k, v in obj["metrics"].items()},
+                   obj.get("seconds", {}))
+
+
+def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
+               encoder_weights: str | None = None) -> tuple[RunResult, bool]:
+    """Train ``spec`` and evaluate it at every noise level, unless ``result.json`` says done.
+
+    An interrupted run with the same config continues from its ``last.pt``; anything else in
+    its folder is replaced.
+
+    Args:
+        ws: the workspace.
+        spec: model and formation.
+        device: ``auto | cpu | cuda``.
+        progress: progress bars.
+        encoder_weights: torchvision MobileNetV2 weights to start the encoder from.
+
+    Returns:
+        (result, whether anything was computed now).
+
+    Raises:
+        UsageError: a finished run of other settings is in the way (pass ``--force``).
+    """
+    from train import api
+
+    out = ws.run_dir(spec)
+    data = [ws.dataset(spec.formation, k) for k in spec.train_levels]
+    config = ws.scale.train_config(data, spec.model, out, ws.seed, device, progress,
+                                   encoder_weights)
+    key = run_key(config.to_dict())
+    marker = out / RESULT_JSON
+    if marker.is_file():
+        stored = RunResult.from_json(json.loads(marker.read_text()))
+        if run_key(stored.config) != key:
+            raise UsageError(f"{out} holds a finished run of other settings; pass --force to "
+                             "start the workspace over, or choose another --out")
+        stored.directory = out  # where it is now, if the workspace was moved
+        return stored, False
+    resume = (out / "last.pt").is_file() and _stored_key(out / "config.json") == key
+    t0 = time.perf_counter()
+    run_dir = Path(api.train(config.replace(resume=resume, force=not resume)))
+    t1 = time.perf_counter()
+    metrics = {}
+    for k in NOISE_LEVELS:
+        metrics[k] = api.evaluate(run_dir / "best.pt", [ws.dataset(spec.formation, k)],
+                                  split="test", device=device)
+    completed = json.loads((run_dir / "config.json").read_text())
+    result = RunResult(spec, run_dir, completed, metrics,
+                       {"train": round(t1 - t0, 2), "evaluate": round(time.perf_counter() - t1, 2)})
+    write_json_atomic(marker, result.to_json())
+    return result, True
+
+
+def _run_line(ws: Workspace, spec: RunSpec) -> str:
+    levels = ",".join(map(str, spec.train_levels))
+    return (f"train {spec.model} on {spec.formation} (noisy cameras {levels}), then test at "
+            f"{', '.join(map(str, NOISE_LEVELS))} noisy -> {ws.run_dir(spec)}")
+
+
+def _result_line(result: RunResult, made: bool) -> str:
+    summary = "; ".join(
+        f"{k} noisy: abs_rel {fmt(result.value(k, 'abs_rel'))} "
+        f"mIoU {fmt(result.value(k, 'miou'))}" for k in NOISE_LEVELS)
+    return f"{'done' if made else 'finished earlier; kept'}: {summary}"
+
+
+def _run_job(ws: Workspace, spec: RunSpec, device: str, encoder_weights: str | None,
+             threads: int) -> tuple[RunResult, bool]:
+    """:func:`ensure_run` in a worker process of ``run_all(jobs > 1)``."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return ensure_run(ws, spec, device, False, encoder_weights)
+
+
+def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str,
+            progress: bool, encoder_weights: str | None = None, jobs: int = 1,
+            threads: int = 1) -> dict[RunSpec, RunResult]:
+    """:func:`ensure_run` of every spec, one stage each; prints each run's test metrics.
+
+    With ``jobs > 1`` that many runs train at once, each in a spawned process with ``threads``
+    torch threads and no progress bar; a line marks each start and end. Runs are independent
+    (own folder, own seed), so the results are those of ``jobs = 1``.
+    """
+    results: dict[RunSpec, RunResult] = {}
+    if jobs <= 1:
+        for spec in specs:
+            stages.begin(_run_line(ws, spec))
+            result, made = ensure_run(ws, spec, device, progress, encoder_weights)
+            results[spec] = result
+            stages.say(f"  {_result_line(result, made)}")
+        return results
+
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    todo = list(specs)
+    with process_pool(jobs) as pool:
+        # Submitted one at a time as jobs free up, so that each start line is true; on an
+        # error nothing is queued beyond the runs already training.
+        running: dict[Any, RunSpec] = {}
+        while todo or running:
+            while todo and len(running) < jobs:
+                spec = todo.pop(0)
+                stages.begin(f"{_run_line(ws, spec)} (job started)")
+                running[pool.submit(_run_job, ws, spec, device, encoder_weights, threads)] = spec
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                spec = running.pop(future)
+                result, made = future.result()
+                results[spec] = result
+                stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
+    return {spec: results[spec] for spec in specs}
+

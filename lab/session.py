@@ -1,0 +1,176 @@
+"""What one invocation of ``simgen demo`` or ``simgen experiment`` shares: the common
+options, process-wide setup, numbered stage lines, and where and when the numbers were made
+(the report header and ``results.json``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from lab.scale import NOISE_LEVELS
+from lab.tables import METRICS
+
+if TYPE_CHECKING:
+    from lab.runs import RunResult
+    from lab.scale import RunSpec, Scale
+    from lab.workspace import Workspace
+
+import argparse
+import os
+import platform
+import time
+from collections.abc import Mapping
+from datetime import datetime, timezone
+from typing import Any
+
+from simgen import __version__
+from simgen.errors import UsageError
+
+
+class Stages:
+    """Numbered, timed stage lines on stdout (``[3/17 0:42] train ...``); the libraries'
+    progress bars go to stderr."""
+
+    def __init__(self, total: int, quiet: bool = False) -> None:
+        self.total, self.done, self.quiet = total, 0, quiet
+        self.t0 = time.perf_counter()
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def clock(self) -> str:
+        s = int(self.elapsed())
+        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else \
+            f"{s // 60}:{s % 60:02d}"
+
+    def begin(self, text: str) -> None:
+        self.done += 1
+        self.say(f"[{self.done}/{self.total} {self.clock()}] {text}")
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, flush=True)
+
+
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--device``, ``--threads``, ``--seed``, ``--no-progress``."""
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                        help="where to train and evaluate (auto: CUDA when present)")
+    parser.add_argument("--threads", type=int, default=argparse.SUPPRESS,
+                        help="CPU threads of torch; without it torch's choice (one per core); "
+                             "on a machine busy with other jobs, 1 is often several times "
+                             "faster (OpenMP threads wait on each other)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="training runs at once, each in its own process (default 1); "
+                             "on a CPU, --jobs 2 on two cores finishes sooner than one run "
+                             "with two threads; each job gets --threads threads (default: "
+                             "the cores divided among the jobs)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of rendering, corruption and training")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def setup(args: argparse.Namespace) -> None:
+    """Process-wide setup at the top of a command: check the trainer is there, choose the GL
+    backend (before anything imports mujoco), set torch's thread count.
+
+    Raises:
+        UsageError: no trainer, or a bad ``--threads``.
+    """
+    from simgen.render import select_gl_backend
+
+    try:
+        import torch  # noqa: F401
+
+        import train.api  # noqa: F401
+    except ModuleNotFoundError as e:
+        raise UsageError(f"the trainer cannot be imported ({e}); install it with: "
+                         "pip install 'simgen[train]'") from None
+    select_gl_backend()
+    threads = getattr(args, "threads", None)
+    if threads is not None:
+        if threads < 1:
+            raise UsageError(f"--threads {threads} must be at least 1")
+        import torch
+
+        torch.set_num_threads(threads)
+    jobs = getattr(args, "jobs", 1)
+    if jobs < 1:
+        raise UsageError(f"--jobs {jobs} must be at least 1")
+
+
+def job_threads(args: argparse.Namespace) -> int:
+    """Torch threads of each training job: ``--threads``, else the cores divided among
+    ``--jobs`` (at least one)."""
+    threads = getattr(args, "threads", None)
+    if threads is not None:
+        return threads
+    return max(1, (os.cpu_count() or 1) // max(1, getattr(args, "jobs", 1)))
+
+
+
+def machine_description() -> dict[str, Any]:
+    """Where the numbers were made: host, CPU count, Python, and the GPU when there is one."""
+    info: dict[str, Any] = {
+        "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(), "python": platform.python_version(),
+        "simgen_version": __version__,
+    }
+    try:
+        import torch
+
+        info["torch_version"] = str(torch.__version__)
+        info["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    except ImportError:
+        info["gpu"] = None
+    return info
+
+
+def report_header(command: str, scale: Scale, seconds: float,
+                  results: Mapping[RunSpec, RunResult]) -> str:
+    """Markdown lines: the command, the date, the machine, the scale, the times.
+
+    ``seconds`` is this invocation's wall time; a resumed workspace also reports the training
+    and evaluation time its runs recorded when they were made.
+    """
+    import torch
+
+    m = machine_description()
+    when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    hw = f"{m['cpu_count']} CPU cores" + (f", GPU {m['gpu']}" if m.get("gpu") else ", no GPU")
+    run_seconds = sum(sum(r.seconds.values()) for r in results.values())
+    return (
+        f"Command: `simgen {command}`  \n"
+        f"Date: {when}; machine: {m['platform']}, {hw}, torch threads "
+        f"{torch.get_num_threads()}; simgen {__version__}, torch {m.get('torch_version', '?')}"
+        "  \n"
+        f"Scale `{scale.name}`: {scale.frames} frames per formation at "
+        f"{scale.height}x{scale.width} in {scale.num_shards} shards (split by shard: test = "
+        f"the last {scale.test_fraction:.0%} of the trajectory); networks at "
+        f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
+        f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
+        f"per model  \n"
+        f"Wall time of this invocation {seconds / 60:.1f} min; training and evaluation of the "
+        f"{len(results)} runs {run_seconds / 60:.1f} min, summed over the runs as each recorded "
+        "it (runs trained side by side with --jobs overlap)\n"
+    )
+
+
+def results_document(ws: Workspace, results: Mapping[RunSpec, RunResult],
+                     seconds: float) -> dict[str, Any]:
+    """``results.json``: every number with the config that made it, and where and when."""
+    return {
+        "command": f"simgen {ws.command}", "scale": ws.scale.to_json(), "seed": ws.seed,
+        "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "machine": machine_description(), "wall_seconds": round(seconds, 1),
+        "protocol": {
+            "noise_levels": list(NOISE_LEVELS), "metrics": [k for k, _, _ in METRICS],
+            "baseline": "trained on the clean dataset",
+            "others": "trained on the clean, 1-noisy and 2-noisy datasets together",
+            "test_split": "the last shards of each trajectory (train.data.split_shards); "
+                          "metrics over all cameras, and under noisy/clean per camera group",
+        },
+        "runs": [r.to_json() for r in results.values()],
+    }

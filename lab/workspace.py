@@ -1,0 +1,185 @@
+"""A workspace directory and its datasets: the clean render and its noisy copies.
+
+Layout: ``data/`` (datasets), ``runs/`` (training runs), ``workspace.json`` (command, scale,
+seed) and the command's reports. Every finished step leaves a marker written atomically (a
+dataset its ``dataset.json``), so running the same command again skips what is finished.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from lab.scale import NOISE_LEVELS, RunSpec, Scale
+from lab.session import Stages
+from simgen.errors import UsageError
+from simgen.files import write_json_atomic
+from simgen.shards import DATASET_JSON
+
+#: Marker files: a finished workspace step writes these last, atomically.
+WORKSPACE_JSON = "workspace.json"
+RESULT_JSON = "result.json"
+
+
+class Workspace:
+    """An output directory of ``simgen demo`` or ``simgen experiment``.
+
+    Layout: ``data/`` (datasets), ``runs/`` (training runs, each with ``result.json`` once
+    evaluated), ``workspace.json`` (command and scale) and the command's reports.
+
+    Args:
+        root: the directory.
+        command: ``demo`` or ``experiment paper``.
+        scale: the sizes.
+        seed: render, corruption and training seed.
+        force: delete what an earlier run wrote here first.
+        outputs: report file names this command writes (deleted by ``force``).
+
+    Raises:
+        UsageError: ``root`` is a file, holds files that no simgen command wrote, or holds a
+            workspace of another command, scale or seed (without ``force``).
+    """
+
+    def __init__(self, root: str | os.PathLike, command: str, scale: Scale, seed: int,
+                 force: bool, outputs: Sequence[str]) -> None:
+        self.root = Path(root)
+        self.command, self.scale, self.seed = command, scale, seed
+        self.outputs = tuple(outputs)
+        self.settings = {"command": command, "scale": scale.to_json(), "seed": seed}
+        self._check(force)
+
+    def _owned(self) -> list[Path]:
+        names = {"data", "runs", WORKSPACE_JSON, *self.outputs}
+        return [p for p in self.root.iterdir() if p.name in names or p.name.startswith(".")]
+
+    def _check(self, force: bool) -> None:
+        root = self.root
+        if root.exists() and not root.is_dir():
+            raise UsageError(f"--out {root} exists and is not a directory; choose another --out")
+        if not root.is_dir() or not any(root.iterdir()):
+            return
+        marker = root / WORKSPACE_JSON
+        if not marker.is_file():
+            foreign = sorted(p.name for p in root.iterdir())
+            raise UsageError(
+                f"--out {root} already holds files that no simgen {self.command} wrote "
+                f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
+                "choose another --out"
+            )
+        if force:
+            for p in self._owned():
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            return
+        old = json.loads(marker.read_text())
+        if _settings_key(old) != _settings_key(self.settings):
+            what = [k for k in ("command", "scale", "seed") if old.get(k) != self.settings[k]]
+            scale = old.get("scale", {}).get("name", "?")
+            raise UsageError(
+                f"--out {root} holds a {old.get('command')} workspace of scale {scale} with "
+                f"another {', '.join(what)}; pass --force to start it over, or choose another "
+                "--out"
+            )
+
+    def open(self) -> None:
+        """Create the directory and its ``workspace.json`` (rewritten: a resumed workspace takes
+        this version's wording of the scale)."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.root / WORKSPACE_JSON, self.settings)
+
+    def dataset(self, formation: str, noisy: int) -> Path:
+        """``data/<formation>`` (clean) or ``data/<formation>-noisy<k>``."""
+        name = formation if noisy == 0 else f"{formation}-noisy{noisy}"
+        return self.root / "data" / name
+
+    def run_dir(self, spec: RunSpec) -> Path:
+        return self.root / "runs" / spec.name
+
+
+def _settings_key(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """What must match to resume a workspace: its settings without the scale's ``budget``
+    (a description, which may be reworded between versions)."""
+    scale = {k: v for k, v in settings.get("scale", {}).items() if k != "budget"}
+    return {**settings, "scale": scale}
+
+
+
+def check_split(scale: Scale) -> None:
+    """Raise if the scale's shards leave no test shard (a programming error in a scale)."""
+    from train.data import split_shards
+
+    split = split_shards(scale.num_shards, scale.val_fraction, scale.test_fraction)
+    if not split["test"]:
+        raise ValueError(f"scale {scale.name}: {scale.num_shards} shards leave no test shard")
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. Datasets
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal once both went through JSON (tuples vs lists, int vs float keys)."""
+    return json.loads(json.dumps(a)) == json.loads(json.dumps(b))
+
+
+def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple[Path, bool]:
+    """Render ``formation``'s clean dataset unless it is already there.
+
+    Returns:
+        (directory, whether it was rendered now).
+    """
+    from simgen.render import RenderPlan, render_dataset
+
+    out = ws.dataset(formation, 0)
+    plan = RenderPlan(ws.scale.formation_config(formation, ws.seed),
+                      frames_per_shard=ws.scale.frames_per_shard, out=out)
+    meta_path = out / DATASET_JSON
+    if meta_path.is_file() and _same(json.loads(meta_path.read_text()).get("render"),
+                                     plan.settings_json()):
+        return out, False
+    # resume=True keeps finished shards of an interrupted render and redoes the rest.
+    render_dataset(plan, workers=1, resume=True, progress=progress)
+    return out, True
+
+
+def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int,
+                             progress: bool) -> tuple[Path, bool]:
+    """Corrupt the first ``noisy`` cameras of the clean dataset (the paper's six corruptions,
+    severity uniform in 1..5 per image) unless that is already done.
+
+    Returns:
+        (directory, whether it was written now).
+    """
+    from simgen.corrupt import CorruptSettings, corrupt_dataset
+
+    source, out = ws.dataset(formation, 0), ws.dataset(formation, noisy)
+    settings = CorruptSettings(noisy=noisy, seed=ws.seed)
+    meta_path = out / DATASET_JSON
+    if meta_path.is_file():
+        meta = json.loads(meta_path.read_text())
+        if _same(meta.get("corruption"), settings.to_json()) and \
+                Path(meta.get("source", "")).resolve() == source.resolve():
+            return out, False
+    # force=True: anything here is ours (an interrupted corruption, or a stale copy).
+    corrupt_dataset(source, out, settings, workers=1, force=True, progress=progress)
+    return out, True
+
+
+def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
+                     progress: bool) -> None:
+    """Every formation's clean, 1-noisy and 2-noisy datasets (one stage each)."""
+    for formation in formations:
+        stages.begin(f"render {ws.dataset(formation, 0)} ({ws.scale.frames} frames, "
+                     f"{ws.scale.height}x{ws.scale.width})")
+        _, made = ensure_clean_dataset(ws, formation, progress)
+        if not made:
+            stages.say("  already rendered; kept")
+        for k in NOISE_LEVELS[1:]:
+            stages.begin(f"corrupt {ws.dataset(formation, k)} (first {k} camera(s) noisy)")
+            _, made = ensure_corrupted_dataset(ws, formation, k, progress)
+            if not made:
+                stages.say("  already corrupted; kept")
+

@@ -1,0 +1,31 @@
+"""Worker processes: one idiom for every command that fans work out (render, corrupt, lab).
+
+Workers are *spawned*, never forked: forking after a GL context, a Vulkan device or torch's
+thread pools exist in the parent hangs or crashes the child. Each worker starts a fresh
+interpreter and builds what it needs (a renderer, the corruption library) in its initializer
+or first task.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.context import SpawnContext
+
+
+def spawn_context() -> SpawnContext:
+    """The multiprocessing context of every simgen worker (queues, pools)."""
+    return multiprocessing.get_context("spawn")
+
+
+def process_pool(workers: int, initializer: Callable[..., None] | None = None,
+                 initargs: tuple = ()) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes, each set up by ``initializer(*initargs)``.
+
+    A worker that dies (a signal, the OOM killer) breaks the pool: the pending futures raise
+    :class:`concurrent.futures.process.BrokenProcessPool`, which callers turn into a one-line
+    error naming what was lost.
+    """
+    return ProcessPoolExecutor(workers, mp_context=spawn_context(), initializer=initializer,
+                               initargs=initargs)

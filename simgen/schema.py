@@ -1,0 +1,132 @@
+"""The shard schema, declared once as data: datasets, dtypes, dimensions, attributes, keys.
+
+The writer (:class:`simgen.shards.ShardWriter`), ``simgen corrupt``, ``simgen info`` and the
+trainer's reader all take the schema from here; ``docs/schema.md`` is the contract in words and
+holds :func:`markdown_table` verbatim (a test checks that it does).
+
+Dimensions are named: ``F`` frames in the shard, ``N`` cameras, ``H`` x ``W`` pixels;
+numbers are fixed sizes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Field:
+    """One HDF5 dataset of a shard.
+
+    Attributes:
+        name: the dataset's name in the file.
+        dtype: its numpy dtype.
+        dims: its shape as dimension names (``"F"``, ``"N"``, ``"H"``, ``"W"``) or sizes.
+        meaning: one line for the documentation.
+        writer: ``"render"`` (every shard) or ``"corrupt"`` (corrupted shards only).
+        required: whether a shard of that writer always holds it.
+    """
+
+    name: str
+    dtype: np.dtype
+    dims: tuple[str | int, ...]
+    meaning: str
+    writer: str = "render"
+    required: bool = True
+
+    @property
+    def image(self) -> bool:
+        """Per-pixel data, chunked one camera image per chunk and compressed."""
+        return self.dims[:4] == ("F", "N", "H", "W")
+
+    def shape(self, frames: int, cameras: int, height: int, width: int) -> tuple[int, ...]:
+        """The concrete shape in a shard of ``frames`` x ``cameras`` images of H x W."""
+        sizes = {"F": frames, "N": cameras, "H": height, "W": width}
+        return tuple(sizes[d] if isinstance(d, str) else d for d in self.dims)
+
+
+def _f(name: str, dtype: type, dims: tuple[str | int, ...], meaning: str, **kw) -> Field:
+    return Field(name, np.dtype(dtype), dims, meaning, **kw)
+
+
+#: Every dataset a shard may hold, in the order the documentation lists them.
+FIELDS: tuple[Field, ...] = (
+    _f("rgb", np.uint8, ("F", "N", "H", "W", 3),
+       "RGB (not BGR); after `simgen corrupt`, the perturbed image"),
+    _f("depth", np.float32, ("F", "N", "H", "W"),
+       "z-depth along the optical axis in metres (not ray length), 0 = invalid"),
+    _f("seg", np.uint8, ("F", "N", "H", "W"), "semantic class index, table in attr `class_names`"),
+    _f("pose", np.float64, ("F", "N", 4, 4), "camera-to-world, OpenCV camera axes"),
+    _f("K", np.float64, ("N", 3, 3), "pinhole intrinsics, OpenCV pixel-centre convention"),
+    _f("time", np.float64, ("F",), "seconds since the trajectory's start"),
+    _f("frame", np.int64, ("F",), "global frame index in the dataset"),
+    _f("noisy", np.bool_, ("F", "N"), "camera perturbed in this frame", writer="corrupt"),
+    _f("corruption", np.uint8, ("F", "N"),
+       "index into attr `corruption_names`, 0 = \"none\"", writer="corrupt"),
+    _f("severity", np.uint8, ("F", "N"), "1..5, 0 = none", writer="corrupt"),
+    _f("rgb_clean", np.uint8, ("F", "N", "H", "W", 3),
+       "the clean image (`simgen corrupt --keep-clean` only)", writer="corrupt", required=False),
+)
+FIELD: Mapping[str, Field] = {f.name: f for f in FIELDS}
+
+#: Datasets every shard holds, clean or corrupted.
+CLEAN_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "render")
+#: Per-pixel datasets ``simgen render`` writes (chunked one camera image per chunk).
+IMAGE_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
+                                        if f.writer == "render" and f.image)
+#: Datasets ``simgen corrupt`` adds (``rgb_clean`` only with ``--keep-clean``).
+CORRUPTION_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
+                                             if f.writer == "corrupt" and f.required)
+ADDED_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "corrupt")
+
+#: Root attributes every shard carries -> meaning (lists and dicts are stored as JSON text).
+REQUIRED_ATTRS: Mapping[str, str] = {
+    "schema_version": "this schema's version",
+    "formation": "circle, rotation or pose",
+    "num_cameras": "N",
+    "height": "H, pixels",
+    "width": "W, pixels",
+    "fovy_deg": "vertical field of view, degrees",
+    "seed": "the run's seed",
+    "shard_index": "this shard's index in the dataset",
+    "class_names": "JSON list: class index -> name",
+    "scene": "JSON: the harbour's layout parameters",
+    "simgen_version": "the simgen that wrote it",
+    "mujoco_version": "the MuJoCo that rendered it",
+}
+#: Root attributes a corrupted shard adds -> meaning.
+CORRUPTION_ATTRS: Mapping[str, str] = {
+    "corruption_names": "JSON list: corruption code -> name",
+    "noisy_cameras": "the number of cameras perturbed (first-n mode)",
+    "corruption_mode": "first-n or airsim-map",
+    "source": "JSON: the clean shard's file name and sha256",
+}
+
+#: Keys every ``dataset.json`` has (a corrupted dataset adds :data:`CORRUPTED_JSON_KEYS`).
+DATASET_JSON_KEYS: tuple[str, ...] = ("schema_version", "formation", "seed", "num_cameras",
+                                      "height", "width", "class_names", "frames", "shards")
+CORRUPTED_JSON_KEYS: tuple[str, ...] = ("noisy_cameras", "corruption_mode", "source")
+#: ``dataset.json`` keys that must equal the same-named attribute of every shard.
+SHARED_KEYS: tuple[str, ...] = ("formation", "seed", "num_cameras", "height", "width",
+                                "class_names")
+
+
+def expected_shapes(frames: int, cameras: int, height: int, width: int,
+                    corrupted: bool) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """name -> (dtype, shape) of every dataset a shard of this size must hold."""
+    names = CLEAN_DATASETS + (CORRUPTION_DATASETS if corrupted else ())
+    return {n: (FIELD[n].dtype, FIELD[n].shape(frames, cameras, height, width)) for n in names}
+
+
+def markdown_table() -> str:
+    """The datasets as the Markdown table of ``docs/schema.md``."""
+    lines = ["| dataset | dtype | shape | written by | meaning |", "|---|---|---|---|---|"]
+    for f in FIELDS:
+        dims = ", ".join(str(d) for d in f.dims)
+        by = f.writer if f.required else f"{f.writer} (optional)"
+        lines.append(f"| `{f.name}` | {f.dtype.name} | {dims} | {by} | {f.meaning} |")
+    return "\n".join(lines) + "\n"
