@@ -35,12 +35,12 @@ from simgen import _imagecorruptions_compat as compat
 from simgen.corrupt import (
     LIBRARY_CORRUPTIONS,
     CorruptSettings,
-    _init_worker,
-    _legacy_state,
     apply_plan,
     corrupt_dataset,
     plan_frame,
 )
+from simgen.corrupt.dataset import _init_worker
+from simgen.corrupt.image import _legacy_state
 
 HEIGHT, WIDTH = 240, 320
 

@@ -26,7 +26,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "render a multi-drone dataset (RGB, depth, segmentation, poses) into HDF5 shards"),
     "scene": ("simgen.harbour.cli", "add_arguments", "main",
               "write the harbour scene as MJCF (with its textures) for MuJoCo's viewer"),
-    "corrupt": ("simgen.corrupt", "add_arguments", "main",
+    "corrupt": ("simgen.corrupt.cli", "add_arguments", "main",
                 "perturb the first N cameras of a dataset into a new dataset"),
     "overlap": ("simgen.overlap", "add_arguments", "main",
                 "field-of-view overlap of the cameras on the ground plane"),

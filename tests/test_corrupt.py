@@ -449,7 +449,7 @@ def test_same_seed_same_output_for_one_and_two_workers(synthetic_dataset, tmp_pa
 
 
 def test_interrupt_removes_partial_output(synthetic_dataset, tmp_path, monkeypatch):
-    import simgen.corrupt as corrupt_module
+    import simgen.corrupt.dataset as corrupt_module
 
     clean = synthetic_dataset(frames=4, frames_per_shard=2, height=64, width=80)
     calls = []

@@ -1,0 +1,118 @@
+"""``simgen corrupt``: flags -> :class:`CorruptSettings` -> :func:`corrupt_dataset`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from simgen import _imagecorruptions_compat as compat
+from simgen.corrupt.dataset import corrupt_dataset, default_output
+from simgen.corrupt.settings import (
+    AIRSIM_CORRUPTION,
+    AIRSIM_NOISE_STD,
+    AIRSIM_P,
+    LIBRARY_CORRUPTIONS,
+    LIST_NOTES,
+    MODES,
+    PAPER_CORRUPTIONS,
+    CorruptSettings,
+)
+from simgen.errors import UsageError
+from simgen.shards import (
+    latest_dataset,
+)
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``simgen corrupt``."""
+    parser.add_argument("dir", nargs="?", metavar="DIR",
+                        help="clean dataset; None: the one most recently written under data/")
+    parser.add_argument("--noisy", type=int, metavar="N",
+                        help="first-n: perturb cameras 0..N-1 in every frame (required); "
+                             "airsim-map: only cameras 0..N-1 may be perturbed (None: all)")
+    parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
+                        "(first-n) or DIR-airsim-map")
+    parser.add_argument("--corruptions", default=",".join(PAPER_CORRUPTIONS), metavar="A,B,...",
+                        help="first-n: corruptions to draw from per image, or 'all' (--list)")
+    parser.add_argument("--severity", default="random", metavar="1..5|random",
+                        help="first-n: fixed severity, or uniform 1..5 per image")
+    parser.add_argument("--mode", default="first-n", choices=MODES,
+                        help="first-n: the paper's Industrial noise; airsim-map: When2com's")
+    parser.add_argument("--p", type=float, metavar="P",
+                        help=f"airsim-map: chance a camera is perturbed; None: {AIRSIM_P}")
+    parser.add_argument("--seed", type=int, default=0, help="corruption seed")
+    parser.add_argument("--workers", type=int, default=1, metavar="K",
+                        help="processes that corrupt frames")
+    parser.add_argument("--keep-clean", action="store_true",
+                        help="also store the clean images as rgb_clean")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+    parser.add_argument("--list", action="store_true",
+                        help="list the corruptions and exit")
+
+
+def list_text() -> str:
+    """What ``simgen corrupt --list`` prints."""
+    width = max(map(len, LIBRARY_CORRUPTIONS)) + 2
+    lines = [f"imagecorruptions {compat.LIBRARY_VERSION} corruptions, severity 1..5 "
+             "(* = default: the paper's six):"]
+    for name in LIBRARY_CORRUPTIONS:
+        mark = "*" if name in PAPER_CORRUPTIONS else " "
+        note = LIST_NOTES.get(name, "")
+        lines.append(f"  {mark} {name:<{width}}{note}".rstrip())
+    lines.append(
+        f"--mode airsim-map: {AIRSIM_CORRUPTION}: Gaussian blur (random odd kernel 1..99 px) "
+        f"+ Gaussian noise (sigma {AIRSIM_NOISE_STD[0]:g}..{AIRSIM_NOISE_STD[1]:g} grey levels)"
+    )
+    return "\n".join(lines)
+
+
+def settings_from_args(args: argparse.Namespace) -> CorruptSettings:
+    """:class:`CorruptSettings` from parsed arguments (raises UsageError on bad values)."""
+    names = [n.strip() for n in args.corruptions.split(",") if n.strip()]
+    if names == ["all"]:
+        names = list(LIBRARY_CORRUPTIONS)
+    if args.severity == "random":
+        severity = None
+    else:
+        try:
+            severity = int(args.severity)
+        except ValueError:
+            raise UsageError(f"--severity {args.severity!r}: must be 1..5 or 'random'") from None
+    if args.p is not None and args.mode != "airsim-map":
+        raise UsageError(f"--p {args.p}: applies to --mode airsim-map only")
+    return CorruptSettings(
+        noisy=args.noisy, corruptions=tuple(names), severity=severity, mode=args.mode,
+        p=AIRSIM_P if args.p is None else args.p, seed=args.seed, keep_clean=args.keep_clean,
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``simgen corrupt``; returns the exit status."""
+    if args.list:
+        print(list_text())
+        return 0
+    settings = settings_from_args(args)
+    if args.dir is None:
+        source = latest_dataset("data")
+        if source is None:
+            raise UsageError(
+                "no clean dataset under data/ (looked for data/*/dataset.json); make one with: "
+                "simgen render --formation circle (or name one: simgen corrupt DIR --noisy 2)"
+            )
+        print(f"simgen corrupt: using {source} "
+              "(the clean dataset most recently written under data/)")
+    else:
+        source = Path(args.dir)
+    obj = corrupt_dataset(source, args.out, settings, workers=args.workers, force=args.force,
+                          progress=None)
+    out = default_output(source, settings) if args.out is None else Path(args.out)
+    n = obj["noisy_cameras"]
+    what = (f"cameras 0..{n - 1} perturbed in every frame" if settings.mode == "first-n" and n
+            else "no camera perturbed" if settings.mode == "first-n"
+            else f"cameras 0..{n - 1} perturbed with p={settings.p}")
+    print(f"simgen corrupt: wrote {out}: {len(obj['shards'])} shard(s), {obj['frames']} frames, "
+          f"{what}")
+    return 0

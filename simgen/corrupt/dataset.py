@@ -1,0 +1,436 @@
+"""A whole dataset: work units in worker processes, one output shard, the input checks."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import sys
+from collections.abc import Iterator
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from simgen import _imagecorruptions_compat as compat
+from simgen.corrupt.image import apply_plan, plan_frame
+from simgen.corrupt.settings import (
+    CORRUPTION_NAMES,
+    MIN_IMAGE_SIDE,
+    CorruptSettings,
+)
+from simgen.errors import DatasetError, UsageError, WorkerError
+from simgen.files import PARTIAL_SUFFIX, partial_path
+from simgen.parallel import process_pool
+from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
+from simgen.shards import (
+    DATASET_JSON,
+    SHARD_GLOB,
+    encode_chunk,
+    has_standard_image_layout,
+    read_dataset_json,
+    sha256_file,
+    shard_paths,
+    write_attrs,
+    write_dataset_json,
+)
+
+# ---------------------------------------------------------------------------------------------
+# Work units (run in worker processes or in this one)
+
+
+class _FrameTask(NamedTuple):
+    path: str
+    shard_index: int
+    local_frame: int
+    frame: int
+    num_cameras: int
+    settings: CorruptSettings
+
+
+class _FrameResult(NamedTuple):
+    codes: np.ndarray  # (N,) uint8
+    severities: np.ndarray  # (N,) uint8
+    # camera -> corrupted image: (H, W, 3) uint8, or its chunk already compressed as the
+    # shard's filters would (workers compress, so the writing process only copies bytes)
+    images: dict[int, np.ndarray | bytes]
+
+
+#: Most frames handed to a worker per message (fewer messages: less work in every process;
+#: 16 measured best at 240x320, see bench/corrupt.py); small runs get smaller batches so that
+#: each worker still gets several.
+IMAP_CHUNK = 16
+#: Clean shards opened read-only by this process, by path.
+_INPUTS: dict[str, h5py.File] = {}
+
+
+def _open_input(path: str) -> h5py.File:
+    if path not in _INPUTS:
+        _INPUTS[path] = h5py.File(path, "r")
+    return _INPUTS[path]
+
+
+def _close_inputs() -> None:
+    while _INPUTS:
+        _INPUTS.popitem()[1].close()
+
+
+def _corrupt_frame(task: _FrameTask) -> _FrameResult:
+    """Plan one frame and corrupt its perturbed cameras (reads the clean shard)."""
+    plans = plan_frame(task.settings, task.shard_index, task.frame, task.num_cameras)
+    rgb = _open_input(task.path)["rgb"]
+    encode = encode_chunk if has_standard_image_layout(rgb) else (lambda image: image)
+    images = {
+        camera: encode(apply_plan(rgb[task.local_frame, camera], plan))
+        for camera, plan in enumerate(plans)
+        if plan.code
+    }
+    return _FrameResult(
+        np.array([p.code for p in plans], dtype=np.uint8),
+        np.array([p.severity for p in plans], dtype=np.uint8),
+        images,
+    )
+
+
+def _init_worker() -> None:
+    """Worker start: Ctrl-C is the parent's to handle; one OpenCV thread per process.
+
+    The library is imported by the first task, not here: an error there reaches the parent as
+    the task's exception (an initializer that raises makes the pool start workers forever).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+@contextlib.contextmanager
+def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_FrameResult]]:
+    """Results of ``tasks`` in order, from ``workers`` spawned processes (1: this process)."""
+    if workers == 1 or len(tasks) <= 1:
+        try:
+            yield map(_corrupt_frame, tasks)
+        finally:
+            _close_inputs()
+        return
+    with process_pool(min(workers, len(tasks)), _init_worker) as pool:
+        # Several frames per message: fewer round trips between the processes.
+        chunk = max(1, min(IMAP_CHUNK, len(tasks) // (4 * workers)))
+        try:
+            yield pool.map(_corrupt_frame, tasks, chunksize=chunk)
+        except BrokenProcessPool:
+            raise WorkerError("a corrupt worker died (killed, or out of memory); the shard it "
+                              "was writing was removed; run the same command again") from None
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+# ---------------------------------------------------------------------------------------------
+# One output shard
+
+
+def _create_like(group: h5py.Group, name: str, like: h5py.Dataset) -> h5py.Dataset:
+    """An empty dataset with the creation properties (chunks, filters, fill) of ``like``.
+
+    Without timestamps, so that the same input and settings give the same bytes.
+    """
+    space = h5py.h5s.create_simple(like.shape)
+    dcpl = like.id.get_create_plist()
+    dcpl.set_obj_track_times(False)
+    dsid = h5py.h5d.create(group.id, name.encode(), like.id.get_type(), space, dcpl=dcpl)
+    dataset = h5py.Dataset(dsid)
+    for key, value in like.attrs.items():
+        dataset.attrs[key] = value
+    return dataset
+
+
+class _CorruptedShardWriter:
+    """The corrupted copy of one clean shard, written under its partial name.
+
+    Everything but ``rgb`` is copied from the clean shard as HDF5 objects (the same compressed
+    bytes); ``rgb`` gets the clean shard's layout, the clean cameras' chunks copied raw and the
+    perturbed cameras' images written. Complete on :meth:`finalize`, removed on :meth:`abort`.
+    """
+
+    def __init__(self, source: Path, path: Path, attrs: dict[str, Any], keep_clean: bool) -> None:
+        self.path = path
+        self.tmp_path = partial_path(path)
+        self._src: h5py.File | None = h5py.File(source, "r")
+        self._dst: h5py.File | None = None
+        self._dst = h5py.File(self.tmp_path, "w")
+        src, dst = self._src, self._dst
+        for name in src:
+            if name == "rgb":
+                self._rgb = _create_like(dst, "rgb", src["rgb"])
+            else:
+                src.copy(src[name], dst, name)
+        if keep_clean:
+            src.copy(src["rgb"], dst, "rgb_clean")
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        write_attrs(dst, attrs)
+        frames, cameras = src["rgb"].shape[:2]
+        # (F, N) codes and severities, kept here and written once on finalize
+        self._codes = np.zeros((frames, cameras), dtype=np.uint8)
+        self._severity = np.zeros((frames, cameras), dtype=np.uint8)
+        self._written = np.zeros(frames, dtype=bool)
+        self._raw_chunks = src["rgb"].chunks == (1, 1, *src["rgb"].shape[2:])
+
+    def write_frame(self, frame: int, result: _FrameResult) -> None:
+        """Store local frame ``frame``: perturbed images, clean chunks, masks and codes."""
+        src_rgb = self._src["rgb"]
+        for camera in range(src_rgb.shape[1]):
+            image = result.images.get(camera)
+            if isinstance(image, bytes):  # compressed by the worker, as the filters would
+                self._rgb.id.write_direct_chunk((frame, camera, 0, 0, 0), image)
+            elif image is not None:
+                self._rgb[frame, camera] = image
+            elif self._raw_chunks:
+                # The clean camera's compressed chunk, byte for byte.
+                offset = (frame, camera, 0, 0, 0)
+                mask, chunk = src_rgb.id.read_direct_chunk(offset)
+                self._rgb.id.write_direct_chunk(offset, chunk, mask)
+            else:
+                self._rgb[frame, camera] = src_rgb[frame, camera]
+        self._codes[frame] = result.codes
+        self._severity[frame] = result.severities
+        self._written[frame] = True
+
+    def finalize(self) -> str:
+        """Close, move to the final name and return the shard's sha256."""
+        if not self._written.all():
+            missing = np.flatnonzero(~self._written)
+            raise RuntimeError(f"{self.path.name}: frames {missing.tolist()} not written")
+        for name, values in (("noisy", self._codes > 0), ("corruption", self._codes),
+                             ("severity", self._severity)):
+            self._dst.create_dataset(name, data=values, track_times=False)  # no timestamps
+        self._close()
+        os.replace(self.tmp_path, self.path)
+        return sha256_file(self.path)
+
+    def _close(self) -> None:
+        for name in ("_dst", "_src"):
+            handle = getattr(self, name)
+            if handle is not None:
+                setattr(self, name, None)
+                handle.close()
+
+    def abort(self) -> None:
+        """Close and delete the partial file (safe to call twice, and after finalize)."""
+        try:
+            self._close()
+        finally:
+            self.tmp_path.unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# A whole dataset
+
+
+class _ShardInfo(NamedTuple):
+    path: Path
+    frames: np.ndarray  # (F,) int64 global frame indices
+    shard_index: int
+    sha256: str
+
+
+def default_output(source: Path, settings: CorruptSettings) -> Path:
+    """``<DIR>-noisy<N>`` (first-n) or ``<DIR>-airsim-map`` beside the input dataset."""
+    source = Path(source)
+    if source.name in ("", ".", ".."):
+        source = source.resolve()
+    suffix = f"-noisy{settings.noisy}" if settings.mode == "first-n" else "-airsim-map"
+    return source.with_name(source.name + suffix)
+
+
+def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_ShardInfo]]:
+    """Read and validate the clean dataset (read-only); nothing is written.
+
+    Raises:
+        DatasetError: naming what is missing or inconsistent.
+        UsageError: for settings the dataset cannot take.
+    """
+    meta = read_dataset_json(source)
+    if "noisy_cameras" in meta:
+        raise UsageError(
+            f"{source} is already a corrupted dataset (noisy_cameras={meta['noisy_cameras']}); "
+            f"corrupt its clean source {meta.get('source', '(see its dataset.json)')} instead"
+        )
+    num_cameras = int(meta["num_cameras"])
+    eligible = settings.noisy_cameras(num_cameras)
+    listed = {entry["file"]: entry for entry in meta["shards"]}
+    infos = []
+    for path in shard_paths(source):
+        with h5py.File(path, "r") as f:
+            missing = [name for name in CLEAN_DATASETS if name not in f]
+            if missing:
+                raise DatasetError(f"{path}: not a simgen shard: missing {', '.join(missing)}")
+            present = [name for name in ADDED_DATASETS if name in f]
+            if present:
+                raise UsageError(f"{path} is already corrupted (it has {', '.join(present)})")
+            rgb = f["rgb"]
+            if rgb.dtype != np.uint8 or rgb.ndim != 5 or rgb.shape[1] != num_cameras \
+                    or rgb.shape[4] != 3:
+                raise DatasetError(
+                    f"{path}: rgb is {rgb.dtype} {rgb.shape}, expected uint8 "
+                    f"(F, {num_cameras}, H, W, 3)"
+                )
+            height, width = rgb.shape[2:4]
+            if settings.mode == "first-n" and eligible > 0 \
+                    and min(height, width) < MIN_IMAGE_SIDE:
+                raise UsageError(
+                    f"{source}: images are {height}x{width}; imagecorruptions needs at least "
+                    f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE} (render with --height/--width >= 32)"
+                )
+            frames = f["frame"][:]
+            shard_index = int(f.attrs.get("shard_index", len(infos)))
+        sha = sha256_file(path)
+        expected = listed[path.name].get("sha256")
+        if expected and expected != sha:
+            raise DatasetError(
+                f"{path}: sha256 {sha[:12]}... differs from dataset.json's {expected[:12]}...: "
+                "the shard changed after it was written; render it again"
+            )
+        infos.append(_ShardInfo(path, frames, shard_index, sha))
+    return meta, infos
+
+
+def _check_output(source: Path, out: Path, force: bool) -> list[Path]:
+    """Refuse an output that is the input or exists (without ``force``); nothing is written.
+
+    Returns:
+        The files of an existing dataset at ``out`` that ``force`` will replace.
+    """
+    if out.resolve() == source.resolve():
+        raise UsageError(
+            f"output {out} is the input dataset; corrupt writes a new dataset "
+            "(choose another --out)"
+        )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"output {out} exists and is not a directory; choose another --out")
+    existing = sorted(out.iterdir()) if out.is_dir() else []
+    if existing and not force:
+        raise UsageError(
+            f"output {out} exists; pass --force to overwrite it, or choose another --out"
+        )
+    ours = [p for p in existing if p.name == DATASET_JSON or p.match(SHARD_GLOB)
+            or p.name.endswith(PARTIAL_SUFFIX)]
+    foreign = [p.name for p in existing if p not in ours]
+    if foreign:
+        raise UsageError(
+            f"output {out} holds files that are not a simgen dataset "
+            f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
+            "refusing to overwrite it: choose another --out"
+        )
+    return ours
+
+
+def _topmost_missing(path: Path) -> Path | None:
+    """The outermost directory of ``path`` that does not exist yet (None if it exists)."""
+    path = path.absolute()
+    missing = None
+    while not path.exists():
+        missing, path = path, path.parent
+    return missing
+
+
+def corrupt_dataset(
+    source: str | os.PathLike,
+    out: str | os.PathLike | None,
+    settings: CorruptSettings,
+    *,
+    workers: int = 1,
+    force: bool = False,
+    progress: bool | None = False,
+) -> dict:
+    """Write the corrupted copy of a clean dataset.
+
+    All input is checked before anything is written. Shards are written under partial names
+    and renamed when complete, ``dataset.json`` last; on any error or Ctrl-C the partial files
+    (and the output directory, if this call created it) are removed.
+
+    Args:
+        source: the clean dataset directory (opened read-only).
+        out: the output directory; None: :func:`default_output`.
+        settings: how to corrupt.
+        workers: processes (spawned) that corrupt frames; 1 = this process.
+        force: replace an existing output dataset.
+        progress: show a progress bar (None: only on a terminal).
+
+    Returns:
+        The written ``dataset.json`` object.
+
+    Raises:
+        UsageError: bad settings for this dataset, not a dataset, output exists or is the input.
+    """
+    source = Path(source)
+    out = default_output(source, settings) if out is None else Path(out)
+    if workers < 1:
+        raise UsageError(f"--workers {workers}: must be at least 1")
+    meta, infos = _check_input(source, settings)
+    stale = _check_output(source, out, force)
+    num_cameras = int(meta["num_cameras"])
+    noisy_cameras = settings.noisy_cameras(num_cameras)
+    if settings.mode == "first-n" and noisy_cameras:
+        try:  # whoever corrupts imports it on first use; here only whether it is there
+            compat.check_installed()
+        except compat.LibraryMissingError as e:
+            raise UsageError(str(e)) from None
+
+    tasks = [
+        _FrameTask(str(info.path), info.shard_index, local, int(frame), num_cameras, settings)
+        for info in infos
+        for local, frame in enumerate(info.frames)
+    ]
+    shard_attrs = {
+        "corruption_names": list(CORRUPTION_NAMES),
+        "noisy_cameras": noisy_cameras,
+        "corruption_mode": settings.mode,
+        "corruption_settings": settings.to_json(),
+    }
+    created = _topmost_missing(out)
+    writer: _CorruptedShardWriter | None = None
+    entries = []
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / DATASET_JSON).unlink(missing_ok=True)  # --force: no longer a complete dataset
+        with _frame_results(tasks, workers) as results, tqdm(
+            total=len(tasks), unit="frame", desc=f"corrupt {out.name}", disable=(
+                None if progress is None else not progress), file=sys.stderr,
+        ) as bar:
+            for info in infos:
+                attrs = {**shard_attrs, "source": {"file": info.path.name, "sha256": info.sha256}}
+                writer = _CorruptedShardWriter(info.path, out / info.path.name, attrs,
+                                               settings.keep_clean)
+                for local in range(len(info.frames)):
+                    writer.write_frame(local, next(results))
+                    bar.update(1)
+                sha = writer.finalize()
+                writer = None
+                entries.append({"file": info.path.name, "frames": len(info.frames), "sha256": sha})
+        written = {entry["file"] for entry in entries}
+        for path in stale:
+            if path.name != DATASET_JSON and path.name not in written:
+                path.unlink(missing_ok=True)
+        out_meta = {k: v for k, v in meta.items()
+                    if k not in ("schema_version", "frames", "shards")}
+        out_meta.update(
+            noisy_cameras=noisy_cameras,
+            corruption_mode=settings.mode,
+            source=os.fspath(source),
+            corruption=settings.to_json(),
+        )
+        return write_dataset_json(out, out_meta, entries)
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        if created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+        raise
+
+

@@ -1,0 +1,132 @@
+"""Names, constants and :class:`CorruptSettings` of ``simgen corrupt``."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from simgen import __version__
+from simgen import _imagecorruptions_compat as compat
+from simgen.errors import UsageError
+
+# ---------------------------------------------------------------------------------------------
+# Names and constants
+
+#: The 19 corruptions of imagecorruptions 1.1.2, in its order (15 common + 4 validation).
+LIBRARY_CORRUPTIONS: tuple[str, ...] = (
+    "gaussian_noise", "shot_noise", "impulse_noise", "defocus_blur", "glass_blur",
+    "motion_blur", "zoom_blur", "snow", "frost", "fog", "brightness", "contrast",
+    "elastic_transform", "pixelate", "jpeg_compression", "speckle_noise", "gaussian_blur",
+    "spatter", "saturate",
+)
+#: The paper's six (Industrial datasets): the default of ``--corruptions``.
+PAPER_CORRUPTIONS: tuple[str, ...] = (
+    "motion_blur", "gaussian_noise", "shot_noise", "impulse_noise", "snow", "jpeg_compression",
+)
+AIRSIM_CORRUPTION = "airsim_blur_noise"
+#: Codes of the ``corruption`` dataset: index into this list (attr ``corruption_names``).
+#: Fixed across datasets, so codes from different corrupted datasets compare directly.
+CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION)
+CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_NAMES)}
+
+MODES: tuple[str, ...] = ("first-n", "airsim-map")
+SEVERITIES = range(1, 6)
+#: imagecorruptions refuses images smaller than this on either side.
+MIN_IMAGE_SIDE = 32
+#: Airsim-MAP: "each camera has over 50% probability of being corrupted" (When2com).
+AIRSIM_P = 0.6
+#: Airsim-MAP: Gaussian blur "with random kernel size from 1 to 100"; OpenCV needs odd sizes.
+AIRSIM_KERNEL_SIZES: tuple[int, ...] = tuple(range(1, 100, 2))
+#: Airsim-MAP's Gaussian noise: When2com gives no sigma; 5..25 grey levels (2..10 % of full
+#: scale), drawn uniformly per image, is plainly visible yet leaves the scene's structure.
+AIRSIM_NOISE_STD = (5.0, 25.0)
+#: SeedSequence word in the camera slot for draws that concern the whole frame (airsim-map's
+#: choice of cameras); camera indices never reach it.
+WHOLE_FRAME = 0xFFFFFFFF
+
+#: What ``--list`` adds after a name.
+LIST_NOTES: dict[str, str] = {
+    "glass_blur": (
+        "slow in imagecorruptions 1.1.2: its per-pixel Python loop takes about 1-2 s per "
+        "240x320 image; simgen runs a vectorised equivalent with identical output "
+        "(same random draws), about 20 ms"
+    ),
+    "zoom_blur": "the slowest of the rest: about 0.1 s per 240x320 image",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings
+
+
+@dataclass(frozen=True)
+class CorruptSettings:
+    """How a dataset is corrupted; stored in every output shard (attr ``corruption_settings``).
+
+    Args:
+        noisy: first-n: cameras 0..noisy-1 are perturbed in every frame (required);
+            airsim-map: only cameras 0..noisy-1 may be perturbed (None: all cameras).
+        corruptions: first-n: names each image's corruption is drawn from (uniformly).
+        severity: first-n: fixed severity 1..5, or None for uniform 1..5 per image.
+        mode: ``first-n`` or ``airsim-map``.
+        p: airsim-map: probability that a camera is perturbed in a frame.
+        seed: corruption seed, 0 <= seed < 2**32 (independent of the render seed).
+        keep_clean: also store the clean images as ``rgb_clean``.
+    """
+
+    noisy: int | None = None
+    corruptions: tuple[str, ...] = PAPER_CORRUPTIONS
+    severity: int | None = None
+    mode: str = "first-n"
+    p: float = AIRSIM_P
+    seed: int = 0
+    keep_clean: bool = False
+    imagecorruptions_version: str = field(default=compat.LIBRARY_VERSION, init=False)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise UsageError(f"--mode {self.mode!r}: unknown; valid: {', '.join(MODES)}")
+        object.__setattr__(self, "corruptions", tuple(dict.fromkeys(self.corruptions)))
+        if not self.corruptions:
+            raise UsageError("--corruptions: empty; name at least one (simgen corrupt --list)")
+        unknown = [name for name in self.corruptions if name not in LIBRARY_CORRUPTIONS]
+        if unknown:
+            raise UsageError(
+                f"--corruptions: unknown corruption {', '.join(map(repr, unknown))}; valid: "
+                f"{', '.join(LIBRARY_CORRUPTIONS)} (simgen corrupt --list describes them)"
+            )
+        if self.severity is not None and self.severity not in SEVERITIES:
+            raise UsageError(f"--severity {self.severity}: must be 1..5 or 'random'")
+        if not 0.0 < self.p <= 1.0:
+            raise UsageError(f"--p {self.p}: must be in (0, 1]")
+        if not 0 <= self.seed < 2**32:
+            raise UsageError(f"--seed {self.seed}: must be in 0..{2**32 - 1}")
+        if self.mode == "first-n" and self.noisy is None:
+            raise UsageError("--noisy N is required in first-n mode (cameras 0..N-1 perturbed)")
+        low = 1 if self.mode == "airsim-map" else 0
+        if self.noisy is not None and self.noisy < low:
+            why = " in airsim-map mode (every frame has a noisy camera)" if low else ""
+            raise UsageError(f"--noisy {self.noisy}: must be at least {low}{why}")
+
+    def noisy_cameras(self, num_cameras: int) -> int:
+        """Cameras that may be perturbed (0..n-1), checked against the dataset's camera count.
+
+        Raises:
+            UsageError: if ``noisy`` exceeds ``num_cameras``.
+        """
+        if self.noisy is None:
+            return num_cameras
+        if self.noisy > num_cameras:
+            low = 1 if self.mode == "airsim-map" else 0
+            raise UsageError(
+                f"--noisy {self.noisy}: must be {low}..{num_cameras} "
+                f"(the dataset has {num_cameras} cameras)"
+            )
+        return self.noisy
+
+    def to_json(self) -> dict[str, Any]:
+        """The settings as a JSON-able dict (with the simgen version that applied them)."""
+        return {**asdict(self), "corruptions": list(self.corruptions),
+                "simgen_version": __version__}
+
+
