@@ -29,7 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from simgen.render.backend import select_gl_backend  # noqa: E402
+
+select_gl_backend()  # before anything imports mujoco
 
 import numpy as np  # noqa: E402
 

@@ -4,17 +4,18 @@ Compiles :func:`simgen.build_spec`, adds a camera 25 m above the yard pitched do
 45 degrees, and times ``mujoco.Renderer`` passes at 240x320; the same for a plain scene
 (ground plane + 30 boxes) to show the fixed cost of a pass. Prints one JSON object last.
 
-    MUJOCO_GL=egl python bench/scene_draw.py [--seed 0] [--repeats 40]
+    python bench/scene_draw.py [--seed 0] [--repeats 40]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from simgen.render.backend import select_gl_backend  # noqa: E402
+
+select_gl_backend()  # before anything imports mujoco
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 
 from simgen import __version__
-from simgen.errors import UsageError, WorkerError
+from simgen.errors import ResourceError, UsageError
 
 #: command -> (module, add-arguments function, main function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
@@ -118,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as e:
         print(f"simgen {name}: error: {e}", file=sys.stderr)
         return 2
-    except WorkerError as e:
+    except ResourceError as e:
         print(f"simgen {name}: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -13,6 +13,16 @@ class DatasetError(UsageError):
     """A path that is not a simgen dataset or shard (the message names what is missing)."""
 
 
-class WorkerError(Exception):
+class ResourceError(Exception):
+    """The machine ran out of something the command needs (disk space, a worker process): the
+    message names what and how to finish. The CLI prints it as one line, exit status 1."""
+
+
+class WorkerError(ResourceError):
     """A worker process died (a signal, the OOM killer): the message names what was lost and
-    how to finish (``--resume``). The CLI prints it as one line and exits with status 1."""
+    how to finish (``--resume``)."""
+
+
+class DiskFullError(ResourceError):
+    """No space left on the device while writing (or before: the output cannot fit). The
+    message names the path, the space needed and free, and how to finish."""

@@ -8,14 +8,16 @@ finished. A rename within one directory is atomic on POSIX file systems.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from simgen.errors import UsageError
+from simgen.errors import DiskFullError, UsageError
 
 #: Suffix of the hidden temporary file a final file is written under.
 PARTIAL_SUFFIX = ".partial"
@@ -60,15 +62,124 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
-def refuse_existing(path: str | os.PathLike, what: str, remedy: str) -> None:
-    """Raise :class:`UsageError` if ``path`` exists: ``"<path> already holds <what>; <remedy>"``.
+def refuse_existing(path: str | os.PathLike, what: str, resumable: bool = False) -> NoReturn:
+    """Raise the one wording of "an existing output is never overwritten without --force".
 
-    The one wording of "an existing output is never overwritten without --force".
+    ``"<path> already holds <what>; add --force to overwrite it[ or --resume to finish it],
+    or choose another --out"``.
 
     Args:
-        path: the output.
-        what: what is there, e.g. ``"a dataset"``.
-        remedy: the fix, e.g. ``"add --force to overwrite it or --resume to finish it"``.
+        path: the output in the way.
+        what: what it holds, e.g. ``"a dataset"``.
+        resumable: the command also takes ``--resume`` to finish what is there.
+
+    Raises:
+        UsageError: always.
     """
-    if Path(path).exists():
-        raise UsageError(f"{path} already holds {what}; {remedy}")
+    resume = " or --resume to finish it" if resumable else ""
+    raise UsageError(f"{path} already holds {what}; add --force to overwrite it{resume}, "
+                     "or choose another --out")
+
+
+def megabytes(n: float) -> str:
+    """``12.3 MB``: a byte count for a message."""
+    return f"{n / 1e6:.1f} MB"
+
+
+def free_bytes(path: str | os.PathLike) -> int:
+    """Free bytes on the file system that holds ``path`` (or its nearest existing parent)."""
+    path = Path(path).absolute()
+    while not path.exists():
+        path = path.parent
+    return shutil.disk_usage(path).free
+
+
+def require_space(path: str | os.PathLike, needed: int, what: str) -> None:
+    """Refuse up front when the disk clearly cannot hold ``needed`` more bytes at ``path``.
+
+    Raises:
+        DiskFullError: naming the path, the bytes needed and free.
+    """
+    free = free_bytes(path)
+    if needed > free:
+        raise DiskFullError(f"not enough space for {what} in {path}: it needs "
+                            f"about {megabytes(needed)}, {megabytes(free)} are free; free space "
+                            "or choose another --out")
+
+
+class GuardedFile:
+    """A binary file for HDF5 (``h5py.File(GuardedFile(path), "w")``) that survives a full disk.
+
+    HDF5 cannot close a file whose writes fail (h5py raises, then the process crashes at exit).
+    This file object remembers the first failed write (``ENOSPC``, ``EDQUOT``, ``EIO``) and
+    swallows every later one, so HDF5 always closes cleanly; its owner calls :meth:`check`
+    after each step and deletes the file. Bytes written are those of HDF5's own ``sec2``
+    driver (the tests compare them).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._f = open(self.path, "w+b")  # noqa: SIM115 - closed by close()
+        self.error: OSError | None = None
+        self._size = 0
+
+    def write(self, data) -> int:
+        if self.error is None:
+            try:
+                return self._f.write(data)
+            except OSError as e:
+                self.error = e
+        return len(memoryview(data))
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._f.truncate(size)
+            except OSError as e:
+                self.error = e
+        return self._f.tell() if size is None else size
+
+    def flush(self) -> None:
+        if self.error is None:
+            try:
+                self._f.flush()
+            except OSError as e:
+                self.error = e
+
+    def read(self, size: int = -1) -> bytes:
+        return self._f.read(size)
+
+    def readinto(self, buffer) -> int:
+        return self._f.readinto(buffer)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._f.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._size if self._f.closed else self._f.tell()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._size = self._f.seek(0, os.SEEK_END)
+            try:
+                self._f.close()
+            except OSError as e:
+                self.error = self.error or e
+
+    def check(self, expected: int | None = None, remedy: str = "") -> None:
+        """Raise :class:`DiskFullError` if a write failed.
+
+        Args:
+            expected: bytes the finished file would have taken (for the message).
+            remedy: what to run once space is freed.
+        """
+        if self.error is None:
+            return
+        e = self.error
+        free = free_bytes(self.path)
+        need = f"it needs about {megabytes(expected)}, " if expected else ""
+        reason = "no space left" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror
+        final = self.path.with_name(self.path.name.lstrip(".").removesuffix(PARTIAL_SUFFIX))
+        then = f"; {remedy}" if remedy else ""
+        raise DiskFullError(f"{reason} writing {final}: {need}{megabytes(free)} free; the "
+                            f"partial file was removed{then}")

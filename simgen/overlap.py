@@ -42,7 +42,8 @@ from shapely.ops import unary_union
 
 from simgen.errors import UsageError
 from simgen.harbour import SceneConfig, flight_area
-from simgen.shards import read_attrs, resolve_shards
+from simgen.shards import read_attrs
+from simgen.verify import check_dataset
 
 #: Default clipping range, metres from the point below the camera: the renderer's far plane
 #: (``simgen.harbour.config.ZFAR``), beyond which the data has no depth, so the footprint is
@@ -286,13 +287,13 @@ def overlap_of_poses(
                          source, poses, K, int(height), int(width))
 
 
-def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
+def read_poses(path: str | Path, verify: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
     """Poses and intrinsics of a dataset directory or shard, without touching the images.
 
     Returns:
         poses (F, N, 4, 4), K (N, 3, 3) of the first shard, and its root attributes.
     """
-    shards, _ = resolve_shards(path)
+    shards, _ = check_dataset(path, verify)
     poses, K, attrs = [], None, {}
     for shard in shards:
         with h5py.File(shard, "r") as f:
@@ -306,9 +307,11 @@ def read_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
     return np.concatenate(poses), K, attrs
 
 
-def overlap_of_dataset(path: str | Path, max_range: float = DEFAULT_MAX_RANGE) -> OverlapResult:
-    """Overlap figures of a rendered dataset (directory or one shard) from its stored poses."""
-    poses, K, attrs = read_poses(path)
+def overlap_of_dataset(path: str | Path, max_range: float = DEFAULT_MAX_RANGE,
+                       verify: bool = False) -> OverlapResult:
+    """Overlap figures of a rendered dataset (directory or one shard) from its stored poses;
+    ``verify`` checks every shard's sha256 first."""
+    poses, K, attrs = read_poses(path, verify)
     return overlap_of_poses(poses, K, int(attrs["height"]), int(attrs["width"]), max_range,
                             formation=str(attrs.get("formation", "unknown")), source=str(path))
 
@@ -418,6 +421,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="clip footprints at this horizontal distance from the camera, m "
                         "(rays at or above the horizon never meet the ground)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--verify", action="store_true",
+                        help="check every shard's sha256 against dataset.json first")
     parser.add_argument("--plot", metavar="OUT.png", default=None,
                         help="draw the footprints of one frame on the ground plane")
     parser.add_argument("--plot-frame", type=int, default=0, help="the frame --plot draws")
@@ -430,7 +435,7 @@ def main(args: argparse.Namespace) -> int:
     if args.path is not None and args.formation is not None:
         raise UsageError("give either a dataset DIR or --formation, not both")
     if args.path is not None:
-        result = overlap_of_dataset(args.path, args.max_range)
+        result = overlap_of_dataset(args.path, args.max_range, args.verify)
     elif args.formation is not None:
         try:
             from simgen.formations import formation_config_from_args

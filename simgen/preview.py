@@ -34,7 +34,8 @@ from PIL import Image
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
 from simgen.files import atomic_path
-from simgen.shards import read_attrs, read_dataset_json, resolve_shards
+from simgen.shards import read_attrs, read_dataset_json
+from simgen.verify import check_dataset
 
 #: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
 #: added later must get a colour here too (unknown indices are drawn magenta-black).
@@ -384,13 +385,15 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
     return out
 
 
-def locate_frame(path: str | os.PathLike, frame: int) -> tuple[Path, int]:
-    """The shard and in-shard index of ``frame``.
+def locate_frame(path: str | os.PathLike, frame: int,
+                 verify: bool = False) -> tuple[Path, int]:
+    """The shard and in-shard index of ``frame``, after checking the dataset
+    (:func:`simgen.verify.check_dataset`; ``verify`` adds the sha256s).
 
     For a dataset directory ``frame`` counts over the whole dataset (0 .. frames - 1); for a
     shard file it counts within the shard.
     """
-    shards, meta = resolve_shards(path)
+    shards, meta = check_dataset(path, verify)
     if meta is None:
         return shards[0], frame
     counts = [int(s["frames"]) for s in meta["shards"]]
@@ -422,13 +425,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=5.0, help="frames per second of the GIF")
     parser.add_argument("--force", action="store_true",
                         help="replace --out even if it is not an earlier preview")
+    parser.add_argument("--verify", action="store_true",
+                        help="check every shard's sha256 against dataset.json first")
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen preview``; returns the exit status."""
     if args.fps <= 0:
         raise UsageError(f"--fps must be > 0, got {args.fps}")
-    shard, frame = locate_frame(args.path, args.frame)
+    shard, frame = locate_frame(args.path, args.frame, args.verify)
     if args.gif:
         out = Path(args.out or "preview.gif")
         preview_gif(shard, out, fps=args.fps, force=args.force)

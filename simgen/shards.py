@@ -28,7 +28,7 @@ import h5py
 import numpy as np
 
 from simgen.errors import DatasetError
-from simgen.files import partial_path, write_json_atomic
+from simgen.files import GuardedFile, partial_path, write_json_atomic
 from simgen.schema import FIELD, IMAGE_DATASETS, SCHEMA_VERSION, expected_shapes
 
 DATASET_JSON = "dataset.json"
@@ -159,15 +159,21 @@ class ShardWriter:
     ) -> None:
         self.path = Path(path)
         self.tmp_path = partial_path(self.path)
+        #: What the DiskFullError message tells the user to run once space is freed.
+        self.remedy = ("free space, then run the same command with --resume (complete shards "
+                       "are kept)")
         self.num_frames = int(num_frames)
         self.count = 0
         self._file: h5py.File | None = None
+        self._guard: GuardedFile | None = None
         K = np.asarray(K, dtype=np.float64)
         n = K.shape[0]
         self.num_cameras, self.height, self.width = n, int(height), int(width)
         self._pool: ThreadPoolExecutor | None = None
         self._pending: list[tuple[h5py.Dataset, tuple[int, ...], Future]] = []
-        self._file = h5py.File(self.tmp_path, "w")
+        # Through a GuardedFile, so that a full disk ends in DiskFullError, not a crash.
+        self._guard = GuardedFile(self.tmp_path)
+        self._file = h5py.File(self._guard, "w")
         f = self._file
         self._images = {
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
@@ -215,6 +221,7 @@ class ShardWriter:
         # The previous frame's chunks go to disk first, in a fixed order, so the file's bytes
         # do not depend on thread timing; this frame's are compressed in the background.
         self._flush_chunks()
+        self._check_space()
         if self._pool is None:
             self._pool = ThreadPoolExecutor(COMPRESS_THREADS, thread_name_prefix="shard-zlib")
         for name, array in images:
@@ -244,6 +251,8 @@ class ShardWriter:
         self._stop_pool()
         self._file.close()
         self._file = None
+        self._guard.close()
+        self._check_space()
         os.replace(self.tmp_path, self.path)
         return sha256_file(self.path)
 
@@ -252,6 +261,11 @@ class ShardWriter:
         for dset, offset, future in self._pending:
             dset.id.write_direct_chunk(offset, future.result())
         self._pending.clear()
+
+    def _check_space(self) -> None:
+        """Raise DiskFullError if a write failed (the caller's ``with`` block removes the file)."""
+        done = max(1, self.count)
+        self._guard.check(self._guard.tell() * self.num_frames // done, self.remedy)
 
     def _stop_pool(self) -> None:
         if self._pool is not None:
@@ -267,6 +281,8 @@ class ShardWriter:
                 self._file.close()
             finally:
                 self._file = None
+        if self._guard is not None:
+            self._guard.close()
         self.tmp_path.unlink(missing_ok=True)
 
     def __enter__(self) -> ShardWriter:
@@ -346,23 +362,6 @@ def shard_paths(directory: str | os.PathLike) -> list[Path]:
             f"{directory}: dataset.json lists missing shard(s) {', '.join(missing)}"
         )
     return paths
-
-
-def resolve_shards(path: str | os.PathLike) -> tuple[list[Path], dict | None]:
-    """Shards named by a path that is either a dataset directory or one shard file.
-
-    Returns:
-        (shard paths, dataset.json contents or None for a lone shard).
-    """
-    path = Path(path)
-    if path.is_file():
-        if not h5py.is_hdf5(path):
-            raise DatasetError(
-                f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a dataset directory)"
-            )
-        return [path], None
-    meta = read_dataset_json(path)
-    return shard_paths(path), meta
 
 
 def latest_dataset(root: str | os.PathLike = "data", clean: bool = True) -> Path | None:

@@ -9,14 +9,16 @@ it when they need schema-correct shards fast; tests that need real renders use `
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from simgen.render.backend import select_gl_backend
+
+# The GL backend is chosen where the CLI chooses it, before anything imports mujoco.
+select_gl_backend()
 
 from simgen import __version__  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402

@@ -479,7 +479,7 @@ def test_force_replaces_an_existing_output(synthetic_dataset, tmp_path):
     out = tmp_path / "out"
     corrupt_dataset(clean, out, CorruptSettings(noisy=1, seed=0))
     (out / "shard-00007.h5").write_bytes(b"stale")
-    with pytest.raises(UsageError, match="exists; pass --force"):
+    with pytest.raises(UsageError, match="already holds a dataset; add --force to overwrite it"):
         corrupt_dataset(clean, out, CorruptSettings(noisy=2, seed=0))
     meta = corrupt_dataset(clean, out, CorruptSettings(noisy=2, seed=0), force=True)
     assert meta["noisy_cameras"] == 2
@@ -551,7 +551,7 @@ def test_cli_bad_input(synthetic_dataset, tmp_path, monkeypatch, capsys):
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken/dataset.json").write_text("{}")
     _bad([d, "--noisy", "2", "--out", str(tmp_path / "taken")], capsys,
-         "exists; pass --force to overwrite it")
+         "already holds a dataset; add --force to overwrite it")
     assert [p.name for p in (tmp_path / "taken").iterdir()] == ["dataset.json"]
     # No DIR and nothing under ./data.
     monkeypatch.chdir(tmp_path / "empty")

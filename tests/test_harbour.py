@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -165,7 +161,8 @@ def test_cli_writes_a_loadable_scene_and_refuses_to_overwrite(tmp_path, capsys) 
     assert (tmp_path / "harbour_textures").is_dir()
     before = out.read_bytes()
     assert cli.main(args) == 2
-    assert "exists" in capsys.readouterr().err and out.read_bytes() == before
+    assert "already holds a file; add --force" in capsys.readouterr().err
+    assert out.read_bytes() == before
     assert cli.main(args + ["--force"]) == 0
     assert cli.main(["scene", "--out", str(tmp_path / "x.xml"), "--fill", "2"]) == 2
     assert not (tmp_path / "x.xml").exists()

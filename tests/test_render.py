@@ -12,8 +12,6 @@ import h5py
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from simgen import cli  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
 from simgen.files import partial_path  # noqa: E402

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
 import h5py
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 from simgen import schema  # noqa: E402
 from simgen.shards import ShardWriter  # noqa: E402

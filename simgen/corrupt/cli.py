@@ -49,6 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-clean", action="store_true",
                         help="also store the clean images as rgb_clean")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the shards an interrupted run of the same settings finished")
     parser.add_argument("--list", action="store_true",
                         help="list the corruptions and exit")
 
@@ -107,6 +109,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         source = Path(args.dir)
     obj = corrupt_dataset(source, args.out, settings, workers=args.workers, force=args.force,
+                          resume=args.resume,
                           progress=None)
     out = default_output(source, settings) if args.out is None else Path(args.out)
     n = obj["noisy_cameras"]
@@ -116,3 +119,23 @@ def main(args: argparse.Namespace) -> int:
     print(f"simgen corrupt: wrote {out}: {len(obj['shards'])} shard(s), {obj['frames']} frames, "
           f"{what}")
     return 0
+
+
+def corrupt_command(settings: dict, source: str | Path, out: str | Path) -> str:
+    """The ``simgen corrupt`` command that remakes a corrupted dataset from its settings
+    (``dataset.json``'s ``corruption``), with ``--force`` (the old output is replaced)."""
+    parts = ["simgen corrupt", str(source)]
+    if settings.get("noisy") is not None:
+        parts.append(f"--noisy {settings['noisy']}")
+    mode = settings.get("mode", "first-n")
+    parts.append(f"--mode {mode}")
+    if mode == "first-n":
+        parts.append(f"--corruptions {','.join(settings.get('corruptions', PAPER_CORRUPTIONS))}")
+        parts.append(f"--severity {settings.get('severity') or 'random'}")
+    else:
+        parts.append(f"--p {settings.get('p', AIRSIM_P)}")
+    parts.append(f"--seed {settings.get('seed', 0)}")
+    if settings.get("keep_clean"):
+        parts.append("--keep-clean")
+    parts += [f"--out {out}", "--force"]
+    return " ".join(parts)

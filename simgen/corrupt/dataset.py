@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import signal
@@ -24,7 +25,13 @@ from simgen.corrupt.settings import (
     CorruptSettings,
 )
 from simgen.errors import DatasetError, UsageError, WorkerError
-from simgen.files import PARTIAL_SUFFIX, partial_path
+from simgen.files import (
+    PARTIAL_SUFFIX,
+    GuardedFile,
+    partial_path,
+    refuse_existing,
+    require_space,
+)
 from simgen.parallel import process_pool
 from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
 from simgen.shards import (
@@ -32,12 +39,13 @@ from simgen.shards import (
     SHARD_GLOB,
     encode_chunk,
     has_standard_image_layout,
+    read_attrs,
     read_dataset_json,
     sha256_file,
-    shard_paths,
     write_attrs,
     write_dataset_json,
 )
+from simgen.verify import check_dataset, remake_command
 
 # ---------------------------------------------------------------------------------------------
 # Work units (run in worker processes or in this one)
@@ -149,6 +157,10 @@ def _create_like(group: h5py.Group, name: str, like: h5py.Dataset) -> h5py.Datas
     return dataset
 
 
+#: What a full disk's message tells the user to run once space is freed.
+_REMEDY = "free space, then run the same command with --resume (complete shards are kept)"
+
+
 class _CorruptedShardWriter:
     """The corrupted copy of one clean shard, written under its partial name.
 
@@ -160,9 +172,13 @@ class _CorruptedShardWriter:
     def __init__(self, source: Path, path: Path, attrs: dict[str, Any], keep_clean: bool) -> None:
         self.path = path
         self.tmp_path = partial_path(path)
-        self._src: h5py.File | None = h5py.File(source, "r")
+        self._guard: GuardedFile | None = None
         self._dst: h5py.File | None = None
-        self._dst = h5py.File(self.tmp_path, "w")
+        self._src: h5py.File | None = h5py.File(source, "r")
+        # Through a GuardedFile, so that a full disk ends in DiskFullError, not a crash.
+        self._guard = GuardedFile(self.tmp_path)
+        self._dst = h5py.File(self._guard, "w")
+        self._expected = source.stat().st_size * (2 if keep_clean else 1)
         src, dst = self._src, self._dst
         for name in src:
             if name == "rgb":
@@ -200,6 +216,7 @@ class _CorruptedShardWriter:
         self._codes[frame] = result.codes
         self._severity[frame] = result.severities
         self._written[frame] = True
+        self._guard.check(self._expected, _REMEDY)
 
     def finalize(self) -> str:
         """Close, move to the final name and return the shard's sha256."""
@@ -210,6 +227,7 @@ class _CorruptedShardWriter:
                              ("severity", self._severity)):
             self._dst.create_dataset(name, data=values, track_times=False)  # no timestamps
         self._close()
+        self._guard.check(self._expected, _REMEDY)
         os.replace(self.tmp_path, self.path)
         return sha256_file(self.path)
 
@@ -219,6 +237,8 @@ class _CorruptedShardWriter:
             if handle is not None:
                 setattr(self, name, None)
                 handle.close()
+        if self._guard is not None:
+            self._guard.close()
 
     def abort(self) -> None:
         """Close and delete the partial file (safe to call twice, and after finalize)."""
@@ -265,7 +285,8 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
     eligible = settings.noisy_cameras(num_cameras)
     listed = {entry["file"]: entry for entry in meta["shards"]}
     infos = []
-    for path in shard_paths(source):
+    paths, _ = check_dataset(source)  # present, readable, of this dataset; sha256s below
+    for path in paths:
         with h5py.File(path, "r") as f:
             missing = [name for name in CLEAN_DATASETS if name not in f]
             if missing:
@@ -294,7 +315,8 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
         if expected and expected != sha:
             raise DatasetError(
                 f"{path}: sha256 {sha[:12]}... differs from dataset.json's {expected[:12]}...: "
-                "the shard changed after it was written; render it again"
+                "the shard changed after it was written; delete it, then remake it with: "
+                f"{remake_command(source, meta)}"
             )
         infos.append(_ShardInfo(path, frames, shard_index, sha))
     return meta, infos
@@ -315,9 +337,7 @@ def _check_output(source: Path, out: Path, force: bool) -> list[Path]:
         raise UsageError(f"output {out} exists and is not a directory; choose another --out")
     existing = sorted(out.iterdir()) if out.is_dir() else []
     if existing and not force:
-        raise UsageError(
-            f"output {out} exists; pass --force to overwrite it, or choose another --out"
-        )
+        refuse_existing(out, "a dataset" if (out / DATASET_JSON).exists() else "files")
     ours = [p for p in existing if p.name == DATASET_JSON or p.match(SHARD_GLOB)
             or p.name.endswith(PARTIAL_SUFFIX)]
     foreign = [p.name for p in existing if p not in ours]
@@ -339,6 +359,21 @@ def _topmost_missing(path: Path) -> Path | None:
     return missing
 
 
+def _finished_copy(path: Path, info: _ShardInfo, settings: CorruptSettings) -> str | None:
+    """The sha256 of ``path`` if it is a finished corrupted copy of ``info``'s clean shard made
+    with ``settings`` (``--resume`` keeps it), else None."""
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = read_attrs(f)
+    except OSError:
+        return None
+    same_source = (attrs.get("source") or {}).get("sha256") == info.sha256
+    same_settings = attrs.get("corruption_settings") == json.loads(json.dumps(settings.to_json()))
+    return sha256_file(path) if same_source and same_settings else None
+
+
 def corrupt_dataset(
     source: str | os.PathLike,
     out: str | os.PathLike | None,
@@ -346,6 +381,7 @@ def corrupt_dataset(
     *,
     workers: int = 1,
     force: bool = False,
+    resume: bool = False,
     progress: bool | None = False,
 ) -> dict:
     """Write the corrupted copy of a clean dataset.
@@ -360,6 +396,8 @@ def corrupt_dataset(
         settings: how to corrupt.
         workers: processes (spawned) that corrupt frames; 1 = this process.
         force: replace an existing output dataset.
+        resume: keep the output shards an interrupted run of the same settings finished (same
+            clean shard, by sha256) and write the rest.
         progress: show a progress bar (None: only on a terminal).
 
     Returns:
@@ -372,8 +410,16 @@ def corrupt_dataset(
     out = default_output(source, settings) if out is None else Path(out)
     if workers < 1:
         raise UsageError(f"--workers {workers}: must be at least 1")
+    if resume and force:
+        raise UsageError("--resume and --force contradict each other; pick one")
     meta, infos = _check_input(source, settings)
-    stale = _check_output(source, out, force)
+    stale = _check_output(source, out, force or resume)
+    kept = {info.path.name: sha for info in infos if resume
+            and (sha := _finished_copy(out / info.path.name, info, settings)) is not None}
+    todo = [info for info in infos if info.path.name not in kept]
+    scale = 2 if settings.keep_clean else 1
+    require_space(out, int(0.9 * scale * sum(i.path.stat().st_size for i in todo)),
+                  f"the corrupted copy of {len(todo)} shard(s)")
     num_cameras = int(meta["num_cameras"])
     noisy_cameras = settings.noisy_cameras(num_cameras)
     if settings.mode == "first-n" and noisy_cameras:
@@ -384,7 +430,7 @@ def corrupt_dataset(
 
     tasks = [
         _FrameTask(str(info.path), info.shard_index, local, int(frame), num_cameras, settings)
-        for info in infos
+        for info in todo
         for local, frame in enumerate(info.frames)
     ]
     shard_attrs = {
@@ -404,6 +450,10 @@ def corrupt_dataset(
                 None if progress is None else not progress), file=sys.stderr,
         ) as bar:
             for info in infos:
+                if info.path.name in kept:
+                    entries.append({"file": info.path.name, "frames": len(info.frames),
+                                    "sha256": kept[info.path.name]})
+                    continue
                 attrs = {**shard_attrs, "source": {"file": info.path.name, "sha256": info.sha256}}
                 writer = _CorruptedShardWriter(info.path, out / info.path.name, attrs,
                                                settings.keep_clean)

@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from simgen.errors import UsageError
+from simgen.files import refuse_existing
 from simgen.harbour.build import build_spec, write_mjcf
 from simgen.harbour.config import SceneConfig
 
@@ -45,6 +46,11 @@ def add_layout_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGro
         parser.add_argument(flag, dest=name, type=typ, default=getattr(defaults, name), help=text)
 
 
+def layout_flags() -> dict[str, str]:
+    """SceneConfig field -> its flag, for the layout fields that have one."""
+    return {name: flag for flag, (name, *_) in _FLAGS.items()}
+
+
 def layout_from_args(args: argparse.Namespace) -> dict:
     """Keyword arguments of :class:`SceneConfig` (besides the seed) from parsed layout flags."""
     return {name: getattr(args, name) for name, *_ in _FLAGS.values()}
@@ -62,8 +68,7 @@ def main(args: argparse.Namespace) -> int:
     if out.suffix.lower() != ".xml":
         raise UsageError(f"--out {str(out)!r} must name an .xml file, e.g. --out harbour.xml")
     if out.exists() and not args.force:
-        raise UsageError(f"--out {str(out)!r} exists; pass --force to overwrite it or choose "
-                         "another --out")
+        refuse_existing(out, "a file")
     if not out.parent.is_dir():
         raise UsageError(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist; "
                          "create it first")

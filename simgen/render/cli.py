@@ -61,3 +61,28 @@ def main(args: argparse.Namespace) -> int:
         print(f"wrote {out}: {meta['frames']} frames x {formation.cameras} cameras in "
               f"{len(meta['shards'])} shard(s), {seconds:.1f} s")
     return 0
+
+
+#: FormationConfig field -> its flag (the rest are spelled as the field with dashes).
+_FORMATION_FLAGS = {"fovy_deg": "--fovy", "pitch_deg": "--pitch"}
+
+
+def render_command(settings: dict, out: str | Path) -> str:
+    """The ``simgen render`` command that remakes a dataset from its ``render`` settings
+    (a shard's attr or ``dataset.json``): every formation flag, the layout flags that differ
+    from the defaults, ``--out`` and ``--resume`` (complete shards are kept)."""
+    from simgen.harbour import SceneConfig
+    from simgen.harbour.cli import layout_flags
+
+    parts = ["simgen render"]
+    for name, value in settings.get("formation", {}).items():
+        if value is not None:
+            parts.append(f"{_FORMATION_FLAGS.get(name, '--' + name.replace('_', '-'))} {value}")
+    parts.append(f"--frames-per-shard {settings.get('frames_per_shard', 50)}")
+    defaults = SceneConfig().to_json()
+    flags = layout_flags()
+    for name, value in settings.get("scene", {}).items():
+        if name in flags and value != defaults.get(name):
+            parts.append(f"{flags[name]} {value}")
+    parts += [f"--out {out}", "--resume"]
+    return " ".join(parts)

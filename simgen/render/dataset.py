@@ -12,7 +12,7 @@ from pathlib import Path
 
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError
-from simgen.files import PARTIAL_SUFFIX, partial_path
+from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing
 from simgen.parallel import process_pool, spawn_context
 from simgen.render.backend import RenderError
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
@@ -130,9 +130,7 @@ def render_dataset(
         (out / DATASET_JSON).unlink(missing_ok=True)
     elif not resume and (has_json or existing):
         what = "a dataset" if has_json else f"{len(existing)} shard(s) of an interrupted render"
-        raise UsageError(
-            f"{out} already holds {what}; add --force to overwrite it or --resume to finish it"
-        )
+        refuse_existing(out, what, resumable=True)
 
     todo = [i for i in mine if not (resume and _shard_is_complete(out / shard_name(i), plan))]
     created = not out.exists()

@@ -1,0 +1,157 @@
+"""Check what a command will read before it reads it: damaged, missing or foreign shards.
+
+Every command that reads shards (``corrupt``, ``overlap``, ``preview``, ``train``,
+``evaluate``, the lab) calls :func:`check_dataset` first. It costs a few milliseconds per
+shard: ``dataset.json`` parses and adds up, every listed shard is there, opens as HDF5 (a
+truncated file or a damaged superblock does not), holds every dataset of the schema with the
+dtype and shape ``dataset.json`` implies and all of its image chunks, and carries the
+dataset's own settings (a shard of another seed or size dropped in is caught). ``verify=True``
+adds each shard's sha256 against ``dataset.json``, which reads every byte; only that finds a
+flipped byte inside a compressed chunk up front.
+
+A problem is one line, ``<file>: <what is wrong>; <the exact command that remakes it>``, raised
+as :class:`~simgen.errors.DatasetError` (exit status 2).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from simgen.errors import DatasetError
+from simgen.schema import CORRUPTION_DATASETS, SHARED_KEYS, expected_shapes
+from simgen.shards import read_attrs, read_dataset_json, sha256_file
+
+
+def remake_command(directory: Path, meta: Mapping[str, Any] | None,
+                   attrs: Mapping[str, Any] | None = None) -> str:
+    """The command that makes ``directory``'s data again, from its own recorded settings.
+
+    A corrupted dataset names its source and corruption settings in ``dataset.json``; a clean
+    one its render settings (``dataset.json`` or the shard's ``render`` attribute).
+    """
+    meta = meta or {}
+    if "corruption" in meta and "source" in meta:
+        from simgen.corrupt.cli import corrupt_command
+
+        return corrupt_command(meta["corruption"], meta["source"], directory)
+    settings = meta.get("render") or (attrs or {}).get("render")
+    if isinstance(settings, Mapping):
+        from simgen.render.cli import render_command
+
+        return render_command(settings, directory)
+    return f"simgen render ... --out {directory} --resume (with the flags that made it)"
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
+
+
+def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[str, Any] | None,
+                   verify: bool) -> tuple[str, dict | None] | None:
+    """What is wrong with one shard (None: nothing), and its attributes where readable."""
+    if not path.is_file():
+        return "missing (dataset.json lists it)", None
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        return f"cannot be read as HDF5, truncated or damaged ({_first_line(e)})", None
+    with f:
+        try:
+            attrs = read_attrs(f)
+        except (OSError, RuntimeError) as e:
+            return f"its attributes cannot be read ({_first_line(e)})", None
+        if meta is not None:
+            for key in SHARED_KEYS:
+                if key in meta and key in attrs and attrs[key] != meta[key]:
+                    return (f"{key} {attrs[key]!r} but dataset.json says {meta[key]!r}: "
+                            "a shard of another dataset"), attrs
+        frames = entry.get("frames") if entry else None
+        n, h, w = (meta or attrs).get("num_cameras"), (meta or attrs).get("height"), \
+            (meta or attrs).get("width")
+        if frames is None:
+            frames = f["frame"].shape[0] if "frame" in f else None
+        if None in (frames, n, h, w):
+            return "not a simgen shard (no frame count or image size)", attrs
+        corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs \
+            or bool(meta and "noisy_cameras" in meta)
+        expected = expected_shapes(frames, n, h, w, corrupted)
+        missing = [k for k in expected if k not in f or not isinstance(f[k], h5py.Dataset)]
+        if missing:
+            return f"not a simgen shard: missing {', '.join(missing)}", attrs
+        for name, (dtype, shape) in expected.items():
+            d = f[name]
+            if d.dtype != dtype or d.shape != shape:
+                return (f"{name} is {d.dtype} {d.shape}, expected {dtype} {shape} from "
+                        "dataset.json"), attrs
+            if d.chunks is not None and len(shape) >= 4:
+                try:
+                    have, want = d.id.get_num_chunks(), shape[0] * shape[1]
+                except (OSError, RuntimeError) as e:
+                    return f"{name}'s chunk index cannot be read ({_first_line(e)})", attrs
+                if have != want:
+                    return f"{name} holds {have} of {want} image chunks", attrs
+    if verify and entry and entry.get("sha256") and sha256_file(path) != entry["sha256"]:
+        return "sha256 differs from dataset.json (bytes changed since it was written)", attrs
+    return None
+
+
+def check_shard(path: str | os.PathLike, verify: bool = False) -> None:
+    """Raise :class:`DatasetError` (one line with the remedy) if a lone shard is unreadable."""
+    path = Path(path)
+    if path.is_file() and not h5py.is_hdf5(path):
+        raise DatasetError(f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a dataset "
+                           "directory)")
+    problem = _shard_problem(path, None, None, verify)
+    if problem is not None:
+        what, attrs = problem
+        raise DatasetError(f"{path}: {what}; remake it with: "
+                           f"{remake_command(path.parent, None, attrs)}")
+
+
+def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[Path], dict | None]:
+    """Check a dataset directory (or one shard) before reading it.
+
+    Args:
+        path: a dataset directory or a ``shard-*.h5`` file.
+        verify: also compare every shard's sha256 with ``dataset.json`` (reads every byte).
+
+    Returns:
+        (shard paths in order, ``dataset.json`` or None for a lone shard).
+
+    Raises:
+        DatasetError: the first problem, as ``<file>: <what>; remake it with: <command>``.
+    """
+    path = Path(path)
+    if path.is_file():
+        check_shard(path, verify)
+        return [path], None
+    meta = read_dataset_json(path)
+    shards = meta.get("shards")
+    if not isinstance(shards, list) or not all(isinstance(s, dict) and "file" in s
+                                               for s in shards):
+        raise DatasetError(f"{path / 'dataset.json'}: 'shards' must be a list of "
+                           '{"file", "frames", "sha256"}; remake the dataset with: '
+                           f"{remake_command(path, meta)}")
+    listed = sum(int(s.get("frames", 0)) for s in shards)
+    if "frames" in meta and listed != meta["frames"]:
+        raise DatasetError(f"{path / 'dataset.json'}: says {meta['frames']} frames but its "
+                           f"shards hold {listed}; it was edited by hand: remake it with "
+                           f"{remake_command(path, meta)}")
+    paths = []
+    for entry in shards:
+        shard = path / entry["file"]
+        problem = _shard_problem(shard, entry, meta, verify)
+        if problem is not None:
+            what, _ = problem
+            redo = what.startswith("missing") or "corruption" in meta
+            fix = "" if redo else "delete it, then "
+            raise DatasetError(f"{shard}: {what}; {fix}remake it with: "
+                               f"{remake_command(path, meta)}")
+        paths.append(shard)
+    return paths, meta
