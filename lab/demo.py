@@ -85,7 +85,8 @@ def main(args: argparse.Namespace) -> int:
     setup(args)
     scale = TINY if args.tiny else DEMO
     check_split(scale)
-    ws = Workspace(args.out, "demo", scale, args.seed, args.force, OUTPUTS)
+    ws = Workspace(args.out, "demo", scale, args.seed, args.force, OUTPUTS,
+                   renderer=args.renderer)
     ws.open()
     progress = not args.no_progress
     stages = Stages(len(NOISE_LEVELS) + len(RUNS) + 1)

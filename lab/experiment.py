@@ -311,7 +311,8 @@ def main(args: argparse.Namespace) -> int:
     scale = SCALES[getattr(args, "scale", "cpu")]
     check_split(scale)
     out = getattr(args, "out", None) or Path("experiments") / f"paper-{scale.name}"
-    ws = Workspace(out, f"experiment {args.name}", scale, args.seed, args.force, OUTPUTS)
+    ws = Workspace(out, f"experiment {args.name}", scale, args.seed, args.force, OUTPUTS,
+                   renderer=args.renderer)
     ws.open()
     progress = not args.no_progress
     stages = Stages(3 * len(FORMATIONS) + len(RUNS) + 1)

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 import argparse
 import os
 import platform
+import sys
 import time
 from collections.abc import Mapping
 from datetime import datetime, timezone
@@ -25,6 +26,7 @@ from typing import Any
 
 from simgen import __version__
 from simgen.errors import UsageError
+from simgen.render.backend import RENDERERS
 
 
 class Stages:
@@ -70,6 +72,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of rendering, corruption and training")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--renderer", default=None, metavar="|".join(RENDERERS),
+                        help="renderer of the datasets: filament (physically based) or classic "
+                        "(default: filament where it starts, else classic with a notice)")
 
 
 def setup(args: argparse.Namespace) -> None:
@@ -79,7 +84,7 @@ def setup(args: argparse.Namespace) -> None:
     Raises:
         UsageError: no trainer, or a bad ``--threads``.
     """
-    from simgen.render import select_gl_backend
+    from simgen.render.backend import RenderError, choose_renderer, select_gl_backend
 
     try:
         import torch  # noqa: F401
@@ -89,6 +94,12 @@ def setup(args: argparse.Namespace) -> None:
         raise UsageError(f"the trainer cannot be imported ({e}); install it with: "
                          "pip install 'simgen[train]'") from None
     select_gl_backend()
+    try:
+        args.renderer, notice = choose_renderer(getattr(args, "renderer", None))
+    except RenderError as e:
+        raise UsageError(str(e)) from None
+    if notice:
+        print(f"simgen: notice: {notice}", file=sys.stderr)
     threads = getattr(args, "threads", None)
     if threads is not None:
         if threads < 1:

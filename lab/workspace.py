@@ -45,11 +45,12 @@ class Workspace:
     """
 
     def __init__(self, root: str | os.PathLike, command: str, scale: Scale, seed: int,
-                 force: bool, outputs: Sequence[str]) -> None:
+                 force: bool, outputs: Sequence[str], renderer: str = "filament") -> None:
         self.root = Path(root)
-        self.command, self.scale, self.seed = command, scale, seed
+        self.command, self.scale, self.seed, self.renderer = command, scale, seed, renderer
         self.outputs = tuple(outputs)
-        self.settings = {"command": command, "scale": scale.to_json(), "seed": seed}
+        self.settings = {"command": command, "scale": scale.to_json(), "seed": seed,
+                         "renderer": renderer}
         self._check(force)
 
     def _owned(self) -> list[Path]:
@@ -76,7 +77,8 @@ class Workspace:
             return
         old = json.loads(marker.read_text())
         if _settings_key(old) != _settings_key(self.settings):
-            what = [k for k in ("command", "scale", "seed") if old.get(k) != self.settings[k]]
+            what = [k for k in ("command", "scale", "seed", "renderer")
+                    if old.get(k) != self.settings[k]]
             scale = old.get("scale", {}).get("name", "?")
             raise UsageError(
                 f"--out {root} holds a {old.get('command')} workspace of scale {scale} with "
@@ -135,7 +137,7 @@ def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple
 
     out = ws.dataset(formation, 0)
     plan = RenderPlan(ws.scale.formation_config(formation, ws.seed),
-                      frames_per_shard=ws.scale.frames_per_shard, out=out)
+                      frames_per_shard=ws.scale.frames_per_shard, out=out, renderer=ws.renderer)
     meta_path = out / DATASET_JSON
     if meta_path.is_file() and _same(json.loads(meta_path.read_text()).get("render"),
                                      plan.settings_json()):

@@ -98,8 +98,8 @@ def has_standard_image_layout(dset: h5py.Dataset) -> bool:
 
 
 def _attr_value(value: Any) -> Any:
-    """HDF5 attributes hold scalars and strings; lists and dicts are stored as JSON."""
-    if isinstance(value, (list, tuple, dict)):
+    """HDF5 attributes hold scalars and strings; lists, dicts and None are stored as JSON."""
+    if value is None or isinstance(value, (list, tuple, dict)):
         return json.dumps(value)
     return value
 

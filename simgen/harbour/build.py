@@ -28,6 +28,7 @@ from simgen.harbour.config import (
     ZFAR,
     ZNEAR,
     SceneConfig,
+    palettes,
 )
 from simgen.harbour.geometry import (
     add_building,
@@ -41,9 +42,12 @@ from simgen.harbour.geometry import (
     ground_meshes,
 )
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
+from simgen.harbour.look import LookConfig, apply_look
 from simgen.harbour.materials import (
     ATLAS_MATERIALS,
     GROUND_MATERIALS,
+    GROUND_TEXTURES,
+    MaterialParams,
     class_atlases,
     container_strip,
 )
@@ -52,12 +56,14 @@ from simgen.harbour.textures import png
 
 
 def _add_textured(spec: mujoco.MjSpec, assets: dict[str, bytes], name: str, image: np.ndarray,
-                  specular: float, shininess: float) -> str:
-    """Register ``image`` as texture + material ``name`` (file ``<name>.png`` in ``assets``)."""
+                  params: MaterialParams) -> str:
+    """Register ``image`` as texture + material ``name`` (file ``<name>.png`` in ``assets``),
+    with the classic renderer's Phong and Filament's metallic/roughness parameters."""
     file = f"{name}.png"
     assets[file] = png(image)
     spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, file=file)
-    mat = spec.add_material(name=name, specular=specular, shininess=shininess, rgba=[1, 1, 1, 1])
+    mat = spec.add_material(name=name, specular=params.specular, shininess=params.shininess,
+                            rgba=[1, 1, 1, 1])
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
     return name
 
@@ -112,7 +118,7 @@ def _setup_visual(spec: mujoco.MjSpec, config: SceneConfig) -> None:
                              ambient=list(SKY_AMBIENT), specular=[0.0, 0.0, 0.0])
 
 
-def build_spec(config: SceneConfig) -> mujoco.MjSpec:
+def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.MjSpec:
     """The static harbour of ``config`` as an MjSpec (same seed -> identical spec).
 
     The spec holds: a mocap body "sun" with the one shadow-casting directional light, a dim
@@ -122,6 +128,9 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
 
     Args:
         config: the layout parameters and seed.
+        look: the physically based look for the Filament renderer (materials, photometric
+            lights, sky light, fog, exposure; :mod:`simgen.harbour.look`); None: the scene as
+            the classic renderer draws it.
 
     Returns:
         An uncompiled :class:`mujoco.MjSpec`; the caller adds drones and cameras and compiles.
@@ -136,9 +145,9 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
 
     # ---- ground, water, roads: repeating textures
     for name, mb in ground_meshes(lay).items():
-        cls, make, specular, shininess = GROUND_MATERIALS[name]
-        material = _add_textured(spec, assets, name, make(tex_rng), specular, shininess)
-        _add_mesh_geom(spec, mb, cls, name, material)
+        params = GROUND_MATERIALS[name]
+        material = _add_textured(spec, assets, name, GROUND_TEXTURES[name](tex_rng), params)
+        _add_mesh_geom(spec, mb, params.cls, name, material)
 
     # ---- everything else: one atlas and one merged mesh per class
     atlases = class_atlases(tex_rng)
@@ -149,7 +158,8 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
     add_stacks(containers, lay.containers)
     if not containers.empty:
         material = _add_textured(spec, assets, "container_atlas",
-                                 container_strip(tex_rng, lay.strip), 0.15, 0.25)
+                                 container_strip(tex_rng, _strip(lay.strip, look)),
+                                 ATLAS_MATERIALS["container"])
         _add_mesh_geom(spec, containers, "container", "stacks", material)
     for crane in lay.sts:
         add_sts(builders["crane"], crane, tiles["crane"])
@@ -167,11 +177,20 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
     for name, mb in builders.items():
         if mb.empty:
             continue
-        cls, specular, shininess = ATLAS_MATERIALS[name]
-        material = _add_textured(spec, assets, f"{name}_atlas", images[name], specular, shininess)
-        _add_mesh_geom(spec, mb, cls, name, material)
+        params = ATLAS_MATERIALS[name]
+        material = _add_textured(spec, assets, f"{name}_atlas", images[name], params)
+        _add_mesh_geom(spec, mb, params.cls, name, material)
     spec.assets = assets
+    if look is not None:
+        apply_look(spec, look, config)
     return spec
+
+
+def _strip(strip: np.ndarray, look: LookConfig | None) -> np.ndarray:
+    """The container colour strip, its palette indices shifted by the look's palette shift."""
+    if look is None or look.palette_shift == 0:
+        return strip
+    return (strip + look.palette_shift) % len(palettes()["container"])
 
 
 def geom_classes(model: mujoco.MjModel) -> np.ndarray:

@@ -8,6 +8,10 @@ shininess.
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
+from importlib import resources
+
 import numpy as np
 
 from simgen.harbour.config import ATLAS_WIDTH, STRIP_LEN, TEXTURE_CELL, palettes
@@ -155,21 +159,40 @@ def strip_tile(column: str, first: int, last: int) -> Tile:
                 (u1 - inset) / 1024, ((last + 1) * TEXTURE_CELL - inset) / height)
 
 
+@dataclass(frozen=True)
+class MaterialParams:
+    """One material's parameters (``scenes/materials.json``).
 
-GROUND_MATERIALS = {
-    "water": ("water", water_texture, 0.55, 0.6),
-    "apron": ("ground", apron_texture, 0.05, 0.1),
-    "pavement": ("ground", lambda rng: u8(concrete(rng, 512, 512, (158, 156, 150), (256, 256))),
-                 0.05, 0.1),
-    "hinterland": ("ground", hinterland_texture, 0.02, 0.1),
-    "quay_wall": ("ground", quay_wall_texture, 0.05, 0.1),
-    "road": ("road", road_texture, 0.08, 0.15),
-}
-#: Atlas classes: atlas name -> (class, specular, shininess)
-ATLAS_MATERIALS = {
-    "crane": ("crane", 0.2, 0.3),
-    "building": ("building", 0.1, 0.2),
-    "ship": ("ship", 0.15, 0.3),
-    "vehicle": ("vehicle", 0.3, 0.4),
-    "clutter": ("clutter", 0.2, 0.3),
+    Attributes:
+        cls: the semantic class of the mesh that wears it.
+        specular, shininess: MuJoCo's Phong parameters (the classic renderer).
+        metallic, roughness: physically based parameters (the Filament renderer).
+    """
+
+    cls: str
+    specular: float
+    shininess: float
+    metallic: float
+    roughness: float
+
+
+def _material_table(group: str) -> dict[str, MaterialParams]:
+    table = json.loads(resources.files("simgen.scenes").joinpath("materials.json").read_text())
+    return {name: MaterialParams(m["class"], m["classic"]["specular"], m["classic"]["shininess"],
+                                 m["pbr"]["metallic"], m["pbr"]["roughness"])
+            for name, m in table[group].items()}
+
+
+#: Ground materials (repeating textures): name -> parameters, from scenes/materials.json.
+GROUND_MATERIALS: dict[str, MaterialParams] = _material_table("ground")
+#: Atlas materials (one per class): atlas name -> parameters (the container atlas included).
+ATLAS_MATERIALS: dict[str, MaterialParams] = _material_table("atlas")
+#: Ground textures: material name -> texture maker (rng -> (H, W, 3) uint8).
+GROUND_TEXTURES = {
+    "water": water_texture,
+    "apron": apron_texture,
+    "pavement": lambda rng: u8(concrete(rng, 512, 512, (158, 156, 150), (256, 256))),
+    "hinterland": hinterland_texture,
+    "quay_wall": quay_wall_texture,
+    "road": road_texture,
 }

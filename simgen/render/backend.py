@@ -63,3 +63,69 @@ def select_gl_backend() -> str:
         "MUJOCO_GL yourself.".format(**errors)
     )
 
+
+
+# ---------------------------------------------------------------------------------------------
+# The renderer: Filament (physically based, Vulkan) or classic (OpenGL)
+
+#: The renderers ``simgen render --renderer`` takes; the first that works is the default.
+RENDERERS: tuple[str, ...] = ("filament", "classic")
+#: What a Debian or Ubuntu machine needs for Filament without a GPU (Mesa's lavapipe).
+VULKAN_PACKAGES = "mesa-vulkan-drivers libvulkan1"
+#: Set once Filament was found to start, so worker processes need not probe again.
+_FILAMENT_OK_ENV = "SIMGEN_FILAMENT_OK"
+
+_FILAMENT_PROBE = (
+    "from mujoco import mjrf\n"
+    "mjrf.Context(mjrf.ContextConfig(graphics_api=mjrf.GraphicsApi.GRAPHICS_API_VULKAN))\n"
+    "print('FILAMENT_OK')\n"
+)
+
+
+def filament_problem() -> str | None:
+    """None if a headless Filament (Vulkan) context can be created, else why not, in a line.
+
+    Probed in a subprocess: a missing Vulkan driver makes Filament abort the whole process
+    (SIGABRT), which no ``try`` can catch.
+    """
+    if os.environ.get(_FILAMENT_OK_ENV) == "1":
+        return None
+    try:
+        proc = subprocess.run([sys.executable, "-c", _FILAMENT_PROBE], capture_output=True,
+                              text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return "starting Filament timed out"
+    if proc.returncode == 0 and "FILAMENT_OK" in proc.stdout:
+        os.environ[_FILAMENT_OK_ENV] = "1"
+        return None
+    lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
+    why = next((ln for ln in lines if ln.startswith("reason:")), None) \
+        or next((ln for ln in lines if "Vulkan" in ln), None) \
+        or (lines[-1] if lines else f"exit status {proc.returncode}")
+    return why[:160]
+
+
+def choose_renderer(requested: str | None) -> tuple[str, str | None]:
+    """The renderer to use and a notice for the user (None: nothing to say).
+
+    Args:
+        requested: ``"filament"``, ``"classic"`` or None (Filament where it works, else the
+            classic renderer, with a notice naming what to install).
+
+    Raises:
+        RenderError: ``"filament"`` was asked for and cannot start.
+    """
+    if requested not in (None, *RENDERERS):
+        from simgen.errors import UsageError
+
+        raise UsageError(f"--renderer {requested!r} is not one of: {', '.join(RENDERERS)}")
+    if requested == "classic":
+        return "classic", None
+    problem = filament_problem()
+    if problem is None:
+        return "filament", None
+    advice = (f"the Filament renderer cannot start ({problem}); install Vulkan (Debian: "
+              f"apt-get install {VULKAN_PACKAGES})")
+    if requested == "filament":
+        raise RenderError(f"{advice}, or pass --renderer classic")
+    return "classic", f"{advice}; rendering with --renderer classic (MuJoCo's OpenGL look)"

@@ -7,8 +7,10 @@ import sys
 import time
 from pathlib import Path
 
+from simgen.errors import UsageError
 from simgen.formations import add_formation_arguments, formation_config_from_args
-from simgen.render.backend import RenderError, select_gl_backend
+from simgen.harbour.look import WEATHERS, LookConfig, LookError, sun_from_hour
+from simgen.render.backend import RENDERERS, RenderError, choose_renderer, select_gl_backend
 from simgen.render.dataset import render_dataset
 from simgen.render.shard import RenderPlan
 
@@ -18,6 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_formation_arguments(parser)
     add_layout_arguments(parser.add_argument_group("harbour layout (seeded by --seed)"))
+    add_look_arguments(parser)
     g = parser.add_argument_group("output and scale")
     g.add_argument("--frames-per-shard", type=int, default=50, help="frames per shard file")
     g.add_argument("--out", type=Path, default=None, help="dataset directory (default: "
@@ -34,16 +37,78 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def add_look_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--renderer`` and the look flags (``simgen render``, ``demo``, ``experiment``)."""
+    g = parser.add_argument_group("renderer and look")
+    g.add_argument("--renderer", default=None, metavar="|".join(RENDERERS),
+                   help="filament: physically based (Vulkan); classic: MuJoCo's OpenGL "
+                   "(default: filament where it starts, else classic with a notice)")
+    g.add_argument("--weather", default=None, metavar="|".join(WEATHERS),
+                   help="sky, sun and haze of the Filament look (default clear)")
+    g.add_argument("--time-of-day", type=float, default=None, metavar="HOURS",
+                   help="local solar time; sets the sun's elevation and azimuth (a North Sea "
+                   "port at midsummer), instead of --sun-elevation/--sun-azimuth")
+    g.add_argument("--exposure", type=float, default=None, metavar="EV",
+                   help="exposure compensation of the Filament look, stops (default: the "
+                   "weather's)")
+    g.add_argument("--haze", type=float, default=None, metavar="PER_M",
+                   help="fog extinction per metre (default: the weather's, 0.0012 clear)")
+    g.add_argument("--randomize", action="store_true",
+                   help="domain randomisation: each shard draws its sun, weather, haze, "
+                   "exposure and container palette from --seed and its index")
+
+
+def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, dict]:
+    """(renderer, look, scene overrides) from the flags of :func:`add_look_arguments`.
+
+    The renderer is chosen here: Filament where it starts, unless ``--renderer classic``;
+    a notice on stderr says when the default falls back to classic.
+
+    Raises:
+        UsageError: a bad value; RenderError: ``--renderer filament`` cannot start.
+    """
+    renderer, notice = choose_renderer(args.renderer)
+    if notice:
+        print(f"simgen: notice: {notice}", file=sys.stderr)
+    wants_look = args.weather is not None or args.exposure is not None \
+        or args.haze is not None or args.randomize
+    if wants_look and renderer == "classic":
+        raise UsageError("--weather, --exposure, --haze and --randomize set the Filament look; "
+                         "the classic renderer has one look (drop them or use --renderer "
+                         "filament)")
+    try:
+        look = LookConfig(weather=args.weather or "clear", exposure=args.exposure,
+                          haze=args.haze) if renderer == "filament" else None
+        scene = {}
+        if args.time_of_day is not None:
+            elevation, azimuth = sun_from_hour(args.time_of_day)
+            scene = {"sun_elevation_deg": round(elevation, 3), "sun_azimuth_deg": round(azimuth, 3)}
+    except LookError as e:
+        raise UsageError(f"--{_LOOK_FLAG.get(str(e).split()[0], 'weather')}: {e}") from None
+    return renderer, look, scene
+
+
+#: The first word of a LookError -> the flag that sets it.
+_LOOK_FLAG = {"weather": "weather", "exposure": "exposure", "haze": "haze",
+              "time": "time-of-day"}
+
+
 def main(args: argparse.Namespace) -> int:
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
     from simgen.harbour import SceneConfig
     from simgen.harbour.cli import layout_from_args
 
-    scene_params = layout_from_args(args)
+    try:
+        renderer, look, sun = look_from_args(args)
+    except RenderError as e:
+        print(f"simgen render: error: {e}", file=sys.stderr)
+        return 1
+    scene_params = {**layout_from_args(args), **sun}
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
-                      scene_params=scene_params)
+                      scene_params=scene_params, renderer=renderer, look=look,
+                      randomize=args.randomize)
     try:
         select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()
@@ -79,6 +144,13 @@ def render_command(settings: dict, out: str | Path) -> str:
         if value is not None:
             parts.append(f"{_FORMATION_FLAGS.get(name, '--' + name.replace('_', '-'))} {value}")
     parts.append(f"--frames-per-shard {settings.get('frames_per_shard', 50)}")
+    parts.append(f"--renderer {settings.get('renderer', 'classic')}")
+    for key, flag in (("weather", "--weather"), ("exposure", "--exposure"), ("haze", "--haze")):
+        value = (settings.get("look") or {}).get(key)
+        if value is not None and not (key == "weather" and value == "clear"):
+            parts.append(f"{flag} {value}")
+    if settings.get("randomize"):
+        parts.append("--randomize")
     defaults = SceneConfig().to_json()
     flags = layout_flags()
     for name, value in settings.get("scene", {}).items():

@@ -14,7 +14,7 @@ from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError
 from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing
 from simgen.parallel import process_pool, spawn_context
-from simgen.render.backend import RenderError
+from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
 from simgen.shards import (
     DATASET_JSON,
@@ -112,6 +112,11 @@ def render_dataset(
         )
     if resume and force:
         raise UsageError("--resume and --force contradict each other; pick one")
+    if plan.renderer == "filament" and (problem := filament_problem()) is not None:
+        # Checked here: a Vulkan that fails inside this process aborts it.
+        raise RenderError(f"the Filament renderer cannot start ({problem}); install Vulkan "
+                          f"(Debian: apt-get install {VULKAN_PACKAGES}) or render with "
+                          "renderer='classic'")
     out = plan.out
     mine = [i for i in range(plan.num_shards) if i % num_shards == shard_index]
     _check_writable(out)

@@ -12,13 +12,17 @@ from simgen import __version__
 from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
 from simgen.errors import UsageError
 from simgen.formations import FormationConfig, drone_mocap_poses, trajectory
-from simgen.render.backend import RenderError
+from simgen.harbour.config import SceneConfig
+from simgen.harbour.look import LookConfig, randomized
+from simgen.render.backend import RENDERERS, RenderError
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
 
 #: Largest image side we accept. The offscreen framebuffer is sized to the image, and
 #: llvmpipe's (and most GPUs') maximum renderbuffer size is 8192 or more.
 MAX_IMAGE_SIDE = 8192
+#: Stream of the per-shard randomisation, apart from every other use of the seed.
+RANDOMIZE_STREAM = 0x5EED
 
 
 @dataclass(frozen=True)
@@ -30,12 +34,19 @@ class RenderPlan:
         frames_per_shard: frames per shard file (the last shard may hold fewer).
         out: dataset directory.
         scene_params: keyword arguments of :class:`simgen.harbour.SceneConfig` besides the seed.
+        renderer: ``filament`` (physically based, Vulkan) or ``classic`` (MuJoCo's OpenGL).
+        look: weather, haze, exposure, ... of the Filament look (None: a clear day).
+        randomize: draw each shard's sun and look from the seed and the shard index
+            (:func:`simgen.harbour.look.randomized`), for domain randomisation.
     """
 
     formation: FormationConfig
     frames_per_shard: int = 50
     out: Path = Path("data/circle")
     scene_params: dict = field(default_factory=dict)
+    renderer: str = "filament"
+    look: LookConfig | None = None
+    randomize: bool = False
 
     def __post_init__(self) -> None:
         f = self.formation
@@ -48,6 +59,11 @@ class RenderPlan:
                 raise UsageError(
                     f"--{name} {value} exceeds the offscreen buffer limit of {MAX_IMAGE_SIDE} px"
                 )
+        if self.renderer not in RENDERERS:
+            raise UsageError(f"--renderer {self.renderer!r} is not one of: {', '.join(RENDERERS)}")
+        if self.renderer == "classic" and (self.look is not None or self.randomize):
+            raise UsageError("--weather, --exposure, --haze and --randomize set the Filament "
+                             "look; they need --renderer filament")
         object.__setattr__(self, "out", Path(self.out))
 
     @property
@@ -59,28 +75,40 @@ class RenderPlan:
         start = index * self.frames_per_shard
         return range(start, min(start + self.frames_per_shard, self.formation.frames))
 
-    def scene_config(self):
-        from simgen.harbour import SceneConfig
-
+    def scene_config(self) -> SceneConfig:
+        """The harbour of the whole dataset (its layout; the sun of an unrandomised one)."""
         return SceneConfig(seed=self.formation.seed, **self.scene_params)
+
+    def shard_look(self, index: int) -> tuple[SceneConfig, LookConfig | None]:
+        """The scene (with its sun) and look of shard ``index``; None look: classic."""
+        scene = self.scene_config()
+        if self.renderer == "classic":
+            return scene, None
+        look = self.look or LookConfig()
+        if self.randomize:
+            rng = np.random.default_rng([self.formation.seed, index, RANDOMIZE_STREAM])
+            scene, look = randomized(scene, look, rng)
+        return scene, look
 
     def settings_json(self) -> dict:
         """What a shard's bytes depend on (compared on ``--resume``)."""
+        look = None if self.renderer == "classic" else (self.look or LookConfig()).to_json()
         return {"formation": self.formation.to_json(), "frames_per_shard": self.frames_per_shard,
-                "scene": self.scene_config().to_json()}
+                "scene": self.scene_config().to_json(), "renderer": self.renderer,
+                "look": look, "randomize": self.randomize}
 
 
-def build_model(plan: RenderPlan):
-    """Compile the harbour with the formation's drones.
+def build_model(plan: RenderPlan, index: int = 0):
+    """Compile the harbour of shard ``index`` (its sun and look) with the formation's drones.
 
     Returns:
         (model, geom_class (ngeom,) uint8).
     """
+    from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
 
-    spec = build_spec(plan.scene_config())
-    from simgen.formations import add_drones
-
+    scene, look = plan.shard_look(index)
+    spec = build_spec(scene, look)
     add_drones(spec, plan.formation)
     spec.visual.global_.offwidth = max(plan.formation.width, spec.visual.global_.offwidth)
     spec.visual.global_.offheight = max(plan.formation.height, spec.visual.global_.offheight)
@@ -89,32 +117,62 @@ def build_model(plan: RenderPlan):
 
 
 class FrameSource:
-    """A compiled model, its renderer and the trajectory: renders frames by global index."""
+    """A compiled model, its renderer and the trajectory: renders frames by global index.
+
+    :meth:`start_shard` readies the model and renderer of a shard: the classic renderer is
+    made once per process; Filament gets a fresh renderer per shard (its RGB dither sequence
+    restarts with each, so a shard's bytes depend on the shard alone), and with
+    ``randomize`` the model is rebuilt with the shard's own sun and look.
+    """
 
     def __init__(self, plan: RenderPlan) -> None:
-        import mujoco
-
         from simgen.harbour import flight_area
 
         self.plan = plan
-        self._scene_config = plan.scene_config()
-        self.model, self.geom_class = build_model(plan)
-        self.data = mujoco.MjData(self.model)
-        self.poses, self.times = trajectory(plan.formation, flight_area(self._scene_config))
         f = plan.formation
-        self.renderer = MultiCameraRenderer(self.model, f.height, f.width, self.geom_class)
-        n = f.cameras
+        self.poses, self.times = trajectory(f, flight_area(plan.scene_config()))
+        self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], f.cameras, axis=0)
+        self.model = self.renderer = None
+        self.shard: int | None = None
+        self.start_shard(0)
+
+    def start_shard(self, index: int) -> None:
+        """Make the model and renderer that render shard ``index``."""
+        import mujoco
+
+        plan, f = self.plan, self.plan.formation
+        if self.shard == index:
+            return
+        fresh_model = self.model is None or plan.randomize
+        if fresh_model or plan.renderer == "filament":
+            self.close()
+        if fresh_model:
+            self._scene_config, _ = plan.shard_look(index)
+            self.model, self.geom_class = build_model(plan, index)
+            self.data = mujoco.MjData(self.model)
+            self._bind_bodies()
+        if self.renderer is None:
+            if plan.renderer == "filament":
+                from simgen.render.filament import FilamentRenderer
+
+                self.renderer = FilamentRenderer(self.model, f.height, f.width, self.geom_class)
+            else:
+                self.renderer = MultiCameraRenderer(self.model, f.height, f.width,
+                                                    self.geom_class)
+        self.shard = index
+
+    def _bind_bodies(self) -> None:
+        n = self.plan.formation.cameras
         self._drone_mocap = [self.model.body(f"drone_{i}").mocapid[0] for i in range(n)]
         self._camera_mocap = [self.model.body(f"camera_{i}").mocapid[0] for i in range(n)]
-        self._cam_ids = [self.model.camera(f"camera_{i}").id for i in range(n)]
-        if self._cam_ids != list(range(n)) or self.model.ncam != n:
+        cam_ids = [self.model.camera(f"camera_{i}").id for i in range(n)]
+        if cam_ids != list(range(n)) or self.model.ncam != n:
             raise RenderError("the scene must not define cameras of its own")
         self._sun_mocap = None
         try:
             self._sun_mocap = self.model.body("sun").mocapid[0]
         except KeyError:
             pass
-        self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], n, axis=0)
 
     def set_frame(self, frame: int) -> np.ndarray:
         """Move drones, cameras and sun to ``frame``; return the cameras' (N, 4, 4) poses as
@@ -139,19 +197,41 @@ class FrameSource:
                          for i in range(self.plan.formation.cameras)])
 
     def close(self) -> None:
-        self.renderer.close()
+        """Free the renderer (safe to call twice)."""
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+            self.shard = None
+
+
+def renderer_version(renderer: str) -> str:
+    """``mujoco 4.0.1`` or ``mujoco-studio 4.0.1 (filament)``: what drew the pixels."""
+    import mujoco
+
+    if renderer == "classic":
+        return f"mujoco {mujoco.__version__} (classic OpenGL)"
+    try:
+        from importlib.metadata import version
+
+        return f"mujoco-studio {version('mujoco-studio')} (filament, vulkan)"
+    except Exception:  # metadata missing in an unusual install: the mujoco version still says
+        return f"mujoco {mujoco.__version__} (filament, vulkan)"
 
 
 def shard_attrs(plan: RenderPlan, index: int) -> dict:
-    """Root attributes of shard ``index``: docs/schema.md's list plus ``render`` (all settings)."""
+    """Root attributes of shard ``index``: docs/schema.md's list plus ``render`` (all settings),
+    the renderer, its version and the shard's own scene and look."""
     import mujoco
 
     f = plan.formation
+    scene, look = plan.shard_look(index)
     return {
         "formation": f.formation, "num_cameras": f.cameras, "height": f.height,
         "width": f.width, "fovy_deg": f.fovy_deg, "seed": f.seed, "shard_index": index,
-        "class_names": list(CLASS_NAMES), "scene": plan.scene_config().to_json(),
+        "class_names": list(CLASS_NAMES), "scene": scene.to_json(),
         "simgen_version": __version__, "mujoco_version": mujoco.__version__,
+        "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
+        "look": None if look is None else look.to_json(),
         "render": plan.settings_json(),
     }
 
@@ -170,6 +250,7 @@ def render_shard(
         ``{"file", "frames", "sha256"}`` of the finished shard.
     """
     plan = source.plan
+    source.start_shard(index)
     frames = plan.shard_frames(index)
     path = plan.out / shard_name(index)
     f = plan.formation

@@ -1,0 +1,208 @@
+"""The physically based look of the harbour for the Filament renderer: light, sky, weather.
+
+:class:`LookConfig` holds what a dataset can vary (weather, haze, cloud cover, exposure, the
+container palette); :func:`apply_look` turns it into MJCF: sRGB textures, metallic/roughness
+materials (``scenes/materials.json``), a photometric sun (the shadow-casting directional light,
+``intensity`` in lux), the sky as an image-based light, PCF shadows, screen-space ambient
+occlusion, homogeneous fog for aerial perspective and the ``pbr_neutral`` tone mapper. The sun's
+direction is the scene's (:class:`~simgen.harbour.config.SceneConfig`), so both renderers cast
+the same shadows; :func:`sun_from_hour` derives it from a time of day.
+
+Measured choices (MuJoCo 4.0.1 on lavapipe, see the README's realism section):
+
+- fog: Filament's fog floor is relative to the camera, so a height fog with its default
+  falloff is opaque below a drone; a falloff of 0.001 /m makes it homogeneous, density is then
+  extinction per metre (0.0012: ~6 % at 50 m, ~30 % at 300 m);
+- shadows: ``pcf``; ``pcss`` (soft contact-hardening) costs 4x the whole frame on a CPU;
+- tone mapping: ``pbr_neutral`` at +0.3 EV keeps the 5th-95th luminance percentiles at
+  0.12-0.80 on a clear day; ACES came out dull, filmic washed out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from simgen.harbour.config import SceneConfig, SceneConfigError
+from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS
+
+WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
+
+#: Per weather: sun illuminance (lux on a surface facing the sun), sky light intensity, fog
+#: density (1/m), fog colour (linear RGB), cloud cover (0..1), exposure (EV) and the sky's
+#: zenith and horizon colours (linear RGB of the gradient sky).
+WEATHER_DEFAULTS: dict[str, dict] = {
+    "clear": dict(sun_lux=110000.0, sky_lux=6000.0, fog=0.0012, fog_rgb=(0.75, 0.80, 0.88),
+                  clouds=0.15, exposure=0.3, zenith=(0.42, 0.62, 0.86),
+                  horizon=(0.80, 0.85, 0.90)),
+    "haze": dict(sun_lux=60000.0, sky_lux=10000.0, fog=0.0030, fog_rgb=(0.82, 0.82, 0.80),
+                 clouds=0.35, exposure=0.4, zenith=(0.58, 0.66, 0.76),
+                 horizon=(0.86, 0.85, 0.82)),
+    "overcast": dict(sun_lux=12000.0, sky_lux=26000.0, fog=0.0025, fog_rgb=(0.74, 0.76, 0.79),
+                     clouds=1.0, exposure=0.0, zenith=(0.62, 0.65, 0.70),
+                     horizon=(0.82, 0.83, 0.85)),
+}
+#: Where the harbour lies, for :func:`sun_from_hour`: a North Sea port at midsummer.
+LATITUDE_DEG = 51.9
+DAY_OF_YEAR = 172
+#: The filament.* flags every look sets (values measured, see the module docstring).
+FIXED_FLAGS: dict[str, float | str] = {
+    "filament.shadows.type": "pcf",
+    "filament.shadows.map_size": 2048.0,
+    "filament.ao.enabled": 1.0,
+    "filament.ao.quality": "medium",
+    "filament.cg.tone_mapping": "pbr_neutral",
+    "filament.fog.enabled": 1.0,
+    "filament.fog.height_falloff": 0.001,
+    "filament.fog.height": 0.0,
+}
+
+
+class LookError(SceneConfigError):
+    """A :class:`LookConfig` value out of range (the message names it and the valid range)."""
+
+
+@dataclass(frozen=True)
+class LookConfig:
+    """What a dataset's look can vary; None takes the weather's default.
+
+    Attributes:
+        weather: ``clear``, ``haze`` or ``overcast``.
+        exposure: exposure compensation, EV (stops).
+        haze: fog extinction per metre (aerial perspective).
+        cloud_cover: 0 (clear sky) .. 1 (overcast).
+        palette_shift: rotates the container paint palette (domain randomisation).
+    """
+
+    weather: str = "clear"
+    exposure: float | None = None
+    haze: float | None = None
+    cloud_cover: float | None = None
+    palette_shift: int = 0
+
+    def __post_init__(self) -> None:
+        if self.weather not in WEATHERS:
+            raise LookError(f"weather {self.weather!r} is not one of: {', '.join(WEATHERS)}")
+        if self.exposure is not None and not -4.0 <= self.exposure <= 4.0:
+            raise LookError(f"exposure {self.exposure} is outside -4..4 EV")
+        if self.haze is not None and not 0.0 <= self.haze <= 0.02:
+            raise LookError(f"haze {self.haze} is outside 0..0.02 per metre")
+        if self.cloud_cover is not None and not 0.0 <= self.cloud_cover <= 1.0:
+            raise LookError(f"cloud cover {self.cloud_cover} is outside 0..1")
+        if isinstance(self.palette_shift, bool) or not isinstance(self.palette_shift, int) \
+                or self.palette_shift < 0:
+            raise LookError(f"palette shift {self.palette_shift!r} must be an integer >= 0")
+
+    def resolved(self) -> dict:
+        """Every parameter of the look, the weather's defaults filled in."""
+        d = dict(WEATHER_DEFAULTS[self.weather])
+        for field, key in (("exposure", "exposure"), ("haze", "fog"), ("cloud_cover", "clouds")):
+            if getattr(self, field) is not None:
+                d[key] = getattr(self, field)
+        return d
+
+    def to_json(self) -> dict:
+        """The settings and their resolved values (stored in every shard)."""
+        return {**dataclasses.asdict(self), "resolved": self.resolved()}
+
+
+def sun_from_hour(hour: float, latitude_deg: float = LATITUDE_DEG,
+                  day_of_year: int = DAY_OF_YEAR) -> tuple[float, float]:
+    """The sun's (elevation, azimuth) in degrees at local solar time ``hour``.
+
+    Azimuth in the harbour's convention (counter-clockwise from +x; +x is east along the
+    quay, +y north, inland; the sea is to the south). Declination from Cooper's formula,
+    elevation and azimuth from the hour angle (no refraction).
+
+    Raises:
+        LookError: the sun is lower than 10 degrees then (the shadows' range); names the
+            hours that work on that day.
+    """
+    if not 0.0 <= hour <= 24.0:
+        raise LookError(f"time of day {hour} is outside 0..24 hours")
+    decl = math.radians(23.44) * math.sin(2 * math.pi * (284 + day_of_year) / 365)
+    lat = math.radians(latitude_deg)
+    h = math.radians(15.0 * (hour - 12.0))  # hour angle, positive in the afternoon
+    sin_el = math.sin(lat) * math.sin(decl) + math.cos(lat) * math.cos(decl) * math.cos(h)
+    elevation = math.degrees(math.asin(max(-1.0, min(1.0, sin_el))))
+    # Compass azimuth (clockwise from north), then the harbour's counter-clockwise from east.
+    compass = math.degrees(math.atan2(math.sin(h), math.cos(h) * math.sin(lat)
+                                      - math.tan(decl) * math.cos(lat))) + 180.0
+    azimuth = (90.0 - compass) % 360.0
+    if elevation < 10.0:
+        hours = [x / 4 for x in range(97)]
+        ok = [x for x in hours if _elevation(x, lat, decl) >= 10.0]
+        raise LookError(f"time of day {hour:g} h puts the sun {elevation:.1f} deg high; the "
+                        f"scene needs >= 10 deg: {ok[0]:g} to {ok[-1]:g} h at this harbour")
+    return elevation, azimuth
+
+
+def _elevation(hour: float, lat: float, decl: float) -> float:
+    h = math.radians(15.0 * (hour - 12.0))
+    s = math.sin(lat) * math.sin(decl) + math.cos(lat) * math.cos(decl) * math.cos(h)
+    return math.degrees(math.asin(max(-1.0, min(1.0, s))))
+
+
+def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
+               ) -> tuple[SceneConfig, LookConfig]:
+    """One shard's domain-randomised sun and look (``simgen render --randomize``).
+
+    Draws the sun (elevation 20-70 deg, any azimuth), the weather, haze (x0.5..2 of the
+    weather's), cloud cover, exposure (+-0.4 EV) and the container palette rotation, from
+    ``rng`` alone, so a shard's look depends only on the seed and the shard index.
+    """
+    weather = str(rng.choice(WEATHERS, p=[0.6, 0.25, 0.15]))
+    base = WEATHER_DEFAULTS[weather]
+    sun = dataclasses.replace(scene, sun_elevation_deg=float(rng.uniform(20.0, 70.0)),
+                              sun_azimuth_deg=float(rng.uniform(0.0, 360.0)))
+    new = LookConfig(
+        weather=weather,
+        exposure=float(base["exposure"] + rng.uniform(-0.4, 0.4)),
+        haze=float(base["fog"] * np.exp(rng.uniform(np.log(0.5), np.log(2.0)))),
+        cloud_cover=float(np.clip(base["clouds"] + rng.uniform(-0.15, 0.15), 0.0, 1.0)),
+        palette_shift=int(rng.integers(0, 12)),
+    )
+    return sun, new
+
+
+def _flag(spec, name: str, value) -> None:
+    if isinstance(value, str):
+        spec.add_text(name=name, data=value)
+    else:
+        spec.add_numeric(name=name, data=[float(v) for v in np.atleast_1d(value)])
+
+
+def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
+    """Edit the harbour's ``mujoco.MjSpec`` (built by :func:`simgen.harbour.build.build_spec`)
+    in place into its physically based look. The classic renderer's lights stay for the shadow
+    geometry; Filament reads the photometric intensities instead."""
+    import mujoco
+
+    d = look.resolved()
+    # Colour textures are sRGB-encoded PNGs: decoded to linear before lighting.
+    for texture in spec.textures:
+        if texture.type == mujoco.mjtTexture.mjTEXTURE_2D:
+            texture.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_SRGB
+    params = {**GROUND_MATERIALS, **{f"{k}_atlas": v for k, v in ATLAS_MATERIALS.items()}}
+    for material in spec.materials:
+        if material.name in params:
+            material.metallic = params[material.name].metallic
+            material.roughness = params[material.name].roughness
+    sky = spec.texture("sky")
+    sky.rgb1, sky.rgb2 = list(d["zenith"]), list(d["horizon"])
+    sun = spec.light("sun")
+    sun.intensity = d["sun_lux"]
+    sun.bulbradius = 0.0
+    # The classic renderer's shadowless fill light stands in for the sky; here the sky is a
+    # light of its own (image-based, from the sky texture).
+    spec.light("sky").active = False
+    spec.worldbody.add_light(name="sky_ibl", type=mujoco.mjtLightType.mjLIGHT_IMAGE,
+                             texture="sky", intensity=d["sky_lux"], castshadow=False)
+    for name, value in FIXED_FLAGS.items():
+        _flag(spec, name, value)
+    _flag(spec, "filament.cg.exposure", d["exposure"])
+    _flag(spec, "filament.fog.density", d["fog"])
+    _flag(spec, "filament.fog.color", d["fog_rgb"])

@@ -1,0 +1,201 @@
+"""MuJoCo's Filament renderer (``mujoco.mjrf``): physically based RGB, z-depth and segmentation.
+
+Filament draws the harbour with physically based materials, a photometric sun with soft-edged
+shadow maps, image-based sky light, screen-space ambient occlusion, height fog and a tone
+mapper; its look comes from the model (materials, lights and ``<custom>`` ``filament.*``
+flags, see :mod:`simgen.harbour.look`). It runs headless on Vulkan (Mesa's lavapipe on a CPU
+machine); :func:`simgen.render.backend.filament_problem` checks that before anything starts.
+
+Three draw modes per camera, into two render targets that stack the cameras' views
+vertically (mjrf takes one read-back per render call, so a frame is two calls):
+
+- RGB8 target: the lit colour views, then the ``DRAW_MODE_SEGMENTATION_BY_ID`` views;
+- R32F target: the ``DRAW_MODE_DEPTH`` views.
+
+Data passes run without post-processing, sky, haze or shadows, so ids and depths are exact.
+
+Depth: ``DRAW_MODE_DEPTH`` is reversed-Z window depth over the finite near and far planes
+(1 at near, 0 at far and for the sky), the encoding of the classic renderer's
+``mjDEPTH_ZEROFAR``: ``z = n f / (n + d (f - n))``. Measured against the classic renderer on
+the same poses: median error 0.18 mm, 99.99 % of pixels within 1 % (tests/test_render_filament).
+
+Segmentation: each geom's renderable carries a segmentation id (geom id + 1 in MuJoCo 4.0.1;
+read from the renderables here, not assumed), packed ``r + 256 g + 65536 b``; 0 = nothing.
+
+Determinism: depth and ids are byte-identical between renders. RGB carries a per-render
+dither sequence that Filament restarts with every new context (the ``filament.dithering`` and
+``filament.aa.tsaa`` flags have no effect in MuJoCo 4.0.1): render k of a fresh renderer has
+the same bytes in every process. So every shard is rendered by a fresh renderer, and a
+shard's bytes depend on the shard alone, whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
+
+import numpy as np
+
+from simgen.conventions import SKY, pose_from_mujoco
+from simgen.render.backend import RenderError
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Filament prints its engine banner on stdout at every context: keep stdout for ours."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+class FilamentRenderer:
+    """Renders RGB, z-depth and segmentation of every camera of a compiled model with Filament.
+
+    Same interface as :class:`simgen.render.classic.MultiCameraRenderer`: use as a context
+    manager; :meth:`close` is safe after a failed ``__init__``.
+
+    Args:
+        model: compiled ``mujoco.MjModel``; its cameras are the views.
+        height, width: image size.
+        geom_class: (ngeom,) uint8 class of every model geom.
+    """
+
+    def __init__(self, model, height: int, width: int, geom_class: np.ndarray) -> None:
+        from mujoco import mjrf
+
+        self._ctx = None
+        self._keep: list = []
+        self._calls: list = []
+        self.model, self.height, self.width = model, int(height), int(width)
+        self.geom_class = np.asarray(geom_class, dtype=np.uint8)
+        extent = float(model.stat.extent)
+        self.near = float(model.vis.map.znear * extent)
+        self.far = float(model.vis.map.zfar * extent)
+        self._mjrf = mjrf
+        try:
+            with _quiet_stdout():
+                self._ctx = mjrf.Context(mjrf.ContextConfig(
+                    graphics_api=mjrf.GraphicsApi.GRAPHICS_API_VULKAN))
+        except Exception as e:
+            raise RenderError(f"cannot start the Filament renderer ({e}); install Vulkan "
+                              "(Debian: apt-get install mesa-vulkan-drivers libvulkan1) or use "
+                              "--renderer classic") from None
+        self._resources = mjrf.ModelResources(self._ctx, model)
+        self._scene = self._ctx.create_scene(mjrf.SceneParams())
+        self._scene.configure_from_model(model)
+        self._lights = mjrf.ModelLights(self._scene, self._resources)
+        self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
+        self._id_lut()
+        self._targets()
+
+    @property
+    def num_cameras(self) -> int:
+        return self.model.ncam
+
+    def _id_lut(self) -> None:
+        """Packed segmentation id -> class, from every geom's renderable."""
+        import mujoco
+
+        ids = np.full(self.model.ngeom, -1, np.int64)
+        for g in range(self.model.ngeom):
+            renderable = self._renderables.get_renderable(mujoco.mjtObj.mjOBJ_GEOM, g, -1)
+            if renderable is not None:
+                ids[g] = renderable.get_material().segmentation_id & 0xFFFFFF
+        self._id_class = np.full(int(max(ids.max(), 0)) + 2, SKY, np.uint8)  # 0 = nothing
+        for g in np.flatnonzero(ids >= 0):
+            self._id_class[ids[g]] = self.geom_class[g]
+
+    def _targets(self) -> None:
+        """The two stacked targets and one render request per (camera, draw mode)."""
+        mjrf = self._mjrf
+        modes = {"rgb": mjrf.DrawMode.DRAW_MODE_DEFAULT,
+                 "seg": mjrf.DrawMode.DRAW_MODE_SEGMENTATION_BY_ID,
+                 "depth": mjrf.DrawMode.DRAW_MODE_DEPTH}
+        h, w, n = self.height, self.width, self.num_cameras
+        for fmt, passes in ((mjrf.PixelFormat.PIXEL_FORMAT_RGB8, ("rgb", "seg")),
+                            (mjrf.PixelFormat.PIXEL_FORMAT_R32F, ("depth",))):
+            views = [(p, i) for p in passes for i in range(n)]
+            rows = len(views) * h
+            colour = fmt == mjrf.PixelFormat.PIXEL_FORMAT_RGB8
+            buffer = np.zeros((rows, w, 3) if colour else (rows, w),
+                              np.uint8 if colour else np.float32)
+            target = self._ctx.create_render_target(mjrf.RenderTargetConfig(
+                width=w, height=rows, color_format=fmt,
+                depth_format=mjrf.PixelFormat.PIXEL_FORMAT_DEPTH32F))
+            target.resize(w, rows)
+            read = mjrf.ReadRequest(target=target)
+            read.set_buffer(buffer)
+            requests, where = [], {}
+            for j, (p, i) in enumerate(views):
+                rq = mjrf.RenderRequest()
+                rq.scene, rq.target, rq.draw_mode = self._scene, target, modes[p]
+                rq.viewport.left, rq.viewport.bottom = 0, j * h
+                rq.viewport.width, rq.viewport.height = w, h
+                if p != "rgb":  # exact ids and depths: no tone mapping, sky, haze or shadows
+                    rq.post_processing = False
+                    rq.skybox = rq.haze = rq.shadows = rq.reflections = False
+                requests.append((i, rq))
+                top = (len(views) - 1 - j) * h  # viewport j from the bottom; read-back top first
+                where[(p, i)] = slice(top, top + h)
+            self._keep += [target, read]
+            self._calls.append((requests, read, buffer, where))
+
+    def _camera(self, data, i: int):
+        """``mjrf.Camera`` of model camera ``i``: OpenCV pose -> position, forward, up."""
+        pose = pose_from_mujoco(data.cam_xpos[i], data.cam_xmat[i])
+        c = self._mjrf.Camera()
+        c.pos, c.forward, c.up = pose[:3, 3], pose[:3, 2], -pose[:3, 1]
+        half = self.near * np.tan(np.deg2rad(self.model.cam_fovy[i]) / 2.0)
+        c.frustum_near, c.frustum_far = self.near, self.far
+        c.frustum_top, c.frustum_bottom = half, -half
+        c.frustum_center, c.frustum_width = 0.0, 0.0  # width from the viewport's aspect
+        return c
+
+    def render(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All cameras: rgb (N, H, W, 3) uint8, depth (N, H, W) float32 metres (0 = no
+        geometry), seg (N, H, W) uint8 class."""
+        if self._ctx is None:
+            raise RuntimeError("the Filament renderer is closed")
+        self._lights.update(data)
+        self._renderables.update(data)
+        cameras = [self._camera(data, i) for i in range(self.num_cameras)]
+        views: dict[tuple[str, int], np.ndarray] = {}
+        for requests, read, buffer, where in self._calls:
+            for i, rq in requests:
+                rq.camera = cameras[i]
+            self._ctx.wait_for_frame(self._ctx.render([rq for _, rq in requests], [read]))
+            views.update({key: buffer[rows].copy() for key, rows in where.items()})
+        n = self.num_cameras
+        rgb = np.stack([views[("rgb", i)] for i in range(n)])
+        packed = np.stack([views[("seg", i)] for i in range(n)]).astype(np.int32)
+        ids = packed[..., 0] | (packed[..., 1] << 8) | (packed[..., 2] << 16)
+        seg = self._id_class[np.where(ids < len(self._id_class), ids, 0)]
+        d = np.stack([views[("depth", i)] for i in range(n)]).astype(np.float64)
+        depth = self.near * self.far / (self.near + d * (self.far - self.near))
+        depth[(d <= 0.0) | (ids == 0)] = 0.0  # sky and beyond the far plane: invalid
+        return rgb, depth.astype(np.float32), seg
+
+    def close(self) -> None:
+        """Free every Filament object, the context last (safe twice or after a failed init)."""
+        for obj in reversed(self._keep):
+            free = getattr(obj, "free", None)
+            if free is not None:
+                free()
+        self._keep, self._calls = [], []
+        for name in ("_renderables", "_lights", "_scene", "_resources"):
+            setattr(self, name, None)
+        self._ctx = None
+
+    def __enter__(self) -> FilamentRenderer:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
