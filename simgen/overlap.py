@@ -43,7 +43,7 @@ from shapely.ops import unary_union
 from simgen.errors import UsageError
 from simgen.harbour import SceneConfig, flight_area
 from simgen.shards import read_attrs
-from simgen.verify import check_dataset
+from simgen.verify import check_dataset, reading
 
 #: Default clipping range, metres from the point below the camera: the renderer's far plane
 #: (``simgen.harbour.config.ZFAR``), beyond which the data has no depth, so the footprint is
@@ -301,9 +301,10 @@ def read_poses(path: str | Path, verify: bool = False) -> tuple[np.ndarray, np.n
                 if name not in f:
                     raise UsageError(f"{shard}: no {name!r} dataset; check it with: simgen info "
                                      f"{shard}")
-            poses.append(f["pose"][()])
-            if K is None:
-                K, attrs = f["K"][()], read_attrs(f)
+            with reading(shard, "poses"):
+                poses.append(f["pose"][()])
+                if K is None:
+                    K, attrs = f["K"][()], read_attrs(f)
     return np.concatenate(poses), K, attrs
 
 

@@ -35,7 +35,7 @@ from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
 from simgen.files import atomic_path
 from simgen.shards import read_attrs, read_dataset_json
-from simgen.verify import check_dataset
+from simgen.verify import check_dataset, reading
 
 #: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
 #: added later must get a colour here too (unknown indices are drawn magenta-black).
@@ -328,7 +328,8 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
             raise UsageError(f"--frame {frame} is outside 0..{frames - 1} of {shard.name}")
         clean_file = _open_clean(shard, f)
         try:
-            view = read_frame(f, shard, frame, clean_file)
+            with reading(shard, f"frame {frame}"):
+                view = read_frame(f, shard, frame, clean_file)
         finally:
             if clean_file is not None:
                 clean_file.close()
@@ -348,12 +349,15 @@ def _views(shard: Path) -> Iterator[tuple[FrameView, tuple[float, float]]]:
             frames = _frames_of(f)
             lo, hi = np.inf, -np.inf
             for k in range(frames):  # depth range over the whole shard, one image at a time
-                d = f["depth"][k]
+                with reading(shard, f"frame {k}"):
+                    d = f["depth"][k]
                 if (d > 0).any():
                     lo, hi = min(lo, float(d[d > 0].min())), max(hi, float(d.max()))
             depth_range = (lo, hi) if hi > lo else (0.0, 1.0)
             for k in range(frames):
-                yield read_frame(f, shard, k, clean_file), depth_range
+                with reading(shard, f"frame {k}"):
+                    view = read_frame(f, shard, k, clean_file)
+                yield view, depth_range
         finally:
             if clean_file is not None:
                 clean_file.close()

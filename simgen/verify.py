@@ -16,7 +16,8 @@ as :class:`~simgen.errors.DatasetError` (exit status 2).
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -155,3 +156,30 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
                                f"{remake_command(path, meta)}")
         paths.append(shard)
     return paths, meta
+
+
+def _remedy_for(shard: Path) -> str:
+    """The remake command of a shard's dataset (its dataset.json where readable)."""
+    try:
+        meta = read_dataset_json(shard.parent)
+    except DatasetError:
+        meta = None
+    return remake_command(shard.parent, meta)
+
+
+@contextmanager
+def reading(shard: str | os.PathLike, what: str = "") -> Iterator[None]:
+    """Turn a read error inside a shard (a damaged compressed chunk: h5py's "filter returned
+    failure during read") into a one-line :class:`DatasetError` naming the shard and the remedy.
+
+    Args:
+        shard: the shard being read.
+        what: what was being read, e.g. ``"frame 3"``.
+    """
+    shard = Path(shard)
+    try:
+        yield
+    except (OSError, RuntimeError) as e:
+        where = f" ({what})" if what else ""
+        raise DatasetError(f"{shard}: damaged, a read failed{where}: {_first_line(e)}; delete "
+                           f"it, then remake it with: {_remedy_for(shard)}") from None

@@ -464,7 +464,8 @@ def test_interrupt_removes_partial_output(synthetic_dataset, tmp_path, monkeypat
     before = _digest(clean)
     with pytest.raises(KeyboardInterrupt):
         corrupt_dataset(clean, tmp_path / "new/out", CorruptSettings(noisy=2))
-    assert not (tmp_path / "new").exists()  # the directories this call created are gone
+    # the finished first shard stays (for --resume), the partial second one is gone
+    assert [p.name for p in (tmp_path / "new/out").iterdir()] == ["shard-00000.h5"]
     existing = tmp_path / "existing"
     existing.mkdir()
     calls.clear()

@@ -131,8 +131,9 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
         try:
             yield pool.map(_corrupt_frame, tasks, chunksize=chunk)
         except BrokenProcessPool:
-            raise WorkerError("a corrupt worker died (killed, or out of memory); the shard it "
-                              "was writing was removed; run the same command again") from None
+            raise WorkerError("a corrupt worker died (killed, or out of memory); the shard being "
+                              "written was removed; run the same command with --resume to "
+                              "finish it (finished shards are kept)") from None
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)
             raise
@@ -388,7 +389,8 @@ def corrupt_dataset(
 
     All input is checked before anything is written. Shards are written under partial names
     and renamed when complete, ``dataset.json`` last; on any error or Ctrl-C the partial files
-    (and the output directory, if this call created it) are removed.
+    are removed (finished shards stay, for ``resume``; the output directory too, if this call
+    created it and finished nothing).
 
     Args:
         source: the clean dataset directory (opened read-only).
@@ -479,7 +481,8 @@ def corrupt_dataset(
     except BaseException:
         if writer is not None:
             writer.abort()
-        if created is not None:
+        # Finished shards stay for --resume; directories this call made go if nothing did.
+        if created is not None and not any(out.glob(SHARD_GLOB)):
             shutil.rmtree(created, ignore_errors=True)
         raise
 

@@ -368,6 +368,8 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     Texcoords are world metres over each texture's tile size, so the textures repeat
     seamlessly; large areas are split into cells so per-vertex fog and specular stay smooth.
     """
+    from simgen.harbour.textures import TILE_M  # metres per texture copy, set by the textures
+
     x0, _, x1, _ = lay.terminal
     w = WORLD_HALF
     out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
@@ -381,31 +383,32 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
             for c, d in zip(ys[:-1], ys[1:], strict=True):
                 mb.quad_uv((a, c), (b, d), z, (a / tile_m, c / tile_m), (b / tile_m, d / tile_m))
 
-    tiled(out["water"], (-w, -w, w, 0.0), WATER_Z, 40.0, 150.0)
+    tiled(out["water"], (-w, -w, w, 0.0), WATER_Z, TILE_M["water"], 150.0)
     for rect in lay.hinterland:
-        tiled(out["hinterland"], rect, 0.0, 60.0, 300.0)
+        tiled(out["hinterland"], rect, 0.0, TILE_M["hinterland"], 300.0)
     for rect in lay.pavement:
-        tiled(out["pavement"], rect, 0.0, 10.0, 200.0)
-    out["apron"].quad_uv((x0, 0.0), (x1, APRON_WIDTH), 0.0, (x0 / 10.0, 0.0),
-                         (x1 / 10.0, 1.0))
+        tiled(out["pavement"], rect, 0.0, TILE_M["pavement"], 200.0)
+    apron, quay, road_m = TILE_M["apron"], TILE_M["quay_wall"], TILE_M["road"]
+    out["apron"].quad_uv((x0, 0.0), (x1, APRON_WIDTH), 0.0, (x0 / apron, 0.0),
+                         (x1 / apron, 1.0))
     out["quay_wall"].polygon(
         np.array([[-w, 0, WATER_Z - 0.5], [w, 0, WATER_Z - 0.5], [w, 0, 0.0], [-w, 0, 0.0]]),
-        np.array([[-w / 10, 1.0], [w / 10, 1.0], [w / 10, 0.0], [-w / 10, 0.0]]))
+        np.array([[-w / quay, 1.0], [w / quay, 1.0], [w / quay, 0.0], [-w / quay, 0.0]]))
     # road texture: v in [0, 0.5] = the marked road across its width, [0.5, 1] = plain asphalt
     eps = 0.004
     for road in lay.roads:
         rx0, ry0, rx1, ry1 = road.rect
         mb = out["road"]
         if road.axis == "x":
-            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / 12.0, eps), (rx1 / 12.0, 0.5 - eps))
+            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / road_m, eps), (rx1 / road_m, 0.5 - eps))
         elif road.axis == "y":  # travel along y: u runs along y, v across x
             pts = np.array([[rx0, ry0, 0], [rx1, ry0, 0], [rx1, ry1, 0], [rx0, ry1, 0]], float)
-            uv = np.array([[ry0 / 12.0, 0.5 - eps], [ry0 / 12.0, eps], [ry1 / 12.0, eps],
-                           [ry1 / 12.0, 0.5 - eps]])
+            uv = np.array([[ry0 / road_m, 0.5 - eps], [ry0 / road_m, eps], [ry1 / road_m, eps],
+                           [ry1 / road_m, 0.5 - eps]])
             mb.polygon(pts, uv)
         else:
-            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / 12.0, 0.5 + 4 * eps),
-                       (rx1 / 12.0, 1.0 - 4 * eps))
+            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / road_m, 0.5 + 4 * eps),
+                       (rx1 / road_m, 1.0 - 4 * eps))
     return out
 
 

@@ -15,6 +15,17 @@ from PIL import Image
 
 from simgen.harbour.config import APRON_WIDTH, ROAD_WIDTH, STS_RAILS_Y, TEXTURE_CELL, WATER_Z
 
+#: Metres one copy of each ground texture covers (along u; the apron and road also across v).
+#: Large enough that no repeat is visible from the drones (35-45 m up, ~0.1-1 m per pixel):
+#: 1024 px over 40-60 m is 4-6 cm per texel, and each tile carries low-frequency stains and
+#: wear, so neighbouring copies do not read as a grid. geometry.ground_meshes uses these.
+TILE_M = {"water": 160.0, "pavement": 40.0, "apron": 60.0, "hinterland": 150.0,
+          "quay_wall": 40.0, "road": 48.0}
+#: Concrete slab of the pavement (5 m x 5 m) in pixels of its 1024 px / 40 m texture.
+PAVEMENT_SLAB_PX = 128
+#: Apron slabs: 5 m across (rows) x 6 m along (columns) of its 1024 x 1024 texture.
+APRON_SLAB_M = (5.0, 6.0)
+
 
 def _noise(rng: np.random.Generator, h: int, w: int, beta: float = 2.0,
            stretch: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
@@ -67,6 +78,27 @@ def png(img: np.ndarray) -> bytes:
 def _smooth01(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
     t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
     return t * t * (3 - 2 * t)
+
+
+def ground_wear(rng: np.random.Generator, h: int, w: int, amount: float = 1.0) -> np.ndarray:
+    """Low-frequency multiplicative variation of a large ground tile: broad tone drift, dark
+    stains (oil, water run-off) and pale patches (repairs, dust), all tileable.
+
+    Returns:
+        (h, w) float32 factor around 1 (about 0.8 .. 1.1).
+    """
+    drift = 0.05 * _noise(rng, h, w, beta=3.2)
+    stains = 0.14 * _smooth01(_noise(rng, h, w, beta=2.4), 1.0, 2.6)
+    patches = 0.06 * _smooth01(_noise(rng, h, w, beta=3.0), 0.9, 1.3)
+    return (1.0 + amount * (drift - stains + patches)).astype(np.float32)
+
+
+def tyre_marks(rng: np.random.Generator, h: int, w: int, along_x: bool = True) -> np.ndarray:
+    """Tileable streaks of rubber along one axis, in [0, 1] (1 = dark rubber)."""
+    stretch = (1.0, 0.04) if along_x else (0.04, 1.0)
+    streak = _noise(rng, h, w, beta=1.6, stretch=stretch)
+    patchy = _smooth01(_noise(rng, h, w, beta=2.8), -0.3, 1.0)
+    return (_smooth01(streak, 1.0, 2.2) * patchy).astype(np.float32)
 
 
 def paint(rng: np.random.Generator, rgb: Sequence[float], h: int = TEXTURE_CELL,
@@ -158,6 +190,16 @@ def concrete(rng: np.random.Generator, h: int, w: int, rgb: Sequence[float],
     return _shade(rgb, f)
 
 
+def pavement_texture(rng: np.random.Generator) -> np.ndarray:
+    """Yard pavement, TILE_M["pavement"] (40 m) square: 5 m concrete slabs with joints, each
+    slab its own tone, broad stains and repairs, tyre marks along x and y."""
+    n = 1024
+    img = concrete(rng, n, n, (158, 156, 150), (PAVEMENT_SLAB_PX, PAVEMENT_SLAB_PX))
+    marks = np.maximum(tyre_marks(rng, n, n, True), tyre_marks(rng, n, n, False))
+    img *= (ground_wear(rng, n, n) * (1 - 0.12 * marks))[..., None]
+    return u8(img)
+
+
 def _asphalt(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     f = (1.0 + 0.10 * _noise(rng, h, w, beta=0.3) + 0.06 * _noise(rng, h, w, beta=2.0)
          - 0.10 * _smooth01(_noise(rng, h, w, beta=2.5), 1.0, 2.5))
@@ -165,21 +207,24 @@ def _asphalt(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
 
 
 def road_texture(rng: np.random.Generator) -> np.ndarray:
-    """Road strip, 12 m along (u) x 12 m across; top half with markings, bottom half plain.
+    """Road strip, TILE_M["road"] (48 m) along (u) x 12 m across; top half with markings,
+    bottom half plain.
 
     Rows 0..255: a two-lane road across its width (edge lines, dashed centre line, tyre
     tracks); rows 256..511: plain asphalt for intersections.
     """
-    w, h = 256, 512
-    img = _asphalt(rng, h, w)
+    w, h = 1024, 512
+    img = _asphalt(rng, h, w) * ground_wear(rng, h, w, 0.8)[..., None]
     px = 256 / ROAD_WIDTH  # pixels per metre across the road
     yy = np.arange(256, dtype=np.float32)[:, None] / px  # metres across
-    xx = np.arange(w, dtype=np.float32)[None, :] * (12.0 / w)  # metres along
+    xx = np.arange(w, dtype=np.float32)[None, :] * (TILE_M["road"] / w)  # metres along
     tracks = np.zeros((256, w), np.float32)
     for lane in (3.0, 9.0):
         for off in (-0.9, 0.9):
             tracks += np.exp(-((yy - lane - off) / 0.35) ** 2)
-    img[:256] *= (1 - 0.12 * np.clip(tracks, 0, 1))[..., None]
+    fade = 0.6 + 0.4 * _smooth01(_noise(rng, 256, w, 2.5, (1, .2)), -1, 1)
+    tracks = np.clip(tracks, 0, 1) * fade
+    img[:256] *= (1 - 0.14 * tracks)[..., None]
     paint = np.zeros((256, w), np.float32)
     paint += (np.abs(yy - 0.45) < 0.075) + (np.abs(yy - (ROAD_WIDTH - 0.45)) < 0.075)
     paint += (np.abs(yy - ROAD_WIDTH / 2) < 0.075) & ((xx % 6.0) < 3.0)
@@ -189,16 +234,20 @@ def road_texture(rng: np.random.Generator) -> np.ndarray:
 
 
 def apron_texture(rng: np.random.Generator) -> np.ndarray:
-    """Quay apron strip: 10 m along (u) x APRON_WIDTH across (v, row 0 at the quay edge).
+    """Quay apron strip: TILE_M["apron"] (60 m) along (u) x APRON_WIDTH across (v, row 0 at
+    the quay edge).
 
     Concrete slabs, a yellow safety line at the edge, the two STS crane rails in their
-    channels and dashed white truck lanes between them.
+    channels, dashed white truck lanes between them, stains and tyre marks along the lanes.
     """
-    w, h = 256, 1024
+    w, h = 1024, 1024
     px = h / APRON_WIDTH
-    img = concrete(rng, h, w, (150, 150, 146), (int(5 * px), 128))
+    img = concrete(rng, h, w, (150, 150, 146),
+                   (int(APRON_SLAB_M[0] * px), int(APRON_SLAB_M[1] * w / TILE_M["apron"])))
+    img *= (ground_wear(rng, h, w) * (1 - 0.10 * tyre_marks(rng, h, w)))[..., None]
     y = np.arange(h, dtype=np.float32)[:, None] / px + np.zeros((1, w), np.float32)
-    x = np.arange(w, dtype=np.float32)[None, :] * (10.0 / w) + np.zeros((h, 1), np.float32)
+    x = np.arange(w, dtype=np.float32)[None, :] * (TILE_M["apron"] / w) + np.zeros((h, 1),
+                                                                                  np.float32)
     img = _mix(img, (60, 60, 62), np.abs(y - 0.3) < 0.3)  # rubbing strip at the edge
     img = _mix(img, (222, 180, 40), np.abs(y - 1.5) < 0.12)
     for ry in STS_RAILS_Y:
@@ -211,19 +260,22 @@ def apron_texture(rng: np.random.Generator) -> np.ndarray:
 
 
 def water_texture(rng: np.random.Generator) -> np.ndarray:
-    n = 512
+    """Sea surface colour, TILE_M["water"] (160 m) square: deep blue-green with swell and
+    faint baked glints (PBR adds the real ones through the normal map)."""
+    n = 1024
     waves = _noise(rng, n, n, beta=1.6, stretch=(1.0, 0.35))
     swell = _noise(rng, n, n, beta=3.0)
     f = 1.0 + 0.10 * waves + 0.08 * swell
     img = _shade((44, 78, 92), f)
     glint = _smooth01(waves, 1.8, 3.0)
-    return u8(_mix(img, (170, 190, 196), 0.5 * glint))
+    return u8(_mix(img, (170, 190, 196), 0.3 * glint))
 
 
 def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
-    """Quay wall face: 10 m along x 4 m down (row 0 at the quay top)."""
-    w, h = 256, 128
+    """Quay wall face: TILE_M["quay_wall"] (40 m) along x 4 m down (row 0 at the quay top)."""
+    w, h = 1024, 128
     img = concrete(rng, h, w, (140, 138, 132), (h, 64), stains=0.05)
+    img *= ground_wear(rng, h, w, 0.7)[..., None]
     yy = np.arange(h, dtype=np.float32)[:, None] + np.zeros((1, w), np.float32)
     streaks = _noise(rng, h, w, beta=2.0, stretch=(0.1, 1.0))
     img *= (1 - 0.25 * _smooth01(yy, h * 0.3, h) - 0.06 * streaks)[..., None]
@@ -232,8 +284,8 @@ def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
 
 
 def hinterland_texture(rng: np.random.Generator) -> np.ndarray:
-    """Gravel, dirt and dry grass beyond the terminal fence (tiles every 60 m)."""
-    n = 512
+    """Gravel, dirt and dry grass beyond the terminal fence (tiles every TILE_M m)."""
+    n = 1024
     base = concrete(rng, n, n, (138, 132, 118), None, stains=0.1)
     grass = _smooth01(_noise(rng, n, n, beta=2.4), 0.2, 1.2)
     img = _mix(base, np.array([98, 112, 70], np.float32) * (

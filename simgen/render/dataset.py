@@ -5,14 +5,15 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import time
 from collections.abc import Iterable
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from simgen.conventions import CLASS_NAMES
-from simgen.errors import UsageError
-from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing
+from simgen.errors import UsageError, WorkerError
+from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing, require_space
 from simgen.parallel import process_pool, spawn_context
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
@@ -39,6 +40,11 @@ def _init_worker(plan: RenderPlan, queue, one_thread: bool) -> None:
 def _worker_render(index: int) -> dict:
     queue = _WORKER["queue"]
     return render_shard(_WORKER["source"], index, tick=queue.put)
+
+
+#: Bytes per camera pixel a shard takes at the least (RGB + depth + seg compress to about 3-5
+#: in our scenes): below this much free space a render clearly cannot fit and is refused.
+MIN_BYTES_PER_PIXEL = 1.5
 
 
 def _shard_is_complete(path: Path, plan: RenderPlan) -> bool:
@@ -138,6 +144,9 @@ def render_dataset(
         refuse_existing(out, what, resumable=True)
 
     todo = [i for i in mine if not (resume and _shard_is_complete(out / shard_name(i), plan))]
+    f = plan.formation
+    pixels = sum(len(plan.shard_frames(i)) for i in todo) * f.cameras * f.height * f.width
+    require_space(out, int(MIN_BYTES_PER_PIXEL * pixels), f"{len(todo)} shard(s)")
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     _remove_partials(out, todo)
@@ -149,8 +158,13 @@ def render_dataset(
         if workers == 1 or len(todo) <= 1:
             source = FrameSource(plan) if todo else None
             try:
-                for i in todo:
+                for k, i in enumerate(todo):
                     hashes[i] = render_shard(source, i, tick=bar.update)["sha256"]
+                    if k == 0 and len(todo) > 1:  # the first shard tells the real size
+                        rest = sum(len(plan.shard_frames(j)) for j in todo[1:])
+                        per_frame = (out / shard_name(i)).stat().st_size / len(plan.shard_frames(i))
+                        require_space(out, int(0.9 * per_frame * rest),
+                                      f"the other {len(todo) - 1} shard(s)")
             finally:
                 if source is not None:
                     source.close()
@@ -185,15 +199,31 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
             while not queue.empty():
                 bar.update(queue.get())
         except BrokenProcessPool:
-            raise RenderError(
-                "a render worker died (killed, or out of memory); the shards it was writing "
-                f"were removed; rerun with --resume to finish {plan.out}"
+            lost = ", ".join(shard_name(futures[f]) for f in sorted(pending, key=futures.get))
+            raise WorkerError(
+                f"a render worker {_death(pool)} while shard(s) {lost} were unfinished; their "
+                f"partial files were removed; run the same command with --resume to finish "
+                f"{plan.out}"
             ) from None
         except BaseException:
             for f in futures:
                 f.cancel()
             raise
     return hashes
+
+
+def _death(pool) -> str:
+    """How a pool's worker died, e.g. ``was killed by SIGKILL (the OOM killer, or kill -9)``."""
+    codes = [p.exitcode for p in getattr(pool, "_processes", {}).values()
+             if p.exitcode not in (None, 0)]
+    if not codes:
+        return "died"
+    code = codes[0]
+    if code < 0:
+        name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+        why = " (the OOM killer, or kill -9)" if -code == signal.SIGKILL else ""
+        return f"was killed by {name}{why}"
+    return f"exited with status {code}"
 
 
 def _finish_dataset(plan: RenderPlan, hashes: dict[int, str]) -> dict | None:
