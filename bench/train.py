@@ -1,12 +1,22 @@
 """Trainer throughput and memory on this CPU: prints figures, the last line one JSON object.
 
-Measures, for ``mp-pose`` (default widths, both tasks) at 128 x 160 with 5 robots:
+Measures, for ``mp-pose`` (both tasks) at 128 x 160 with 5 robots, by default at the default
+experiment scale (width 0.5, C = 256, batch 4):
 
-- ``train_samples_per_s``: frames (each of all robots) per second through forward, backward and
-  Adam, from the second epoch (warm);
+- ``train_samples_per_s``: frames (each of all robots) per second of ``train.api.train``
+  through data loading, forward, loss, backward and Adam, from the second epoch (warm);
+- ``bare_samples_per_s``: the same model, batch, threads, precision and memory format in a
+  bare loop in the same process: one batch already in memory, forward, the sum of the
+  outputs' means as the loss, backward, Adam (measured before and after the trainer, the
+  faster of the two: on a shared CPU the other was disturbed; ``bare_spread`` says by how
+  much they differ, and figures with a spread over 0.1 are noise);
+  ``bare_loss_samples_per_s`` the same with the trainer's loss instead;
+  ``trainer_to_bare`` = train / bare (target at least 0.9);
 - ``eval_samples_per_s``: frames per second of ``train.api.evaluate``;
-- ``data_wait_share``: share of training step time spent waiting for the DataLoader with
-  ``--workers 2`` (target at most 0.10);
+- ``data_wait_share``: share of training step time spent waiting for the DataLoader
+  (``--workers 0``, the trainer's default, by default here: on a 2-core CPU two worker
+  processes oversubscribe the cores that torch's two threads compute on, 2.8 against 10.6
+  samples/s);
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
   a dataset and for one 4x larger, same number of steps (target: within 10%).
 
@@ -14,7 +24,8 @@ The datasets are synthetic shards written with :class:`simgen.shards.ShardWriter
 patterns, so gzip is quick), or ``--data DIR`` for the throughput figures on real renders.
 Each training measurement runs in a fresh process so peak memory is its own.
 
-Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 2]``
+Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 4]
+[--precision fp32|bf16] [--memory-format channels_last|contiguous] [--workers 0]``
 """
 
 from __future__ import annotations
@@ -81,24 +92,78 @@ def write_dataset(out: Path, frames: int, rng: np.random.Generator) -> Path:
     return out
 
 
-def child(args: argparse.Namespace) -> None:
-    """One training run in this process; prints its figures and peak memory as JSON."""
-    import torch
+def _config(args: argparse.Namespace):
+    from train.api import TrainConfig
 
-    from train.api import TrainConfig, train
-
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    config = TrainConfig(
+    return TrainConfig(
         data=(args.data,), model="mp-pose", task="both", out=args.out, epochs=2,
         batch_size=args.batch_size, workers=args.workers, steps_per_epoch=args.steps,
         val_fraction=0.0, test_fraction=0.0, device="cpu", progress=False, force=True,
-        resize=(HEIGHT, WIDTH),
+        resize=(HEIGHT, WIDTH), width_mult=args.width_mult,
+        feature_channels=args.feature_channels, precision=args.precision,
+        memory_format=args.memory_format,
     )
+
+
+def bare_loop(config, steps: int, same_loss: bool = False) -> float:
+    """Samples/s of forward + backward + Adam on one batch held in memory (no loader, no
+    bookkeeping): the ceiling the trainer is measured against."""
+    import time
+
+    import torch
+    from torch.utils.data import default_collate
+
+    from train.data import FrameDataset
+    from train.device import autocast, memory_format
+    from train.loop import TRAIN_KEYS, complete_config, loss_of
+    from train.models import build_model
+
+    config, specs = complete_config(config)
+    data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
+                        size=config.image_size)
+    batch = default_collate([data[i] for i in range(config.batch_size)])
+    batch = {k: batch[k] for k in TRAIN_KEYS}
+    data.close()
+    device = torch.device("cpu")
+    torch.manual_seed(config.seed)
+    model = build_model(config).to(memory_format=memory_format(config.memory_format)).train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    warm = 2
+    for i in range(warm + steps):
+        if i == warm:
+            t0 = time.perf_counter()
+        with autocast(device, config.precision):
+            out = model(batch["image"], batch["p_ij"], batch["adjacency"])
+        if same_loss:
+            loss = loss_of(out, batch, config)
+        else:
+            loss = sum(v.float().mean() for v in out.values())
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    return steps * config.batch_size / (time.perf_counter() - t0)
+
+
+def child(args: argparse.Namespace) -> None:
+    """One training run in this process, between two bare loops of the same work; prints
+    their figures and peak memory as JSON."""
+    import torch
+
+    from train.api import train
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = _config(args)
+    bare = [bare_loop(config, args.steps)]
+    bare_loss = bare_loop(config, args.steps, same_loss=True)
     run = train(config)
+    bare.append(bare_loop(config, args.steps))
     last = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
     print(json.dumps({
         "train_samples_per_s": last["train_samples_per_s"],
+        "bare_samples_per_s": max(bare),
+        "bare_spread": abs(bare[0] - bare[1]) / max(bare),
+        "bare_loss_samples_per_s": bare_loss,
         "data_wait_share": last["data_wait_share"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "worker_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
@@ -108,9 +173,15 @@ def child(args: argparse.Namespace) -> None:
 def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
     cmd = [sys.executable, __file__, "--child", "--data", str(data), "--out", str(out),
            "--steps", str(args.steps), "--batch-size", str(args.batch_size),
-           "--workers", str(args.workers), "--threads", str(args.threads)]
+           "--workers", str(args.workers), "--threads", str(args.threads),
+           "--width-mult", str(args.width_mult), "--precision", args.precision,
+           "--memory-format", args.memory_format]
+    if args.feature_channels:
+        cmd += ["--feature-channels", str(args.feature_channels)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if done.returncode:
+        sys.exit(f"bench child failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -119,8 +190,15 @@ def main() -> None:
     parser.add_argument("--data", default=None, help="real dataset for the throughput figures")
     parser.add_argument("--frames", type=int, default=40, help="frames of the smaller dataset")
     parser.add_argument("--steps", type=int, default=10, help="training steps per epoch")
-    parser.add_argument("--batch-size", type=int, default=2)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--workers", type=int, default=0)
+    parser.add_argument("--width-mult", type=float, default=0.5)
+    parser.add_argument("--feature-channels", type=int, default=256)
+    parser.add_argument("--precision", default="fp32", choices=("fp32", "bf16", "fp16"))
+    parser.add_argument("--memory-format", default="channels_last",
+                        choices=("channels_last", "contiguous"))
+    parser.add_argument("--no-memory", action="store_true",
+                        help="skip the 4x dataset (throughput only)")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch intra-op threads (0 = torch's default, one per core)")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
@@ -145,7 +223,7 @@ def main() -> None:
         print(f"datasets: {args.frames} and {SCALE * args.frames} frames, "
               f"{HEIGHT}x{WIDTH}, {CAMERAS} cameras", file=sys.stderr)
         fig = run_child(data, tmp / "run-small", args)
-        big = run_child(large, tmp / "run-large", args)
+        big = fig if args.no_memory else run_child(large, tmp / "run-large", args)
         t0 = time.perf_counter()
         result = evaluate(tmp / "run-small" / "last.pt", [data], device="cpu",
                           batch_size=args.batch_size)
@@ -156,8 +234,14 @@ def main() -> None:
         "cpu_count": os.cpu_count(),
         "model": "mp-pose", "task": "both", "image_size": [HEIGHT, WIDTH], "robots": CAMERAS,
         "batch_size": args.batch_size, "workers": args.workers,
+        "width_mult": args.width_mult, "feature_channels": args.feature_channels,
+        "precision": args.precision, "memory_format": args.memory_format,
         "data": "real" if args.data else "synthetic",
         "train_samples_per_s": round(fig["train_samples_per_s"], 3),
+        "bare_samples_per_s": round(fig["bare_samples_per_s"], 3),
+        "bare_loss_samples_per_s": round(fig["bare_loss_samples_per_s"], 3),
+        "trainer_to_bare": round(fig["train_samples_per_s"] / fig["bare_samples_per_s"], 3),
+        "bare_spread": round(fig["bare_spread"], 3),
         "eval_samples_per_s": round(eval_rate, 3),
         "data_wait_share": round(fig["data_wait_share"], 4),
         "peak_rss_mb": {"1x": round(fig["peak_rss_mb"], 1),

@@ -5,6 +5,16 @@
 # which 2.13.0 satisfies, so nothing more is fetched.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The Filament renderer (the default) runs on Vulkan; without a GPU, on Mesa's lavapipe.
+VULKAN_PACKAGES="mesa-vulkan-drivers libvulkan1"
+if ! ldconfig -p 2>/dev/null | grep -q libvulkan.so.1 || [ ! -d /usr/share/vulkan/icd.d ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "installing Vulkan for the Filament renderer: apt-get install $VULKAN_PACKAGES"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+      $VULKAN_PACKAGES >/dev/null
+  fi
+fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${PIP[@]}" install --upgrade pip
@@ -13,4 +23,12 @@ PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 # imagecorruptions declares the GUI build opencv-python, which clashes with the headless cv2
 # simgen depends on; its real needs (numpy, Pillow, scipy, scikit-image, cv2) are ours.
 "${PIP[@]}" install --no-deps "imagecorruptions==1.1.2"
+if problem=$(.venv/bin/python -c "from simgen.render.backend import filament_problem as p; \
+import sys; r = p(); print(r or ''); sys.exit(1 if r else 0)"); then
+  echo "renderer: filament (Vulkan) works"
+else
+  echo "NOTE: the Filament renderer cannot start here ($problem)." >&2
+  echo "      Install Vulkan (Debian/Ubuntu: sudo apt-get install $VULKAN_PACKAGES);" >&2
+  echo "      until then simgen renders with --renderer classic (MuJoCo's OpenGL look)." >&2
+fi
 echo "simgen installed in .venv (activate with: . .venv/bin/activate)"

@@ -119,17 +119,24 @@ class GuardedFile:
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        self._f = open(self.path, "w+b")  # noqa: SIM115 - closed by close()
+        # Unbuffered: a failed write surfaces in write(), not later in a seek that flushes.
+        self._f = open(self.path, "w+b", buffering=0)  # noqa: SIM115 - closed by close()
         self.error: OSError | None = None
         self._size = 0
 
     def write(self, data) -> int:
+        view = memoryview(data).cast("B")
         if self.error is None:
             try:
-                return self._f.write(data)
+                done = 0
+                while done < len(view):  # a raw write may take part of the buffer
+                    done += self._f.write(view[done:])
             except OSError as e:
                 self.error = e
-        return len(memoryview(data))
+                self._f.seek(len(view) - done, os.SEEK_CUR)  # HDF5 expects the position on
+        else:
+            self._f.seek(len(view), os.SEEK_CUR)
+        return len(view)
 
     def truncate(self, size: int | None = None) -> int:
         if self.error is None:
@@ -176,10 +183,12 @@ class GuardedFile:
         if self.error is None:
             return
         e = self.error
-        free = free_bytes(self.path)
+        # What will be free once the owner removes this partial file (its blocks included).
+        held = self.path.stat().st_blocks * 512 if self.path.exists() else 0
+        free = free_bytes(self.path) + held
         need = f"it needs about {megabytes(expected)}, " if expected else ""
         reason = "no space left" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror
         final = self.path.with_name(self.path.name.lstrip(".").removesuffix(PARTIAL_SUFFIX))
         then = f"; {remedy}" if remedy else ""
-        raise DiskFullError(f"{reason} writing {final}: {need}{megabytes(free)} free; the "
-                            f"partial file was removed{then}")
+        raise DiskFullError(f"{reason} writing {final}: {need}{megabytes(free)} free with the "
+                            f"partial file removed{then}")

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
-import train.api
+import train.loop
 from simgen.cli import main
 from train.api import TrainConfig, evaluate, load_checkpoint
 
@@ -114,7 +114,7 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
     out = tmp_path / "run"
     assert run_train(dataset, out, "--epochs", "1") == 0
     before = (out / "last.pt").read_bytes()
-    real = train.api.total_loss
+    real = train.loop.total_loss
     calls = {"n": 0}
 
     def poisoned(*args, **kwargs):
@@ -124,7 +124,7 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
             parts["loss"] = parts["loss"] * float("nan")
         return parts
 
-    monkeypatch.setattr(train.api, "total_loss", poisoned)
+    monkeypatch.setattr(train.loop, "total_loss", poisoned)
     capsys.readouterr()
     assert run_train(dataset, out, "--resume", "--epochs", "3") == 2
     err = capsys.readouterr().err
@@ -135,13 +135,25 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--model", "gcn"], "--model 'gcn' is not one of: baseline, baseline-mp, mp"),
-        (["--task", "flow"], "--task 'flow' is not one of: depth, seg, both"),
-        (["--levels", "0"], "--levels 0 must be between 1 and 8"),
-        (["--decoder-channels", "8,8"], "--decoder-channels 8,8: give 5 positive widths"),
+        (["--model", "gcn"], "--model gcn: must be one of: baseline, baseline-mp, mp"),
+        (["--task", "flow"], "--task flow: must be one of: depth, seg, both"),
+        (["--levels", "0"], "--levels 0: must be between 1 and 8"),
+        (["--decoder-channels", "8,8"], "--decoder-channels 8,8: must be 5 positive widths"),
+        (["--lr", "-1"], "--lr -1: must be > 0"),
+        (["--resize", "4", "4"], "--resize 4 4: must be H W, each at least 8 pixels"),
+        (["--val-fraction", "0.5", "--test-fraction", "0.6"],
+         "--val-fraction 0.5 --test-fraction 0.6: must be in [0, 1) and leave shards"),
+        (["--max-depth", "0"], "--max-depth 0: must be > 0 metres"),
+        (["--precision", "fp8"], "--precision fp8: must be one of: fp32, bf16, fp16"),
+        (["--precision", "fp16", "--device", "cpu"], "--precision fp16: needs CUDA"),
+        (["--memory-format", "nhwc"], "--memory-format nhwc: must be one of: channels_last"),
+        (["--schedule", "step"], "--schedule step: must be one of: constant, cosine, onecycle"),
+        (["--warmup-steps", "-1"], "--warmup-steps -1: must be 0 or more"),
+        (["--select", "val_rmse"], "--select val_rmse: must be one of: val_loss, val_miou"),
+        (["--task", "depth", "--select", "val_miou"],
+         "--select val_miou: needs a segmentation head"),
     ],
 )
-
 def test_bad_train_flags_are_one_line_exit_2(dataset, tmp_path, capsys, argv, message):
     code = main(["train", "--data", str(dataset), "--out", str(tmp_path / "r"), *argv])
     err = capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""Data: sample layout, relative poses per DESIGN, splits by shard, lazy files, errors."""
+"""Data: sample layout, relative poses per docs/schema.md, splits by shard, lazy files, errors."""
 
 from __future__ import annotations
 

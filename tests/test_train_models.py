@@ -317,7 +317,7 @@ def test_film_message_equals_a_h_plus_b_by_hand():
     layer = PoseMessage(c, hidden=5)
     h = torch.randn(1, 2, c, 2, 2)
     p_ij = torch.randn(1, 2, 2, 9)
-    m = layer.messages(h, p_ij)  # (1, Ni, Nj, C, 2, 2)
+    m = layer.messages(h, p_ij, torch.ones(1, h.shape[1], h.shape[1]))  # (1, Ni, Nj, C, 2, 2)
     lin1, lin2 = layer.encode[0], layer.encode[2]
     for i in range(2):
         for j in range(2):
@@ -333,7 +333,7 @@ def test_film_message_equals_a_h_plus_b_by_hand():
 
 def test_mp_message_is_sender_feature():
     h = torch.randn(1, 3, 2, 1, 1)
-    m = PlainMessage().messages(h, torch.zeros(1, 3, 3, 9))
+    m = PlainMessage().messages(h, torch.zeros(1, 3, 3, 9), torch.ones(1, 3, 3))
     for i in range(3):
         for j in range(3):
             assert torch.equal(m[0, i, j], h[0, i])

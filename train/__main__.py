@@ -4,13 +4,27 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
-from simgen.cli import main
+from simgen.errors import UsageError
+from train.cli import add_evaluate_arguments, add_train_arguments, evaluate_main, train_main
 
-if __name__ == "__main__":
-    argv = sys.argv[1:]
+
+def main(argv: list[str]) -> int:
     command = "evaluate" if argv[:1] == ["evaluate"] else "train"
     if argv[:1] in (["train"], ["evaluate"]):
         argv = argv[1:]
-    sys.exit(main([command, *argv]))
+    parser = argparse.ArgumentParser(prog=f"python -m train {command}",
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    (add_evaluate_arguments if command == "evaluate" else add_train_arguments)(parser)
+    args = parser.parse_args(argv)
+    try:
+        return int((evaluate_main if command == "evaluate" else train_main)(args) or 0)
+    except UsageError as e:
+        print(f"python -m train {command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,99 +1,115 @@
 """``simgen train`` and ``simgen evaluate`` (also ``python -m train``): flags -> train.api.
 
-No torch at import time: ``simgen``'s CLI imports this module to build its parser; torch loads
-inside :func:`train_main` and :func:`evaluate_main`.
+The flags of ``simgen train`` are derived from :class:`~train.config.TrainConfig` (a field
+``batch_size`` is ``--batch-size``; its metadata gives help, metavar, choices and group; its
+type gives the flag's type), so each is written once. No torch at import time: ``simgen``'s
+CLI imports this module to build its parser; torch loads inside :func:`train_main` and
+:func:`evaluate_main`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+import types
+import typing
 from pathlib import Path
+from typing import Any
 
 from simgen.errors import UsageError
-from train.config import DEFAULT_DECODER_CHANNELS, DEVICES, MODELS, TASKS, TrainConfig
+from train.config import DEVICES, ConfigError, TrainConfig
+
+_HINTS = typing.get_type_hints(TrainConfig)
+_FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 
 
-def _channels(text: str) -> tuple[int, ...]:
+def _ints(text: str) -> tuple[int, ...]:
     try:
         return tuple(int(c) for c in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated integers") from None
 
 
+def _unwrap_optional(hint: Any) -> Any:
+    """``int | None`` -> ``int``."""
+    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
+        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
+    return hint
+
+
+def flag_name(name: str) -> str:
+    """The flag of a :class:`TrainConfig` field: ``batch_size`` -> ``--batch-size``."""
+    return _FIELDS[name].metadata.get("flag") or "--" + name.replace("_", "-")
+
+
+def _argument(f: dataclasses.Field, **overrides: Any) -> tuple[str, dict[str, Any]]:
+    """The ``add_argument`` call of one field: its flag and keyword arguments."""
+    meta = f.metadata
+    hint = _unwrap_optional(_HINTS[f.name])
+    default = None if f.default is dataclasses.MISSING else f.default
+    kw: dict[str, Any] = {"dest": f.name, "help": meta.get("help"), "default": default}
+    if meta.get("metavar") or meta.get("choices"):
+        kw["metavar"] = meta.get("metavar") or "|".join(meta["choices"])
+    args = typing.get_args(hint)
+    if hint is bool:
+        kw["action"] = "store_false" if default else "store_true"
+    elif typing.get_origin(hint) is tuple and args[-1] is Ellipsis and args[0] is str:
+        kw.update(action="append", required=f.default is dataclasses.MISSING, default=None)
+    elif typing.get_origin(hint) is tuple and args[-1] is Ellipsis:
+        kw.update(type=_ints, default=",".join(map(str, default)) if default else None)
+    elif typing.get_origin(hint) is tuple:
+        kw.update(type=args[0], nargs=len(args))
+    elif hint is not str:
+        kw["type"] = hint
+    kw.update(overrides)
+    return flag_name(f.name), kw
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """One flag per :class:`TrainConfig` field (but those the data fills in)."""
+    groups: dict[str | None, Any] = {None: parser}
+    for f in dataclasses.fields(TrainConfig):
+        if not f.metadata.get("cli", True):
+            continue
+        group = f.metadata.get("group")
+        if group not in groups:
+            groups[group] = parser.add_argument_group(group)
+        flag, kw = _argument(f)
+        groups[group].add_argument(flag, **kw)
+
+
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``simgen train``."""
-    d = TrainConfig.__dataclass_fields__
-    parser.add_argument("--data", action="append", required=True, metavar="DIR",
-                        help="dataset directory; repeat to train on several together")
-    parser.add_argument("--model", default=d["model"].default, metavar="|".join(MODELS),
-                        help="network")
-    parser.add_argument("--task", default=d["task"].default, metavar="|".join(TASKS),
-                        help="depth, segmentation, or both heads on one decoder")
-    parser.add_argument("--out", default=None,
-                        help="run folder (default runs/MODEL-TASK)")
-    parser.add_argument("--epochs", type=int, default=d["epochs"].default)
-    parser.add_argument("--batch-size", type=int, default=d["batch_size"].default,
-                        help="frames (each with all N robots) per step, per process")
-    parser.add_argument("--lr", type=float, default=d["lr"].default, help="Adam learning rate")
-    parser.add_argument("--weight-decay", type=float, default=d["weight_decay"].default)
-    parser.add_argument("--seed", type=int, default=d["seed"].default)
-    parser.add_argument("--workers", type=int, default=d["workers"].default,
-                        help="DataLoader worker processes")
-    parser.add_argument("--device", default="auto", metavar="|".join(DEVICES))
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing run folder")
-    g = parser.add_argument_group("model")
-    g.add_argument("--width-mult", type=float, default=d["width_mult"].default,
-                   help="MobileNetV2 width multiplier (1.0 = ImageNet model)")
-    g.add_argument("--feature-channels", type=int, default=None,
-                   help="node feature channels C (default 1280 * max(1, width-mult))")
-    g.add_argument("--encoder-weights", default=None, metavar="FILE",
-                   help="torchvision mobilenet_v2 state dict to start the encoder from")
-    g.add_argument("--levels", type=int, default=d["levels"].default,
-                   help="message-passing levels L")
-    g.add_argument("--heads", type=int, default=d["heads"].default,
-                   help="attention heads D (mp-att)")
-    g.add_argument("--film-hidden", type=int, default=d["film_hidden"].default,
-                   help="hidden width of the FiLM network (mp-pose)")
-    g.add_argument("--comm-range", type=float, default=None, metavar="METRES",
-                   help="keep only edges between robots closer than this (default: all)")
-    g.add_argument("--decoder-channels", type=_channels,
-                   default=",".join(map(str, DEFAULT_DECODER_CHANNELS)),
-                   help="widths of the 5 transposed-conv stages")
-    g.add_argument("--depth-scale", type=float, default=d["depth_scale"].default,
-                   help="metres; depth head outputs depth-scale * softplus(x)")
-    g = parser.add_argument_group("loss and data")
-    g.add_argument("--smooth-weight", type=float, default=d["smooth_weight"].default,
-                   help="alpha of the edge-aware smoothness term")
-    g.add_argument("--resize", type=int, nargs=2, default=None, metavar=("H", "W"))
-    g.add_argument("--val-fraction", type=float, default=d["val_fraction"].default,
-                   help="share of shards held out for validation")
-    g.add_argument("--test-fraction", type=float, default=d["test_fraction"].default,
-                   help="share of shards held out for testing")
-    g.add_argument("--steps-per-epoch", type=int, default=None,
-                   help="cap on training steps per epoch")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_arguments(parser)
+
+
+def flag_error(error: ConfigError) -> UsageError:
+    """A :class:`ConfigError` in the CLI's words: ``--lr -1: must be > 0``."""
+    def shown(name: str, value: Any) -> str:
+        if isinstance(value, (tuple, list)):  # as typed: "8,8" (comma-separated) or "4 4"
+            args = typing.get_args(_unwrap_optional(_HINTS[name]))
+            sep = "," if args and args[-1] is Ellipsis else " "
+            return sep.join(shown(name, v) for v in value)
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    named = " ".join(f"{flag_name(f)} {shown(f, v)}" for f, v in
+                     zip(error.fields, error.values, strict=True))
+    return UsageError(f"{named}: {error.reason}")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The :class:`TrainConfig` the flags describe (validated)."""
-    channels = args.decoder_channels
-    if isinstance(channels, str):
-        channels = _channels(channels)
-    return TrainConfig(
-        data=tuple(args.data), model=args.model, task=args.task, out=args.out,
-        epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-        weight_decay=args.weight_decay, seed=args.seed, workers=args.workers,
-        device=args.device, resume=args.resume, force=args.force, width_mult=args.width_mult,
-        feature_channels=args.feature_channels, encoder_weights=args.encoder_weights,
-        levels=args.levels, heads=args.heads, film_hidden=args.film_hidden,
-        comm_range=args.comm_range, decoder_channels=channels, smooth_weight=args.smooth_weight,
-        depth_scale=args.depth_scale, resize=tuple(args.resize) if args.resize else None,
-        val_fraction=args.val_fraction, test_fraction=args.test_fraction,
-        steps_per_epoch=args.steps_per_epoch, progress=not args.no_progress,
-    )
+    """The :class:`TrainConfig` the flags describe (validated).
+
+    Raises:
+        UsageError: a setting out of range, worded with its flag.
+    """
+    values = {name: getattr(args, name) for name in _FIELDS if hasattr(args, name)}
+    try:
+        return TrainConfig(**values)
+    except ConfigError as e:
+        raise flag_error(e) from None
 
 
 def train_main(args: argparse.Namespace) -> int:
@@ -103,34 +119,41 @@ def train_main(args: argparse.Namespace) -> int:
         raise UsageError(f"--encoder-weights {config.encoder_weights}: no such file")
     from train.api import train
 
-    train(config)
+    try:
+        train(config)
+    except ConfigError as e:  # settings the hardware decides (fp16 on a CPU)
+        raise flag_error(e) from None
     return 0
 
 
+def _add_field(parser: argparse.ArgumentParser, name: str, **overrides: Any) -> None:
+    flag, kw = _argument(_FIELDS[name], **overrides)
+    parser.add_argument(flag, **kw)
+
+
 def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
-    """Flags of ``simgen evaluate``."""
+    """Flags of ``simgen evaluate`` (those it shares with training come from TrainConfig)."""
     parser.add_argument("--checkpoint", required=True, help="best.pt or last.pt of a run")
-    parser.add_argument("--data", action="append", required=True, metavar="DIR",
-                        help="dataset directory; repeat to pool several")
+    _add_field(parser, "data", help="dataset directory; repeat to pool several")
     parser.add_argument("--split", default="all", choices=("all", "train", "val", "test"),
                         help="'all' for a dataset the model never saw; val/test for the "
                              "held-out shards of a training dataset")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
-    parser.add_argument("--device", default="auto", metavar="|".join(DEVICES))
-    parser.add_argument("--batch-size", type=int, default=None, help="default: the checkpoint's")
-    parser.add_argument("--workers", type=int, default=0)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_field(parser, "device")
+    _add_field(parser, "batch_size", default=None, help="default: the checkpoint's")
+    _add_field(parser, "workers", help=None)
+    _add_field(parser, "progress")
 
 
 def evaluate_main(args: argparse.Namespace) -> int:
     """Run ``simgen evaluate``: metrics JSON on stdout (and in ``--json``)."""
     if args.device not in DEVICES:
-        raise UsageError(f"--device {args.device!r} is not one of: {', '.join(DEVICES)}")
+        raise UsageError(f"--device {args.device}: must be one of: {', '.join(DEVICES)}")
     from train.api import evaluate
 
     result = evaluate(args.checkpoint, args.data, split=args.split, device=args.device,
                       batch_size=args.batch_size, workers=args.workers,
-                      progress=not args.no_progress and sys.stderr.isatty())
+                      progress=args.progress and sys.stderr.isatty())
     text = json.dumps(result, indent=2)
     if args.json:
         Path(args.json).write_text(text + "\n")

@@ -2,8 +2,13 @@
 
 :class:`TrainConfig` is what ``simgen train`` builds from its flags, what ``train.api.train``
 takes, what ``config.json`` of a run folder holds and what every checkpoint carries, so each
-output says how it was made. This module imports no torch: ``simgen``'s CLI builds its parser
-from :mod:`train.cli`, which uses the names below.
+output says how it was made. Each field's metadata (help, metavar, choices, CLI group) is all
+:mod:`train.cli` needs to derive the field's flag, so no flag is written twice. This module
+imports no torch: ``simgen``'s CLI builds its parser from it.
+
+Validation raises :class:`ConfigError` worded for Python callers
+(``TrainConfig.lr must be > 0, got -1``); the CLI rewords it for its flags (``--lr -1: must be
+> 0``).
 """
 
 from __future__ import annotations
@@ -19,11 +24,25 @@ from simgen.errors import UsageError
 MODELS: tuple[str, ...] = ("baseline", "baseline-mp", "mp", "mp-pose", "mp-att")
 TASKS: tuple[str, ...] = ("depth", "seg", "both")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "cuda")
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16", "fp16")
+MEMORY_FORMATS: tuple[str, ...] = ("channels_last", "contiguous")
+SCHEDULES: tuple[str, ...] = ("constant", "cosine", "onecycle")
+#: Validation figures that can pick ``best.pt``, and whether lower is better.
+SELECT_LOWER_IS_BETTER: dict[str, bool] = {"val_loss": True, "val_miou": False,
+                                           "val_abs_rel": True}
+SELECTS: tuple[str, ...] = tuple(SELECT_LOWER_IS_BETTER)
 
 #: Decoder widths of the 5 upsampling stages (the paper gives the count, not the widths).
 DEFAULT_DECODER_CHANNELS: tuple[int, ...] = (256, 128, 64, 32, 16)
 #: Stages of the decoder: the encoder downsamples 2**5 = 32 times (paper, Sec. IV).
 DECODER_STAGES = 5
+#: Metres. Ground truth beyond this is left out of the depth loss and metrics. simgen's
+#: cameras fly at 35-45 m; the median valid depth of its scenes is 40-52 m, the 95th
+#: percentile 160-220 m and the far plane 1000 m. 250 m keeps at least 95 % of the valid
+#: pixels of every scene and drops the horizon band, where a pixel spans tens of metres and
+#: one far pixel outweighs hundreds of near ones in RMSE (monodepth2 caps KITTI at 80 m for a
+#: camera 1.65 m above the road, about 50x its height; 250 m is about 6x ours).
+DEFAULT_MAX_DEPTH = 250.0
 
 #: Fields that fix the network's architecture: a checkpoint loads only into a model whose
 #: config agrees on all of them (``--resume`` checks them too).
@@ -33,9 +52,49 @@ ARCHITECTURE_FIELDS: tuple[str, ...] = (
 )
 
 
-def _choice(name: str, value: str, valid: tuple[str, ...]) -> None:
-    if value not in valid:
-        raise UsageError(f"--{name} {value!r} is not one of: {', '.join(valid)}")
+class ConfigError(UsageError, ValueError):
+    """A setting out of range. ``str()`` is the library's wording; :attr:`fields` and
+    :attr:`values` let the CLI name its flags instead.
+
+    Args:
+        fields: the offending field name(s).
+        values: their value(s), in the same order.
+        reason: what is wrong, e.g. ``"must be > 0"``.
+    """
+
+    def __init__(self, fields: str | tuple[str, ...], values: Any, reason: str) -> None:
+        self.fields = (fields,) if isinstance(fields, str) else tuple(fields)
+        self.values = (values,) if isinstance(fields, str) else tuple(values)
+        self.reason = reason
+        names = " and ".join(f"TrainConfig.{f}" for f in self.fields)
+        got = " and ".join(repr(v) for v in self.values)
+        super().__init__(f"{names} {reason}, got {got}")
+
+
+def setting(default: Any = dataclasses.MISSING, help: str | None = None, *,
+            group: str | None = None, metavar: str | tuple[str, ...] | None = None,
+            choices: tuple[str, ...] | None = None, flag: str | None = None,
+            cli: bool = True) -> Any:
+    """A dataclass field with what its CLI flag needs (see :func:`train.cli.add_config_arguments`).
+
+    Args:
+        default: the field's default (none: required, as ``--data`` is).
+        help: the flag's help text.
+        group: argparse group title (None = the command's own options).
+        metavar: shown in help; defaults to ``a|b|c`` for choices.
+        choices: the valid values (checked in :meth:`TrainConfig.__post_init__`, so Python
+            callers get the same check).
+        flag: the flag's name when not ``--field-name`` (``--no-progress``).
+        cli: False for fields the trainer fills in from the data.
+    """
+    meta = {"help": help, "group": group, "metavar": metavar, "choices": choices,
+            "flag": flag, "cli": cli}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+_MODEL = "model"
+_DATA = "loss and data"
+_SPEED = "speed and schedule"
 
 
 @dataclass(frozen=True)
@@ -49,7 +108,7 @@ class TrainConfig:
         out: run folder (``config.json``, ``metrics.jsonl``, ``last.pt``, ``best.pt``).
         epochs: passes over the training split.
         batch_size: frames (each with all N robots) per step and per process.
-        lr: Adam learning rate (constant).
+        lr: Adam learning rate (the peak of ``schedule``).
         weight_decay: Adam weight decay.
         seed: seeds model initialisation and the sampler order.
         workers: DataLoader worker processes (0 = read in the main process).
@@ -70,47 +129,90 @@ class TrainConfig:
             cross entropy under ``task="both"``), and the depth head outputs
             ``depth_scale * softplus(x)`` so a fresh
             network starts in the scene's range instead of at 0.7 m.
+        max_depth: metres; ground truth beyond it is left out of the depth loss and metrics,
+            and metrics clamp predictions to ``[1e-3, max_depth]`` (see
+            :data:`DEFAULT_MAX_DEPTH`); None = no cap (runs made before the cap existed).
         resize: (H, W) images are resized to, None = the datasets' native size.
         val_fraction: share of shards (trajectory segments) held out for validation.
         test_fraction: share of shards held out for testing (never seen in training).
         steps_per_epoch: cap on training steps per epoch (None = the whole split).
         progress: show a progress bar per epoch.
+        precision: ``fp32``, ``bf16`` (autocast; CPUs and CUDA) or ``fp16`` (autocast and a
+            GradScaler; CUDA only). Losses and metrics are computed in float32 always.
+        memory_format: ``channels_last`` or ``contiguous`` layout of weights and activations.
+        schedule: learning rate over the run: ``constant``, ``cosine`` (to 0 at the last
+            step) or ``onecycle`` (from lr/25 up to lr, then down to lr/25e4).
+        warmup_steps: optimiser steps of linear warm-up (``onecycle``: of its rising part;
+            0 = 30 % of the run, as torch's ``OneCycleLR``).
+        select: the validation figure that picks ``best.pt``; None = by task (``val_abs_rel``
+            for depth, ``val_miou`` for seg, ``val_loss`` for both; see :attr:`selected`).
+        sync_bn: under DDP, synchronise BatchNorm statistics across processes (CUDA only).
         image_size: (H, W) the network sees; filled in by the trainer from the data.
         num_classes: segmentation classes; filled in by the trainer from the data.
         num_cameras: robots N; filled in by the trainer from the data.
     """
 
-    data: tuple[str, ...]
-    model: str = "mp-pose"
-    task: str = "both"
-    out: str | None = None
-    epochs: int = 20
-    batch_size: int = 4
-    lr: float = 2e-4
-    weight_decay: float = 0.0
-    seed: int = 0
-    workers: int = 0
-    device: str = "auto"
-    resume: bool = False
-    force: bool = False
-    width_mult: float = 1.0
-    feature_channels: int | None = None
-    encoder_weights: str | None = None
-    levels: int = 1
-    heads: int = 2
-    film_hidden: int = 128
-    comm_range: float | None = None
-    decoder_channels: tuple[int, ...] = DEFAULT_DECODER_CHANNELS
-    smooth_weight: float = 1e-3
-    depth_scale: float = 10.0
-    resize: tuple[int, int] | None = None
-    val_fraction: float = 0.2
-    test_fraction: float = 0.2
-    steps_per_epoch: int | None = None
-    progress: bool = True
-    image_size: tuple[int, int] | None = None
-    num_classes: int | None = None
-    num_cameras: int | None = None
+    data: tuple[str, ...] = setting(
+        help="dataset directory; repeat to train on several together", metavar="DIR")
+    model: str = setting("mp-pose", "network", choices=MODELS)
+    task: str = setting("both", "depth, segmentation, or both heads on one decoder",
+                        choices=TASKS)
+    out: str | None = setting(None, "run folder (default runs/MODEL-TASK)")
+    epochs: int = setting(20)
+    batch_size: int = setting(4, "frames (each with all N robots) per step, per process")
+    lr: float = setting(2e-4, "Adam learning rate (peak of --schedule)")
+    weight_decay: float = setting(0.0)
+    seed: int = setting(0)
+    workers: int = setting(0, "DataLoader worker processes")
+    device: str = setting("auto", choices=DEVICES)
+    resume: bool = setting(False, "continue from OUT/last.pt")
+    force: bool = setting(False, "overwrite an existing run folder")
+    width_mult: float = setting(1.0, "MobileNetV2 width multiplier (1.0 = ImageNet model)",
+                                group=_MODEL)
+    feature_channels: int | None = setting(
+        None, "node feature channels C (default 1280 * max(1, width-mult))", group=_MODEL)
+    encoder_weights: str | None = setting(
+        None, "torchvision mobilenet_v2 state dict to start the encoder from", group=_MODEL,
+        metavar="FILE")
+    levels: int = setting(1, "message-passing levels L", group=_MODEL)
+    heads: int = setting(2, "attention heads D (mp-att)", group=_MODEL)
+    film_hidden: int = setting(128, "hidden width of the FiLM network (mp-pose)", group=_MODEL)
+    comm_range: float | None = setting(
+        None, "keep only edges between robots closer than this (default: all)", group=_MODEL,
+        metavar="METRES")
+    decoder_channels: tuple[int, ...] = setting(
+        DEFAULT_DECODER_CHANNELS, "widths of the 5 transposed-conv stages", group=_MODEL)
+    depth_scale: float = setting(
+        10.0, "metres; depth head outputs depth-scale * softplus(x)", group=_MODEL)
+    smooth_weight: float = setting(1e-3, "alpha of the edge-aware smoothness term",
+                                   group=_DATA)
+    max_depth: float | None = setting(
+        DEFAULT_MAX_DEPTH, "metres; ground truth beyond it is left out of the depth loss and "
+        "metrics (evaluate also reports the uncapped figures)", group=_DATA, metavar="METRES")
+    resize: tuple[int, int] | None = setting(None, group=_DATA, metavar=("H", "W"))
+    val_fraction: float = setting(0.2, "share of shards held out for validation", group=_DATA)
+    test_fraction: float = setting(0.2, "share of shards held out for testing", group=_DATA)
+    steps_per_epoch: int | None = setting(None, "cap on training steps per epoch", group=_DATA)
+    progress: bool = setting(True, "no progress bar (by default one is shown)", group=_DATA,
+                            flag="--no-progress")
+    precision: str = setting(
+        "fp32", "fp32; bf16 autocast (CPU or CUDA); fp16 autocast + GradScaler (CUDA only)",
+        group=_SPEED, choices=PRECISIONS)
+    memory_format: str = setting("channels_last", "layout of weights and activations",
+                                 group=_SPEED, choices=MEMORY_FORMATS)
+    schedule: str = setting("constant", "learning rate schedule", group=_SPEED,
+                            choices=SCHEDULES)
+    warmup_steps: int = setting(
+        0, "steps of linear lr warm-up (onecycle: its rising part; 0 = 30%% of the run)",
+        group=_SPEED)
+    select: str | None = setting(
+        None, "validation figure that picks best.pt (default by task: depth val_abs_rel, "
+        "seg val_miou, both val_loss)", group=_SPEED, choices=SELECTS)
+    sync_bn: bool = setting(False, "under torchrun: SyncBatchNorm across processes (CUDA)",
+                            group=_SPEED)
+    image_size: tuple[int, int] | None = setting(None, cli=False)
+    num_classes: int | None = setting(None, cli=False)
+    num_cameras: int | None = setting(None, cli=False)
 
     def __post_init__(self) -> None:
         # Normalise sequences (JSON gives lists) so configs compare and hash the same.
@@ -122,51 +224,70 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None:
                 set_(self, name, tuple(int(v) for v in value))
-        if not self.data:
-            raise UsageError("--data: give at least one dataset directory")
-        _choice("model", self.model, MODELS)
-        _choice("task", self.task, TASKS)
-        _choice("device", self.device, DEVICES)
-        positive = {"epochs": self.epochs, "batch-size": self.batch_size, "heads": self.heads,
-                    "film-hidden": self.film_hidden}
-        for name, value in positive.items():
-            if int(value) != value or value < 1:
-                raise UsageError(f"--{name} {value!r} must be a positive integer")
-        if self.levels < 1 or self.levels > 8:
-            raise UsageError(f"--levels {self.levels} must be between 1 and 8 (paper: 1 or 2)")
-        if self.workers < 0:
-            raise UsageError(f"--workers {self.workers} must be 0 or more")
-        if not (self.lr > 0 and math.isfinite(self.lr)):
-            raise UsageError(f"--lr {self.lr} must be a positive number")
-        if self.width_mult <= 0:
-            raise UsageError(f"--width-mult {self.width_mult} must be positive (1.0 = ImageNet)")
-        if self.feature_channels is not None and self.feature_channels < 1:
-            raise UsageError(f"--feature-channels {self.feature_channels} must be positive")
-        if self.comm_range is not None and not self.comm_range > 0:
-            raise UsageError(f"--comm-range {self.comm_range} must be positive metres")
-        if len(self.decoder_channels) != DECODER_STAGES or min(self.decoder_channels) < 1:
-            raise UsageError(
-                f"--decoder-channels {','.join(map(str, self.decoder_channels))}: give "
-                f"{DECODER_STAGES} positive widths, e.g. "
-                f"{','.join(map(str, DEFAULT_DECODER_CHANNELS))}"
-            )
-        if self.smooth_weight < 0 or self.depth_scale <= 0:
-            raise UsageError("--smooth-weight must be >= 0 and --depth-scale > 0")
-        if self.resize is not None and (len(self.resize) != 2 or min(self.resize) < 8):
-            raise UsageError(f"--resize {self.resize}: give H W, each at least 8 pixels")
+        self._validate()
+
+    def _validate(self) -> None:
+        """Raise :class:`ConfigError` for the first setting out of range."""
+        def check(ok: bool, name: str, reason: str) -> None:
+            if not ok:
+                raise ConfigError(name, getattr(self, name), reason)
+
+        check(bool(self.data), "data", "must name at least one dataset directory")
+        for f in dataclasses.fields(self):
+            choices = f.metadata.get("choices")
+            value = getattr(self, f.name)
+            if choices and value is not None:
+                check(value in choices, f.name, f"must be one of: {', '.join(choices)}")
+        for name in ("epochs", "batch_size", "heads", "film_hidden"):
+            value = getattr(self, name)
+            check(int(value) == value and value >= 1, name, "must be a positive integer")
+        check(1 <= self.levels <= 8, "levels", "must be between 1 and 8 (paper: 1 or 2)")
+        check(self.workers >= 0, "workers", "must be 0 or more")
+        check(self.lr > 0 and math.isfinite(self.lr), "lr", "must be > 0")
+        check(self.weight_decay >= 0, "weight_decay", "must be >= 0")
+        check(self.width_mult > 0, "width_mult", "must be > 0 (1.0 = ImageNet)")
+        check(self.feature_channels is None or self.feature_channels >= 1, "feature_channels",
+              "must be a positive integer")
+        check(self.comm_range is None or self.comm_range > 0, "comm_range",
+              "must be > 0 metres")
+        check(len(self.decoder_channels) == DECODER_STAGES and min(self.decoder_channels) >= 1,
+              "decoder_channels", f"must be {DECODER_STAGES} positive widths, e.g. "
+              f"{','.join(map(str, DEFAULT_DECODER_CHANNELS))}")
+        check(self.smooth_weight >= 0, "smooth_weight", "must be >= 0")
+        check(self.depth_scale > 0, "depth_scale", "must be > 0 metres")
+        check(self.max_depth is None or (self.max_depth > 0 and math.isfinite(self.max_depth)),
+              "max_depth", "must be > 0 metres")
+        check(self.resize is None or (len(self.resize) == 2 and min(self.resize) >= 8),
+              "resize", "must be H W, each at least 8 pixels")
         fractions_ok = 0 <= self.val_fraction < 1 and 0 <= self.test_fraction < 1
         if not fractions_ok or self.val_fraction + self.test_fraction >= 1:
-            raise UsageError(
-                f"--val-fraction {self.val_fraction} and --test-fraction {self.test_fraction} "
-                "must be in [0, 1) and leave shards to train on"
-            )
-        if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
-            raise UsageError(f"--steps-per-epoch {self.steps_per_epoch} must be positive")
+            raise ConfigError(("val_fraction", "test_fraction"),
+                              (self.val_fraction, self.test_fraction),
+                              "must be in [0, 1) and leave shards to train on")
+        check(self.steps_per_epoch is None or self.steps_per_epoch >= 1, "steps_per_epoch",
+              "must be a positive integer")
+        check(self.warmup_steps >= 0, "warmup_steps", "must be 0 or more")
+        if self.select == "val_miou":
+            check("seg" in self.tasks, "select", f"needs a segmentation head (task is "
+                  f"{self.task!r}); use val_loss or val_abs_rel")
+        if self.select == "val_abs_rel":
+            check("depth" in self.tasks, "select", f"needs a depth head (task is "
+                  f"{self.task!r}); use val_loss or val_miou")
 
     @property
     def tasks(self) -> tuple[str, ...]:
         """The heads the model has: ``("depth",)``, ``("seg",)`` or ``("depth", "seg")``."""
         return ("depth", "seg") if self.task == "both" else (self.task,)
+
+    @property
+    def selected(self) -> str:
+        """The validation figure that picks ``best.pt``: :attr:`select`, or the task's default
+        (a depth model by Abs Rel and a segmentation model by mIoU, the figures the paper
+        reports; ``both`` by the validation loss, the one figure that weighs both heads, as
+        the optimiser does)."""
+        if self.select is not None:
+            return self.select
+        return {"depth": "val_abs_rel", "seg": "val_miou"}.get(self.task, "val_loss")
 
     def replace(self, **changes: Any) -> TrainConfig:
         """A copy with ``changes`` applied (validated again)."""

@@ -9,7 +9,7 @@ image       float32  N, 3, H, W    RGB in [0, 1], then ``(x - IMAGENET_MEAN) / I
 depth       float32  N, H, W       z-depth in metres, 0 = invalid
 seg         int64    N, H, W       class index
 pose        float64  N, 4, 4       camera-to-world, OpenCV axes
-p_ij        float32  N, N, 9       relative pose of the edge i -> j (DESIGN, eq. 2)
+p_ij        float32  N, N, 9       relative pose of the edge i -> j (docs/schema.md, eq. 2)
 adjacency   bool     N, N          ``adjacency[i, j]``: robot i sends to robot j
 noisy       bool     N             camera perturbed in this frame (False in clean datasets)
 ==========  =======  ============  =========================================================
@@ -150,7 +150,7 @@ def split_shards(
 
 
 def relative_poses(pose: np.ndarray) -> np.ndarray:
-    """``p_ij`` of every ordered pair (DESIGN "Conventions", the paper's eq. 2).
+    """``p_ij`` of every ordered pair (docs/schema.md "Conventions", the paper's eq. 2).
 
     ``T_ij = inv(pose_j) @ pose_i`` maps points of camera i's frame into camera j's frame;
     ``p_ij = [t_ij, R_ij[:, 0], R_ij[:, 1]]`` (translation in metres, then the continuous 6D

@@ -18,15 +18,29 @@ IGNORE_INDEX = 255
 SMOOTH_L1_BETA = 1.0
 
 
-def smooth_l1_valid(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
-    """Smooth L1 over pixels with ``gt > 0``, averaged per image (eq. 12).
+def valid_depth(gt: torch.Tensor, max_depth: float | None = None) -> torch.Tensor:
+    """Pixels with ground truth: ``0 < gt``, and ``gt <= max_depth`` when a cap is given.
 
-    An image without a valid pixel contributes 0.
+    Shapes:
+        gt (...) metres -> (...) bool.
+    """
+    valid = gt > 0
+    if max_depth is not None:
+        valid &= gt <= max_depth
+    return valid
+
+
+def smooth_l1_valid(pred: torch.Tensor, gt: torch.Tensor,
+                    max_depth: float | None = None) -> torch.Tensor:
+    """Smooth L1 over valid pixels (:func:`valid_depth`), averaged per image (eq. 12).
+
+    An image without a valid pixel contributes 0. Predictions are not clamped: a clamp would
+    stop the gradient of a prediction beyond the cap on a pixel within it.
 
     Shapes:
         pred, gt (B', H, W) metres -> (B',).
     """
-    valid = (gt > 0).to(pred.dtype)
+    valid = valid_depth(gt, max_depth).to(pred.dtype)
     per_pixel = F.smooth_l1_loss(pred, gt, reduction="none", beta=SMOOTH_L1_BETA)
     return (per_pixel * valid).sum(dim=(1, 2)) / valid.sum(dim=(1, 2)).clamp(min=1.0)
 
@@ -54,7 +68,7 @@ def edge_aware_smoothness(depth: torch.Tensor, rgb: torch.Tensor) -> torch.Tenso
 
 def depth_loss(
     pred: torch.Tensor, gt: torch.Tensor, rgb: torch.Tensor, smooth_weight: float,
-    depth_unit: float = 1.0,
+    depth_unit: float = 1.0, max_depth: float | None = None,
 ) -> torch.Tensor:
     """Eq. 11, mean over all robots of all frames.
 
@@ -62,14 +76,17 @@ def depth_loss(
     ``--depth-scale``, 10 m). In metres, a harbour's depths (20 m below the drone to 1 km at
     the horizon) give an L1 of tens, which drowns the cross entropy (about 1-2) of ``--task
     both`` and leaves segmentation at two or three classes; in 10 m units both are O(1).
+    Ground truth beyond ``max_depth`` metres is left out (None = no cap).
 
     Shapes:
-        pred, gt (B, N, H, W) metres, rgb (B, N, 3, H, W) in [0, 1] -> scalar.
+        pred, gt (B, N, H, W) metres, rgb (B, N, 3, H, W) in [0, 1] (None when
+        ``smooth_weight`` is 0) -> scalar.
     """
-    p, g, x = pred.flatten(0, 1), gt.flatten(0, 1), rgb.flatten(0, 1)
-    per_robot = smooth_l1_valid(p / depth_unit, g / depth_unit)
+    p, g = pred.flatten(0, 1), gt.flatten(0, 1)
+    cap = None if max_depth is None else max_depth / depth_unit
+    per_robot = smooth_l1_valid(p / depth_unit, g / depth_unit, cap)
     if smooth_weight:
-        per_robot = per_robot + smooth_weight * edge_aware_smoothness(p, x)
+        per_robot = per_robot + smooth_weight * edge_aware_smoothness(p, rgb.flatten(0, 1))
     return per_robot.mean()
 
 
@@ -85,14 +102,17 @@ def seg_loss(logits: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
 
 def total_loss(
     outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], rgb: torch.Tensor,
-    smooth_weight: float, depth_unit: float = 1.0,
+    smooth_weight: float, depth_unit: float = 1.0, max_depth: float | None = None,
 ) -> dict[str, torch.Tensor]:
-    """Losses of the heads present in ``outputs``, and their sum under ``"loss"``."""
+    """Losses of the heads present in ``outputs``, and their sum under ``"loss"``.
+
+    Computed in float32 whatever the outputs' dtype (bf16 / fp16 autocast).
+    """
     parts: dict[str, torch.Tensor] = {}
     if "depth" in outputs:
-        parts["depth_loss"] = depth_loss(outputs["depth"], batch["depth"], rgb, smooth_weight,
-                                         depth_unit)
+        parts["depth_loss"] = depth_loss(outputs["depth"].float(), batch["depth"], rgb,
+                                         smooth_weight, depth_unit, max_depth)
     if "seg" in outputs:
-        parts["seg_loss"] = seg_loss(outputs["seg"], batch["seg"])
+        parts["seg_loss"] = seg_loss(outputs["seg"].float(), batch["seg"])
     parts["loss"] = sum(parts.values())
     return parts

@@ -1,7 +1,8 @@
 """Evaluation metrics: depth errors of Eigen et al. and a global confusion matrix for mIoU.
 
 Public API (others call it): :func:`depth_errors`, :class:`DepthErrors`,
-:class:`ConfusionMatrix`. Depth errors follow monodepth2's ``compute_errors`` line by line,
+:class:`ConfusionMatrix`; :class:`GroupMetrics` accumulates both for the camera groups of an
+evaluation. Depth errors follow monodepth2's ``compute_errors`` line by line,
 computed per image over valid pixels and then averaged over images; the segmentation scores come
 from one confusion matrix over the whole evaluation set, never from per-image averages.
 """
@@ -9,53 +10,79 @@ from one confusion matrix over the whole evaluation set, never from per-image av
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import torch
+import torch.distributed as dist
 
-from train.losses import IGNORE_INDEX
+from train.losses import IGNORE_INDEX, valid_depth
 
 DEPTH_KEYS: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 #: Predictions are clamped up to this many metres so the log and the ratios stay finite.
 MIN_DEPTH = 1e-3
+#: Camera groups of :class:`GroupMetrics`: every camera, the perturbed ones, the others.
+GROUPS: tuple[str, ...] = ("all", "noisy", "clean")
 
 
-def _image_errors(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
-    """The 7 errors of one image, over its valid pixels (gt > 0).
+def image_errors(
+    pred: torch.Tensor, gt: torch.Tensor, max_depth: float | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The 7 errors of each image over its valid pixels, all images at once (float64).
+
+    Valid pixels have ``0 < gt <= max_depth``; predictions are clamped to
+    ``[MIN_DEPTH, max_depth]`` (monodepth2's ``evaluate_depth``). ``max_depth=None``: no cap.
 
     Shapes:
-        pred, gt (P,) valid pixels, metres -> (7,) in :data:`DEPTH_KEYS` order.
+        pred, gt (M, H, W) metres -> errors (M, 7) in :data:`DEPTH_KEYS` order (0 for an image
+        without a valid pixel), has_valid (M,) bool.
     """
-    pred = pred.clamp(min=MIN_DEPTH)
+    pred = pred.detach().double().flatten(1)  # (M, P)
+    gt = gt.detach().double().flatten(1)  # (M, P)
+    valid = valid_depth(gt, max_depth)  # (M, P)
+    count = valid.sum(dim=1)  # (M,)
+    n = count.clamp(min=1).double()
+    pred = pred.clamp(min=MIN_DEPTH, max=max_depth)
+    gt = torch.where(valid, gt, pred)  # invalid pixels: no error, and no 0 in a division
+
+    def mean(x: torch.Tensor) -> torch.Tensor:  # per image, over valid pixels
+        return torch.where(valid, x, 0.0).sum(dim=1) / n
+
     thresh = torch.maximum(gt / pred, pred / gt)
-    a1 = (thresh < 1.25).double().mean()
-    a2 = (thresh < 1.25**2).double().mean()
-    a3 = (thresh < 1.25**3).double().mean()
-    rmse = ((gt - pred) ** 2).mean().sqrt()
-    rmse_log = ((gt.log() - pred.log()) ** 2).mean().sqrt()
-    abs_rel = ((gt - pred).abs() / gt).mean()
-    sq_rel = ((gt - pred) ** 2 / gt).mean()
-    return torch.stack([abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3])
+    a1 = mean((thresh < 1.25).double())
+    a2 = mean((thresh < 1.25**2).double())
+    a3 = mean((thresh < 1.25**3).double())
+    rmse = mean((gt - pred) ** 2).sqrt()
+    rmse_log = mean((gt.log() - pred.log()) ** 2).sqrt()
+    abs_rel = mean((gt - pred).abs() / gt)
+    sq_rel = mean((gt - pred) ** 2 / gt)
+    return torch.stack([abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3], dim=1), count > 0
 
 
 class DepthErrors:
     """Running mean over images of the per-image depth errors.
 
     Images without a valid pixel are skipped (not counted).
+
+    Args:
+        max_depth: metres; ground truth beyond it is not scored and predictions are clamped to
+            it (None = no cap).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_depth: float | None = None) -> None:
+        self.max_depth = max_depth
         self.sums = torch.zeros(len(DEPTH_KEYS), dtype=torch.float64)
         self.count = 0
 
     def update(self, pred: torch.Tensor, gt: torch.Tensor) -> None:
         """Shapes: pred, gt (B, H, W) metres; gt <= 0 is invalid."""
-        pred = pred.detach().double().cpu()
-        gt = gt.detach().double().cpu()
-        for p, g in zip(pred, gt, strict=True):
-            valid = g > 0
-            if valid.any():
-                self.sums += _image_errors(p[valid], g[valid])
-                self.count += 1
+        errors, has_valid = image_errors(pred.cpu(), gt.cpu(), self.max_depth)
+        self.add(errors, has_valid)
+
+    def add(self, errors: torch.Tensor, has_valid: torch.Tensor) -> None:
+        """Add the rows of :func:`image_errors` output whose image had a valid pixel."""
+        self.sums += errors[has_valid].sum(dim=0)
+        self.count += int(has_valid.sum())
 
     def compute(self) -> dict[str, float]:
         """Mean of each error; NaN for all when no image had a valid pixel."""
@@ -65,17 +92,20 @@ class DepthErrors:
         return {k: float(v) for k, v in zip(DEPTH_KEYS, mean, strict=True)}
 
 
-def depth_errors(pred: torch.Tensor, gt: torch.Tensor) -> dict[str, float]:
+def depth_errors(pred: torch.Tensor, gt: torch.Tensor,
+                 max_depth: float | None = None) -> dict[str, float]:
     """Eigen et al.'s depth errors (monodepth2 ``compute_errors``), mean over images.
 
     Args:
         pred: (B, H, W) predicted depth, metres.
         gt: (B, H, W) ground-truth depth, metres; pixels with ``gt <= 0`` are ignored.
+        max_depth: metres; pixels with ``gt > max_depth`` are ignored too and predictions are
+            clamped to it (None = no cap).
 
     Returns:
         ``abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3`` as floats.
     """
-    acc = DepthErrors()
+    acc = DepthErrors(max_depth)
     acc.update(pred, gt)
     return acc.compute()
 
@@ -123,3 +153,70 @@ class ConfusionMatrix:
         iou = self.iou()
         keep = ~iou.isnan()
         return float(iou[keep].mean()) if keep.any() else math.nan
+
+
+class GroupMetrics:
+    """Depth errors (capped, and uncapped beside them) and a confusion matrix for all cameras,
+    noisy ones and clean ones, plus the mean loss.
+
+    Args:
+        tasks: the model's heads.
+        num_classes: K.
+        max_depth: metres, the cap of the headline depth errors.
+    """
+
+    def __init__(self, tasks: tuple[str, ...], num_classes: int,
+                 max_depth: float | None = None) -> None:
+        self.tasks = tasks
+        self.max_depth = max_depth
+        self.depth = {g: DepthErrors(max_depth) for g in GROUPS}
+        self.uncapped = {g: DepthErrors() for g in GROUPS}
+        self.conf = {g: ConfusionMatrix(num_classes) for g in GROUPS}
+        self.loss_sum = 0.0
+        self.frames = 0
+
+    def update(self, out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> None:
+        """Add a batch: ``out`` of the model, ``batch`` with depth, seg and noisy (B, N)."""
+        noisy = batch["noisy"].cpu().flatten()  # (B*N,)
+        masks = {"all": torch.ones_like(noisy), "noisy": noisy, "clean": ~noisy}
+        if "depth" in out:
+            pred, gt = out["depth"].cpu().flatten(0, 1), batch["depth"].cpu().flatten(0, 1)
+            for errors, acc in ((image_errors(pred, gt, self.max_depth), self.depth),
+                                (image_errors(pred, gt), self.uncapped)):
+                for g, m in masks.items():
+                    acc[g].add(errors[0][m], errors[1][m])
+        if "seg" in out:
+            pred_seg = out["seg"].argmax(dim=2).cpu().flatten(0, 1)  # (B*N, H, W)
+            gt_seg = batch["seg"].cpu().flatten(0, 1)
+            for g, m in masks.items():
+                self.conf[g].update(pred_seg[m], gt_seg[m])
+
+    def all_reduce(self) -> None:
+        """Sum the accumulators over DDP processes (no-op without a process group)."""
+        if not (dist.is_available() and dist.is_initialized()):
+            return
+        for g in GROUPS:
+            for d in (self.depth[g], self.uncapped[g]):
+                t = torch.cat([d.sums, torch.tensor([float(d.count)], dtype=torch.float64)])
+                dist.all_reduce(t)
+                d.sums, d.count = t[:-1], int(t[-1].item())
+            dist.all_reduce(self.conf[g].mat)
+        t = torch.tensor([self.loss_sum, float(self.frames)], dtype=torch.float64)
+        dist.all_reduce(t)
+        self.loss_sum, self.frames = float(t[0]), int(t[1])
+
+    def result(self, group: str, class_names: Sequence[str]) -> dict[str, Any]:
+        """Metrics of one group: depth errors (and ``uncapped`` ones) and/or ``miou``,
+        ``per_class_iou``, counts."""
+        out: dict[str, Any] = {}
+        if "depth" in self.tasks:
+            out.update(self.depth[group].compute())
+            out["images"] = self.depth[group].count
+            out["uncapped"] = {**self.uncapped[group].compute(),
+                               "images": self.uncapped[group].count}
+        if "seg" in self.tasks:
+            c = self.conf[group]
+            out["miou"] = c.miou()
+            out["per_class_iou"] = dict(zip(class_names, c.iou().tolist(), strict=True))
+            out["pixels"] = int(c.mat.sum())
+        return out

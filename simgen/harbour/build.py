@@ -52,16 +52,14 @@ from simgen.harbour.materials import (
     container_strip,
 )
 from simgen.harbour.mesh import MeshBuilder
-from simgen.harbour.textures import png
+from simgen.harbour.textures import add_texture, png, texture_image
 
 
-def _add_textured(spec: mujoco.MjSpec, assets: dict[str, bytes], name: str, image: np.ndarray,
+def _add_textured(spec: mujoco.MjSpec, name: str, image: np.ndarray,
                   params: MaterialParams) -> str:
-    """Register ``image`` as texture + material ``name`` (file ``<name>.png`` in ``assets``),
-    with the classic renderer's Phong and Filament's metallic/roughness parameters."""
-    file = f"{name}.png"
-    assets[file] = png(image)
-    spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, file=file)
+    """Register ``image`` as texture + material ``name``, with the classic renderer's Phong
+    and Filament's metallic/roughness parameters."""
+    add_texture(spec, name, image)
     mat = spec.add_material(name=name, specular=params.specular, shininess=params.shininess,
                             rgba=[1, 1, 1, 1])
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
@@ -124,7 +122,7 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
     The spec holds: a mocap body "sun" with the one shadow-casting directional light, a dim
     headlight, a gradient skybox, fog and haze, and one merged mesh geom per (class, texture)
     named ``"<class>/<part>"`` (see :func:`geom_classes`). Textures are PNG bytes in
-    ``spec.assets`` under the file names the textures refer to (``<name>.png``).
+    the textures (their pixels given directly, see :func:`simgen.harbour.textures.add_texture`).
 
     Args:
         config: the layout parameters and seed.
@@ -140,13 +138,12 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
     spec.modelname = "harbour"
     spec.compiler.degree = False
     _setup_visual(spec, config)
-    assets: dict[str, bytes] = {}
     tex_rng = stream(config, "textures")
 
     # ---- ground, water, roads: repeating textures
     for name, mb in ground_meshes(lay).items():
         params = GROUND_MATERIALS[name]
-        material = _add_textured(spec, assets, name, GROUND_TEXTURES[name](tex_rng), params)
+        material = _add_textured(spec, name, GROUND_TEXTURES[name](tex_rng), params)
         _add_mesh_geom(spec, mb, params.cls, name, material)
 
     # ---- everything else: one atlas and one merged mesh per class
@@ -157,7 +154,7 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
     containers = MeshBuilder()
     add_stacks(containers, lay.containers)
     if not containers.empty:
-        material = _add_textured(spec, assets, "container_atlas",
+        material = _add_textured(spec, "container_atlas",
                                  container_strip(tex_rng, _strip(lay.strip, look)),
                                  ATLAS_MATERIALS["container"])
         _add_mesh_geom(spec, containers, "container", "stacks", material)
@@ -178,9 +175,8 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
         if mb.empty:
             continue
         params = ATLAS_MATERIALS[name]
-        material = _add_textured(spec, assets, f"{name}_atlas", images[name], params)
+        material = _add_textured(spec, f"{name}_atlas", images[name], params)
         _add_mesh_geom(spec, mb, params.cls, name, material)
-    spec.assets = assets
     if look is not None:
         apply_look(spec, look, config)
     return spec
@@ -229,9 +225,13 @@ def write_mjcf(spec: mujoco.MjSpec, out: Path) -> list[Path]:
     assets = dict(spec.assets)
     renamed: dict[str, bytes] = {}
     for tex in spec.textures:
-        if tex.file:
+        if len(tex.data):  # pixels given directly (add_texture): written out as a PNG
+            tex.file = f"{tex_dir}/{tex.name}.png"
+            renamed[tex.file] = png(texture_image(tex))
+            tex.data = b""
+        elif tex.file:  # a PNG asset already
+            renamed[f"{tex_dir}/{tex.file}"] = assets[tex.file]
             tex.file = f"{tex_dir}/{tex.file}"
-            renamed[tex.file] = assets[tex.file.split("/", 1)[1]]
     spec.assets = renamed
     (out.parent / tex_dir).mkdir(parents=True, exist_ok=True)
     written = [out]

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from simgen.harbour.config import SceneConfig, SceneConfigError
+from simgen.harbour.layout import sun_direction
 from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS
+from simgen.harbour.textures import texture_image
 
 WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
 
@@ -35,7 +37,7 @@ WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
 #: density (1/m), fog colour (linear RGB), cloud cover (0..1), exposure (EV) and the sky's
 #: zenith and horizon colours (linear RGB of the gradient sky).
 WEATHER_DEFAULTS: dict[str, dict] = {
-    "clear": dict(sun_lux=110000.0, sky_lux=6000.0, fog=0.0012, fog_rgb=(0.75, 0.80, 0.88),
+    "clear": dict(sun_lux=110000.0, sky_lux=8000.0, fog=0.0012, fog_rgb=(0.75, 0.80, 0.88),
                   clouds=0.15, exposure=0.3, zenith=(0.42, 0.62, 0.86),
                   horizon=(0.80, 0.85, 0.90)),
     "haze": dict(sun_lux=60000.0, sky_lux=10000.0, fog=0.0030, fog_rgb=(0.82, 0.82, 0.80),
@@ -48,6 +50,8 @@ WEATHER_DEFAULTS: dict[str, dict] = {
 #: Where the harbour lies, for :func:`sun_from_hour`: a North Sea port at midsummer.
 LATITUDE_DEG = 51.9
 DAY_OF_YEAR = 172
+#: Random streams of the maps and the sky, apart from every other use of the seed.
+PBR_STREAM, SKY_STREAM = 0x9B2, 0x5C7
 #: The filament.* flags every look sets (values measured, see the module docstring).
 FIXED_FLAGS: dict[str, float | str] = {
     "filament.shadows.type": "pcf",
@@ -181,6 +185,8 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     geometry; Filament reads the photometric intensities instead."""
     import mujoco
 
+    from simgen.harbour import pbr, sky
+
     d = look.resolved()
     # Colour textures are sRGB-encoded PNGs: decoded to linear before lighting.
     for texture in spec.textures:
@@ -191,16 +197,25 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
         if material.name in params:
             material.metallic = params[material.name].metallic
             material.roughness = params[material.name].roughness
-    sky = spec.texture("sky")
-    sky.rgb1, sky.rgb2 = list(d["zenith"]), list(d["horizon"])
+    # Normal and occlusion/roughness/metallic maps, texel-aligned with each colour texture.
+    rng = np.random.default_rng([config.seed, PBR_STREAM])
+    for name in pbr.MATERIALS:
+        if spec.material(name) is not None:
+            albedo = texture_image(spec.texture(name))
+            pbr.attach(spec, name, pbr.material_maps(name, albedo, rng))
+    # The sky: a procedural cube with sun glow and clouds, the skybox and the sky light.
+    sky_image = sky.sky_texture(look.weather, sun_direction(config), d["clouds"],
+                                np.random.default_rng([config.seed, SKY_STREAM]))
+    sky.attach(spec, sky_image)
     sun = spec.light("sun")
     sun.intensity = d["sun_lux"]
     sun.bulbradius = 0.0
     # The classic renderer's shadowless fill light stands in for the sky; here the sky is a
     # light of its own (image-based, from the sky texture).
     spec.light("sky").active = False
+    intensity = sky.ibl_intensity(sky_image, reference_intensity=d["sky_lux"])
     spec.worldbody.add_light(name="sky_ibl", type=mujoco.mjtLightType.mjLIGHT_IMAGE,
-                             texture="sky", intensity=d["sky_lux"], castshadow=False)
+                             texture="sky", castshadow=False, intensity=intensity)
     for name, value in FIXED_FLAGS.items():
         _flag(spec, name, value)
     _flag(spec, "filament.cg.exposure", d["exposure"])

@@ -41,7 +41,7 @@ from simgen.harbour.textures import (
     TILE_M,
     _noise,
     _smooth01,
-    png,
+    add_texture,
 )
 
 #: Base (roughness, metallic) of each material family; the maps modulate around these.
@@ -462,22 +462,18 @@ def material_maps(name: str, albedo: np.ndarray, rng: np.random.Generator
 
 
 def attach(spec: mujoco.MjSpec, name: str, maps: dict[str, np.ndarray]) -> None:
-    """Add ``maps`` as linear textures ``<name>_normal`` / ``<name>_orm`` (PNG files in
-    ``spec.assets``) and bind them to material ``name`` as NORMAL and ORM layers.
+    """Add ``maps`` as linear textures ``<name>_normal`` / ``<name>_orm`` and bind them to
+    material ``name`` as NORMAL and ORM layers.
 
     The material's scalar ``metallic`` and ``roughness`` become 1: Filament multiplies them
     with the ORM channels. Call after build_spec and after any look that sets those scalars.
     """
-    assets = dict(spec.assets)
     mat = spec.material(name)
     if mat is None:
         raise ValueError(f"spec has no material {name!r}")
     for role, key in ((mujoco.mjtTextureRole.mjTEXROLE_NORMAL, "normal"),
                       (mujoco.mjtTextureRole.mjTEXROLE_ORM, "orm")):
         tex = f"{name}_{key}"
-        assets[f"{tex}.png"] = png(maps[key])
-        spec.add_texture(name=tex, type=mujoco.mjtTexture.mjTEXTURE_2D, file=f"{tex}.png",
-                         colorspace=mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR)
+        add_texture(spec, tex, maps[key], colorspace=mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR)
         mat.textures[role] = tex
     mat.metallic, mat.roughness = 1.0, 1.0
-    spec.assets = assets

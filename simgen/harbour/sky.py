@@ -200,10 +200,11 @@ _CLEAR_IRRADIANCE = 0.42
 
 def attach(spec: mujoco.MjSpec, sky: Sky, name: str = "sky") -> None:
     """Make ``sky`` the spec's skybox texture ``name`` (replacing a texture of that name) and
-    the source of every image light that refers to it. The PNG goes into ``spec.assets``."""
+    the source of every image light that refers to it."""
     old = spec.texture(name)
     if old is not None:
         spec.delete(old)
+    # A PNG asset, not raw pixels: MuJoCo reads a cube's grid layout from an image file only.
     file = f"{name}.png"
     spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, file=file,
                      gridsize=list(GRIDSIZE), gridlayout=GRIDLAYOUT,

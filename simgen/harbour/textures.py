@@ -68,6 +68,35 @@ def u8(img: np.ndarray) -> np.ndarray:
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+def add_texture(spec, name: str, image: np.ndarray, **kwargs):
+    """Add ``image`` ((H, W, 3) uint8) to a ``mujoco.MjSpec`` as texture ``name``, its pixels
+    given directly (no PNG round trip: encoding the harbour's ~40 textures took seconds).
+
+    Args:
+        spec: the spec.
+        name: the texture's name.
+        image: the pixels, top row first.
+        kwargs: further texture attributes (``type`` defaults to 2-D; ``colorspace``,
+            ``gridsize``, ``gridlayout``, ...).
+
+    Returns:
+        The ``mjsTexture``. :func:`simgen.harbour.build.write_mjcf` writes it out as a PNG.
+    """
+    import mujoco
+
+    image = np.ascontiguousarray(image, dtype=np.uint8)
+    kwargs.setdefault("type", mujoco.mjtTexture.mjTEXTURE_2D)
+    tex = spec.add_texture(name=name, **kwargs)
+    tex.height, tex.width, tex.nchannel = image.shape[0], image.shape[1], image.shape[2]
+    tex.data = image.tobytes()
+    return tex
+
+
+def texture_image(tex) -> np.ndarray:
+    """The (H, W, C) uint8 pixels of a texture added by :func:`add_texture`."""
+    return np.frombuffer(bytes(tex.data), np.uint8).reshape(tex.height, tex.width, tex.nchannel)
+
+
 def png(img: np.ndarray) -> bytes:
     """PNG bytes of an (H, W, 3) uint8 image."""
     buf = io.BytesIO()

@@ -24,8 +24,6 @@ INVERTED_RESIDUAL_SETTING: tuple[tuple[int, int, int, int], ...] = (
 )
 #: Channels are rounded to multiples of this (torchvision's ``round_nearest``).
 ROUND_NEAREST = 8
-#: The encoder halves the image 5 times.
-OUTPUT_STRIDE = 32
 
 
 def make_divisible(v: float, divisor: int = ROUND_NEAREST) -> int:

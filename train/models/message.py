@@ -88,12 +88,13 @@ class PlainMessage(nn.Module):
         h (B, N, C, h, w), p_ij (B, N, N, 9) (unused), adjacency (B, N, N) -> (B, N, C, h, w).
     """
 
-    def messages(self, h: torch.Tensor, p_ij: torch.Tensor) -> torch.Tensor:
+    def messages(self, h: torch.Tensor, p_ij: torch.Tensor,
+                 adjacency: torch.Tensor) -> torch.Tensor:
         """Shapes: -> (B, N_i, N_j, C, h, w)."""
         return pairs(h)[0]
 
     def forward(self, h: torch.Tensor, p_ij: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
-        return mean_aggregate(self.messages(h, p_ij), adjacency)
+        return mean_aggregate(self.messages(h, p_ij, adjacency), adjacency)
 
 
 class PoseMessage(nn.Module):
@@ -123,13 +124,14 @@ class PoseMessage(nn.Module):
         a, b = self.encode(p_ij).split(self.channels, dim=-1)
         return a, b
 
-    def messages(self, h: torch.Tensor, p_ij: torch.Tensor) -> torch.Tensor:
+    def messages(self, h: torch.Tensor, p_ij: torch.Tensor,
+                 adjacency: torch.Tensor) -> torch.Tensor:
         """Shapes: -> (B, N_i, N_j, C, h, w)."""
         a, b = self.film_params(p_ij)
         return film(pairs(h)[0], a, b)
 
     def forward(self, h: torch.Tensor, p_ij: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
-        return mean_aggregate(self.messages(h, p_ij), adjacency)
+        return mean_aggregate(self.messages(h, p_ij, adjacency), adjacency)
 
 
 class AttentionScore(nn.Module):
@@ -194,13 +196,14 @@ class AttentionMessage(nn.Module):
         scores = F.leaky_relu(scores, LEAKY_SLOPE).view(b, n, n, -1).permute(0, 3, 1, 2)
         return softmax_incoming(scores, adjacency)  # (B, D, N_i, N_j)
 
-    def messages(self, h: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
+    def messages(self, h: torch.Tensor, p_ij: torch.Tensor,
+                 adjacency: torch.Tensor) -> torch.Tensor:
         """Shapes: -> (B, N_i, N_j, C, h, w)."""
         weight = self.attention(h, adjacency).mean(dim=1)  # (B, N_i, N_j): mean over heads
         return weight[..., None, None, None] * pairs(h)[0]
 
     def forward(self, h: torch.Tensor, p_ij: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
-        return mean_aggregate(self.messages(h, adjacency), adjacency)
+        return mean_aggregate(self.messages(h, p_ij, adjacency), adjacency)
 
 
 class ConcatMixer(nn.Module):
@@ -231,6 +234,7 @@ class ConcatMixer(nn.Module):
 
     def forward(self, h: torch.Tensor, p_ij: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
         b, n, c, hh, ww = h.shape
-        r = self.reduce(h.flatten(0, 1)).view(b, -1, hh, ww)  # (B, N*r, h, w), robot order
-        z = torch.relu(self.mix(r)).view(b * n, -1, hh, ww)  # (B*N, r, h, w)
-        return self.expand(z).view(b, n, c, hh, ww)
+        # reshape, not view: under channels_last the (B*N, r) -> (B, N*r) merge needs a copy
+        r = self.reduce(h.flatten(0, 1)).reshape(b, -1, hh, ww)  # (B, N*r, h, w), robot order
+        z = torch.relu(self.mix(r)).reshape(b * n, -1, hh, ww)  # (B*N, r, h, w)
+        return self.expand(z).reshape(b, n, c, hh, ww)

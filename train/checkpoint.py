@@ -1,0 +1,207 @@
+"""Run folders and checkpoints: what :func:`train.loop.train` writes and everything else reads.
+
+A run folder holds ``config.json`` (the :class:`TrainConfig`, completed from the data),
+``run.json`` (shards of each split, bandwidth, parameter count, the figure that picks
+``best.pt``, versions), ``metrics.jsonl`` (one object per epoch), ``last.pt`` (every epoch)
+and ``best.pt`` (best by the selected validation figure). A checkpoint holds weights, config,
+class names and the input normalisation: enough to evaluate or predict with no other file;
+:func:`open_checkpoint` is that one path from a checkpoint and datasets to a ready model.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from simgen.errors import DiskFullError, UsageError
+from simgen.files import atomic_path, free_bytes, megabytes
+from train.config import TrainConfig
+from train.data import IMAGENET_MEAN, IMAGENET_STD, FrameDataset, open_datasets
+from train.device import memory_format, resolve_device
+from train.models import CollaborativeNet, build_model
+
+CHECKPOINT_FORMAT = "simgen-train/1"
+RUN_FILES = ("config.json", "run.json", "metrics.jsonl", "last.pt", "best.pt")
+
+
+def json_safe(obj: Any) -> Any:
+    """NaN -> None (strict JSON), recursively."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+# ---------------------------------------------------------------------------------------------
+# run folder
+
+
+def prepare_out(config: TrainConfig) -> Path:
+    """Check the run folder against --resume / --force (raises before anything is written)."""
+    out = Path(config.out)
+    existing = [n for n in RUN_FILES if (out / n).exists()]
+    if not any(name.endswith(".pt") for name in existing):
+        existing = []  # a run that stopped before its first checkpoint: nothing to keep
+    if config.resume:
+        if not (out / "last.pt").is_file():
+            raise UsageError(f"--resume: {out}/last.pt does not exist; start without --resume")
+    elif existing and not config.force:
+        raise UsageError(
+            f"--out {out} already holds a run ({', '.join(existing)}): pass --resume to "
+            "continue it, --force to overwrite it, or another --out"
+        )
+    return out
+
+
+def clear_out(config: TrainConfig) -> None:
+    """Create the run folder; with ``--force``, remove the previous run's files (only those)."""
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not config.resume:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoints
+
+
+def save_atomic(obj: dict, path: Path) -> None:
+    """``torch.save`` to a temporary name, then rename: a reader never sees half a file.
+
+    Raises:
+        DiskFullError: the disk is full; the previous checkpoint at ``path`` is untouched.
+    """
+    try:
+        with atomic_path(path) as tmp:
+            torch.save(obj, tmp)
+    except (OSError, RuntimeError) as e:
+        full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or \
+            "No space left" in str(e) or "failed writing" in str(e)
+        if not full:
+            raise
+        raise DiskFullError(f"no space left writing {path}: {megabytes(free_bytes(path))} free; "
+                            "the last good checkpoint is kept; free space, then run the same "
+                            "command with --resume") from None
+
+
+def make_checkpoint(model: torch.nn.Module, optimizer: torch.optim.Optimizer,
+                    scaler: torch.amp.GradScaler, config: TrainConfig, epoch: int,
+                    best: dict[str, Any], class_names: Sequence[str],
+                    val: dict[str, Any] | None) -> dict[str, Any]:
+    """The checkpoint of ``epoch``; ``best`` is ``{"metric": name, "value": figure}``."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "config": config.to_dict(),
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "scaler": scaler.state_dict(),
+        "epoch": epoch,
+        "best": json_safe(best),
+        "best_val_loss": best["value"] if best["metric"] == "val_loss" else None,
+        "class_names": list(class_names),
+        "normalization": {"mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD)},
+        "val": json_safe(val),
+        "torch_version": str(torch.__version__),
+    }
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Load a checkpoint written by :func:`train.api.train` (on the CPU).
+
+    Returns:
+        The checkpoint dict; ``["config"]`` is a :class:`TrainConfig`.
+
+    Raises:
+        UsageError: a missing file or one that is not a simgen-train checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"--checkpoint {path}: no such file (a run folder has best.pt, last.pt)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means "not ours"
+        raise UsageError(f"{path}: not a simgen-train checkpoint ({type(e).__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise UsageError(f"{path}: not a simgen-train checkpoint (format {CHECKPOINT_FORMAT})")
+    ckpt["config"] = TrainConfig.from_dict(ckpt["config"])
+    return ckpt
+
+
+def load_weights(model: torch.nn.Module, state: dict, path: Path | str) -> None:
+    """``load_state_dict(strict=True)``, failing with the file's name and the first mismatch."""
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as e:
+        first = str(e).splitlines()[0]
+        raise UsageError(
+            f"{path}: its weights do not fit the model its config describes ({first})"
+        ) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoint -> model -> dataset (evaluate and predict)
+
+
+@dataclass
+class OpenCheckpoint:
+    """A checkpoint ready to run on datasets.
+
+    Attributes:
+        ckpt: as :func:`load_checkpoint` returns it.
+        config: the run's :class:`TrainConfig`.
+        model: its network on ``device``, in eval mode, in the run's memory format.
+        dataset: the requested split of the datasets, read as training read it.
+        device: where the model is.
+    """
+
+    ckpt: dict[str, Any]
+    config: TrainConfig
+    model: CollaborativeNet
+    dataset: FrameDataset
+    device: torch.device
+
+
+def open_checkpoint(checkpoint: str | os.PathLike, data: Sequence[str | os.PathLike],
+                    split: str = "all", device: str = "auto") -> OpenCheckpoint:
+    """Rebuild a run's model from its checkpoint alone and open datasets the way it trained.
+
+    Args:
+        checkpoint: ``best.pt`` or ``last.pt`` of a run.
+        data: dataset directories (their class table and camera count must be the model's).
+        split: ``all | train | val | test``, recomputed from the checkpoint's fractions.
+        device: ``auto | cpu | cuda``.
+
+    Raises:
+        UsageError: a bad checkpoint, datasets whose class table or camera count differs from
+            the model's, a split with no frames.
+    """
+    ckpt = load_checkpoint(checkpoint)
+    config: TrainConfig = ckpt["config"]
+    specs = open_datasets([str(d) for d in data])
+    if tuple(specs[0].class_names) != tuple(ckpt["class_names"]):
+        raise UsageError(f"{specs[0].directory} has class table {list(specs[0].class_names)}, "
+                         f"the model was trained on {ckpt['class_names']}")
+    if specs[0].num_cameras != config.num_cameras:
+        raise UsageError(f"{specs[0].directory} has {specs[0].num_cameras} cameras, the model "
+                         f"was trained with {config.num_cameras}")
+    dev = resolve_device(device)
+    dataset = FrameDataset(specs, split, config.val_fraction, config.test_fraction,
+                           size=config.image_size, comm_range=config.comm_range)
+    if len(dataset) == 0:
+        raise UsageError(f"--split {split}: no frames of {', '.join(map(str, data))} fall in it "
+                         "(too few shards); use --split all")
+    model = build_model(config.replace(encoder_weights=None))
+    load_weights(model, ckpt["model"], checkpoint)
+    model.to(dev, memory_format=memory_format(config.memory_format)).eval()
+    return OpenCheckpoint(ckpt, config, model, dataset, dev)

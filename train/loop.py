@@ -1,0 +1,427 @@
+"""The training loop and the evaluation loop, and :func:`train` / :func:`evaluate` on them.
+
+Under ``torchrun`` (``WORLD_SIZE > 1``) training runs as PyTorch DDP: gloo on CPU, nccl on
+CUDA; ``--batch-size`` is per process; validation is split across processes and its sums are
+all-reduced; rank 0 alone writes.
+
+A step does only the work a bare forward + backward + Adam loop does, plus the loss: the
+tensors it needs go to the device (not the poses or noise flags), and the loss stays on the
+device until every :data:`SYNC_EVERY` steps, when one host transfer checks it is finite,
+adds it up and updates the progress bar.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, DistributedSampler, Subset
+
+from simgen.errors import UsageError
+from train.checkpoint import (
+    clear_out,
+    json_safe,
+    load_checkpoint,
+    load_weights,
+    make_checkpoint,
+    open_checkpoint,
+    prepare_out,
+    save_atomic,
+)
+from train.config import SELECT_LOWER_IS_BETTER, TrainConfig
+from train.data import FrameDataset, denormalize, open_datasets
+from train.data import native_size as _native_size
+from train.device import (
+    autocast,
+    check_precision,
+    check_sync_bn,
+    dist_env,
+    distribute,
+    grad_scaler,
+    inference_precision,
+    memory_format,
+    resolve_device,
+)
+from train.losses import total_loss
+from train.metrics import GroupMetrics
+from train.models import bandwidth, build_model
+from train.schedule import lr_factor
+
+#: Steps between host syncs of the training loss (NaN check, running mean, progress bar).
+SYNC_EVERY = 10
+#: What a training step reads from a sample; evaluation also needs the noise flags.
+TRAIN_KEYS = ("image", "p_ij", "adjacency", "depth", "seg")
+EVAL_KEYS = (*TRAIN_KEYS, "noisy")
+
+
+class TrainingError(UsageError):
+    """The run cannot go on (a NaN loss); the message names where, and what was kept."""
+
+
+# ---------------------------------------------------------------------------------------------
+# one step's pieces
+
+
+def complete_config(config: TrainConfig) -> tuple[TrainConfig, list]:
+    """Fill in what the data decides (image size, classes, cameras) and the default ``out``."""
+    specs = open_datasets(config.data)
+    size = config.resize or _native_size(specs)
+    out = config.out or str(Path("runs") / f"{config.model}-{config.task}")
+    done = config.replace(image_size=size, num_classes=len(specs[0].class_names),
+                          num_cameras=specs[0].num_cameras, out=out)
+    return done, specs
+
+
+def make_loader(dataset, batch_size: int, workers: int, device: torch.device,
+                sampler=None) -> DataLoader:
+    """Batches of whole frames; pinned memory on CUDA."""
+    return DataLoader(
+        dataset, batch_size=batch_size, sampler=sampler, shuffle=False, num_workers=workers,
+        pin_memory=device.type == "cuda", persistent_workers=workers > 0, drop_last=False,
+    )
+
+
+def to_device(batch: dict[str, torch.Tensor], device: torch.device,
+              keys: Sequence[str]) -> dict[str, torch.Tensor]:
+    """The ``keys`` of a batch on ``device``, asynchronously from pinned memory."""
+    return {k: batch[k].to(device, non_blocking=True) for k in keys}
+
+
+def forward(net: torch.nn.Module, batch: dict[str, torch.Tensor], device: torch.device,
+            precision: str) -> dict[str, torch.Tensor]:
+    """The network on a batch, under the run's precision."""
+    with autocast(device, precision):
+        return net(batch["image"], batch["p_ij"], batch["adjacency"])
+
+
+def loss_of(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor],
+            config: TrainConfig) -> torch.Tensor:
+    """The training loss (float32) of a batch."""
+    rgb = denormalize(batch["image"]) if config.smooth_weight and "depth" in out else None
+    return total_loss(out, batch, rgb, config.smooth_weight, config.depth_scale,
+                      config.max_depth)["loss"]
+
+
+# ---------------------------------------------------------------------------------------------
+# loops
+
+
+@dataclass
+class EpochStats:
+    """What one training epoch measured."""
+
+    loss_sum: float = 0.0  # sum over frames of the (process-averaged) loss
+    frames: int = 0  # frames this process trained on
+    data_wait: float = 0.0  # seconds waiting for the DataLoader
+    last_lr: float = 0.0
+
+
+def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.optim.Optimizer,
+                    scaler: torch.amp.GradScaler, config: TrainConfig, device: torch.device,
+                    epoch: int, steps: int, world: int, bar, kept: str) -> EpochStats:
+    """``steps`` optimiser steps over ``loader``.
+
+    Args:
+        epoch: 1-based; with ``steps`` it places each step on the lr schedule.
+        world: DDP processes (losses are averaged over them before the NaN check, so every
+            process stops together).
+        bar: a tqdm bar to advance.
+        kept: what the run keeps, for the error message of a NaN loss.
+
+    Raises:
+        TrainingError: the loss became NaN or infinite.
+    """
+    net.train()
+    stats = EpochStats()
+    total_steps = config.epochs * steps
+    pending: list[torch.Tensor] = []  # loss x frames of the steps since the last sync
+    frames: list[int] = []  # frames of those steps
+    it = iter(loader)
+    for step in range(1, steps + 1):
+        t_wait = time.perf_counter()
+        batch = to_device(next(it), device, TRAIN_KEYS)
+        stats.data_wait += time.perf_counter() - t_wait
+        global_step = (epoch - 1) * steps + step - 1
+        stats.last_lr = config.lr * lr_factor(config.schedule, global_step, total_steps,
+                                              config.warmup_steps)
+        for group in optimizer.param_groups:
+            group["lr"] = stats.last_lr
+        loss = loss_of(forward(net, batch, device, config.precision), batch, config)
+        optimizer.zero_grad(set_to_none=True)
+        scaler.scale(loss).backward()
+        scaler.step(optimizer)
+        scaler.update()
+        n = batch["image"].shape[0]
+        pending.append(loss.detach() * n)
+        frames.append(n)
+        stats.frames += n
+        if len(pending) == SYNC_EVERY or step == steps:
+            values = torch.stack(pending)
+            if world > 1:
+                dist.all_reduce(values)
+                values /= world
+            values = values.cpu().double()  # the one host sync of these steps
+            bad = (~torch.isfinite(values)).nonzero()
+            if len(bad):
+                bar.close()
+                i = int(bad[0])
+                raise TrainingError(f"loss became {float(values[i]) / frames[i]} at epoch "
+                                    f"{epoch}, step {step - len(pending) + 1 + i}; stopped "
+                                    f"({kept}); try a lower --lr")
+            stats.loss_sum += float(values.sum())
+            bar.set_postfix(loss=f"{float(values[-1]) / frames[-1]:.4f}")
+            bar.update(len(pending))
+            pending.clear()
+            frames.clear()
+    return stats
+
+
+@torch.no_grad()
+def run_evaluation(model: torch.nn.Module, loader: Iterable, config: TrainConfig,
+                   device: torch.device, precision: str = "fp32", progress: bool = False,
+                   desc: str = "eval") -> GroupMetrics:
+    """Metrics and mean loss of ``model`` over ``loader`` (reduced over DDP processes)."""
+    from tqdm import tqdm
+
+    model.eval()
+    acc = GroupMetrics(config.tasks, config.num_classes, config.max_depth)
+    loss_sum = torch.zeros((), dtype=torch.float64, device=device)
+    for batch in tqdm(loader, desc=desc, disable=not progress, leave=False, dynamic_ncols=True):
+        batch = to_device(batch, device, EVAL_KEYS)
+        out = {k: v.float() for k, v in forward(model, batch, device, precision).items()}
+        n = batch["image"].shape[0]
+        loss_sum += loss_of(out, batch, config).double() * n
+        acc.frames += n
+        acc.update(out, batch)
+    acc.loss_sum = float(loss_sum)
+    acc.all_reduce()
+    return acc
+
+
+# ---------------------------------------------------------------------------------------------
+# train
+
+
+def _val_record(acc: GroupMetrics, class_names: Sequence[str]) -> dict[str, Any]:
+    res = acc.result("all", class_names)
+    rec: dict[str, Any] = {"val_loss": acc.loss_sum / max(acc.frames, 1)}
+    rec.update({f"val_{k}": v for k, v in res.items()})
+    return rec
+
+
+def _improves(value: Any, best: Any, metric: str) -> bool:
+    """Whether ``value`` of the selected figure beats ``best`` (None: nothing saved yet)."""
+    if best is None:
+        return True
+    if value is None or not math.isfinite(value):
+        return False
+    lower = SELECT_LOWER_IS_BETTER.get(metric, True)
+    return value < best if lower else value > best
+
+
+def train(config: TrainConfig) -> Path:
+    """Train a model as ``config`` says; returns the run folder.
+
+    Raises:
+        UsageError: bad datasets, an existing run folder without --force/--resume, a
+            ``--resume`` whose checkpoint has another architecture.
+        ConfigError: a precision or ``sync_bn`` this device cannot run.
+        TrainingError: the loss became NaN or infinite (``last.pt`` keeps the last good epoch).
+    """
+    rank, world, local_rank = dist_env()
+    distributed = world > 1
+    device = resolve_device(config.device, local_rank)
+    check_precision(config.precision, device)
+    check_sync_bn(config.sync_bn, device, distributed)
+    config, specs = complete_config(config)
+    out = prepare_out(config)  # every rank checks before any rank writes
+    if distributed and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if rank == 0:
+        clear_out(config)
+    if distributed:
+        dist.barrier()
+    try:
+        return _train(config, specs, out, rank, world, device)
+    finally:
+        if distributed and dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
+           device: torch.device) -> Path:
+    from tqdm import tqdm
+
+    class_names = specs[0].class_names
+    kw = dict(val_fraction=config.val_fraction, test_fraction=config.test_fraction,
+              size=config.image_size, comm_range=config.comm_range)
+    train_set = FrameDataset(specs, "train", **kw)
+    val_set = FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None
+    metric = config.selected if val_set is not None else "train_loss"
+
+    torch.manual_seed(config.seed)
+    model = build_model(config).to(device, memory_format=memory_format(config.memory_format))
+    scaler = grad_scaler(device, config.precision)
+    start, best, resumed = 1, None, None
+    if config.resume:
+        resumed = load_checkpoint(out / "last.pt")
+        if resumed["config"].architecture() != config.architecture():
+            old, new = resumed["config"].architecture(), config.architecture()
+            diff = ", ".join(f"{k} {old[k]!r} (now {new[k]!r})" for k in old if old[k] != new[k])
+            raise UsageError(f"--resume: {out}/last.pt was trained with {diff}; "
+                             "use the same flags or another --out")
+        load_weights(model, resumed["model"], out / "last.pt")
+        start = int(resumed["epoch"]) + 1
+        saved = resumed.get("best") or {"metric": "val_loss",
+                                        "value": resumed.get("best_val_loss")}
+        best = saved["value"] if saved["metric"] == metric else None
+    net = model
+    if world > 1:
+        net, model = distribute(model, device, config.sync_bn)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr,
+                                 weight_decay=config.weight_decay)
+    if resumed is not None:
+        optimizer.load_state_dict(resumed["optimizer"])
+        if "scaler" in resumed:
+            scaler.load_state_dict(resumed["scaler"])
+
+    if rank == 0:
+        (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+        run_info = {
+            "splits": {"train": train_set.shards, "val": val_set.shards if val_set else {},
+                       "test": FrameDataset(specs, "test", **kw).shards},
+            "frames": {"train": len(train_set), "val": len(val_set) if val_set else 0},
+            "bandwidth": bandwidth(config),
+            "parameters": sum(p.numel() for p in model.parameters()),
+            "class_names": list(class_names),
+            "select": metric, "precision": config.precision,
+            "memory_format": config.memory_format, "max_depth": config.max_depth,
+            "world_size": world, "device": str(device), "torch_version": str(torch.__version__),
+        }
+        (out / "run.json").write_text(json.dumps(json_safe(run_info), indent=2) + "\n")
+        bw = run_info["bandwidth"]
+        print(f"simgen train: {config.model} / {config.task} on {len(train_set)} train and "
+              f"{run_info['frames']['val']} val frames, {run_info['parameters']:,} parameters; "
+              f"message {bw['message_bytes'] / 1e6:.3f} MB vs raw image "
+              f"{bw['raw_image_bytes'] / 1e6:.3f} MB; best.pt by {metric}; run folder {out}",
+              flush=True)
+
+    sampler = DistributedSampler(train_set, num_replicas=world, rank=rank, shuffle=True,
+                                 seed=config.seed)
+    loader = make_loader(train_set, config.batch_size, config.workers, device, sampler)
+    val_loader = None
+    if val_set is not None:
+        val_loader = make_loader(Subset(val_set, range(rank, len(val_set), world)),
+                                 config.batch_size, config.workers, device)
+    steps = len(loader) if config.steps_per_epoch is None else min(len(loader),
+                                                                   config.steps_per_epoch)
+    eval_precision = inference_precision(config.precision, device)
+    for epoch in range(start, config.epochs + 1):
+        sampler.set_epoch(epoch)
+        t0 = time.perf_counter()
+        bar = tqdm(total=steps, desc=f"epoch {epoch}/{config.epochs}", dynamic_ncols=True,
+                   disable=not (config.progress and rank == 0), file=sys.stderr)
+        kept = (f"{out}/last.pt keeps epoch {epoch - 1}" if epoch > 1
+                else "no checkpoint was written")
+        stats = train_one_epoch(net, loader, optimizer, scaler, config, device, epoch, steps,
+                                world, bar, kept)
+        bar.close()
+        train_seconds = time.perf_counter() - t0
+        record: dict[str, Any] = {"epoch": epoch,
+                                  "train_loss": stats.loss_sum / max(stats.frames, 1)}
+        val = None
+        if val_loader is not None:
+            acc = run_evaluation(model, val_loader, config, device, eval_precision)
+            val = _val_record(acc, class_names)
+            record.update(val)
+        score = record.get(metric)
+        improved = _improves(score, best, metric)
+        if improved:
+            best = score
+        record.update({
+            "best": improved, "select": metric, "lr": stats.last_lr,
+            "seconds": time.perf_counter() - t0, "train_seconds": train_seconds,
+            "train_samples_per_s": stats.frames * world / max(train_seconds, 1e-9),
+            "data_wait_share": stats.data_wait / max(train_seconds, 1e-9), "steps": steps,
+        })
+        if rank == 0:
+            ckpt = make_checkpoint(model, optimizer, scaler, config, epoch,
+                                   {"metric": metric, "value": best}, class_names, val)
+            save_atomic(ckpt, out / "last.pt")
+            if improved:
+                save_atomic(ckpt, out / "best.pt")
+            with open(out / "metrics.jsonl", "a") as f:
+                f.write(json.dumps(json_safe(record)) + "\n")
+            shown = " ".join(f"{k}={record[k]:.4g}" for k in
+                             ("train_loss", "val_loss", "val_abs_rel", "val_miou") if k in record
+                             and record[k] is not None and math.isfinite(record[k]))
+            print(f"epoch {epoch}/{config.epochs}: {shown}{' (best)' if improved else ''}",
+                  flush=True)
+    if world > 1:
+        dist.barrier()
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# evaluate
+
+
+def evaluate(
+    checkpoint: str | os.PathLike,
+    data: Sequence[str | os.PathLike],
+    split: str = "all",
+    device: str = "auto",
+    batch_size: int | None = None,
+    workers: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Metrics of a checkpoint on datasets, for all cameras and for noisy / clean ones.
+
+    Args:
+        checkpoint: ``best.pt`` or ``last.pt`` of a run.
+        data: dataset directories (their class table and camera count must be the model's).
+        split: ``all`` (default: every frame, for a dataset the model never trained on) or
+            ``train | val | test``, recomputed exactly as in training from the checkpoint's
+            fractions.
+        device: ``auto | cpu | cuda``.
+        batch_size: default the checkpoint's.
+        workers: DataLoader workers.
+        progress: show a progress bar.
+
+    Returns:
+        ``{abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3, images, uncapped}`` (depth models;
+        ground truth beyond ``max_depth`` metres left out, ``uncapped`` the same errors without
+        the cap) and ``{miou, per_class_iou, pixels}`` (segmentation models) at the top level
+        for all cameras, the same under ``"noisy"`` and ``"clean"``, plus ``loss``,
+        ``frames``, ``max_depth``, ``precision``, ``checkpoint``, ``data``, ``split``,
+        ``model``, ``task``, ``epoch``. NaN (no image in a group, or a class absent) is None.
+
+    Raises:
+        UsageError: a bad checkpoint, datasets whose class table or camera count differs from
+            the model's.
+    """
+    run = open_checkpoint(checkpoint, data, split, device)
+    config, names = run.config, run.ckpt["class_names"]
+    precision = inference_precision(config.precision, run.device)
+    loader = make_loader(run.dataset, batch_size or config.batch_size, workers, run.device)
+    acc = run_evaluation(run.model, loader, config, run.device, precision, progress=progress)
+    run.dataset.close()
+    result: dict[str, Any] = acc.result("all", names)
+    for g in ("noisy", "clean"):
+        result[g] = acc.result(g, names)
+    result.update({
+        "loss": acc.loss_sum / max(acc.frames, 1), "frames": acc.frames,
+        "max_depth": config.max_depth, "precision": precision,
+        "checkpoint": str(checkpoint), "data": [str(d) for d in data], "split": split,
+        "model": config.model, "task": config.task, "epoch": run.ckpt["epoch"],
+    })
+    return json_safe(result)
