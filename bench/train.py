@@ -98,7 +98,7 @@ def _config(args: argparse.Namespace):
     return TrainConfig(
         data=(args.data,), model="mp-pose", task="both", out=args.out, epochs=2,
         batch_size=args.batch_size, workers=args.workers, steps_per_epoch=args.steps,
-        val_fraction=0.0, test_fraction=0.0, device="cpu", progress=False, force=True,
+        val_fraction=0.0, test_fraction=0.0, device=args.device, progress=False, force=True,
         resize=(HEIGHT, WIDTH), width_mult=args.width_mult,
         feature_channels=args.feature_channels, precision=args.precision,
         memory_format=args.memory_format,
@@ -122,11 +122,12 @@ def bare_loop(config, steps: int, same_loss: bool = False) -> float:
     data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
                         size=config.image_size)
     batch = default_collate([data[i] for i in range(config.batch_size)])
-    batch = {k: batch[k] for k in TRAIN_KEYS}
+    device = torch.device(config.device if config.device != "auto" else "cpu")
+    batch = {k: batch[k].to(device) for k in TRAIN_KEYS}
     data.close()
-    device = torch.device("cpu")
     torch.manual_seed(config.seed)
-    model = build_model(config).to(memory_format=memory_format(config.memory_format)).train()
+    model = build_model(config).to(device, memory_format=memory_format(config.memory_format))
+    model.train()
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     warm = 2
     for i in range(warm + steps):
@@ -141,6 +142,8 @@ def bare_loop(config, steps: int, same_loss: bool = False) -> float:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
     return steps * config.batch_size / (time.perf_counter() - t0)
 
 
@@ -175,7 +178,8 @@ def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
            "--steps", str(args.steps), "--batch-size", str(args.batch_size),
            "--workers", str(args.workers), "--threads", str(args.threads),
            "--width-mult", str(args.width_mult), "--precision", args.precision,
-           "--memory-format", args.memory_format]
+           "--memory-format", args.memory_format, "--device", args.device,
+           "--size", str(HEIGHT), str(WIDTH)]
     if args.feature_channels:
         cmd += ["--feature-channels", str(args.feature_channels)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
@@ -201,9 +205,14 @@ def main() -> None:
                         help="skip the 4x dataset (throughput only)")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch intra-op threads (0 = torch's default, one per core)")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    parser.add_argument("--size", type=int, nargs=2, default=(HEIGHT, WIDTH), metavar=("H", "W"),
+                        help="image size of the synthetic data and the network")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    global HEIGHT, WIDTH
+    HEIGHT, WIDTH = args.size
     if args.child:
         child(args)
         return
@@ -225,11 +234,11 @@ def main() -> None:
         fig = run_child(data, tmp / "run-small", args)
         big = fig if args.no_memory else run_child(large, tmp / "run-large", args)
         t0 = time.perf_counter()
-        result = evaluate(tmp / "run-small" / "last.pt", [data], device="cpu",
+        result = evaluate(tmp / "run-small" / "last.pt", [data], device=args.device,
                           batch_size=args.batch_size)
         eval_rate = result["frames"] / (time.perf_counter() - t0)
     report = {
-        "device": "cpu",
+        "device": args.device if args.device == "cpu" else torch.cuda.get_device_name(0),
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "model": "mp-pose", "task": "both", "image_size": [HEIGHT, WIDTH], "robots": CAMERAS,

@@ -23,7 +23,7 @@ from simgen.files import write_json_atomic
 from simgen.parallel import process_pool
 
 #: TrainConfig fields that do not change what a run computes (ignored when resuming).
-_RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers")
+_RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers", "memory_format")
 
 
 def run_key(config: Mapping[str, Any]) -> dict[str, Any]:

@@ -44,7 +44,9 @@ class Scale:
         steps: optimiser steps of every run.
         steps_per_epoch: cap on the steps of one epoch (None = a whole pass).
         batch_size: frames (all robots) per step.
-        lr: Adam learning rate.
+        lr: Adam learning rate (the peak of the schedule).
+        lr_schedule, warmup_steps: the learning rate over the run (``train --schedule``); a
+            cosine decay after a linear warm-up lets a fixed budget of steps end converged.
         val_fraction, test_fraction: shares of shards held out (validation picks best.pt).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
@@ -63,6 +65,8 @@ class Scale:
     steps_per_epoch: int | None
     batch_size: int
     lr: float = 2e-4
+    lr_schedule: str = "cosine"
+    warmup_steps: int = 50
     val_fraction: float = 0.2
     test_fraction: float = 0.2
     budget: str = ""
@@ -107,6 +111,7 @@ class Scale:
         return TrainConfig(
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
             epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
+            schedule=self.lr_schedule, warmup_steps=min(self.warmup_steps, self.steps // 4),
             device=device, width_mult=self.width_mult, feature_channels=self.feature_channels,
             encoder_weights=encoder_weights, decoder_channels=self.decoder_channels,
             film_hidden=self.film_hidden, resize=self.resize, val_fraction=self.val_fraction,

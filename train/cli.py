@@ -106,6 +106,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         UsageError: a setting out of range, worded with its flag.
     """
     values = {name: getattr(args, name) for name in _FIELDS if hasattr(args, name)}
+    if values.get("max_depth") == 0:  # --max-depth 0: no cap
+        values["max_depth"] = None
     try:
         return TrainConfig(**values)
     except ConfigError as e:

@@ -188,7 +188,8 @@ class TrainConfig:
                                    group=_DATA)
     max_depth: float | None = setting(
         DEFAULT_MAX_DEPTH, "metres; ground truth beyond it is left out of the depth loss and "
-        "metrics (evaluate also reports the uncapped figures)", group=_DATA, metavar="METRES")
+        "metrics (evaluate also reports the uncapped figures); 0: no cap", group=_DATA,
+        metavar="METRES")
     resize: tuple[int, int] | None = setting(None, group=_DATA, metavar=("H", "W"))
     val_fraction: float = setting(0.2, "share of shards held out for validation", group=_DATA)
     test_fraction: float = setting(0.2, "share of shards held out for testing", group=_DATA)
