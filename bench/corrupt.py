@@ -6,12 +6,17 @@
    1..5, interleaved pairs (at least ``--repeats``, more for fast ones), median per severity,
    averaged over severities; both sides draw the same random stream.
    glass_blur's simgen figure is the vectorised equivalent (identical output).
-2. A whole ``--noisy 2`` run (paper's six corruptions) over a synthetic 240x320 dataset with
+2. simgen's own corruptions (depth-aware, sensor, failures), at 240x320: ms per image through
+   :func:`simgen.corrupt.apply_plan` with the context a dataset run reads (a synthetic
+   ground-plane view: depth, K and the motion between two frames), median per severity,
+   averaged over severities.
+3. A whole ``--noisy 2`` run (paper's six corruptions) over a synthetic 240x320 dataset with
    1 and with 2 workers: corrupted images per second, wall time including worker start-up.
 
 Prints a table, then the figures as one JSON object on the last line.
 
 Usage: python bench/corrupt.py [--repeats 3] [--frames 80] [--frames-per-shard 20]
+       [--skip-per-corruption] [--skip-own] [--skip-whole-run]
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import numpy as np
 from simgen import _imagecorruptions_compat as compat
 from simgen.corrupt import (
     LIBRARY_CORRUPTIONS,
+    OWN_CORRUPTIONS,
     CorruptSettings,
     apply_plan,
     corrupt_dataset,
@@ -96,6 +102,44 @@ def per_corruption(repeats: int) -> dict[str, dict[str, float]]:
                          "overhead_pct": round(100 * (s - b) / b, 1)}
         print(f"  {name:<18} simgen {s:9.2f} ms   bare {b:9.2f} ms   "
               f"overhead {100 * (s - b) / b:+7.1f} %", file=sys.stderr)
+    return figures
+
+
+def _synthetic_context(tmp: Path):
+    """depth, K and motion of camera 0, frame 1 of a synthetic 240x320 dataset, its image, and
+    the clean image of frame 0 (what ``frozen`` repeats)."""
+    import h5py
+
+    from simgen.corrupt import CameraContext
+    from simgen.corrupt.dataset import camera_motion
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from conftest import write_synthetic_dataset
+
+    clean = write_synthetic_dataset(tmp / "own", frames=2, frames_per_shard=2, height=HEIGHT,
+                                    width=WIDTH)
+    with h5py.File(clean / "shard-00000.h5") as f:
+        context = CameraContext(f["depth"][1, 0], f["K"][0], camera_motion(f["pose"], 1, 0),
+                                f["rgb"][0, 0])
+        return context, f["rgb"][1, 0]
+
+
+def own_corruptions(repeats: int) -> dict[str, float]:
+    """ms per 240x320 image of each of simgen's own corruptions (mean over severities of the
+    median of at least ``repeats`` calls)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        context, image = _synthetic_context(Path(tmp))
+    figures = {}
+    for name in OWN_CORRUPTIONS:
+        per_severity = []
+        for severity in range(1, 6):
+            settings = CorruptSettings(noisy=1, corruptions=(name,), severity=severity)
+            plans = [plan_frame(settings, 0, frame, 1)[0] for frame in range(max(repeats, 3))]
+            per_severity.append(statistics.median(
+                _ms(functools.partial(apply_plan, image, plan, context)) for plan in plans))
+        figures[name] = round(statistics.fmean(per_severity), 2)
+        print(f"  {name:<18} {figures[name]:9.2f} ms   (severities 1..5: "
+              + " ".join(f"{x:.1f}" for x in per_severity) + ")", file=sys.stderr)
     return figures
 
 
@@ -204,6 +248,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=80, help="frames of the whole-run dataset")
     parser.add_argument("--frames-per-shard", type=int, default=20)
     parser.add_argument("--skip-per-corruption", action="store_true")
+    parser.add_argument("--skip-own", action="store_true")
+    parser.add_argument("--skip-whole-run", action="store_true")
     args = parser.parse_args()
     result: dict = {"image": f"{HEIGHT}x{WIDTH}", "cpus": os.cpu_count(),
                     "machine": platform.processor() or platform.machine()}
@@ -216,8 +262,14 @@ def main() -> None:
         result["simgen_fixed_cost_us"] = fixed_cost_us()
         result["glass_blur_speedup"] = round(per["glass_blur"]["bare_ms"]
                                              / per["glass_blur"]["simgen_ms"], 1)
-    print("whole run:", file=sys.stderr)
-    result["whole_run"] = {"frames": args.frames, **whole_run(args.frames, args.frames_per_shard)}
+    if not args.skip_own:
+        print("simgen's own corruptions (ms per image, mean over severities 1..5):",
+              file=sys.stderr)
+        result["own_corruptions_ms"] = own_corruptions(args.repeats)
+    if not args.skip_whole_run:
+        print("whole run:", file=sys.stderr)
+        result["whole_run"] = {"frames": args.frames,
+                               **whole_run(args.frames, args.frames_per_shard)}
     print(json.dumps(result))
 
 

@@ -12,7 +12,7 @@ compiled model:
 - ``overhead``: ``bare_fps / fps_1 - 1``, median of alternating rounds;
 - ``fps_1_one_thread``: the pipeline in a process with one llvmpipe/lavapipe thread, as each
   worker runs;
-- ``fps_2``: ``--workers 2`` through ``render_dataset``, steady state (a 2F-frame run minus an
+- ``fps_2``: ``--workers 2`` through ``render_dataset``, steady state (a 3F-frame run minus an
   F-frame run); ``speedup_2 = fps_2 / fps_1`` and ``speedup_2_per_process = fps_2 /
   fps_1_one_thread``;
 - ``rss_mb_short`` / ``rss_mb_long``: peak resident memory of ``simgen render`` for F and 3F
@@ -115,14 +115,14 @@ def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     fps_1 = float(np.median(pipes))
     one_thread = one_thread_fps(renderer, f, height, width, tmp / f"{renderer}-lp1")
     seconds = {}
-    for frames in (f, 2 * f):  # steady state: start-up and model builds cancel
+    for frames in (f, 3 * f):  # steady state: start-up and model builds cancel
         cfg = FormationConfig(frames=frames, height=height, width=width)
         plan2 = RenderPlan(cfg, frames_per_shard=max(1, f // 4),
                            out=tmp / f"{renderer}-two{frames}", renderer=renderer)
         t0 = time.perf_counter()
         render_dataset(plan2, workers=2, progress=False)
         seconds[frames] = time.perf_counter() - t0
-    fps_2 = f / max(1e-9, seconds[2 * f] - seconds[f])
+    fps_2 = 2 * f / max(1e-9, seconds[3 * f] - seconds[f])
     return {
         "build_s": round(build_s, 2), "bare_fps": round(float(np.median(bares)), 2),
         "fps_1": round(fps_1, 2),

@@ -5,12 +5,14 @@
 3. test both on the held-out end of the trajectory at 0, 1 and 2 noisy cameras;
 4. print the table and write ``report.png``: the table as a chart, then per noise level one
    test frame of camera 0 (the first camera to be corrupted): the input, ground-truth depth and
-   segmentation, and both models' predictions.
+   segmentation, and both models' predictions;
+5. one failure row: both models tested with camera 0 failed (blackout, frozen, occlusion or
+   dropout per image; a dropped robot sends nothing and is not scored), in ``failures.md``.
 
 Everything goes under ``--out`` (default ``demo/``): ``report.png``, ``table.md``,
-``results.json``, ``data/`` and ``runs/``. Running it again reuses what is finished (the
-report is drawn again); ``--force`` starts over. ``--tiny`` is the same in seconds (two frames,
-one training step), for the tests. The machinery is :mod:`lab`, shared with
+``failures.md``, ``results.json``, ``data/`` and ``runs/``. Running it again reuses what is
+finished (the report is drawn again); ``--force`` starts over. ``--tiny`` is the same in
+seconds (two frames, one training step), for the tests. The machinery is :mod:`lab`, shared with
 ``simgen experiment``.
 """
 
@@ -20,6 +22,7 @@ import argparse
 from collections.abc import Mapping
 from pathlib import Path
 
+from lab.experiment import ensure_failure_dataset, failure_dataset, failure_metrics, failure_tables
 from lab.figures import new_figure, plot_metrics, qualitative_rows, save_figure
 from lab.runs import RunResult, run_all
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, TINY, RunSpec, Scale
@@ -45,7 +48,9 @@ DEMO = Scale(
     film_hidden=32, steps=1200, steps_per_epoch=None, batch_size=2, lr=1e-3,
     budget="at most 15 min on a 2-core CPU",
 )
-OUTPUTS: tuple[str, ...] = ("report.png", "table.md", "results.json")
+OUTPUTS: tuple[str, ...] = ("report.png", "table.md", "failures.md", "results.json")
+#: The failure row: cameras failed.
+FAILED_CAMERAS = 1
 #: Report layout in pixels: one image panel's width, the chart row's height.
 PANEL_PX = 190
 CHART_PX = 300
@@ -89,12 +94,19 @@ def main(args: argparse.Namespace) -> int:
                    renderer=args.renderer)
     ws.open()
     progress = not args.no_progress
-    stages = Stages(len(NOISE_LEVELS) + len(RUNS) + 1)
+    stages = Stages(len(NOISE_LEVELS) + len(RUNS) + 3)
     stages.say(f"simgen demo ({scale.budget}) in {args.out}: render, corrupt, train baseline "
                "and mp-pose, test, report")
     prepare_datasets(ws, (FORMATION,), stages, progress)
+    stages.begin(f"fail {failure_dataset(ws, FORMATION, FAILED_CAMERAS)} (camera 0)")
+    if not ensure_failure_dataset(ws, FORMATION, FAILED_CAMERAS, progress)[1]:
+        stages.say("  already failed; kept")
     results = run_all(ws, RUNS, stages, args.device, progress, jobs=args.jobs,
                       threads=job_threads(args))
+    stages.begin(f"test both with {FAILED_CAMERAS} failed camera")
+    failed = failure_metrics(ws, results, FORMATION, [s.model for s in RUNS], args.device,
+                             progress, stages.say, levels=(FAILED_CAMERAS,))
+    failures_md = failure_tables(failed, FORMATION, levels=(FAILED_CAMERAS,))
 
     stages.begin(f"predict one test frame per noise level and draw {args.out / 'report.png'}")
     predictions = {
@@ -110,8 +122,16 @@ def main(args: argparse.Namespace) -> int:
                            results)
     write_text_atomic(args.out / "table.md",
                       "# simgen demo\n\n" + header + "\n[k] = number of noisy cameras\n\n" + table)
-    write_json_atomic(args.out / "results.json", results_document(ws, results, seconds))
+    write_text_atomic(args.out / "failures.md",
+                      "# simgen demo: camera failures\n\n" + header + "\n[k] = number of "
+                      "failed cameras; figures over the cameras that sent data\n\n"
+                      + failures_md)
+    doc = results_document(ws, results, seconds)
+    doc["failures"] = {m: {str(k): v for k, v in by.items()} for m, by in failed.items()}
+    write_json_atomic(args.out / "results.json", doc)
     print(table)
-    print(f"wrote {args.out / 'report.png'}, {args.out / 'table.md'} and "
-          f"{args.out / 'results.json'} in {seconds / 60:.1f} min")
+    print(f"with {FAILED_CAMERAS} failed camera:\n" + failures_md)
+    print(f"wrote {args.out / 'report.png'}, {args.out / 'table.md'}, "
+          f"{args.out / 'failures.md'} and {args.out / 'results.json'} in "
+          f"{seconds / 60:.1f} min")
     return 0

@@ -9,6 +9,10 @@ and 2 noisy cameras with Abs Rel, Sq Rel, RMSE (depth) and mIoU (segmentation).
 
 - Table I: Industrial-pose, all five methods.
 - Table II: Industrial-circle and Industrial-rotation: baseline, baseline-mp, mp-pose, mp.
+- Beyond the paper, camera failures: the Table I models (trained on noise, never on failures)
+  tested on Industrial-pose with the first 1 and 2 cameras failed (``simgen corrupt
+  --corruptions failures``: blackout, frozen, occlusion, dropout drawn per image); a dropped
+  robot sends nothing and is not scored; figures per failure kind beside.
 
 Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md`` (both tables in
 the paper's layout, the paper's numbers beside ours, the formations' overlap, and the paper's
@@ -40,6 +44,7 @@ from lab.tables import METRICS, markdown_table, results_value
 from lab.workspace import Workspace, check_split, prepare_datasets
 from simgen.files import write_json_atomic, write_text_atomic
 from simgen.overlap import PAPER_OVERLAP_RATIO
+from simgen.shards import DATASET_JSON
 
 EXPERIMENTS: tuple[str, ...] = ("paper",)
 FORMATIONS: tuple[str, ...] = ("pose", "circle", "rotation")
@@ -114,6 +119,11 @@ SCALES: dict[str, Scale] = {
     ),
 }
 OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png", "curves.png")
+
+#: Camera failures: the failed-camera counts tested, the formation and the models (Table I's).
+FAILURE_LEVELS: tuple[int, ...] = (1, 2)
+FAILURE_FORMATION = "pose"
+FAILURE_MODELS: tuple[str, ...] = ("baseline", "mp", "mp-pose", "mp-att")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -217,6 +227,114 @@ def claims(value: Value, overlap: Mapping[str, float | None]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------
+# Camera failures
+
+
+def failure_dataset(ws: Workspace, formation: str, failed: int) -> Path:
+    """``data/<formation>-failed<k>``: the first k cameras failed."""
+    return ws.root / "data" / f"{formation}-failed{failed}"
+
+
+def ensure_failure_dataset(ws: Workspace, formation: str, failed: int,
+                           progress: bool) -> tuple[Path, bool]:
+    """The clean dataset with its first ``failed`` cameras failed in every frame (one of
+    blackout, frozen, occlusion, dropout drawn per image, severity uniform 1..5), unless done.
+
+    Returns:
+        (directory, whether it was written now).
+    """
+    import json
+
+    from simgen.corrupt import FAILURES, CorruptSettings, corrupt_dataset
+
+    source, out = ws.dataset(formation, 0), failure_dataset(ws, formation, failed)
+    settings = CorruptSettings(noisy=failed, corruptions=FAILURES, seed=ws.seed)
+    meta_path = out / DATASET_JSON
+    if meta_path.is_file():
+        meta = json.loads(meta_path.read_text())
+        if meta.get("corruption") == json.loads(json.dumps(settings.to_json())) and \
+                Path(meta.get("source", "")).resolve() == source.resolve():
+            return out, False
+    corrupt_dataset(source, out, settings, workers=1, force=True, progress=progress)
+    return out, True
+
+
+def failure_metrics(ws: Workspace, results: Mapping[RunSpec, RunResult], formation: str,
+                    models: Sequence[str], device: str, progress: bool,
+                    say: Callable[[str], None] = print,
+                    levels: Sequence[int] = FAILURE_LEVELS) -> dict[str, dict[int, dict[str, Any]]]:
+    """``evaluate`` of each model's ``best.pt`` on the test split of the failure datasets,
+    cached in the run folder's ``failures.json`` (kept while the run and the datasets are the
+    same).
+
+    Returns:
+        ``{model: {failed cameras: evaluate() result}}``.
+    """
+    import json
+
+    from train import api
+
+    out: dict[str, dict[int, dict[str, Any]]] = {}
+    for model in models:
+        spec = RunSpec(formation, model)
+        if spec not in results:
+            continue
+        run = results[spec]
+        cache = run.directory / "failures.json"
+        key = {"run": run.config, "data": {
+            str(k): json.loads((failure_dataset(ws, formation, k) / DATASET_JSON).read_text())
+            ["shards"] for k in levels}}
+        if cache.is_file():
+            stored = json.loads(cache.read_text())
+            if stored.get("key") == json.loads(json.dumps(key)):
+                out[model] = {int(k): v for k, v in stored["metrics"].items()}
+                say(f"  {model}: failures evaluated earlier; kept")
+                continue
+        metrics = {k: api.evaluate(run.directory / "best.pt", [failure_dataset(ws, formation, k)],
+                                   split="test", device=device, progress=progress)
+                   for k in levels}
+        write_json_atomic(cache, {"key": key, "metrics": {str(k): v for k, v in metrics.items()}})
+        out[model] = metrics
+    return out
+
+
+def failure_tables(metrics: Mapping[str, Mapping[int, Mapping[str, Any]]],
+                   formation: str, levels: Sequence[int] = FAILURE_LEVELS) -> str:
+    """The failure table (the paper's layout, [k] = failed cameras; figures over the cameras
+    that sent data) and, per failure kind, Abs Rel and mIoU of the failed cameras and of the
+    healthy cameras of the frames with that failure (on the dataset of the most failed
+    cameras)."""
+    from simgen.corrupt import FAILURES
+
+    label = DATASET_LABELS[formation]
+    rows = [(label, m) for m in metrics]
+
+    def value(dataset: str, method: str, failed: int, key: str) -> float | None:
+        v = metrics.get(method, {}).get(failed, {}).get(key)
+        return None if v is None or not math.isfinite(v) else float(v)
+
+    def fmt(v: Any) -> str:
+        return "n/a" if v is None or not math.isfinite(v) else f"{v:.4f}"
+
+    head = ["method"] + [f"{kind} {what}" for kind in FAILURES
+                         for what in ("Abs Rel↓ failed", "Abs Rel↓ others", "mIoU↑ others")]
+    lines = ["| " + " | ".join(head) + " |", "|:--|" + "--:|" * (len(head) - 1)]
+    for model, by_level in metrics.items():
+        kinds = by_level.get(max(levels), {}).get("by_kind", {})
+        cells = []
+        for kind in FAILURES:
+            k = kinds.get(kind, {})
+            cells += [fmt(k.get("cameras", {}).get("abs_rel")),
+                      fmt(k.get("others", {}).get("abs_rel")),
+                      fmt(k.get("others", {}).get("miou"))]
+        lines.append("| " + " | ".join([model, *cells]) + " |")
+    return (markdown_table(rows, value, noise_levels=levels) + "\n"
+            f"Per failure kind, {max(levels)} failed camera(s) ('failed': the cameras "
+            "with that failure, n/a for dropout, whose robot sends nothing and is not scored; "
+            "'others': the healthy cameras of the frames it hit):\n\n" + "\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------------------------
 # Reports
 
 
@@ -246,7 +364,7 @@ def overlap_table(overlap: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, Any],
-                    header: str) -> str:
+                    header: str, failures: str | None = None) -> str:
     ours = results_value(results)
     ratio = {f: o["overlap_ratio"] for f, o in overlap.items()}
     note = ("\nBest in **bold**, second <u>underlined</u> (per dataset and column); "
@@ -259,6 +377,10 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
         note, markdown_table(table_rows(TABLE_II), ours),
         "\n## Overlap of the formations (footprints on the ground plane)\n\n",
         overlap_table(overlap),
+        *(("\n## Camera failures (beyond the paper; models trained on noise)\n\n"
+           "[k] = number of failed cameras (each image: blackout, frozen, occlusion or "
+           "dropout); figures over the cameras that sent data.\n\n", failures)
+          if failures else ()),
         "\n## Side by side with the paper (Flightmare data; each source ranked on its own)\n",
         "\n### Table I\n\n", side_by_side(TABLE_I, ours),
         "\n### Table II\n\n", side_by_side(TABLE_II, ours),
@@ -315,23 +437,31 @@ def main(args: argparse.Namespace) -> int:
                    renderer=args.renderer)
     ws.open()
     progress = not args.no_progress
-    stages = Stages(3 * len(FORMATIONS) + len(RUNS) + 1)
+    stages = Stages(3 * len(FORMATIONS) + len(FAILURE_LEVELS) + len(RUNS) + 2)
     stages.say(f"simgen experiment {args.name} at scale {scale.name} ({scale.budget}) in {out}: "
                f"{3 * len(FORMATIONS)} datasets, {len(RUNS)} training runs; finished steps are "
                "kept, so an interrupted experiment continues where it stopped")
     prepare_datasets(ws, FORMATIONS, stages, progress)
     weights = getattr(args, "encoder_weights", None)
+    for k in FAILURE_LEVELS:
+        stages.begin(f"fail {failure_dataset(ws, FAILURE_FORMATION, k)} (first {k} camera(s))")
+        if not ensure_failure_dataset(ws, FAILURE_FORMATION, k, progress)[1]:
+            stages.say("  already failed; kept")
     results = run_all(ws, RUNS, stages, args.device, progress, weights, jobs=args.jobs,
                       threads=job_threads(args))
+    stages.begin(f"test {', '.join(FAILURE_MODELS)} with 1 and 2 failed cameras")
+    failed = failure_metrics(ws, results, FAILURE_FORMATION, FAILURE_MODELS, args.device,
+                             progress, stages.say)
     stages.begin(f"overlap, tables, chart -> {out}")
     overlap = overlap_figures(ws)
     seconds = stages.elapsed()
     flag = {"tiny": " --tiny", "quick": " --quick", "paper": " --paper-scale"}.get(scale.name, "")
     header = report_header(f"experiment {args.name}{flag}", scale, seconds, results)
-    text = tables_markdown(results, overlap, header)
+    text = tables_markdown(results, overlap, header, failure_tables(failed, FAILURE_FORMATION))
     write_text_atomic(out / "tables.md", text)
     doc = results_document(ws, results, seconds)
-    doc.update(overlap=overlap, paper=paper_json())
+    doc.update(overlap=overlap, paper=paper_json(),
+               failures={m: {str(k): v for k, v in by.items()} for m, by in failed.items()})
     write_json_atomic(out / "results.json", doc)
     chart(results, FORMATIONS, out / "chart.png")
     learning_curves(results, FORMATIONS, out / "curves.png")
@@ -340,4 +470,5 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["PAPER", "RUNS", "SCALES", "add_arguments", "claims", "main", "paper_value"]
+__all__ = ["FAILURE_LEVELS", "PAPER", "RUNS", "SCALES", "add_arguments", "claims",
+           "ensure_failure_dataset", "failure_metrics", "failure_tables", "main", "paper_value"]

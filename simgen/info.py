@@ -242,9 +242,10 @@ class _ShardChecker:
             self.problem("frames", f"{frames} but dataset.json says {self.expect['frames']}")
         corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in a
         spec = expected_shapes(frames, n, h, w, corrupted)
-        if "rgb_clean" in f:
-            spec["rgb_clean"] = (FIELD["rgb_clean"].dtype,
-                                 FIELD["rgb_clean"].shape(frames, n, h, w))
+        for optional in ("rgb_clean", "available"):
+            if optional in f:
+                spec[optional] = (FIELD[optional].dtype,
+                                  FIELD[optional].shape(frames, n, h, w))
         ok = True
         for name, (dtype, shape) in spec.items():
             if name not in f:
@@ -384,6 +385,19 @@ class _ShardChecker:
                     "clean camera-frame(s) with severity != 0")
         self._count("corruption", int((~noisy & (kind != 0)).sum()),
                     "clean camera-frame(s) with a corruption index != 0 (\"none\")")
+        if "available" in f:
+            available = self._read(f, "available")
+            if available is not None and available.shape == noisy.shape:
+                self._count("available", int((~available & ~noisy).sum()),
+                            "unavailable camera-frame(s) not flagged noisy (a dropout is a "
+                            "corruption: noisy True, corruption \"dropout\")")
+                dropout = names.index("dropout") if isinstance(names, list) \
+                    and "dropout" in names else None
+                if dropout is not None:
+                    self._count("available", int((~available & (kind != dropout)).sum()),
+                                "unavailable camera-frame(s) whose corruption is not dropout")
+                    self._count("available", int((available & (kind == dropout)).sum()),
+                                "dropout camera-frame(s) flagged available")
         for k, count in zip(*np.unique(kind[noisy], return_counts=True), strict=True):
             self.corruption_counts[int(k)] = self.corruption_counts.get(int(k), 0) + int(count)
         for s, count in zip(*np.unique(sev[noisy], return_counts=True), strict=True):

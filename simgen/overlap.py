@@ -22,6 +22,16 @@ ground (looking up, or below the plane) has an empty footprint. Polygon arithmet
 Per frame: ``union_m2`` (area of the union), ``sum_m2`` (sum of the areas), the two ratios, and
 ``pairwise_iou[i][j] = |F_i & F_j| / |F_i | F_j|`` (1 on the diagonal, 0 for two empty
 footprints). Every figure reported for a trajectory is the mean over its frames.
+
+**In 3-D** (``--method depth``, a rendered dataset only): the ground plane ignores everything
+that stands on it (containers, cranes, ships hide each other) and everything beyond the
+footprint's clip. With the stored depth, poses and K, :func:`covisibility` measures for each
+ordered pair (i, j) the share of camera i's valid pixels (depth > 0) whose scene point camera j
+sees: back-projected with i's depth and pose, transformed into j's frame, in front of j,
+inside its image, and passing a depth test against j's own depth at the nearest pixel
+(``|z_j - depth_j| <= tolerance * z_j``; a point j sees as sky is not seen). Not symmetric:
+``covis[i][j]`` is the part of i's view that j can confirm. Means over frames (frames where i
+has no valid pixel are skipped); ``mean_pairwise`` is the mean off the diagonal.
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +64,11 @@ from simgen.verify import check_dataset, reading
 DEFAULT_MAX_RANGE = 1000.0
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64
+#: ``--method depth``: relative depth tolerance of the visibility test: a point is seen by j
+#: when its depth in j's frame is within this share of what j measured at its nearest pixel
+#: (nearest-pixel rounding on a ground seen at 50 deg pitch changes depth by well under 5 %).
+DEFAULT_DEPTH_TOLERANCE = 0.05
+METHODS: tuple[str, ...] = ("ground", "depth")
 #: The paper's overlap figures (Table I, "Industrial" datasets), reported beside ours.
 PAPER_OVERLAP_RATIO = {"circle": 0.244, "rotation": 0.184}
 
@@ -336,6 +352,138 @@ def overlap_of_formation(config, area: tuple[float, float, float, float],
 
 
 # ---------------------------------------------------------------------------------------------
+# In 3-D: co-visibility from depth
+
+
+def covisibility(depth_i: np.ndarray, K_i: np.ndarray, pose_i: np.ndarray,
+                 depth_j: np.ndarray, K_j: np.ndarray, pose_j: np.ndarray,
+                 tolerance: float = DEFAULT_DEPTH_TOLERANCE) -> tuple[float, np.ndarray]:
+    """The share of camera i's valid pixels whose scene point camera j sees.
+
+    Args:
+        depth_i, depth_j: (H, W) float32 metres, z-depth, 0 = invalid.
+        K_i, K_j: (3, 3) intrinsics.
+        pose_i, pose_j: (4, 4) camera-to-world, OpenCV axes.
+        tolerance: relative depth tolerance of the visibility test.
+
+    Returns:
+        (share, mask): the share (NaN when i has no valid pixel) and the (H, W) bool
+        co-visibility mask of i's pixels.
+    """
+    height, width = depth_i.shape
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    valid = depth_i > 0
+    seen = np.zeros(depth_i.shape, dtype=bool)
+    if not valid.any():
+        return float("nan"), seen
+    z = depth_i[valid].astype(np.float64)  # (P,)
+    uv1 = np.stack([u[valid], v[valid], np.ones_like(z)], axis=-1)  # (P, 3)
+    points_i = (uv1 @ np.linalg.inv(K_i).T) * z[:, None]  # (P, 3) camera i, metres
+    T = np.linalg.inv(pose_j) @ pose_i  # camera i -> camera j
+    points_j = points_i @ T[:3, :3].T + T[:3, 3]  # (P, 3)
+    zj = points_j[:, 2]
+    front = zj > 1e-6
+    proj = points_j @ np.asarray(K_j, dtype=np.float64).T  # (P, 3)
+    uj = np.rint(proj[:, 0] / np.where(front, zj, 1.0)).astype(np.int64)
+    vj = np.rint(proj[:, 1] / np.where(front, zj, 1.0)).astype(np.int64)
+    hj, wj = depth_j.shape
+    inside = front & (uj >= 0) & (uj < wj) & (vj >= 0) & (vj < hj)
+    measured = np.zeros_like(zj)
+    measured[inside] = depth_j[vj[inside], uj[inside]]
+    ok = inside & (measured > 0) & (np.abs(zj - measured) <= tolerance * zj)
+    seen[valid] = ok
+    return float(ok.mean()), seen
+
+
+@dataclass
+class DepthOverlapResult:
+    """Co-visibility in 3-D of a dataset (:func:`covisibility` for every ordered pair).
+
+    Attributes:
+        formation: from the dataset's attrs.
+        source: the dataset path.
+        frames: frames averaged over.
+        tolerance: the relative depth tolerance used.
+        covis: (N, N) mean over frames of ``covis[i][j]`` (1 on the diagonal).
+        per_frame: (F, N, N) every frame's matrix (NaN where i has no valid pixel).
+    """
+
+    formation: str
+    source: str
+    frames: int
+    tolerance: float
+    covis: np.ndarray = field(repr=False)
+    per_frame: np.ndarray = field(repr=False)
+
+    @property
+    def mean_pairwise(self) -> float:
+        """The mean of ``covis`` off the diagonal."""
+        n = len(self.covis)
+        off = self.covis[~np.eye(n, dtype=bool)]
+        off = off[np.isfinite(off)]
+        return float(off.mean()) if off.size else float("nan")
+
+    def to_json(self) -> dict:
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else round(float(x), 6)
+
+        return {"method": "depth", "formation": self.formation, "source": self.source,
+                "frames": self.frames, "depth_tolerance": self.tolerance,
+                "mean_pairwise_covisibility": num(self.mean_pairwise),
+                "covisibility": [[num(x) for x in row] for row in self.covis]}
+
+
+def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_TOLERANCE,
+                             verify: bool = False) -> DepthOverlapResult:
+    """:class:`DepthOverlapResult` of a rendered dataset (directory or one shard), read one
+    frame at a time; ``verify`` checks every shard's sha256 first."""
+    shards, _ = check_dataset(path, verify)
+    matrices, attrs = [], {}
+    for shard in shards:
+        with h5py.File(shard, "r") as f:
+            for name in ("depth", "pose", "K"):
+                if name not in f:
+                    raise UsageError(f"{shard}: no {name!r} dataset; check it with: simgen "
+                                     f"info {shard}")
+            attrs = attrs or read_attrs(f)
+            with reading(shard, "depth and poses"):
+                K, poses = f["K"][()], f["pose"][()]
+                for frame in range(poses.shape[0]):
+                    depth = f["depth"][frame]  # (N, H, W)
+                    n = depth.shape[0]
+                    m = np.full((n, n), np.nan)
+                    for i in range(n):
+                        for j in range(n):
+                            m[i, j] = 1.0 if i == j and (depth[i] > 0).any() else (
+                                covisibility(depth[i], K[i], poses[frame, i], depth[j], K[j],
+                                             poses[frame, j], tolerance)[0]
+                                if i != j else np.nan)
+                    matrices.append(m)
+    per_frame = np.asarray(matrices)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: no valid pixel
+        covis = np.nanmean(per_frame, axis=0)
+    return DepthOverlapResult(str(attrs.get("formation", "unknown")), str(path), len(per_frame),
+                              float(tolerance), covis, per_frame)
+
+
+def format_depth_table(result: DepthOverlapResult) -> str:
+    """The 3-D co-visibility as a readable table."""
+    j = result.to_json()
+    n = len(result.covis)
+    lines = [
+        f"co-visibility in 3-D of {j['formation']} ({j['source']}): {j['frames']} frame(s), "
+        f"depth tolerance {100 * result.tolerance:g} %; means over frames",
+        f"  mean over ordered pairs      {100 * result.mean_pairwise:5.1f}%",
+        "  share of row camera's valid pixels the column camera sees:",
+        "        " + "".join(f"{f'cam{i}':>7}" for i in range(n)),
+    ]
+    for i, row in enumerate(result.covis):
+        lines.append(f"    cam{i}" + "".join(f"{x:7.3f}" for x in row))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
 # Output
 
 
@@ -421,6 +569,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-range", type=float, default=DEFAULT_MAX_RANGE,
                         help="clip footprints at this horizontal distance from the camera, m "
                         "(rays at or above the horizon never meet the ground)")
+    parser.add_argument("--method", choices=METHODS, default="ground",
+                        help="ground: footprints on the plane z = 0; depth: also co-visibility "
+                        "in 3-D from the stored depth (a dataset DIR only)")
+    parser.add_argument("--depth-tolerance", type=float, default=DEFAULT_DEPTH_TOLERANCE,
+                        help="--method depth: relative depth tolerance of the visibility test")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--verify", action="store_true",
                         help="check every shard's sha256 against dataset.json first")
@@ -435,6 +588,14 @@ def main(args: argparse.Namespace) -> int:
         raise UsageError(f"--max-range must be > 0 metres, got {args.max_range}")
     if args.path is not None and args.formation is not None:
         raise UsageError("give either a dataset DIR or --formation, not both")
+    method = getattr(args, "method", "ground")
+    if method == "depth" and args.path is None:
+        raise UsageError("--method depth needs a rendered dataset DIR (it reads the stored "
+                         "depth); --formation has poses only: use --method ground")
+    tolerance = getattr(args, "depth_tolerance", DEFAULT_DEPTH_TOLERANCE)
+    if not 0 < tolerance < 1:
+        raise UsageError(f"--depth-tolerance {tolerance}: must be in (0, 1), e.g. "
+                         f"{DEFAULT_DEPTH_TOLERANCE}")
     if args.path is not None:
         result = overlap_of_dataset(args.path, args.max_range, args.verify)
     elif args.formation is not None:
@@ -456,11 +617,17 @@ def main(args: argparse.Namespace) -> int:
         plot_footprints(result.footprints(args.plot_frame), result.poses[args.plot_frame],
                         args.plot, title=f"{result.formation}, frame {args.plot_frame}: "
                         f"overlap 1 - union/sum = {100 * fo.overlap_ratio:.1f}%")
+    depth = depth_overlap_of_dataset(args.path, tolerance) if method == "depth" else None
     if args.json:
-        json.dump(result.to_json(), sys.stdout, indent=2)
+        obj = result.to_json()
+        if depth is not None:
+            obj["depth"] = depth.to_json()
+        json.dump(obj, sys.stdout, indent=2)
         print()
     else:
         print(format_table(result))
+        if depth is not None:
+            print(format_depth_table(depth))
         if args.plot:
             print(f"footprints of frame {args.plot_frame} drawn in {args.plot}")
     return 0

@@ -131,19 +131,23 @@ def _clean_source(shard: Path, f: h5py.File) -> Path | None:
 
 
 def _labels(f: h5py.File, frame: int, num_cameras: int) -> list[str]:
-    """Titles of the RGB panels: ``cam 2: gaussian_noise s3`` for a perturbed camera."""
+    """Titles of the RGB panels: ``cam 2: gaussian_noise s3`` for a perturbed camera (a
+    failure too: ``cam 0: frozen s4``), ``cam 1: dropout s2, sent nothing`` where the shard's
+    ``available`` is False."""
     if "noisy" not in f:
         return [f"cam {i} rgb" for i in range(num_cameras)]
     names = read_attrs(f).get("corruption_names", [])
     noisy = f["noisy"][frame]
     kind = f["corruption"][frame] if "corruption" in f else np.zeros(num_cameras, int)
     severity = f["severity"][frame] if "severity" in f else np.zeros(num_cameras, int)
+    available = f["available"][frame] if "available" in f else np.ones(num_cameras, bool)
     labels = []
     for i in range(num_cameras):
         if noisy[i]:
             k = int(kind[i])
             name = names[k] if 0 <= k < len(names) else f"corruption {k}"
-            labels.append(f"cam {i}: {name} s{int(severity[i])}")
+            gone = "" if available[i] else ", sent nothing"
+            labels.append(f"cam {i}: {name} s{int(severity[i])}{gone}")
         else:
             labels.append(f"cam {i} rgb (not perturbed)")
     return labels

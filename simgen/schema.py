@@ -70,6 +70,9 @@ FIELDS: tuple[Field, ...] = (
     _f("severity", np.uint8, ("F", "N"), "1..5, 0 = none", writer="corrupt"),
     _f("rgb_clean", np.uint8, ("F", "N", "H", "W", 3),
        "the clean image (`simgen corrupt --keep-clean` only)", writer="corrupt", required=False),
+    _f("available", np.bool_, ("F", "N"),
+       "the robot sent data this frame (False: `dropout`, its rgb stored black)",
+       writer="corrupt", required=False),
 )
 FIELD: Mapping[str, Field] = {f.name: f for f in FIELDS}
 
@@ -78,7 +81,8 @@ CLEAN_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "r
 #: Per-pixel datasets ``simgen render`` writes (chunked one camera image per chunk).
 IMAGE_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
                                         if f.writer == "render" and f.image)
-#: Datasets ``simgen corrupt`` adds (``rgb_clean`` only with ``--keep-clean``).
+#: Datasets ``simgen corrupt`` adds (``rgb_clean`` only with ``--keep-clean``; ``available``
+#: in every shard this simgen corrupts, absent from older ones: a reader takes all True).
 CORRUPTION_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
                                              if f.writer == "corrupt" and f.required)
 ADDED_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "corrupt")

@@ -31,9 +31,11 @@ from simgen import _imagecorruptions_compat as compat
 from simgen import cli
 from simgen.corrupt import (
     AIRSIM_CORRUPTION,
+    ALL_CORRUPTIONS,
     CORRUPTION_CODE,
     CORRUPTION_NAMES,
     LIBRARY_CORRUPTIONS,
+    OWN_CORRUPTIONS,
     PAPER_CORRUPTIONS,
     CorruptSettings,
     airsim_map_corruption,
@@ -200,8 +202,9 @@ def test_float_alias_is_float64():
 
 def test_library_names_and_order():
     assert compat.corruption_names() == list(LIBRARY_CORRUPTIONS)
-    assert CORRUPTION_NAMES[0] == "none"
-    assert CORRUPTION_NAMES[-1] == AIRSIM_CORRUPTION
+    # Codes are fixed across datasets: the first 21 never move, new names come after them.
+    assert CORRUPTION_NAMES[:21] == ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION)
+    assert CORRUPTION_NAMES[21:] == OWN_CORRUPTIONS
     assert set(PAPER_CORRUPTIONS) <= set(LIBRARY_CORRUPTIONS)
 
 
@@ -433,16 +436,17 @@ def test_noisy_zero_copies_the_images(synthetic_dataset, tmp_path):
 
 def test_same_seed_same_output_for_one_and_two_workers(synthetic_dataset, tmp_path):
     clean = synthetic_dataset(frames=6, frames_per_shard=3, height=64, width=80)
-    settings = CorruptSettings(noisy=2, seed=11, corruptions=LIBRARY_CORRUPTIONS)
+    # every corruption: the library's, and simgen's own (depth-aware, sensor, failures)
+    settings = CorruptSettings(noisy=2, seed=11, corruptions=ALL_CORRUPTIONS)
     one = corrupt_dataset(clean, tmp_path / "one", settings, workers=1)
     two = corrupt_dataset(clean, tmp_path / "two", settings, workers=2)
     other = corrupt_dataset(clean, tmp_path / "other", CorruptSettings(
-        noisy=2, seed=12, corruptions=LIBRARY_CORRUPTIONS))
+        noisy=2, seed=12, corruptions=ALL_CORRUPTIONS))
     for a, b, c in zip(one["shards"], two["shards"], other["shards"], strict=True):
         with h5py.File(tmp_path / "one" / a["file"]) as f, \
                 h5py.File(tmp_path / "two" / b["file"]) as g, \
                 h5py.File(tmp_path / "other" / c["file"]) as h:
-            for name in ("rgb", "noisy", "corruption", "severity"):
+            for name in ("rgb", "noisy", "corruption", "severity", "available"):
                 np.testing.assert_array_equal(f[name][:], g[name][:], err_msg=name)
             assert not np.array_equal(f["rgb"][:], h["rgb"][:])
         assert a["sha256"] == b["sha256"]  # bit-identical shards

@@ -309,3 +309,55 @@ def test_a_killed_corrupt_resumes_byte_for_byte(slow_reference, tmp_path):
     proc.wait()
     assert cli.main([*args, "--out", str(out), "--resume"]) == 0
     assert shas(out) == shas(reference) and not list(out.glob(".*partial"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Training on damaged data: refused up front, or stopped naming shard, frame and camera with
+# the last checkpoint kept; --resume continues once the shard is replaced
+
+TRAIN = ["--model", "mp", "--task", "both", "--width-mult", "0.25", "--feature-channels", "16",
+         "--decoder-channels", "8,8,8,8,8", "--batch-size", "1", "--val-fraction", "0",
+         "--test-fraction", "0", "--device", "cpu", "--workers", "0", "--no-progress"]
+
+
+def test_train_refuses_a_truncated_shard_and_leaves_nothing(copy, tmp_path, capsys):
+    pytest.importorskip("torch")
+    shard = copy / "shard-00001.h5"
+    shard.write_bytes(shard.read_bytes()[: shard.stat().st_size // 2])
+    run = tmp_path / "run"
+    assert cli.main(["train", "--data", str(copy), "--out", str(run), *TRAIN]) == 2
+    line = one_line_error(capsys, "train")
+    assert "shard-00001.h5: cannot be read as HDF5, truncated or damaged" in line
+    assert not run.exists()
+
+
+def test_a_damaged_chunk_stops_training_and_resume_continues(copy, tmp_path, capsys):
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    args = ["train", "--data", str(copy), "--out", str(run), *TRAIN]
+    assert cli.main([*args, "--epochs", "1"]) == 0
+    capsys.readouterr()
+    good = (copy / "shard-00000.h5").read_bytes()
+    _flip_in_rgb_chunk(copy / "shard-00000.h5")
+    last = (run / "last.pt").read_bytes()
+    assert cli.main([*args, "--epochs", "2", "--resume"]) == 2
+    line = one_line_error(capsys, "train")
+    assert "shard-00000.h5: frame 0, camera 0 (rgb) cannot be read, damaged" in line, line
+    assert "epoch 2" in line and "last.pt keeps epoch 1" in line and "--resume" in line
+    assert (run / "last.pt").read_bytes() == last
+    (copy / "shard-00000.h5").write_bytes(good)  # the shard replaced
+    assert cli.main([*args, "--epochs", "2", "--resume"]) == 0
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(ln)["epoch"] for ln in lines] == [1, 2]
+
+
+def test_a_run_that_failed_before_its_first_checkpoint_does_not_block(copy, tmp_path, capsys):
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    args = ["train", "--data", str(copy), "--out", str(run), *TRAIN, "--epochs", "1"]
+    good = (copy / "shard-00000.h5").read_bytes()
+    _flip_in_rgb_chunk(copy / "shard-00000.h5")
+    assert cli.main(args) == 2
+    assert "no checkpoint was written" in one_line_error(capsys, "train")
+    (copy / "shard-00000.h5").write_bytes(good)
+    assert cli.main(args) == 0 and (run / "last.pt").is_file()

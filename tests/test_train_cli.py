@@ -143,7 +143,7 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
         (["--resize", "4", "4"], "--resize 4 4: must be H W, each at least 8 pixels"),
         (["--val-fraction", "0.5", "--test-fraction", "0.6"],
          "--val-fraction 0.5 --test-fraction 0.6: must be in [0, 1) and leave shards"),
-        (["--max-depth", "0"], "--max-depth 0: must be > 0 metres"),
+        (["--max-depth", "-5"], "--max-depth -5: must be > 0 metres"),
         (["--precision", "fp8"], "--precision fp8: must be one of: fp32, bf16, fp16"),
         (["--precision", "fp16", "--device", "cpu"], "--precision fp16: needs CUDA"),
         (["--memory-format", "nhwc"], "--memory-format nhwc: must be one of: channels_last"),

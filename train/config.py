@@ -136,6 +136,7 @@ class TrainConfig:
         val_fraction: share of shards (trajectory segments) held out for validation.
         test_fraction: share of shards held out for testing (never seen in training).
         steps_per_epoch: cap on training steps per epoch (None = the whole split).
+        verify: compare every shard's sha256 with its dataset.json before training.
         progress: show a progress bar per epoch.
         precision: ``fp32``, ``bf16`` (autocast; CPUs and CUDA) or ``fp16`` (autocast and a
             GradScaler; CUDA only). Losses and metrics are computed in float32 always.
@@ -194,6 +195,8 @@ class TrainConfig:
     val_fraction: float = setting(0.2, "share of shards held out for validation", group=_DATA)
     test_fraction: float = setting(0.2, "share of shards held out for testing", group=_DATA)
     steps_per_epoch: int | None = setting(None, "cap on training steps per epoch", group=_DATA)
+    verify: bool = setting(False, "check every shard's sha256 against dataset.json first",
+                           group=_DATA)
     progress: bool = setting(True, "no progress bar (by default one is shown)", group=_DATA,
                             flag="--no-progress")
     precision: str = setting(

@@ -12,7 +12,12 @@ pose        float64  N, 4, 4       camera-to-world, OpenCV axes
 p_ij        float32  N, N, 9       relative pose of the edge i -> j (docs/schema.md, eq. 2)
 adjacency   bool     N, N          ``adjacency[i, j]``: robot i sends to robot j
 noisy       bool     N             camera perturbed in this frame (False in clean datasets)
+corruption  int64    N             code into ``simgen.corrupt.CORRUPTION_NAMES``, 0 = none
+available   bool     N             robot sent data (False: ``dropout``; True when absent)
 ==========  =======  ============  =========================================================
+
+An unavailable robot sends nothing: its outgoing edges are removed from ``adjacency`` (so no
+model receives a message from it), and the loop leaves it out of the loss and the metrics.
 
 Files are opened lazily, in the process that reads (a DataLoader worker), and at most
 :data:`MAX_OPEN_FILES` at a time, so neither pickling to workers nor a larger dataset costs
@@ -34,7 +39,8 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from simgen.errors import DatasetError, UsageError
-from simgen.shards import read_dataset_json, shard_paths
+from simgen.shards import read_dataset_json
+from simgen.verify import check_dataset, remake_command
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
@@ -70,17 +76,65 @@ class DatasetSpec:
     class_names: tuple[str, ...]
 
 
-def open_datasets(directories: list[str] | tuple[str, ...]) -> list[DatasetSpec]:
-    """Read and cross-check the ``dataset.json`` of every directory.
+def damaged_sample(path: Path, f, i: int, error: BaseException) -> DatasetError:
+    """The one-line error of a sample that cannot be read: the shard, frame and camera (found
+    by reading the cameras one at a time), and the remedy."""
+    path = Path(path)
+    try:
+        where = f"frame {int(f['frame'][i])}{_damaged_camera(f, i)}"
+    except (OSError, RuntimeError, KeyError):
+        where = f"frame {i} of the shard"
+    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return DatasetError(f"{path}: {where} cannot be read, damaged ({reason}); replace the shard "
+                        f"(remake it with: {remake_command(path.parent, _meta(path.parent))}), "
+                        "then run the same command with --resume")
+
+
+def _damaged_camera(f, i: int) -> str:
+    """``", camera 2 (rgb)"``: the first image of frame ``i`` that cannot be read."""
+    for name in ("rgb", "depth", "seg"):
+        for camera in range(f[name].shape[1]):
+            try:
+                f[name][i, camera]
+            except (OSError, RuntimeError):
+                return f", camera {camera} ({name})"
+    return ""
+
+
+def _meta(directory: Path) -> dict | None:
+    try:
+        return read_dataset_json(directory)
+    except DatasetError:
+        return None
+
+
+def loader_error(error: BaseException) -> DatasetError | None:
+    """The DatasetError a DataLoader worker raised, as one line (the loader wraps it with the
+    worker's traceback), or None if ``error`` is something else."""
+    if isinstance(error, DatasetError):
+        return error
+    lines = str(error).strip().splitlines()
+    marker = "DatasetError: "
+    found = [ln.split(marker, 1)[1] for ln in lines if marker in ln]
+    return DatasetError(found[-1]) if found else None
+
+
+def open_datasets(directories: list[str] | tuple[str, ...],
+                  verify: bool = False) -> list[DatasetSpec]:
+    """Check (:func:`simgen.verify.check_dataset`) and cross-check every dataset directory.
+
+    Args:
+        directories: the datasets.
+        verify: also compare every shard's sha256 with its ``dataset.json``.
 
     Raises:
-        UsageError: a directory that is not a dataset, or datasets whose class tables or
+        UsageError: a directory that is not a dataset, a damaged or foreign shard (the message
+            names it and the command that remakes it), or datasets whose class tables or
             camera counts differ (they cannot share a model).
     """
     specs = []
     for d in directories:
-        meta = read_dataset_json(d)
-        paths = shard_paths(d)
+        paths, meta = check_dataset(d, verify)
         if not paths:
             raise DatasetError(f"{d}: dataset.json lists no shards")
         specs.append(DatasetSpec(
@@ -167,15 +221,19 @@ def relative_poses(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([T[..., :3, 3], T[..., :3, 0], T[..., :3, 1]], axis=-1)
 
 
-def adjacency(pose: np.ndarray, comm_range: float | None) -> np.ndarray:
-    """Communication graph: every pair of distinct robots, or those within ``comm_range``.
+def adjacency(pose: np.ndarray, comm_range: float | None,
+              available: np.ndarray | None = None) -> np.ndarray:
+    """Communication graph: every pair of distinct robots, or those within ``comm_range``;
+    a robot that is not ``available`` sends nothing.
 
     Args:
         pose: (N, 4, 4) camera-to-world; the distance is between camera centres.
         comm_range: metres, None = fully connected.
+        available: (N,) bool, None = all available.
 
     Returns:
-        (N, N) bool, ``adj[i, j]`` = robot i sends to robot j; no self-loops, symmetric.
+        (N, N) bool, ``adj[i, j]`` = robot i sends to robot j; no self-loops; symmetric when
+        every robot is available, else the rows of the unavailable robots are False.
     """
     n = pose.shape[0]
     adj = ~np.eye(n, dtype=bool)
@@ -183,6 +241,8 @@ def adjacency(pose: np.ndarray, comm_range: float | None) -> np.ndarray:
         centres = pose[:, :3, 3]
         dist = np.linalg.norm(centres[:, None] - centres[None, :], axis=-1)  # (N, N) metres
         adj &= dist < comm_range
+    if available is not None:
+        adj &= np.asarray(available, dtype=bool)[:, None]  # rows: senders
     return adj
 
 
@@ -262,11 +322,18 @@ class FrameDataset(Dataset):
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         path, i = self.index[k]
         f = self._file(path)
-        rgb = torch.from_numpy(f["rgb"][i])  # (N, H, W, 3) uint8
-        depth = torch.from_numpy(f["depth"][i])  # (N, H, W) float32 metres
-        seg = torch.from_numpy(f["seg"][i].astype(np.int64))  # (N, H, W)
-        pose = f["pose"][i]  # (N, 4, 4) float64
-        noisy = f["noisy"][i] if "noisy" in f else np.zeros(pose.shape[0], dtype=bool)
+        try:
+            arrays = {name: f[name][i] for name in ("rgb", "depth", "seg", "pose")}
+        except (OSError, RuntimeError) as e:  # a damaged compressed chunk
+            raise damaged_sample(path, f, i, e) from None
+        rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8
+        depth = torch.from_numpy(arrays["depth"])  # (N, H, W) float32 metres
+        seg = torch.from_numpy(arrays["seg"].astype(np.int64))  # (N, H, W)
+        pose = arrays["pose"]  # (N, 4, 4) float64
+        n = pose.shape[0]
+        noisy = f["noisy"][i] if "noisy" in f else np.zeros(n, dtype=bool)
+        codes = f["corruption"][i] if "corruption" in f else np.zeros(n, dtype=np.uint8)
+        available = f["available"][i] if "available" in f else np.ones(n, dtype=bool)
         image = rgb.permute(0, 3, 1, 2).float() / 255.0  # (N, 3, H, W) in [0, 1]
         if tuple(image.shape[-2:]) != self.size:
             image = F.interpolate(image, size=self.size, mode="bilinear", align_corners=False,
@@ -282,8 +349,10 @@ class FrameDataset(Dataset):
             "seg": seg.contiguous(),
             "pose": torch.from_numpy(pose),
             "p_ij": torch.from_numpy(relative_poses(pose).astype(np.float32)),
-            "adjacency": torch.from_numpy(adjacency(pose, self.comm_range)),
+            "adjacency": torch.from_numpy(adjacency(pose, self.comm_range, available)),
             "noisy": torch.from_numpy(np.asarray(noisy, dtype=bool)),
+            "corruption": torch.from_numpy(np.asarray(codes, dtype=np.int64)),
+            "available": torch.from_numpy(np.asarray(available, dtype=bool)),
         }
 
 

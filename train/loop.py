@@ -26,7 +26,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
-from simgen.errors import UsageError
+from simgen.errors import DatasetError, UsageError
 from train.checkpoint import (
     clear_out,
     json_safe,
@@ -38,7 +38,7 @@ from train.checkpoint import (
     save_atomic,
 )
 from train.config import SELECT_LOWER_IS_BETTER, TrainConfig
-from train.data import FrameDataset, denormalize, open_datasets
+from train.data import FrameDataset, denormalize, loader_error, open_datasets
 from train.data import native_size as _native_size
 from train.device import (
     autocast,
@@ -58,9 +58,9 @@ from train.schedule import lr_factor
 
 #: Steps between host syncs of the training loss (NaN check, running mean, progress bar).
 SYNC_EVERY = 10
-#: What a training step reads from a sample; evaluation also needs the noise flags.
-TRAIN_KEYS = ("image", "p_ij", "adjacency", "depth", "seg")
-EVAL_KEYS = (*TRAIN_KEYS, "noisy")
+#: What a training step reads from a sample; evaluation also needs the noise flags and codes.
+TRAIN_KEYS = ("image", "p_ij", "adjacency", "depth", "seg", "available")
+EVAL_KEYS = (*TRAIN_KEYS, "noisy", "corruption")
 
 
 class TrainingError(UsageError):
@@ -73,7 +73,7 @@ class TrainingError(UsageError):
 
 def complete_config(config: TrainConfig) -> tuple[TrainConfig, list]:
     """Fill in what the data decides (image size, classes, cameras) and the default ``out``."""
-    specs = open_datasets(config.data)
+    specs = open_datasets(config.data, config.verify)
     size = config.resize or _native_size(specs)
     out = config.out or str(Path("runs") / f"{config.model}-{config.task}")
     done = config.replace(image_size=size, num_classes=len(specs[0].class_names),
@@ -90,10 +90,16 @@ def make_loader(dataset, batch_size: int, workers: int, device: torch.device,
     )
 
 
+#: Keys that stay on the host: the loop branches on them (a device tensor would cost a sync).
+HOST_KEYS = ("available",)
+
+
 def to_device(batch: dict[str, torch.Tensor], device: torch.device,
               keys: Sequence[str]) -> dict[str, torch.Tensor]:
-    """The ``keys`` of a batch on ``device``, asynchronously from pinned memory."""
-    return {k: batch[k].to(device, non_blocking=True) for k in keys}
+    """The ``keys`` of a batch on ``device``, asynchronously from pinned memory (those of
+    :data:`HOST_KEYS` stay where they are); a key the batch lacks is skipped."""
+    return {k: batch[k] if k in HOST_KEYS else batch[k].to(device, non_blocking=True)
+            for k in keys if k in batch}
 
 
 def forward(net: torch.nn.Module, batch: dict[str, torch.Tensor], device: torch.device,
@@ -103,9 +109,35 @@ def forward(net: torch.nn.Module, batch: dict[str, torch.Tensor], device: torch.
         return net(batch["image"], batch["p_ij"], batch["adjacency"])
 
 
+def available_only(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]
+                   ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """Outputs and batch restricted to the available robots, as one frame of M robots.
+
+    A robot that sent nothing (``available`` False, the ``dropout`` failure) has no image to
+    be judged on: it leaves the loss (the losses are means over robots, so the mean is then
+    over the M available robots of the batch).
+
+    Shapes:
+        out / batch tensors (B, N, ...) -> (1, M, ...); unchanged when all are available.
+    """
+    available = batch.get("available")
+    if available is None or bool(available.all()):
+        return out, batch
+    keep = available.bool()  # (B, N), on the host
+
+    def pick(t: torch.Tensor) -> torch.Tensor:
+        return t[keep.to(t.device)][None]  # (1, M, ...)
+
+    return ({k: pick(v) for k, v in out.items()},
+            {k: pick(batch[k]) for k in ("image", "depth", "seg") if k in batch})
+
+
 def loss_of(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor],
             config: TrainConfig) -> torch.Tensor:
-    """The training loss (float32) of a batch."""
+    """The training loss (float32) of a batch, over its available robots."""
+    out, batch = available_only(out, batch)
+    if batch["image"].shape[1] == 0:  # nobody sent anything: no loss, a zero with a graph
+        return sum(v.sum() for v in out.values()) * 0.0
     rgb = denormalize(batch["image"]) if config.smooth_weight and "depth" in out else None
     return total_loss(out, batch, rgb, config.smooth_weight, config.depth_scale,
                       config.max_depth)["loss"]
@@ -332,16 +364,24 @@ def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
                    disable=not (config.progress and rank == 0), file=sys.stderr)
         kept = (f"{out}/last.pt keeps epoch {epoch - 1}" if epoch > 1
                 else "no checkpoint was written")
-        stats = train_one_epoch(net, loader, optimizer, scaler, config, device, epoch, steps,
-                                world, bar, kept)
-        bar.close()
+        try:
+            stats = train_one_epoch(net, loader, optimizer, scaler, config, device, epoch,
+                                    steps, world, bar, kept)
+            bar.close()
+            val = None
+            if val_loader is not None:
+                acc = run_evaluation(model, val_loader, config, device, eval_precision)
+                val = _val_record(acc, class_names)
+        except Exception as e:  # a damaged chunk: one line, the last checkpoint stays
+            bar.close()
+            damaged = loader_error(e)
+            if damaged is None:
+                raise
+            raise DatasetError(f"{damaged} (epoch {epoch}; {kept})") from None
         train_seconds = time.perf_counter() - t0
         record: dict[str, Any] = {"epoch": epoch,
                                   "train_loss": stats.loss_sum / max(stats.frames, 1)}
-        val = None
-        if val_loader is not None:
-            acc = run_evaluation(model, val_loader, config, device, eval_precision)
-            val = _val_record(acc, class_names)
+        if val is not None:
             record.update(val)
         score = record.get(metric)
         improved = _improves(score, best, metric)
@@ -401,7 +441,10 @@ def evaluate(
         ``{abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3, images, uncapped}`` (depth models;
         ground truth beyond ``max_depth`` metres left out, ``uncapped`` the same errors without
         the cap) and ``{miou, per_class_iou, pixels}`` (segmentation models) at the top level
-        for all cameras, the same under ``"noisy"`` and ``"clean"``, plus ``loss``,
+        for all cameras, the same under ``"noisy"`` and ``"clean"``, per corruption kind
+        under ``"by_kind"`` (``{name: {"frames", "cameras", "others"}}``: the cameras the kind
+        hit, and the unperturbed cameras of the frames it hit; failures included), the
+        number of ``"unavailable"`` camera-images left out (``dropout``), plus ``loss``,
         ``frames``, ``max_depth``, ``precision``, ``checkpoint``, ``data``, ``split``,
         ``model``, ``task``, ``epoch``. NaN (no image in a group, or a class absent) is None.
 
@@ -418,6 +461,8 @@ def evaluate(
     result: dict[str, Any] = acc.result("all", names)
     for g in ("noisy", "clean"):
         result[g] = acc.result(g, names)
+    result["by_kind"] = acc.by_kind(names)
+    result["unavailable"] = acc.unavailable
     result.update({
         "loss": acc.loss_sum / max(acc.frames, 1), "frames": acc.frames,
         "max_depth": config.max_depth, "precision": precision,

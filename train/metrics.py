@@ -16,13 +16,23 @@ from typing import Any
 import torch
 import torch.distributed as dist
 
+from simgen.corrupt.settings import CORRUPTION_NAMES
 from train.losses import IGNORE_INDEX, valid_depth
 
 DEPTH_KEYS: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 #: Predictions are clamped up to this many metres so the log and the ratios stay finite.
 MIN_DEPTH = 1e-3
-#: Camera groups of :class:`GroupMetrics`: every camera, the perturbed ones, the others.
+#: Camera groups of :class:`GroupMetrics`: every camera, the perturbed ones, the others
+#: (available cameras only: a robot that sent nothing is never scored).
 GROUPS: tuple[str, ...] = ("all", "noisy", "clean")
+#: Per corruption kind (code into ``simgen.corrupt.CORRUPTION_NAMES``, fixed across datasets):
+#: the cameras hit by it, and the unperturbed cameras of the frames it hit.
+KIND_PARTS: tuple[str, ...] = ("cameras", "others")
+
+
+def kind_group(code: int, part: str) -> str:
+    """The :class:`GroupMetrics` group of corruption ``code``'s ``part`` (KIND_PARTS)."""
+    return f"{CORRUPTION_NAMES[code]}/{part}"
 
 
 def image_errors(
@@ -157,7 +167,11 @@ class ConfusionMatrix:
 
 class GroupMetrics:
     """Depth errors (capped, and uncapped beside them) and a confusion matrix for all cameras,
-    noisy ones and clean ones, plus the mean loss.
+    noisy ones and clean ones, plus the mean loss; and the same per corruption kind, for the
+    cameras it hit and for the unperturbed cameras of the frames it hit (:func:`kind_group`).
+
+    Unavailable cameras (``available`` False: the robot sent nothing) are left out of every
+    group and counted in ``unavailable``.
 
     Args:
         tasks: the model's heads.
@@ -169,16 +183,42 @@ class GroupMetrics:
                  max_depth: float | None = None) -> None:
         self.tasks = tasks
         self.max_depth = max_depth
-        self.depth = {g: DepthErrors(max_depth) for g in GROUPS}
-        self.uncapped = {g: DepthErrors() for g in GROUPS}
-        self.conf = {g: ConfusionMatrix(num_classes) for g in GROUPS}
+        # Every group exists on every process (DDP sums them by name), fixed by the code list.
+        self.groups: tuple[str, ...] = GROUPS + tuple(
+            kind_group(code, part) for code in range(1, len(CORRUPTION_NAMES))
+            for part in KIND_PARTS)
+        self.depth = {g: DepthErrors(max_depth) for g in self.groups}
+        self.uncapped = {g: DepthErrors() for g in self.groups}
+        self.conf = {g: ConfusionMatrix(num_classes) for g in self.groups}
+        #: frames each corruption code appeared in (index = code)
+        self.kind_frames = torch.zeros(len(CORRUPTION_NAMES), dtype=torch.int64)
+        self.unavailable = 0
         self.loss_sum = 0.0
         self.frames = 0
 
+    def _masks(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """group -> (B*N,) bool mask of the camera images it scores in this batch."""
+        noisy = batch["noisy"].cpu()  # (B, N)
+        available = batch["available"].cpu().bool() if "available" in batch \
+            else torch.ones_like(noisy)
+        self.unavailable += int((~available).sum())
+        masks = {"all": available, "noisy": noisy & available, "clean": ~noisy & available}
+        if "corruption" in batch:
+            codes = batch["corruption"].cpu().long()  # (B, N)
+            for code in codes.unique().tolist():
+                if code == 0 or code >= len(CORRUPTION_NAMES):
+                    continue
+                hit = codes == code  # (B, N)
+                frames = hit.any(dim=1, keepdim=True)  # (B, 1)
+                self.kind_frames[code] += int(frames.sum())
+                masks[kind_group(code, "cameras")] = hit & available
+                masks[kind_group(code, "others")] = frames & ~noisy & available
+        return {g: m.flatten() for g, m in masks.items()}
+
     def update(self, out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> None:
-        """Add a batch: ``out`` of the model, ``batch`` with depth, seg and noisy (B, N)."""
-        noisy = batch["noisy"].cpu().flatten()  # (B*N,)
-        masks = {"all": torch.ones_like(noisy), "noisy": noisy, "clean": ~noisy}
+        """Add a batch: ``out`` of the model, ``batch`` with depth, seg and noisy (B, N), and
+        optionally ``available`` and ``corruption`` (B, N)."""
+        masks = self._masks(batch)
         if "depth" in out:
             pred, gt = out["depth"].cpu().flatten(0, 1), batch["depth"].cpu().flatten(0, 1)
             for errors, acc in ((image_errors(pred, gt, self.max_depth), self.depth),
@@ -195,15 +235,17 @@ class GroupMetrics:
         """Sum the accumulators over DDP processes (no-op without a process group)."""
         if not (dist.is_available() and dist.is_initialized()):
             return
-        for g in GROUPS:
+        for g in self.groups:
             for d in (self.depth[g], self.uncapped[g]):
                 t = torch.cat([d.sums, torch.tensor([float(d.count)], dtype=torch.float64)])
                 dist.all_reduce(t)
                 d.sums, d.count = t[:-1], int(t[-1].item())
             dist.all_reduce(self.conf[g].mat)
-        t = torch.tensor([self.loss_sum, float(self.frames)], dtype=torch.float64)
+        dist.all_reduce(self.kind_frames)
+        t = torch.tensor([self.loss_sum, float(self.frames), float(self.unavailable)],
+                         dtype=torch.float64)
         dist.all_reduce(t)
-        self.loss_sum, self.frames = float(t[0]), int(t[1])
+        self.loss_sum, self.frames, self.unavailable = float(t[0]), int(t[1]), int(t[2])
 
     def result(self, group: str, class_names: Sequence[str]) -> dict[str, Any]:
         """Metrics of one group: depth errors (and ``uncapped`` ones) and/or ``miou``,
@@ -220,3 +262,15 @@ class GroupMetrics:
             out["per_class_iou"] = dict(zip(class_names, c.iou().tolist(), strict=True))
             out["pixels"] = int(c.mat.sum())
         return out
+
+    def by_kind(self, class_names: Sequence[str]) -> dict[str, dict[str, Any]]:
+        """Per corruption kind seen: ``{name: {"frames", "cameras": result, "others":
+        result}}`` (a ``dropout``'s ``cameras`` is empty: those robots are not scored)."""
+        return {
+            CORRUPTION_NAMES[code]: {
+                "frames": int(self.kind_frames[code]),
+                **{part: self.result(kind_group(code, part), class_names)
+                   for part in KIND_PARTS},
+            }
+            for code in range(1, len(CORRUPTION_NAMES)) if self.kind_frames[code] > 0
+        }

@@ -11,10 +11,14 @@ from simgen.corrupt.settings import (
     AIRSIM_CORRUPTION,
     AIRSIM_NOISE_STD,
     AIRSIM_P,
+    DEPTH_CORRUPTIONS,
+    FAILURES,
+    FAMILIES,
     LIBRARY_CORRUPTIONS,
     LIST_NOTES,
     MODES,
     PAPER_CORRUPTIONS,
+    SENSOR_CORRUPTIONS,
     CorruptSettings,
 )
 from simgen.errors import UsageError
@@ -24,6 +28,14 @@ from simgen.shards import (
 
 # ---------------------------------------------------------------------------------------------
 # Command line
+
+#: Words ``--corruptions`` expands to a family (``all`` stays imagecorruptions' 19, as before).
+FAMILY_WORDS: dict[str, tuple[str, ...]] = {
+    "all": LIBRARY_CORRUPTIONS,
+    "3d": DEPTH_CORRUPTIONS,
+    "sensor": SENSOR_CORRUPTIONS,
+    "failures": FAILURES,
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
                         "(first-n) or DIR-airsim-map")
     parser.add_argument("--corruptions", default=",".join(PAPER_CORRUPTIONS), metavar="A,B,...",
-                        help="first-n: corruptions to draw from per image, or 'all' (--list)")
+                        help="first-n: corruptions to draw from per image; families: 'all' "
+                             "(imagecorruptions' 19), '3d', 'sensor', 'failures' (--list)")
     parser.add_argument("--severity", default="random", metavar="1..5|random",
                         help="first-n: fixed severity, or uniform 1..5 per image")
     parser.add_argument("--mode", default="first-n", choices=MODES,
@@ -56,14 +69,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def list_text() -> str:
-    """What ``simgen corrupt --list`` prints."""
-    width = max(map(len, LIBRARY_CORRUPTIONS)) + 2
-    lines = [f"imagecorruptions {compat.LIBRARY_VERSION} corruptions, severity 1..5 "
-             "(* = default: the paper's six):"]
-    for name in LIBRARY_CORRUPTIONS:
-        mark = "*" if name in PAPER_CORRUPTIONS else " "
-        note = LIST_NOTES.get(name, "")
-        lines.append(f"  {mark} {name:<{width}}{note}".rstrip())
+    """What ``simgen corrupt --list`` prints: each family, then airsim-map's."""
+    width = max(len(name) for _, names in FAMILIES for name in names) + 2
+    words = {names: word for word, names in FAMILY_WORDS.items()}
+    lines = [f"corruptions, severity 1..5 (* = default: the paper's six; imagecorruptions "
+             f"{compat.LIBRARY_VERSION}):"]
+    for family, names in FAMILIES:
+        lines.append(f"{family} (--corruptions {words[names]}):")
+        for name in names:
+            mark = "*" if name in PAPER_CORRUPTIONS else " "
+            note = LIST_NOTES.get(name, "")
+            lines.append(f"  {mark} {name:<{width}}{note}".rstrip())
     lines.append(
         f"--mode airsim-map: {AIRSIM_CORRUPTION}: Gaussian blur (random odd kernel 1..99 px) "
         f"+ Gaussian noise (sigma {AIRSIM_NOISE_STD[0]:g}..{AIRSIM_NOISE_STD[1]:g} grey levels)"
@@ -74,8 +90,7 @@ def list_text() -> str:
 def settings_from_args(args: argparse.Namespace) -> CorruptSettings:
     """:class:`CorruptSettings` from parsed arguments (raises UsageError on bad values)."""
     names = [n.strip() for n in args.corruptions.split(",") if n.strip()]
-    if names == ["all"]:
-        names = list(LIBRARY_CORRUPTIONS)
+    names = [m for n in names for m in FAMILY_WORDS.get(n, (n,))]
     if args.severity == "random":
         severity = None
     else:

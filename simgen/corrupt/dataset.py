@@ -18,9 +18,12 @@ import numpy as np
 from tqdm import tqdm
 
 from simgen import _imagecorruptions_compat as compat
-from simgen.corrupt.image import apply_plan, plan_frame
+from simgen.corrupt.depth import CameraContext
+from simgen.corrupt.failures import frozen_source
+from simgen.corrupt.image import NEEDS_CONTEXT, UNAVAILABLE, CameraPlan, apply_plan, plan_frame
 from simgen.corrupt.settings import (
     CORRUPTION_NAMES,
+    LIBRARY_CORRUPTIONS,
     MIN_IMAGE_SIDE,
     CorruptSettings,
 )
@@ -63,6 +66,7 @@ class _FrameTask(NamedTuple):
 class _FrameResult(NamedTuple):
     codes: np.ndarray  # (N,) uint8
     severities: np.ndarray  # (N,) uint8
+    available: np.ndarray  # (N,) bool: False where the robot sends nothing (dropout)
     # camera -> corrupted image: (H, W, 3) uint8, or its chunk already compressed as the
     # shard's filters would (workers compress, so the writing process only copies bytes)
     images: dict[int, np.ndarray | bytes]
@@ -87,19 +91,52 @@ def _close_inputs() -> None:
         _INPUTS.popitem()[1].close()
 
 
+def camera_motion(pose: h5py.Dataset | np.ndarray, local_frame: int, camera: int) -> np.ndarray:
+    """(4, 4) this frame's camera frame -> the previous frame's: ``inv(pose[f-1]) @ pose[f]``.
+
+    A shard's frame 0 has no previous frame in the shard; the motion is taken as constant and
+    the next step's is used (``inv(pose[0]) @ pose[1]``); a one-frame shard gets the identity.
+    """
+    frames = pose.shape[0]
+    if local_frame > 0:
+        before, after = local_frame - 1, local_frame
+    elif frames > 1:
+        before, after = 0, 1
+    else:
+        return np.eye(4)
+    return np.linalg.inv(pose[before, camera]) @ pose[after, camera]
+
+
+def _context(f: h5py.File, local_frame: int, camera: int, plan: CameraPlan) -> CameraContext:
+    """What a :data:`NEEDS_CONTEXT` corruption of (frame, camera) reads from the clean shard."""
+    past = None
+    if CORRUPTION_NAMES[plan.code] == "frozen":
+        past = f["rgb"][frozen_source(local_frame, plan.severity), camera]
+        return CameraContext(np.zeros(0, np.float32), np.eye(3), np.eye(4), past)
+    return CameraContext(f["depth"][local_frame, camera], f["K"][camera],
+                         camera_motion(f["pose"], local_frame, camera), past)
+
+
 def _corrupt_frame(task: _FrameTask) -> _FrameResult:
     """Plan one frame and corrupt its perturbed cameras (reads the clean shard)."""
     plans = plan_frame(task.settings, task.shard_index, task.frame, task.num_cameras)
-    rgb = _open_input(task.path)["rgb"]
+    f = _open_input(task.path)
+    rgb = f["rgb"]
     encode = encode_chunk if has_standard_image_layout(rgb) else (lambda image: image)
-    images = {
-        camera: encode(apply_plan(rgb[task.local_frame, camera], plan))
-        for camera, plan in enumerate(plans)
-        if plan.code
-    }
+    images = {}
+    for camera, plan in enumerate(plans):
+        if not plan.code:
+            continue
+        image = rgb[task.local_frame, camera]
+        if CORRUPTION_NAMES[plan.code] in NEEDS_CONTEXT:
+            out = apply_plan(image, plan, _context(f, task.local_frame, camera, plan))
+        else:
+            out = apply_plan(image, plan)
+        images[camera] = encode(out)
     return _FrameResult(
         np.array([p.code for p in plans], dtype=np.uint8),
         np.array([p.severity for p in plans], dtype=np.uint8),
+        np.array([CORRUPTION_NAMES[p.code] not in UNAVAILABLE for p in plans], dtype=bool),
         images,
     )
 
@@ -195,6 +232,7 @@ class _CorruptedShardWriter:
         # (F, N) codes and severities, kept here and written once on finalize
         self._codes = np.zeros((frames, cameras), dtype=np.uint8)
         self._severity = np.zeros((frames, cameras), dtype=np.uint8)
+        self._available = np.ones((frames, cameras), dtype=bool)
         self._written = np.zeros(frames, dtype=bool)
         self._raw_chunks = src["rgb"].chunks == (1, 1, *src["rgb"].shape[2:])
 
@@ -216,6 +254,7 @@ class _CorruptedShardWriter:
                 self._rgb[frame, camera] = src_rgb[frame, camera]
         self._codes[frame] = result.codes
         self._severity[frame] = result.severities
+        self._available[frame] = result.available
         self._written[frame] = True
         self._guard.check(self._expected, _REMEDY)
 
@@ -225,7 +264,7 @@ class _CorruptedShardWriter:
             missing = np.flatnonzero(~self._written)
             raise RuntimeError(f"{self.path.name}: frames {missing.tolist()} not written")
         for name, values in (("noisy", self._codes > 0), ("corruption", self._codes),
-                             ("severity", self._severity)):
+                             ("severity", self._severity), ("available", self._available)):
             self._dst.create_dataset(name, data=values, track_times=False)  # no timestamps
         self._close()
         self._guard.check(self._expected, _REMEDY)
@@ -424,7 +463,8 @@ def corrupt_dataset(
                   f"the corrupted copy of {len(todo)} shard(s)")
     num_cameras = int(meta["num_cameras"])
     noisy_cameras = settings.noisy_cameras(num_cameras)
-    if settings.mode == "first-n" and noisy_cameras:
+    if settings.mode == "first-n" and noisy_cameras \
+            and any(name in LIBRARY_CORRUPTIONS for name in settings.corruptions):
         try:  # whoever corrupts imports it on first use; here only whether it is there
             compat.check_installed()
         except compat.LibraryMissingError as e:

@@ -9,18 +9,28 @@ from typing import NamedTuple
 import numpy as np
 
 from simgen import _imagecorruptions_compat as compat
+from simgen.corrupt import depth as depth_aware
+from simgen.corrupt import failures, sensor
+from simgen.corrupt.depth import CameraContext
 from simgen.corrupt.settings import (
     AIRSIM_CORRUPTION,
     AIRSIM_KERNEL_SIZES,
     AIRSIM_NOISE_STD,
+    ALL_CORRUPTIONS,
     CORRUPTION_CODE,
     CORRUPTION_NAMES,
-    LIBRARY_CORRUPTIONS,
+    DEPTH_CORRUPTIONS,
     MIN_IMAGE_SIDE,
+    OWN_CORRUPTIONS,
     SEVERITIES,
     WHOLE_FRAME,
     CorruptSettings,
 )
+
+#: simgen's own corruptions that need more than the image (a :class:`CameraContext`).
+NEEDS_CONTEXT: frozenset[str] = frozenset((*DEPTH_CORRUPTIONS, "frozen"))
+#: Cameras whose robot sends nothing (``available`` False).
+UNAVAILABLE: frozenset[str] = frozenset(("dropout",))
 
 # ---------------------------------------------------------------------------------------------
 # One image
@@ -50,18 +60,22 @@ def corrupt_image(
     name: str,
     severity: int,
     rng: np.random.Generator | np.random.RandomState,
+    context: CameraContext | None = None,
 ) -> np.ndarray:
-    """Apply one imagecorruptions corruption, drawing only from ``rng``.
+    """Apply one corruption, drawing only from ``rng``.
 
     Args:
         image: (H, W, 3) uint8 RGB, H and W >= 32.
-        name: one of :data:`LIBRARY_CORRUPTIONS`.
+        name: one of :data:`ALL_CORRUPTIONS` (imagecorruptions' or simgen's own).
         severity: 1..5.
         rng: a Generator (a RandomState is seeded from it), or a RandomState the library draws
             from directly: ``np.random.RandomState(s)`` gives what ``np.random.seed(s)``
             followed by ``imagecorruptions.corrupt`` gave on its original stack. Not used
             (nor drawn from) by the corruptions that draw nothing
             (:data:`~simgen._imagecorruptions_compat.DRAWS_NOTHING`, e.g. pixelate).
+            simgen's own corruptions take a Generator.
+        context: depth, K, motion and the past image: required by the depth-aware
+            corruptions and ``frozen`` (:data:`NEEDS_CONTEXT`), unused by the others.
 
     Returns:
         (H, W, 3) uint8, the corrupted image. numpy's global random state is not touched.
@@ -74,10 +88,15 @@ def corrupt_image(
             f"image: {image.shape[0]}x{image.shape[1]}; imagecorruptions needs at least "
             f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE}"
         )
-    if name not in LIBRARY_CORRUPTIONS:
-        raise ValueError(f"unknown corruption {name!r}; valid: {', '.join(LIBRARY_CORRUPTIONS)}")
+    if name not in ALL_CORRUPTIONS:
+        raise ValueError(f"unknown corruption {name!r}; valid: {', '.join(ALL_CORRUPTIONS)}")
     if severity not in SEVERITIES:
         raise ValueError(f"severity {severity}: must be 1..5")
+    if name in OWN_CORRUPTIONS:
+        if isinstance(rng, np.random.RandomState):
+            raise ValueError(f"{name}: pass a numpy Generator (simgen's own corruptions "
+                             "draw from one), not a RandomState")
+        return corrupt_own(image, name, severity, rng, context)
     if name in compat.DRAWS_NOTHING:  # nothing to seed (and ``rng`` is not drawn from)
         state = compat.NO_RANDOMNESS
     elif isinstance(rng, np.random.RandomState):
@@ -87,6 +106,40 @@ def corrupt_image(
     if name == "glass_blur":
         return compat.glass_blur(image, severity, state)
     return compat.corrupt(image, name, severity, state)
+
+
+def corrupt_own(image: np.ndarray, name: str, severity: int, rng: np.random.Generator,
+                context: CameraContext | None = None) -> np.ndarray:
+    """One of simgen's own corruptions (:data:`OWN_CORRUPTIONS`), (H, W, 3) uint8 both.
+
+    Raises:
+        ValueError: a corruption of :data:`NEEDS_CONTEXT` without ``context`` (or, for
+            ``frozen``, without ``context.past``).
+    """
+    if name in NEEDS_CONTEXT and (context is None or (name == "frozen" and context.past is None)):
+        what = "the past image (context.past)" if name == "frozen" else "depth, K and motion"
+        raise ValueError(f"{name} needs {what}: pass a CameraContext")
+    if name == "fog_3d":
+        return depth_aware.fog_3d(image, severity, rng, context)
+    if name == "near_focus":
+        return depth_aware.near_focus(image, severity, rng, context)
+    if name == "far_focus":
+        return depth_aware.far_focus(image, severity, rng, context)
+    if name == "motion_blur_3d":
+        return depth_aware.motion_blur_3d(image, severity, rng, context)
+    if name == "low_light":
+        return sensor.low_light(image, severity, rng)
+    if name == "iso_noise":
+        return sensor.iso_noise(image, severity, rng)
+    if name == "color_quant":
+        return sensor.color_quant(image, severity)
+    if name == "occlusion":
+        return failures.occlusion(image, severity, rng)
+    if name == "frozen":
+        return np.array(context.past, dtype=np.uint8, copy=True)
+    if name in ("blackout", "dropout"):
+        return failures.blackout(image)
+    raise ValueError(f"unknown corruption {name!r}; valid: {', '.join(OWN_CORRUPTIONS)}")
 
 
 def airsim_map_corruption(image: np.ndarray, kernel: int, rng: np.random.Generator) -> np.ndarray:
@@ -190,13 +243,21 @@ def plan_frame(
     return plans
 
 
-def apply_plan(image: np.ndarray, plan: CameraPlan) -> np.ndarray:
-    """The image of one camera after its :class:`CameraPlan` ((H, W, 3) uint8 both)."""
+def apply_plan(image: np.ndarray, plan: CameraPlan,
+               context: CameraContext | None = None) -> np.ndarray:
+    """The image of one camera after its :class:`CameraPlan` ((H, W, 3) uint8 both).
+
+    ``context`` is needed by the plans of :data:`NEEDS_CONTEXT` corruptions only; simgen's own
+    corruptions draw from ``default_rng(plan.noise)``.
+    """
     if plan.code == 0:
         return image
     if plan.code == CORRUPTION_CODE[AIRSIM_CORRUPTION]:
         return airsim_map_corruption(image, plan.kernel, np.random.default_rng(plan.noise))
     name = CORRUPTION_NAMES[plan.code]
+    if name in OWN_CORRUPTIONS:
+        return corrupt_own(image, name, plan.severity, np.random.default_rng(plan.noise),
+                           context)
     state = compat.NO_RANDOMNESS if name in compat.DRAWS_NOTHING else _legacy_state(plan.noise)
     return corrupt_image(image, name, plan.severity, state)
 

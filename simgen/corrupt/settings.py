@@ -24,9 +24,29 @@ PAPER_CORRUPTIONS: tuple[str, ...] = (
     "motion_blur", "gaussian_noise", "shot_noise", "impulse_noise", "snow", "jpeg_compression",
 )
 AIRSIM_CORRUPTION = "airsim_blur_noise"
+#: Depth-aware corruptions (after 3D Common Corruptions, Kar et al., CVPR 2022): they read the
+#: clean shard's depth, K and poses (:mod:`simgen.corrupt.depth`).
+DEPTH_CORRUPTIONS: tuple[str, ...] = ("fog_3d", "near_focus", "far_focus", "motion_blur_3d")
+#: 3DCC's 2-D sensor corruptions (:mod:`simgen.corrupt.sensor`).
+SENSOR_CORRUPTIONS: tuple[str, ...] = ("low_light", "iso_noise", "color_quant")
+#: Camera failures (:mod:`simgen.corrupt.failures`); ``dropout`` also clears ``available``.
+FAILURES: tuple[str, ...] = ("blackout", "frozen", "occlusion", "dropout")
+#: Corruptions simgen implements itself (no imagecorruptions needed).
+OWN_CORRUPTIONS: tuple[str, ...] = DEPTH_CORRUPTIONS + SENSOR_CORRUPTIONS + FAILURES
+#: Every name ``--corruptions`` takes (first-n mode).
+ALL_CORRUPTIONS: tuple[str, ...] = LIBRARY_CORRUPTIONS + OWN_CORRUPTIONS
+#: ``--list``'s families, in order.
+FAMILIES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("imagecorruptions (Hendrycks & Dietterich, ICLR 2019)", LIBRARY_CORRUPTIONS),
+    ("depth-aware (3D Common Corruptions; read depth, K, poses)", DEPTH_CORRUPTIONS),
+    ("sensor (3D Common Corruptions' 2-D ones)", SENSOR_CORRUPTIONS),
+    ("camera failures", FAILURES),
+)
 #: Codes of the ``corruption`` dataset: index into this list (attr ``corruption_names``).
-#: Fixed across datasets, so codes from different corrupted datasets compare directly.
-CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION)
+#: Fixed across datasets, so codes from different corrupted datasets compare directly; new
+#: names are only ever added at the end.
+CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION,
+                                     *OWN_CORRUPTIONS)
 CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_NAMES)}
 
 MODES: tuple[str, ...] = ("first-n", "airsim-map")
@@ -52,6 +72,17 @@ LIST_NOTES: dict[str, str] = {
         "(same random draws), about 20 ms"
     ),
     "zoom_blur": "the slowest of the rest: about 0.1 s per 240x320 image",
+    "fog_3d": "I = I0 t + A (1 - t), t = exp(-beta * ray distance); visibility 1000..100 m",
+    "near_focus": "thin-lens defocus, focal plane near (5-20th depth percentile)",
+    "far_focus": "thin-lens defocus, focal plane far (80-95th depth percentile)",
+    "motion_blur_3d": "the camera's own motion between frames, reprojected with depth",
+    "low_light": "exposure cut 2..20x, then photon shot + read noise",
+    "iso_noise": "high-ISO shot + per-channel read noise",
+    "color_quant": "5..1 bits per channel",
+    "blackout": "dead sensor: a black image",
+    "frozen": "the frame 1, 2, 4, 8 or 16 steps earlier, repeated",
+    "occlusion": "lens dirt, a water drop or the drone's propeller over 5..45 % of the view",
+    "dropout": "the robot sends nothing: available = False (rgb stored black)",
 }
 
 
@@ -89,11 +120,11 @@ class CorruptSettings:
         object.__setattr__(self, "corruptions", tuple(dict.fromkeys(self.corruptions)))
         if not self.corruptions:
             raise UsageError("--corruptions: empty; name at least one (simgen corrupt --list)")
-        unknown = [name for name in self.corruptions if name not in LIBRARY_CORRUPTIONS]
+        unknown = [name for name in self.corruptions if name not in ALL_CORRUPTIONS]
         if unknown:
             raise UsageError(
                 f"--corruptions: unknown corruption {', '.join(map(repr, unknown))}; valid: "
-                f"{', '.join(LIBRARY_CORRUPTIONS)} (simgen corrupt --list describes them)"
+                f"{', '.join(ALL_CORRUPTIONS)} (simgen corrupt --list describes them)"
             )
         if self.severity is not None and self.severity not in SEVERITIES:
             raise UsageError(f"--severity {self.severity}: must be 1..5 or 'random'")
