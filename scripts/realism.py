@@ -3,7 +3,8 @@ formations, then weathers and times of day; prints each panel's luminance statis
 JSON object on its last line (mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and
 the share of clipped pixels), so a look can be judged neither washed out nor crushed.
 
-Usage: ``python scripts/realism.py [--frame 40] [--height 480 --width 640] [--out docs/realism.png]``
+Usage: ``python scripts/realism.py [--frame 40] [--height 480 --width 640]
+[--out docs/realism.png]``
 """
 
 from __future__ import annotations
