@@ -361,3 +361,24 @@ def test_a_run_that_failed_before_its_first_checkpoint_does_not_block(copy, tmp_
     assert "no checkpoint was written" in one_line_error(capsys, "train")
     (copy / "shard-00000.h5").write_bytes(good)
     assert cli.main(args) == 0 and (run / "last.pt").is_file()
+
+
+def test_a_full_disk_while_checkpointing_keeps_the_last_checkpoint(copy, tmp_path, capsys,
+                                                                  monkeypatch):
+    torch = pytest.importorskip("torch")
+    run = tmp_path / "run"
+    args = ["train", "--data", str(copy), "--out", str(run), *TRAIN]
+    assert cli.main([*args, "--epochs", "1"]) == 0
+    capsys.readouterr()
+    last = (run / "last.pt").read_bytes()
+    real_save = torch.save
+
+    def full(obj, f, *a, **k):
+        real_save(obj, f, *a, **k)  # half written, then the disk is full
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full)
+    assert cli.main([*args, "--epochs", "2", "--resume"]) == 1
+    line = one_line_error(capsys, "train")
+    assert f"no space left writing {run / 'last.pt'}" in line and "--resume" in line
+    assert (run / "last.pt").read_bytes() == last and not list(run.glob(".*partial"))

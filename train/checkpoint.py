@@ -21,7 +21,7 @@ from typing import Any
 import torch
 
 from simgen.errors import DiskFullError, UsageError
-from simgen.files import atomic_path, free_bytes, megabytes
+from simgen.files import atomic_path, free_bytes, megabytes, refuse_existing
 from train.config import TrainConfig
 from train.data import IMAGENET_MEAN, IMAGENET_STD, FrameDataset, open_datasets
 from train.device import memory_format, resolve_device
@@ -56,10 +56,7 @@ def prepare_out(config: TrainConfig) -> Path:
         if not (out / "last.pt").is_file():
             raise UsageError(f"--resume: {out}/last.pt does not exist; start without --resume")
     elif existing and not config.force:
-        raise UsageError(
-            f"--out {out} already holds a run ({', '.join(existing)}): pass --resume to "
-            "continue it, --force to overwrite it, or another --out"
-        )
+        refuse_existing(out, f"a run ({', '.join(existing)})", resumable=True)
     return out
 
 
