@@ -47,6 +47,9 @@ class Scale:
         lr: Adam learning rate (the peak of the schedule).
         lr_schedule, warmup_steps: the learning rate over the run (``train --schedule``); a
             cosine decay after a linear warm-up lets a fixed budget of steps end converged.
+        select: the validation figure that picks ``best.pt``: mIoU, because on these small
+            runs the validation loss bottoms early (its depth term) while mIoU keeps rising
+            and Abs Rel stays flat (the demo: epoch 20 of 60 by loss, mIoU 0.115 then 0.155).
         val_fraction, test_fraction: shares of shards held out (validation picks best.pt).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
@@ -67,6 +70,7 @@ class Scale:
     lr: float = 2e-4
     lr_schedule: str = "cosine"
     warmup_steps: int = 50
+    select: str = "val_miou"
     val_fraction: float = 0.2
     test_fraction: float = 0.2
     budget: str = ""
@@ -112,6 +116,7 @@ class Scale:
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
             epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
             schedule=self.lr_schedule, warmup_steps=min(self.warmup_steps, self.steps // 4),
+            select=self.select,
             device=device, width_mult=self.width_mult, feature_channels=self.feature_channels,
             encoder_weights=encoder_weights, decoder_channels=self.decoder_channels,
             film_hidden=self.film_hidden, resize=self.resize, val_fraction=self.val_fraction,
