@@ -53,7 +53,7 @@ def test_every_setting_has_one_flag_and_round_trips():
             "--max-depth", "80", "--resize", "64", "80", "--val-fraction", "0.1",
             "--test-fraction", "0.3", "--steps-per-epoch", "5", "--no-progress",
             "--precision", "bf16", "--memory-format", "contiguous", "--schedule", "cosine",
-            "--warmup-steps", "4", "--select", "val_miou", "--sync-bn"]
+            "--warmup-steps", "4", "--select", "val_miou", "--sync-bn", "--verify"]
     config = config_from_args(parse(*argv))
     assert config == TrainConfig(
         data=("a", "b"), model="mp-att", task="seg", out="o", epochs=3, batch_size=2, lr=0.01,
@@ -63,7 +63,7 @@ def test_every_setting_has_one_flag_and_round_trips():
         smooth_weight=0.0, max_depth=80.0, resize=(64, 80), val_fraction=0.1,
         test_fraction=0.3, steps_per_epoch=5, progress=False, precision="bf16",
         memory_format="contiguous", schedule="cosine", warmup_steps=4, select="val_miou",
-        sync_bn=True,
+        sync_bn=True, verify=True,
     )
     # every field but those the data fills in was set from a flag above
     unset = {f.name for f in dataclasses.fields(TrainConfig)
