@@ -9,6 +9,7 @@ or first task.
 from __future__ import annotations
 
 import multiprocessing
+import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing.context import SpawnContext
@@ -29,3 +30,18 @@ def process_pool(workers: int, initializer: Callable[..., None] | None = None,
     """
     return ProcessPoolExecutor(workers, mp_context=spawn_context(), initializer=initializer,
                                initargs=initargs)
+
+
+def death_of(pool: ProcessPoolExecutor) -> str:
+    """How a broken pool's worker died, for the message: ``was killed by SIGKILL (the OOM
+    killer, or kill -9)``, ``exited with status 3``, or ``died``."""
+    codes = [p.exitcode for p in (getattr(pool, "_processes", None) or {}).values()
+             if p.exitcode not in (None, 0)]
+    if not codes:
+        return "died"
+    code = codes[0]
+    if code < 0:
+        name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+        why = " (the OOM killer, or kill -9)" if -code == signal.SIGKILL else ""
+        return f"was killed by {name}{why}"
+    return f"exited with status {code}"

@@ -35,7 +35,7 @@ from simgen.files import (
     refuse_existing,
     require_space,
 )
-from simgen.parallel import process_pool
+from simgen.parallel import death_of, process_pool
 from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
 from simgen.shards import (
     DATASET_JSON,
@@ -168,9 +168,9 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
         try:
             yield pool.map(_corrupt_frame, tasks, chunksize=chunk)
         except BrokenProcessPool:
-            raise WorkerError("a corrupt worker died (killed, or out of memory); the shard being "
-                              "written was removed; run the same command with --resume to "
-                              "finish it (finished shards are kept)") from None
+            raise WorkerError(f"a corrupt worker {death_of(pool)}; the shard being written was "
+                              "removed; run the same command with --resume to finish it "
+                              "(finished shards are kept)") from None
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)
             raise

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import time
 from collections.abc import Iterable
 from concurrent.futures.process import BrokenProcessPool
@@ -14,7 +13,7 @@ from pathlib import Path
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError, WorkerError
 from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing, require_space
-from simgen.parallel import process_pool, spawn_context
+from simgen.parallel import death_of, process_pool, spawn_context
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
 from simgen.shards import (
@@ -201,7 +200,7 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
         except BrokenProcessPool:
             lost = ", ".join(shard_name(futures[f]) for f in sorted(pending, key=futures.get))
             raise WorkerError(
-                f"a render worker {_death(pool)} while shard(s) {lost} were unfinished; their "
+                f"a render worker {death_of(pool)} while shard(s) {lost} were unfinished; their "
                 f"partial files were removed; run the same command with --resume to finish "
                 f"{plan.out}"
             ) from None
@@ -210,20 +209,6 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
                 f.cancel()
             raise
     return hashes
-
-
-def _death(pool) -> str:
-    """How a pool's worker died, e.g. ``was killed by SIGKILL (the OOM killer, or kill -9)``."""
-    codes = [p.exitcode for p in getattr(pool, "_processes", {}).values()
-             if p.exitcode not in (None, 0)]
-    if not codes:
-        return "died"
-    code = codes[0]
-    if code < 0:
-        name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
-        why = " (the OOM killer, or kill -9)" if -code == signal.SIGKILL else ""
-        return f"was killed by {name}{why}"
-    return f"exited with status {code}"
 
 
 def _finish_dataset(plan: RenderPlan, hashes: dict[int, str]) -> dict | None:
