@@ -66,7 +66,13 @@ FIXED_FLAGS: dict[str, float | str] = {
 
 
 class LookError(SceneConfigError):
-    """A :class:`LookConfig` value out of range (the message names it and the valid range)."""
+    """A look value out of range: the message names it and the valid range; ``field`` is the
+    setting (``weather``, ``exposure``, ``haze``, ``cloud_cover``, ``palette_shift``,
+    ``time_of_day``), so a command line can name its flag."""
+
+    def __init__(self, message: str, field: str) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -89,16 +95,18 @@ class LookConfig:
 
     def __post_init__(self) -> None:
         if self.weather not in WEATHERS:
-            raise LookError(f"weather {self.weather!r} is not one of: {', '.join(WEATHERS)}")
+            raise LookError(f"weather {self.weather!r} is not one of: {', '.join(WEATHERS)}",
+                            field="weather")
         if self.exposure is not None and not -4.0 <= self.exposure <= 4.0:
-            raise LookError(f"exposure {self.exposure} is outside -4..4 EV")
+            raise LookError(f"exposure {self.exposure} is outside -4..4 EV", field="exposure")
         if self.haze is not None and not 0.0 <= self.haze <= 0.02:
-            raise LookError(f"haze {self.haze} is outside 0..0.02 per metre")
+            raise LookError(f"haze {self.haze} is outside 0..0.02 per metre", field="haze")
         if self.cloud_cover is not None and not 0.0 <= self.cloud_cover <= 1.0:
-            raise LookError(f"cloud cover {self.cloud_cover} is outside 0..1")
+            raise LookError(f"cloud cover {self.cloud_cover} is outside 0..1", field="cloud_cover")
         if isinstance(self.palette_shift, bool) or not isinstance(self.palette_shift, int) \
                 or self.palette_shift < 0:
-            raise LookError(f"palette shift {self.palette_shift!r} must be an integer >= 0")
+            raise LookError(f"palette shift {self.palette_shift!r} must be an integer >= 0",
+                            field="palette_shift")
 
     def resolved(self) -> dict:
         """Every parameter of the look, the weather's defaults filled in."""
@@ -126,7 +134,7 @@ def sun_from_hour(hour: float, latitude_deg: float = LATITUDE_DEG,
             hours that work on that day.
     """
     if not 0.0 <= hour <= 24.0:
-        raise LookError(f"time of day {hour} is outside 0..24 hours")
+        raise LookError(f"time of day {hour} is outside 0..24 hours", field="time_of_day")
     decl = math.radians(23.44) * math.sin(2 * math.pi * (284 + day_of_year) / 365)
     lat = math.radians(latitude_deg)
     h = math.radians(15.0 * (hour - 12.0))  # hour angle, positive in the afternoon
@@ -140,7 +148,8 @@ def sun_from_hour(hour: float, latitude_deg: float = LATITUDE_DEG,
         hours = [x / 4 for x in range(97)]
         ok = [x for x in hours if _elevation(x, lat, decl) >= 10.0]
         raise LookError(f"time of day {hour:g} h puts the sun {elevation:.1f} deg high; the "
-                        f"scene needs >= 10 deg: {ok[0]:g} to {ok[-1]:g} h at this harbour")
+                        f"scene needs >= 10 deg: {ok[0]:g} to {ok[-1]:g} h at this harbour",
+                        field="time_of_day")
     return elevation, azimuth
 
 

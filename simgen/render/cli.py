@@ -84,13 +84,9 @@ def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, di
             elevation, azimuth = sun_from_hour(args.time_of_day)
             scene = {"sun_elevation_deg": round(elevation, 3), "sun_azimuth_deg": round(azimuth, 3)}
     except LookError as e:
-        raise UsageError(f"--{_LOOK_FLAG.get(str(e).split()[0], 'weather')}: {e}") from None
+        raise UsageError(f"--{e.field.replace('_', '-')}: {e}") from None
     return renderer, look, scene
 
-
-#: The first word of a LookError -> the flag that sets it.
-_LOOK_FLAG = {"weather": "weather", "exposure": "exposure", "haze": "haze",
-              "time": "time-of-day"}
 
 
 def main(args: argparse.Namespace) -> int:

@@ -172,7 +172,8 @@ class FilamentRenderer:
             for i, rq in requests:
                 rq.camera = cameras[i]
             self._ctx.wait_for_frame(self._ctx.render([rq for _, rq in requests], [read]))
-            views.update({key: buffer[rows].copy() for key, rows in where.items()})
+            # Views of the read-back buffers: each target has its own, and the stacks below copy.
+            views.update({key: buffer[rows] for key, rows in where.items()})
         n = self.num_cameras
         rgb = np.stack([views[("rgb", i)] for i in range(n)])
         packed = np.stack([views[("seg", i)] for i in range(n)]).astype(np.int32)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,27 +103,21 @@ def build_model(plan: RenderPlan, index: int = 0):
     """Compile the harbour of shard ``index`` (its sun and look) with the formation's drones.
 
     The last few models are kept per process (building the physically based harbour takes
-    seconds: textures, normal and roughness maps, the sky), keyed by everything they depend
-    on; the renderers only read them.
+    seconds: textures, normal and roughness maps, the sky), keyed by the frozen settings they
+    depend on; the renderers only read them.
 
     Returns:
         (model, geom_class (ngeom,) uint8).
     """
     scene, look = plan.shard_look(index)
-    key = json.dumps([scene.to_json(), look and look.to_json(), plan.formation.to_json()],
-                     sort_keys=True)
-    return _compiled(key)
+    return _compiled(scene, look, plan.formation)
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled(key: str):
+def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig):
     from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
 
-    scene_json, look_json, formation_json = json.loads(key)
-    scene, formation = SceneConfig(**scene_json), FormationConfig(**formation_json)
-    look = None if look_json is None else LookConfig(
-        **{k: v for k, v in look_json.items() if k != "resolved"})
     spec = build_spec(scene, look)
     add_drones(spec, formation)
     spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
