@@ -239,6 +239,13 @@ def add_drones(spec, config: FormationConfig) -> None:
         cam_body.add_camera(name=f"camera_{i}", fovy=config.fovy_deg)
 
 
+def drone_bodies(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) positions and (N,) yaws of the drone bodies above cameras at ``pose`` (N, 4, 4):
+    ``GIMBAL_DROP`` above each camera, level, yawed along its view."""
+    forward = pose[:, :3, 2]
+    return pose[:, :3, 3] + [0.0, 0.0, GIMBAL_DROP], np.arctan2(forward[:, 1], forward[:, 0])
+
+
 def drone_mocap_poses(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Mocap positions/quaternions of bodies and cameras for one frame.
 

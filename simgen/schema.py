@@ -4,8 +4,12 @@ The writer (:class:`simgen.shards.ShardWriter`), ``simgen corrupt``, ``simgen in
 trainer's reader all take the schema from here; ``docs/schema.md`` is the contract in words and
 holds :func:`markdown_table` verbatim (a test checks that it does).
 
-Dimensions are named: ``F`` frames in the shard, ``N`` cameras, ``H`` x ``W`` pixels;
-numbers are fixed sizes.
+Dimensions are named: ``F`` frames in the shard, ``N`` cameras, ``H`` x ``W`` pixels, ``K``
+objects in the shard's object table, ``M`` 2-D boxes in the shard; numbers are fixed sizes.
+
+Version 2 only adds datasets (the instance labels of ``simgen render --instances``) and keeps
+every version-1 dataset as it was, so a version-1 reader reads version-2 shards, and this
+simgen reads both (:data:`READABLE_VERSIONS`).
 """
 
 from __future__ import annotations
@@ -15,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Schema versions this simgen reads.
+READABLE_VERSIONS: tuple[int, ...] = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -27,7 +33,8 @@ class Field:
         dtype: its numpy dtype.
         dims: its shape as dimension names (``"F"``, ``"N"``, ``"H"``, ``"W"``) or sizes.
         meaning: one line for the documentation.
-        writer: ``"render"`` (every shard) or ``"corrupt"`` (corrupted shards only).
+        writer: ``"render"`` (every shard), ``"instances"`` (``simgen render --instances``;
+            version 2) or ``"corrupt"`` (corrupted shards only).
         required: whether a shard of that writer always holds it.
     """
 
@@ -43,9 +50,11 @@ class Field:
         """Per-pixel data, chunked one camera image per chunk and compressed."""
         return self.dims[:4] == ("F", "N", "H", "W")
 
-    def shape(self, frames: int, cameras: int, height: int, width: int) -> tuple[int, ...]:
-        """The concrete shape in a shard of ``frames`` x ``cameras`` images of H x W."""
-        sizes = {"F": frames, "N": cameras, "H": height, "W": width}
+    def shape(self, frames: int, cameras: int, height: int, width: int,
+              objects: int | None = None, boxes: int | None = None) -> tuple[int, ...]:
+        """The concrete shape in a shard of ``frames`` x ``cameras`` images of H x W (with
+        ``objects`` rows in its object table and ``boxes`` 2-D boxes; None: any)."""
+        sizes = {"F": frames, "N": cameras, "H": height, "W": width, "K": objects, "M": boxes}
         return tuple(sizes[d] if isinstance(d, str) else d for d in self.dims)
 
 
@@ -73,6 +82,38 @@ FIELDS: tuple[Field, ...] = (
     _f("available", np.bool_, ("F", "N"),
        "the robot sent data this frame (False: `dropout`, its rgb stored black)",
        writer="corrupt", required=False),
+    # ---- simgen render --instances (schema version 2)
+    _f("instance", np.uint16, ("F", "N", "H", "W"),
+       "object id (a row of `object_id`), 0 = no object (sky, water, ground, road, clutter)",
+       writer="instances"),
+    _f("object_id", np.uint16, ("K",),
+       "the objects seen in this shard: id, the same in every shard of the scene",
+       writer="instances"),
+    _f("object_class", np.uint8, ("K",), "class index of each object (as in `seg`)",
+       writer="instances"),
+    _f("object_name", np.dtype("S64"), ("K",),
+       "e.g. `container/00412`, `crane/sts-1`, `drone/2` (ASCII)", writer="instances"),
+    _f("object_box", np.float32, ("F", "K", 7),
+       "3-D box in world coordinates per frame: centre x, y, z, size along the box's x, y, z "
+       "(metres), yaw about z (radians)", writer="instances"),
+    _f("box_frame", np.uint16, ("M",), "2-D boxes: frame index within the shard",
+       writer="instances"),
+    _f("box_camera", np.uint8, ("M",), "2-D boxes: camera", writer="instances"),
+    _f("box_id", np.uint16, ("M",), "2-D boxes: object id", writer="instances"),
+    _f("box_xyxy", np.float32, ("M", 4),
+       "tight box of the visible pixels, x0, y0, x1, y1 in pixel edges (x1 = last column + 1)",
+       writer="instances"),
+    _f("box_pixels", np.int32, ("M",), "visible pixels of the object", writer="instances"),
+    _f("box_truncation", np.float32, ("M",),
+       "share of the object's unoccluded silhouette outside the image (0: none)",
+       writer="instances"),
+    _f("box_visibility", np.float32, ("M",),
+       "occlusion ratio: visible pixels / unoccluded silhouette pixels inside the image "
+       "(1: nothing in front)", writer="instances"),
+    _f("box_corners", np.float32, ("M", 8, 2),
+       "the 3-D box's corners projected to pixels (u, v), in the order of the box-frame "
+       "signs (-,-,-), (-,-,+), (-,+,-), ... (+,+,+); NaN behind the camera",
+       writer="instances"),
 )
 FIELD: Mapping[str, Field] = {f.name: f for f in FIELDS}
 
@@ -81,6 +122,11 @@ CLEAN_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "r
 #: Per-pixel datasets ``simgen render`` writes (chunked one camera image per chunk).
 IMAGE_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
                                         if f.writer == "render" and f.image)
+#: Datasets ``simgen render --instances`` adds (all or none; ``simgen corrupt`` copies them).
+INSTANCE_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "instances")
+#: Of those, the object table (K rows) and the 2-D boxes (M rows).
+OBJECT_DATASETS: tuple[str, ...] = ("object_id", "object_class", "object_name", "object_box")
+BOX_DATASETS: tuple[str, ...] = tuple(n for n in INSTANCE_DATASETS if n.startswith("box_"))
 #: Datasets ``simgen corrupt`` adds (``rgb_clean`` only with ``--keep-clean``; ``available``
 #: in every shard this simgen corrupts, absent from older ones: a reader takes all True).
 CORRUPTION_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
@@ -102,6 +148,11 @@ REQUIRED_ATTRS: Mapping[str, str] = {
     "simgen_version": "the simgen that wrote it",
     "mujoco_version": "the MuJoCo that rendered it",
 }
+#: Root attributes of a shard rendered with ``--instances`` -> meaning.
+INSTANCE_ATTRS: Mapping[str, str] = {
+    "instances": "true: the shard holds the instance datasets",
+    "thing_classes": "JSON list: the classes that have instances",
+}
 #: Root attributes a corrupted shard adds -> meaning.
 CORRUPTION_ATTRS: Mapping[str, str] = {
     "corruption_names": "JSON list: corruption code -> name",
@@ -120,10 +171,15 @@ SHARED_KEYS: tuple[str, ...] = ("formation", "seed", "num_cameras", "height", "w
 
 
 def expected_shapes(frames: int, cameras: int, height: int, width: int,
-                    corrupted: bool) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """name -> (dtype, shape) of every dataset a shard of this size must hold."""
-    names = CLEAN_DATASETS + (CORRUPTION_DATASETS if corrupted else ())
-    return {n: (FIELD[n].dtype, FIELD[n].shape(frames, cameras, height, width)) for n in names}
+                    corrupted: bool, instances: bool = False,
+                    objects: int | None = None, boxes: int | None = None,
+                    ) -> dict[str, tuple[np.dtype, tuple[int | None, ...]]]:
+    """name -> (dtype, shape) of every dataset a shard of this size must hold (with
+    ``instances``, the instance datasets too; None in a shape: any size)."""
+    names = (CLEAN_DATASETS + (CORRUPTION_DATASETS if corrupted else ())
+             + (INSTANCE_DATASETS if instances else ()))
+    return {n: (FIELD[n].dtype, FIELD[n].shape(frames, cameras, height, width, objects, boxes))
+            for n in names}
 
 
 def markdown_table() -> str:
@@ -132,5 +188,6 @@ def markdown_table() -> str:
     for f in FIELDS:
         dims = ", ".join(str(d) for d in f.dims)
         by = f.writer if f.required else f"{f.writer} (optional)"
-        lines.append(f"| `{f.name}` | {f.dtype.name} | {dims} | {by} | {f.meaning} |")
+        dtype = f"ascii ({f.dtype.str[1:]})" if f.dtype.kind == "S" else f.dtype.name
+        lines.append(f"| `{f.name}` | {dtype} | {dims} | {by} | {f.meaning} |")
     return "\n".join(lines) + "\n"

@@ -29,7 +29,13 @@ import numpy as np
 
 from simgen.errors import DatasetError
 from simgen.files import GuardedFile, partial_path, write_json_atomic
-from simgen.schema import FIELD, IMAGE_DATASETS, SCHEMA_VERSION, expected_shapes
+from simgen.schema import (
+    FIELD,
+    IMAGE_DATASETS,
+    READABLE_VERSIONS,
+    SCHEMA_VERSION,
+    expected_shapes,
+)
 
 DATASET_JSON = "dataset.json"
 SHARD_GLOB = "shard-*.h5"
@@ -146,6 +152,8 @@ class ShardWriter:
         K: (N, 3, 3) intrinsics, float64.
         height, width: image size.
         attrs: root attributes (see :data:`REQUIRED_ATTRS`); lists/dicts are stored as JSON.
+        instances: also write the ``instance`` image dataset (``simgen render --instances``;
+            each frame's map goes to :meth:`add_frame`, the tables to :meth:`add_tables`).
     """
 
     def __init__(
@@ -156,6 +164,7 @@ class ShardWriter:
         height: int,
         width: int,
         attrs: Mapping[str, Any],
+        instances: bool = False,
     ) -> None:
         self.path = Path(path)
         self.tmp_path = partial_path(self.path)
@@ -177,7 +186,7 @@ class ShardWriter:
         f = self._file
         self._images = {
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
-            for name in IMAGE_DATASETS
+            for name in IMAGE_DATASETS + (("instance",) if instances else ())
         }
         shapes = expected_shapes(self.num_frames, n, self.height, self.width, corrupted=False)
         self._pose, self._time, self._frame = (
@@ -194,6 +203,7 @@ class ShardWriter:
         pose: np.ndarray,
         time: float,
         frame: int,
+        instance: np.ndarray | None = None,
     ) -> None:
         """Append one frame of all cameras.
 
@@ -204,6 +214,7 @@ class ShardWriter:
             pose: (N, 4, 4) float64 camera-to-world.
             time: seconds since the trajectory's start.
             frame: global frame index in the dataset.
+            instance: (N, H, W) uint16 object ids, with ``instances`` (else None).
         """
         if self._file is None:
             raise RuntimeError(f"{self.path.name}: writer is closed")
@@ -211,6 +222,11 @@ class ShardWriter:
             raise ValueError(f"{self.path.name}: already holds all {self.num_frames} frames")
         i = self.count
         images = (("rgb", rgb), ("depth", depth), ("seg", seg))
+        if ("instance" in self._images) != (instance is not None):
+            raise ValueError(f"{self.path.name}: instance maps are given exactly when the "
+                             "writer was made with instances=True")
+        if instance is not None:
+            images += (("instance", instance),)
         for name, array in images:
             dset = self._images[name]
             expected = dset.shape[1:]
@@ -234,6 +250,21 @@ class ShardWriter:
         self._time[i] = time
         self._frame[i] = frame
         self.count += 1
+
+    def add_tables(self, tables: Mapping[str, np.ndarray]) -> None:
+        """Write whole datasets that are not images (the object table and the 2-D boxes),
+        gzip-compressed, each checked against the schema's dtype."""
+        if self._file is None:
+            raise RuntimeError(f"{self.path.name}: writer is closed")
+        for name, array in tables.items():
+            field = FIELD[name]
+            array = np.asarray(array)
+            if array.dtype != field.dtype or array.ndim != len(field.dims):
+                raise ValueError(f"{name}: got {array.dtype} {array.shape}, expected "
+                                 f"{field.dtype} with dims {field.dims}")
+            kw = dict(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True) \
+                if array.size else {}
+            self._file.create_dataset(name, data=array, **kw, **NO_TIMES)
 
     def finalize(self) -> str:
         """Close the file, move it to its final name and return its sha256.
@@ -309,7 +340,7 @@ def write_dataset_json(directory: Path, meta: Mapping[str, Any], shards: list[di
         The written object.
     """
     obj = {
-        "schema_version": SCHEMA_VERSION,
+        "schema_version": SCHEMA_VERSION,  # a corrupted copy keeps its source's (in meta)
         **meta,
         "frames": int(sum(s["frames"] for s in shards)),
         "shards": shards,
@@ -344,9 +375,10 @@ def read_dataset_json(directory: str | os.PathLike) -> dict:
     missing = [k for k in ("schema_version", "shards", "num_cameras") if k not in meta]
     if missing:
         raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
-    if meta["schema_version"] != SCHEMA_VERSION:
+    if meta["schema_version"] not in READABLE_VERSIONS:
         raise DatasetError(
-            f"{path}: schema_version {meta['schema_version']}, this simgen reads {SCHEMA_VERSION}"
+            f"{path}: schema_version {meta['schema_version']}, this simgen reads "
+            f"{', '.join(map(str, READABLE_VERSIONS))}: update simgen (pip install -U simgen)"
         )
     return meta
 

@@ -183,6 +183,10 @@ class MeshBuilder:
         self.polygon(np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]),
                      np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]))
 
+    def polygons(self) -> list[np.ndarray]:
+        """The planar convex polygons added so far, each (n, 3) world metres, in order."""
+        return list(self._verts)
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(verts (n, 3), normals (n, 3), uvs (n, 2), faces (m, 3) int) of the merged mesh."""
         return (np.concatenate(self._verts), np.concatenate(self._normals),

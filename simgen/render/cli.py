@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="keep complete shards of the same settings, redo the rest")
     g.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = parser.add_argument_group("annotations")
+    g.add_argument("--instances", action="store_true",
+                   help="also label every container, vehicle, ship, crane, building and drone: "
+                        "instance maps, 3-D boxes and 2-D boxes (docs/schema.md; "
+                        "export them with simgen export coco)")
 
 
 def add_look_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,7 +109,7 @@ def main(args: argparse.Namespace) -> int:
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
-                      randomize=args.randomize)
+                      randomize=args.randomize, instances=args.instances)
     try:
         select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()
@@ -147,6 +152,8 @@ def render_command(settings: dict, out: str | Path) -> str:
             parts.append(f"{flag} {value}")
     if settings.get("randomize"):
         parts.append("--randomize")
+    if settings.get("instances"):
+        parts.append("--instances")
     defaults = SceneConfig().to_json()
     flags = layout_flags()
     for name, value in settings.get("scene", {}).items():

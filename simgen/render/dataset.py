@@ -230,6 +230,7 @@ def _finish_dataset(plan: RenderPlan, hashes: dict[int, str]) -> dict | None:
         "height": f.height, "width": f.width, "fovy_deg": f.fovy_deg,
         "class_names": list(CLASS_NAMES), "frames_per_shard": plan.frames_per_shard,
         "render": plan.settings_json(),
+        "instances": plan.instances,
     }
     return write_dataset_json(plan.out, meta, shards)
 

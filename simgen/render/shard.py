@@ -12,9 +12,10 @@ import numpy as np
 from simgen import __version__
 from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
 from simgen.errors import UsageError
-from simgen.formations import FormationConfig, drone_mocap_poses, trajectory
+from simgen.formations import FormationConfig, drone_bodies, drone_mocap_poses, trajectory
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LookConfig, randomized
+from simgen.harbour.objects import THING_CLASSES
 from simgen.render.backend import RENDERERS, RenderError
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
@@ -39,6 +40,8 @@ class RenderPlan:
         look: weather, haze, exposure, ... of the Filament look (None: a clear day).
         randomize: draw each shard's sun and look from the seed and the shard index
             (:func:`simgen.harbour.look.randomized`), for domain randomisation.
+        instances: also label every object: instance maps, the object table with 3-D boxes
+            and the 2-D boxes (:mod:`simgen.render.instances`; schema version 2).
     """
 
     formation: FormationConfig
@@ -48,6 +51,7 @@ class RenderPlan:
     renderer: str = "filament"
     look: LookConfig | None = None
     randomize: bool = False
+    instances: bool = False
 
     def __post_init__(self) -> None:
         f = self.formation
@@ -94,9 +98,12 @@ class RenderPlan:
     def settings_json(self) -> dict:
         """What a shard's bytes depend on (compared on ``--resume``)."""
         look = None if self.renderer == "classic" else (self.look or LookConfig()).to_json()
-        return {"formation": self.formation.to_json(), "frames_per_shard": self.frames_per_shard,
-                "scene": self.scene_config().to_json(), "renderer": self.renderer,
-                "look": look, "randomize": self.randomize}
+        out = {"formation": self.formation.to_json(), "frames_per_shard": self.frames_per_shard,
+               "scene": self.scene_config().to_json(), "renderer": self.renderer,
+               "look": look, "randomize": self.randomize}
+        if self.instances:  # absent otherwise, so datasets made before the flag still resume
+            out["instances"] = True
+        return out
 
 
 def build_model(plan: RenderPlan, index: int = 0):
@@ -144,6 +151,12 @@ class FrameSource:
         self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], f.cameras, axis=0)
         self.model = self.renderer = None
         self.shard: int | None = None
+        self.labeler = None
+        if plan.instances:
+            from simgen.render.instances import InstanceLabeler
+
+            # The layout (so the objects) is the same for every shard; only the sun moves.
+            self.labeler = InstanceLabeler(plan.scene_config(), f.cameras)
         self.start_shard(0)
 
     def start_shard(self, index: int) -> None:
@@ -243,6 +256,7 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
         "look": None if look is None else look.to_json(),
         "render": plan.settings_json(),
+        **({"instances": True, "thing_classes": list(THING_CLASSES)} if plan.instances else {}),
     }
 
 
@@ -264,13 +278,50 @@ def render_shard(
     frames = plan.shard_frames(index)
     path = plan.out / shard_name(index)
     f = plan.formation
+    labels = [] if source.labeler is not None else None
     with ShardWriter(path, len(frames), source.K, f.height, f.width,
-                     shard_attrs(plan, index)) as writer:
+                     shard_attrs(plan, index), instances=labels is not None) as writer:
         for g in frames:
             pose = source.set_frame(g)
             rgb, depth, seg = source.renderer.render(source.data)
-            writer.add_frame(rgb, depth, seg, pose, time=source.times[g], frame=g)
+            instance = None
+            if labels is not None:
+                body, yaw = drone_bodies(pose)
+                labels.append(source.labeler.label(depth, seg, pose, source.K, body, yaw))
+                instance = labels[-1].instance
+            writer.add_frame(rgb, depth, seg, pose, time=source.times[g], frame=g,
+                             instance=instance)
             if tick is not None:
                 tick(1)
+        if labels is not None:
+            writer.add_tables(instance_tables(source.labeler, labels))
         sha = writer.finalize()
     return {"file": path.name, "frames": len(frames), "sha256": sha}
+
+
+def instance_tables(labeler, labels: list) -> dict[str, np.ndarray]:
+    """The object table and 2-D boxes of a shard from its frames' labels
+    (:class:`simgen.render.instances.FrameInstances`), as the schema's datasets."""
+    seen = sorted({oid for fi in labels for oid in fi.boxes})
+    ids, classes, names = labeler.table()
+    row = {int(i): k for k, i in enumerate(ids)}
+    pick = [row[oid] for oid in seen]
+    boxes = np.zeros((len(labels), len(seen), 7), np.float32)
+    for t, fi in enumerate(labels):
+        for k, oid in enumerate(seen):
+            boxes[t, k] = fi.boxes[oid] if oid in fi.boxes else labeler.box_at(oid, fi)
+    cat = np.concatenate
+    return {
+        "object_id": np.array(seen, np.uint16).reshape(-1),
+        "object_class": classes[pick].reshape(-1),
+        "object_name": np.array([names[k].encode() for k in pick], "S64").reshape(-1),
+        "object_box": boxes,
+        "box_frame": cat([np.full(len(fi.ids), t, np.uint16) for t, fi in enumerate(labels)]),
+        "box_camera": cat([fi.camera for fi in labels]),
+        "box_id": cat([fi.ids for fi in labels]),
+        "box_xyxy": cat([fi.xyxy for fi in labels]),
+        "box_pixels": cat([fi.pixels for fi in labels]),
+        "box_truncation": cat([fi.truncation for fi in labels]),
+        "box_visibility": cat([fi.visibility for fi in labels]),
+        "box_corners": cat([fi.corners for fi in labels]),
+    }
