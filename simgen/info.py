@@ -40,6 +40,8 @@ from simgen.schema import (
     CORRUPTION_DATASETS,
     DATASET_JSON_KEYS,
     FIELD,
+    INSTANCE_DATASETS,
+    READABLE_VERSIONS,
     REQUIRED_ATTRS,
     SCHEMA_VERSION,
     SHARED_KEYS,
@@ -131,6 +133,12 @@ class Report:
             row("", f"perturbed camera-frames: {counts or 'none'}; severity {sev or 'none'}")
         else:
             row("corruption", "none (clean data)")
+        inst = s.get("instances")
+        if inst:
+            row("instances", f"{inst['boxes']} 2-D boxes of {inst['objects']} object rows "
+                             f"(classes {', '.join(inst['classes']) or 'none'})")
+        elif s.get("schema_version", SCHEMA_VERSION) >= 2:
+            row("instances", "none (render with --instances for instance labels and boxes)")
         for note in s.get("notes", []):
             row("note", note)
         if self.valid:
@@ -139,6 +147,10 @@ class Report:
             lines.append(f"INVALID: {len(self.problems)} problem(s):")
             lines += [str(p) for p in self.problems]
         return "\n".join(lines)
+
+
+def _versions() -> str:
+    return " and ".join(map(str, READABLE_VERSIONS))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,6 +175,9 @@ class _ShardChecker:
         self.class_counts = np.zeros(256, dtype=np.int64)
         self.corruption_counts: dict[int, int] = {}
         self.severity_counts: dict[int, int] = {}
+        self.instances = False
+        self.objects = self.boxes = 0
+        self.instance_classes: dict[str, bool] = {}
 
     def problem(self, field_name: str, message: str) -> None:
         self.report.problems.append(Problem(self.name, field_name, message))
@@ -200,9 +215,11 @@ class _ShardChecker:
         for key in REQUIRED_ATTRS:
             if key not in attrs:
                 self.problem(f"attr {key}", "missing")
-        if "schema_version" in attrs and attrs["schema_version"] != SCHEMA_VERSION:
+        if "schema_version" in attrs and attrs["schema_version"] not in READABLE_VERSIONS:
             self.problem("attr schema_version",
-                         f"{attrs['schema_version']}, this simgen reads {SCHEMA_VERSION}")
+                         f"{attrs['schema_version']}, this simgen reads {_versions()}")
+        if attrs.get("instances") and attrs.get("schema_version", SCHEMA_VERSION) < 2:
+            self.problem("attr instances", "instance labels need schema_version 2")
         if "class_names" in attrs and not (isinstance(attrs["class_names"], list)
                                            and all(isinstance(c, str)
                                                    for c in attrs["class_names"])):
@@ -241,7 +258,10 @@ class _ShardChecker:
         if "frames" in self.expect and frames != self.expect["frames"]:
             self.problem("frames", f"{frames} but dataset.json says {self.expect['frames']}")
         corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in a
-        spec = expected_shapes(frames, n, h, w, corrupted)
+        self.instances = bool(a.get("instances")) or any(k in f for k in INSTANCE_DATASETS)
+        objects, boxes = (f[k].shape[0] if k in f and isinstance(f[k], h5py.Dataset)
+                          and f[k].ndim else None for k in ("object_id", "box_id"))
+        spec = expected_shapes(frames, n, h, w, corrupted, self.instances, objects, boxes)
         for optional in ("rgb_clean", "available"):
             if optional in f:
                 spec[optional] = (FIELD[optional].dtype,
@@ -263,7 +283,7 @@ class _ShardChecker:
                 ok = False
             if None not in shape and dset.shape != shape:
                 self.problem(name, f"shape {dset.shape}, expected {shape} (F, N, H, W from "
-                                   "the attrs)")
+                                   "the attrs, K rows of object_id, M of box_id)")
                 ok = False
         if not ok or None in (n, h, w):
             return None
@@ -286,6 +306,8 @@ class _ShardChecker:
         self.check_images(f, frames)
         if "noisy" in f:
             self.check_corruption(f)
+        if self.instances:
+            self.check_instances(f, frames, n, h, w)
 
     def check_pose(self, f: h5py.File) -> None:
         pose = self._read(f, "pose")
@@ -366,6 +388,54 @@ class _ShardChecker:
         self._count("seg", bad_class, f"pixel(s) with a class index >= {num_classes} "
                                       "(the number of class_names)")
 
+    def check_instances(self, f: h5py.File, frames: int, n: int, h: int, w: int) -> None:
+        """Ids in the object table, classes as in ``seg``, boxes inside the image."""
+        table = {k: self._read(f, k) for k in INSTANCE_DATASETS if k != "instance"}
+        if any(v is None for v in table.values()):
+            return
+        ids, classes = table["object_id"].astype(np.int64), table["object_class"]
+        self.objects, self.boxes = len(ids), len(table["box_id"])
+        self._count("object_id", len(ids) - len(np.unique(ids)), "repeated id(s)")
+        self._count("object_id", int((ids == 0).sum()), "id(s) 0 (0 means no object)")
+        lut = np.full(65536, -1, np.int64)
+        lut[ids] = classes
+        thing = self.attrs.get("thing_classes") or []
+        names = list(self.attrs.get("class_names") or CLASS_NAMES)
+        thing_idx = [names.index(c) for c in thing if c in names]
+        unknown = wrong_class = 0
+        for k in range(frames):
+            inst, seg = self._read(f, "instance", k), self._read(f, "seg", k)
+            if inst is None or seg is None:
+                return
+            labelled = inst > 0
+            cls = lut[inst[labelled]]
+            unknown += int((cls < 0).sum())
+            wrong_class += int(((cls >= 0) & (cls != seg[labelled])).sum())
+            for c in np.unique(cls[cls >= 0]).tolist():
+                self.instance_classes[names[c] if c < len(names) else str(c)] = True
+        self._count("instance", unknown, "pixel(s) whose id is not in object_id")
+        self._count("instance", wrong_class, "pixel(s) whose object's class differs from seg")
+        if thing_idx:
+            self._count("object_class", int((~np.isin(classes, thing_idx)).sum()),
+                        "object(s) of a class not in attr thing_classes")
+        box = table["object_box"]
+        self._count("object_box", int((~np.isfinite(box)).sum()), "NaN/inf value(s)")
+        self._count("object_box", int((box[..., 3:6] <= 0).sum()), "size(s) <= 0")
+        x0, y0, x1, y1 = table["box_xyxy"].T
+        self._count("box_frame", int((table["box_frame"] >= frames).sum()),
+                    f"frame(s) >= {frames} (the shard's frames)")
+        self._count("box_camera", int((table["box_camera"] >= n).sum()), f"camera(s) >= {n}")
+        self._count("box_id", int((lut[table["box_id"].astype(np.int64)] < 0).sum()),
+                    "id(s) not in object_id")
+        self._count("box_xyxy", int(((x0 < 0) | (y0 < 0) | (x1 > w) | (y1 > h)).sum()),
+                    f"box(es) outside the {w} x {h} image")
+        self._count("box_xyxy", int(((x1 <= x0) | (y1 <= y0)).sum()), "empty box(es)")
+        self._count("box_pixels", int((table["box_pixels"] <= 0).sum()), "box(es) of no pixel")
+        for name in ("box_truncation", "box_visibility"):
+            v = table[name]
+            self._count(name, int(((v < 0) | (v > 1) | ~np.isfinite(v)).sum()),
+                        "value(s) outside [0, 1]")
+
     def _count(self, name: str, count: int, what: str) -> None:
         if count:
             self.problem(name, f"{count} {what}")
@@ -430,10 +500,10 @@ def _dataset_json(directory: Path, report: Report) -> dict | None:
     for key in keys:
         if key not in meta:
             report.problems.append(Problem(name, key, "missing key"))
-    if meta.get("schema_version", SCHEMA_VERSION) != SCHEMA_VERSION:
+    if meta.get("schema_version", SCHEMA_VERSION) not in READABLE_VERSIONS:
         report.problems.append(Problem(name, "schema_version",
                                        f"{meta['schema_version']}, this simgen reads "
-                                       f"{SCHEMA_VERSION}"))
+                                       f"{_versions()}"))
     shards = meta.get("shards")
     if not isinstance(shards, list) or not all(
             isinstance(s, dict) and {"file", "frames", "sha256"} <= s.keys() for s in shards):
@@ -526,6 +596,12 @@ def _summarise(report: Report, meta: dict | None, checkers: list[_ShardChecker],
     if total:
         s["class_shares"] = {(names[k] if k < len(names) else f"class {k}"):
                              float(counts[k] / total) for k in np.flatnonzero(counts)}
+    if any(c.instances for c in checkers):
+        classes: dict[str, bool] = {}
+        for c in checkers:
+            classes.update(c.instance_classes)
+        s["instances"] = {"objects": sum(c.objects for c in checkers),
+                          "boxes": sum(c.boxes for c in checkers), "classes": sorted(classes)}
     if "noisy_cameras" in source or "corruption_names" in attrs:
         corruption_names = attrs.get("corruption_names") or []
         per_kind: dict[str, int] = {}

@@ -81,7 +81,10 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
             return "not a simgen shard (no frame count or image size)", attrs
         corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs \
             or bool(meta and "noisy_cameras" in meta)
-        expected = expected_shapes(frames, n, h, w, corrupted)
+        instances = bool(attrs.get("instances"))
+        objects, boxes = (f[k].shape[0] if k in f and isinstance(f[k], h5py.Dataset)
+                          and f[k].ndim else None for k in ("object_id", "box_id"))
+        expected = expected_shapes(frames, n, h, w, corrupted, instances, objects, boxes)
         missing = [k for k in expected if k not in f or not isinstance(f[k], h5py.Dataset)]
         if missing:
             return f"not a simgen shard: missing {', '.join(missing)}", attrs

@@ -94,12 +94,7 @@ class MultiCameraRenderer:
         mj.mjr_readPixels(self._rgb, None, self._rect, self._con)
         rgb[:] = self._rgb[::-1]  # GL rows run bottom to top
         # Pass 2: segmentation ids and the depth buffer of the same geometry.
-        self._segment_flags(True)
-        mj.mjr_render(self._rect, self._scene, self._con)
-        mj.mjr_readPixels(self._ids, self._zbuf, self._rect, self._con)
-        # Segment id colour = scene geom index + 1 packed as r + 256 g + 65536 b; 0 = nothing.
-        ids = self._ids[::-1].astype(np.int32)
-        ids = ids[..., 0] | (ids[..., 1] << 8) | (ids[..., 2] << 16)
+        ids = self._segment_ids()
         n = self._scene.ngeom
         lut = self._lut
         lut[:] = SKY
@@ -114,6 +109,29 @@ class MultiCameraRenderer:
         z = self.near * self.far / (self.near + d * (self.far - self.near))
         z[(ids == 0) | (d <= 0.0)] = 0.0  # sky and beyond the far plane: invalid
         depth[:] = z
+
+    def _segment_ids(self) -> np.ndarray:
+        """The segmentation pass of the current scene: (H, W) int32 scene geom index + 1 per
+        pixel, 0 = nothing (rows top to bottom); the depth buffer lands in ``_zbuf``."""
+        mj = self._mujoco
+        self._segment_flags(True)
+        mj.mjr_render(self._rect, self._scene, self._con)
+        mj.mjr_readPixels(self._ids, self._zbuf, self._rect, self._con)
+        # Segment id colour = scene geom index + 1 packed as r + 256 g + 65536 b; 0 = nothing.
+        ids = self._ids[::-1].astype(np.int32)
+        return ids[..., 0] | (ids[..., 1] << 8) | (ids[..., 2] << 16)
+
+    def geom_ids(self, data, camera: int) -> np.ndarray:
+        """(H, W) int32 model geom id seen at each pixel of ``camera``, -1 where none."""
+        self._update(data, camera)
+        ids = self._segment_ids()
+        n = self._scene.ngeom
+        lut = np.full(n + 1, -1, np.int32)
+        for k in range(n):
+            g = self._scene.geoms[k]
+            if g.objtype == self._mujoco.mjtObj.mjOBJ_GEOM:
+                lut[k + 1] = g.objid
+        return lut[np.where(ids <= n, ids, 0)]
 
     def render(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All cameras: rgb (N, H, W, 3) uint8, depth (N, H, W) float32, seg (N, H, W) uint8."""
