@@ -245,3 +245,77 @@ def test_filament_instances_agree_with_its_seg(tmp_path):
     assert things.sum() > 1000
     assert (s["instance"][things] > 0).mean() > 0.999
     assert not (s["instance"][~np.isin(s["seg"], THINGS)] > 0).any()
+
+
+def test_corrupt_keeps_the_instance_labels(datasets, tmp_path):
+    out = tmp_path / "noisy"
+    assert cli.main(["corrupt", str(datasets["instances"]), "--noisy", "2", "--out", str(out)]) == 0
+    a, b = _shard(datasets["instances"]), _shard(out)
+    for name in INSTANCE_DATASETS:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert b["attrs"]["instances"] is True
+    assert cli.main(["info", str(out)]) == 0
+
+
+def _as_version_1(directory: Path) -> None:
+    """Rewrite a plain dataset as a version-1 simgen wrote it (the version number only: the
+    datasets of version 1 are those of version 2 without instances)."""
+    import json
+
+    meta = json.loads((directory / "dataset.json").read_text())
+    for entry in meta["shards"]:
+        with h5py.File(directory / entry["file"], "r+") as f:
+            f.attrs["schema_version"] = 1
+        from simgen.shards import sha256_file
+
+        entry["sha256"] = sha256_file(directory / entry["file"])
+    meta["schema_version"] = 1
+    (directory / "dataset.json").write_text(json.dumps(meta))
+
+
+def test_version_1_datasets_still_read(datasets, tmp_path, capsys):
+    import shutil
+
+    old = tmp_path / "v1"
+    shutil.copytree(datasets["plain"], old)
+    _as_version_1(old)
+    assert cli.main(["info", str(old)]) == 0
+    assert "schema_version 1" in capsys.readouterr().out
+    out = tmp_path / "v1-noisy"
+    assert cli.main(["corrupt", str(old), "--noisy", "1", "--out", str(out)]) == 0
+    import json
+
+    assert json.loads((out / "dataset.json").read_text())["schema_version"] == 1
+    assert cli.main(["info", str(out)]) == 0
+    from train.data import FrameDataset, open_datasets
+
+    sample = FrameDataset(open_datasets([str(out)]))[0]  # the trainer reads version 1
+    assert tuple(sample["image"].shape[-2:]) == (H, W)
+
+
+def test_info_says_which_version_and_what_instances(datasets, capsys):
+    assert cli.main(["info", str(datasets["instances"])]) == 0
+    text = capsys.readouterr().out
+    assert "schema_version 2" in text and "2-D boxes" in text
+    assert cli.main(["info", str(datasets["plain"])]) == 0
+    assert "render with --instances" in capsys.readouterr().out
+
+
+def test_info_finds_damaged_instance_fields(datasets, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(datasets["instances"], bad)
+    with h5py.File(bad / "shard-00000.h5", "r+") as f:
+        f["box_xyxy"][0] = [0, 0, W + 5, 3]
+        ids = f["object_id"][()]
+        f["object_class"][0] = CLASS_INDEX["ship"] if f["object_class"][0] != CLASS_INDEX[
+            "ship"] else CLASS_INDEX["crane"]
+        inst = f["instance"][0]
+        inst[0, 0, 0] = 65000 if 65000 not in ids else 65001
+        f["instance"][0] = inst
+    assert cli.main(["info", str(bad)]) == 1
+    text = capsys.readouterr().out
+    assert "box(es) outside the" in text
+    assert "whose object's class differs from seg" in text or f"{ids[0]}" in text
+    assert "not in object_id" in text

@@ -512,6 +512,7 @@ def corrupt_dataset(
         out_meta = {k: v for k, v in meta.items()
                     if k not in ("schema_version", "frames", "shards")}
         out_meta.update(
+            schema_version=meta["schema_version"],  # a copy is of its source's version
             noisy_cameras=noisy_cameras,
             corruption_mode=settings.mode,
             source=os.fspath(source),
