@@ -8,7 +8,13 @@ One PNG a person can read at a glance: a row per camera with
   and the ``source`` directory of ``dataset.json``);
 - depth in a colour map with a scale in metres (one range for all cameras of the picture,
   invalid pixels, 0 = sky or beyond the far plane, in black);
-- segmentation in the fixed palette :data:`PALETTE`, with a legend of the class names.
+- segmentation in the fixed palette :data:`PALETTE`, with a legend of the class names;
+- for a shard rendered with ``--instances`` (root attr ``instances``), an instance panel (each
+  object id in its own stable colour, :func:`instance_colours`, over the dimmed RGB, the clean
+  one for a corrupted shard) and the 2-D boxes (``box_xyxy``) drawn on the RGB panel in the
+  colour of their class, with the class name where the box has room; boxes of fewer visible
+  pixels than :func:`min_box_pixels` (0.2 % of the image, at least 16) are left out.
+  ``--no-boxes`` keeps the instance panel and leaves the boxes off.
 
 ``--gif`` writes every frame of a shard the same way, as an animated GIF (depth scaled over the
 whole shard so colours do not flicker).
@@ -67,6 +73,20 @@ ROW_TITLE = 26  # room for each panel's title
 COLORBAR = 70  # the depth scale beside the depth panel
 TOP, BOTTOM = 44, 64  # figure title; class legend
 
+#: Boxes of fewer visible pixels (``box_pixels``) than :func:`min_box_pixels` are not drawn:
+#: a 240 x 320 view of the yard holds 150-600 boxes, most of a few pixels (distant containers,
+#: a median of ~20 pixels); all of them would hide the image. At least MIN_BOX_PIXELS (a 4 x 4
+#: patch), and at least MIN_BOX_SHARE of the image (0.2 %: ~40 boxes per 240 x 320 view).
+MIN_BOX_PIXELS = 16
+MIN_BOX_SHARE = 0.002
+#: Box outline width, points (~1 px); drawn without antialiasing, so its pixels are the class
+#: colour.
+BOX_LINEWIDTH = 0.75
+#: Class names written in boxes, points; only where the box is wider and taller than the label.
+LABEL_FONTSIZE = 5
+#: Brightness of the RGB under the instance panel's background (id 0), so objects stand out.
+INSTANCE_DIM = 0.35
+
 
 def colorize_seg(seg: np.ndarray) -> np.ndarray:
     """Segmentation in :data:`PALETTE`.
@@ -82,8 +102,86 @@ def colorize_seg(seg: np.ndarray) -> np.ndarray:
     return table[np.asarray(seg, dtype=np.uint8)]
 
 
+def min_box_pixels(height: int, width: int) -> int:
+    """The fewest visible pixels of a box the preview draws, for H x W images
+    (:data:`MIN_BOX_PIXELS`, :data:`MIN_BOX_SHARE`)."""
+    return max(MIN_BOX_PIXELS, round(MIN_BOX_SHARE * height * width))
+
+
+def class_colour(cls: int) -> np.ndarray:
+    """(3,) uint8: the :data:`PALETTE` colour of a class index (unknown ones as in
+    :func:`colorize_seg`)."""
+    return PALETTE[cls] if 0 <= cls < len(PALETTE) else UNKNOWN_CLASS_COLOUR
+
+
+def instance_colours(ids: np.ndarray) -> np.ndarray:
+    """A stable colour per object id, the same in every picture and shard.
+
+    The id is hashed (SplitMix64's finaliser, whose every output bit depends on every input
+    bit), so neighbouring ids, such as the containers of one stack, get unrelated colours; the
+    hash picks a hue, a saturation in 0.5..1 and a value in 0.7..1, so every object is vivid
+    and none near black, the colour of id 0.
+
+    Args:
+        ids: (...) integer object ids, 0 = no object.
+
+    Returns:
+        (..., 3) uint8 RGB, black where the id is 0.
+    """
+    from matplotlib.colors import hsv_to_rgb
+
+    ids = np.asarray(ids)
+    flat = np.atleast_1d(ids).ravel()
+    z = flat.astype(np.uint64) + np.uint64(0x9E3779B97F4A7C15)  # uint64 wraps, as intended
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    hue = (z >> np.uint64(48)).astype(np.float64) / 65536.0
+    saturation = 0.5 + 0.5 * ((z >> np.uint64(40)) & np.uint64(0xFF)) / 255.0
+    value = 0.7 + 0.3 * ((z >> np.uint64(32)) & np.uint64(0xFF)) / 255.0
+    rgb = np.round(hsv_to_rgb(np.stack([hue, saturation, value], axis=-1)) * 255)
+    rgb = rgb.astype(np.uint8)  # (P, 3)
+    rgb[flat == 0] = 0
+    return rgb.reshape(ids.shape + (3,))
+
+
+def colorize_instances(instance: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    """The instance panel: each object in :func:`instance_colours`, elsewhere the RGB dimmed
+    to :data:`INSTANCE_DIM`.
+
+    Args:
+        instance: (H, W) integer object ids, 0 = none.
+        rgb: (H, W, 3) uint8 image under it.
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+    """
+    out = (rgb.astype(np.float32) * INSTANCE_DIM).astype(np.uint8)
+    objects = instance > 0
+    out[objects] = instance_colours(instance[objects])
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # Reading a frame
+
+
+@dataclass
+class CameraBoxes:
+    """The 2-D boxes of one camera image, in the shard's row order.
+
+    Attributes:
+        xyxy: (B, 4) float32 x0, y0, x1, y1 in pixel edges (x1 = last column + 1).
+        cls: (B,) int64 class index (of ``object_class``), -1 where the id is not in the
+            shard's object table.
+        ids: (B,) int64 object ids.
+        pixels: (B,) int64 visible pixels.
+    """
+
+    xyxy: np.ndarray
+    cls: np.ndarray
+    ids: np.ndarray
+    pixels: np.ndarray
 
 
 @dataclass
@@ -97,6 +195,10 @@ class FrameView:
         seg: (N, H, W) uint8 class indices.
         labels: N titles of the RGB panels (corruption and severity where perturbed).
         title: the picture's title (shard, frame, time, formation).
+        instance: (N, H, W) uint16 object ids, 0 = none, or None for a shard without
+            instance labels.
+        boxes: N :class:`CameraBoxes`, or None for a shard without instance labels.
+        class_names: the shard's class table (attr ``class_names``), for box labels.
     """
 
     rgb: np.ndarray
@@ -105,6 +207,9 @@ class FrameView:
     seg: np.ndarray
     labels: list[str]
     title: str
+    instance: np.ndarray | None = None
+    boxes: list[CameraBoxes] | None = None
+    class_names: tuple[str, ...] = CLASS_NAMES
 
 
 def _is_corrupted(f: h5py.File) -> bool:
@@ -153,8 +258,32 @@ def _labels(f: h5py.File, frame: int, num_cameras: int) -> list[str]:
     return labels
 
 
+def has_instances(f: h5py.File) -> bool:
+    """Whether a shard holds instance labels (``simgen render --instances``)."""
+    return bool(read_attrs(f).get("instances", False)) and "instance" in f
+
+
+def read_boxes(f: h5py.File, frame: int, num_cameras: int) -> list[CameraBoxes]:
+    """The 2-D boxes of frame ``frame`` (index within the shard), one :class:`CameraBoxes` per
+    camera; a box's class is the ``object_class`` of the row of ``object_id`` equal to its
+    ``box_id``."""
+    lookup = np.full(1 << 16, -1, np.int64)  # object id (uint16) -> class, -1 = not listed
+    lookup[f["object_id"][()]] = f["object_class"][()]
+    rows = np.flatnonzero(f["box_frame"][()] == frame)
+    camera = f["box_camera"][()][rows]
+    ids = f["box_id"][()][rows].astype(np.int64)
+    xyxy = f["box_xyxy"][()][rows]
+    pixels = f["box_pixels"][()][rows].astype(np.int64)
+    out = []
+    for c in range(num_cameras):
+        mine = camera == c
+        out.append(CameraBoxes(xyxy[mine], lookup[ids[mine]], ids[mine], pixels[mine]))
+    return out
+
+
 def read_frame(f: h5py.File, shard: Path, frame: int, clean_file: h5py.File | None) -> FrameView:
-    """The :class:`FrameView` of frame ``frame`` (index within the shard) of an open shard."""
+    """The :class:`FrameView` of frame ``frame`` (index within the shard) of an open shard
+    (with its instance labels where the shard has them)."""
     rgb = f["rgb"][frame]
     n = rgb.shape[0]
     clean = None
@@ -169,16 +298,22 @@ def read_frame(f: h5py.File, shard: Path, frame: int, clean_file: h5py.File | No
     global_frame = int(f["frame"][frame]) if "frame" in f else frame
     title = (f"{shard.name}  frame {frame} (dataset frame {global_frame}), t = {time:.2f} s, "
              f"formation {attrs.get('formation', '?')}")
-    return FrameView(rgb, clean, f["depth"][frame], f["seg"][frame], _labels(f, frame, n), title)
+    view = FrameView(rgb, clean, f["depth"][frame], f["seg"][frame], _labels(f, frame, n), title)
+    if has_instances(f):
+        view.instance = f["instance"][frame]
+        view.boxes = read_boxes(f, frame, n)
+        view.class_names = tuple(attrs.get("class_names", CLASS_NAMES))
+    return view
 
 
 # ---------------------------------------------------------------------------------------------
 # Drawing
 
 
-def preview_size(num_cameras: int, height: int, width: int, with_clean: bool) -> tuple[int, int]:
+def preview_size(num_cameras: int, height: int, width: int, with_clean: bool,
+                 with_instances: bool = False) -> tuple[int, int]:
     """(width, height) in pixels of a preview picture."""
-    columns = 4 if with_clean else 3
+    columns = 3 + int(with_clean) + int(with_instances)
     panel_h = round(PANEL_WIDTH * height / width)
     return (columns * PANEL_WIDTH + COLORBAR + 40,
             TOP + num_cameras * (panel_h + ROW_TITLE) + BOTTOM)
@@ -191,10 +326,13 @@ class PreviewFigure:
         num_cameras, height, width: what each frame holds.
         with_clean: draw the clean-image column.
         depth_range: (min, max) metres of the depth colour map.
+        with_instances: draw the instance column.
+        boxes: with instances, draw the 2-D boxes on the RGB panels.
     """
 
     def __init__(self, num_cameras: int, height: int, width: int, with_clean: bool,
-                 depth_range: tuple[float, float]) -> None:
+                 depth_range: tuple[float, float], with_instances: bool = False,
+                 boxes: bool = True) -> None:
         import matplotlib
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.colors import LogNorm
@@ -202,7 +340,13 @@ class PreviewFigure:
         from matplotlib.patches import Patch
 
         self.with_clean = with_clean
-        px_w, px_h = preview_size(num_cameras, height, width, with_clean)
+        self.with_instances = with_instances
+        self.boxes = with_instances and boxes
+        #: image pixels -> panel pixels
+        self.scale = (PANEL_WIDTH - 6) / width
+        self.min_box_pixels = min_box_pixels(height, width)
+        self._box_artists: list[object] = []
+        px_w, px_h = preview_size(num_cameras, height, width, with_clean, with_instances)
         self.fig = Figure(figsize=(px_w / DPI, px_h / DPI), dpi=DPI)
         FigureCanvasAgg(self.fig)  # off-screen, no pyplot state
         panel_h = round(PANEL_WIDTH * height / width)
@@ -211,12 +355,14 @@ class PreviewFigure:
         blank = np.zeros((height, width), np.float32)
         self.images: list[dict] = []
         self.titles: list[object] = []
-        columns = ["rgb", "clean", "depth", "seg"] if with_clean else ["rgb", "depth", "seg"]
+        self.instance_titles: list[object] = []
+        columns = (["rgb"] + (["clean"] if with_clean else []) + ["depth", "seg"]
+                   + (["instance"] if with_instances else []))
         for i in range(num_cameras):
             y0 = TOP + i * (panel_h + ROW_TITLE) + ROW_TITLE  # top of the row's panels, px
             row = {}
             for c, name in enumerate(columns):
-                x0 = 20 + c * PANEL_WIDTH + (COLORBAR if name == "seg" else 0)
+                x0 = 20 + c * PANEL_WIDTH + (COLORBAR if name in ("seg", "instance") else 0)
                 ax = self.fig.add_axes([x0 / px_w, 1 - (y0 + panel_h) / px_h,
                                         (PANEL_WIDTH - 6) / px_w, panel_h / px_h])
                 ax.set_axis_off()
@@ -234,21 +380,32 @@ class PreviewFigure:
                     cax.tick_params(labelsize=7)
                 else:
                     im = ax.imshow(blank_rgb, interpolation="nearest")
+                if name == "rgb" and self.boxes:
+                    # Fixed limits: boxes along the border must not widen the view.
+                    ax.set_xlim(-0.5, width - 0.5)
+                    ax.set_ylim(height - 0.5, -0.5)
+                    ax.set_autoscale_on(False)
                 title = {"rgb": "", "clean": f"cam {i} clean", "depth": f"cam {i} depth",
-                         "seg": f"cam {i} segmentation"}[name]
+                         "seg": f"cam {i} segmentation", "instance": ""}[name]
                 text = ax.set_title(title, fontsize=8)
                 if name == "rgb":
                     self.titles.append(text)
+                if name == "instance":
+                    self.instance_titles.append(text)
                 row[name] = im
             self.images.append(row)
         self.suptitle = self.fig.suptitle("", fontsize=9, y=1 - 14 / px_h)
         handles = [Patch(color=PALETTE[k] / 255.0, label=f"{k} {name}")
                    for k, name in enumerate(CLASS_NAMES)]
+        legend = "segmentation classes" + (" and box colours" if self.boxes else "")
         self.fig.legend(handles=handles, loc="lower center", ncol=6, fontsize=7, frameon=False,
-                        title="segmentation classes", title_fontsize=7)
+                        title=legend, title_fontsize=7)
 
     def update(self, view: FrameView) -> None:
         """Show the images of one frame."""
+        for artist in self._box_artists:  # the previous frame's boxes (GIF)
+            artist.remove()
+        self._box_artists = []
         for i, row in enumerate(self.images):
             row["rgb"].set_data(view.rgb[i])
             self.titles[i].set_text(view.labels[i])
@@ -256,7 +413,47 @@ class PreviewFigure:
                 row["clean"].set_data(view.clean[i])
             row["depth"].set_data(np.ma.masked_less_equal(view.depth[i], 0))
             row["seg"].set_data(colorize_seg(view.seg[i]))
+            if self.with_instances and view.instance is not None:
+                under = view.clean[i] if view.clean is not None else view.rgb[i]  # the labels'
+                row["instance"].set_data(colorize_instances(view.instance[i], under))
+                objects = np.unique(view.instance[i])
+                self.instance_titles[i].set_text(
+                    f"cam {i} instances ({int((objects > 0).sum())} objects)")
+            if self.boxes and view.boxes is not None:
+                drawn = self._draw_boxes(row["rgb"].axes, view.boxes[i], view.class_names)
+                self.titles[i].set_text(f"{view.labels[i]}, {drawn} boxes")
         self.suptitle.set_text(view.title)
+
+    def _draw_boxes(self, ax, boxes: CameraBoxes, class_names: tuple[str, ...]) -> int:
+        """Outline the boxes of one camera on its RGB panel; returns how many were drawn.
+
+        Larger boxes are drawn first, so a small object's box stays on top. A box spans pixel
+        edges x0..x1, and pixel column u covers u - 0.5 .. u + 0.5 in the panel's data
+        coordinates, hence the half-pixel shift.
+        """
+        from matplotlib.patches import Rectangle
+
+        label_h = LABEL_FONTSIZE * DPI / 72 * 1.5  # panel px, with the label's padding
+        drawn = 0
+        for k in np.argsort(-boxes.pixels, kind="stable"):
+            if boxes.pixels[k] < self.min_box_pixels:
+                continue
+            x0, y0, x1, y1 = (float(v) for v in boxes.xyxy[k])
+            cls = int(boxes.cls[k])
+            colour = class_colour(cls) / 255.0
+            rect = Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False,
+                             edgecolor=colour, linewidth=BOX_LINEWIDTH, antialiased=False)
+            self._box_artists.append(ax.add_patch(rect))
+            drawn += 1
+            name = class_names[cls] if 0 <= cls < len(class_names) else "?"
+            label_w = len(name) * LABEL_FONTSIZE * 0.6 * DPI / 72 + 4  # panel px, roughly
+            if (x1 - x0) * self.scale >= label_w and (y1 - y0) * self.scale >= 2 * label_h:
+                self._box_artists.append(ax.text(
+                    x0 - 0.5, y0 - 0.5, name, fontsize=LABEL_FONTSIZE, ha="left", va="top",
+                    color="black", clip_on=True,
+                    bbox={"boxstyle": "square,pad=0.15", "facecolor": colour,
+                          "edgecolor": "none"}))
+        return drawn
 
     def to_array(self) -> np.ndarray:
         """The drawn figure as (H, W, 3) uint8."""
@@ -309,7 +506,7 @@ def _frames_of(f: h5py.File) -> int:
 
 
 def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.PathLike,
-                  force: bool = True) -> Path:
+                  force: bool = True, boxes: bool = True) -> Path:
     """Write the preview PNG of one frame of a shard.
 
     Args:
@@ -317,6 +514,7 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
         frame: frame index within the shard.
         out_png: file to write (through a temporary name).
         force: replace an existing file even if it is not an earlier preview.
+        boxes: for a shard with instance labels, draw the 2-D boxes on the RGB panels.
 
     Returns:
         The written path.
@@ -338,7 +536,8 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
             if clean_file is not None:
                 clean_file.close()
     n, h, w = view.depth.shape
-    fig = PreviewFigure(n, h, w, view.clean is not None, _depth_range(view.depth))
+    fig = PreviewFigure(n, h, w, view.clean is not None, _depth_range(view.depth),
+                        view.instance is not None, boxes)
     fig.update(view)
     with atomic_path(out) as tmp:
         fig.save_png(tmp)
@@ -368,7 +567,7 @@ def _views(shard: Path) -> Iterator[tuple[FrameView, tuple[float, float]]]:
 
 
 def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: float = 5.0,
-                force: bool = True) -> Path:
+                force: bool = True, boxes: bool = True) -> Path:
     """Write every frame of a shard as an animated GIF of preview pictures.
 
     Args:
@@ -376,6 +575,7 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
         out_gif: file to write.
         fps: frames per second of the animation.
         force: replace an existing file even if it is not an earlier preview.
+        boxes: for a shard with instance labels, draw the 2-D boxes on the RGB panels.
     """
     shard, out = Path(shard_path), Path(out_gif)
     _check_overwrite(out, force)
@@ -384,7 +584,8 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
     for view, depth_range in _views(shard):
         if fig is None:
             n, h, w = view.depth.shape
-            fig = PreviewFigure(n, h, w, view.clean is not None, depth_range)
+            fig = PreviewFigure(n, h, w, view.clean is not None, depth_range,
+                                view.instance is not None, boxes)
         fig.update(view)
         pictures.append(Image.fromarray(fig.to_array()).quantize(256))
     with atomic_path(out) as tmp:
@@ -435,6 +636,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replace --out even if it is not an earlier preview")
     parser.add_argument("--verify", action="store_true",
                         help="check every shard's sha256 against dataset.json first")
+    parser.add_argument("--no-boxes", dest="boxes", action="store_false",
+                        help="for a dataset rendered with --instances: leave the 2-D boxes off "
+                        "the RGB panels (the instance panel stays)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -444,10 +648,10 @@ def main(args: argparse.Namespace) -> int:
     shard, frame = locate_frame(args.path, args.frame, args.verify)
     if args.gif:
         out = Path(args.out or "preview.gif")
-        preview_gif(shard, out, fps=args.fps, force=args.force)
+        preview_gif(shard, out, fps=args.fps, force=args.force, boxes=args.boxes)
         print(f"wrote {out}: every frame of {shard}")
     else:
         out = Path(args.out or "preview.png")
-        preview_frame(shard, frame, out, force=args.force)
+        preview_frame(shard, frame, out, force=args.force, boxes=args.boxes)
         print(f"wrote {out}: frame {frame} of {shard}")
     return 0

@@ -19,6 +19,25 @@ available   bool     N             robot sent data (False: ``dropout``; True whe
 An unavailable robot sends nothing: its outgoing edges are removed from ``adjacency`` (so no
 model receives a message from it), and the loop leaves it out of the loss and the metrics.
 
+With ``instances=True`` (shards rendered with ``simgen render --instances``) a sample also
+holds the instance map and the 2-D boxes, padded to ``max_boxes`` B per robot so that the
+default collate stacks samples:
+
+==========  =======  ============  =========================================================
+key         dtype    shape         meaning
+==========  =======  ============  =========================================================
+instance    int64    N, H, W       object id, 0 = no object (resized nearest, like ``seg``)
+boxes       float32  N, B, 4       x0, y0, x1, y1 in pixel edges of the (resized) image
+box_class   int64    N, B          class index (as in ``seg``), -1 in padding
+box_id      int64    N, B          object id (as in ``instance``), 0 in padding
+box_valid   bool     N, B          a real box; padding rows are False (and boxes 0)
+==========  =======  ============  =========================================================
+
+Boxes keep the shard's row order. A camera with more than B boxes keeps its B largest by
+visible pixels (``box_pixels``), with one warning per dataset object and process. After a
+resize the boxes are the stored ones scaled by the size ratio (exact for pixel edges), not
+recomputed from the resized instance map.
+
 Files are opened lazily, in the process that reads (a DataLoader worker), and at most
 :data:`MAX_OPEN_FILES` at a time, so neither pickling to workers nor a larger dataset costs
 memory. Splits are by shard (a shard is a contiguous trajectory segment), never by frame:
@@ -28,6 +47,7 @@ neighbouring frames are near-duplicates and would leak across a random split.
 from __future__ import annotations
 
 import os
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +59,8 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from simgen.errors import DatasetError, UsageError
-from simgen.shards import read_dataset_json
+from simgen.schema import INSTANCE_DATASETS
+from simgen.shards import read_attrs, read_dataset_json
 from simgen.verify import check_dataset, remake_command
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
@@ -52,6 +73,11 @@ MAX_OPEN_FILES = 8
 CHUNK_CACHE_BYTES = 1 << 20
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
+
+#: Boxes per robot a sample is padded to: the default collate needs one size. A 240 x 320
+#: view of the yard holds 150-600 boxes (every visible container, most of a few pixels);
+#: 1024 keeps them all, for ~33 KB per robot against 0.9 MB of image.
+MAX_BOXES = 1024
 
 
 @dataclass(frozen=True)
@@ -92,7 +118,9 @@ def damaged_sample(path: Path, f, i: int, error: BaseException) -> DatasetError:
 
 def _damaged_camera(f, i: int) -> str:
     """``", camera 2 (rgb)"``: the first image of frame ``i`` that cannot be read."""
-    for name in ("rgb", "depth", "seg"):
+    for name in ("rgb", "depth", "seg", "instance"):
+        if name not in f:
+            continue
         for camera in range(f[name].shape[1]):
             try:
                 f[name][i, camera]
@@ -119,24 +147,51 @@ def loader_error(error: BaseException) -> DatasetError | None:
     return DatasetError(found[-1]) if found else None
 
 
+def check_instances(shard: str | os.PathLike) -> None:
+    """Raise unless a shard holds instance labels (root attr ``instances`` true and every
+    instance dataset of the schema).
+
+    Raises:
+        DatasetError: naming the shard and the remedy, ``simgen render --instances``.
+    """
+    shard = Path(shard)
+    with h5py.File(shard, "r") as f:
+        flagged = bool(read_attrs(f).get("instances", False))
+        missing = [n for n in INSTANCE_DATASETS if n not in f]
+    if not flagged:
+        raise DatasetError(
+            f"{shard}: no instance labels (rendered without --instances), but instances=True "
+            "asks for them; render the dataset again with `simgen render --instances` (the "
+            "same flags otherwise, then `simgen corrupt` again for a corrupted copy)")
+    if missing:
+        raise DatasetError(
+            f"{shard}: says it holds instance labels but lacks {', '.join(missing)}; render it "
+            "again with `simgen render --instances`")
+
+
 def open_datasets(directories: list[str] | tuple[str, ...],
-                  verify: bool = False) -> list[DatasetSpec]:
+                  verify: bool = False, instances: bool = False) -> list[DatasetSpec]:
     """Check (:func:`simgen.verify.check_dataset`) and cross-check every dataset directory.
 
     Args:
         directories: the datasets.
         verify: also compare every shard's sha256 with its ``dataset.json``.
+        instances: also require instance labels in every shard (:func:`check_instances`).
 
     Raises:
         UsageError: a directory that is not a dataset, a damaged or foreign shard (the message
-            names it and the command that remakes it), or datasets whose class tables or
-            camera counts differ (they cannot share a model).
+            names it and the command that remakes it), datasets whose class tables or
+            camera counts differ (they cannot share a model), or with ``instances`` a shard
+            rendered without ``--instances``.
     """
     specs = []
     for d in directories:
         paths, meta = check_dataset(d, verify)
         if not paths:
             raise DatasetError(f"{d}: dataset.json lists no shards")
+        if instances:
+            for path in paths:
+                check_instances(path)
         specs.append(DatasetSpec(
             directory=Path(d), shards=tuple(paths),
             frames=tuple(int(s["frames"]) for s in meta["shards"]),
@@ -255,6 +310,13 @@ class FrameDataset(Dataset):
         val_fraction, test_fraction: see :func:`split_shards` (per dataset).
         size: (H, W) to resize to; None = native (all datasets must agree).
         comm_range: metres for :func:`adjacency`, None = fully connected.
+        instances: also return the instance map and the padded 2-D boxes (module docstring);
+            every shard of the split must hold them (:func:`check_instances`).
+        max_boxes: B, boxes per robot a sample is padded to (with ``instances``).
+
+    Raises:
+        UsageError: an unknown split or a ``max_boxes`` below 1.
+        DatasetError: with ``instances``, a shard without instance labels.
     """
 
     def __init__(
@@ -265,9 +327,16 @@ class FrameDataset(Dataset):
         test_fraction: float = 0.2,
         size: tuple[int, int] | None = None,
         comm_range: float | None = None,
+        instances: bool = False,
+        max_boxes: int = MAX_BOXES,
     ) -> None:
         if split not in SPLITS:
             raise UsageError(f"split {split!r} is not one of: {', '.join(SPLITS)}")
+        if instances and (not isinstance(max_boxes, int) or max_boxes < 1):
+            raise UsageError(f"max_boxes must be a positive integer, got {max_boxes!r}")
+        self.instances = instances
+        self.max_boxes = max_boxes
+        self._warned_boxes = False
         self.specs = specs
         self.split = split
         self.size = tuple(size) if size is not None else native_size(specs)
@@ -286,7 +355,11 @@ class FrameDataset(Dataset):
             self.shards[str(spec.directory)] = [spec.shards[i].name for i in chosen]
             for i in chosen:
                 self.index += [(str(spec.shards[i]), f) for f in range(spec.frames[i])]
+                if instances:
+                    check_instances(spec.shards[i])
         self._files: OrderedDict[str, h5py.File] = OrderedDict()
+        #: per open file, its box table (:class:`_BoxTable`), read once
+        self._box_tables: dict[str, _BoxTable] = {}
         self._pid = os.getpid()
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
@@ -298,21 +371,26 @@ class FrameDataset(Dataset):
         # An open h5py file does not survive pickling: workers reopen what they read.
         state = self.__dict__.copy()
         state["_files"] = OrderedDict()
+        state["_box_tables"] = {}
         return state
 
     def close(self) -> None:
         """Close the files this process opened."""
         while self._files:
             self._files.popitem()[1].close()
+        self._box_tables = {}
 
     def _file(self, path: str) -> h5py.File:
         if os.getpid() != self._pid:  # forked after opening: the handles belong to the parent
             self._files = OrderedDict()
+            self._box_tables = {}
             self._pid = os.getpid()
         f = self._files.get(path)
         if f is None:
             if len(self._files) >= MAX_OPEN_FILES:
-                self._files.popitem(last=False)[1].close()
+                evicted, old = self._files.popitem(last=False)
+                old.close()
+                self._box_tables.pop(evicted, None)
             f = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
             self._files[path] = f
         else:
@@ -322,8 +400,9 @@ class FrameDataset(Dataset):
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         path, i = self.index[k]
         f = self._file(path)
+        names = ("rgb", "depth", "seg", "pose") + (("instance",) if self.instances else ())
         try:
-            arrays = {name: f[name][i] for name in ("rgb", "depth", "seg", "pose")}
+            arrays = {name: f[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
         rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8
@@ -343,6 +422,7 @@ class FrameDataset(Dataset):
             depth = F.interpolate(depth[:, None], size=self.size, mode="nearest")[:, 0]
             seg = F.interpolate(seg[:, None].float(), size=self.size, mode="nearest")[:, 0].long()
         image = (image - self._mean) / self._std
+        extra = self._instances(path, f, i, arrays["instance"]) if self.instances else {}
         return {
             "image": image.contiguous(),
             "depth": depth.contiguous(),
@@ -353,7 +433,102 @@ class FrameDataset(Dataset):
             "noisy": torch.from_numpy(np.asarray(noisy, dtype=bool)),
             "corruption": torch.from_numpy(np.asarray(codes, dtype=np.int64)),
             "available": torch.from_numpy(np.asarray(available, dtype=bool)),
+            **extra,
         }
+
+    def _instances(self, path: str, f: h5py.File, i: int,
+                   instance: np.ndarray) -> dict[str, torch.Tensor]:
+        """The instance keys of frame ``i`` (module docstring) from its stored (N, H, W)
+        uint16 instance map."""
+        n, h, w = instance.shape
+        table = self._box_tables.get(path)
+        if table is None:
+            table = self._box_tables[path] = _BoxTable.read(path, f)
+        b = self.max_boxes
+        boxes = np.zeros((n, b, 4), np.float32)
+        box_class = np.full((n, b), -1, np.int64)
+        box_id = np.zeros((n, b), np.int64)
+        valid = np.zeros((n, b), bool)
+        for camera in range(n):
+            rows = table.rows(i, camera)
+            if len(rows) > b:
+                if not self._warned_boxes:
+                    self._warned_boxes = True
+                    warnings.warn(f"{path}: frame {i} camera {camera} has {len(rows)} boxes, "
+                                  f"more than max_boxes = {b}: kept the {b} largest by pixels "
+                                  "(shown once; raise max_boxes to keep all)", stacklevel=3)
+                keep = np.argsort(-table.pixels[rows], kind="stable")[:b]
+                rows = rows[np.sort(keep)]  # the largest b, in the shard's order
+            k = len(rows)
+            boxes[camera, :k] = table.xyxy[rows]
+            box_class[camera, :k] = table.box_class[rows]
+            box_id[camera, :k] = table.ids[rows]
+            valid[camera, :k] = True
+        ids = torch.from_numpy(instance.astype(np.int64))  # (N, H, W)
+        if (h, w) != self.size:
+            # Nearest, as seg: ids are labels (every id < 2**16 is exact in float32).
+            ids = F.interpolate(ids[:, None].float(), size=self.size, mode="nearest")[:, 0].long()
+            scale = np.array([self.size[1] / w, self.size[0] / h] * 2, np.float32)
+            boxes *= scale  # pixel edges scale exactly; padding stays 0
+        return {
+            "instance": ids.contiguous(),
+            "boxes": torch.from_numpy(boxes),
+            "box_class": torch.from_numpy(box_class),
+            "box_id": torch.from_numpy(box_id),
+            "box_valid": torch.from_numpy(valid),
+        }
+
+
+@dataclass(frozen=True)
+class _BoxTable:
+    """A shard's 2-D boxes, sorted by (frame, camera), for the rows of one image at a time.
+
+    Attributes:
+        keys: (M,) int64 ``frame * 256 + camera`` (cameras are uint8), sorted.
+        xyxy: (M, 4) float32 pixel edges.
+        box_class: (M,) int64 class of each box: ``object_class`` of the row of ``object_id``
+            equal to its ``box_id``.
+        ids: (M,) int64 object ids.
+        pixels: (M,) int64 visible pixels.
+    """
+
+    keys: np.ndarray
+    xyxy: np.ndarray
+    box_class: np.ndarray
+    ids: np.ndarray
+    pixels: np.ndarray
+
+    @classmethod
+    def read(cls, path: str, f: h5py.File) -> _BoxTable:
+        """Read the box datasets of an open shard (a few bytes per box).
+
+        Raises:
+            DatasetError: a box whose id is not in the shard's object table.
+        """
+        try:
+            frame = f["box_frame"][()].astype(np.int64)
+            camera = f["box_camera"][()].astype(np.int64)
+            ids = f["box_id"][()].astype(np.int64)
+            lookup = np.full(1 << 16, -1, np.int64)  # object id (uint16) -> class
+            lookup[f["object_id"][()]] = f["object_class"][()]
+            xyxy, pixels = f["box_xyxy"][()], f["box_pixels"][()].astype(np.int64)
+        except (OSError, RuntimeError) as e:
+            raise DatasetError(f"{path}: its box table cannot be read ({e}); render the shard "
+                               "again with `simgen render --instances`") from None
+        classes = lookup[ids]
+        if (classes < 0).any():
+            bad = int(ids[classes < 0][0])
+            raise DatasetError(f"{path}: box id {bad} is not in its object_id table, a "
+                               "damaged shard; render it again with `simgen render --instances`")
+        keys = frame * 256 + camera
+        order = np.argsort(keys, kind="stable")  # stable: the shard's order within an image
+        return cls(keys[order], xyxy[order], classes[order], ids[order], pixels[order])
+
+    def rows(self, frame: int, camera: int) -> np.ndarray:
+        """(k,) int64 indices of the boxes of one image, in the shard's order."""
+        key = frame * 256 + camera
+        lo, hi = np.searchsorted(self.keys, [key, key + 1])
+        return np.arange(lo, hi)
 
 
 def denormalize(image: torch.Tensor) -> torch.Tensor:
