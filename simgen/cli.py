@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                 "a PNG of one frame: RGB, depth and segmentation of every camera"),
     "info": ("simgen.info", "add_arguments", "main",
              "summarise a dataset or shard and validate it against the schema"),
+    "export": ("simgen.export", "add_arguments", "main",
+               "export a dataset's instance labels: simgen export coco DIR --out FILE.json"),
     "train": ("train.cli", "add_train_arguments", "train_main",
               "train a GNN (baseline, baseline-mp, mp, mp-pose, mp-att) on datasets"),
     "evaluate": ("train.cli", "add_evaluate_arguments", "evaluate_main",
