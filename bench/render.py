@@ -21,8 +21,13 @@ compiled model:
 ``filament_over_classic`` is the time per frame of Filament's pipeline over classic's, both
 measured in this run (target <= 3).
 
+With ``--instances`` (or ``--instances-only``, which skips the rest), per renderer also
+``instances_fps_1``: the same pipeline with ``--instances`` (instance maps, object table,
+2-D boxes), alternated with the plain pipeline in the same rounds, and ``instances_cost``:
+its extra time per frame over the plain pipeline's (target <= 0.30).
+
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
-[--renderers filament,classic]``
+[--renderers filament,classic] [--instances | --instances-only]``
 """
 
 from __future__ import annotations
@@ -96,6 +101,30 @@ def peak_rss_mb(renderer: str, frames: int, height: int, width: int, out: Path) 
     return int(done.stdout.split()[-1]) / 1024
 
 
+def measure_instances(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
+    """The pipeline with and without ``--instances``, alternated on one cached model."""
+    config = FormationConfig(frames=f, height=height, width=width)
+    plain = FrameSource(RenderPlan(config, frames_per_shard=f, out=tmp / f"{renderer}-plain",
+                                   renderer=renderer))
+    labelled = FrameSource(RenderPlan(config, frames_per_shard=f, out=tmp / f"{renderer}-inst",
+                                      renderer=renderer, instances=True))
+    for source in (plain, labelled):  # warm-up
+        bare_fps(source, 2)
+    without, with_ = [], []
+    for _ in range(ROUNDS):
+        for source, out in ((plain, without), (labelled, with_)):
+            if source.renderer is None:
+                source.start_shard(0)
+            out.append(pipeline_fps(source, f))
+            (source.plan.out / "shard-00000.h5").unlink()
+    plain.close()
+    labelled.close()
+    fps, fps_inst = float(np.median(without)), float(np.median(with_))
+    return {"plain_fps_1": round(fps, 2), "instances_fps_1": round(fps_inst, 2),
+            "instances_cost": round(float(np.median(np.array(without) / np.array(with_))) - 1,
+                                    3)}
+
+
 def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     """Every figure of one renderer."""
     config = FormationConfig(frames=f, height=height, width=width)
@@ -141,6 +170,10 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--renderers", default="filament,classic")
+    parser.add_argument("--instances", action="store_true",
+                        help="also measure the pipeline with --instances")
+    parser.add_argument("--instances-only", action="store_true",
+                        help="only the --instances figures")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
     figures: dict = {"height": args.height, "width": args.width, "cameras": 5,
@@ -148,10 +181,13 @@ def main() -> None:
                      "loadavg_before": round(load_before, 2)}
     with tempfile.TemporaryDirectory() as tmp:
         for renderer in args.renderers.split(","):
-            figures[renderer] = measure(renderer, args.frames, args.height, args.width,
-                                        Path(tmp))
+            figures[renderer] = {} if args.instances_only else measure(
+                renderer, args.frames, args.height, args.width, Path(tmp))
+            if args.instances or args.instances_only:
+                figures[renderer].update(measure_instances(renderer, args.frames, args.height,
+                                                           args.width, Path(tmp)))
             print(renderer, json.dumps(figures[renderer]), file=sys.stderr, flush=True)
-    if "filament" in figures and "classic" in figures:
+    if "fps_1" in figures.get("filament", {}) and "fps_1" in figures.get("classic", {}):
         figures["filament_over_classic"] = round(
             figures["classic"]["fps_1"] / figures["filament"]["fps_1"], 2)
     print(json.dumps(figures))

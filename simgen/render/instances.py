@@ -81,16 +81,14 @@ class _Boxes:
 
     def distance(self, points: np.ndarray, cand: np.ndarray) -> np.ndarray:
         """Signed distance (n, k) of each point to its candidate boxes (negative inside)."""
-        safe = np.maximum(cand, 0)
-        d = points[:, None, :] - self.center[safe]
-        c, s = self.cos[safe], self.sin[safe]
-        local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1],
-                          d[..., 2]], axis=-1)
-        q = np.abs(local) - self.half[safe]
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-        inside = np.minimum(q.max(axis=-1), 0.0)
-        dist = outside + inside
-        return np.where(cand >= 0, dist, np.inf)
+        centre, half = self.center[cand], self.half[cand]
+        dx, dy = points[:, None, 0] - centre[..., 0], points[:, None, 1] - centre[..., 1]
+        c, s = self.cos[cand], self.sin[cand]
+        qx = np.abs(c * dx + s * dy) - half[..., 0]
+        qy = np.abs(c * dy - s * dx) - half[..., 1]
+        qz = np.abs(points[:, None, 2] - centre[..., 2]) - half[..., 2]
+        out = np.sqrt(np.maximum(qx, 0) ** 2 + np.maximum(qy, 0) ** 2 + np.maximum(qz, 0) ** 2)
+        return out + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
 
 
 class _Grid:
@@ -165,6 +163,7 @@ class InstanceLabeler:
             [o.starts[:-1] + off for o, off in zip(self.objects, offsets, strict=False)]
             + [[offsets[-1]]]).astype(np.int64)
         self._object_polys = np.cumsum([0] + [len(o.starts) - 1 for o in self.objects])
+        self._box7 = np.array([o.box7() for o in self.objects]).reshape(-1, 7)
         self._classes: dict[int, tuple[_Boxes, _Grid]] = {}
         for cls in THING_CLASSES:
             members = [o for o in self.objects if o.cls == cls]
@@ -232,7 +231,7 @@ class InstanceLabeler:
     def _box_of(self, oid: int, drones: np.ndarray) -> np.ndarray:
         if oid >= self.drone_first_id:
             return drones[oid - self.drone_first_id]
-        return self.by_id[oid].box7()
+        return self._box7[oid - 1]
 
     def _label_image(self, out: np.ndarray, depth: np.ndarray, seg: np.ndarray,
                      pose: np.ndarray, K: np.ndarray, drone_set: _Boxes) -> int:
