@@ -147,3 +147,16 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def instance_render(tmp_path_factory) -> Path:
+    """2 frames x 5 cameras of 48 x 64 in one shard, rendered with ``--instances`` (the default
+    renderer); shared by every test that only reads it."""
+    from simgen.cli import main
+
+    out = tmp_path_factory.mktemp("instance-render") / "circle"
+    assert main(["render", "--formation", "circle", "--frames", "2", "--frames-per-shard", "2",
+                 "--height", "48", "--width", "64", "--out", str(out), "--instances",
+                 "--no-progress"]) == 0
+    return out

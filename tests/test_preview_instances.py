@@ -28,13 +28,9 @@ FRAME = 1
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory) -> Path:
-    """2 frames x 5 cameras of 48 x 64, rendered with ``--instances``."""
-    out = tmp_path_factory.mktemp("preview-instances") / "circle"
-    argv = ["render", "--formation", "circle", "--frames", "2", "--frames-per-shard", "2",
-            "--height", str(H), "--width", str(W), "--out", str(out), "--instances"]
-    assert cli_main(argv) == 0
-    return out
+def rendered(instance_render) -> Path:
+    """2 frames x 5 cameras of 48 x 64 in one shard, rendered with ``--instances``."""
+    return instance_render
 
 
 def png(path: Path) -> np.ndarray:

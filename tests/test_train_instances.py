@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 
-from simgen.cli import main as cli_main
 from simgen.errors import DatasetError, UsageError
 from train.data import MAX_BOXES, FrameDataset, open_datasets
 
@@ -24,13 +23,9 @@ INSTANCE_KEYS = ("instance", "boxes", "box_class", "box_id", "box_valid")
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory) -> Path:
+def rendered(instance_render) -> Path:
     """2 frames x 5 cameras of 48 x 64 in one shard, rendered with ``--instances``."""
-    out = tmp_path_factory.mktemp("train-instances") / "circle"
-    argv = ["render", "--formation", "circle", "--frames", "2", "--frames-per-shard", "2",
-            "--height", str(H), "--width", str(W), "--out", str(out), "--instances"]
-    assert cli_main(argv) == 0
-    return out
+    return instance_render
 
 
 def shard_boxes(directory: Path, frame: int, camera: int) -> dict[str, np.ndarray]:
