@@ -34,6 +34,10 @@ TOLERANCE = 0.3
 DEPTH_TOLERANCE = 0.002
 #: Points of one image handled at a time (bounds the memory of the candidate tests).
 BLOCK = 65536
+#: Silhouettes whose bounding box has at most SUPERSAMPLE_MAX_PIXELS pixels are filled on a
+#: grid SUPERSAMPLE times finer each way (their area is then counted to a sixteenth pixel).
+SUPERSAMPLE = 4
+SUPERSAMPLE_MAX_PIXELS = 16384
 #: Closer than this to the camera (metres), a silhouette polygon is clipped.
 NEAR = 0.05
 #: Signs of the 8 box corners in the box frame, in ``box_corners`` order.
@@ -324,7 +328,7 @@ class _Projected:
         self.farthest = np.maximum.reduceat(z, starts[:-1])
         self.uv = (self.cam @ K.T)[:, :2] / np.maximum(z, NEAR)[:, None]
 
-    def silhouette(self, first: int, last: int, h: int, w: int) -> tuple[int, int]:
+    def silhouette(self, first: int, last: int, h: int, w: int) -> tuple[float, float]:
         """(pixels inside the image, pixels in all) of polygons ``first:last`` filled.
 
         Filled within a window of three times the image each way, centred on it: a
@@ -349,14 +353,18 @@ class _Projected:
         every = np.clip(every, (-w - 1.0, -h - 1.0), (2.0 * w, 2.0 * h))
         lo = np.floor(every.min(0)).astype(int)
         hi = np.ceil(every.max(0)).astype(int) + 1
-        canvas = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
-        fixed = ((every - lo) * (1 << self.SHIFT) + 0.5).astype(np.int32)
+        # OpenCV fills every pixel an edge touches: on a finer grid that overcount shrinks
+        # (a small object's silhouette would otherwise be half edge).
+        size = (hi - lo + 1)
+        k = SUPERSAMPLE if size.prod() <= SUPERSAMPLE_MAX_PIXELS else 1
+        canvas = np.zeros((size[1] * k, size[0] * k), np.uint8)
+        fixed = (((every - lo + 0.5) * k - 0.5) * (1 << self.SHIFT) + 0.5).astype(np.int32)
         cv2.fillPoly(canvas, [fixed[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)],
                      1, lineType=cv2.LINE_8, shift=self.SHIFT)
-        total = cv2.countNonZero(canvas)
-        r0, c0 = max(0, -lo[1]), max(0, -lo[0])
-        window = canvas[r0:max(r0, h - lo[1]), c0:max(c0, w - lo[0])]
-        inside = cv2.countNonZero(window) if window.size else 0
+        total = cv2.countNonZero(canvas) / k ** 2
+        r0, c0 = max(0, -lo[1]) * k, max(0, -lo[0]) * k
+        window = canvas[r0:max(r0, (h - lo[1]) * k), c0:max(c0, (w - lo[0]) * k)]
+        inside = cv2.countNonZero(window) / k ** 2 if window.size else 0.0
         return inside, total
 
 
