@@ -319,3 +319,23 @@ def test_info_finds_damaged_instance_fields(datasets, tmp_path, capsys):
     assert "box(es) outside the" in text
     assert "whose object's class differs from seg" in text or f"{ids[0]}" in text
     assert "not in object_id" in text
+
+
+def test_drones_seen_by_other_drones_are_objects_that_move(tmp_path):
+    """Cameras pitched up see the formation's other drones: each is an object with the drone
+    class, and its 3-D box follows it from frame to frame."""
+    out = tmp_path / "drones"
+    assert cli.main(["render", "--formation", "circle", "--frames", "2", "--pitch", "20",
+                     "--height", "240", "--width", "320", "--renderer", "classic",
+                     "--instances", "--out", str(out), "--no-progress"]) == 0
+    s = _shard(out)
+    names = [b.decode() for b in s["object_name"]]
+    drones = [k for k, name in enumerate(names) if name.startswith("drone/")]
+    assert len(drones) >= 2
+    assert (s["object_class"][drones] == CLASS_INDEX["drone"]).all()
+    moved = np.linalg.norm(s["object_box"][1, drones, :3] - s["object_box"][0, drones, :3], axis=1)
+    assert (moved > 0.1).all()  # 3 m/s at 5 frames/s
+    rows = np.isin(s["box_id"], s["object_id"][drones])
+    assert (s["box_pixels"][rows] > 0).all() and (s["box_visibility"][rows] > 0.5).mean() > 0.5
+    drone_pixels = s["seg"] == CLASS_INDEX["drone"]
+    assert drone_pixels.any() and (s["instance"][drone_pixels] > 0).all()
