@@ -107,7 +107,7 @@ SCALES: dict[str, Scale] = {
         name="cpu", frames=200, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
         film_hidden=64, steps=800, steps_per_epoch=None, batch_size=4, lr=1e-3,
-        budget="about 1.6 h on a 2-core CPU with --jobs 2",
+        budget="about 1.9 h on a 2-core CPU with --jobs 2",
     ),
     # 256x256, MobileNetV2 at full width, the trainer's default Adam at 2e-4 and batch 4; the
     # paper gives no schedule: 3000 steps are 20 passes over the clean training split.
@@ -407,7 +407,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``simgen experiment``."""
     parser.add_argument("name", choices=EXPERIMENTS, help="the experiment (paper: Tables I, II)")
     size = parser.add_mutually_exclusive_group()
-    # Without a size flag: the CPU scale (about 1.6 h on a 2-core CPU). SUPPRESS keeps the
+    # Without a size flag: the CPU scale (about 1.9 h on a 2-core CPU). SUPPRESS keeps the
     # help free of "(default: None)"; main() fills in what is absent.
     size.add_argument("--tiny", action="store_const", const="tiny", dest="scale",
                       default=argparse.SUPPRESS, help="a few frames and steps: seconds (tests)")
