@@ -339,3 +339,25 @@ def test_drones_seen_by_other_drones_are_objects_that_move(tmp_path):
     assert (s["box_pixels"][rows] > 0).all() and (s["box_visibility"][rows] > 0.5).mean() > 0.5
     drone_pixels = s["seg"] == CLASS_INDEX["drone"]
     assert drone_pixels.any() and (s["instance"][drone_pixels] > 0).all()
+
+
+def test_silhouette_fill_agrees_with_the_exact_box_area(tmp_path):
+    """Visibility needs each object's unoccluded silhouette: for a container seen whole it is
+    computed exactly (its projected box), otherwise filled polygon by polygon. Both ways agree
+    on the same containers, so neither leaves holes where faces overlap."""
+    form = FormationConfig(formation="circle", frames=5, height=120, width=160, seed=0)
+    src = FrameSource(RenderPlan(form, renderer="classic", out=tmp_path / "x", instances=True))
+    pose = src.set_frame(2)
+    _, depth, seg = src.renderer.render(src.data)
+    src.close()
+    labeler = src.labeler
+    exact = labeler.label(depth, seg, pose, src.K, *drone_bodies(pose))
+    labeler._is_box[:] = False  # every silhouette filled
+    filled = labeler.label(depth, seg, pose, src.K, *drone_bodies(pose))
+    labeler._is_box[:] = [o.cls == "container" for o in labeler.objects]
+    differ = exact.visibility != filled.visibility
+    assert differ.sum() > 100
+    ratio = filled.visibility[differ] / exact.visibility[differ]
+    assert 0.8 < np.median(ratio) <= 1.0  # the fill counts edge pixels: a little more area
+    assert (exact.truncation[differ] == 0).all()  # seen whole
+    assert np.median(filled.truncation[differ]) < 0.05  # but for edge pixels a fill spills

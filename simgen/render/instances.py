@@ -42,6 +42,9 @@ SUPERSAMPLE_MAX_PIXELS = 16384
 NEAR = 0.05
 #: Signs of the 8 box corners in the box frame, in ``box_corners`` order.
 CORNER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+#: The six faces of a box as corner indices (into CORNER_SIGNS order), each a cycle.
+BOX_FACES = np.array([[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
+                      [1, 3, 7, 5]])
 #: Drone geometry of :func:`simgen.formations.add_drones` in the body frame: hub, two arms
 #: and four rotors, as boxes (centre, half size, yaw).
 _DRONE_PARTS = (((0.0, 0.0, 0.0), (0.12, 0.12, 0.05), 0.0),
@@ -168,6 +171,7 @@ class InstanceLabeler:
             + [[offsets[-1]]]).astype(np.int64)
         self._object_polys = np.cumsum([0] + [len(o.starts) - 1 for o in self.objects])
         self._box7 = np.array([o.box7() for o in self.objects]).reshape(-1, 7)
+        self._is_box = np.array([o.cls == "container" for o in self.objects], bool)
         self._classes: dict[int, tuple[_Boxes, _Grid]] = {}
         for cls in THING_CLASSES:
             members = [o for o in self.objects if o.cls == cls]
@@ -301,8 +305,26 @@ class InstanceLabeler:
         per_drone = len(self._starts) - 1
         corners = project_corners(np.array([self._box_of(oid, drones) for oid in ids.tolist()]),
                                   world_to_cam, K)
+        # A container is its box: seen whole, its silhouette is the projected box, whose area
+        # is half the summed areas of its six projected faces (each silhouette point lies on
+        # one front and one back face). Exact, and no fill needed.
+        static = ids < self.drone_first_id
+        is_box = np.zeros(len(ids), bool)
+        is_box[static] = self._is_box[ids[static] - 1]
+        u, v = corners[..., 0], corners[..., 1]
+        whole = is_box & ~np.isnan(u).any(1) & (u.min(1, initial=np.inf) >= -0.5) \
+            & (v.min(1, initial=np.inf) >= -0.5) & (u.max(1, initial=-np.inf) <= w - 0.5) \
+            & (v.max(1, initial=-np.inf) <= h - 0.5)
+        box_area = np.zeros(len(ids))
+        if whole.any():
+            q = corners[whole][:, BOX_FACES]  # (n, 6, 4, 2)
+            x, y = q[..., 0], q[..., 1]
+            shoelace = (x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y).sum(-1)
+            box_area[whole] = np.abs(shoelace).sum(-1) / 4  # |shoelace| / 2 per face, halved
         for k, oid in enumerate(ids.tolist()):
-            if oid >= self.drone_first_id:
+            if whole[k]:
+                inside = total = box_area[k]
+            elif oid >= self.drone_first_id:
                 i = oid - self.drone_first_id
                 inside, total = drone.silhouette(i * per_drone, (i + 1) * per_drone, h, w)
             else:
@@ -359,8 +381,10 @@ class _Projected:
         k = SUPERSAMPLE if size.prod() <= SUPERSAMPLE_MAX_PIXELS else 1
         canvas = np.zeros((size[1] * k, size[0] * k), np.uint8)
         fixed = (((every - lo + 0.5) * k - 0.5) * (1 << self.SHIFT) + 0.5).astype(np.int32)
-        cv2.fillPoly(canvas, [fixed[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)],
-                     1, lineType=cv2.LINE_8, shift=self.SHIFT)
+        # One convex fill per polygon: fillPoly given them all at once fills by parity, so
+        # where a front and a back face overlap it would leave a hole.
+        for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+            cv2.fillConvexPoly(canvas, fixed[a:b], 1, lineType=cv2.LINE_8, shift=self.SHIFT)
         total = cv2.countNonZero(canvas) / k ** 2
         r0, c0 = max(0, -lo[1]) * k, max(0, -lo[0]) * k
         window = canvas[r0:max(r0, (h - lo[1]) * k), c0:max(c0, (w - lo[0]) * k)]
