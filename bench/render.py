@@ -122,7 +122,9 @@ def measure_instances(renderer: str, f: int, height: int, width: int, tmp: Path)
     fps, fps_inst = float(np.median(without)), float(np.median(with_))
     return {"plain_fps_1": round(fps, 2), "instances_fps_1": round(fps_inst, 2),
             "instances_cost": round(float(np.median(np.array(without) / np.array(with_))) - 1,
-                                    3)}
+                                    3),
+            "rounds_plain_fps": [round(x, 2) for x in without],
+            "rounds_instances_fps": [round(x, 2) for x in with_]}
 
 
 def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
