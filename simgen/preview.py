@@ -40,7 +40,7 @@ from PIL import Image
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
 from simgen.files import atomic_path
-from simgen.shards import read_attrs, read_dataset_json
+from simgen.shards import BoxTable, read_attrs, read_dataset_json
 from simgen.verify import check_dataset, reading
 
 #: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
@@ -267,17 +267,12 @@ def read_boxes(f: h5py.File, frame: int, num_cameras: int) -> list[CameraBoxes]:
     """The 2-D boxes of frame ``frame`` (index within the shard), one :class:`CameraBoxes` per
     camera; a box's class is the ``object_class`` of the row of ``object_id`` equal to its
     ``box_id``."""
-    lookup = np.full(1 << 16, -1, np.int64)  # object id (uint16) -> class, -1 = not listed
-    lookup[f["object_id"][()]] = f["object_class"][()]
-    rows = np.flatnonzero(f["box_frame"][()] == frame)
-    camera = f["box_camera"][()][rows]
-    ids = f["box_id"][()][rows].astype(np.int64)
-    xyxy = f["box_xyxy"][()][rows]
-    pixels = f["box_pixels"][()][rows].astype(np.int64)
+    table = BoxTable.read(f)
     out = []
     for c in range(num_cameras):
-        mine = camera == c
-        out.append(CameraBoxes(xyxy[mine], lookup[ids[mine]], ids[mine], pixels[mine]))
+        rows = table.rows(frame, c)
+        out.append(CameraBoxes(table.xyxy[rows], table.box_class[rows], table.ids[rows],
+                               table.pixels[rows]))
     return out
 
 

@@ -21,6 +21,7 @@ import os
 import zlib
 from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -321,6 +322,46 @@ class ShardWriter:
 
     def __exit__(self, *exc_info: object) -> None:
         self.abort()
+
+
+@dataclass(frozen=True)
+class BoxTable:
+    """A shard's 2-D boxes (``simgen render --instances``), sorted by (frame, camera), for
+    the rows of one image at a time; within an image, rows keep the shard's order.
+
+    Attributes:
+        keys: (M,) int64 ``frame * 256 + camera`` (cameras are uint8), sorted.
+        xyxy: (M, 4) float32 pixel edges.
+        box_class: (M,) int64 class of each box: ``object_class`` of the row of ``object_id``
+            equal to its ``box_id``; -1 where the id is not in the object table.
+        ids: (M,) int64 object ids.
+        pixels: (M,) int64 visible pixels.
+    """
+
+    keys: np.ndarray
+    xyxy: np.ndarray
+    box_class: np.ndarray
+    ids: np.ndarray
+    pixels: np.ndarray
+
+    @classmethod
+    def read(cls, f: h5py.File) -> BoxTable:
+        """Read the box datasets of an open shard (a few bytes per box)."""
+        frame = f["box_frame"][()].astype(np.int64)
+        camera = f["box_camera"][()].astype(np.int64)
+        ids = f["box_id"][()].astype(np.int64)
+        lookup = np.full(1 << 16, -1, np.int64)  # object id (uint16) -> class
+        lookup[f["object_id"][()]] = f["object_class"][()]
+        xyxy, pixels = f["box_xyxy"][()], f["box_pixels"][()].astype(np.int64)
+        keys = frame * 256 + camera
+        order = np.argsort(keys, kind="stable")
+        return cls(keys[order], xyxy[order], lookup[ids][order], ids[order], pixels[order])
+
+    def rows(self, frame: int, camera: int) -> np.ndarray:
+        """(k,) int64 indices of the boxes of one image, in the shard's order."""
+        key = frame * 256 + camera
+        lo, hi = np.searchsorted(self.keys, [key, key + 1])
+        return np.arange(lo, hi)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -60,7 +60,7 @@ from torch.utils.data import Dataset
 
 from simgen.errors import DatasetError, UsageError
 from simgen.schema import INSTANCE_DATASETS
-from simgen.shards import read_attrs, read_dataset_json
+from simgen.shards import BoxTable, read_attrs, read_dataset_json
 from simgen.verify import check_dataset, remake_command
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
@@ -358,8 +358,8 @@ class FrameDataset(Dataset):
                 if instances:
                     check_instances(spec.shards[i])
         self._files: OrderedDict[str, h5py.File] = OrderedDict()
-        #: per open file, its box table (:class:`_BoxTable`), read once
-        self._box_tables: dict[str, _BoxTable] = {}
+        #: per open file, its box table (:class:`simgen.shards.BoxTable`), read once
+        self._box_tables: dict[str, BoxTable] = {}
         self._pid = os.getpid()
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
@@ -443,7 +443,7 @@ class FrameDataset(Dataset):
         n, h, w = instance.shape
         table = self._box_tables.get(path)
         if table is None:
-            table = self._box_tables[path] = _BoxTable.read(path, f)
+            table = self._box_tables[path] = read_box_table(path, f)
         b = self.max_boxes
         boxes = np.zeros((n, b, 4), np.float32)
         box_class = np.full((n, b), -1, np.int64)
@@ -479,56 +479,23 @@ class FrameDataset(Dataset):
         }
 
 
-@dataclass(frozen=True)
-class _BoxTable:
-    """A shard's 2-D boxes, sorted by (frame, camera), for the rows of one image at a time.
+def read_box_table(path: str, f: h5py.File) -> BoxTable:
+    """The shard's 2-D boxes (:class:`simgen.shards.BoxTable`), every id in its object table.
 
-    Attributes:
-        keys: (M,) int64 ``frame * 256 + camera`` (cameras are uint8), sorted.
-        xyxy: (M, 4) float32 pixel edges.
-        box_class: (M,) int64 class of each box: ``object_class`` of the row of ``object_id``
-            equal to its ``box_id``.
-        ids: (M,) int64 object ids.
-        pixels: (M,) int64 visible pixels.
+    Raises:
+        DatasetError: the table cannot be read, or a box's id is not in the object table.
     """
-
-    keys: np.ndarray
-    xyxy: np.ndarray
-    box_class: np.ndarray
-    ids: np.ndarray
-    pixels: np.ndarray
-
-    @classmethod
-    def read(cls, path: str, f: h5py.File) -> _BoxTable:
-        """Read the box datasets of an open shard (a few bytes per box).
-
-        Raises:
-            DatasetError: a box whose id is not in the shard's object table.
-        """
-        try:
-            frame = f["box_frame"][()].astype(np.int64)
-            camera = f["box_camera"][()].astype(np.int64)
-            ids = f["box_id"][()].astype(np.int64)
-            lookup = np.full(1 << 16, -1, np.int64)  # object id (uint16) -> class
-            lookup[f["object_id"][()]] = f["object_class"][()]
-            xyxy, pixels = f["box_xyxy"][()], f["box_pixels"][()].astype(np.int64)
-        except (OSError, RuntimeError) as e:
-            raise DatasetError(f"{path}: its box table cannot be read ({e}); render the shard "
-                               "again with `simgen render --instances`") from None
-        classes = lookup[ids]
-        if (classes < 0).any():
-            bad = int(ids[classes < 0][0])
-            raise DatasetError(f"{path}: box id {bad} is not in its object_id table, a "
-                               "damaged shard; render it again with `simgen render --instances`")
-        keys = frame * 256 + camera
-        order = np.argsort(keys, kind="stable")  # stable: the shard's order within an image
-        return cls(keys[order], xyxy[order], classes[order], ids[order], pixels[order])
-
-    def rows(self, frame: int, camera: int) -> np.ndarray:
-        """(k,) int64 indices of the boxes of one image, in the shard's order."""
-        key = frame * 256 + camera
-        lo, hi = np.searchsorted(self.keys, [key, key + 1])
-        return np.arange(lo, hi)
+    try:
+        table = BoxTable.read(f)
+    except (OSError, RuntimeError) as e:
+        raise DatasetError(f"{path}: its box table cannot be read ({e}); render the shard "
+                           "again with `simgen render --instances`") from None
+    unknown = table.box_class < 0
+    if unknown.any():
+        bad = int(table.ids[unknown][0])
+        raise DatasetError(f"{path}: box id {bad} is not in its object_id table, a "
+                           "damaged shard; render it again with `simgen render --instances`")
+    return table
 
 
 def denormalize(image: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,6 @@ yaw frame. Ids are stable for a scene config: every shard and camera names an ob
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ from simgen.conventions import CLASS_INDEX
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.geometry import add_building, add_car, add_rtg, add_ship, add_sts, add_truck
 from simgen.harbour.layout import plan_layout
-from simgen.harbour.mesh import MeshBuilder, Tile
+from simgen.harbour.mesh import MeshBuilder, Tile, rot_z
 
 #: Classes whose pixels belong to objects; every other class (sky, water, ground, road and
 #: the clutter of poles, bollards, fences, lamps and pallets) has instance id 0.
@@ -79,8 +78,7 @@ class _AnyTile(dict):
 
 def box_polygons(center, half, yaw: float = 0.0) -> list[np.ndarray]:
     """The six faces of a box (half sizes along its own axes, yawed about z) as (4, 3)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rot = rot_z(yaw)
     signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
     out = []
     for axis in range(3):
@@ -95,8 +93,7 @@ def box_polygons(center, half, yaw: float = 0.0) -> list[np.ndarray]:
 
 def tight_box(verts: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
     """(centre (3,), size (3,)) of the smallest box yawed by ``yaw`` that holds ``verts``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rot = rot_z(yaw)
     local = verts @ rot  # world -> box frame (rows: rot.T @ v)
     lo, hi = local.min(0), local.max(0)
     return rot @ ((lo + hi) / 2), hi - lo
@@ -153,13 +150,3 @@ def scene_objects(config: SceneConfig) -> tuple[SceneObject, ...]:
 def _unit_yaw(yaw: float) -> float:
     """``yaw`` wrapped to (-pi, pi]."""
     return float(math.atan2(math.sin(yaw), math.cos(yaw)))
-
-
-def replace_box(obj: SceneObject, center: np.ndarray, yaw: float) -> SceneObject:
-    """``obj`` moved rigidly so that its box centre is ``center`` and its yaw ``yaw``."""
-    dyaw = yaw - obj.yaw
-    c, s = math.cos(dyaw), math.sin(dyaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    verts = (obj.verts - obj.center) @ rot.T + center
-    return dataclasses.replace(obj, center=np.asarray(center, np.float64), yaw=float(yaw),
-                               verts=verts)

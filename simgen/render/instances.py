@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from simgen.conventions import CLASS_INDEX
+from simgen.harbour.mesh import rot_z
 from simgen.harbour.objects import THING_CLASSES, SceneObject, box_polygons, scene_objects
 
 #: Grid cell of the box lookup, metres.
@@ -52,11 +53,6 @@ _DRONE_PARTS = (((0.0, 0.0, 0.0), (0.12, 0.12, 0.05), 0.0),
                 ((0.0, 0.0, 0.0), (0.32, 0.02, 0.015), -math.pi / 4),
                 *(((0.3 * math.cos(a), 0.3 * math.sin(a), 0.03), (0.12, 0.12, 0.005), a)
                   for a in (math.pi / 4 + k * math.pi / 2 for k in range(4))))
-
-
-def _rot(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _drone_body() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -191,7 +187,7 @@ class InstanceLabeler:
         """(N, 7) boxes of the drones at their body positions and yaws."""
         out = np.empty((len(body_pos), 7))
         for i, (p, yaw) in enumerate(zip(body_pos, body_yaw, strict=True)):
-            out[i, :3] = p + _rot(yaw) @ self._drone_center
+            out[i, :3] = p + rot_z(yaw) @ self._drone_center
             out[i, 3:6] = self._drone_size
             out[i, 6] = math.atan2(math.sin(yaw), math.cos(yaw))
         return out
@@ -296,7 +292,7 @@ class InstanceLabeler:
         np.maximum.at(y1, inverse, r + 1)
         world_to_cam = np.linalg.inv(pose)
         scene = _Projected(self._scene_verts, self._scene_starts, world_to_cam, K)
-        drone_verts = [(self._verts - self._drone_center) @ _rot(b[6]).T + b[:3] for b in drones]
+        drone_verts = [(self._verts - self._drone_center) @ rot_z(b[6]).T + b[:3] for b in drones]
         drone = _Projected(np.concatenate(drone_verts),
                            np.concatenate([self._starts[:-1] + i * len(self._verts)
                                            for i in range(len(drones))]
