@@ -18,11 +18,13 @@ fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${PIP[@]}" install --upgrade pip
-"${PIP[@]}" install "torch==2.13.0"
-"${PIP[@]}" install -e ".[train,test]"
+"${PIP[@]}" install -c constraints.txt "torch==2.13.0"
+# constraints.txt pins what the data depends on (mujoco above all), so a fresh install renders
+# the look the tests and the committed figures were measured with.
+"${PIP[@]}" install -c constraints.txt -e ".[train,test]"
 # imagecorruptions declares the GUI build opencv-python, which clashes with the headless cv2
 # simgen depends on; its real needs (numpy, Pillow, scipy, scikit-image, cv2) are ours.
-"${PIP[@]}" install --no-deps "imagecorruptions==1.1.2"
+"${PIP[@]}" install -c constraints.txt --no-deps "imagecorruptions==1.1.2"
 if problem=$(.venv/bin/python -c "from simgen.render.backend import filament_problem as p; \
 import sys; r = p(); print(r or ''); sys.exit(1 if r else 0)"); then
   echo "renderer: filament (Vulkan) works"
