@@ -26,3 +26,12 @@ class WorkerError(ResourceError):
 class DiskFullError(ResourceError):
     """No space left on the device while writing (or before: the output cannot fit). The
     message names the path, the space needed and free, and how to finish."""
+
+
+class RenderError(ResourceError):
+    """Rendering cannot start or failed for a reason that is not the user's input (no GL
+    backend, Filament without Vulkan): the message names what to install or pass instead."""
+
+
+class BusyError(ResourceError):
+    """Another simgen process is writing the output folder: the message names its PID."""

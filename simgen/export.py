@@ -95,7 +95,7 @@ def _instances_command(directory: Path, meta: Mapping[str, Any]) -> str:
     out = f"{directory}-instances"
     if not isinstance(settings, Mapping):
         return f"simgen render --instances ... --out {out} (with the flags that made it)"
-    from simgen.render.cli import render_command
+    from simgen.render.shard import render_command
 
     command = render_command({**settings, "instances": True}, out)
     if "--instances" not in command.split():

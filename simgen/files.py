@@ -9,6 +9,7 @@ finished. A rename within one directory is atomic on POSIX file systems.
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import os
 import shutil
@@ -60,6 +61,15 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as indented JSON through a temporary name and a rename."""
     write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
+
+
+def sha256_file(path: str | os.PathLike, block: int = 1 << 20) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 def refuse_existing(path: str | os.PathLike, what: str, resumable: bool = False) -> NoReturn:
@@ -192,3 +202,64 @@ class GuardedFile:
         then = f"; {remedy}" if remedy else ""
         raise DiskFullError(f"{reason} writing {final}: {need}{megabytes(free)} free with the "
                             f"partial file removed{then}")
+
+
+class PartialFile:
+    """A file being written under its partial name (:func:`partial_path`), through a
+    :class:`GuardedFile`, so that a full disk ends in :class:`DiskFullError`, not a crash.
+
+    The one shape of a shard being written (:class:`simgen.shards.ShardWriter`, the corrupted
+    copy of :mod:`simgen.corrupt.dataset`): :meth:`finalize` completes the file, renames it onto
+    its final name and returns its sha256; :meth:`abort` (also on leaving a ``with`` block)
+    closes and deletes the partial file. Subclasses write through :attr:`guard` and provide
+    :meth:`_complete` (last writes, checks, close) and :meth:`_release` (close, on abort).
+
+    Args:
+        path: the final file.
+    """
+
+    #: What the DiskFullError message tells the user to run once space is freed.
+    remedy = "free space, then run the same command with --resume (complete shards are kept)"
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.tmp_path = partial_path(self.path)
+        self.guard: GuardedFile | None = None
+        self.guard = GuardedFile(self.tmp_path)
+
+    def expected_bytes(self) -> int | None:
+        """About how many bytes the finished file takes (for a full disk's message)."""
+        return None
+
+    def check_space(self) -> None:
+        """Raise :class:`DiskFullError` if a write failed (the caller then aborts)."""
+        self.guard.check(self.expected_bytes(), self.remedy)
+
+    def _complete(self) -> None:
+        """Write what is left and close the file's writer (raise if it is incomplete)."""
+
+    def _release(self) -> None:
+        """Close the file's writer without completing it (safe to call twice)."""
+
+    def finalize(self) -> str:
+        """Complete the file, move it to its final name and return its sha256."""
+        self._complete()
+        self.guard.close()
+        self.check_space()
+        os.replace(self.tmp_path, self.path)
+        return sha256_file(self.path)
+
+    def abort(self) -> None:
+        """Close and delete the partial file (safe to call twice, and after finalize)."""
+        try:
+            self._release()
+        finally:
+            if self.guard is not None:
+                self.guard.close()
+            self.tmp_path.unlink(missing_ok=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.abort()

@@ -23,6 +23,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from simgen.errors import UsageError
+from simgen.flags import (
+    add_setting_arguments,
+    check_bounds,
+    command_flags,
+    setting,
+    values_from_args,
+)
 
 FORMATIONS = ("circle", "rotation", "pose")
 
@@ -47,9 +54,24 @@ GIMBAL_DROP = 0.35  # m
 _PATH_STREAM, _POSE_STREAM = 101, 102
 
 
+#: Bounds of the formation's numbers (``simgen render`` refuses anything outside before any
+#: work): a million frames is 55 hours of flight at 5 fps (about 1.5 TB at 240x320); the
+#: offscreen framebuffer of llvmpipe (and most GPUs) is at most 8192 pixels a side; seeds
+#: are 32-bit words of numpy's SeedSequence.
+MAX_FRAMES = 1_000_000
+MAX_CAMERAS = 64
+MAX_IMAGE_SIDE = 8192
+MAX_SEED = 2**32 - 1
+_GROUP = "formation and cameras"
+
+
 @dataclass(frozen=True)
 class FormationConfig:
     """How the drones fly and what their cameras are.
+
+    Each field carries its flag (:func:`simgen.flags.setting`): ``simgen render`` and
+    ``simgen overlap`` derive their formation flags from it, and a shard's recorded JSON its
+    remake command.
 
     Args:
         formation: ``circle``, ``rotation`` or ``pose``.
@@ -65,42 +87,41 @@ class FormationConfig:
         seed: seed of the path's shape and of the ``pose`` offsets.
     """
 
-    formation: str = "circle"
-    frames: int = 200
-    cameras: int = 5
-    height: int = 240
-    width: int = 320
-    fovy_deg: float = 90.0
-    radius: float | None = None
-    altitude: float | None = None
-    pitch_deg: float | None = None
-    speed: float = 3.0
-    fps: float = 5.0
-    seed: int = 0
+    formation: str = setting(
+        "circle", "circle: cameras face the ring centre (large overlap); rotation: they face "
+        "outwards (small overlap); pose: varied per-drone radius, altitude, yaw and pitch, "
+        "flown higher", group=_GROUP, choices=FORMATIONS)
+    frames: int = setting(200, "frames in the trajectory", group=_GROUP, low=1, high=MAX_FRAMES)
+    cameras: int = setting(5, "drones, one camera each", group=_GROUP, low=1, high=MAX_CAMERAS)
+    height: int = setting(240, "image height, pixels", group=_GROUP, low=1, high=MAX_IMAGE_SIDE)
+    width: int = setting(320, "image width, pixels", group=_GROUP, low=1, high=MAX_IMAGE_SIDE)
+    fovy_deg: float = setting(90.0, "vertical field of view, degrees (the paper: 90)",
+                              flag="--fovy", group=_GROUP, low=1.0, high=170.0)
+    radius: float | None = setting(None, "ring radius, m (default: circle/rotation 10, pose 12)",
+                                   group=_GROUP, type=float, low=0.0, high=500.0)
+    altitude: float | None = setting(
+        None, "ring altitude above the yard, m (default: circle/rotation 35, pose 45)",
+        group=_GROUP, type=float, low=0.1, high=2000.0)
+    pitch_deg: float | None = setting(None, "camera pitch below the horizon, degrees "
+                                      "(default 50)", flag="--pitch", group=_GROUP, type=float,
+                                      low=-90.0, high=90.0)
+    speed: float = setting(3.0, "speed of the ring centre, m/s", group=_GROUP, low=0.0,
+                           high=100.0)
+    fps: float = setting(5.0, "frames per second of trajectory time", group=_GROUP, low=0.001,
+                         high=1000.0)
+    seed: int = setting(0, "seed of the scene layout and the path", group=_GROUP, low=0,
+                        high=MAX_SEED)
 
     def __post_init__(self) -> None:
         if self.formation not in FORMATIONS:
             raise UsageError(
                 f"unknown formation {self.formation!r}; valid: {', '.join(FORMATIONS)}"
             )
-        for name in ("frames", "cameras", "height", "width"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or value <= 0:
-                raise UsageError(f"--{name} must be a positive integer, got {value!r}")
-        if not 1.0 <= self.fovy_deg <= 170.0:
-            raise UsageError(f"--fovy {self.fovy_deg} is outside 1..170 degrees")
-        if self.speed < 0 or self.fps <= 0:
-            raise UsageError(f"--speed must be >= 0 and --fps > 0, got {self.speed}, {self.fps}")
+        check_bounds(self)
         # Unset geometry takes the formation's default; the resolved value is what is stored.
         for name, value in FORMATION_DEFAULTS[self.formation].items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
-        if self.radius < 0 or self.altitude <= 0:
-            raise UsageError(
-                f"--radius must be >= 0 and --altitude > 0, got {self.radius}, {self.altitude}"
-            )
-        if not -90.0 <= self.pitch_deg <= 90.0:
-            raise UsageError(f"--pitch {self.pitch_deg} is outside -90..90 degrees")
 
     def to_json(self) -> dict:
         """All settings, defaults resolved (stored in every shard)."""
@@ -279,34 +300,15 @@ def drone_mocap_poses(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def add_formation_arguments(parser: argparse.ArgumentParser) -> None:
-    """Flags of :class:`FormationConfig` (used by ``simgen render`` and ``simgen overlap``)."""
-    d = FormationConfig()
-    g = parser.add_argument_group("formation and cameras")
-    g.add_argument("--formation", default="circle", metavar="|".join(FORMATIONS),
-                   help="circle: cameras face the ring centre (large overlap); rotation: they "
-                   "face outwards (small overlap); pose: varied per-drone radius, altitude, yaw "
-                   "and pitch, flown higher")
-    g.add_argument("--frames", type=int, default=d.frames, help="frames in the trajectory")
-    g.add_argument("--cameras", type=int, default=d.cameras, help="drones, one camera each")
-    g.add_argument("--height", type=int, default=d.height, help="image height, pixels")
-    g.add_argument("--width", type=int, default=d.width, help="image width, pixels")
-    g.add_argument("--fovy", type=float, default=d.fovy_deg,
-                   help="vertical field of view, degrees (the paper: 90)")
-    g.add_argument("--radius", type=float, default=None,
-                   help="ring radius, m (default: circle/rotation 10, pose 12)")
-    g.add_argument("--altitude", type=float, default=None,
-                   help="ring altitude above the yard, m (default: circle/rotation 35, pose 45)")
-    g.add_argument("--pitch", type=float, default=None,
-                   help="camera pitch below the horizon, degrees (default 50)")
-    g.add_argument("--speed", type=float, default=d.speed, help="speed of the ring centre, m/s")
-    g.add_argument("--fps", type=float, default=d.fps, help="frames per second of trajectory time")
-    g.add_argument("--seed", type=int, default=0, help="seed of the scene layout and the path")
+    """The flags of :class:`FormationConfig` (``simgen render`` and ``simgen overlap``)."""
+    add_setting_arguments(parser, FormationConfig)
 
 
 def formation_config_from_args(args: argparse.Namespace) -> FormationConfig:
     """:class:`FormationConfig` from the flags of :func:`add_formation_arguments`."""
-    return FormationConfig(
-        formation=args.formation, frames=args.frames, cameras=args.cameras, height=args.height,
-        width=args.width, fovy_deg=args.fovy, radius=args.radius, altitude=args.altitude,
-        pitch_deg=args.pitch, speed=args.speed, fps=args.fps, seed=args.seed,
-    )
+    return FormationConfig(**values_from_args(FormationConfig, args))
+
+
+def formation_flags(settings: dict) -> list[str]:
+    """``--formation circle --frames 200 ...``: every recorded formation setting as flags."""
+    return command_flags(FormationConfig, settings)

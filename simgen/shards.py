@@ -15,7 +15,6 @@ through a temporary name.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import zlib
@@ -29,7 +28,8 @@ import h5py
 import numpy as np
 
 from simgen.errors import DatasetError
-from simgen.files import GuardedFile, partial_path, write_json_atomic
+from simgen.files import PartialFile, write_json_atomic
+from simgen.files import sha256_file as sha256_file  # where readers have always found it
 from simgen.schema import (
     FIELD,
     IMAGE_DATASETS,
@@ -53,15 +53,6 @@ NO_TIMES = {"track_times": False}
 def shard_name(index: int) -> str:
     """File name of shard ``index``: ``shard-00000.h5``."""
     return f"shard-{index:05d}.h5"
-
-
-def sha256_file(path: str | os.PathLike, block: int = 1 << 20) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(block):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def create_image_dataset(
@@ -134,7 +125,7 @@ def read_attrs(f: h5py.File) -> dict[str, Any]:
     return out
 
 
-class ShardWriter:
+class ShardWriter(PartialFile):
     """Writes one shard frame by frame; complete on :meth:`finalize`, removed on error.
 
     Use as a context manager::
@@ -167,23 +158,16 @@ class ShardWriter:
         attrs: Mapping[str, Any],
         instances: bool = False,
     ) -> None:
-        self.path = Path(path)
-        self.tmp_path = partial_path(self.path)
-        #: What the DiskFullError message tells the user to run once space is freed.
-        self.remedy = ("free space, then run the same command with --resume (complete shards "
-                       "are kept)")
         self.num_frames = int(num_frames)
         self.count = 0
         self._file: h5py.File | None = None
-        self._guard: GuardedFile | None = None
         K = np.asarray(K, dtype=np.float64)
         n = K.shape[0]
         self.num_cameras, self.height, self.width = n, int(height), int(width)
         self._pool: ThreadPoolExecutor | None = None
         self._pending: list[tuple[h5py.Dataset, tuple[int, ...], Future]] = []
-        # Through a GuardedFile, so that a full disk ends in DiskFullError, not a crash.
-        self._guard = GuardedFile(self.tmp_path)
-        self._file = h5py.File(self._guard, "w")
+        super().__init__(path)
+        self._file = h5py.File(self.guard, "w")
         f = self._file
         self._images = {
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
@@ -267,12 +251,7 @@ class ShardWriter:
                 if array.size else {}
             self._file.create_dataset(name, data=array, **kw, **NO_TIMES)
 
-    def finalize(self) -> str:
-        """Close the file, move it to its final name and return its sha256.
-
-        Raises:
-            ValueError: if fewer frames than announced were added.
-        """
+    def _complete(self) -> None:
         if self._file is None:
             raise RuntimeError(f"{self.path.name}: writer is closed")
         if self.count != self.num_frames:
@@ -283,10 +262,6 @@ class ShardWriter:
         self._stop_pool()
         self._file.close()
         self._file = None
-        self._guard.close()
-        self._check_space()
-        os.replace(self.tmp_path, self.path)
-        return sha256_file(self.path)
 
     def _flush_chunks(self) -> None:
         """Write every compressed chunk still pending, in submission order."""
@@ -294,18 +269,19 @@ class ShardWriter:
             dset.id.write_direct_chunk(offset, future.result())
         self._pending.clear()
 
+    def expected_bytes(self) -> int:
+        return self.guard.tell() * self.num_frames // max(1, self.count)
+
     def _check_space(self) -> None:
         """Raise DiskFullError if a write failed (the caller's ``with`` block removes the file)."""
-        done = max(1, self.count)
-        self._guard.check(self._guard.tell() * self.num_frames // done, self.remedy)
+        self.check_space()
 
     def _stop_pool(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
-    def abort(self) -> None:
-        """Close and delete the temporary file (safe to call twice)."""
+    def _release(self) -> None:
         self._pending.clear()
         self._stop_pool()
         if self._file is not None:
@@ -313,15 +289,6 @@ class ShardWriter:
                 self._file.close()
             finally:
                 self._file = None
-        if self._guard is not None:
-            self._guard.close()
-        self.tmp_path.unlink(missing_ok=True)
-
-    def __enter__(self) -> ShardWriter:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.abort()
 
 
 @dataclass(frozen=True)

@@ -37,12 +37,12 @@ def remake_command(directory: Path, meta: Mapping[str, Any] | None,
     """
     meta = meta or {}
     if "corruption" in meta and "source" in meta:
-        from simgen.corrupt.cli import corrupt_command
+        from simgen.corrupt.settings import corrupt_command
 
         return corrupt_command(meta["corruption"], meta["source"], directory)
     settings = meta.get("render") or (attrs or {}).get("render")
     if isinstance(settings, Mapping):
-        from simgen.render.cli import render_command
+        from simgen.render.shard import render_command
 
         return render_command(settings, directory)
     return f"simgen render ... --out {directory} --resume (with the flags that made it)"

@@ -16,12 +16,12 @@ from simgen.corrupt.settings import (
     FAMILIES,
     LIBRARY_CORRUPTIONS,
     LIST_NOTES,
-    MODES,
     PAPER_CORRUPTIONS,
     SENSOR_CORRUPTIONS,
     CorruptSettings,
 )
 from simgen.errors import UsageError
+from simgen.flags import add_setting_arguments, add_shared_argument
 from simgen.shards import (
     latest_dataset,
 )
@@ -39,31 +39,20 @@ FAMILY_WORDS: dict[str, tuple[str, ...]] = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``simgen corrupt``."""
+    """Arguments of ``simgen corrupt``: DIR, one flag per :class:`CorruptSettings` field, the
+    output and how to run."""
     parser.add_argument("dir", nargs="?", metavar="DIR",
                         help="clean dataset; None: the one most recently written under data/")
-    parser.add_argument("--noisy", type=int, metavar="N",
-                        help="first-n: perturb cameras 0..N-1 in every frame (required); "
-                             "airsim-map: only cameras 0..N-1 may be perturbed (None: all)")
+    add_setting_arguments(parser, CorruptSettings)
+    # As typed on the command line: a comma list, "random", and no --p unless given.
+    parser.set_defaults(corruptions=",".join(PAPER_CORRUPTIONS), severity="random", p=None)
     parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
                         "(first-n) or DIR-airsim-map")
-    parser.add_argument("--corruptions", default=",".join(PAPER_CORRUPTIONS), metavar="A,B,...",
-                        help="first-n: corruptions to draw from per image; families: 'all' "
-                             "(imagecorruptions' 19), '3d', 'sensor', 'failures' (--list)")
-    parser.add_argument("--severity", default="random", metavar="1..5|random",
-                        help="first-n: fixed severity, or uniform 1..5 per image")
-    parser.add_argument("--mode", default="first-n", choices=MODES,
-                        help="first-n: the paper's Industrial noise; airsim-map: When2com's")
-    parser.add_argument("--p", type=float, metavar="P",
-                        help=f"airsim-map: chance a camera is perturbed; None: {AIRSIM_P}")
-    parser.add_argument("--seed", type=int, default=0, help="corruption seed")
-    parser.add_argument("--workers", type=int, default=1, metavar="K",
-                        help="processes that corrupt frames")
-    parser.add_argument("--keep-clean", action="store_true",
-                        help="also store the clean images as rgb_clean")
+    add_shared_argument(parser, "workers", metavar="K", help="processes that corrupt frames")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the shards an interrupted run of the same settings finished")
+                        help="keep the shards an interrupted run of the same settings finished; "
+                        "an output already complete with these settings is left as it is")
     parser.add_argument("--list", action="store_true",
                         help="list the corruptions and exit")
 
@@ -134,23 +123,3 @@ def main(args: argparse.Namespace) -> int:
     print(f"simgen corrupt: wrote {out}: {len(obj['shards'])} shard(s), {obj['frames']} frames, "
           f"{what}")
     return 0
-
-
-def corrupt_command(settings: dict, source: str | Path, out: str | Path) -> str:
-    """The ``simgen corrupt`` command that remakes a corrupted dataset from its settings
-    (``dataset.json``'s ``corruption``), with ``--force`` (the old output is replaced)."""
-    parts = ["simgen corrupt", str(source)]
-    if settings.get("noisy") is not None:
-        parts.append(f"--noisy {settings['noisy']}")
-    mode = settings.get("mode", "first-n")
-    parts.append(f"--mode {mode}")
-    if mode == "first-n":
-        parts.append(f"--corruptions {','.join(settings.get('corruptions', PAPER_CORRUPTIONS))}")
-        parts.append(f"--severity {settings.get('severity') or 'random'}")
-    else:
-        parts.append(f"--p {settings.get('p', AIRSIM_P)}")
-    parts.append(f"--seed {settings.get('seed', 0)}")
-    if settings.get("keep_clean"):
-        parts.append("--keep-clean")
-    parts += [f"--out {out}", "--force"]
-    return " ".join(parts)

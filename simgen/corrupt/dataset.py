@@ -5,10 +5,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,25 +27,17 @@ from simgen.corrupt.settings import (
     CorruptSettings,
 )
 from simgen.errors import DatasetError, UsageError, WorkerError
-from simgen.files import (
-    PARTIAL_SUFFIX,
-    GuardedFile,
-    partial_path,
-    refuse_existing,
-    require_space,
-)
+from simgen.files import PartialFile
+from simgen.job import DatasetJob, PlannedShard, complete_dataset
 from simgen.parallel import death_of, process_pool
 from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
 from simgen.shards import (
     DATASET_JSON,
-    SHARD_GLOB,
     encode_chunk,
     has_standard_image_layout,
-    read_attrs,
     read_dataset_json,
     sha256_file,
     write_attrs,
-    write_dataset_json,
 )
 from simgen.verify import check_dataset, remake_command
 
@@ -76,6 +67,8 @@ class _FrameResult(NamedTuple):
 #: 16 measured best at 240x320, see bench/corrupt.py); small runs get smaller batches so that
 #: each worker still gets several.
 IMAP_CHUNK = 16
+#: Most worker processes ``--workers`` takes.
+MAX_WORKERS = 256
 #: Clean shards opened read-only by this process, by path.
 _INPUTS: dict[str, h5py.File] = {}
 
@@ -195,11 +188,7 @@ def _create_like(group: h5py.Group, name: str, like: h5py.Dataset) -> h5py.Datas
     return dataset
 
 
-#: What a full disk's message tells the user to run once space is freed.
-_REMEDY = "free space, then run the same command with --resume (complete shards are kept)"
-
-
-class _CorruptedShardWriter:
+class _CorruptedShardWriter(PartialFile):
     """The corrupted copy of one clean shard, written under its partial name.
 
     Everything but ``rgb`` is copied from the clean shard as HDF5 objects (the same compressed
@@ -208,14 +197,14 @@ class _CorruptedShardWriter:
     """
 
     def __init__(self, source: Path, path: Path, attrs: dict[str, Any], keep_clean: bool) -> None:
-        self.path = path
-        self.tmp_path = partial_path(path)
-        self._guard: GuardedFile | None = None
         self._dst: h5py.File | None = None
         self._src: h5py.File | None = h5py.File(source, "r")
-        # Through a GuardedFile, so that a full disk ends in DiskFullError, not a crash.
-        self._guard = GuardedFile(self.tmp_path)
-        self._dst = h5py.File(self._guard, "w")
+        try:
+            super().__init__(path)
+        except BaseException:
+            self._src.close()
+            raise
+        self._dst = h5py.File(self.guard, "w")
         self._expected = source.stat().st_size * (2 if keep_clean else 1)
         src, dst = self._src, self._dst
         for name in src:
@@ -235,6 +224,9 @@ class _CorruptedShardWriter:
         self._available = np.ones((frames, cameras), dtype=bool)
         self._written = np.zeros(frames, dtype=bool)
         self._raw_chunks = src["rgb"].chunks == (1, 1, *src["rgb"].shape[2:])
+
+    def expected_bytes(self) -> int:
+        return self._expected
 
     def write_frame(self, frame: int, result: _FrameResult) -> None:
         """Store local frame ``frame``: perturbed images, clean chunks, masks and codes."""
@@ -256,36 +248,23 @@ class _CorruptedShardWriter:
         self._severity[frame] = result.severities
         self._available[frame] = result.available
         self._written[frame] = True
-        self._guard.check(self._expected, _REMEDY)
+        self.check_space()
 
-    def finalize(self) -> str:
-        """Close, move to the final name and return the shard's sha256."""
+    def _complete(self) -> None:
         if not self._written.all():
             missing = np.flatnonzero(~self._written)
             raise RuntimeError(f"{self.path.name}: frames {missing.tolist()} not written")
         for name, values in (("noisy", self._codes > 0), ("corruption", self._codes),
                              ("severity", self._severity), ("available", self._available)):
             self._dst.create_dataset(name, data=values, track_times=False)  # no timestamps
-        self._close()
-        self._guard.check(self._expected, _REMEDY)
-        os.replace(self.tmp_path, self.path)
-        return sha256_file(self.path)
+        self._release()
 
-    def _close(self) -> None:
+    def _release(self) -> None:
         for name in ("_dst", "_src"):
             handle = getattr(self, name)
             if handle is not None:
                 setattr(self, name, None)
                 handle.close()
-        if self._guard is not None:
-            self._guard.close()
-
-    def abort(self) -> None:
-        """Close and delete the partial file (safe to call twice, and after finalize)."""
-        try:
-            self._close()
-        finally:
-            self.tmp_path.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -362,56 +341,33 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
     return meta, infos
 
 
-def _check_output(source: Path, out: Path, force: bool) -> list[Path]:
-    """Refuse an output that is the input or exists (without ``force``); nothing is written.
-
-    Returns:
-        The files of an existing dataset at ``out`` that ``force`` will replace.
-    """
-    if out.resolve() == source.resolve():
-        raise UsageError(
-            f"output {out} is the input dataset; corrupt writes a new dataset "
-            "(choose another --out)"
-        )
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"output {out} exists and is not a directory; choose another --out")
-    existing = sorted(out.iterdir()) if out.is_dir() else []
-    if existing and not force:
-        refuse_existing(out, "a dataset" if (out / DATASET_JSON).exists() else "files")
-    ours = [p for p in existing if p.name == DATASET_JSON or p.match(SHARD_GLOB)
-            or p.name.endswith(PARTIAL_SUFFIX)]
-    foreign = [p.name for p in existing if p not in ours]
-    if foreign:
-        raise UsageError(
-            f"output {out} holds files that are not a simgen dataset "
-            f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
-            "refusing to overwrite it: choose another --out"
-        )
-    return ours
+def planned_shards(infos: Sequence[tuple[str, int, str]],
+                   settings: CorruptSettings) -> list[PlannedShard]:
+    """The output shards for clean shards ``(file name, frames, sha256)``, each with what a
+    finished copy records: the settings and the clean shard it was made from."""
+    settings_json = settings.to_json()
+    return [PlannedShard(name, frames, {"corruption_settings": settings_json,
+                                        "source": {"file": name, "sha256": sha}})
+            for name, frames, sha in infos]
 
 
-def _topmost_missing(path: Path) -> Path | None:
-    """The outermost directory of ``path`` that does not exist yet (None if it exists)."""
-    path = path.absolute()
-    missing = None
-    while not path.exists():
-        missing, path = path, path.parent
-    return missing
-
-
-def _finished_copy(path: Path, info: _ShardInfo, settings: CorruptSettings) -> str | None:
-    """The sha256 of ``path`` if it is a finished corrupted copy of ``info``'s clean shard made
-    with ``settings`` (``--resume`` keeps it), else None."""
-    if not path.is_file():
-        return None
+def corrupted(source: str | os.PathLike, out: str | os.PathLike | None,
+              settings: CorruptSettings) -> dict | None:
+    """The ``dataset.json`` of ``out`` if it already is the complete copy of ``source`` made
+    with ``settings`` (every shard from the clean shard ``source``'s dataset.json lists, by
+    sha256), else None. Cheap: no image is read, no shard hashed (the lab asks this first)."""
+    source = Path(source)
+    out = default_output(source, settings) if out is None else Path(out)
     try:
-        with h5py.File(path, "r") as f:
-            attrs = read_attrs(f)
-    except OSError:
+        clean = read_dataset_json(source)
+        infos = [(s["file"], int(s["frames"]), s["sha256"]) for s in clean["shards"]]
+        meta = json.loads((out / DATASET_JSON).read_text())
+        same_source = Path(meta["source"]).resolve() == source.resolve()
+    except (DatasetError, OSError, ValueError, KeyError, TypeError):
         return None
-    same_source = (attrs.get("source") or {}).get("sha256") == info.sha256
-    same_settings = attrs.get("corruption_settings") == json.loads(json.dumps(settings.to_json()))
-    return sha256_file(path) if same_source and same_settings else None
+    if not same_source:
+        return None
+    return complete_dataset(out, planned_shards(infos, settings))
 
 
 def corrupt_dataset(
@@ -449,18 +405,14 @@ def corrupt_dataset(
     """
     source = Path(source)
     out = default_output(source, settings) if out is None else Path(out)
-    if workers < 1:
-        raise UsageError(f"--workers {workers}: must be at least 1")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise UsageError(f"--workers must be an integer in 1..{MAX_WORKERS}, got {workers!r}")
     if resume and force:
         raise UsageError("--resume and --force contradict each other; pick one")
+    if resume and (done := corrupted(source, out, settings)) is not None:
+        return done  # already complete: nothing to read or write
     meta, infos = _check_input(source, settings)
-    stale = _check_output(source, out, force or resume)
-    kept = {info.path.name: sha for info in infos if resume
-            and (sha := _finished_copy(out / info.path.name, info, settings)) is not None}
-    todo = [info for info in infos if info.path.name not in kept]
-    scale = 2 if settings.keep_clean else 1
-    require_space(out, int(0.9 * scale * sum(i.path.stat().st_size for i in todo)),
-                  f"the corrupted copy of {len(todo)} shard(s)")
+    planned = planned_shards([(i.path.name, len(i.frames), i.sha256) for i in infos], settings)
     num_cameras = int(meta["num_cameras"])
     noisy_cameras = settings.noisy_cameras(num_cameras)
     if settings.mode == "first-n" and noisy_cameras \
@@ -469,62 +421,41 @@ def corrupt_dataset(
             compat.check_installed()
         except compat.LibraryMissingError as e:
             raise UsageError(str(e)) from None
-
-    tasks = [
-        _FrameTask(str(info.path), info.shard_index, local, int(frame), num_cameras, settings)
-        for info in todo
-        for local, frame in enumerate(info.frames)
-    ]
     shard_attrs = {
         "corruption_names": list(CORRUPTION_NAMES),
         "noisy_cameras": noisy_cameras,
         "corruption_mode": settings.mode,
         "corruption_settings": settings.to_json(),
     }
-    created = _topmost_missing(out)
-    writer: _CorruptedShardWriter | None = None
-    entries = []
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / DATASET_JSON).unlink(missing_ok=True)  # --force: no longer a complete dataset
+    out_meta = {k: v for k, v in meta.items() if k not in ("schema_version", "frames", "shards")}
+    out_meta.update(
+        schema_version=meta["schema_version"],  # a copy is of its source's version
+        noisy_cameras=noisy_cameras,
+        corruption_mode=settings.mode,
+        source=os.fspath(source),
+        corruption=settings.to_json(),
+    )
+    with DatasetJob(out, planned, force=force, resume=resume, inputs=[source]) as job:
+        names = {shard.name for shard in job.todo}
+        todo = [info for info in infos if info.path.name in names]
+        scale = 2 if settings.keep_clean else 1
+        job.require_space(int(0.9 * scale * sum(i.path.stat().st_size for i in todo)),
+                          f"the corrupted copy of {len(todo)} shard(s)")
+        tasks = [
+            _FrameTask(str(info.path), info.shard_index, local, int(frame), num_cameras, settings)
+            for info in todo
+            for local, frame in enumerate(info.frames)
+        ]
         with _frame_results(tasks, workers) as results, tqdm(
             total=len(tasks), unit="frame", desc=f"corrupt {out.name}", disable=(
                 None if progress is None else not progress), file=sys.stderr,
         ) as bar:
-            for info in infos:
-                if info.path.name in kept:
-                    entries.append({"file": info.path.name, "frames": len(info.frames),
-                                    "sha256": kept[info.path.name]})
-                    continue
+            for info in todo:
                 attrs = {**shard_attrs, "source": {"file": info.path.name, "sha256": info.sha256}}
-                writer = _CorruptedShardWriter(info.path, out / info.path.name, attrs,
-                                               settings.keep_clean)
-                for local in range(len(info.frames)):
-                    writer.write_frame(local, next(results))
-                    bar.update(1)
-                sha = writer.finalize()
-                writer = None
-                entries.append({"file": info.path.name, "frames": len(info.frames), "sha256": sha})
-        written = {entry["file"] for entry in entries}
-        for path in stale:
-            if path.name != DATASET_JSON and path.name not in written:
-                path.unlink(missing_ok=True)
-        out_meta = {k: v for k, v in meta.items()
-                    if k not in ("schema_version", "frames", "shards")}
-        out_meta.update(
-            schema_version=meta["schema_version"],  # a copy is of its source's version
-            noisy_cameras=noisy_cameras,
-            corruption_mode=settings.mode,
-            source=os.fspath(source),
-            corruption=settings.to_json(),
-        )
-        return write_dataset_json(out, out_meta, entries)
-    except BaseException:
-        if writer is not None:
-            writer.abort()
-        # Finished shards stay for --resume; directories this call made go if nothing did.
-        if created is not None and not any(out.glob(SHARD_GLOB)):
-            shutil.rmtree(created, ignore_errors=True)
-        raise
-
-
+                with _CorruptedShardWriter(info.path, out / info.path.name, attrs,
+                                           settings.keep_clean) as writer:
+                    for local in range(len(info.frames)):
+                        writer.write_frame(local, next(results))
+                        bar.update(1)
+                    job.finished(info.path.name, writer.finalize())
+        return job.finish(out_meta)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 from simgen import __version__
 from simgen import _imagecorruptions_compat as compat
 from simgen.errors import UsageError
+from simgen.flags import check_bounds, command_flags, setting
 
 # ---------------------------------------------------------------------------------------------
 # Names and constants
@@ -50,6 +52,8 @@ CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUP
 CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_NAMES)}
 
 MODES: tuple[str, ...] = ("first-n", "airsim-map")
+#: Most cameras ``--noisy`` can name (a dataset's own count is checked against it later).
+MAX_CAMERAS = 64
 SEVERITIES = range(1, 6)
 #: imagecorruptions refuses images smaller than this on either side.
 MIN_IMAGE_SIDE = 32
@@ -105,13 +109,21 @@ class CorruptSettings:
         keep_clean: also store the clean images as ``rgb_clean``.
     """
 
-    noisy: int | None = None
-    corruptions: tuple[str, ...] = PAPER_CORRUPTIONS
-    severity: int | None = None
-    mode: str = "first-n"
-    p: float = AIRSIM_P
-    seed: int = 0
-    keep_clean: bool = False
+    noisy: int | None = setting(
+        None, "first-n: perturb cameras 0..N-1 in every frame (required); airsim-map: only "
+        "cameras 0..N-1 may be perturbed (None: all)", metavar="N", type=int, low=0,
+        high=MAX_CAMERAS)
+    corruptions: tuple[str, ...] = setting(
+        PAPER_CORRUPTIONS, "first-n: corruptions to draw from per image; families: 'all' "
+        "(imagecorruptions' 19), '3d', 'sensor', 'failures' (--list)", metavar="A,B,...")
+    severity: int | None = setting(None, "first-n: fixed severity, or uniform 1..5 per image "
+                                   "(default: random)", metavar="1..5|random", type=str)
+    mode: str = setting("first-n", "first-n: the paper's Industrial noise; airsim-map: "
+                        "When2com's", choices=MODES)
+    p: float = setting(AIRSIM_P, f"airsim-map: chance a camera is perturbed; None: {AIRSIM_P}",
+                       metavar="P", type=float)
+    seed: int = setting(0, "corruption seed", low=0, high=2**32 - 1)
+    keep_clean: bool = setting(False, "also store the clean images as rgb_clean")
     imagecorruptions_version: str = field(default=compat.LIBRARY_VERSION, init=False)
 
     def __post_init__(self) -> None:
@@ -128,16 +140,15 @@ class CorruptSettings:
             )
         if self.severity is not None and self.severity not in SEVERITIES:
             raise UsageError(f"--severity {self.severity}: must be 1..5 or 'random'")
-        if not 0.0 < self.p <= 1.0:
+        if not 0.0 < self.p <= 1.0:  # NaN too
             raise UsageError(f"--p {self.p}: must be in (0, 1]")
-        if not 0 <= self.seed < 2**32:
-            raise UsageError(f"--seed {self.seed}: must be in 0..{2**32 - 1}")
         if self.mode == "first-n" and self.noisy is None:
             raise UsageError("--noisy N is required in first-n mode (cameras 0..N-1 perturbed)")
         low = 1 if self.mode == "airsim-map" else 0
         if self.noisy is not None and self.noisy < low:
             why = " in airsim-map mode (every frame has a noisy camera)" if low else ""
             raise UsageError(f"--noisy {self.noisy}: must be at least {low}{why}")
+        check_bounds(self, ("seed", "noisy"))
 
     def noisy_cameras(self, num_cameras: int) -> int:
         """Cameras that may be perturbed (0..n-1), checked against the dataset's camera count.
@@ -161,3 +172,24 @@ class CorruptSettings:
                 "simgen_version": __version__}
 
 
+
+
+def corrupt_command(settings: dict, source: str | Path, out: str | Path) -> str:
+    """The ``simgen corrupt`` command that remakes a corrupted dataset from its recorded
+    settings (:meth:`CorruptSettings.to_json`: ``dataset.json``'s ``corruption``), with
+    ``--force`` (the old output is replaced). The flags come from the fields."""
+    values = dict(settings)
+    values.setdefault("mode", "first-n")
+    if values["mode"] == "first-n":
+        values["corruptions"] = ",".join(values.get("corruptions", PAPER_CORRUPTIONS))
+        values["severity"] = values.get("severity") or "random"
+        skip = ("p",)
+    else:
+        values["p"] = values.get("p", AIRSIM_P)
+        skip = ("corruptions", "severity")
+    values.setdefault("seed", 0)
+    parts = ["simgen corrupt", str(source)]
+    for name in ("noisy", "mode", "corruptions", "severity", "p", "seed", "keep_clean"):
+        if name not in skip:  # in the order the flags were always written
+            parts += command_flags(CorruptSettings, {name: values.get(name)})
+    return " ".join([*parts, f"--out {out}", "--force"])

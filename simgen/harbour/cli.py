@@ -10,23 +10,9 @@ from pathlib import Path
 
 from simgen.errors import UsageError
 from simgen.files import refuse_existing
+from simgen.flags import add_setting_arguments, values_from_args
 from simgen.harbour.build import build_spec, write_mjcf
 from simgen.harbour.config import SceneConfig
-
-_FLAGS = {  # flag -> (field, type, help)
-    "--yard-length": ("yard_length", float, "terminal length along the quay, metres"),
-    "--block-rows": ("block_rows", int, "container blocks across the yard"),
-    "--block-columns": ("block_columns", int, "container blocks along the quay"),
-    "--max-tier": ("max_tier", int, "highest container stack"),
-    "--fill": ("fill", float, "mean fraction of yard stack positions in use"),
-    "--sts-cranes": ("sts_cranes", int, "ship-to-shore cranes on the quay"),
-    "--rtg-cranes": ("rtg_cranes", int, "yard gantry cranes over the blocks"),
-    "--ships": ("ships", int, "moored container ships"),
-    "--trucks": ("trucks", int, "trucks on the roads"),
-    "--sun-elevation": ("sun_elevation_deg", float, "sun elevation, degrees"),
-    "--sun-azimuth": ("sun_azimuth_deg", float, "direction to the sun, degrees from +x"),
-    "--shadow-size": ("shadow_size", int, "shadow map size, pixels"),
-}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,19 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_layout_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """The layout flags of :class:`SceneConfig` other than the seed (scene and render)."""
-    defaults = SceneConfig()
-    for flag, (name, typ, text) in _FLAGS.items():
-        parser.add_argument(flag, dest=name, type=typ, default=getattr(defaults, name), help=text)
-
-
-def layout_flags() -> dict[str, str]:
-    """SceneConfig field -> its flag, for the layout fields that have one."""
-    return {name: flag for flag, (name, *_) in _FLAGS.items()}
+    add_setting_arguments(parser, SceneConfig)
 
 
 def layout_from_args(args: argparse.Namespace) -> dict:
     """Keyword arguments of :class:`SceneConfig` (besides the seed) from parsed layout flags."""
-    return {name: getattr(args, name) for name, *_ in _FLAGS.values()}
+    return values_from_args(SceneConfig, args)
 
 
 def config_from_args(args: argparse.Namespace) -> SceneConfig:

@@ -27,6 +27,7 @@ from importlib import resources
 import numpy as np
 
 from simgen.errors import UsageError
+from simgen.flags import setting
 
 # ---------------------------------------------------------------------------------------------
 # Dimensions (metres) and fixed parts of the layout
@@ -95,6 +96,9 @@ class SceneConfigError(UsageError, ValueError):
 class SceneConfig:
     """Layout parameters of the harbour; everything random is drawn from ``seed``.
 
+    Each field carries its flag (:func:`simgen.flags.setting`; the seed's is the formation's
+    ``--seed``); the ranges, some of which depend on other fields, are checked below.
+
     Attributes:
         seed: root of every random choice (layout and textures).
         yard_length: terminal length along the quay (x), metres.
@@ -112,19 +116,20 @@ class SceneConfig:
         shadow_size: shadow-map texture size in pixels (the main shadow cost on software GL).
     """
 
-    seed: int = 0
-    yard_length: float = 360.0
-    block_rows: int = 4
-    block_columns: int = 4
-    max_tier: int = 5
-    fill: float = 0.7
-    sts_cranes: int = 4
-    rtg_cranes: int = 6
-    ships: int = 2
-    trucks: int = 16
-    sun_elevation_deg: float = 50.0
-    sun_azimuth_deg: float = 225.0
-    shadow_size: int = 1024
+    seed: int = setting(0, "layout seed", low=0, high=2**32 - 1, cli=False)
+    yard_length: float = setting(360.0, "terminal length along the quay, metres")
+    block_rows: int = setting(4, "container blocks across the yard")
+    block_columns: int = setting(4, "container blocks along the quay")
+    max_tier: int = setting(5, "highest container stack")
+    fill: float = setting(0.7, "mean fraction of yard stack positions in use")
+    sts_cranes: int = setting(4, "ship-to-shore cranes on the quay")
+    rtg_cranes: int = setting(6, "yard gantry cranes over the blocks")
+    ships: int = setting(2, "moored container ships")
+    trucks: int = setting(16, "trucks on the roads")
+    sun_elevation_deg: float = setting(50.0, "sun elevation, degrees", flag="--sun-elevation")
+    sun_azimuth_deg: float = setting(225.0, "direction to the sun, degrees from +x",
+                                     flag="--sun-azimuth")
+    shadow_size: int = setting(1024, "shadow map size, pixels")
 
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, valid: str) -> None:

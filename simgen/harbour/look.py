@@ -26,12 +26,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simgen.flags import setting
 from simgen.harbour.config import SceneConfig, SceneConfigError
 from simgen.harbour.layout import sun_direction
 from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS
 from simgen.harbour.textures import texture_image
 
 WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
+#: The help group of the look's flags (and ``--renderer``'s).
+LOOK_GROUP = "renderer and look"
 
 #: Per weather: sun illuminance (lux on a surface facing the sun), sky light intensity, fog
 #: density (1/m), fog colour (linear RGB), cloud cover (0..1), exposure (EV) and the sky's
@@ -87,11 +90,15 @@ class LookConfig:
         palette_shift: rotates the container paint palette (domain randomisation).
     """
 
-    weather: str = "clear"
-    exposure: float | None = None
-    haze: float | None = None
-    cloud_cover: float | None = None
-    palette_shift: int = 0
+    weather: str = setting("clear", "sky, sun and haze of the Filament look",
+                           group=LOOK_GROUP, choices=WEATHERS)
+    exposure: float | None = setting(None, "exposure compensation of the Filament look, stops "
+                                     "(default: the weather's)", group=LOOK_GROUP,
+                                     metavar="EV", type=float)
+    haze: float | None = setting(None, "fog extinction per metre (default: the weather's, "
+                                 "0.0012 clear)", group=LOOK_GROUP, metavar="PER_M", type=float)
+    cloud_cover: float | None = setting(None, cli=False)
+    palette_shift: int = setting(0, cli=False)
 
     def __post_init__(self) -> None:
         if self.weather not in WEATHERS:

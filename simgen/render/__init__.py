@@ -14,10 +14,11 @@ One concept a module:
 Nothing here imports MuJoCo at import time, so the backend can still be chosen.
 """
 
+from simgen.formations import MAX_IMAGE_SIDE
 from simgen.render.backend import RenderError, select_gl_backend
 from simgen.render.classic import MultiCameraRenderer
 from simgen.render.dataset import render_dataset
-from simgen.render.shard import MAX_IMAGE_SIDE, FrameSource, RenderPlan, build_model, render_shard
+from simgen.render.shard import FrameSource, RenderPlan, build_model, render_shard
 
 __all__ = [
     "MAX_IMAGE_SIDE",

@@ -11,9 +11,7 @@ import os
 import subprocess
 import sys
 
-
-class RenderError(Exception):
-    """Rendering failed for a reason that is not the user's input (GL, a dead worker)."""
+from simgen.errors import RenderError, UsageError
 
 
 def _probe_backend(name: str) -> str | None:
@@ -116,8 +114,6 @@ def choose_renderer(requested: str | None) -> tuple[str, str | None]:
         RenderError: ``"filament"`` was asked for and cannot start.
     """
     if requested not in (None, *RENDERERS):
-        from simgen.errors import UsageError
-
         raise UsageError(f"--renderer {requested!r} is not one of: {', '.join(RENDERERS)}")
     if requested == "classic":
         return "classic", None

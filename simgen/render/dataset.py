@@ -2,28 +2,20 @@
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
 import time
-from collections.abc import Iterable
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
 
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError, WorkerError
-from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing, require_space
+from simgen.job import DatasetJob, PlannedShard, complete_dataset
 from simgen.parallel import death_of, process_pool, spawn_context
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
-from simgen.shards import (
-    DATASET_JSON,
-    SHARD_GLOB,
-    read_attrs,
-    sha256_file,
-    shard_name,
-    write_dataset_json,
-)
+from simgen.shards import shard_name
+
+#: Most render processes: each holds a GL context and a compiled harbour (~1 GB).
+MAX_WORKERS = 256
 
 # Worker processes: one FrameSource (model + GL context) each, made once by the initializer.
 _WORKER: dict = {}
@@ -46,35 +38,17 @@ def _worker_render(index: int) -> dict:
 MIN_BYTES_PER_PIXEL = 1.5
 
 
-def _shard_is_complete(path: Path, plan: RenderPlan) -> bool:
-    """True if ``path`` is a finished shard of exactly these settings."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as f:
-            attrs = read_attrs(f)
-            frames = f["frame"].shape[0]
-    except (OSError, KeyError):
-        return False
-    if attrs.get("render") != json.loads(json.dumps(plan.settings_json())):
-        raise UsageError(
-            f"{path} was rendered with other settings; use --force to render {plan.out} anew "
-            "or the original flags with --resume"
-        )
-    return frames == len(plan.shard_frames(int(path.stem.split("-")[1])))
+def planned_shards(plan: RenderPlan) -> list[PlannedShard]:
+    """The shards of ``plan``, each with the settings a finished one records (attr ``render``)."""
+    identity = {"render": plan.to_json()}
+    return [PlannedShard(shard_name(i), len(plan.shard_frames(i)), identity)
+            for i in range(plan.num_shards)]
 
 
-def _check_writable(out: Path) -> None:
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"cannot write {out}: {parent} is not a writable directory")
-
-
-def _remove_partials(out: Path, indices: Iterable[int]) -> None:
-    for i in indices:
-        partial_path(out / shard_name(i)).unlink(missing_ok=True)
+def rendered(plan: RenderPlan) -> dict | None:
+    """The ``dataset.json`` of ``plan.out`` if it already is ``plan``'s complete dataset, else
+    None. Cheap: no image is read (the lab asks this before it renders)."""
+    return complete_dataset(plan.out, planned_shards(plan))
 
 
 def render_dataset(
@@ -89,13 +63,15 @@ def render_dataset(
     """Render the shards of ``plan`` (or the slice ``shard_index`` of ``num_shards``).
 
     Shard i belongs to slice ``i % num_shards``. ``dataset.json`` is written by whichever
-    slice finds every shard complete when it finishes.
+    slice finds every shard complete when it finishes. The output folder is handled by a
+    :class:`simgen.job.DatasetJob` (checks, lock, ``--force``/``--resume``, clean-up).
 
     Args:
         plan: what to render and where.
         workers: processes (each its own GL context); 1 renders in this process.
         shard_index, num_shards: the slice of shards for this process (batch schedulers).
-        resume: keep complete shards of the same settings, redo the rest.
+        resume: keep complete shards of the same settings, redo the rest; a dataset already
+            complete with these settings is returned as it is.
         force: delete this dataset's existing files first.
         progress: show a progress bar (on stderr).
 
@@ -104,79 +80,54 @@ def render_dataset(
 
     Raises:
         UsageError: bad arguments or an existing output without ``--force``/``--resume``.
-        RenderError: a worker died or the GL backend failed; no partial shard is left.
+        ResourceError: a worker died, the GL backend failed, the disk is full or another
+            process writes ``plan.out``; no partial shard is left.
     """
     from tqdm import tqdm
 
-    if not isinstance(workers, int) or workers < 1:
-        raise UsageError(f"--workers must be a positive integer, got {workers!r}")
-    if num_shards < 1 or not 0 <= shard_index < num_shards:
-        raise UsageError(
-            f"--shard-index {shard_index} must lie in 0..{num_shards - 1} (--num-shards "
-            f"{num_shards})"
-        )
-    if resume and force:
-        raise UsageError("--resume and --force contradict each other; pick one")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise UsageError(f"--workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
     if plan.renderer == "filament" and (problem := filament_problem()) is not None:
         # Checked here: a Vulkan that fails inside this process aborts it.
         raise RenderError(f"the Filament renderer cannot start ({problem}); install Vulkan "
                           f"(Debian: apt-get install {VULKAN_PACKAGES}) or render with "
                           "renderer='classic'")
-    out = plan.out
-    mine = [i for i in range(plan.num_shards) if i % num_shards == shard_index]
-    _check_writable(out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
-    existing = [out / shard_name(i) for i in mine if (out / shard_name(i)).exists()]
-    has_json = (out / DATASET_JSON).exists()
-    if force and out.is_dir():
-        if num_shards > 1:  # a slice clears only its own shards: others may be writing theirs
-            victims = [p for i in mine for p in (out / shard_name(i),
-                                                 partial_path(out / shard_name(i)))]
-        else:
-            victims = [*out.glob(SHARD_GLOB), *out.glob(".shard-*" + PARTIAL_SUFFIX)]
-        for p in victims:
-            p.unlink(missing_ok=True)
-        (out / DATASET_JSON).unlink(missing_ok=True)
-    elif not resume and (has_json or existing):
-        what = "a dataset" if has_json else f"{len(existing)} shard(s) of an interrupted render"
-        refuse_existing(out, what, resumable=True)
+    out, f = plan.out, plan.formation
+    with DatasetJob(out, planned_shards(plan), force=force, resume=resume,
+                    part=(shard_index, num_shards)) as job:
+        todo = [int(s.name.split("-")[1].split(".")[0]) for s in job.todo]
+        frames = sum(s.frames for s in job.todo)
+        job.require_space(int(MIN_BYTES_PER_PIXEL * frames * f.cameras * f.height * f.width),
+                          f"{len(todo)} shard(s)")
+        bar = tqdm(total=frames, unit="frame", desc=f"render {out}", disable=not progress,
+                   dynamic_ncols=True)
+        try:
+            if workers == 1 or len(todo) <= 1:
+                _render_here(plan, todo, job, bar)
+            else:
+                for i, sha in _render_in_workers(plan, todo, min(workers, len(todo)),
+                                                 bar).items():
+                    job.finished(shard_name(i), sha)
+        finally:
+            bar.close()
+        return job.finish(_manifest(plan))
 
-    todo = [i for i in mine if not (resume and _shard_is_complete(out / shard_name(i), plan))]
-    f = plan.formation
-    pixels = sum(len(plan.shard_frames(i)) for i in todo) * f.cameras * f.height * f.width
-    require_space(out, int(MIN_BYTES_PER_PIXEL * pixels), f"{len(todo)} shard(s)")
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    _remove_partials(out, todo)
-    total = sum(len(plan.shard_frames(i)) for i in todo)
-    bar = tqdm(total=total, unit="frame", desc=f"render {out}", disable=not progress,
-               dynamic_ncols=True)
-    hashes: dict[int, str] = {}  # shard index -> sha256 computed when it was finalized
+
+def _render_here(plan: RenderPlan, todo: list[int], job: DatasetJob, bar) -> None:
+    """Render shards ``todo`` in this process, one :class:`FrameSource` for all."""
+    if not todo:
+        return
+    source = FrameSource(plan)
     try:
-        if workers == 1 or len(todo) <= 1:
-            source = FrameSource(plan) if todo else None
-            try:
-                for k, i in enumerate(todo):
-                    hashes[i] = render_shard(source, i, tick=bar.update)["sha256"]
-                    if k == 0 and len(todo) > 1:  # the first shard tells the real size
-                        rest = sum(len(plan.shard_frames(j)) for j in todo[1:])
-                        per_frame = (out / shard_name(i)).stat().st_size / len(plan.shard_frames(i))
-                        require_space(out, int(0.9 * per_frame * rest),
-                                      f"the other {len(todo) - 1} shard(s)")
-            finally:
-                if source is not None:
-                    source.close()
-        else:
-            hashes = _render_in_workers(plan, todo, min(workers, len(todo)), bar)
-    except BaseException:
-        _remove_partials(out, todo)
-        if created and not any(out.iterdir()):
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+        for k, i in enumerate(todo):
+            job.finished(shard_name(i), render_shard(source, i, tick=bar.update)["sha256"])
+            if k == 0 and len(todo) > 1:  # the first shard tells the real size
+                rest = sum(len(plan.shard_frames(j)) for j in todo[1:])
+                per_frame = (plan.out / shard_name(i)).stat().st_size / len(plan.shard_frames(i))
+                job.require_space(int(0.9 * per_frame * rest),
+                                  f"the other {len(todo) - 1} shard(s)")
     finally:
-        bar.close()
-    return _finish_dataset(plan, hashes)
+        source.close()
 
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> dict[int, str]:
@@ -211,27 +162,13 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> 
     return hashes
 
 
-def _finish_dataset(plan: RenderPlan, hashes: dict[int, str]) -> dict | None:
-    """Write ``dataset.json`` if every shard is complete; return it (None if not yet).
-
-    ``hashes`` holds the sha256 of the shards this process just wrote; only the others (kept
-    by ``--resume``, or written by other slices) are read again to hash them.
-    """
-    shards = []
-    for i in range(plan.num_shards):
-        path = plan.out / shard_name(i)
-        if not path.exists():
-            return None
-        shards.append({"file": path.name, "frames": len(plan.shard_frames(i)),
-                       "sha256": hashes.get(i) or sha256_file(path)})
+def _manifest(plan: RenderPlan) -> dict:
+    """``dataset.json``'s keys besides the shard list (docs/schema.md)."""
     f = plan.formation
-    meta = {
+    return {
         "formation": f.formation, "seed": f.seed, "num_cameras": f.cameras,
         "height": f.height, "width": f.width, "fovy_deg": f.fovy_deg,
         "class_names": list(CLASS_NAMES), "frames_per_shard": plan.frames_per_shard,
-        "render": plan.settings_json(),
+        "render": plan.to_json(),
         "instances": plan.instances,
     }
-    return write_dataset_json(plan.out, meta, shards)
-
-

@@ -12,7 +12,13 @@ import numpy as np
 from simgen import __version__
 from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
 from simgen.errors import UsageError
-from simgen.formations import FormationConfig, drone_bodies, drone_mocap_poses, trajectory
+from simgen.formations import (
+    MAX_FRAMES,
+    FormationConfig,
+    drone_bodies,
+    drone_mocap_poses,
+    trajectory,
+)
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
@@ -20,9 +26,8 @@ from simgen.render.backend import RENDERERS, RenderError
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
 
-#: Largest image side we accept. The offscreen framebuffer is sized to the image, and
-#: llvmpipe's (and most GPUs') maximum renderbuffer size is 8192 or more.
-MAX_IMAGE_SIDE = 8192
+#: Most shards a dataset has: shard names have five digits (``shard-00000.h5``).
+MAX_SHARDS = 100_000
 #: Stream of the per-shard randomisation, apart from every other use of the seed.
 RANDOMIZE_STREAM = 0x5EED
 
@@ -54,16 +59,13 @@ class RenderPlan:
     instances: bool = False
 
     def __post_init__(self) -> None:
-        f = self.formation
-        if not isinstance(self.frames_per_shard, int) or self.frames_per_shard <= 0:
+        fps = self.frames_per_shard
+        if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FRAMES:
+            raise UsageError(f"--frames-per-shard {fps!r}: must be an integer in 1..{MAX_FRAMES}")
+        if self.num_shards > MAX_SHARDS:
             raise UsageError(
-                f"--frames-per-shard must be a positive integer, got {self.frames_per_shard!r}"
-            )
-        for name, value in (("height", f.height), ("width", f.width)):
-            if value > MAX_IMAGE_SIDE:
-                raise UsageError(
-                    f"--{name} {value} exceeds the offscreen buffer limit of {MAX_IMAGE_SIDE} px"
-                )
+                f"--frames {self.formation.frames} in shards of --frames-per-shard {fps} makes "
+                f"{self.num_shards} shards, more than {MAX_SHARDS}: raise --frames-per-shard")
         if self.renderer not in RENDERERS:
             raise UsageError(f"--renderer {self.renderer!r} is not one of: {', '.join(RENDERERS)}")
         if self.renderer == "classic" and (self.look is not None or self.randomize):
@@ -95,8 +97,8 @@ class RenderPlan:
             scene, look = randomized(scene, look, rng)
         return scene, look
 
-    def settings_json(self) -> dict:
-        """What a shard's bytes depend on (compared on ``--resume``)."""
+    def to_json(self) -> dict:
+        """What a shard's bytes depend on (attr ``render``; compared on ``--resume``)."""
         look = None if self.renderer == "classic" else (self.look or LookConfig()).to_json()
         out = {"formation": self.formation.to_json(), "frames_per_shard": self.frames_per_shard,
                "scene": self.scene_config().to_json(), "renderer": self.renderer,
@@ -255,7 +257,7 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
         "simgen_version": __version__, "mujoco_version": mujoco.__version__,
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
         "look": None if look is None else look.to_json(),
-        "render": plan.settings_json(),
+        "render": plan.to_json(),
         **({"instances": True, "thing_classes": list(THING_CLASSES)} if plan.instances else {}),
     }
 
@@ -325,3 +327,24 @@ def instance_tables(labeler, labels: list) -> dict[str, np.ndarray]:
         "box_visibility": cat([fi.visibility for fi in labels]),
         "box_corners": cat([fi.corners for fi in labels]),
     }
+
+
+def render_command(settings: dict, out: str | Path) -> str:
+    """The ``simgen render`` command that remakes a dataset from its recorded settings
+    (:meth:`RenderPlan.to_json`: a shard's ``render`` attr or ``dataset.json``'s): every
+    formation flag, the layout flags that differ from the defaults, ``--out`` and ``--resume``
+    (complete shards are kept). The flags come from the settings' own fields."""
+    from simgen.flags import command_flags
+    from simgen.formations import formation_flags
+
+    parts = ["simgen render", *formation_flags(settings.get("formation", {}))]
+    parts.append(f"--frames-per-shard {settings.get('frames_per_shard', 50)}")
+    parts.append(f"--renderer {settings.get('renderer', 'classic')}")
+    parts += command_flags(LookConfig, settings.get("look") or {}, changed_only=True)
+    if settings.get("randomize"):
+        parts.append("--randomize")
+    if settings.get("instances"):
+        parts.append("--instances")
+    parts += command_flags(SceneConfig, settings.get("scene", {}), changed_only=True)
+    parts += [f"--out {out}", "--resume"]
+    return " ".join(parts)
