@@ -541,7 +541,7 @@ def test_cli_bad_input(synthetic_dataset, tmp_path, monkeypatch, capsys):
         (["--mode", "airsim-map", "--noisy", "0"], "must be at least 1 in airsim-map mode"),
         (["--mode", "airsim-map", "--p", "1.5"], "--p 1.5: must be in (0, 1]"),
         ([], "--noisy N is required"),
-        (["--noisy", "2", "--workers", "0"], "--workers 0: must be at least 1"),
+        (["--noisy", "2", "--workers", "0"], "--workers 0: must be an integer in 1..256"),
     ]
     for args, match in cases:
         _bad([d, *args, "--out", str(tmp_path / "x")] if "--out" not in args else [d, *args],

@@ -406,7 +406,7 @@ def corrupt_dataset(
     source = Path(source)
     out = default_output(source, settings) if out is None else Path(out)
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
-        raise UsageError(f"--workers must be an integer in 1..{MAX_WORKERS}, got {workers!r}")
+        raise UsageError(f"--workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
     if resume and force:
         raise UsageError("--resume and --force contradict each other; pick one")
     if resume and (done := corrupted(source, out, settings)) is not None:

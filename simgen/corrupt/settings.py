@@ -115,7 +115,8 @@ class CorruptSettings:
         high=MAX_CAMERAS)
     corruptions: tuple[str, ...] = setting(
         PAPER_CORRUPTIONS, "first-n: corruptions to draw from per image; families: 'all' "
-        "(imagecorruptions' 19), '3d', 'sensor', 'failures' (--list)", metavar="A,B,...")
+        "(imagecorruptions' 19), '3d', 'sensor', 'failures' (--list)", metavar="A,B,...",
+        type=str)
     severity: int | None = setting(None, "first-n: fixed severity, or uniform 1..5 per image "
                                    "(default: random)", metavar="1..5|random", type=str)
     mode: str = setting("first-n", "first-n: the paper's Industrial noise; airsim-map: "
