@@ -45,8 +45,8 @@ from simgen.corrupt import (
     corrupt_dataset,
     plan_frame,
 )
-from simgen.corrupt.dataset import _init_worker
-from simgen.corrupt.image import _legacy_state
+from simgen.corrupt.dataset import init_worker
+from simgen.corrupt.image import legacy_state
 
 HEIGHT, WIDTH = 240, 320
 
@@ -153,7 +153,7 @@ def fixed_cost_us() -> float:
 
     def plan_and_seed() -> None:
         plan = plan_frame(settings, 0, 5, 1)[0]
-        _legacy_state(plan.noise)
+        legacy_state(plan.noise)
 
     best = min(timeit.repeat(plan_and_seed, number=number, repeat=9))
     return round(best / number * 1e6, 1)
@@ -200,7 +200,7 @@ def corruption_parallel_ceiling(frames: int) -> float:
     """Speed-up of 2 processes over 1 on the corruptions alone (the same images, no files, no
     messages; one OpenCV thread per process, as in simgen's workers): what the machine allows
     for this work, which is memory-heavy numpy and OpenCV."""
-    with multiprocessing.get_context("spawn").Pool(2, initializer=_init_worker) as pool:
+    with multiprocessing.get_context("spawn").Pool(2, initializer=init_worker) as pool:
         pool.map(_corrupt_images, [range(2), range(2)], chunksize=1)  # start-up, imports
         start = time.perf_counter()
         pool.map(_corrupt_images, [range(frames)])

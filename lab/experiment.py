@@ -41,7 +41,7 @@ from lab.session import (
     setup,
 )
 from lab.tables import METRICS, markdown_table, results_value
-from lab.workspace import Workspace, check_split, prepare_datasets
+from lab.workspace import Workspace, check_split, ensure_copy, prepare_datasets
 from simgen.files import write_json_atomic, write_text_atomic
 from simgen.overlap import PAPER_OVERLAP_RATIO
 from simgen.shards import DATASET_JSON
@@ -91,8 +91,6 @@ PAPER: dict[tuple[str, str], tuple[float, ...]] = {
     ("rotation", "mp"): (0.1157, 0.1349, 0.7432, 0.7639, 0.2115, 0.2893, 0.9812, 0.7368,
                          0.2307, 0.2706, 1.0404, 0.7212),
 }
-#: The paper's overlap ratios (Sec. V-A), as ``simgen overlap`` reports them beside ours.
-PAPER_OVERLAP: dict[str, float] = PAPER_OVERLAP_RATIO
 
 #: Scales. Every model gets the same number of optimiser steps at a scale (see Scale).
 SCALES: dict[str, Scale] = {
@@ -243,20 +241,11 @@ def ensure_failure_dataset(ws: Workspace, formation: str, failed: int,
     Returns:
         (directory, whether it was written now).
     """
-    import json
+    from simgen.corrupt import FAILURES, CorruptSettings
 
-    from simgen.corrupt import FAILURES, CorruptSettings, corrupt_dataset
-
-    source, out = ws.dataset(formation, 0), failure_dataset(ws, formation, failed)
     settings = CorruptSettings(noisy=failed, corruptions=FAILURES, seed=ws.seed)
-    meta_path = out / DATASET_JSON
-    if meta_path.is_file():
-        meta = json.loads(meta_path.read_text())
-        if meta.get("corruption") == json.loads(json.dumps(settings.to_json())) and \
-                Path(meta.get("source", "")).resolve() == source.resolve():
-            return out, False
-    corrupt_dataset(source, out, settings, workers=1, force=True, progress=progress)
-    return out, True
+    return ensure_copy(ws.dataset(formation, 0), failure_dataset(ws, formation, failed),
+                       settings, progress)
 
 
 def failure_metrics(ws: Workspace, results: Mapping[RunSpec, RunResult], formation: str,
@@ -347,7 +336,7 @@ def overlap_figures(ws: Workspace) -> dict[str, dict[str, Any]]:
         j = overlap_of_dataset(ws.dataset(formation, 0)).to_json()
         out[formation] = {k: j[k] for k in ("overlap_ratio", "union_over_sum", "union_m2",
                                            "sum_m2", "frames", "max_range_m")}
-        out[formation]["paper_overlap_ratio"] = PAPER_OVERLAP.get(formation)
+        out[formation]["paper_overlap_ratio"] = PAPER_OVERLAP_RATIO.get(formation)
     return out
 
 
@@ -386,7 +375,8 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
         "\n### Table II\n\n", side_by_side(TABLE_II, ours),
         "\n## The paper's claims, counted\n",
         "\nOn our numbers:\n\n", "\n".join(claims(ours, ratio)) + "\n",
-        "\nOn the paper's numbers:\n\n", "\n".join(claims(paper_value, PAPER_OVERLAP)) + "\n",
+        "\nOn the paper's numbers:\n\n",
+        "\n".join(claims(paper_value, PAPER_OVERLAP_RATIO)) + "\n",
     ]
     return "".join(parts)
 

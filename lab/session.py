@@ -26,7 +26,8 @@ from typing import Any
 
 from simgen import __version__
 from simgen.errors import UsageError
-from simgen.render.backend import RENDERERS
+from simgen.flags import add_shared_argument
+from train.config import DEVICES
 
 
 class Stages:
@@ -58,7 +59,7 @@ class Stages:
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     """``--device``, ``--threads``, ``--seed``, ``--no-progress``."""
-    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+    parser.add_argument("--device", default="auto", choices=DEVICES,
                         help="where to train and evaluate (auto: CUDA when present)")
     parser.add_argument("--threads", type=int, default=argparse.SUPPRESS,
                         help="CPU threads of torch; without it torch's choice (one per core); "
@@ -69,12 +70,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "on a CPU, --jobs 2 on two cores finishes sooner than one run "
                              "with two threads; each job gets --threads threads (default: "
                              "the cores divided among the jobs)")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of rendering, corruption and training")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--renderer", default=None, metavar="|".join(RENDERERS),
-                        help="renderer of the datasets: filament (physically based) or classic "
-                        "(default: filament where it starts, else classic with a notice)")
+    add_shared_argument(parser, "seed", help="seed of rendering, corruption and training")
+    add_shared_argument(parser, "no_progress", help="no progress bars")
+    add_shared_argument(parser, "renderer")
 
 
 def setup(args: argparse.Namespace) -> None:
@@ -84,7 +82,7 @@ def setup(args: argparse.Namespace) -> None:
     Raises:
         UsageError: no trainer, or a bad ``--threads``.
     """
-    from simgen.render.backend import RenderError, choose_renderer, select_gl_backend
+    from simgen.render.backend import choose_renderer, select_gl_backend
 
     try:
         import torch  # noqa: F401
@@ -93,11 +91,8 @@ def setup(args: argparse.Namespace) -> None:
     except ModuleNotFoundError as e:
         raise UsageError(f"the trainer cannot be imported ({e}); install it with: "
                          "pip install 'simgen[train]'") from None
-    select_gl_backend()
-    try:
-        args.renderer, notice = choose_renderer(getattr(args, "renderer", None))
-    except RenderError as e:
-        raise UsageError(str(e)) from None
+    select_gl_backend()  # a no-op under simgen's CLI, which chose it; kept for Python callers
+    args.renderer, notice = choose_renderer(getattr(args, "renderer", None))
     if notice:
         print(f"simgen: notice: {notice}", file=sys.stderr)
     threads = getattr(args, "threads", None)

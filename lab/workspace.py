@@ -18,7 +18,6 @@ from lab.scale import NOISE_LEVELS, RunSpec, Scale
 from lab.session import Stages
 from simgen.errors import UsageError
 from simgen.files import write_json_atomic
-from simgen.shards import DATASET_JSON
 
 #: Marker files: a finished workspace step writes these last, atomically.
 WORKSPACE_JSON = "workspace.json"
@@ -122,11 +121,6 @@ def check_split(scale: Scale) -> None:
 # 4. Datasets
 
 
-def _same(a: Any, b: Any) -> bool:
-    """Equal once both went through JSON (tuples vs lists, int vs float keys)."""
-    return json.loads(json.dumps(a)) == json.loads(json.dumps(b))
-
-
 def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple[Path, bool]:
     """Render ``formation``'s clean dataset unless it is already there.
 
@@ -134,13 +128,12 @@ def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple
         (directory, whether it was rendered now).
     """
     from simgen.render import RenderPlan, render_dataset
+    from simgen.render.dataset import rendered
 
     out = ws.dataset(formation, 0)
     plan = RenderPlan(ws.scale.formation_config(formation, ws.seed),
                       frames_per_shard=ws.scale.frames_per_shard, out=out, renderer=ws.renderer)
-    meta_path = out / DATASET_JSON
-    if meta_path.is_file() and _same(json.loads(meta_path.read_text()).get("render"),
-                                     plan.settings_json()):
+    if rendered(plan) is not None:
         return out, False
     # resume=True keeps finished shards of an interrupted render and redoes the rest.
     render_dataset(plan, workers=1, resume=True, progress=progress)
@@ -155,16 +148,21 @@ def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int,
     Returns:
         (directory, whether it was written now).
     """
-    from simgen.corrupt import CorruptSettings, corrupt_dataset
+    from simgen.corrupt import CorruptSettings
 
-    source, out = ws.dataset(formation, 0), ws.dataset(formation, noisy)
     settings = CorruptSettings(noisy=noisy, seed=ws.seed)
-    meta_path = out / DATASET_JSON
-    if meta_path.is_file():
-        meta = json.loads(meta_path.read_text())
-        if _same(meta.get("corruption"), settings.to_json()) and \
-                Path(meta.get("source", "")).resolve() == source.resolve():
-            return out, False
+    return ensure_copy(ws.dataset(formation, 0), ws.dataset(formation, noisy), settings,
+                       progress)
+
+
+def ensure_copy(source: Path, out: Path, settings, progress: bool) -> tuple[Path, bool]:
+    """``out``: the copy of ``source`` corrupted with ``settings``, unless simgen says it is
+    already complete. Returns (directory, whether it was written now)."""
+    from simgen.corrupt import corrupt_dataset
+    from simgen.corrupt.dataset import corrupted
+
+    if corrupted(source, out, settings) is not None:
+        return out, False
     # force=True: anything here is ours (an interrupted corruption, or a stale copy).
     corrupt_dataset(source, out, settings, workers=1, force=True, progress=progress)
     return out, True

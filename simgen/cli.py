@@ -7,7 +7,9 @@ and ``simgen --help`` loads nothing heavy.
 
 Errors: :class:`simgen.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
-flags). Ctrl-C exits with 130 after the command has removed its partial files.
+flags); a :class:`simgen.errors.ResourceError` (no GL backend, a full disk, a dead worker,
+another process writing the output) the same way with exit status 1. Ctrl-C exits with
+130 after the command has removed its partial files.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 }
 
 
-#: Commands that render: the OpenGL backend is chosen before their modules import mujoco.
+#: Commands that render: the OpenGL backend is chosen before they import mujoco (their
+#: modules import it lazily).
 GL_COMMANDS = {"render", "demo", "experiment"}
 
 
@@ -92,15 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     name, rest = argv[0], argv[1:]
     module_name, add_name, main_name, help_text = COMMANDS[name]
     try:
-        if name in GL_COMMANDS:
-            from simgen.render.backend import RenderError, select_gl_backend
-
-            try:
-                select_gl_backend()
-            except RenderError as e:
-                print(f"simgen {name}: error: {e}", file=sys.stderr)
-                return 1
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(module_name)  # none of them imports mujoco yet
     except ModuleNotFoundError as e:
         if e.name == "torch":
             return _no_torch(name)
@@ -112,6 +107,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     getattr(module, add_name)(parser)
     args = parser.parse_args(rest)
     try:
+        if name in GL_COMMANDS:  # the one place a command's OpenGL backend is chosen
+            from simgen.render.backend import select_gl_backend
+
+            select_gl_backend()
         return int(getattr(module, main_name)(args) or 0)
     except ModuleNotFoundError as e:
         if e.name != "torch":

@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest  # noqa: E402
 
-from lab.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
+from lab.experiment import RUNS, claims, paper_value  # noqa: E402
 from lab.scale import NOISE_LEVELS  # noqa: E402
 from lab.tables import markdown_table  # noqa: E402
 from simgen.cli import main  # noqa: E402
+from simgen.overlap import PAPER_OVERLAP_RATIO  # noqa: E402
 
 pytest.importorskip("torch")
 
@@ -143,7 +144,7 @@ def test_markdown_table_bold_best_underline_second() -> None:
 
 
 def test_claims_on_the_papers_numbers() -> None:
-    lines = claims(paper_value, PAPER_OVERLAP)
+    lines = claims(paper_value, PAPER_OVERLAP_RATIO)
     assert "- Industrial-pose: mp-pose beats baseline in 8 of 8 cells" in lines[0]
     assert "baseline-mp is the worst method in 12 of 12 cells" in lines[3]
     assert "overlap more" in lines[-1]

@@ -134,7 +134,7 @@ def _corrupt_frame(task: _FrameTask) -> _FrameResult:
     )
 
 
-def _init_worker() -> None:
+def init_worker() -> None:
     """Worker start: Ctrl-C is the parent's to handle; one OpenCV thread per process.
 
     The library is imported by the first task, not here: an error there reaches the parent as
@@ -155,7 +155,7 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
         finally:
             _close_inputs()
         return
-    with process_pool(min(workers, len(tasks)), _init_worker) as pool:
+    with process_pool(min(workers, len(tasks)), init_worker) as pool:
         # Several frames per message: fewer round trips between the processes.
         chunk = max(1, min(IMAP_CHUNK, len(tasks) // (4 * workers)))
         try:

@@ -40,7 +40,7 @@ NOISE_SEED_WORDS = 4
 _SCRATCH = threading.local()
 
 
-def _legacy_state(words: np.ndarray) -> np.random.RandomState:
+def legacy_state(words: np.ndarray) -> np.random.RandomState:
     """This thread's scratch RandomState, reseeded from ``words``.
 
     ``RandomState(words)`` would give the same stream but costs about 0.1 ms (it first seeds
@@ -102,7 +102,7 @@ def corrupt_image(
     elif isinstance(rng, np.random.RandomState):
         state = rng
     else:
-        state = _legacy_state(rng.integers(0, 2**32, size=NOISE_SEED_WORDS, dtype=np.uint32))
+        state = legacy_state(rng.integers(0, 2**32, size=NOISE_SEED_WORDS, dtype=np.uint32))
     if name == "glass_blur":
         return compat.glass_blur(image, severity, state)
     return compat.corrupt(image, name, severity, state)
@@ -258,7 +258,7 @@ def apply_plan(image: np.ndarray, plan: CameraPlan,
     if name in OWN_CORRUPTIONS:
         return corrupt_own(image, name, plan.severity, np.random.default_rng(plan.noise),
                            context)
-    state = compat.NO_RANDOMNESS if name in compat.DRAWS_NOTHING else _legacy_state(plan.noise)
+    state = compat.NO_RANDOMNESS if name in compat.DRAWS_NOTHING else legacy_state(plan.noise)
     return corrupt_image(image, name, plan.severity, state)
 
 

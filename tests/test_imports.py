@@ -1,0 +1,164 @@
+"""The import graph of the tree: imports run one way (simgen <- train <- lab), simgen/ has no
+circle, and only CLI modules import CLI modules.
+
+Imports are read with ``ast`` from the source, at any depth (a function's lazy import is a
+dependency too). An import names the module it loads: ``from simgen.corrupt import settings``
+is an edge to ``simgen.corrupt.settings`` when that is a module, else to ``simgen.corrupt``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("simgen", "train", "lab")
+#: The layers: a package may import only those at or below its own.
+LAYER = {"simgen": 0, "train": 1, "lab": 2}
+#: Modules that are command lines (``simgen.cli`` dispatches to them).
+CLI_MODULES = {"simgen.cli", "simgen.__main__", "simgen.render.cli", "simgen.corrupt.cli",
+               "simgen.harbour.cli", "train.cli", "train.__main__"}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _resolve(name: str) -> str | None:
+    """The tree's module an import of ``name`` loads (None: outside the tree)."""
+    while name and name not in MODULES:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imports_of(module: str) -> set[str]:
+    """The tree's modules that ``module`` imports, anywhere in its source."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text(), str(path))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            names = [f"{base}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        for name in names:
+            target = _resolve(name)
+            if target is not None and target != module:
+                found.add(target)
+    return found
+
+
+GRAPH = {module: imports_of(module) for module in MODULES}
+
+
+def test_the_graph_sees_known_edges():
+    # Guards the parser itself: a test of an empty graph would pass whatever the tree does.
+    assert "simgen.job" in GRAPH["simgen.render.dataset"]
+    assert "simgen.job" in GRAPH["simgen.corrupt.dataset"]
+    assert "simgen.corrupt.settings" in GRAPH["simgen.verify"]  # a lazy import counts
+    assert "train.config" in GRAPH["lab.scale"] or "train.config" in set().union(
+        *(GRAPH[m] for m in MODULES if m.startswith("lab.")))
+
+
+def test_no_import_runs_up():
+    """simgen imports neither train nor lab; train does not import lab."""
+    up = sorted(
+        f"{module} -> {target}"
+        for module, targets in GRAPH.items() for target in targets
+        if LAYER[target.split(".")[0]] > LAYER[module.split(".")[0]]
+        and module not in CLI_MODULES  # simgen.cli names train.cli and lab.* as strings only
+    )
+    assert up == []
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_circle_inside_simgen():
+    simgen = {m: {t for t in targets if t.startswith("simgen")}
+              for m, targets in GRAPH.items() if m.startswith("simgen")}
+    assert _cycles(simgen) == []
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_only_command_lines_import_command_lines():
+    wrong = sorted(f"{module} -> {target}" for module, targets in GRAPH.items()
+                   for target in targets if target in CLI_MODULES and module not in CLI_MODULES
+                   and not module.startswith("lab."))
+    assert wrong == []
+
+
+def _is_flag(node: ast.AST | None) -> bool:
+    if isinstance(node, ast.Tuple) and node.elts:
+        node = node.elts[0]
+    return isinstance(node, ast.Constant) and isinstance(node.value, str) \
+        and node.value.startswith("--")
+
+
+def test_no_hand_flag_table():
+    """Flags derive from the settings' fields: no module keeps a dict of field <-> flag (the
+    flags several commands share are declared once, in ``simgen.flags.SHARED_FLAGS``)."""
+    tables = []
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Dict) and any(map(_is_flag, [*node.keys, *node.values])):
+                tables.append(f"{module}:{node.lineno}")
+    assert tables == ["simgen.flags:" + str(_shared_line())]
+
+
+def _shared_line() -> int:
+    tree = ast.parse(MODULES["simgen.flags"].read_text())
+    return next(node.value.lineno for node in ast.walk(tree) if isinstance(node, ast.AnnAssign)
+                and getattr(node.target, "id", "") == "SHARED_FLAGS")
