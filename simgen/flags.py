@@ -81,8 +81,9 @@ def add_setting_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGr
             kw["action"] = "store_true"
         else:
             kw["type"] = meta["type"] or (type(default) if default is not None else str)
-            if meta["metavar"] or meta["choices"]:
-                kw["metavar"] = meta["metavar"] or "|".join(map(str, meta["choices"]))
+            kw["metavar"] = meta["metavar"] or (
+                "|".join(map(str, meta["choices"])) if meta["choices"]
+                else flag_of(f)[2:].upper().replace("-", "_"))
         target.add_argument(flag_of(f), **kw)
 
 

@@ -542,6 +542,11 @@ def test_cli_bad_input(synthetic_dataset, tmp_path, monkeypatch, capsys):
         (["--mode", "airsim-map", "--p", "1.5"], "--p 1.5: must be in (0, 1]"),
         ([], "--noisy N is required"),
         (["--noisy", "2", "--workers", "0"], "--workers 0: must be an integer in 1..256"),
+        (["--noisy", "2", "--workers", "1000000000"], "--workers 1000000000: must be"),
+        (["--noisy", "1000000000"], "--noisy 1000000000: must be an integer in 0..64"),
+        (["--noisy", "2", "--seed", "4294967296"], "--seed 4294967296: must be an integer"),
+        (["--mode", "airsim-map", "--p", "nan"], "--p nan: must be in (0, 1]"),
+        (["--mode", "airsim-map", "--p", "inf"], "--p inf: must be in (0, 1]"),
     ]
     for args, match in cases:
         _bad([d, *args, "--out", str(tmp_path / "x")] if "--out" not in args else [d, *args],

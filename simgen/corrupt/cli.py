@@ -22,12 +22,7 @@ from simgen.corrupt.settings import (
 )
 from simgen.errors import UsageError
 from simgen.flags import add_setting_arguments, add_shared_argument
-from simgen.shards import (
-    latest_dataset,
-)
-
-# ---------------------------------------------------------------------------------------------
-# Command line
+from simgen.shards import latest_dataset
 
 #: Words ``--corruptions`` expands to a family (``all`` stays imagecorruptions' 19, as before).
 FAMILY_WORDS: dict[str, tuple[str, ...]] = {

@@ -1,4 +1,6 @@
-"""A whole dataset: work units in worker processes, one output shard, the input checks."""
+"""How a corrupted dataset's shards are made: work units in worker processes, one output
+shard, the input checks. The output folder is a :class:`simgen.job.DatasetJob`'s.
+"""
 
 from __future__ import annotations
 

@@ -142,7 +142,7 @@ class SceneConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise SceneConfigError(f"scene {name}={value!r} must be an integer")
-        check("seed", self.seed >= 0, "an integer >= 0")
+        check("seed", 0 <= self.seed <= 2**32 - 1, "an integer in 0..4294967295")
         check("yard_length", 200.0 <= self.yard_length <= 800.0, "200 to 800 metres")
         check("block_rows", 1 <= self.block_rows <= 8, "1 to 8")
         check("block_columns", 1 <= self.block_columns <= 12, "1 to 12")

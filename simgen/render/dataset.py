@@ -1,4 +1,7 @@
-"""A dataset: shards rendered in this process or in spawned workers, ``dataset.json`` last."""
+"""How a rendered dataset's shards are made: in this process or in spawned workers.
+
+The output folder is a :class:`simgen.job.DatasetJob`'s; this module only renders its shards.
+"""
 
 from __future__ import annotations
 
