@@ -106,8 +106,8 @@ def check_bounds(obj: Any, names: Iterable[str] | None = None,
                  word: Callable[[dataclasses.Field], str] = flag_of) -> None:
     """Refuse a number that is not finite or lies outside its field's ``low``/``high``.
 
-    Integers (a field whose default is an int) must be integers. None passes (the field's
-    "default of the formation" and the like).
+    Integers (a field whose default or ``type`` is int) must be integers. None passes (the
+    field's "default of the formation" and the like).
 
     Args:
         obj: a settings dataclass instance.
@@ -125,7 +125,8 @@ def check_bounds(obj: Any, names: Iterable[str] | None = None,
         value = getattr(obj, f.name)
         if value is None:
             continue
-        integer = isinstance(f.default, int) and not isinstance(f.default, bool)
+        integer = (isinstance(f.default, int) and not isinstance(f.default, bool)) \
+            or f.metadata.get("type") is int
         what = "an integer" if integer else "a finite number"
         if integer:
             ok = not isinstance(value, bool) and isinstance(value, (int, np.integer))

@@ -601,3 +601,23 @@ def test_draws_nothing_is_exactly_the_corruptions_without_randomness(name):
             (lambda *a: compat.corrupt(image, name, *a[1:]))
         with pytest.raises(RuntimeError, match="drew np.random"):
             call(image, 3, compat.NO_RANDOMNESS)
+
+
+def test_the_remake_command_makes_the_same_settings():
+    """``corrupt_command`` (what verify prints for a corrupted dataset) parses back, through
+    ``simgen corrupt``'s own flags, into the settings it was made from."""
+    import argparse
+    import shlex
+
+    from simgen.corrupt.cli import add_arguments, settings_from_args
+    from simgen.corrupt.settings import corrupt_command
+
+    for settings in (CorruptSettings(noisy=2, corruptions=("snow", "fog_3d"), severity=3,
+                                     seed=7, keep_clean=True),
+                     CorruptSettings(mode="airsim-map", noisy=3, p=0.4, seed=1)):
+        command = corrupt_command(settings.to_json(), "data/circle", "data/out")
+        parser = argparse.ArgumentParser()
+        add_arguments(parser)
+        args = parser.parse_args(shlex.split(command)[2:])
+        assert args.dir == "data/circle" and args.out == "data/out" and args.force
+        assert settings_from_args(args) == settings

@@ -15,7 +15,7 @@ import pytest
 from simgen import cli  # noqa: E402
 from simgen.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
 from simgen.files import partial_path  # noqa: E402
-from simgen.formations import FormationConfig, trajectory  # noqa: E402
+from simgen.formations import FormationConfig, formation_config_from_args, trajectory  # noqa: E402
 from simgen.harbour import flight_area  # noqa: E402
 from simgen.render import RenderPlan, render_dataset  # noqa: E402
 from simgen.schema import REQUIRED_ATTRS  # noqa: E402
@@ -284,3 +284,32 @@ def test_force_on_a_slice_keeps_the_other_slices_shards(tmp_path):
     render_dataset(small_plan(out), shard_index=0, num_shards=2, force=True, progress=False)
     assert sha256_file(out / "shard-00001.h5") == other
     assert read_dataset_json(out)["frames"] == 4
+
+
+def test_the_remake_command_makes_the_same_settings(tmp_path):
+    """The command verify prints is derived from the recorded settings' fields: parsed by
+    ``simgen render``'s own flags it gives back exactly the settings it came from."""
+    import argparse
+    import shlex
+
+    from simgen.harbour.cli import layout_from_args
+    from simgen.render.cli import add_arguments
+    from simgen.render.shard import render_command
+
+    config = FormationConfig(formation="pose", frames=6, height=H, width=W, fovy_deg=80.0,
+                             pitch_deg=40.0, speed=2.5, seed=3)
+    plan = RenderPlan(formation=config, frames_per_shard=3, out=tmp_path / "d",
+                      scene_params={"block_rows": 3, "fill": 0.5}, renderer="classic",
+                      instances=True)
+    command = render_command(plan.to_json(), plan.out)
+    assert "--fovy 80.0" in command and "--pitch 40.0" in command
+    assert "--block-rows 3" in command and "--block-columns" not in command  # defaults left out
+    assert command.endswith(f"--out {plan.out} --resume")
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(shlex.split(command)[2:])
+    again = RenderPlan(formation=formation_config_from_args(args),
+                       frames_per_shard=args.frames_per_shard, out=args.out,
+                       scene_params=layout_from_args(args), renderer=args.renderer,
+                       instances=args.instances)
+    assert again.to_json() == plan.to_json()
