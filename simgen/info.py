@@ -34,11 +34,16 @@ import numpy as np
 
 from simgen.conventions import CLASS_NAMES, SKY, intrinsics
 from simgen.errors import DatasetError
+from simgen.gate import (
+    entry_problem,
+    load_manifest_text,
+    manifest_problems,
+    structure_problems,
+    value_problems,
+)
 from simgen.schema import (
-    CORRUPTED_JSON_KEYS,
     CORRUPTION_ATTRS,
     CORRUPTION_DATASETS,
-    DATASET_JSON_KEYS,
     FIELD,
     INSTANCE_DATASETS,
     READABLE_VERSIONS,
@@ -199,6 +204,13 @@ class _ShardChecker:
             self.problem("file", f"cannot be opened ({e}); truncated? render it again")
             return
         with f:
+            # Nothing is read from a shard whose structure reaches outside it or whose sizes
+            # its file cannot back (simgen.gate).
+            unsafe = structure_problems(f, self.path.stat().st_size)
+            for name, what in unsafe:
+                self.problem(name, what)
+            if unsafe:
+                return
             self.check_attrs(f)
             dims = self.check_datasets(f)
             if dims is not None:
@@ -278,7 +290,7 @@ class _ShardChecker:
                 self.problem(name, "is a group, expected a dataset")
                 ok = False
                 continue
-            if dset.dtype != np.dtype(dtype):
+            if dset.dtype != np.dtype(dtype) or len(dset.shape) != len(shape):
                 self.problem(name, f"dtype {dset.dtype}, expected {np.dtype(dtype)}")
                 ok = False
             if None not in shape and dset.shape != shape:
@@ -418,6 +430,9 @@ class _ShardChecker:
         if thing_idx:
             self._count("object_class", int((~np.isin(classes, thing_idx)).sum()),
                         "object(s) of a class not in attr thing_classes")
+        for name, what in value_problems(f, len(names)):
+            if name == "object_name":
+                self.problem(name, what)
         box = table["object_box"]
         self._count("object_box", int((~np.isfinite(box)).sum()), "NaN/inf value(s)")
         self._count("object_box", int((box[..., 3:6] <= 0).sum()), "size(s) <= 0")
@@ -489,31 +504,19 @@ def _dataset_json(directory: Path, report: Report) -> dict | None:
         read_dataset_json(directory)  # raises with the standard message and hint
     name = str(path)
     try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        report.problems.append(Problem(name, "file", f"not valid JSON ({e})"))
+        meta = load_manifest_text(path)
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        report.problems.append(Problem(name, "file", str(e)))
         return None
+    problems = manifest_problems(directory, meta)
+    report.problems += [Problem(name, key, what) for key, what in problems]
     if not isinstance(meta, dict):
-        report.problems.append(Problem(name, "file", "not a JSON object"))
         return None
-    keys = DATASET_JSON_KEYS + (CORRUPTED_JSON_KEYS if "noisy_cameras" in meta else ())
-    for key in keys:
-        if key not in meta:
-            report.problems.append(Problem(name, key, "missing key"))
-    if meta.get("schema_version", SCHEMA_VERSION) not in READABLE_VERSIONS:
-        report.problems.append(Problem(name, "schema_version",
-                                       f"{meta['schema_version']}, this simgen reads "
-                                       f"{_versions()}"))
-    shards = meta.get("shards")
-    if not isinstance(shards, list) or not all(
-            isinstance(s, dict) and {"file", "frames", "sha256"} <= s.keys() for s in shards):
-        report.problems.append(Problem(name, "shards", 'expected a list of {"file", "frames", '
-                                                       '"sha256"}'))
-        return None
-    total = sum(int(s["frames"]) for s in shards)
-    if "frames" in meta and meta["frames"] != total:
-        report.problems.append(Problem(name, "frames", f"{meta['frames']} but the shards hold "
-                                                       f"{total}"))
+    bad = {key for key, _ in problems}
+    if "shards" in bad or "shards" not in meta or any(k.startswith("shards[") for k in bad):
+        return None  # the shards are not named safely: none is opened
     return meta
 
 
@@ -542,7 +545,8 @@ def inspect(path: str | os.PathLike) -> Report:
         meta = _dataset_json(path, report)
         directory = path
         if meta is None:  # unusable dataset.json: check whatever shards are there
-            entries = [{"file": p.name} for p in sorted(path.glob(SHARD_GLOB))]
+            entries = [{"file": p.name} for p in sorted(path.glob(SHARD_GLOB))
+                       if entry_problem(path, p.name) is None]
         else:
             entries = meta["shards"]
         report.summary["kind"] = "simgen dataset"

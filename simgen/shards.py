@@ -30,6 +30,7 @@ import numpy as np
 
 from simgen.errors import DatasetError
 from simgen.files import GuardedFile, partial_path, write_json_atomic
+from simgen.gate import load_manifest_text
 from simgen.schema import (
     FIELD,
     IMAGE_DATASETS,
@@ -410,15 +411,21 @@ def read_dataset_json(directory: str | os.PathLike) -> dict:
         )
         raise DatasetError(f"{directory} is not a simgen dataset: missing {DATASET_JSON} ({hint})")
     try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+        meta = load_manifest_text(path)
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: {e}") from None
+    if not isinstance(meta, dict):
+        raise DatasetError(f"{path}: a JSON {type(meta).__name__}, expected an object "
+                           "(not a simgen dataset.json)")
     missing = [k for k in ("schema_version", "shards", "num_cameras") if k not in meta]
     if missing:
         raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
-    if meta["schema_version"] not in READABLE_VERSIONS:
+    if meta["schema_version"] not in READABLE_VERSIONS or isinstance(meta["schema_version"],
+                                                                     bool):
         raise DatasetError(
-            f"{path}: schema_version {meta['schema_version']}, this simgen reads "
+            f"{path}: schema_version {meta['schema_version']!r}, this simgen reads "
             f"{', '.join(map(str, READABLE_VERSIONS))}: update simgen (pip install -U simgen)"
         )
     return meta

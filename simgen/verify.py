@@ -23,9 +23,10 @@ from typing import Any
 
 import h5py
 
+from simgen import gate
 from simgen.errors import DatasetError
 from simgen.schema import CORRUPTION_DATASETS, SHARED_KEYS, expected_shapes
-from simgen.shards import read_attrs, read_dataset_json, sha256_file
+from simgen.shards import DATASET_JSON, read_attrs, read_dataset_json, sha256_file
 
 
 def remake_command(directory: Path, meta: Mapping[str, Any] | None,
@@ -55,7 +56,12 @@ def _first_line(error: BaseException) -> str:
 
 def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[str, Any] | None,
                    verify: bool) -> tuple[str, dict | None] | None:
-    """What is wrong with one shard (None: nothing), and its attributes where readable."""
+    """What is wrong with one shard (None: nothing), and its attributes where readable.
+
+    The quick gate of :mod:`simgen.gate`: the file, its HDF5 structure (nothing outside the
+    shard, sizes the file backs), the schema's datasets, the dataset's settings, the values
+    readers rely on; with ``verify`` its sha256.
+    """
     if not path.is_file():
         return "missing (dataset.json lists it)", None
     try:
@@ -64,28 +70,43 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
         return f"cannot be read as HDF5, truncated or damaged ({_first_line(e)})", None
     with f:
         try:
-            attrs = read_attrs(f)
+            structure = gate.structure_problems(f, path.stat().st_size)
         except (OSError, RuntimeError) as e:
+            return f"its structure cannot be read ({_first_line(e)})", None
+        if structure:
+            name, what = structure[0]
+            return f"{name}: {what}", None
+        try:
+            attrs = read_attrs(f)
+        except (OSError, RuntimeError, UnicodeDecodeError) as e:
             return f"its attributes cannot be read ({_first_line(e)})", None
         if meta is not None:
             for key in SHARED_KEYS:
                 if key in meta and key in attrs and attrs[key] != meta[key]:
-                    return (f"{key} {attrs[key]!r} but dataset.json says {meta[key]!r}: "
-                            "a shard of another dataset"), attrs
+                    return (f"{key} {gate._shown(attrs[key])} but dataset.json says "
+                            f"{gate._shown(meta[key])}: a shard of another dataset"), attrs
+        else:
+            problems = [(k, why) for k, check in gate.MANIFEST_KEYS.items()
+                        if k in ("num_cameras", "height", "width", "class_names")
+                        and k in attrs and (why := check(attrs[k])) is not None]
+            if problems:
+                key, why = problems[0]
+                return f"attr {key} {gate._shown(attrs[key])}: {why}", attrs
         frames = entry.get("frames") if entry else None
         n, h, w = (meta or attrs).get("num_cameras"), (meta or attrs).get("height"), \
             (meta or attrs).get("width")
         if frames is None:
-            frames = f["frame"].shape[0] if "frame" in f else None
+            frames = f["frame"].shape[0] if isinstance(f.get("frame"), h5py.Dataset) \
+                and f["frame"].ndim == 1 else None
         if None in (frames, n, h, w):
             return "not a simgen shard (no frame count or image size)", attrs
         corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs \
             or bool(meta and "noisy_cameras" in meta)
         instances = bool(attrs.get("instances"))
-        objects, boxes = (f[k].shape[0] if k in f and isinstance(f[k], h5py.Dataset)
+        objects, boxes = (f[k].shape[0] if isinstance(f.get(k), h5py.Dataset)
                           and f[k].ndim else None for k in ("object_id", "box_id"))
         expected = expected_shapes(frames, n, h, w, corrupted, instances, objects, boxes)
-        missing = [k for k in expected if k not in f or not isinstance(f[k], h5py.Dataset)]
+        missing = [k for k in expected if not isinstance(f.get(k), h5py.Dataset)]
         if missing:
             return f"not a simgen shard: missing {', '.join(missing)}", attrs
         for name, (dtype, shape) in expected.items():
@@ -93,13 +114,11 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
             if d.dtype != dtype or d.shape != shape:
                 return (f"{name} is {d.dtype} {d.shape}, expected {dtype} {shape} from "
                         "dataset.json"), attrs
-            if d.chunks is not None and len(shape) >= 4:
-                try:
-                    have, want = d.id.get_num_chunks(), shape[0] * shape[1]
-                except (OSError, RuntimeError) as e:
-                    return f"{name}'s chunk index cannot be read ({_first_line(e)})", attrs
-                if have != want:
-                    return f"{name} holds {have} of {want} image chunks", attrs
+        names = (meta or attrs).get("class_names")
+        values = gate.value_problems(f, len(names) if isinstance(names, list) else 256)
+        if values:
+            name, what = values[0]
+            return f"{name}: {what}", attrs
     if verify and entry and entry.get("sha256") and sha256_file(path) != entry["sha256"]:
         return "sha256 differs from dataset.json (bytes changed since it was written)", attrs
     return None
@@ -115,11 +134,28 @@ def check_shard(path: str | os.PathLike, verify: bool = False) -> None:
     if problem is not None:
         what, attrs = problem
         raise DatasetError(f"{path}: {what}; remake it with: "
-                           f"{remake_command(path.parent, None, attrs)}")
+                           f"{_remake(path.parent, None, attrs)}")
+
+
+def check_manifest(directory: str | os.PathLike) -> dict:
+    """``dataset.json`` of ``directory``, refused unless every key has its type and range.
+
+    Raises:
+        DatasetError: the first problem, ``<dir>/dataset.json: <key>: <value>: <expected>``.
+    """
+    directory = Path(directory)
+    meta = read_dataset_json(directory)
+    problems = gate.manifest_problems(directory, meta)
+    if problems:
+        key, what = problems[0]
+        remedy = _remake(directory, meta)
+        raise DatasetError(f"{directory / DATASET_JSON}: {key}: {what}; remake the dataset "
+                           f"with: {remedy}")
+    return meta
 
 
 def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[Path], dict | None]:
-    """Check a dataset directory (or one shard) before reading it.
+    """Check a dataset directory (or one shard) before reading it: the quick gate.
 
     Args:
         path: a dataset directory or a ``shard-*.h5`` file.
@@ -135,20 +171,9 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
     if path.is_file():
         check_shard(path, verify)
         return [path], None
-    meta = read_dataset_json(path)
-    shards = meta.get("shards")
-    if not isinstance(shards, list) or not all(isinstance(s, dict) and "file" in s
-                                               for s in shards):
-        raise DatasetError(f"{path / 'dataset.json'}: 'shards' must be a list of "
-                           '{"file", "frames", "sha256"}; remake the dataset with: '
-                           f"{remake_command(path, meta)}")
-    listed = sum(int(s.get("frames", 0)) for s in shards)
-    if "frames" in meta and listed != meta["frames"]:
-        raise DatasetError(f"{path / 'dataset.json'}: says {meta['frames']} frames but its "
-                           f"shards hold {listed}; it was edited by hand: remake it with "
-                           f"{remake_command(path, meta)}")
+    meta = check_manifest(path)
     paths = []
-    for entry in shards:
+    for entry in meta["shards"]:
         shard = path / entry["file"]
         problem = _shard_problem(shard, entry, meta, verify)
         if problem is not None:
@@ -156,9 +181,18 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
             redo = what.startswith("missing") or "corruption" in meta
             fix = "" if redo else "delete it, then "
             raise DatasetError(f"{shard}: {what}; {fix}remake it with: "
-                               f"{remake_command(path, meta)}")
+                               f"{_remake(path, meta)}")
         paths.append(shard)
     return paths, meta
+
+
+def _remake(directory: Path, meta: Any, attrs: Mapping[str, Any] | None = None) -> str:
+    """:func:`remake_command`, or its generic form where the recorded settings are not a
+    command's (a hand-edited or foreign dataset.json must not turn a refusal into a crash)."""
+    try:
+        return remake_command(directory, meta if isinstance(meta, Mapping) else None, attrs)
+    except Exception:  # noqa: BLE001 - settings from a file anyone may have written
+        return remake_command(directory, None)
 
 
 def _remedy_for(shard: Path) -> str:
@@ -167,7 +201,22 @@ def _remedy_for(shard: Path) -> str:
         meta = read_dataset_json(shard.parent)
     except DatasetError:
         meta = None
-    return remake_command(shard.parent, meta)
+    return _remake(shard.parent, meta)
+
+
+def damaged(shard: str | os.PathLike, what: str, error: BaseException) -> DatasetError:
+    """The one damaged-read message: ``<shard>: damaged, a read failed (<what>): <reason>;
+    delete it, then remake it with: <command>``.
+
+    Args:
+        shard: the shard being read.
+        what: what was being read, e.g. ``"frame 3, camera 2 (rgb)"`` ("" if unknown).
+        error: the read error (h5py's "filter returned failure during read", ...).
+    """
+    shard = Path(shard)
+    where = f" ({what})" if what else ""
+    return DatasetError(f"{shard}: damaged, a read failed{where}: {_first_line(error)}; delete "
+                        f"it, then remake it with: {_remedy_for(shard)}")
 
 
 @contextmanager
@@ -179,10 +228,7 @@ def reading(shard: str | os.PathLike, what: str = "") -> Iterator[None]:
         shard: the shard being read.
         what: what was being read, e.g. ``"frame 3"``.
     """
-    shard = Path(shard)
     try:
         yield
     except (OSError, RuntimeError) as e:
-        where = f" ({what})" if what else ""
-        raise DatasetError(f"{shard}: damaged, a read failed{where}: {_first_line(e)}; delete "
-                           f"it, then remake it with: {_remedy_for(shard)}") from None
+        raise damaged(shard, what, e) from None

@@ -151,7 +151,8 @@ def test_dataset_json_faults(synthetic_dataset, capsys):
     (data / BROKEN).unlink()
     status, lines = run_info(data, capsys)
     assert status == 1
-    assert f"{data / 'dataset.json'}: frames: 99 but the shards hold 4" in lines
+    assert (f"{data / 'dataset.json'}: frames: says 99 frames but its shards hold 4; it was "
+            "edited by hand") in lines
     assert f"{data / BROKEN}: file: listed in dataset.json but missing" in lines
 
 

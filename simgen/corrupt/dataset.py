@@ -36,14 +36,13 @@ from simgen.files import (
     require_space,
 )
 from simgen.parallel import death_of, process_pool
-from simgen.schema import ADDED_DATASETS, CLEAN_DATASETS
+from simgen.schema import ADDED_DATASETS
 from simgen.shards import (
     DATASET_JSON,
     SHARD_GLOB,
     encode_chunk,
     has_standard_image_layout,
     read_attrs,
-    read_dataset_json,
     sha256_file,
     write_attrs,
     write_dataset_json,
@@ -181,12 +180,21 @@ def _frame_results(tasks: list[_FrameTask], workers: int) -> Iterator[Iterator[_
 
 
 def _create_like(group: h5py.Group, name: str, like: h5py.Dataset) -> h5py.Dataset:
-    """An empty dataset with the creation properties (chunks, filters, fill) of ``like``.
+    """An empty dataset with the chunks and filters of ``like``, and fresh properties otherwise.
 
-    Without timestamps, so that the same input and settings give the same bytes.
+    Only the chunk shape and the filter pipeline are taken from ``like``: copying its whole
+    creation property list would also copy external storage (the data written to a raw file
+    anywhere on disk) or a virtual layout. Without timestamps, so that the same input and
+    settings give the same bytes.
     """
     space = h5py.h5s.create_simple(like.shape)
-    dcpl = like.id.get_create_plist()
+    src = like.id.get_create_plist()
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    if like.chunks is not None:
+        dcpl.set_chunk(like.chunks)
+        for i in range(src.get_nfilters()):
+            code, flags, values, _ = src.get_filter(i)
+            dcpl.set_filter(code, flags, values)
     dcpl.set_obj_track_times(False)
     dsid = h5py.h5d.create(group.id, name.encode(), like.id.get_type(), space, dcpl=dcpl)
     dataset = h5py.Dataset(dsid)
@@ -311,52 +319,43 @@ def default_output(source: Path, settings: CorruptSettings) -> Path:
 def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_ShardInfo]]:
     """Read and validate the clean dataset (read-only); nothing is written.
 
+    The gate every reader runs (:func:`simgen.verify.check_dataset`) with each shard's
+    sha256, then what corrupting needs besides: a clean dataset, images large enough.
+
     Raises:
         DatasetError: naming what is missing or inconsistent.
         UsageError: for settings the dataset cannot take.
     """
-    meta = read_dataset_json(source)
+    paths, meta = check_dataset(source)
+    if meta is None:
+        raise UsageError(f"{source} is one shard; corrupt reads a dataset directory (the "
+                         "folder holding dataset.json)")
     if "noisy_cameras" in meta:
         raise UsageError(
             f"{source} is already a corrupted dataset (noisy_cameras={meta['noisy_cameras']}); "
             f"corrupt its clean source {meta.get('source', '(see its dataset.json)')} instead"
         )
-    num_cameras = int(meta["num_cameras"])
-    eligible = settings.noisy_cameras(num_cameras)
-    listed = {entry["file"]: entry for entry in meta["shards"]}
+    eligible = settings.noisy_cameras(meta["num_cameras"])
+    height, width = meta["height"], meta["width"]
+    if settings.mode == "first-n" and eligible > 0 and min(height, width) < MIN_IMAGE_SIDE:
+        raise UsageError(
+            f"{source}: images are {height}x{width}; imagecorruptions needs at least "
+            f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE} (render with --height/--width >= 32)"
+        )
     infos = []
-    paths, _ = check_dataset(source)  # present, readable, of this dataset; sha256s below
-    for path in paths:
+    for path, entry in zip(paths, meta["shards"], strict=True):
         with h5py.File(path, "r") as f:
-            missing = [name for name in CLEAN_DATASETS if name not in f]
-            if missing:
-                raise DatasetError(f"{path}: not a simgen shard: missing {', '.join(missing)}")
             present = [name for name in ADDED_DATASETS if name in f]
             if present:
                 raise UsageError(f"{path} is already corrupted (it has {', '.join(present)})")
-            rgb = f["rgb"]
-            if rgb.dtype != np.uint8 or rgb.ndim != 5 or rgb.shape[1] != num_cameras \
-                    or rgb.shape[4] != 3:
-                raise DatasetError(
-                    f"{path}: rgb is {rgb.dtype} {rgb.shape}, expected uint8 "
-                    f"(F, {num_cameras}, H, W, 3)"
-                )
-            height, width = rgb.shape[2:4]
-            if settings.mode == "first-n" and eligible > 0 \
-                    and min(height, width) < MIN_IMAGE_SIDE:
-                raise UsageError(
-                    f"{source}: images are {height}x{width}; imagecorruptions needs at least "
-                    f"{MIN_IMAGE_SIDE}x{MIN_IMAGE_SIDE} (render with --height/--width >= 32)"
-                )
             frames = f["frame"][:]
             shard_index = int(f.attrs.get("shard_index", len(infos)))
         sha = sha256_file(path)
-        expected = listed[path.name].get("sha256")
-        if expected and expected != sha:
+        if entry["sha256"] != sha:
             raise DatasetError(
-                f"{path}: sha256 {sha[:12]}... differs from dataset.json's {expected[:12]}...: "
-                "the shard changed after it was written; delete it, then remake it with: "
-                f"{remake_command(source, meta)}"
+                f"{path}: sha256 {sha[:12]}... differs from dataset.json's "
+                f"{entry['sha256'][:12]}...: the shard changed after it was written; delete it, "
+                f"then remake it with: {remake_command(source, meta)}"
             )
         infos.append(_ShardInfo(path, frames, shard_index, sha))
     return meta, infos
