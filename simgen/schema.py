@@ -161,6 +161,34 @@ CORRUPTION_ATTRS: Mapping[str, str] = {
     "source": "JSON: the clean shard's file name and sha256",
 }
 
+# ---- The corruption code table: the ``corruption`` dataset's codes and attr
+# ``corruption_names`` (readers such as the trainer's metrics need only these names).
+
+#: The 19 corruptions of imagecorruptions 1.1.2, in its order (15 common + 4 validation).
+LIBRARY_CORRUPTIONS: tuple[str, ...] = (
+    "gaussian_noise", "shot_noise", "impulse_noise", "defocus_blur", "glass_blur",
+    "motion_blur", "zoom_blur", "snow", "frost", "fog", "brightness", "contrast",
+    "elastic_transform", "pixelate", "jpeg_compression", "speckle_noise", "gaussian_blur",
+    "spatter", "saturate",
+)
+AIRSIM_CORRUPTION = "airsim_blur_noise"
+#: Depth-aware corruptions (after 3D Common Corruptions, Kar et al., CVPR 2022): they read the
+#: clean shard's depth, K and poses (``simgen.corrupt.depth``).
+DEPTH_CORRUPTIONS: tuple[str, ...] = ("fog_3d", "near_focus", "far_focus", "motion_blur_3d")
+#: 3DCC's 2-D sensor corruptions (``simgen.corrupt.sensor``).
+SENSOR_CORRUPTIONS: tuple[str, ...] = ("low_light", "iso_noise", "color_quant")
+#: Camera failures (``simgen.corrupt.failures``); ``dropout`` also clears ``available``.
+FAILURES: tuple[str, ...] = ("blackout", "frozen", "occlusion", "dropout")
+#: Corruptions simgen implements itself (no imagecorruptions needed).
+OWN_CORRUPTIONS: tuple[str, ...] = DEPTH_CORRUPTIONS + SENSOR_CORRUPTIONS + FAILURES
+#: Codes of the ``corruption`` dataset: index into this list (attr ``corruption_names``).
+#: Fixed across datasets, so codes from different corrupted datasets compare directly; new
+#: names are only ever added at the end.
+CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION,
+                                     *OWN_CORRUPTIONS)
+CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_NAMES)}
+
+
 #: Keys every ``dataset.json`` has (a corrupted dataset adds :data:`CORRUPTED_JSON_KEYS`).
 DATASET_JSON_KEYS: tuple[str, ...] = ("schema_version", "formation", "seed", "num_cameras",
                                       "height", "width", "class_names", "frames", "shards")

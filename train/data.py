@@ -59,9 +59,10 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from simgen.errors import DatasetError, UsageError
+from simgen.gate import check_labels
 from simgen.schema import INSTANCE_DATASETS
 from simgen.shards import BoxTable, read_attrs, read_dataset_json
-from simgen.verify import check_dataset, remake_command
+from simgen.verify import check_dataset, damaged, remake_command
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
@@ -103,17 +104,26 @@ class DatasetSpec:
 
 
 def damaged_sample(path: Path, f, i: int, error: BaseException) -> DatasetError:
-    """The one-line error of a sample that cannot be read: the shard, frame and camera (found
-    by reading the cameras one at a time), and the remedy."""
-    path = Path(path)
+    """The one-line error of a sample that cannot be read (:func:`simgen.verify.damaged`): the
+    shard, frame and camera (found by reading the cameras one at a time), and the remedy."""
     try:
         where = f"frame {int(f['frame'][i])}{_damaged_camera(f, i)}"
     except (OSError, RuntimeError, KeyError):
         where = f"frame {i} of the shard"
-    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-    return DatasetError(f"{path}: {where} cannot be read, damaged ({reason}); replace the shard "
-                        f"(remake it with: {remake_command(path.parent, _meta(path.parent))}), "
-                        "then run the same command with --resume")
+    return damaged(path, where, error)
+
+
+def bad_labels(path: Path, f, i: int, what: str) -> DatasetError:
+    """The one-line error of a sample whose labels no model can learn from (a class beyond
+    ``class_names``, NaN depth): damaged data, named with its shard, frame and remedy."""
+    path = Path(path)
+    try:
+        frame = int(f["frame"][i])
+    except (OSError, RuntimeError, KeyError):
+        frame = i
+    return DatasetError(f"{path}: frame {frame}: {what}: damaged data, not a training problem; "
+                        f"check it with `simgen info {path.parent}` and remake it with: "
+                        f"{remake_command(path.parent, _meta(path.parent))}")
 
 
 def _damaged_camera(f, i: int) -> str:
@@ -405,6 +415,9 @@ class FrameDataset(Dataset):
             arrays = {name: f[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
+        problem = check_labels(arrays["seg"], arrays["depth"], len(self.class_names))
+        if problem is not None:
+            raise bad_labels(path, f, i, problem)
         rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8
         depth = torch.from_numpy(arrays["depth"])  # (N, H, W) float32 metres
         seg = torch.from_numpy(arrays["seg"].astype(np.int64))  # (N, H, W)

@@ -8,31 +8,27 @@ from typing import Any
 from simgen import __version__
 from simgen import _imagecorruptions_compat as compat
 from simgen.errors import UsageError
+from simgen.schema import (  # the code table lives with the schema; re-exported here
+    AIRSIM_CORRUPTION,
+    CORRUPTION_CODE,
+    CORRUPTION_NAMES,
+    DEPTH_CORRUPTIONS,
+    FAILURES,
+    LIBRARY_CORRUPTIONS,
+    OWN_CORRUPTIONS,
+    SENSOR_CORRUPTIONS,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Names and constants
 
-#: The 19 corruptions of imagecorruptions 1.1.2, in its order (15 common + 4 validation).
-LIBRARY_CORRUPTIONS: tuple[str, ...] = (
-    "gaussian_noise", "shot_noise", "impulse_noise", "defocus_blur", "glass_blur",
-    "motion_blur", "zoom_blur", "snow", "frost", "fog", "brightness", "contrast",
-    "elastic_transform", "pixelate", "jpeg_compression", "speckle_noise", "gaussian_blur",
-    "spatter", "saturate",
-)
+__all__ = ["AIRSIM_CORRUPTION", "CORRUPTION_CODE", "CORRUPTION_NAMES", "DEPTH_CORRUPTIONS",
+           "FAILURES", "LIBRARY_CORRUPTIONS", "OWN_CORRUPTIONS", "SENSOR_CORRUPTIONS"]
+
 #: The paper's six (Industrial datasets): the default of ``--corruptions``.
 PAPER_CORRUPTIONS: tuple[str, ...] = (
     "motion_blur", "gaussian_noise", "shot_noise", "impulse_noise", "snow", "jpeg_compression",
 )
-AIRSIM_CORRUPTION = "airsim_blur_noise"
-#: Depth-aware corruptions (after 3D Common Corruptions, Kar et al., CVPR 2022): they read the
-#: clean shard's depth, K and poses (:mod:`simgen.corrupt.depth`).
-DEPTH_CORRUPTIONS: tuple[str, ...] = ("fog_3d", "near_focus", "far_focus", "motion_blur_3d")
-#: 3DCC's 2-D sensor corruptions (:mod:`simgen.corrupt.sensor`).
-SENSOR_CORRUPTIONS: tuple[str, ...] = ("low_light", "iso_noise", "color_quant")
-#: Camera failures (:mod:`simgen.corrupt.failures`); ``dropout`` also clears ``available``.
-FAILURES: tuple[str, ...] = ("blackout", "frozen", "occlusion", "dropout")
-#: Corruptions simgen implements itself (no imagecorruptions needed).
-OWN_CORRUPTIONS: tuple[str, ...] = DEPTH_CORRUPTIONS + SENSOR_CORRUPTIONS + FAILURES
 #: Every name ``--corruptions`` takes (first-n mode).
 ALL_CORRUPTIONS: tuple[str, ...] = LIBRARY_CORRUPTIONS + OWN_CORRUPTIONS
 #: ``--list``'s families, in order.
@@ -42,13 +38,6 @@ FAMILIES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("sensor (3D Common Corruptions' 2-D ones)", SENSOR_CORRUPTIONS),
     ("camera failures", FAILURES),
 )
-#: Codes of the ``corruption`` dataset: index into this list (attr ``corruption_names``).
-#: Fixed across datasets, so codes from different corrupted datasets compare directly; new
-#: names are only ever added at the end.
-CORRUPTION_NAMES: tuple[str, ...] = ("none", *LIBRARY_CORRUPTIONS, AIRSIM_CORRUPTION,
-                                     *OWN_CORRUPTIONS)
-CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_NAMES)}
-
 MODES: tuple[str, ...] = ("first-n", "airsim-map")
 SEVERITIES = range(1, 6)
 #: imagecorruptions refuses images smaller than this on either side.
