@@ -16,9 +16,11 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from simgen import __version__
 from simgen.errors import ResourceError, UsageError
+from simgen.files import os_error_message
 
 #: command -> (module, add-arguments function, main function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
@@ -63,9 +65,16 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is one ``--help`` away)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}; see {self.prog} --help\n")
+
+
 def _top_parser() -> argparse.ArgumentParser:
     lines = "\n".join(f"  {name:<11} {spec[3]}" for name, spec in COMMANDS.items())
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="simgen",
         description="Multi-drone harbour datasets on MuJoCo, and the GNN trainer.",
         epilog=f"commands:\n{lines}\n\nRun 'simgen COMMAND --help' for a command's options.",
@@ -86,8 +95,12 @@ def _no_torch(command: str) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0].startswith("-") or argv[0] not in COMMANDS:
-        _top_parser().parse_args(argv[:1] or ["--help"])
+    if not argv:
+        print("simgen: error: no command given; run 'simgen --help' for the commands",
+              file=sys.stderr)
+        return 2
+    if argv[0].startswith("-") or argv[0] not in COMMANDS:
+        _top_parser().parse_args(argv[:1])
         return 2
     name, rest = argv[0], argv[1:]
     module_name, add_name, main_name, help_text = COMMANDS[name]
@@ -105,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if e.name == "torch":
             return _no_torch(name)
         raise
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=f"simgen {name}", description=help_text,
         formatter_class=_HelpFormatter,
     )
@@ -122,6 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except ResourceError as e:
         print(f"simgen {name}: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:  # read-only file system, permission denied, ...: one line
+        print(f"simgen {name}: error: {os_error_message(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"simgen {name}: interrupted; partial files were removed", file=sys.stderr)

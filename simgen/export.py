@@ -45,8 +45,16 @@ from PIL import Image
 from pycocotools import mask as mask_utils
 
 from simgen import __version__
-from simgen.errors import DatasetError, DiskFullError, UsageError
-from simgen.files import atomic_path, free_bytes, megabytes, refuse_existing, write_text_atomic
+from simgen.errors import DatasetError, DiskFullError, ResourceError, UsageError
+from simgen.files import (
+    atomic_path,
+    check_output,
+    dataset_files,
+    free_bytes,
+    megabytes,
+    os_error_message,
+    write_text_atomic,
+)
 from simgen.schema import INSTANCE_DATASETS
 from simgen.shards import read_attrs
 from simgen.verify import check_dataset, reading
@@ -97,7 +105,10 @@ def _instances_command(directory: Path, meta: Mapping[str, Any]) -> str:
         return f"simgen render --instances ... --out {out} (with the flags that made it)"
     from simgen.render.cli import render_command
 
-    command = render_command({**settings, "instances": True}, out)
+    try:
+        command = render_command({**settings, "instances": True}, out)
+    except Exception:  # noqa: BLE001 - settings from a file anyone may have written
+        return f"simgen render --instances ... --out {out} (with the flags that made it)"
     if "--instances" not in command.split():
         command = command.replace("simgen render", "simgen render --instances", 1)
     return command
@@ -126,7 +137,13 @@ def _thing_classes(shards: list[Path], directory: Path,
                 raise DatasetError(f"{shard}: attr instances is true but it lacks "
                                    f"{', '.join(missing)}; re-render it with: "
                                    f"{_instances_command(directory, meta)}")
-            classes = (list(attrs["class_names"]), list(attrs["thing_classes"]))
+            names, things = attrs.get("class_names"), attrs.get("thing_classes")
+            if not (isinstance(names, list) and isinstance(things, list)
+                    and all(isinstance(c, str) and c in names for c in things)):
+                raise DatasetError(f"{shard}: attr thing_classes {str(things)[:60]!r} is not a "
+                                   "list of its class_names; re-render it with: "
+                                   f"{_instances_command(directory, meta)}")
+            classes = (list(names), list(things))
         if found is not None and classes != found:
             raise DatasetError(f"{shard}: thing_classes {classes[1]} but {shards[0].name} has "
                                f"{found[1]}: a shard of another dataset")
@@ -200,7 +217,8 @@ class _PngWriter:
         self.dirs: list[Path] = []
 
     def __enter__(self) -> _PngWriter:
-        self._mkdirs(self.root)
+        with _disk(self.root):
+            self._mkdirs(self.root)
         return self
 
     def __exit__(self, kind, error, traceback) -> None:
@@ -221,7 +239,8 @@ class _PngWriter:
     def write(self, name: str, rgb: np.ndarray) -> None:
         """Write ``rgb`` ((H, W, 3) uint8) as the PNG ``root/name``."""
         path = self.root / name
-        self._mkdirs(path.parent)
+        with _disk(path):
+            self._mkdirs(path.parent)
         with _disk(path), atomic_path(path) as tmp:
             Image.fromarray(rgb).save(tmp, format="PNG")
         self.files.append(path)
@@ -229,12 +248,13 @@ class _PngWriter:
 
 @contextmanager
 def _disk(path: Path) -> Iterator[None]:
-    """Turn a full disk while writing ``path`` into :class:`DiskFullError`."""
+    """Turn a full disk while writing ``path`` into :class:`DiskFullError`, and any other OS
+    error (a read-only file system, permission denied) into one line."""
     try:
         yield
     except OSError as e:
         if e.errno not in DISK_FULL_ERRNOS:
-            raise
+            raise ResourceError(os_error_message(e, path)) from None
         raise DiskFullError(f"no space left writing {path} ({megabytes(free_bytes(path))} "
                             "free); free space and run the export again") from None
 
@@ -302,6 +322,9 @@ def _png_writer(images_dir: str | os.PathLike | None, shards: list[Path],
     root = Path(images_dir)
     if root.exists() and not root.is_dir():
         raise UsageError(f"--images {root} exists and is not a directory")
+    if not root.parent.is_dir():
+        raise UsageError(f"--images {root}: there is no folder {root.parent}; create it or "
+                         "choose another --images")
     for shard in shards:
         folder = root / Path(png_name(shard.name, 0, 0)).parent
         if folder.exists() and not force:
@@ -391,14 +414,7 @@ def export_coco(path: str | os.PathLike, out: str | os.PathLike,
         UsageError: ``out`` exists (without ``force``) or its folder does not, and as
             :func:`coco_of_dataset`. A failure leaves neither the JSON nor a PNG.
     """
-    out = Path(out)
-    if out.is_dir():
-        raise UsageError(f"--out {out} is a directory; name the JSON file to write")
-    if out.exists() and not force:
-        refuse_existing(out, "a file")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {out}: there is no folder {out.parent}; create it or choose "
-                         "another --out")
+    out = check_output(out, "--out", force=force, inputs=dataset_files(path))
     directory, shards, meta, cats = _open(path, verify)
     with _png_writer(images_dir, shards, force) as writer:
         coco = _coco(directory, shards, meta, cats, writer, progress)

@@ -12,12 +12,12 @@ import errno
 import json
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simgen.errors import DiskFullError, UsageError
+from simgen.errors import DiskFullError, ResourceError, UsageError
 
 #: Suffix of the hidden temporary file a final file is written under.
 PARTIAL_SUFFIX = ".partial"
@@ -60,6 +60,104 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as indented JSON through a temporary name and a rename."""
     write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = False,
+                 inputs: Iterable[str | os.PathLike] = (), what: str = "a file",
+                 replaceable: bool = False) -> Path:
+    """Refuse an output file before any work: the one check every ``--out``, ``--json``,
+    ``--plot`` and ``--images`` file goes through.
+
+    Refused, each with one line naming the flag and the path: a directory; a missing parent
+    folder; one of the command's ``inputs`` (the same file under any name: a checkpoint, a
+    dataset's ``dataset.json`` or shard), even with ``--force``; an existing file without
+    ``force`` (unless ``replaceable``: a file the command itself wrote before).
+
+    Args:
+        path: the output file.
+        flag: the flag that named it, for the message.
+        force: the user asked to overwrite an existing file.
+        inputs: files the command reads.
+        what: what an existing file holds, for the message.
+        replaceable: an existing file may be replaced without ``force``.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        UsageError: naming the path and the remedy.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"{flag} {path} is a directory; name the file to write")
+    if not path.parent.is_dir():
+        raise UsageError(f"{flag} {path}: there is no folder {path.parent}; create it or "
+                         f"choose another {flag}")
+    for source in inputs:
+        if _same_file(path, Path(source)):
+            raise UsageError(f"{flag} {path} is {Path(source)}, which this command reads; "
+                             f"choose another {flag}")
+    if path.exists() and not (force or replaceable):
+        raise UsageError(f"{flag} {path} already holds {what}; add --force to overwrite it, "
+                         f"or choose another {flag}")
+    return path
+
+
+def dataset_files(path: str | os.PathLike) -> list[Path]:
+    """The files a reader of dataset (or shard) ``path`` reads: its ``dataset.json`` and every
+    shard in the folder (the inputs :func:`check_output` protects)."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        return []
+    return [p for p in path.iterdir() if p.name == "dataset.json" or p.suffix == ".h5"]
+
+
+def os_error_message(error: OSError, path: str | os.PathLike | None = None) -> str:
+    """One line for a failed write or read: what, where, and what to do.
+
+    Args:
+        error: the OSError (read-only file system, permission denied, ENOSPC, ...).
+        path: the file concerned, when the error does not name it.
+    """
+    where = path if path is not None else (error.filename or "")
+    reason = error.strerror or str(error).strip().splitlines()[0] or type(error).__name__
+    remedy = {
+        errno.EROFS: "the file system is read-only: choose another output folder",
+        errno.EACCES: "permission denied: choose a folder you can write, or fix its permissions",
+        errno.EPERM: "not permitted: choose a folder you can write",
+        errno.ENOSPC: "no space left: free space or choose another output folder",
+        errno.EDQUOT: "disk quota exceeded: free space or choose another output folder",
+        errno.EISDIR: "a directory is in the way: name a file",
+        errno.ENOTDIR: "a file is in the way of a folder: choose another path",
+    }.get(error.errno, "")
+    then = f"; {remedy}" if remedy else ""
+    return f"{where}: {reason}{then}"
+
+
+@contextmanager
+def output_file(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
+    """:func:`atomic_path` for a command's output: an OS error while writing (read-only file
+    system, permission denied, a full disk) becomes one line and leaves nothing under either
+    name.
+
+    Raises:
+        ResourceError: the OS error, as :func:`os_error_message` words it.
+    """
+    path = Path(path)
+    try:
+        with atomic_path(path, suffix) as tmp:
+            yield tmp
+    except OSError as e:
+        raise ResourceError(os_error_message(e, path)) from None
 
 
 def refuse_existing(path: str | os.PathLike, what: str, resumable: bool = False) -> NoReturn:

@@ -62,6 +62,8 @@ ALLOWED_FILTERS = {h5py.h5z.FILTER_DEFLATE: "deflate", h5py.h5z.FILTER_SHUFFLE: 
                    h5py.h5z.FILTER_FLETCHER32: "fletcher32"}
 #: Objects (datasets, groups, links) in a shard: simgen writes about 25.
 MAX_OBJECTS = 256
+#: |R^T R - I| and |det R - 1| above this are not rotations (as in ``simgen info``).
+ROTATION_TOL = 1e-6
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
@@ -348,6 +350,11 @@ def value_problems(f: h5py.File, num_classes: int) -> list[tuple[str, str]]:
         pose = f["pose"][()]
         if not np.isfinite(pose).all():
             problems.append(("pose", f"{int((~np.isfinite(pose)).sum())} NaN/inf value(s)"))
+        elif pose.ndim >= 2 and pose.shape[-2:] == (4, 4) and pose.size:
+            R = pose[..., :3, :3]
+            gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
+            if gram > ROTATION_TOL or np.abs(np.linalg.det(R) - 1).max() > ROTATION_TOL:
+                problems.append(("pose", "a rotation that is not orthonormal with det +1"))
     if isinstance(f.get("K"), h5py.Dataset):
         K = f["K"][()]
         if not np.isfinite(K).all():
@@ -355,6 +362,8 @@ def value_problems(f: h5py.File, num_classes: int) -> list[tuple[str, str]]:
         elif K.ndim == 3 and K.shape[1:] == (3, 3) and not ((K[:, 0, 0] > 0)
                                                            & (K[:, 1, 1] > 0)).all():
             problems.append(("K", "a focal length fx or fy <= 0"))
+        elif K.ndim == 3 and K.shape[1:] == (3, 3) and not (K[:, 2] == (0, 0, 1)).all():
+            problems.append(("K", "a last row other than (0, 0, 1)"))
     if all(isinstance(f.get(k), h5py.Dataset) for k in ("object_id", "object_class", "box_id")):
         ids = f["object_id"][()].astype(np.int64)
         classes = f["object_class"][()].astype(np.int64)

@@ -52,6 +52,7 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
 
 from simgen.errors import UsageError
+from simgen.files import check_output, dataset_files, output_file
 from simgen.harbour import SceneConfig, flight_area
 from simgen.shards import read_attrs
 from simgen.verify import check_dataset, reading
@@ -62,6 +63,9 @@ from simgen.verify import check_dataset, reading
 #: horizon (the default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass
 #: --max-range.
 DEFAULT_MAX_RANGE = 1000.0
+#: The largest --max-range: 100 km, far past any harbour (the footprint disk's polygon is
+#: built at this radius, so an unbounded one only loses precision).
+MAX_RANGE_LIMIT = 1e5
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64
 #: ``--method depth``: relative depth tolerance of the visibility test: a point is seen by j
@@ -546,7 +550,8 @@ def plot_footprints(footprints: Sequence[Polygon], poses: np.ndarray, out_png: s
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out_png, format="png")
+    with output_file(out_png, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png")
     return Path(out_png)
 
 
@@ -580,12 +585,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="OUT.png", default=None,
                         help="draw the footprints of one frame on the ground plane")
     parser.add_argument("--plot-frame", type=int, default=0, help="the frame --plot draws")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen overlap``; returns the exit status."""
-    if args.max_range <= 0:
-        raise UsageError(f"--max-range must be > 0 metres, got {args.max_range}")
+    if not 0 < args.max_range <= MAX_RANGE_LIMIT:  # also refuses nan
+        raise UsageError(f"--max-range {args.max_range}: must be in (0, {MAX_RANGE_LIMIT:g}] "
+                         f"metres, e.g. {DEFAULT_MAX_RANGE:g}")
     if args.path is not None and args.formation is not None:
         raise UsageError("give either a dataset DIR or --formation, not both")
     method = getattr(args, "method", "ground")
@@ -596,6 +603,9 @@ def main(args: argparse.Namespace) -> int:
     if not 0 < tolerance < 1:
         raise UsageError(f"--depth-tolerance {tolerance}: must be in (0, 1), e.g. "
                          f"{DEFAULT_DEPTH_TOLERANCE}")
+    if args.plot:
+        inputs = dataset_files(args.path) if args.path is not None else []
+        check_output(args.plot, "--plot", force=args.force, inputs=inputs)
     if args.path is not None:
         result = overlap_of_dataset(args.path, args.max_range, args.verify)
     elif args.formation is not None:

@@ -39,9 +39,10 @@ from PIL import Image
 
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
-from simgen.files import atomic_path
-from simgen.shards import BoxTable, read_attrs, read_dataset_json
-from simgen.verify import check_dataset, reading
+from simgen.files import check_output, dataset_files, output_file
+from simgen.gate import source_problem
+from simgen.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
+from simgen.verify import check_dataset, check_shard, reading
 
 #: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
 #: added later must get a colour here too (unknown indices are drawn magenta-black).
@@ -66,6 +67,8 @@ UNKNOWN_CLASS_COLOUR = np.array((60, 0, 60), dtype=np.uint8)
 
 #: Tag written into every preview, so a rerun may replace its own earlier output.
 SOFTWARE_TAG = "simgen preview"
+#: GIF frame times are whole hundredths of a second: 100 fps is the fastest it holds.
+MAX_FPS = 100.0
 #: Layout, in pixels at :data:`DPI`: one image panel is PANEL_WIDTH wide.
 DPI = 100
 PANEL_WIDTH = 256
@@ -473,8 +476,12 @@ def _depth_range(depth: np.ndarray) -> tuple[float, float]:
 # Output files
 
 
-def _check_overwrite(out: Path, force: bool) -> None:
-    """Refuse to replace a file that is not an earlier preview, unless ``force``."""
+def _check_overwrite(out: Path, force: bool, shard: Path | None = None) -> None:
+    """Refuse an output in the way (:func:`simgen.files.check_output`: a directory, a missing
+    folder, a file the preview reads), and a file that is not an earlier preview unless
+    ``force``."""
+    inputs = [shard, *dataset_files(shard.parent)] if shard is not None else []
+    check_output(out, "--out", force=force, inputs=inputs, replaceable=True)
     if not out.exists() or force:
         return
     try:
@@ -493,7 +500,15 @@ def _open_clean(shard: Path, f: h5py.File) -> h5py.File | None:
     if "rgb_clean" in f or not _is_corrupted(f):
         return None
     source = _clean_source(shard, f)
-    return h5py.File(source, "r") if source is not None else None
+    if source is None:
+        return None
+    check_shard(source)
+    problem = source_problem(read_attrs(f), source, sha256_file(source))
+    if problem is not None:
+        raise DatasetError(f"{shard}: its clean source {problem}; preview the corrupted copy "
+                           "of the dataset it came from, or make the copy again from this one "
+                           "with simgen corrupt")
+    return h5py.File(source, "r")
 
 
 def _frames_of(f: h5py.File) -> int:
@@ -518,7 +533,7 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
         UsageError: frame out of range, or ``out_png`` exists and may not be replaced.
     """
     shard, out = Path(shard_path), Path(out_png)
-    _check_overwrite(out, force)
+    _check_overwrite(out, force, shard)
     with h5py.File(shard, "r") as f:
         frames = _frames_of(f)
         if not 0 <= frame < frames:
@@ -534,7 +549,7 @@ def preview_frame(shard_path: str | os.PathLike, frame: int, out_png: str | os.P
     fig = PreviewFigure(n, h, w, view.clean is not None, _depth_range(view.depth),
                         view.instance is not None, boxes)
     fig.update(view)
-    with atomic_path(out) as tmp:
+    with output_file(out) as tmp:
         fig.save_png(tmp)
     return out
 
@@ -573,7 +588,7 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
         boxes: for a shard with instance labels, draw the 2-D boxes on the RGB panels.
     """
     shard, out = Path(shard_path), Path(out_gif)
-    _check_overwrite(out, force)
+    _check_overwrite(out, force, shard)
     fig = None
     pictures = []
     for view, depth_range in _views(shard):
@@ -583,7 +598,7 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
                                 view.instance is not None, boxes)
         fig.update(view)
         pictures.append(Image.fromarray(fig.to_array()).quantize(256))
-    with atomic_path(out) as tmp:
+    with output_file(out) as tmp:
         pictures[0].save(tmp, format="GIF", save_all=True, append_images=pictures[1:],
                          duration=round(1000 / fps), loop=0, comment=SOFTWARE_TAG)
     return out
@@ -638,8 +653,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen preview``; returns the exit status."""
-    if args.fps <= 0:
-        raise UsageError(f"--fps must be > 0, got {args.fps}")
+    if not 0 < args.fps <= MAX_FPS:  # also refuses nan
+        raise UsageError(f"--fps {args.fps}: must be in (0, {MAX_FPS}] frames per second")
     shard, frame = locate_frame(args.path, args.frame, args.verify)
     if args.gif:
         out = Path(args.out or "preview.gif")

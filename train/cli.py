@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from simgen.errors import UsageError
-from train.config import DEVICES, ConfigError, TrainConfig
+from simgen.files import check_output, dataset_files, output_file
+from train.config import BOUNDS, DEVICES, ConfigError, TrainConfig
 
 _HINTS = typing.get_type_hints(TrainConfig)
 _FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
@@ -141,6 +142,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'all' for a dataset the model never saw; val/test for the "
                              "held-out shards of a training dataset")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     _add_field(parser, "device")
     _add_field(parser, "batch_size", default=None, help="default: the checkpoint's")
     _add_field(parser, "workers", help=None)
@@ -151,13 +153,25 @@ def evaluate_main(args: argparse.Namespace) -> int:
     """Run ``simgen evaluate``: metrics JSON on stdout (and in ``--json``)."""
     if args.device not in DEVICES:
         raise UsageError(f"--device {args.device}: must be one of: {', '.join(DEVICES)}")
+    for flag, value, lo in (("--batch-size", args.batch_size, 1), ("--workers", args.workers, 0)):
+        hi = BOUNDS[flag[2:].replace("-", "_")][1]
+        if value is not None and not lo <= value <= hi:
+            raise UsageError(f"{flag} {value}: must be in {lo}..{hi:g}")
+    if not Path(args.checkpoint).is_file():
+        raise UsageError(f"--checkpoint {args.checkpoint}: no such file (best.pt or last.pt of "
+                         "a run folder)")
+    json_out = None
+    if args.json:
+        inputs = [args.checkpoint, *(p for d in args.data for p in dataset_files(d))]
+        json_out = check_output(args.json, "--json", force=args.force, inputs=inputs)
     from train.api import evaluate
 
     result = evaluate(args.checkpoint, args.data, split=args.split, device=args.device,
                       batch_size=args.batch_size, workers=args.workers,
                       progress=args.progress and sys.stderr.isatty())
     text = json.dumps(result, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
+    if json_out is not None:
+        with output_file(json_out) as tmp:
+            tmp.write_text(text + "\n")
     print(text)
     return 0

@@ -52,6 +52,33 @@ ARCHITECTURE_FIELDS: tuple[str, ...] = (
 )
 
 
+#: Field -> (lowest, highest, integer): every numeric setting is finite and bounded before work
+#: starts (ranges far past any real run; the per-field checks below say what is sensible).
+BOUNDS: dict[str, tuple[float, float, bool]] = {
+    "epochs": (0, 1e6, True),
+    "batch_size": (0, 4096, True),
+    "lr": (0, 10.0, False),
+    "weight_decay": (0, 10.0, False),
+    "seed": (0, 2**63 - 1, True),
+    "workers": (0, 256, True),
+    "width_mult": (0, 8.0, False),
+    "feature_channels": (1, 4096, True),
+    "levels": (1, 8, True),
+    "heads": (1, 64, True),
+    "film_hidden": (1, 4096, True),
+    "comm_range": (0, 1e6, False),
+    "decoder_channels": (1, 4096, True),
+    "depth_scale": (0, 1e5, False),
+    "smooth_weight": (0, 1e3, False),
+    "max_depth": (0, 1e5, False),
+    "resize": (8, 4096, True),
+    "val_fraction": (0, 1, False),
+    "test_fraction": (0, 1, False),
+    "steps_per_epoch": (1, 1e9, True),
+    "warmup_steps": (0, 1e9, True),
+}
+
+
 class ConfigError(UsageError, ValueError):
     """A setting out of range. ``str()`` is the library's wording; :attr:`fields` and
     :attr:`values` let the CLI name its flags instead.
@@ -237,6 +264,12 @@ class TrainConfig:
                 raise ConfigError(name, getattr(self, name), reason)
 
         check(bool(self.data), "data", "must name at least one dataset directory")
+        for name in BOUNDS:  # finite numbers first: the checks below compare them
+            value = getattr(self, name)
+            values = value if isinstance(value, tuple) else (value,)
+            check(value is None or all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                       and math.isfinite(v) for v in values),
+                  name, "must be a finite number")
         for f in dataclasses.fields(self):
             choices = f.metadata.get("choices")
             value = getattr(self, f.name)
@@ -271,6 +304,12 @@ class TrainConfig:
         check(self.steps_per_epoch is None or self.steps_per_epoch >= 1, "steps_per_epoch",
               "must be a positive integer")
         check(self.warmup_steps >= 0, "warmup_steps", "must be 0 or more")
+        for name, (lo, hi, integer) in BOUNDS.items():  # and bounded, before any work
+            value = getattr(self, name)
+            values = () if value is None else value if isinstance(value, tuple) else (value,)
+            kind = "an integer" if integer else "a number"
+            check(all(lo <= v <= hi and (not integer or int(v) == v) for v in values),
+                  name, f"must be {kind} in {lo:g}..{hi:g}")
         if self.select == "val_miou":
             check("seg" in self.tasks, "select", f"needs a segmentation head (task is "
                   f"{self.task!r}); use val_loss or val_abs_rel")

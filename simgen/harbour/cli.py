@@ -6,10 +6,12 @@ The layout flags are shared with ``simgen render`` (:func:`add_layout_arguments`
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 from pathlib import Path
 
-from simgen.errors import UsageError
-from simgen.files import refuse_existing
+from simgen.errors import ResourceError, UsageError
+from simgen.files import check_output, os_error_message, partial_path
 from simgen.harbour.build import build_spec, write_mjcf
 from simgen.harbour.config import SceneConfig
 
@@ -67,14 +69,42 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".xml":
         raise UsageError(f"--out {str(out)!r} must name an .xml file, e.g. --out harbour.xml")
-    if out.exists() and not args.force:
-        refuse_existing(out, "a file")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist; "
-                         "create it first")
+    check_output(out, "--out", force=args.force)
+    textures = out.parent / f"{out.stem}_textures"
+    if textures.exists() and not textures.is_dir():
+        raise UsageError(f"--out {out}: {textures} is in the way of its texture folder and is "
+                         "not a folder; move it or choose another --out")
     spec = build_spec(config)
     spec.compile()  # validate before writing anything
-    written = write_mjcf(spec, out)
+    written = write_scene(spec, out)
     print(f"wrote {out} and {len(written) - 1} textures in {out.stem}_textures/; view with: "
           f"python -m mujoco.viewer --mjcf={out}")
     return 0
+
+
+def write_scene(spec, out: Path) -> list[Path]:
+    """:func:`write_mjcf` through a hidden staging folder beside ``out``: the textures are
+    moved into place first, the XML last, so a full disk, a read-only folder or Ctrl-C
+    leaves neither a truncated XML nor a half texture folder under the final names.
+
+    Returns:
+        The paths written, XML first.
+
+    Raises:
+        ResourceError: an OS error while writing, as one line.
+    """
+    staging = partial_path(out.parent / f"{out.stem}_scene")
+    textures = out.parent / f"{out.stem}_textures"
+    try:
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir()
+        staged = write_mjcf(spec, staging / out.name)
+        if textures.exists():
+            shutil.rmtree(textures)
+        os.replace(staging / textures.name, textures)
+        os.replace(staging / out.name, out)
+    except OSError as e:
+        raise ResourceError(os_error_message(e, out)) from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [out.parent / p.relative_to(staging) for p in staged]
