@@ -349,6 +349,9 @@ class _ShardChecker:
         if not np.isfinite(K).all():
             self.problem("K", "NaN/inf value(s)")
             return
+        if K.ndim == 3 and K.shape[1:] == (3, 3) and not ((K[:, 0, 0] > 0)
+                                                         & (K[:, 1, 1] > 0)).all():
+            self.problem("K", "a focal length fx or fy <= 0")
         fovy = self.attrs.get("fovy_deg")
         if isinstance(fovy, (int, float)):
             expected = intrinsics(float(fovy), h, w)
@@ -431,7 +434,7 @@ class _ShardChecker:
             self._count("object_class", int((~np.isin(classes, thing_idx)).sum()),
                         "object(s) of a class not in attr thing_classes")
         for name, what in value_problems(f, len(names)):
-            if name == "object_name":
+            if name in ("object_name", "box_xyxy"):  # the rest is counted here, in detail
                 self.problem(name, what)
         box = table["object_box"]
         self._count("object_box", int((~np.isfinite(box)).sum()), "NaN/inf value(s)")

@@ -165,6 +165,9 @@ def evaluate_main(args: argparse.Namespace) -> int:
         inputs = [args.checkpoint, *(p for d in args.data for p in dataset_files(d))]
         json_out = check_output(args.json, "--json", force=args.force, inputs=inputs)
     from train.api import evaluate
+    from train.data import open_datasets
+
+    open_datasets(args.data)  # the gate, before the checkpoint is loaded
 
     result = evaluate(args.checkpoint, args.data, split=args.split, device=args.device,
                       batch_size=args.batch_size, workers=args.workers,

@@ -1,0 +1,630 @@
+"""Hostile datasets and careless commands (issue 21): every case against every command that
+reads datasets. Each refusal asserts the exit status (1 or 2), a single line on stderr, and that
+no byte changed anywhere under the test's folder (the dataset, files outside it that a hostile
+shard points to, a sentinel, the checkpoint) and nothing was written.
+
+The datasets are synthetic (tests/conftest.py), with the instance labels of ``simgen render
+--instances`` added by hand, so every case runs in a fraction of a second; each command is first
+shown to succeed on the pristine dataset, so a refusal is the gate's and not an accident.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import write_synthetic_dataset
+
+from simgen import cli
+from simgen.conventions import CLASS_INDEX
+from simgen.schema import FIELD
+from simgen.shards import COMPRESSION, sha256_file
+
+SIZE = {"frames": 6, "frames_per_shard": 2, "height": 32, "width": 40, "cameras": 3}
+TRAIN = ["--model", "baseline", "--task", "both", "--width-mult", "0.35",
+         "--decoder-channels", "16,8,8,8,8", "--epochs", "1", "--steps-per-epoch", "1",
+         "--batch-size", "1", "--no-progress", "--val-fraction", "0.34", "--test-fraction", "0"]
+
+
+# ---------------------------------------------------------------------------------------------
+# A synthetic dataset with instance labels
+
+
+def _add_instances(directory: Path) -> None:
+    """Give every shard the instance datasets: one object, the container square."""
+    container = CLASS_INDEX["container"]
+    for shard in sorted(directory.glob("shard-*.h5")):
+        with h5py.File(shard, "r+") as f:
+            seg = f["seg"][()]  # (F, N, H, W)
+            frames, cameras, h, w = seg.shape
+            instance = (seg == container).astype(np.uint16) * 7
+            f.create_dataset("instance", data=instance, chunks=(1, 1, h, w), **COMPRESSION)
+            tables = {"object_id": np.array([7], np.uint16),
+                      "object_class": np.array([container], np.uint8),
+                      "object_name": np.array([b"container/00007"], "S64"),
+                      "object_box": np.tile(np.array([0, 0, 1.3, 4, 4, 2.6, 0], np.float32),
+                                            (frames, 1, 1))}
+            rows = []
+            for k in range(frames):
+                for c in range(cameras):
+                    v, u = np.nonzero(instance[k, c])
+                    if len(u):
+                        rows.append((k, c, [u.min(), v.min(), u.max() + 1, v.max() + 1],
+                                     len(u)))
+            m = len(rows)
+            tables.update(
+                box_frame=np.array([r[0] for r in rows], np.uint16),
+                box_camera=np.array([r[1] for r in rows], np.uint8),
+                box_id=np.full(m, 7, np.uint16),
+                box_xyxy=np.array([r[2] for r in rows], np.float32).reshape(m, 4),
+                box_pixels=np.array([r[3] for r in rows], np.int32),
+                box_truncation=np.zeros(m, np.float32),
+                box_visibility=np.ones(m, np.float32),
+                box_corners=np.zeros((m, 8, 2), np.float32))
+            for name, array in tables.items():
+                f.create_dataset(name, data=array.astype(FIELD[name].dtype))
+            f.attrs["instances"] = True
+            f.attrs["thing_classes"] = json.dumps(["container"])
+    restamp(directory)
+
+
+def restamp(directory: Path) -> None:
+    """Write the shards' current sha256s into dataset.json: a hostile dataset is consistent."""
+    meta = json.loads((directory / "dataset.json").read_text())
+    for entry in meta["shards"]:
+        path = directory / entry["file"]
+        if path.is_file():
+            entry["sha256"] = sha256_file(path)
+    (directory / "dataset.json").write_text(json.dumps(meta))
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory) -> Path:
+    out = write_synthetic_dataset(tmp_path_factory.mktemp("hostile") / "clean", **SIZE)
+    _add_instances(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def checkpoint(pristine, tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("hostile-run") / "run"
+    assert cli.main(["train", "--data", str(pristine), *TRAIN, "--out", str(run)]) == 0
+    return run / "best.pt"
+
+
+@pytest.fixture
+def data(pristine, tmp_path) -> Path:
+    """A fresh copy of the pristine dataset, the sentinel beside it, an empty output folder."""
+    d = tmp_path / "data"
+    shutil.copytree(pristine, d)
+    (tmp_path / "sentinel.txt").write_text("nothing may change me\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "outside").mkdir()
+    return d
+
+
+def tree_hash(*roots: Path) -> str:
+    """sha256 over every name, file content and link target under ``roots`` (no link is
+    followed)."""
+    digest = hashlib.sha256()
+    for root in roots:
+        paths = [root] if root.is_file() else sorted(root.rglob("*"))
+        for p in paths:
+            digest.update(str(p).encode())
+            if p.is_symlink():
+                digest.update(os.readlink(p).encode())
+            elif p.is_file():
+                digest.update(p.read_bytes())
+    return digest.hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# The commands that read datasets
+
+
+def _commands(out: Path, ckpt: Path) -> dict[str, Callable[[Path], list[str]]]:
+    return {
+        "info": lambda d: ["info", str(d)],
+        "corrupt": lambda d: ["corrupt", str(d), "--noisy", "1", "--corruptions",
+                              "gaussian_noise", "--out", str(out / "noisy")],
+        "overlap": lambda d: ["overlap", str(d), "--json", "--plot", str(out / "plot.png")],
+        "preview": lambda d: ["preview", str(d), "--out", str(out / "preview.png")],
+        "export": lambda d: ["export", "coco", str(d), "--out", str(out / "coco.json"),
+                             "--images", str(out / "images"), "--no-progress"],
+        "train": lambda d: ["train", "--data", str(d), *TRAIN, "--out", str(out / "run")],
+        "evaluate": lambda d: ["evaluate", "--checkpoint", str(ckpt), "--data", str(d),
+                               "--json", str(out / "metrics.json"), "--no-progress"],
+    }
+
+
+READERS = ("info", "corrupt", "overlap", "preview", "export", "train", "evaluate")
+
+
+def run(capsys, argv: list[str]) -> tuple[int, str, str]:
+    capsys.readouterr()
+    status = cli.main(argv)
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def assert_refused(capsys, tmp_path: Path, ckpt: Path, argv: list[str], *needles: str,
+                   info: bool = False) -> str:
+    """Run ``argv``: exit 1 or 2, one line on stderr naming ``needles`` (for ``simgen info``:
+    an INVALID report or that one line), nothing changed or written."""
+    before = tree_hash(tmp_path, ckpt)
+    status, out, err = run(capsys, argv)
+    assert status in (1, 2), (status, out, err)
+    if info and not err:
+        assert "INVALID" in out and "valid: every schema check passed" not in out, out
+        text = out
+    else:
+        assert err.endswith("\n") and err.count("\n") == 1, err
+        text = err
+    for needle in needles:
+        assert needle in text, text
+    assert "Traceback" not in out + err
+    run_folder = tmp_path / "out" / "run"
+    if argv[0] == "train" and run_folder.is_dir():
+        # Labels are checked as samples are read: a run stopped there keeps its named folder
+        # with config.json and run.json, but no checkpoint or metrics.
+        assert sorted(p.name for p in run_folder.iterdir()) == ["config.json", "run.json"]
+        shutil.rmtree(run_folder)
+    assert tree_hash(tmp_path, ckpt) == before, f"bytes changed by {argv}: {err}"
+    assert not any((tmp_path / "out").iterdir()), list((tmp_path / "out").iterdir())
+    return text
+
+
+@pytest.mark.parametrize("command", READERS)
+def test_every_reader_reads_the_pristine_dataset(data, tmp_path, checkpoint, capsys, command):
+    argv = _commands(tmp_path / "out", checkpoint)[command](data)
+    status, out, err = run(capsys, argv)
+    assert status == 0, err
+
+
+# ---------------------------------------------------------------------------------------------
+# Hostile datasets: mutation(data, outside folder) -> the words the refusal names
+
+
+def _meta(d: Path) -> dict:
+    return json.loads((d / "dataset.json").read_text())
+
+
+def _write_meta(d: Path, meta) -> None:
+    (d / "dataset.json").write_text(json.dumps(meta))
+
+
+def _edit(**changes):
+    def mutate(d: Path, outside: Path) -> None:
+        meta = _meta(d)
+        meta.update(changes)
+        _write_meta(d, meta)
+    return mutate
+
+
+def _entry(i: int, **changes):
+    def mutate(d: Path, outside: Path) -> None:
+        meta = _meta(d)
+        meta["shards"][i].update(changes)
+        _write_meta(d, meta)
+    return mutate
+
+
+def _raw(text: str):
+    def mutate(d: Path, outside: Path) -> None:
+        (d / "dataset.json").write_text(text)
+    return mutate
+
+
+def _bytes(raw: bytes):
+    def mutate(d: Path, outside: Path) -> None:
+        (d / "dataset.json").write_bytes(raw)
+    return mutate
+
+
+def _dotdot(d: Path, outside: Path) -> None:
+    shutil.move(d / "shard-00000.h5", d.parent / "x.h5")
+    _entry(0, file="../x.h5")(d, outside)
+
+
+def _absolute(d: Path, outside: Path) -> None:
+    target = outside / "shard-00000.h5"
+    shutil.move(d / "shard-00000.h5", target)
+    _entry(0, file=str(target))(d, outside)
+
+
+def _subfolder(d: Path, outside: Path) -> None:
+    (d / "a").mkdir()
+    shutil.move(d / "shard-00000.h5", d / "a" / "shard-00000.h5")
+    _entry(0, file="a/shard-00000.h5")(d, outside)
+
+
+def _twice(d: Path, outside: Path) -> None:
+    meta = _meta(d)
+    meta["shards"].append(dict(meta["shards"][0]))
+    meta["frames"] += meta["shards"][0]["frames"]
+    _write_meta(d, meta)
+
+
+def _symlink_out(d: Path, outside: Path) -> None:
+    target = outside / "shard-00000.h5"
+    shutil.move(d / "shard-00000.h5", target)
+    (d / "shard-00000.h5").symlink_to(target)
+
+
+def _deep(d: Path, outside: Path) -> None:
+    (d / "dataset.json").write_text("[" * 100_000 + "]" * 100_000)
+
+
+def _shard(mutate_file: Callable[[h5py.File, Path], None], index: int = 0):
+    """Change shard ``index`` in place, then restamp dataset.json's sha256s."""
+    def mutate(d: Path, outside: Path) -> None:
+        with h5py.File(d / f"shard-{index:05d}.h5", "r+") as f:
+            mutate_file(f, outside)
+        restamp(d)
+    return mutate
+
+
+def _external_rgb(f: h5py.File, outside: Path) -> None:
+    rgb = f["rgb"][()]
+    raw = outside / "raw.bin"
+    raw.write_bytes(rgb.tobytes())
+    del f["rgb"]
+    f.create_dataset("rgb", shape=rgb.shape, dtype=rgb.dtype,
+                     external=[(str(raw), 0, rgb.nbytes)])
+
+
+def _virtual_depth(f: h5py.File, outside: Path) -> None:
+    depth = f["depth"][()]
+    with h5py.File(outside / "depth.h5", "w") as g:
+        g.create_dataset("depth", data=depth)
+    layout = h5py.VirtualLayout(shape=depth.shape, dtype=depth.dtype)
+    layout[...] = h5py.VirtualSource(str(outside / "depth.h5"), "depth", shape=depth.shape)
+    del f["depth"]
+    f.create_virtual_dataset("depth", layout)
+
+
+def _external_link(f: h5py.File, outside: Path) -> None:
+    K = f["K"][()]
+    with h5py.File(outside / "k.h5", "w") as g:
+        g.create_dataset("K", data=K)
+    del f["K"]
+    f["K"] = h5py.ExternalLink(str(outside / "k.h5"), "K")
+
+
+def _soft_link(f: h5py.File, outside: Path) -> None:
+    K = f["K"][()]
+    f.create_dataset("K_data", data=K)
+    del f["K"]
+    f["K"] = h5py.SoftLink("/K_data")
+
+
+def _billion_boxes(f: h5py.File, outside: Path) -> None:
+    for name in ("box_frame", "box_camera", "box_id", "box_xyxy", "box_pixels",
+                 "box_truncation", "box_visibility", "box_corners"):
+        field = FIELD[name]
+        del f[name]
+        shape = (10**9, *field.dims[1:])
+        f.create_dataset(name, shape=shape, dtype=field.dtype,
+                         chunks=(1 << 16, *field.dims[1:]), **COMPRESSION)
+
+
+def _unallocated_frames(d: Path, outside: Path) -> None:
+    """Shard 0 rewritten as 10^8 frames of which nothing is stored."""
+    path = d / "shard-00000.h5"
+    frames = 10**8
+    with h5py.File(path, "r") as src:
+        attrs = dict(src.attrs)
+        shapes = {n: (src[n].dtype, src[n].shape) for n in src}
+    path.unlink()
+    with h5py.File(path, "w") as f:
+        for name, (dtype, shape) in shapes.items():
+            dims = FIELD[name].dims
+            new = tuple(frames if dim == "F" else s for dim, s in zip(dims, shape, strict=True))
+            chunks = (1, 1, *new[2:]) if FIELD[name].image else None
+            kw = {"chunks": chunks, **COMPRESSION} if chunks else {}
+            f.create_dataset(name, shape=new, dtype=dtype, **kw)
+        f.attrs.update(attrs)
+    meta = _meta(d)
+    meta["shards"][0]["frames"] = frames
+    meta["frames"] = sum(s["frames"] for s in meta["shards"])
+    _write_meta(d, meta)
+    restamp(d)
+
+
+def _set(name: str, index, value):
+    def change(f: h5py.File, outside: Path) -> None:
+        array = f[name][()]
+        array[index] = value
+        f[name][...] = array
+    return change
+
+
+def _object_name(f: h5py.File, outside: Path) -> None:
+    f["object_name"][0] = "conteneur/é".encode()
+
+
+def _every_image(name: str, change: Callable[[np.ndarray], None]):
+    """Rewrite image dataset ``name`` of every shard through ``change`` (in place)."""
+    def mutate(d: Path, outside: Path) -> None:
+        for shard in sorted(d.glob("shard-*.h5")):
+            with h5py.File(shard, "r+") as f:
+                array = f[name][()]
+                change(array)
+                del f[name]
+                f.create_dataset(name, data=array, chunks=(1, 1, *array.shape[2:]),
+                                 **COMPRESSION)
+        restamp(d)
+    return mutate
+
+
+def _corner(value):
+    def change(array: np.ndarray) -> None:
+        array[:, :, :4, :4] = value
+    return change
+
+
+_seg_class_200 = _every_image("seg", _corner(200))
+_nan_depth = _every_image("depth", _corner(np.nan))
+
+
+ALL = READERS
+#: case -> (mutation, the readers that must refuse it, words the refusal names)
+CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str, ...]]] = {
+    # dataset.json: types and ranges
+    "frames-string": (_edit(frames="abc"), ALL, ("frames",)),
+    "frames-null": (_edit(frames=None), ALL, ("frames",)),
+    "frames-nan": (_raw('{"schema_version": 2, "frames": NaN, "shards": [], "num_cameras": 3}'),
+                   ALL, ("NaN",)),
+    "file-number": (_entry(0, file=12), ALL, ("file 12",)),
+    "bare-number": (_raw("42"), ALL, ("dataset.json",)),
+    "a-list": (_raw("[1, 2]"), ALL, ("dataset.json",)),
+    "empty-shards": (_edit(shards=[], frames=0), ALL, ("shards", "frames")),
+    "deep-nesting": (_deep, ALL, ("nested too deeply",)),
+    "no-class-names": (_edit(class_names=None), ALL, ("class_names",)),
+    "cameras-huge": (_edit(num_cameras=10**9), ALL, ("num_cameras",)),
+    "height-zero": (_edit(height=0), ALL, ("height",)),
+    "seed-bool": (_edit(seed=True), ALL, ("seed",)),
+    "version-string": (_edit(schema_version="2"), ALL, ("schema_version",)),
+    "sha-not-hex": (_entry(0, sha256="zz"), ALL, ("sha256",)),
+    "not-utf8": (_bytes(b"\xff\xfe{}"), ALL, ("dataset.json",)),
+    # shard entries
+    "dotdot": (_dotdot, ALL, ("../x.h5",)),
+    "absolute": (_absolute, ALL, ("absolute",)),
+    "subfolder": (_subfolder, ALL, ("a/shard-00000.h5",)),
+    "listed-twice": (_twice, ALL, ("listed twice",)),
+    "symlink-out": (_symlink_out, ALL, ("symlink out of the dataset folder",)),
+    # HDF5 features that reach outside the shard
+    "external-storage": (_shard(_external_rgb), ALL, ("external file",)),
+    "virtual-dataset": (_shard(_virtual_depth), ALL, ("virtual dataset",)),
+    "external-link": (_shard(_external_link), ALL, ("external link",)),
+    "soft-link": (_shard(_soft_link), ALL, ("soft link",)),
+    # sizes the file cannot back
+    "billion-boxes": (_shard(_billion_boxes), ALL, ("box_",)),
+    "unallocated-frames": (_unallocated_frames, ALL, ("stored",)),
+    # values readers rely on
+    "zero-focal": (_shard(_set("K", (0, 0, 0), 0.0)), ALL, ("focal length",)),
+    "nan-pose": (_shard(_set("pose", (1, 2, 0, 3), np.nan)), ALL, ("pose",)),
+    "box-id-unknown": (_shard(_set("box_id", 0, 99)), ALL, ("box_id",)),
+    "box-nan": (_shard(_set("box_xyxy", (0, 1), np.nan)), ALL, ("box_xyxy",)),
+    "object-name-non-ascii": (_shard(_object_name), ALL, ("object_name",)),
+    "seg-class-200": (_seg_class_200, ("info", "train", "evaluate"), ("200",)),
+    "nan-depth": (_nan_depth, ("info", "train", "evaluate"), ("NaN",)),
+}
+
+
+@pytest.mark.parametrize("command", READERS)
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_hostile_dataset_is_refused(data, tmp_path, checkpoint, capsys, case, command):
+    mutate, readers, needles = CASES[case]
+    if command not in readers:
+        pytest.skip(f"{command} does not read what {case} damages")
+    mutate(data, tmp_path / "outside")
+    argv = _commands(tmp_path / "out", checkpoint)[command](data)
+    text = assert_refused(capsys, tmp_path, checkpoint, argv, info=command == "info")
+    assert any(n in text for n in needles), text
+    if command != "info" and case not in ("seg-class-200", "nan-depth"):
+        assert "lower --lr" not in text
+
+
+def test_nan_depth_is_damaged_data_not_a_learning_rate(data, tmp_path, checkpoint, capsys):
+    _nan_depth(data, tmp_path / "outside")
+    argv = _commands(tmp_path / "out", checkpoint)["train"](data)
+    text = assert_refused(capsys, tmp_path, checkpoint, argv, "damaged data", "NaN")
+    assert "--lr" not in text
+
+
+def test_corrupt_never_writes_into_external_storage(data, tmp_path, capsys, checkpoint):
+    _shard(_external_rgb)(data, tmp_path / "outside")
+    raw = (tmp_path / "outside" / "raw.bin").read_bytes()
+    argv = _commands(tmp_path / "out", checkpoint)["corrupt"](data)
+    assert_refused(capsys, tmp_path, checkpoint, argv, "raw.bin")
+    assert (tmp_path / "outside" / "raw.bin").read_bytes() == raw
+
+
+def test_corrupted_output_has_no_external_storage(data, tmp_path, capsys):
+    """corrupt creates its rgb with fresh properties: chunks and filters only."""
+    out = tmp_path / "out" / "noisy"
+    assert cli.main(["corrupt", str(data), "--noisy", "1", "--corruptions", "gaussian_noise",
+                     "--out", str(out)]) == 0
+    for shard in sorted(out.glob("shard-*.h5")):
+        with h5py.File(shard, "r") as f:
+            for name in f:
+                assert f[name].external is None and not f[name].is_virtual, name
+            assert f["rgb"].chunks == (1, 1, *f["rgb"].shape[2:])
+            assert f["rgb"].compression == "gzip" and f["rgb"].shuffle
+
+
+def test_preview_refuses_a_clean_source_made_again(data, tmp_path, capsys, checkpoint):
+    noisy = tmp_path / "noisy"
+    assert cli.main(["corrupt", str(data), "--noisy", "1", "--corruptions", "gaussian_noise",
+                     "--out", str(noisy)]) == 0
+    assert cli.main(["preview", str(noisy), "--out", str(tmp_path / "ok.png")]) == 0
+    (tmp_path / "ok.png").unlink()
+    shutil.rmtree(data)  # the clean dataset is made again, with other pixels
+    write_synthetic_dataset(data, **{**SIZE, "seed": 0}, formation="rotation")
+    _add_instances(data)
+    argv = ["preview", str(noisy), "--out", str(tmp_path / "out" / "p.png")]
+    assert_refused(capsys, tmp_path, checkpoint, argv, "not the shard it was made from",
+                   "sha256")
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs: never an input, never an existing file without --force, never half-written
+
+
+def _output_cases(d: Path, out: Path, ckpt: Path) -> dict[str, tuple[list[str], str]]:
+    """case -> (argv, words of the refusal)."""
+    existing = out.parent / "existing.txt"
+    return {
+        "evaluate-json-is-checkpoint": (["evaluate", "--checkpoint", str(ckpt), "--data",
+                                         str(d), "--json", str(ckpt), "--force"],
+                                        "which this command reads"),
+        "overlap-plot-is-manifest": (["overlap", str(d), "--plot", str(d / "dataset.json"),
+                                      "--force"], "which this command reads"),
+        "export-out-is-manifest": (["export", "coco", str(d), "--force", "--out",
+                                    str(d / "dataset.json")], "which this command reads"),
+        "preview-out-is-shard": (["preview", str(d), "--force", "--out",
+                                  str(d / "shard-00000.h5")], "which this command reads"),
+        "preview-out-is-directory": (["preview", str(d), "--out", str(out)], "is a directory"),
+        "export-missing-folder": (["export", "coco", str(d), "--out",
+                                   str(out / "no" / "c.json")], "there is no folder"),
+        "overlap-plot-missing-folder": (["overlap", str(d), "--plot",
+                                         str(out / "no" / "p.png")], "there is no folder"),
+        "evaluate-json-existing": (["evaluate", "--checkpoint", str(ckpt), "--data", str(d),
+                                    "--json", str(existing)], "--force"),
+        "overlap-plot-existing": (["overlap", str(d), "--plot", str(existing)], "--force"),
+        "export-out-existing": (["export", "coco", str(d), "--out", str(existing)], "--force"),
+        "preview-out-existing": (["preview", str(d), "--out", str(existing)], "--force"),
+        "scene-out-existing": (["scene", "--out", str(out.parent / "existing.xml")], "--force"),
+        "scene-out-directory": (["scene", "--out", str(out.parent / "outside.xml" / "")],
+                                "xml"),
+    }
+
+
+OUTPUT_CASES = sorted(_output_cases(Path("d"), Path("o"), Path("c")))
+
+
+@pytest.mark.parametrize("case", OUTPUT_CASES)
+def test_output_in_the_way_is_refused(data, tmp_path, checkpoint, capsys, case):
+    (tmp_path / "existing.txt").write_text("mine\n")
+    (tmp_path / "existing.xml").write_text("<mujoco/>\n")
+    argv, needle = _output_cases(data, tmp_path / "out", checkpoint)[case]
+    assert_refused(capsys, tmp_path, checkpoint, argv, needle)
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """A 256 KB tmpfs at tmp_path/fs (root only, as in CI): yields (mount, remount-read-only)."""
+    mnt = tmp_path / "fs"
+    mnt.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs",
+                                            str(mnt)], capture_output=True).returncode != 0:
+        pytest.skip("mounting a tmpfs needs root")
+
+    def read_only() -> None:
+        subprocess.run(["mount", "-o", "remount,ro", str(mnt)], check=True)
+
+    try:
+        yield mnt, read_only
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
+def _writers(d: Path, fs: Path, ckpt: Path) -> dict[str, list[str]]:
+    return {
+        "preview": ["preview", str(d), "--out", str(fs / "p.png")],
+        "export": ["export", "coco", str(d), "--out", str(fs / "c.json"), "--images",
+                   str(fs / "images"), "--no-progress"],
+        "overlap": ["overlap", str(d), "--plot", str(fs / "p.png")],
+        "evaluate": ["evaluate", "--checkpoint", str(ckpt), "--data", str(d), "--json",
+                     str(fs / "m.json"), "--no-progress"],
+        "scene": ["scene", "--out", str(fs / "h.xml")],
+        "corrupt": ["corrupt", str(d), "--noisy", "1", "--corruptions", "gaussian_noise",
+                    "--out", str(fs / "noisy")],
+    }
+
+
+@pytest.mark.parametrize("command", ["preview", "export", "overlap", "evaluate", "scene",
+                                     "corrupt"])
+def test_read_only_file_system_is_one_line(data, tmp_path, checkpoint, capsys, small_fs,
+                                           command):
+    fs, read_only = small_fs
+    read_only()
+    before = tree_hash(data, checkpoint)
+    status, out, err = run(capsys, _writers(data, fs, checkpoint)[command])
+    assert status == 1, err
+    assert err.count("\n") == 1 and "read-only" in err.lower(), err
+    assert tree_hash(data, checkpoint) == before
+    assert not list(fs.iterdir())
+
+
+@pytest.mark.parametrize("command", ["scene", "export"])
+def test_full_disk_leaves_nothing_under_a_final_name(data, tmp_path, checkpoint, capsys,
+                                                     small_fs, command):
+    fs, _ = small_fs
+    status, out, err = run(capsys, _writers(data, fs, checkpoint)[command])
+    assert status == 1, err
+    assert err.count("\n") == 1 and "space" in err, err
+    assert not list(fs.iterdir()), list(fs.iterdir())
+
+
+# ---------------------------------------------------------------------------------------------
+# Numeric flags: finite and bounded before work starts
+
+
+def _flag_cases(d: Path, out: Path, ckpt: Path) -> dict[str, list[str]]:
+    train = ["train", "--data", str(d), *TRAIN, "--out", str(out / "run")]
+    evaluate = ["evaluate", "--checkpoint", str(ckpt), "--data", str(d)]
+    cases = {
+        "bare-simgen": [],
+        "unknown-command": ["frobnicate"],
+        "bad-int": ["preview", str(d), "--frame", "one"],
+        "preview-frame-huge": ["preview", str(d), "--frame", str(10**12), "--out",
+                               str(out / "p.png")],
+        "preview-frame-negative": ["preview", str(d), "--frame", "-1", "--out",
+                                   str(out / "p.png")],
+        "evaluate-batch-zero": [*evaluate, "--batch-size", "0"],
+        "evaluate-batch-huge": [*evaluate, "--batch-size", str(10**12)],
+        "evaluate-workers-negative": [*evaluate, "--workers", "-1"],
+        "evaluate-no-checkpoint": ["evaluate", "--checkpoint", str(out / "none.pt"), "--data",
+                                   str(d)],
+    }
+    for value in ("inf", "nan", "-1", "0", "1e300"):
+        cases[f"overlap-max-range-{value}"] = ["overlap", str(d), "--max-range", value]
+    for value in ("nan", "0", "inf", "-5"):
+        cases[f"preview-fps-{value}"] = ["preview", str(d), "--gif", "--fps", value, "--out",
+                                         str(out / "p.gif")]
+    for flag, value in (("--lr", "nan"), ("--lr", "inf"), ("--lr", "1e300"),
+                        ("--epochs", str(10**12)), ("--batch-size", str(10**12)),
+                        ("--workers", str(10**6)), ("--weight-decay", "nan"),
+                        ("--depth-scale", "inf"), ("--smooth-weight", "nan"),
+                        ("--comm-range", "nan"), ("--max-depth", "inf"),
+                        ("--warmup-steps", str(10**15)), ("--width-mult", "nan")):
+        cases[f"train{flag}-{value}"] = [*train, flag, value]
+    cases["train--resize-huge"] = [*train, "--resize", str(10**6), str(10**6)]
+    return cases
+
+
+FLAG_CASES = sorted(_flag_cases(Path("d"), Path("o"), Path("c")))
+
+
+@pytest.mark.parametrize("case", FLAG_CASES)
+def test_numeric_flag_out_of_range_is_one_line(data, tmp_path, checkpoint, capsys, case):
+    argv = _flag_cases(data, tmp_path / "out", checkpoint)[case]
+    before = tree_hash(tmp_path, checkpoint)
+    try:
+        status, out, err = run(capsys, argv)
+    except SystemExit as e:  # argparse exits itself
+        status, err = e.code, capsys.readouterr().err
+    assert status == 2, err
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert tree_hash(tmp_path, checkpoint) == before
+    assert not any((tmp_path / "out").iterdir())
