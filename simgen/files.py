@@ -76,9 +76,10 @@ def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = 
     ``--plot`` and ``--images`` file goes through.
 
     Refused, each with one line naming the flag and the path: a directory; a missing parent
-    folder; one of the command's ``inputs`` (the same file under any name: a checkpoint, a
-    dataset's ``dataset.json`` or shard), even with ``--force``; an existing file without
-    ``force`` (unless ``replaceable``: a file the command itself wrote before).
+    folder; a folder that cannot be written (read-only, no permission); one of the command's
+    ``inputs`` (the same file under any name: a checkpoint, a dataset's ``dataset.json`` or
+    shard), even with ``--force``; an existing file without ``force`` (unless
+    ``replaceable``: a file the command itself wrote before).
 
     Args:
         path: the output file.
@@ -93,6 +94,7 @@ def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = 
 
     Raises:
         UsageError: naming the path and the remedy.
+        ResourceError: the folder cannot be written.
     """
     path = Path(path)
     if path.is_dir():
@@ -100,6 +102,11 @@ def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = 
     if not path.parent.is_dir():
         raise UsageError(f"{flag} {path}: there is no folder {path.parent}; create it or "
                          f"choose another {flag}")
+    if not os.access(path.parent, os.W_OK):  # before any work, not after it
+        read_only = os.statvfs(path.parent).f_flag & os.ST_RDONLY
+        reason = "read-only file system" if read_only else "permission denied"
+        raise ResourceError(f"{flag} {path}: cannot write in {path.parent} ({reason}); "
+                            f"choose another {flag}")
     for source in inputs:
         if _same_file(path, Path(source)):
             raise UsageError(f"{flag} {path} is {Path(source)}, which this command reads; "

@@ -504,8 +504,8 @@ def _output_cases(d: Path, out: Path, ckpt: Path) -> dict[str, tuple[list[str], 
         "export-out-existing": (["export", "coco", str(d), "--out", str(existing)], "--force"),
         "preview-out-existing": (["preview", str(d), "--out", str(existing)], "--force"),
         "scene-out-existing": (["scene", "--out", str(out.parent / "existing.xml")], "--force"),
-        "scene-out-directory": (["scene", "--out", str(out.parent / "outside.xml" / "")],
-                                "xml"),
+        "scene-out-directory": (["scene", "--out", str(out.parent / "folder.xml")],
+                                "is a directory"),
     }
 
 
@@ -516,6 +516,7 @@ OUTPUT_CASES = sorted(_output_cases(Path("d"), Path("o"), Path("c")))
 def test_output_in_the_way_is_refused(data, tmp_path, checkpoint, capsys, case):
     (tmp_path / "existing.txt").write_text("mine\n")
     (tmp_path / "existing.xml").write_text("<mujoco/>\n")
+    (tmp_path / "folder.xml").mkdir()
     argv, needle = _output_cases(data, tmp_path / "out", checkpoint)[case]
     assert_refused(capsys, tmp_path, checkpoint, argv, needle)
 
@@ -570,10 +571,13 @@ def test_read_only_file_system_is_one_line(data, tmp_path, checkpoint, capsys, s
 def test_full_disk_leaves_nothing_under_a_final_name(data, tmp_path, checkpoint, capsys,
                                                      small_fs, command):
     fs, _ = small_fs
+    filler = fs / "filler"
+    with open(filler, "wb") as f:  # leave 8 KB: room to start, not to finish
+        f.write(b"\0" * (shutil.disk_usage(fs).free - 8192))
     status, out, err = run(capsys, _writers(data, fs, checkpoint)[command])
     assert status == 1, err
     assert err.count("\n") == 1 and "space" in err, err
-    assert not list(fs.iterdir()), list(fs.iterdir())
+    assert [p.name for p in fs.iterdir()] == ["filler"]
 
 
 # ---------------------------------------------------------------------------------------------
