@@ -60,6 +60,8 @@ EXPANSION_SLACK = 1 << 16
 #: HDF5 filters a simgen shard may use: deflate, shuffle, fletcher32 (h5py's ids).
 ALLOWED_FILTERS = {h5py.h5z.FILTER_DEFLATE: "deflate", h5py.h5z.FILTER_SHUFFLE: "shuffle",
                    h5py.h5z.FILTER_FLETCHER32: "fletcher32"}
+#: A root attribute (JSON settings, class names) larger than this is not simgen's.
+MAX_ATTR_BYTES = 4 << 20
 #: Objects (datasets, groups, links) in a shard: simgen writes about 25.
 MAX_OBJECTS = 256
 #: |R^T R - I| and |det R - 1| above this are not rotations (as in ``simgen info``).
@@ -315,6 +317,11 @@ def structure_problems(f: h5py.File, file_size: int) -> list[tuple[str, str]]:
     problems: list[tuple[str, str]] = []
     datasets: list[tuple[str, h5py.Dataset]] = []
     _objects(f, "", datasets, problems)
+    for key in f.attrs:
+        size = f.attrs.get_id(key).get_storage_size()
+        if size > MAX_ATTR_BYTES:
+            problems.append((f"attr {key}", f"{size} bytes, more than a simgen shard's "
+                                            f"attributes ({MAX_ATTR_BYTES >> 20} MB)"))
     for name, d in datasets:
         try:
             why = _dataset_problem(name, d, file_size, None)

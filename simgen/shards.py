@@ -123,11 +123,11 @@ def read_attrs(f: h5py.File) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in f.attrs.items():
         if isinstance(value, bytes):
-            value = value.decode()
+            value = value.decode(errors="replace")  # a foreign shard's bytes: compared, refused
         if isinstance(value, str) and value[:1] in "[{":
             try:
                 value = json.loads(value)
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, RecursionError):
                 pass
         elif isinstance(value, np.generic):
             value = value.item()

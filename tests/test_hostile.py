@@ -347,6 +347,10 @@ def _set(name: str, index, value):
     return change
 
 
+def _deep_attr(f: h5py.File, outside: Path) -> None:
+    f.attrs["class_names"] = "[" * 100_000 + "]" * 100_000
+
+
 def _object_name(f: h5py.File, outside: Path) -> None:
     f["object_name"][0] = "conteneur/é".encode()
 
@@ -415,6 +419,9 @@ CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str,
     "box-id-unknown": (_shard(_set("box_id", 0, 99)), ALL, ("box_id",)),
     "box-nan": (_shard(_set("box_xyxy", (0, 1), np.nan)), ALL, ("box_xyxy",)),
     "object-name-non-ascii": (_shard(_object_name), ALL, ("object_name",)),
+    "attr-deep-json": (_shard(_deep_attr), ALL, ("class_names",)),
+    "attr-not-utf8": (_shard(lambda f, o: f.attrs.__setitem__("formation", np.bytes_(b"\xff"))),
+                      ALL, ("formation",)),
     "seg-class-200": (_seg_class_200, ("info", "train", "evaluate"), ("200",)),
     "nan-depth": (_nan_depth, ("info", "train", "evaluate"), ("NaN",)),
 }
