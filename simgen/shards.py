@@ -30,7 +30,7 @@ import numpy as np
 
 from simgen.errors import DatasetError
 from simgen.files import GuardedFile, partial_path, write_json_atomic
-from simgen.gate import load_manifest_text
+from simgen.gate import load_manifest_text, manifest_problems
 from simgen.schema import (
     FIELD,
     IMAGE_DATASETS,
@@ -435,6 +435,10 @@ def shard_paths(directory: str | os.PathLike) -> list[Path]:
     """Shard files of a dataset in order, as listed in its ``dataset.json``."""
     directory = Path(directory)
     meta = read_dataset_json(directory)
+    problems = manifest_problems(directory, meta)
+    if problems:
+        key, what = problems[0]
+        raise DatasetError(f"{directory / DATASET_JSON}: {key}: {what}")
     paths = [directory / s["file"] for s in meta["shards"]]
     missing = [p.name for p in paths if not p.is_file()]
     if missing:
