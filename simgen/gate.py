@@ -27,7 +27,6 @@ The per-pixel values (class ids, finite depth) are checked by the readers as the
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 from collections.abc import Mapping
@@ -73,7 +72,8 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _shown(value: Any) -> str:
+def shown(value: Any) -> str:
+    """A value for a one-line message: JSON, cut at 60 characters."""
     text = json.dumps(value) if not isinstance(value, float) else repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -153,16 +153,16 @@ def entry_problem(directory: Path, name: Any) -> str | None:
     symlink whose target lies outside the folder is named.
     """
     if not isinstance(name, str) or not name:
-        return f"file {_shown(name)}: expected a shard's file name"
+        return f"file {shown(name)}: expected a shard's file name"
     if "/" in name or "\\" in name or os.sep in name or name in (".", "..") or "\0" in name \
             or os.path.isabs(name):
-        return (f"file {_shown(name)}: not a plain file name in the dataset folder (paths, "
+        return (f"file {shown(name)}: not a plain file name in the dataset folder (paths, "
                 "'..' and absolute names are refused)")
     path = directory / name
     if path.is_symlink():
         target = path.resolve()
         if target.parent != directory.resolve():
-            return f"file {_shown(name)}: a symlink out of the dataset folder, to {target}"
+            return f"file {shown(name)}: a symlink out of the dataset folder, to {target}"
     return None
 
 
@@ -182,7 +182,7 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
             problems.append((key, "missing key"))
     for key, check in MANIFEST_KEYS.items():
         if key in meta and (why := check(meta[key])) is not None:
-            problems.append((key, f"{_shown(meta[key])}: {why}"))
+            problems.append((key, f"{shown(meta[key])}: {why}"))
     n, h, w = (meta.get(k) for k in ("num_cameras", "height", "width"))
     if all(_is_int(v) and v > 0 for v in (n, h, w)) and n * h * w > MAX_FRAME_PIXELS:
         problems.append(("height", f"{n} cameras of {h} x {w} px: more than "
@@ -193,7 +193,7 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
     if "shards" not in meta:
         return problems
     if not isinstance(shards, list) or not 1 <= len(shards) <= MAX_SHARDS:
-        problems.append(("shards", f"{_shown(shards)}: expected a list of 1..{MAX_SHARDS} "
+        problems.append(("shards", f"{shown(shards)}: expected a list of 1..{MAX_SHARDS} "
                                    '{"file", "frames", "sha256"}'))
         return problems
     seen: set[str] = set()
@@ -201,25 +201,25 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
     for i, entry in enumerate(shards):
         where = f"shards[{i}]"
         if not isinstance(entry, dict):
-            problems.append((where, f"{_shown(entry)}: expected "
+            problems.append((where, f"{shown(entry)}: expected "
                                     '{"file", "frames", "sha256"}'))
             continue
         name = entry.get("file")
         if (why := entry_problem(directory, name)) is not None:
             problems.append((where, why))
         elif name in seen:
-            problems.append((where, f"file {_shown(name)}: listed twice"))
+            problems.append((where, f"file {shown(name)}: listed twice"))
         else:
             seen.add(name)
         frames = entry.get("frames")
         if not _is_int(frames) or not 1 <= frames <= MAX_FRAMES:
-            problems.append((where, f"frames {_shown(frames)}: expected an integer in "
+            problems.append((where, f"frames {shown(frames)}: expected an integer in "
                                     f"1..{MAX_FRAMES}"))
         else:
             total += frames
         sha = entry.get("sha256")
         if not (isinstance(sha, str) and _SHA256.fullmatch(sha)):
-            problems.append((where, f"sha256 {_shown(sha)}: expected 64 hex digits"))
+            problems.append((where, f"sha256 {shown(sha)}: expected 64 hex digits"))
     if not problems and _is_int(meta.get("frames")) and meta["frames"] != total:
         problems.append(("frames", f"says {meta['frames']} frames but its shards hold "
                                    f"{total}; it was edited by hand"))
@@ -252,8 +252,7 @@ def _objects(group: h5py.Group, prefix: str, out: list, problems: list) -> None:
             out.append((name, obj))
 
 
-def _dataset_problem(name: str, d: h5py.Dataset, file_size: int,
-                     frame_pixels: int | None) -> str | None:
+def _dataset_problem(name: str, d: h5py.Dataset, file_size: int) -> str | None:
     """Why one dataset cannot be read safely (None: it can)."""
     if d.is_virtual:
         return "a virtual dataset (its data lives in other files); simgen shards hold none"
@@ -324,7 +323,7 @@ def structure_problems(f: h5py.File, file_size: int) -> list[tuple[str, str]]:
                                             f"attributes ({MAX_ATTR_BYTES >> 20} MB)"))
     for name, d in datasets:
         try:
-            why = _dataset_problem(name, d, file_size, None)
+            why = _dataset_problem(name, d, file_size)
         except (OSError, RuntimeError, ValueError) as e:
             why = f"its layout cannot be read ({_first_line(e)})"
         if why is not None:
@@ -408,11 +407,6 @@ def check_labels(seg: np.ndarray, depth: np.ndarray | None, num_classes: int) ->
     if depth is not None and depth.size and float(depth.min()) < 0:
         return "depth holds negative pixel(s)"
     return None
-
-
-def finite(value: float) -> bool:
-    """True for a finite float."""
-    return isinstance(value, (int, float)) and math.isfinite(value)
 
 
 def source_problem(attrs: Mapping[str, Any], clean: Path, sha256: str) -> str | None:

@@ -83,15 +83,15 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
         if meta is not None:
             for key in SHARED_KEYS:
                 if key in meta and key in attrs and attrs[key] != meta[key]:
-                    return (f"{key} {gate._shown(attrs[key])} but dataset.json says "
-                            f"{gate._shown(meta[key])}: a shard of another dataset"), attrs
+                    return (f"{key} {gate.shown(attrs[key])} but dataset.json says "
+                            f"{gate.shown(meta[key])}: a shard of another dataset"), attrs
         else:
             problems = [(k, why) for k, check in gate.MANIFEST_KEYS.items()
                         if k in ("num_cameras", "height", "width", "class_names")
                         and k in attrs and (why := check(attrs[k])) is not None]
             if problems:
                 key, why = problems[0]
-                return f"attr {key} {gate._shown(attrs[key])}: {why}", attrs
+                return f"attr {key} {gate.shown(attrs[key])}: {why}", attrs
         frames = entry.get("frames") if entry else None
         n, h, w = (meta or attrs).get("num_cameras"), (meta or attrs).get("height"), \
             (meta or attrs).get("width")

@@ -166,3 +166,41 @@ def test_not_a_dataset_is_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 3 and all(line.startswith("simgen info: error:") for line in err)
     assert "missing dataset.json" in err[2] and "--resume" in err[2]
+
+
+def test_every_manifest_problem_is_listed_and_no_unsafe_shard_is_opened(synthetic_dataset,
+                                                                       tmp_path, capsys):
+    """The full audit lists each bad key with its value; entries that are not plain names in
+    the folder are never opened (here the file outside would parse as a valid shard)."""
+    data = synthetic_dataset()
+    meta = read_dataset_json(data)
+    shutil.copy(data / BROKEN, tmp_path / "outside.h5")
+    meta.update(seed="zero", height=-3)
+    meta["shards"][1]["file"] = "../outside.h5"
+    write_json_atomic(data / "dataset.json", meta)
+    status, lines = run_info(data, capsys)
+    assert status == 1
+    manifest = str(data / "dataset.json")
+    assert f'{manifest}: seed: "zero": expected an integer in 0..{2**63 - 1}' in lines
+    assert f"{manifest}: height: -3: expected an integer in 1..8192" in lines
+    assert any(line.startswith(f"{manifest}: shards[1]: file \"../outside.h5\": not a plain "
+                               "file name") for line in lines), lines
+    assert not any("outside.h5:" in line and line.startswith(str(tmp_path / "outside"))
+                   for line in lines)
+
+
+def test_external_storage_is_named_and_not_read(synthetic_dataset, tmp_path, capsys):
+    data = synthetic_dataset()
+    raw = tmp_path / "raw.bin"
+    with h5py.File(data / BROKEN, "r+") as f:
+        depth = f["depth"][()]
+        raw.write_bytes(depth.tobytes())
+        del f["depth"]
+        f.create_dataset("depth", shape=depth.shape, dtype=depth.dtype,
+                         external=[(str(raw), 0, depth.nbytes)])
+    resign(data)
+    status, lines = run_info(data, capsys)
+    assert status == 1
+    [line] = problem_lines(lines, "depth")
+    assert "stored in external file(s)" in line and str(raw) in line
+    assert not any("NaN" in line or "sky pixel" in line for line in problem_lines(lines, "depth"))
