@@ -381,10 +381,11 @@ def value_problems(f: h5py.File, num_classes: int) -> list[tuple[str, str]]:
         unknown = ~np.isin(f["box_id"][()].astype(np.int64), ids)
         if unknown.any():
             problems.append(("box_id", f"{int(unknown.sum())} id(s) not in object_id"))
-    if isinstance(f.get("box_xyxy"), h5py.Dataset):
-        xyxy = f["box_xyxy"][()]
-        if not np.isfinite(xyxy).all():
-            problems.append(("box_xyxy", f"{int((~np.isfinite(xyxy)).sum())} NaN/inf value(s)"))
+    for name in ("box_xyxy", "object_box"):  # box_corners may be NaN (behind the camera)
+        if isinstance(f.get(name), h5py.Dataset):
+            values = f[name][()]
+            if not np.isfinite(values).all():
+                problems.append((name, f"{int((~np.isfinite(values)).sum())} NaN/inf value(s)"))
     if isinstance(f.get("object_name"), h5py.Dataset):
         names = f["object_name"][()]
         if any(max(n, default=0) > 127 for n in map(bytes, np.atleast_1d(names))):

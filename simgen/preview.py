@@ -40,7 +40,7 @@ from PIL import Image
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
 from simgen.files import check_output, dataset_files, output_file
-from simgen.gate import source_problem
+from simgen.gate import entry_problem, source_problem
 from simgen.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
 from simgen.verify import check_dataset, check_shard, reading
 
@@ -234,6 +234,8 @@ def _clean_source(shard: Path, f: h5py.File) -> Path | None:
     if not isinstance(clean_dir, str):
         return None
     name = name or shard.name
+    if entry_problem(Path(clean_dir), name) is not None:  # only a plain shard name is followed
+        return None
     candidates = [Path(clean_dir) / name, shard.parent.parent / Path(clean_dir).name / name]
     return next((c for c in candidates if c.is_file() and c.resolve() != shard.resolve()), None)
 

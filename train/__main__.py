@@ -7,7 +7,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from simgen.errors import UsageError
+from simgen.errors import ResourceError, UsageError
+from simgen.files import os_error_message
 from train.cli import add_evaluate_arguments, add_train_arguments, evaluate_main, train_main
 
 
@@ -24,6 +25,12 @@ def main(argv: list[str]) -> int:
     except UsageError as e:
         print(f"python -m train {command}: error: {e}", file=sys.stderr)
         return 2
+    except ResourceError as e:
+        print(f"python -m train {command}: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:  # read-only file system, permission denied, ...: one line
+        print(f"python -m train {command}: error: {os_error_message(e)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
