@@ -461,8 +461,10 @@ def latest_dataset(root: str | os.PathLike = "data", clean: bool = True) -> Path
     candidates = []
     for meta_path in root.glob(f"*/{DATASET_JSON}"):
         try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError):
+            meta = load_manifest_text(meta_path)
+        except (OSError, ValueError):
+            continue
+        if not isinstance(meta, dict):
             continue
         if clean and "noisy_cameras" in meta:
             continue

@@ -640,3 +640,17 @@ def test_numeric_flag_out_of_range_is_one_line(data, tmp_path, checkpoint, capsy
     assert err.endswith("\n") and err.count("\n") == 1, err
     assert tree_hash(tmp_path, checkpoint) == before
     assert not any((tmp_path / "out").iterdir())
+
+
+def test_corrupt_without_dir_skips_hostile_manifests(tmp_path, monkeypatch, capsys):
+    """``simgen corrupt --noisy 1`` looks for the latest clean dataset under ./data: a
+    dataset.json there that is a number, deep nesting or not UTF-8 is passed over, not a
+    traceback."""
+    monkeypatch.chdir(tmp_path)
+    for name, raw in (("a", b"42"), ("b", b"[" * 100_000), ("c", b"\xff\xfe")):
+        (tmp_path / "data" / name).mkdir(parents=True)
+        (tmp_path / "data" / name / "dataset.json").write_bytes(raw)
+    before = tree_hash(tmp_path)
+    status, out, err = run(capsys, ["corrupt", "--noisy", "1"])
+    assert status == 2 and err.count("\n") == 1, err
+    assert tree_hash(tmp_path) == before
