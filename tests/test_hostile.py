@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -654,3 +655,12 @@ def test_corrupt_without_dir_skips_hostile_manifests(tmp_path, monkeypatch, caps
     status, out, err = run(capsys, ["corrupt", "--noisy", "1"])
     assert status == 2 and err.count("\n") == 1, err
     assert tree_hash(tmp_path) == before
+
+
+def test_the_trainer_reads_corruption_names_from_the_schema_alone():
+    """The code table lives in simgen.schema: the trainer's metrics load no simgen.corrupt."""
+    code = ("import sys, train.metrics; "
+            "print(sorted(m for m in sys.modules if m.startswith('simgen.corrupt')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
