@@ -342,7 +342,7 @@ def test_a_damaged_chunk_stops_training_and_resume_continues(copy, tmp_path, cap
     last = (run / "last.pt").read_bytes()
     assert cli.main([*args, "--epochs", "2", "--resume"]) == 2
     line = one_line_error(capsys, "train")
-    assert "shard-00000.h5: frame 0, camera 0 (rgb) cannot be read, damaged" in line, line
+    assert "shard-00000.h5: damaged, a read failed (frame 0, camera 0 (rgb))" in line, line
     assert "epoch 2" in line and "last.pt keeps epoch 1" in line and "--resume" in line
     assert (run / "last.pt").read_bytes() == last
     (copy / "shard-00000.h5").write_bytes(good)  # the shard replaced
