@@ -30,6 +30,7 @@ import numpy as np
 from simgen.errors import DatasetError
 from simgen.files import PartialFile, write_json_atomic
 from simgen.files import sha256_file as sha256_file  # where readers have always found it
+from simgen.gate import load_manifest_text, manifest_problems
 from simgen.schema import (
     FIELD,
     IMAGE_DATASETS,
@@ -113,11 +114,11 @@ def read_attrs(f: h5py.File) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in f.attrs.items():
         if isinstance(value, bytes):
-            value = value.decode()
+            value = value.decode(errors="replace")  # a foreign shard's bytes: compared, refused
         if isinstance(value, str) and value[:1] in "[{":
             try:
                 value = json.loads(value)
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, RecursionError):
                 pass
         elif isinstance(value, np.generic):
             value = value.item()
@@ -377,15 +378,21 @@ def read_dataset_json(directory: str | os.PathLike) -> dict:
         )
         raise DatasetError(f"{directory} is not a simgen dataset: missing {DATASET_JSON} ({hint})")
     try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+        meta = load_manifest_text(path)
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: {e}") from None
+    if not isinstance(meta, dict):
+        raise DatasetError(f"{path}: a JSON {type(meta).__name__}, expected an object "
+                           "(not a simgen dataset.json)")
     missing = [k for k in ("schema_version", "shards", "num_cameras") if k not in meta]
     if missing:
         raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
-    if meta["schema_version"] not in READABLE_VERSIONS:
+    if meta["schema_version"] not in READABLE_VERSIONS or isinstance(meta["schema_version"],
+                                                                     bool):
         raise DatasetError(
-            f"{path}: schema_version {meta['schema_version']}, this simgen reads "
+            f"{path}: schema_version {meta['schema_version']!r}, this simgen reads "
             f"{', '.join(map(str, READABLE_VERSIONS))}: update simgen (pip install -U simgen)"
         )
     return meta
@@ -395,6 +402,10 @@ def shard_paths(directory: str | os.PathLike) -> list[Path]:
     """Shard files of a dataset in order, as listed in its ``dataset.json``."""
     directory = Path(directory)
     meta = read_dataset_json(directory)
+    problems = manifest_problems(directory, meta)
+    if problems:
+        key, what = problems[0]
+        raise DatasetError(f"{directory / DATASET_JSON}: {key}: {what}")
     paths = [directory / s["file"] for s in meta["shards"]]
     missing = [p.name for p in paths if not p.is_file()]
     if missing:
@@ -417,8 +428,10 @@ def latest_dataset(root: str | os.PathLike = "data", clean: bool = True) -> Path
     candidates = []
     for meta_path in root.glob(f"*/{DATASET_JSON}"):
         try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError):
+            meta = load_manifest_text(meta_path)
+        except (OSError, ValueError):
+            continue
+        if not isinstance(meta, dict):
             continue
         if clean and "noisy_cameras" in meta:
             continue
