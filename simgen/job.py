@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from simgen.errors import BusyError, UsageError
+from simgen.errors import BusyError, ResourceError, UsageError
 from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing, require_space, sha256_file
 from simgen.shards import DATASET_JSON, SHARD_GLOB, read_attrs, write_dataset_json
 
@@ -323,8 +323,13 @@ class DatasetJob:
         parent = out
         while not parent.exists():
             parent = parent.parent
-        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-            raise UsageError(f"cannot write {out}: {parent} is not a writable directory")
+        if not parent.is_dir():
+            raise UsageError(f"cannot write {out}: {parent} is not a directory; choose another --out")
+        if not os.access(parent, os.W_OK | os.X_OK):  # the OS's refusal, not the user's input
+            read_only = os.statvfs(parent).f_flag & os.ST_RDONLY
+            reason = "read-only file system" if read_only else "permission denied"
+            raise ResourceError(f"cannot write {out} in {parent} ({reason}); "
+                                "choose another --out")
 
     def _take_stock(self) -> None:
         """Refuse, clear or keep what the folder holds; fill :attr:`todo`."""

@@ -179,7 +179,7 @@ def test_unwritable_and_existing_outputs_are_refused(tmp_path, capsys, circle):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     assert cli.main(["render", "--frames", "1", "--out", str(blocker / "x"), "--no-progress"]) == 2
-    assert "is not a writable directory" in capsys.readouterr().err
+    assert "is not a directory" in capsys.readouterr().err
     before = sha256_file(circle / "shard-00000.h5")
     assert cli.main(["render", "--frames", "4", "--frames-per-shard", "2", "--height", str(H),
                      "--width", str(W), "--out", str(circle), "--no-progress"]) == 2
