@@ -7,6 +7,9 @@ worker processes inherit it.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import functools
 import os
 import subprocess
 import sys
@@ -63,6 +66,28 @@ def select_gl_backend() -> str:
         "MUJOCO_GL yourself.".format(**errors)
     )
 
+
+def release_freed_memory() -> None:
+    """Give the heap memory freed so far back to the system (glibc's ``malloc_trim``).
+
+    glibc keeps freed blocks mapped for reuse. A closed Filament renderer frees a few hundred
+    MB of small blocks (lavapipe's copies of the textures, render targets, pipelines); left
+    mapped they fragment, and the next shard's renderer maps fresh memory beside them (about
+    100 MB a shard in RSS). A no-op where the C library is not glibc.
+    """
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
+@functools.cache
+def _malloc_trim():
+    """glibc's ``malloc_trim`` or None."""
+    name = ctypes.util.find_library("c")
+    try:
+        return getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+    except OSError:
+        return None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -154,7 +154,7 @@ def render_dataset(
                dynamic_ncols=True)
     hashes: dict[int, str] = {}  # shard index -> sha256 computed when it was finalized
     try:
-        if workers == 1 or len(todo) <= 1:
+        if len(todo) <= 1 or (workers == 1 and len(todo) <= _shards_per_process(plan)):
             source = FrameSource(plan) if todo else None
             try:
                 for k, i in enumerate(todo):
@@ -168,7 +168,8 @@ def render_dataset(
                 if source is not None:
                     source.close()
         else:
-            hashes = _render_in_workers(plan, todo, min(workers, len(todo)), bar)
+            hashes = _render_in_workers(plan, todo, min(workers, len(todo)), bar,
+                                        one_thread=workers > 1)
     except BaseException:
         _remove_partials(out, todo)
         if created and not any(out.iterdir()):
@@ -179,10 +180,35 @@ def render_dataset(
     return _finish_dataset(plan, hashes)
 
 
-def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> dict[int, str]:
-    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index."""
+def _shards_per_process(plan: RenderPlan) -> int | float:
+    """Shards one process renders before a fresh one replaces it (Filament: a context leaves
+    memory only the process's exit frees, :data:`simgen.render.filament.SHARDS_PER_PROCESS`)."""
+    from simgen.render.filament import SHARDS_PER_PROCESS
+
+    return SHARDS_PER_PROCESS if plan.renderer == "filament" else float("inf")
+
+
+def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,
+                       one_thread: bool = True) -> dict[int, str]:
+    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index.
+
+    The shards go in batches of ``workers x`` :func:`_shards_per_process`, each batch to a
+    fresh pool: a process renders about that many shards, then exits (freeing what it leaked).
+    """
     queue = spawn_context().Queue()
-    with process_pool(workers, _init_worker, (plan, queue, True)) as pool:
+    per_pool = min(len(todo), workers * _shards_per_process(plan))
+    hashes: dict[int, str] = {}
+    for start in range(0, len(todo), per_pool):
+        batch = todo[start:start + per_pool]
+        hashes.update(_render_pool(plan, batch, min(workers, len(batch)), bar, queue,
+                                   one_thread))
+    return hashes
+
+
+def _render_pool(plan: RenderPlan, todo: list[int], workers: int, bar, queue,
+                 one_thread: bool) -> dict[int, str]:
+    """One pool of ``workers`` processes renders shards ``todo``."""
+    with process_pool(workers, _init_worker, (plan, queue, one_thread)) as pool:
         futures = {pool.submit(_worker_render, i): i for i in todo}
         pending = set(futures)
         hashes: dict[int, str] = {}

@@ -22,11 +22,23 @@ the same poses: median error 0.18 mm, 99.99 % of pixels within 1 % (tests/test_r
 Segmentation: each geom's renderable carries a segmentation id (geom id + 1 in MuJoCo 4.0.1;
 read from the renderables here, not assumed), packed ``r + 256 g + 65536 b``; 0 = nothing.
 
-Determinism: depth and ids are byte-identical between renders. RGB carries a per-render
-dither sequence that Filament restarts with every new context (the ``filament.dithering`` and
-``filament.aa.tsaa`` flags have no effect in MuJoCo 4.0.1): render k of a fresh renderer has
-the same bytes in every process. So every shard is rendered by a fresh renderer, and a
-shard's bytes depend on the shard alone, whatever the number of workers.
+Determinism: depth and ids are byte-identical between renders. RGB is not: every render
+draws its noise (dithering, the ambient-occlusion and shadow sampling) from the Filament
+engine's random generator, which starts from the same seed in every new context and has no
+reset (``filament.dithering`` and ``filament.aa.tsaa`` have no effect in MuJoCo 4.0.1; a new
+scene, view or render target in the same context goes on with the same generator; measured).
+Render k of a fresh context has the same bytes in every process, so every shard is rendered
+by a fresh renderer, and a shard's bytes depend on the shard alone, whatever the number of
+workers.
+
+Memory: a context and the model it uploads take about 300 MB (the harbour's 94 MB of
+textures as RGBA images with mipmaps, lavapipe's pipelines); :meth:`FilamentRenderer.close`
+frees them and hands the freed heap back (:func:`~simgen.render.backend.release_freed_memory`).
+What no API frees is the machine code lavapipe compiles for each context's pipelines, about
+12 MB a context (measured: a context alone, a context with the model's resources, scene,
+lights and renderables leave nothing; the first render leaves 12 MB, at 48 x 64 as at
+240 x 320). :data:`SHARDS_PER_PROCESS` bounds it: worker processes are replaced after that
+many shards.
 """
 
 from __future__ import annotations
@@ -39,7 +51,13 @@ from collections.abc import Iterator
 import numpy as np
 
 from simgen.conventions import SKY, pose_from_mujoco
-from simgen.render.backend import RenderError
+from simgen.render.backend import RenderError, release_freed_memory
+
+#: Shards a process renders with Filament before it is replaced by a fresh one: each fresh
+#: context leaves about 12 MB that only the process's exit frees (lavapipe's compiled
+#: pipelines), so a worker grows by at most ~200 MB; a replacement costs the model build
+#: (about 6 s), 1-2 % of 16 default shards.
+SHARDS_PER_PROCESS = 16
 
 
 @contextlib.contextmanager
@@ -185,7 +203,10 @@ class FilamentRenderer:
         return rgb, depth.astype(np.float32), seg
 
     def close(self) -> None:
-        """Free every Filament object, the context last (safe twice or after a failed init)."""
+        """Free every Filament object, the context last, and hand the freed heap back to the
+        system (safe twice or after a failed init)."""
+        if self._ctx is None and not self._keep:
+            return
         for obj in reversed(self._keep):
             free = getattr(obj, "free", None)
             if free is not None:
@@ -194,6 +215,7 @@ class FilamentRenderer:
         for name in ("_renderables", "_lights", "_scene", "_resources"):
             setattr(self, name, None)
         self._ctx = None
+        release_freed_memory()
 
     def __enter__(self) -> FilamentRenderer:
         return self

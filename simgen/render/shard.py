@@ -16,7 +16,7 @@ from simgen.formations import FormationConfig, drone_bodies, drone_mocap_poses, 
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
-from simgen.render.backend import RENDERERS, RenderError
+from simgen.render.backend import RENDERERS, RenderError, release_freed_memory
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
 
@@ -137,9 +137,11 @@ class FrameSource:
     """A compiled model, its renderer and the trajectory: renders frames by global index.
 
     :meth:`start_shard` readies the model and renderer of a shard: the classic renderer is
-    made once per process; Filament gets a fresh renderer per shard (its RGB dither sequence
+    made once per process; Filament gets a fresh renderer per shard (its RGB noise sequence
     restarts with each, so a shard's bytes depend on the shard alone), and with
-    ``randomize`` the model is rebuilt with the shard's own sun and look.
+    ``randomize`` the model is rebuilt with the shard's own sun and look. What a model build
+    or a closed renderer freed is handed back to the system, so memory stays flat over the
+    shards (bar Filament's ~12 MB a context, :data:`simgen.render.filament.SHARDS_PER_PROCESS`).
     """
 
     def __init__(self, plan: RenderPlan) -> None:
@@ -174,6 +176,7 @@ class FrameSource:
             self.model, self.geom_class = build_model(plan, index)
             self.data = mujoco.MjData(self.model)
             self._bind_bodies()
+            release_freed_memory()  # the build's temporaries: textures, spec, meshes
         if self.renderer is None:
             if plan.renderer == "filament":
                 from simgen.render.filament import FilamentRenderer
