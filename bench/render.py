@@ -8,18 +8,26 @@ compiled model:
 - ``bare_fps``: the renderer alone (its ``render(data)`` per frame: every pass and read-back,
   depth and id decoding), no writing: the ceiling of the pipeline;
 - ``fps_1``: the whole pipeline in one process (mocap update, render, compressed HDF5 writing,
-  and for Filament its fresh renderer per shard), model build excluded;
+  and for Filament its fresh renderer per shard), model build excluded, one F-frame shard;
+- ``setup_s``: what a new shard costs before its frames (``start_shard``: for Filament a fresh
+  context and model upload, then its first frame's extra time over a steady frame: the
+  pipelines, texture uploads), median of ``ROUNDS``; ``frame_s``: a steady frame of the
+  renderer alone (``1 / bare_fps``);
+- ``fps_1_shard4``: the same pipeline in 4-frame shards (so a setup every 4 frames);
 - ``overhead``: ``bare_fps / fps_1 - 1``, median of alternating rounds;
 - ``fps_1_one_thread``: the pipeline in a process with one llvmpipe/lavapipe thread, as each
   worker runs;
 - ``fps_2``: ``--workers 2`` through ``render_dataset``, steady state (a 3F-frame run minus an
   F-frame run); ``speedup_2 = fps_2 / fps_1`` and ``speedup_2_per_process = fps_2 /
   fps_1_one_thread``;
-- ``rss_mb_short`` / ``rss_mb_long``: peak resident memory of ``simgen render`` for F and 3F
-  frames (flat: frames stream to disk).
+- ``rss_mb_2_shards`` / ``rss_mb_10_shards``: peak resident memory of ``simgen render`` for
+  2 and 10 shards of 4 frames. A closed Filament renderer hands its memory back, bar about
+  12 MB a context that lavapipe keeps (``bench/soak.py`` measures the growth over 100 shards
+  and with workers); the classic renderer is made once and is flat.
 
 ``filament_over_classic`` is the time per frame of Filament's pipeline over classic's, both
-measured in this run (target <= 3).
+measured in this run (target <= 3); ``filament_over_classic_shard4`` the same in 4-frame
+shards (target <= 3.5).
 
 With ``--instances`` (or ``--instances-only``, which skips the rest), per renderer also
 ``instances_fps_1``: the same pipeline with ``--instances`` (instance maps, object table,
@@ -74,6 +82,23 @@ def pipeline_fps(source: FrameSource, frames: int) -> float:
     return frames / (time.perf_counter() - t0)
 
 
+def setup_s(source: FrameSource) -> float:
+    """Seconds a new shard costs before its frames: ``start_shard`` (Filament: a fresh
+    renderer) and its first frame's extra time over the next, median of ``ROUNDS``."""
+    costs = []
+    for k in range(1, ROUNDS + 1):
+        t0 = time.perf_counter()
+        source.start_shard(k)  # an index other than the current one: a new shard
+        source.set_frame(0)
+        source.renderer.render(source.data)
+        t1 = time.perf_counter()
+        source.set_frame(1)
+        source.renderer.render(source.data)
+        costs.append((t1 - t0) - (time.perf_counter() - t1))
+    source.start_shard(0)
+    return float(np.median(costs))
+
+
 def one_thread_fps(renderer: str, frames: int, height: int, width: int, out: Path) -> float:
     """Pipeline frames/s of a fresh process with one rasteriser thread (a worker's setting)."""
     code = (
@@ -89,10 +114,11 @@ def one_thread_fps(renderer: str, frames: int, height: int, width: int, out: Pat
     return float(done.stdout.split()[-1])
 
 
-def peak_rss_mb(renderer: str, frames: int, height: int, width: int, out: Path) -> float:
-    """Peak RSS (MB) of one ``simgen render`` process (measured by a fresh parent)."""
-    cmd = [sys.executable, "-m", "simgen", "render", "--frames", str(frames), "--height",
-           str(height), "--width", str(width), "--frames-per-shard", "20", "--out", str(out),
+def peak_rss_mb(renderer: str, shards: int, height: int, width: int, out: Path) -> float:
+    """Peak RSS (MB) of one ``simgen render`` process of ``shards`` 4-frame shards (measured
+    by a fresh parent)."""
+    cmd = [sys.executable, "-m", "simgen", "render", "--frames", str(4 * shards), "--height",
+           str(height), "--width", str(width), "--frames-per-shard", "4", "--out", str(out),
            "--no-progress", "--renderer", renderer]
     probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
              "capture_output=True); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
@@ -135,14 +161,21 @@ def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     source = FrameSource(plan)
     build_s = time.perf_counter() - t0
     bare_fps(source, 2)  # warm-up (Filament compiles its pipelines on the first frames)
-    bares, pipes = [], []
+    setup = setup_s(source)
+    small = FrameSource(RenderPlan(config, frames_per_shard=4, out=tmp / f"{renderer}-four",
+                                   renderer=renderer))  # the same cached model
+    bares, pipes, pipes4 = [], [], []
     for _ in range(ROUNDS):  # alternated, so that a change in machine load hits both alike
         if source.renderer is None:
             source.start_shard(0)
         bares.append(bare_fps(source, f))
         pipes.append(pipeline_fps(source, f))
         (plan.out / "shard-00000.h5").unlink()
+        pipes4.append(pipeline_fps(small, f))
+        for shard in small.plan.out.glob("shard-*.h5"):
+            shard.unlink()
     source.close()
+    small.close()
     fps_1 = float(np.median(pipes))
     one_thread = one_thread_fps(renderer, f, height, width, tmp / f"{renderer}-lp1")
     seconds = {}
@@ -156,13 +189,16 @@ def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     fps_2 = 2 * f / max(1e-9, seconds[3 * f] - seconds[f])
     return {
         "build_s": round(build_s, 2), "bare_fps": round(float(np.median(bares)), 2),
-        "fps_1": round(fps_1, 2),
+        "frame_s": round(1 / float(np.median(bares)), 3), "setup_s": round(setup, 3),
+        "fps_1": round(fps_1, 2), "fps_1_shard4": round(float(np.median(pipes4)), 2),
         "overhead": round(float(np.median(np.array(bares) / np.array(pipes))) - 1, 3),
         "fps_1_one_thread": round(one_thread, 2), "fps_2": round(fps_2, 2),
         "speedup_2": round(fps_2 / fps_1, 2),
         "speedup_2_per_process": round(fps_2 / one_thread, 2),
-        "rss_mb_short": round(peak_rss_mb(renderer, 20, height, width, tmp / f"{renderer}-r20"), 1),
-        "rss_mb_long": round(peak_rss_mb(renderer, 60, height, width, tmp / f"{renderer}-r60"), 1),
+        "rss_mb_2_shards": round(peak_rss_mb(renderer, 2, height, width, tmp / f"{renderer}-r2"),
+                                 1),
+        "rss_mb_10_shards": round(peak_rss_mb(renderer, 10, height, width,
+                                              tmp / f"{renderer}-r10"), 1),
     }
 
 
@@ -192,6 +228,8 @@ def main() -> None:
     if "fps_1" in figures.get("filament", {}) and "fps_1" in figures.get("classic", {}):
         figures["filament_over_classic"] = round(
             figures["classic"]["fps_1"] / figures["filament"]["fps_1"], 2)
+        figures["filament_over_classic_shard4"] = round(
+            figures["classic"]["fps_1_shard4"] / figures["filament"]["fps_1_shard4"], 2)
     print(json.dumps(figures))
 
 
