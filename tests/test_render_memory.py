@@ -4,6 +4,7 @@ the worker processes that replace each other keep the bytes. No wall clock."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,15 +13,16 @@ import pytest
 
 import simgen.render.filament as filament
 from simgen.formations import FormationConfig
-from simgen.render import RenderPlan, render_dataset
+from simgen.render import RenderError, RenderPlan, render_dataset
 
 ROOT = Path(__file__).resolve().parent.parent
 SOAK = ROOT / "bench" / "soak.py"
 
 
-def soak(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+def soak(tmp_path: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SOAK), "--plot", str(tmp_path / "soak.png"),
-                           *args], capture_output=True, text=True, cwd=ROOT, timeout=900)
+                           *args], capture_output=True, text=True, cwd=ROOT, timeout=900,
+                          env=env)
 
 
 def test_soak_smoke_prints_figures_and_writes_the_plot(tmp_path):
@@ -42,23 +44,44 @@ def test_soak_refuses_a_bad_size_in_one_line(tmp_path):
     assert not (tmp_path / "soak.png").exists()
 
 
-@pytest.mark.parametrize("renderer", ["filament", "classic"])
-def test_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path, renderer):
-    """One process renders 6 shards: what each shard's renderer took is given back."""
-    done = soak(tmp_path, "--frames", "6", "--shards", "6", "--size", "32x48",
-                "--renderers", renderer, "--workers", "1")
+def test_classic_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
+    """One process renders 6 shards with one renderer: nothing accumulates."""
+    done = soak(tmp_path, "--frames", "30", "--shards", "6", "--size", "48x64",
+                "--renderers", "classic", "--workers", "1")
     assert done.returncode == 0, done.stderr
-    rss = json.loads(done.stdout.splitlines()[-1])["runs"][f"{renderer} --workers 1"]["rss_mb"]
+    rss = json.loads(done.stdout.splitlines()[-1])["runs"]["classic --workers 1"]["rss_mb"]
     assert len(rss) == 6
     assert rss[5] - rss[1] <= 100, f"RSS after each shard (MB): {rss}"
 
 
+def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
+    """6 shards of 5 frames: each shard's renderer hands its memory back, and what lavapipe
+    keeps per lit view goes with the process that is replaced every 10 frames here (100 by
+    default). Before both, one process grew 158 MB from shard 2 to shard 6 at this size."""
+    env = {**os.environ, filament.FRAMES_PER_PROCESS_ENV: "10"}
+    done = soak(tmp_path, "--frames", "30", "--shards", "6", "--size", "48x64",
+                "--renderers", "filament", "--workers", "1", env=env)
+    assert done.returncode == 0, done.stderr
+    run = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
+    assert len(run["rss_mb"]) == 6
+    assert run["rss_mb"][5] - run["rss_mb"][1] <= 100, f"RSS after each shard: {run['rss_mb']}"
+
+
+def test_frames_per_process_refuses_a_bad_value(monkeypatch):
+    monkeypatch.setenv(filament.FRAMES_PER_PROCESS_ENV, "0")
+    with pytest.raises(RenderError, match=r"SIMGEN_FILAMENT_FRAMES_PER_PROCESS='0' is not a "
+                                          r"positive integer; unset it"):
+        filament.frames_per_process()
+    monkeypatch.delenv(filament.FRAMES_PER_PROCESS_ENV)
+    assert filament.frames_per_process() == filament.FRAMES_PER_PROCESS
+
+
 def test_replaced_worker_processes_write_the_same_bytes(tmp_path, monkeypatch):
-    """Filament renders beyond SHARDS_PER_PROCESS shards go to worker processes that are
+    """Filament renders beyond frames_per_process() frames go to worker processes that are
     replaced in turn; every shard's bytes are those of the one-process render."""
     config = FormationConfig(frames=3, height=24, width=32)
     one = render_dataset(RenderPlan(config, 1, tmp_path / "one"), workers=1, progress=False)
-    monkeypatch.setattr(filament, "SHARDS_PER_PROCESS", 1)  # a fresh process every shard
+    monkeypatch.setenv(filament.FRAMES_PER_PROCESS_ENV, "1")  # a fresh process every shard
     replaced = render_dataset(RenderPlan(config, 1, tmp_path / "replaced"), workers=1,
                               progress=False)
     assert [s["sha256"] for s in replaced["shards"]] == [s["sha256"] for s in one["shards"]]

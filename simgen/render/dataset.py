@@ -181,11 +181,13 @@ def render_dataset(
 
 
 def _shards_per_process(plan: RenderPlan) -> int | float:
-    """Shards one process renders before a fresh one replaces it (Filament: a context leaves
-    memory only the process's exit frees, :data:`simgen.render.filament.SHARDS_PER_PROCESS`)."""
-    from simgen.render.filament import SHARDS_PER_PROCESS
+    """Shards one process renders before a fresh one replaces it (Filament leaves memory that
+    only the process's exit frees: :func:`simgen.render.filament.frames_per_process`)."""
+    from simgen.render.filament import frames_per_process
 
-    return SHARDS_PER_PROCESS if plan.renderer == "filament" else float("inf")
+    if plan.renderer != "filament":
+        return float("inf")
+    return max(1, frames_per_process() // plan.frames_per_shard)
 
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,

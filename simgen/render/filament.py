@@ -31,14 +31,16 @@ Render k of a fresh context has the same bytes in every process, so every shard 
 by a fresh renderer, and a shard's bytes depend on the shard alone, whatever the number of
 workers.
 
-Memory: a context and the model it uploads take about 300 MB (the harbour's 94 MB of
-textures as RGBA images with mipmaps, lavapipe's pipelines); :meth:`FilamentRenderer.close`
-frees them and hands the freed heap back (:func:`~simgen.render.backend.release_freed_memory`).
-What no API frees is the machine code lavapipe compiles for each context's pipelines, about
-12 MB a context (measured: a context alone, a context with the model's resources, scene,
-lights and renderables leave nothing; the first render leaves 12 MB, at 48 x 64 as at
-240 x 320). :data:`SHARDS_PER_PROCESS` bounds it: worker processes are replaced after that
-many shards.
+Memory: a context and the model it uploads take about 400 MB while open (the harbour's
+94 MB of textures as images with mipmaps, lavapipe's pipelines, the targets);
+:meth:`FilamentRenderer.close` frees them and hands the freed heap back
+(:func:`~simgen.render.backend.release_freed_memory`; without it the freed blocks stayed mapped
+and fragmented, and every shard added 20-40 MB more). What no API frees, measured on
+MuJoCo 4.0.1 with Mesa 22.3 lavapipe: about 12 MB a context (its first render: the pipelines
+lavapipe compiles), and about 7.5 MB per render call of the five lit RGB views at 48 x 64 (a
+call of the segmentation or depth views leaves nothing; with shadows off it leaves about
+2 MB), which stays after the context is destroyed. Only the process's exit frees it, so a
+process renders at most :func:`frames_per_process` frames, then a fresh one takes over.
 """
 
 from __future__ import annotations
@@ -53,11 +55,29 @@ import numpy as np
 from simgen.conventions import SKY, pose_from_mujoco
 from simgen.render.backend import RenderError, release_freed_memory
 
-#: Shards a process renders with Filament before it is replaced by a fresh one: each fresh
-#: context leaves about 12 MB that only the process's exit frees (lavapipe's compiled
-#: pipelines), so a worker grows by at most ~200 MB; a replacement costs the model build
-#: (about 6 s), 1-2 % of 16 default shards.
-SHARDS_PER_PROCESS = 16
+#: Frames a process renders with Filament before a fresh process replaces it (at a shard
+#: boundary, at least one shard): what the lit views leave (see Memory above) only the
+#: process's exit frees. A replacement costs the model build (about 6 s), ~10 % of 100
+#: frames at 240 x 320.
+FRAMES_PER_PROCESS = 100
+#: Environment variable that overrides :data:`FRAMES_PER_PROCESS` (a positive integer).
+FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
+
+
+def frames_per_process() -> int:
+    """Frames one process renders before it is replaced (:data:`FRAMES_PER_PROCESS`, or
+    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS``).
+
+    Raises:
+        RenderError: the variable is not a positive integer.
+    """
+    text = os.environ.get(FRAMES_PER_PROCESS_ENV)
+    if text is None:
+        return FRAMES_PER_PROCESS
+    if not text.strip().isdigit() or int(text) < 1:
+        raise RenderError(f"${FRAMES_PER_PROCESS_ENV}={text!r} is not a positive integer; "
+                          f"unset it or set a frame count such as {FRAMES_PER_PROCESS}")
+    return int(text)
 
 
 @contextlib.contextmanager

@@ -141,7 +141,7 @@ class FrameSource:
     restarts with each, so a shard's bytes depend on the shard alone), and with
     ``randomize`` the model is rebuilt with the shard's own sun and look. What a model build
     or a closed renderer freed is handed back to the system, so memory stays flat over the
-    shards (bar Filament's ~12 MB a context, :data:`simgen.render.filament.SHARDS_PER_PROCESS`).
+    shards, bar what Filament's lit views leave (:func:`simgen.render.filament.frames_per_process`).
     """
 
     def __init__(self, plan: RenderPlan) -> None:
