@@ -105,11 +105,13 @@ def render_dataset(
         bar = tqdm(total=frames, unit="frame", desc=f"render {out}", disable=not progress,
                    dynamic_ncols=True)
         try:
-            if workers == 1 or len(todo) <= 1:
+            # One process renders at most _shards_per_process shards: beyond that, fresh
+            # worker processes take over (Filament leaves memory only a process's exit frees).
+            if len(todo) <= 1 or (workers == 1 and len(todo) <= _shards_per_process(plan)):
                 _render_here(plan, todo, job, bar)
             else:
-                for i, sha in _render_in_workers(plan, todo, min(workers, len(todo)),
-                                                 bar).items():
+                for i, sha in _render_in_workers(plan, todo, min(workers, len(todo)), bar,
+                                                 one_thread=workers > 1).items():
                     job.finished(shard_name(i), sha)
         finally:
             bar.close()
@@ -133,10 +135,37 @@ def _render_here(plan: RenderPlan, todo: list[int], job: DatasetJob, bar) -> Non
         source.close()
 
 
-def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar) -> dict[int, str]:
-    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index."""
+def _shards_per_process(plan: RenderPlan) -> int | float:
+    """Shards one process renders before a fresh one replaces it (Filament leaves memory that
+    only the process's exit frees: :func:`simgen.render.filament.frames_per_process`)."""
+    from simgen.render.filament import frames_per_process
+
+    if plan.renderer != "filament":
+        return float("inf")
+    return max(1, frames_per_process() // plan.frames_per_shard)
+
+
+def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,
+                       one_thread: bool = True) -> dict[int, str]:
+    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index.
+
+    The shards go in batches of ``workers x`` :func:`_shards_per_process`, each batch to a
+    fresh pool: a process renders about that many shards, then exits (freeing what it leaked).
+    """
     queue = spawn_context().Queue()
-    with process_pool(workers, _init_worker, (plan, queue, True)) as pool:
+    per_pool = min(len(todo), workers * _shards_per_process(plan))
+    hashes: dict[int, str] = {}
+    for start in range(0, len(todo), per_pool):
+        batch = todo[start:start + per_pool]
+        hashes.update(_render_pool(plan, batch, min(workers, len(batch)), bar, queue,
+                                   one_thread))
+    return hashes
+
+
+def _render_pool(plan: RenderPlan, todo: list[int], workers: int, bar, queue,
+                 one_thread: bool) -> dict[int, str]:
+    """One pool of ``workers`` processes renders shards ``todo``."""
+    with process_pool(workers, _init_worker, (plan, queue, one_thread)) as pool:
         futures = {pool.submit(_worker_render, i): i for i in todo}
         pending = set(futures)
         hashes: dict[int, str] = {}

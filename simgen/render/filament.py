@@ -22,11 +22,25 @@ the same poses: median error 0.18 mm, 99.99 % of pixels within 1 % (tests/test_r
 Segmentation: each geom's renderable carries a segmentation id (geom id + 1 in MuJoCo 4.0.1;
 read from the renderables here, not assumed), packed ``r + 256 g + 65536 b``; 0 = nothing.
 
-Determinism: depth and ids are byte-identical between renders. RGB carries a per-render
-dither sequence that Filament restarts with every new context (the ``filament.dithering`` and
-``filament.aa.tsaa`` flags have no effect in MuJoCo 4.0.1): render k of a fresh renderer has
-the same bytes in every process. So every shard is rendered by a fresh renderer, and a
-shard's bytes depend on the shard alone, whatever the number of workers.
+Determinism: depth and ids are byte-identical between renders. RGB is not: every render
+draws its noise (dithering, the ambient-occlusion and shadow sampling) from the Filament
+engine's random generator, which starts from the same seed in every new context and has no
+reset (``filament.dithering`` and ``filament.aa.tsaa`` have no effect in MuJoCo 4.0.1; a new
+scene, view or render target in the same context goes on with the same generator; measured).
+Render k of a fresh context has the same bytes in every process, so every shard is rendered
+by a fresh renderer, and a shard's bytes depend on the shard alone, whatever the number of
+workers.
+
+Memory: a context and the model it uploads take about 400 MB while open (the harbour's
+94 MB of textures as images with mipmaps, lavapipe's pipelines, the targets);
+:meth:`FilamentRenderer.close` frees them and hands the freed heap back
+(:func:`~simgen.render.backend.release_freed_memory`; without it the freed blocks stayed mapped
+and fragmented, and every shard added 20-40 MB more). What no API frees, measured on
+MuJoCo 4.0.1 with Mesa 22.3 lavapipe: about 12 MB a context (its first render: the pipelines
+lavapipe compiles), and about 7.5 MB per render call of the five lit RGB views at 48 x 64 (a
+call of the segmentation or depth views leaves nothing; with shadows off it leaves about
+2 MB), which stays after the context is destroyed. Only the process's exit frees it, so a
+process renders at most :func:`frames_per_process` frames, then a fresh one takes over.
 """
 
 from __future__ import annotations
@@ -39,7 +53,31 @@ from collections.abc import Iterator
 import numpy as np
 
 from simgen.conventions import SKY, pose_from_mujoco
-from simgen.render.backend import RenderError
+from simgen.render.backend import RenderError, release_freed_memory
+
+#: Frames a process renders with Filament before a fresh process replaces it (at a shard
+#: boundary, at least one shard): what the lit views leave (see Memory above) only the
+#: process's exit frees. A replacement costs the model build (about 6 s), ~10 % of 100
+#: frames at 240 x 320.
+FRAMES_PER_PROCESS = 100
+#: Environment variable that overrides :data:`FRAMES_PER_PROCESS` (a positive integer).
+FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
+
+
+def frames_per_process() -> int:
+    """Frames one process renders before it is replaced (:data:`FRAMES_PER_PROCESS`, or
+    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS``).
+
+    Raises:
+        RenderError: the variable is not a positive integer.
+    """
+    text = os.environ.get(FRAMES_PER_PROCESS_ENV)
+    if text is None:
+        return FRAMES_PER_PROCESS
+    if not text.strip().isdigit() or int(text) < 1:
+        raise RenderError(f"${FRAMES_PER_PROCESS_ENV}={text!r} is not a positive integer; "
+                          f"unset it or set a frame count such as {FRAMES_PER_PROCESS}")
+    return int(text)
 
 
 @contextlib.contextmanager
@@ -185,7 +223,10 @@ class FilamentRenderer:
         return rgb, depth.astype(np.float32), seg
 
     def close(self) -> None:
-        """Free every Filament object, the context last (safe twice or after a failed init)."""
+        """Free every Filament object, the context last, and hand the freed heap back to the
+        system (safe twice or after a failed init)."""
+        if self._ctx is None and not self._keep:
+            return
         for obj in reversed(self._keep):
             free = getattr(obj, "free", None)
             if free is not None:
@@ -194,6 +235,7 @@ class FilamentRenderer:
         for name in ("_renderables", "_lights", "_scene", "_resources"):
             setattr(self, name, None)
         self._ctx = None
+        release_freed_memory()
 
     def __enter__(self) -> FilamentRenderer:
         return self

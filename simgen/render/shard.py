@@ -22,7 +22,7 @@ from simgen.formations import (
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
-from simgen.render.backend import RENDERERS, RenderError
+from simgen.render.backend import RENDERERS, RenderError, release_freed_memory
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
 
@@ -139,9 +139,11 @@ class FrameSource:
     """A compiled model, its renderer and the trajectory: renders frames by global index.
 
     :meth:`start_shard` readies the model and renderer of a shard: the classic renderer is
-    made once per process; Filament gets a fresh renderer per shard (its RGB dither sequence
+    made once per process; Filament gets a fresh renderer per shard (its RGB noise sequence
     restarts with each, so a shard's bytes depend on the shard alone), and with
-    ``randomize`` the model is rebuilt with the shard's own sun and look.
+    ``randomize`` the model is rebuilt with the shard's own sun and look. What a model build
+    or a closed renderer freed is handed back to the system, so memory stays flat over the
+    shards, bar what Filament's lit views leave (:func:`simgen.render.filament.frames_per_process`).
     """
 
     def __init__(self, plan: RenderPlan) -> None:
@@ -176,6 +178,7 @@ class FrameSource:
             self.model, self.geom_class = build_model(plan, index)
             self.data = mujoco.MjData(self.model)
             self._bind_bodies()
+            release_freed_memory()  # the build's temporaries: textures, spec, meshes
         if self.renderer is None:
             if plan.renderer == "filament":
                 from simgen.render.filament import FilamentRenderer
