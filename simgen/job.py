@@ -324,7 +324,8 @@ class DatasetJob:
         while not parent.exists():
             parent = parent.parent
         if not parent.is_dir():
-            raise UsageError(f"cannot write {out}: {parent} is not a directory; choose another --out")
+            raise UsageError(f"cannot write {out}: {parent} is not a directory; "
+                             "choose another --out")
         if not os.access(parent, os.W_OK | os.X_OK):  # the OS's refusal, not the user's input
             read_only = os.statvfs(parent).f_flag & os.ST_RDONLY
             reason = "read-only file system" if read_only else "permission denied"
