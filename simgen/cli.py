@@ -36,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
              "summarise a dataset or shard and validate it against the schema"),
     "export": ("simgen.export", "add_arguments", "main",
                "export a dataset's instance labels: simgen export coco DIR --out FILE.json"),
+    "view": ("simgen.view", "add_arguments", "main",
+             "a Rerun recording (.rrd) of a dataset: poses, frustums, depth in 3-D, seg, boxes"),
     "train": ("train.cli", "add_train_arguments", "train_main",
               "train a GNN (baseline, baseline-mp, mp, mp-pose, mp-att) on datasets"),
     "evaluate": ("train.cli", "add_evaluate_arguments", "evaluate_main",
