@@ -35,7 +35,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "info": ("simgen.info", "add_arguments", "main",
              "summarise a dataset or shard and validate it against the schema"),
     "export": ("simgen.export", "add_arguments", "main",
-               "export a dataset's instance labels: simgen export coco DIR --out FILE.json"),
+               "export a dataset: coco (instance labels, COCO JSON), hf (a Hugging Face dataset)"),
     "view": ("simgen.view", "add_arguments", "main",
              "a Rerun recording (.rrd) of a dataset: poses, frustums, depth in 3-D, seg, boxes"),
     "train": ("train.cli", "add_train_arguments", "train_main",

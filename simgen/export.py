@@ -47,6 +47,7 @@ from pycocotools import mask as mask_utils
 from simgen import __version__
 from simgen.errors import DatasetError, DiskFullError, UsageError
 from simgen.files import atomic_path, free_bytes, megabytes, refuse_existing, write_text_atomic
+from simgen.output import add_output_flags, report
 from simgen.schema import INSTANCE_DATASETS
 from simgen.shards import read_attrs
 from simgen.verify import check_dataset, reading
@@ -431,13 +432,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     coco.add_argument("--verify", action="store_true",
                       help="check every shard's sha256 against dataset.json first")
     coco.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_output_flags(coco)
+    from simgen import export_hf
+
+    export_hf.add_parser(formats, parser.formatter_class)
 
 
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen export``; returns the exit status."""
+    if args.format == "hf":
+        from simgen import export_hf
+
+        return export_hf.main(args)
     coco = export_coco(args.dir, args.out, images_dir=args.images, force=args.force,
                        verify=args.verify, progress=not args.no_progress)
     where = f", PNGs in {args.images}" if args.images else ""
-    print(f"wrote {args.out}: {len(coco['images'])} images, {len(coco['annotations'])} "
-          f"annotations of {len(coco['categories'])} categories{where}")
+    report(args, f"wrote {args.out}: {len(coco['images'])} images, {len(coco['annotations'])} "
+           f"annotations of {len(coco['categories'])} categories{where}",
+           {"out": str(args.out), "images": len(coco["images"]),
+            "annotations": len(coco["annotations"]), "categories": len(coco["categories"]),
+            "images_dir": args.images})
     return 0

@@ -101,3 +101,33 @@ def iter_frames(plan: list[ShardFrames]) -> Iterator[tuple[Path, int, int]]:
     for part in plan:
         for f in part.local:
             yield part.shard, f, part.first + f
+
+
+def split_shards(num_shards: int, val_fraction: float,
+                 test_fraction: float) -> dict[str, list[int]]:
+    """The trainer's split of shard indices into train / val / test (the rule of
+    ``train.data.split_shards``, which a test keeps equal to this one; simgen cannot import
+    the trainer).
+
+    The test shards are the last ``S * test_fraction`` (rounded half up), validation the
+    ``max(1, S * val_fraction)`` before them (when ``val_fraction > 0``); training gets the
+    rest, at least one.
+
+    Raises:
+        UsageError: with fewer shards than the split needs.
+    """
+    def half_up(x: float) -> int:  # not round(): banker's rounding makes round(2.5) == 2
+        return int(x + 0.5)
+
+    n_test = half_up(num_shards * test_fraction)
+    n_val = max(1, half_up(num_shards * val_fraction)) if val_fraction > 0 else 0
+    if num_shards - n_test - n_val < 1:
+        n_test = max(0, num_shards - n_val - 1)
+    if num_shards - n_val < 1:
+        raise UsageError(f"{num_shards} shard(s) cannot be split into train and validation: "
+                         "pass --split NAME (e.g. --split train) to put every frame in one "
+                         "split, or render more shards")
+    train = list(range(num_shards - n_test - n_val))
+    val = list(range(len(train), len(train) + n_val))
+    test = list(range(len(train) + n_val, num_shards))
+    return {"train": train, "val": val, "test": test, "all": list(range(num_shards))}

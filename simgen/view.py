@@ -32,7 +32,6 @@ import os
 import shutil
 import subprocess
 from collections.abc import Mapping
-from contextlib import ExitStack
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -215,8 +214,8 @@ class _Logger:
             k = int(code[c])
             name = names[k] if 0 <= k < len(names) else f"corruption {k}"
             if self.last_corruption.get(c) != name:
-                self.rec.log(f"{status_path(c)}/corruption",
-                             rr.TextLog(f"cam {c}: {name}" + (f" s{int(severity[c])}" if k else "")))
+                level = f" s{int(severity[c])}" if k else ""
+                self.rec.log(f"{status_path(c)}/corruption", rr.TextLog(f"cam {c}: {name}{level}"))
                 self.last_corruption[c] = name
 
 
