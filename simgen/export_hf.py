@@ -265,7 +265,7 @@ def _versions(attrs: Mapping[str, Any], meta: Mapping[str, Any] | None) -> dict[
 
 
 def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapping[str, Any],
-         feats, splits: Mapping[str, int], frames_as: str) -> str:
+         feats, splits: Mapping[str, tuple[int, int]], frames_as: str) -> str:
     """The dataset card (``README.md``) of ``directory`` exported to ``out``: YAML header
     (configs, features, splits), then the text."""
     import yaml
@@ -274,7 +274,8 @@ def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapp
         "configs": [{"config_name": "default", "data_files": [
             {"split": name, "path": f"data/{name}-*.parquet"} for name in splits]}],
         "dataset_info": {"features": feats._to_yaml_list(),
-                         "splits": [{"name": k, "num_examples": v} for k, v in splits.items()]},
+                         "splits": [{"name": k, "num_bytes": v[1], "num_examples": v[0]}
+                                    for k, v in splits.items()]},
         "tags": ["simgen", "multi-robot", "collaborative-perception", "depth-estimation",
                  "semantic-segmentation", "synthetic"],
     }
@@ -302,10 +303,12 @@ def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapp
              f"- render: `{render_cmd}`"]
     if "corruption" in meta:
         lines.append(f"- corrupt: `{remake_command(directory, meta)}`")
+    elif "noisy_cameras" in meta:
+        lines.append("- corrupt: (a corrupted dataset whose settings were not recorded)")
     lines += [f"- {k}: {v}" for k, v in _versions(attrs, meta).items()]
     lines += [f"- rows: {'one per frame' if frames_as == 'rows' else 'one per frame and camera'}"
               f" (`simgen export hf --frames-as {frames_as}`); splits: "
-              + ", ".join(f"{k} {v}" for k, v in splits.items()), "",
+              + ", ".join(f"{k} {v[0]}" for k, v in splits.items()), "",
               "## Classes", "", "| index | class |", "|---|---|"]
     lines += [f"| {k} | {name} |" for k, name in enumerate(attrs.get("class_names", CLASS_NAMES))]
     lines += ["", "## Features", "", "| column | type |", "|---|---|"]
@@ -379,19 +382,20 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     if tmp.exists():
         shutil.rmtree(tmp)  # what an interrupted export left
     (tmp / "data").mkdir(parents=True)
-    counts: dict[str, int] = {}
+    counts: dict[str, list[int]] = {}  # split -> [rows, bytes of Arrow data]
     files = []
     total = sum(len(p.local) for p in plan)
     try:
         with tqdm(total=total, unit="frame", desc=f"export {directory}", disable=not progress,
                   dynamic_ncols=True) as bar:
             for name, parts in splits.items():
-                counts[name] = 0
+                counts[name] = [0, 0]
                 for k, part in enumerate(parts):
                     file = f"data/{name}-{k:05d}-of-{len(parts):05d}.parquet"
-                    _write_part(ParquetWriter, feats, tmp / file, part, content, frames_as,
-                                per_frame, bar.update)
-                    counts[name] += len(part.local) * per_frame
+                    rows, size = _write_part(ParquetWriter, feats, tmp / file, part, content,
+                                             frames_as, per_frame, bar.update)
+                    counts[name][0] += rows
+                    counts[name][1] += size
                     files.append(file)
         write_text_atomic(tmp / "README.md", card(directory, out, meta, attrs, feats, counts,
                                                   frames_as))
@@ -401,13 +405,18 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return {"out": str(out), "rows": sum(counts.values()), "frames": total, "splits": counts,
+    rows = {name: n for name, (n, _) in counts.items()}
+    return {"out": str(out), "rows": sum(rows.values()), "frames": total, "splits": rows,
             "files": files, "frames_as": frames_as}
 
 
 def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Mapping[str, bool],
-                frames_as: str, per_frame: int, tick) -> None:
-    """One Parquet file: the planned frames of one shard, a frame read at a time."""
+                frames_as: str, per_frame: int, tick) -> tuple[int, int]:
+    """One Parquet file: the planned frames of one shard, a frame read at a time.
+
+    Returns:
+        (rows, bytes of Arrow data) written.
+    """
     writer = writer_class(features=feats, path=str(file),
                           writer_batch_size=ROWS_PER_GROUP * per_frame)
     try:
@@ -422,7 +431,8 @@ def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Map
                         writer.write(feats.encode_example(ex))
                 tick(1)
     finally:
-        writer.finalize()
+        done = writer.finalize()
+    return int(done[0]), int(done[1])
 
 
 def _box_extra(f: h5py.File) -> dict[str, np.ndarray]:

@@ -66,6 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keep the shards an interrupted run of the same settings finished")
     parser.add_argument("--list", action="store_true",
                         help="list the corruptions and exit")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (default: a bar on a terminal)")
 
 
 def list_text() -> str:
@@ -125,7 +127,7 @@ def main(args: argparse.Namespace) -> int:
         source = Path(args.dir)
     obj = corrupt_dataset(source, args.out, settings, workers=args.workers, force=args.force,
                           resume=args.resume,
-                          progress=None)
+                          progress=False if args.no_progress else None)
     out = default_output(source, settings) if args.out is None else Path(args.out)
     n = obj["noisy_cameras"]
     what = (f"cameras 0..{n - 1} perturbed in every frame" if settings.mode == "first-n" and n
