@@ -5,6 +5,10 @@ Each command lives in the module that does its work; that module provides
 Only the module of the command being run is imported, so ``simgen render`` never loads torch
 and ``simgen --help`` loads nothing heavy.
 
+Shared flags: every command takes ``--quiet``; those with a progress bar ``--no-progress``;
+those whose result is data ``--json`` (see :data:`PROGRESS_COMMANDS`, :data:`JSON_COMMANDS`).
+A bare ``simgen`` prints the usage and the commands on stderr and exits 2.
+
 Errors: :class:`simgen.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
 flags). Ctrl-C exits with 130 after the command has removed its partial files.
@@ -13,9 +17,11 @@ flags). Ctrl-C exits with 130 after the command has removed its partial files.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from simgen import __version__
 from simgen.errors import ResourceError, UsageError
@@ -52,6 +58,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 #: Commands that render: the OpenGL backend is chosen before their modules import mujoco.
 GL_COMMANDS = {"render", "demo", "experiment"}
 
+#: The flags every command shares (tests/test_cli_conventions.py checks each parser):
+#: commands that show a progress bar take ``--no-progress``;
+PROGRESS_COMMANDS = {"render", "corrupt", "export", "view", "train", "evaluate", "demo",
+                     "experiment"}
+#: commands whose result is data take ``--json`` (one JSON object on stdout; ``evaluate``
+#: prints its metrics as JSON always, and its ``--json FILE`` also writes them to a file);
+JSON_COMMANDS = {"overlap", "info", "export", "view", "evaluate"}
+#: and every command takes ``--quiet`` (nothing on stdout; errors still go to stderr), added
+#: here to the commands that do not define it (a command of subcommands, ``export``, defines
+#: it on each subcommand).
+QUIET_HELP = "print nothing but errors (which go to stderr); no progress bar"
+
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows a flag's default unless it is None or the help text already states it."""
@@ -85,14 +103,47 @@ def _no_torch(command: str) -> int:
     return 2
 
 
+def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
+    """The parser of command ``name`` (with the shared flags) and its module."""
+    module_name, add_name, _, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(
+        prog=f"simgen {name}", description=help_text,
+        formatter_class=_HelpFormatter,
+    )
+    getattr(module, add_name)(parser)
+    if "--quiet" not in parser._option_string_actions and parser._subparsers is None:
+        parser.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    return parser, module
+
+
+@contextlib.contextmanager
+def _quiet(args: argparse.Namespace) -> Iterator[None]:
+    """With ``--quiet``: stdout to /dev/null and the progress bar off for the block."""
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    if hasattr(args, "no_progress"):
+        args.no_progress = True
+    if isinstance(getattr(args, "progress", None), bool):
+        args.progress = False
+    with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0].startswith("-") or argv[0] not in COMMANDS:
+    if not argv:
+        parser = _top_parser()
+        parser.print_usage(sys.stderr)
+        print(f"{parser.epilog}\nsimgen: error: a command is required", file=sys.stderr)
+        return 2
+    if argv[0].startswith("-") or argv[0] not in COMMANDS:
         _top_parser().parse_args(argv[:1] or ["--help"])
         return 2
     name, rest = argv[0], argv[1:]
-    module_name, add_name, main_name, help_text = COMMANDS[name]
+    main_name = COMMANDS[name][2]
     try:
         if name in GL_COMMANDS:
             from simgen.render.backend import RenderError, select_gl_backend
@@ -102,19 +153,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             except RenderError as e:
                 print(f"simgen {name}: error: {e}", file=sys.stderr)
                 return 1
-        module = importlib.import_module(module_name)
+        parser, module = command_parser(name)
     except ModuleNotFoundError as e:
         if e.name == "torch":
             return _no_torch(name)
         raise
-    parser = argparse.ArgumentParser(
-        prog=f"simgen {name}", description=help_text,
-        formatter_class=_HelpFormatter,
-    )
-    getattr(module, add_name)(parser)
     args = parser.parse_args(rest)
     try:
-        return int(getattr(module, main_name)(args) or 0)
+        with _quiet(args):
+            return int(getattr(module, main_name)(args) or 0)
     except ModuleNotFoundError as e:
         if e.name != "torch":
             raise

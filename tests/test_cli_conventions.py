@@ -1,0 +1,79 @@
+"""The flags every command shares (--quiet, --no-progress, --json) and a bare ``simgen``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from simgen import cli
+
+
+def parsers(name: str) -> list[tuple[str, argparse.ArgumentParser]]:
+    """The parser of a command, or of each of its subcommands (``export coco``, ...)."""
+    try:
+        parser, _ = cli.command_parser(name)
+    except ModuleNotFoundError as e:
+        if e.name == "torch":
+            pytest.skip("the trainer is not installed")
+        raise
+    if parser._subparsers is None:
+        return [(name, parser)]
+    (choices,) = [a.choices for a in parser._subparsers._group_actions]
+    return [(f"{name} {sub}", p) for sub, p in choices.items()]
+
+
+def flags(parser: argparse.ArgumentParser) -> set[str]:
+    return set(parser._option_string_actions)
+
+
+@pytest.mark.parametrize("name", list(cli.COMMANDS))
+def test_every_command_has_the_shared_flags(name):
+    for label, parser in parsers(name):
+        have = flags(parser)
+        assert "--quiet" in have, f"simgen {label} lacks --quiet"
+        if name in cli.PROGRESS_COMMANDS:
+            assert "--no-progress" in have, f"simgen {label} shows a bar but lacks --no-progress"
+        if name in cli.JSON_COMMANDS:
+            assert "--json" in have, f"simgen {label} lacks --json"
+
+
+def test_the_flag_tables_name_real_commands():
+    assert cli.PROGRESS_COMMANDS <= set(cli.COMMANDS)
+    assert cli.JSON_COMMANDS <= set(cli.COMMANDS)
+
+
+def test_bare_simgen_is_a_usage_error(capsys):
+    assert cli.main([]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "usage: simgen" in captured.err and "a command is required" in captured.err
+    for name in cli.COMMANDS:
+        assert f"  {name} " in captured.err
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--help"])
+    assert e.value.code == 0
+
+
+def test_quiet_prints_nothing_and_json_prints_one_object(synthetic_dataset, tmp_path, capsys):
+    data = synthetic_dataset("clean", frames=4, frames_per_shard=2)
+    commands = [  # each runs twice: --force where the second run replaces the first's output
+        ["info", str(data)],
+        ["overlap", str(data)],
+        ["preview", str(data), "--out", str(tmp_path / "p.png")],
+        ["view", str(data), "--out", str(tmp_path / "v.rrd"), "--no-progress", "--force"],
+        ["export", "hf", str(data), "--out", str(tmp_path / "hf"), "--split", "train",
+         "--no-progress", "--force"],
+    ]
+    for argv in commands:
+        if argv[0] == "view":
+            pytest.importorskip("rerun")
+        if argv[0] == "export":
+            pytest.importorskip("datasets")
+        assert cli.main([*argv, "--quiet"]) == 0, argv
+        captured = capsys.readouterr()
+        assert captured.out == "", argv
+        if argv[0] in cli.JSON_COMMANDS:
+            assert cli.main([*argv, "--json"]) == 0, argv
+            json.loads(capsys.readouterr().out)  # one JSON object, nothing else
