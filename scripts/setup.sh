@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Install simgen with the trainer and test tools into ./.venv (created if missing).
+# Install simgen with the trainer, the test tools, the viewer (rerun-sdk) and the Hugging Face
+# export (datasets) into ./.venv (created if missing).
 # torch is pinned first to the CPU build 2.13.0: a bare `torch` requirement with no torch
 # installed would pull a multi-GB CUDA build. The project then asks for torch>=2.1,<3,
 # which 2.13.0 satisfies, so nothing more is fetched.
@@ -21,7 +22,7 @@ PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${PIP[@]}" install -c constraints.txt "torch==2.13.0"
 # constraints.txt pins what the data depends on (mujoco above all), so a fresh install renders
 # the look the tests and the committed figures were measured with.
-"${PIP[@]}" install -c constraints.txt -e ".[train,test]"
+"${PIP[@]}" install -c constraints.txt -e ".[train,test,view,hf]"
 # imagecorruptions declares the GUI build opencv-python, which clashes with the headless cv2
 # simgen depends on; its real needs (numpy, Pillow, scipy, scikit-image, cv2) are ours.
 "${PIP[@]}" install -c constraints.txt --no-deps "imagecorruptions==1.1.2"
