@@ -49,6 +49,8 @@ from simgen.verify import check_dataset, reading
 
 #: The application id the viewer groups recordings under.
 APPLICATION_ID = "simgen"
+#: Length of the drawn frustums, metres: visible at the harbour's scale (drones fly ~35 m up).
+FRUSTUM_M = 8.0
 #: What to install when rerun-sdk is missing.
 INSTALL_HINT = "pip install 'simgen[view]' (rerun-sdk)"
 
@@ -122,7 +124,8 @@ def _objects(shards: list[Path]) -> tuple[np.ndarray, list[str]]:
 
 
 def blueprint(cameras: list[int], instances: bool, compare: bool) -> Any:
-    """The default layout: the 3-D world beside each camera's RGB (with boxes) and seg."""
+    """The default layout: the 3-D world beside a row per image kind (RGB, seg, instances
+    with their 2-D boxes, ``--compare``'s RGB), a view per camera."""
     import rerun.blueprint as rrb
 
     def row(what: str, extra: tuple[str, ...] = ()) -> Any:
@@ -131,9 +134,9 @@ def blueprint(cameras: list[int], instances: bool, compare: bool) -> Any:
                               contents=[f"$origin/{what}", *(f"$origin/{e}" for e in extra)])
             for c in cameras])
 
-    rows = [row("rgb", ("boxes",) if instances else ()), row("seg")]
+    rows = [row("rgb"), row("seg")]
     if instances:
-        rows.append(row("instance"))
+        rows.append(row("instance", ("boxes",)))
     if compare:
         rows.append(row("compare"))
     return rrb.Blueprint(
@@ -162,7 +165,8 @@ class _Logger:
         K = f["K"][()]  # (N, 3, 3) float64
         for c in self.cameras:
             rec.log(image_path(c), rr.Pinhole(image_from_camera=K[c], width=width, height=height,
-                                              camera_xyz=rr.ViewCoordinates.RDF), static=True)
+                                              camera_xyz=rr.ViewCoordinates.RDF,
+                                              image_plane_distance=FRUSTUM_M), static=True)
             if len(objects[0]):
                 rec.log(f"{image_path(c)}/instance", instance_context(rr, *objects), static=True)
 
