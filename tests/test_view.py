@@ -165,3 +165,20 @@ def test_force_replaces_and_default_out(synthetic_dataset, tmp_path, monkeypatch
     assert cli.main(["view", str(clean), "--no-progress", "--force"]) == 0
     assert "world/cam4/image/rgb" in read_rrd(tmp_path / "clean.rrd")
     assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_spawn_without_a_display_says_how_to_open_it(synthetic_dataset, tmp_path, capsys,
+                                                     monkeypatch):
+    clean = synthetic_dataset("clean", frames=2, frames_per_shard=2)
+    out = tmp_path / "v.rrd"
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("simgen.view.viewer", lambda: "/usr/bin/true")
+    assert cli.main(["view", str(clean), "--out", str(out), "--spawn", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no display" in err and f"rerun {out}" in err and len(err.splitlines()) == 1
+    assert "world/cam0/image/rgb" in read_rrd(out)  # the recording is written all the same
+    monkeypatch.setattr("simgen.view.viewer", lambda: None)
+    assert cli.main(["view", str(clean), "--out", str(tmp_path / "w.rrd"), "--spawn"]) == 2
+    assert "pip install 'simgen[view]'" in capsys.readouterr().err
+    assert not (tmp_path / "w.rrd").exists()
