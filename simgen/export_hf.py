@@ -52,7 +52,7 @@ import numpy as np
 
 from simgen import __version__
 from simgen.conventions import CLASS_NAMES
-from simgen.errors import UsageError
+from simgen.errors import DatasetError, UsageError
 from simgen.files import partial_path, refuse_existing, write_text_atomic
 from simgen.output import add_output_flags, report
 from simgen.selection import ShardFrames, parse_frames, plan_frames, split_shards
@@ -372,6 +372,12 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     with h5py.File(shards[0], "r") as f:
         attrs = read_attrs(f)
         content = _content(f)
+    for part in plan[1:]:  # one schema for every Parquet file
+        with h5py.File(part.shard, "r") as f:
+            if _content(f) != content:
+                raise DatasetError(f"{part.shard}: holds {_content(f)} but {shards[0].name} "
+                                   f"{content}: a shard of another dataset; remake it with: "
+                                   f"{remake_command(directory, meta)}")
     index = {s: k for k, s in enumerate(shards)}
     splits = _splits(plan, index, len(shards), split, val_fraction, test_fraction)
     class_names = list(attrs.get("class_names", CLASS_NAMES))

@@ -51,6 +51,8 @@ from simgen.verify import check_dataset, reading
 APPLICATION_ID = "simgen"
 #: Length of the drawn frustums, metres: visible at the harbour's scale (drones fly ~35 m up).
 FRUSTUM_M = 8.0
+#: Where the 3-D view's eye opens, from the ground point under the formation (metres).
+EYE_OFFSET_M = np.array([-110.0, -110.0, 100.0])
 #: What to install when rerun-sdk is missing.
 INSTALL_HINT = "pip install 'simgen[view]' (rerun-sdk)"
 
@@ -123,7 +125,21 @@ def _objects(shards: list[Path]) -> tuple[np.ndarray, list[str]]:
     return ids, [table[int(i)] for i in ids]
 
 
-def blueprint(cameras: list[int], instances: bool, compare: bool) -> Any:
+def eye(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look target) of the 3-D view's opening eye, in metres: the ground point
+    under the formation, seen obliquely from :data:`EYE_OFFSET_M` away, so the drones, their
+    frustums and what they see are all in view.
+
+    Args:
+        pose: (N, 4, 4) camera-to-world poses of one frame.
+    """
+    centre = pose[:, :3, 3].mean(axis=0)  # (3,) the formation's centre
+    target = np.array([centre[0], centre[1], 0.0])
+    return target + EYE_OFFSET_M, target
+
+
+def blueprint(cameras: list[int], instances: bool, compare: bool,
+              eye_at: tuple[np.ndarray, np.ndarray] | None = None) -> Any:
     """The default layout: the 3-D world beside a row per image kind (RGB, seg, instances
     with their 2-D boxes, ``--compare``'s RGB), a view per camera."""
     import rerun.blueprint as rrb
@@ -139,9 +155,11 @@ def blueprint(cameras: list[int], instances: bool, compare: bool) -> Any:
         rows.append(row("instance", ("boxes",)))
     if compare:
         rows.append(row("compare"))
+    controls = None if eye_at is None else rrb.EyeControls3D(
+        position=eye_at[0], look_target=eye_at[1], eye_up=(0.0, 0.0, 1.0))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="world (z up)"),
+            rrb.Spatial3DView(origin="world", name="world (z up)", eye_controls=controls),
             rrb.Vertical(*rows),
             column_shares=[2, 3],
         ),
@@ -295,7 +313,9 @@ def record(path: str | os.PathLike, out: str | os.PathLike, frames: slice = slic
     objects = _objects(shards)
     class_names = list(attrs.get("class_names", CLASS_NAMES))
     instances = bool(len(objects[0]))
-    bp = blueprint(chosen, instances, compare is not None)
+    with h5py.File(plan[0].shard, "r") as f:
+        first_pose = f["pose"][plan[0].local[0]][chosen]  # (n, 4, 4)
+    bp = blueprint(chosen, instances, compare is not None, eye(first_pose))
     with atomic_path(out, suffix=".rrd") as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"simgen-view-{Path(path).name}")
         rec.save(tmp, default_blueprint=bp)
