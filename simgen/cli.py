@@ -5,6 +5,10 @@ Each command lives in the module that does its work; that module provides
 Only the module of the command being run is imported, so ``simgen render`` never loads torch
 and ``simgen --help`` loads nothing heavy.
 
+Shared flags: every command takes ``--quiet``; those with a progress bar ``--no-progress``;
+those whose result is data ``--json`` (see :data:`PROGRESS_COMMANDS`, :data:`JSON_COMMANDS`).
+A bare ``simgen`` prints the usage and the commands on stderr and exits 2.
+
 Errors: :class:`simgen.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
 flags); a :class:`simgen.errors.ResourceError` (no GL backend, a full disk, a dead worker,
@@ -15,9 +19,11 @@ another process writing the output) the same way with exit status 1. Ctrl-C exit
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
 from simgen import __version__
@@ -39,7 +45,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "info": ("simgen.info", "add_arguments", "main",
              "summarise a dataset or shard and validate it against the schema"),
     "export": ("simgen.export", "add_arguments", "main",
-               "export a dataset's instance labels: simgen export coco DIR --out FILE.json"),
+               "export a dataset: coco (instance labels, COCO JSON), hf (a Hugging Face dataset)"),
+    "view": ("simgen.view", "add_arguments", "main",
+             "a Rerun recording (.rrd) of a dataset: poses, frustums, depth in 3-D, seg, boxes"),
     "train": ("train.cli", "add_train_arguments", "train_main",
               "train a GNN (baseline, baseline-mp, mp, mp-pose, mp-att) on datasets"),
     "evaluate": ("train.cli", "add_evaluate_arguments", "evaluate_main",
@@ -54,6 +62,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 #: Commands that render: the OpenGL backend is chosen before they import mujoco (their
 #: modules import it lazily).
 GL_COMMANDS = {"render", "demo", "experiment"}
+
+#: The flags every command shares (tests/test_cli_conventions.py checks each parser):
+#: commands that show a progress bar take ``--no-progress``;
+PROGRESS_COMMANDS = {"render", "corrupt", "export", "view", "train", "evaluate", "demo",
+                     "experiment"}
+#: commands whose result is data take ``--json`` (one JSON object on stdout; ``evaluate``
+#: prints its metrics as JSON always, and its ``--json FILE`` also writes them to a file);
+JSON_COMMANDS = {"overlap", "info", "export", "view", "evaluate"}
+#: and every command takes ``--quiet`` (nothing on stdout; errors still go to stderr), added
+#: here to the commands that do not define it (a command of subcommands, ``export``, defines
+#: it on each subcommand).
+QUIET_HELP = "print nothing but errors (which go to stderr); no progress bar"
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -95,6 +115,34 @@ def _no_torch(command: str) -> int:
     return 2
 
 
+def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
+    """The parser of command ``name`` (with the shared flags) and its module."""
+    module_name, add_name, _, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    parser = _Parser(
+        prog=f"simgen {name}", description=help_text,
+        formatter_class=_HelpFormatter,
+    )
+    getattr(module, add_name)(parser)
+    if "--quiet" not in parser._option_string_actions and parser._subparsers is None:
+        parser.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+    return parser, module
+
+
+@contextlib.contextmanager
+def _quiet(args: argparse.Namespace) -> Iterator[None]:
+    """With ``--quiet``: stdout to /dev/null and the progress bar off for the block."""
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    if hasattr(args, "no_progress"):
+        args.no_progress = True
+    if isinstance(getattr(args, "progress", None), bool):
+        args.progress = False
+    with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -103,28 +151,24 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if argv[0].startswith("-") or argv[0] not in COMMANDS:
-        _top_parser().parse_args(argv[:1])
+        _top_parser().parse_args(argv[:1] or ["--help"])
         return 2
     name, rest = argv[0], argv[1:]
-    module_name, add_name, main_name, help_text = COMMANDS[name]
+    main_name = COMMANDS[name][2]
     try:
-        module = importlib.import_module(module_name)  # none of them imports mujoco yet
+        parser, module = command_parser(name)  # none of them imports mujoco yet
     except ModuleNotFoundError as e:
         if e.name == "torch":
             return _no_torch(name)
         raise
-    parser = _Parser(
-        prog=f"simgen {name}", description=help_text,
-        formatter_class=_HelpFormatter,
-    )
-    getattr(module, add_name)(parser)
     args = parser.parse_args(rest)
     try:
         if name in GL_COMMANDS:  # the one place a command's OpenGL backend is chosen
             from simgen.render.backend import select_gl_backend
 
             select_gl_backend()
-        return int(getattr(module, main_name)(args) or 0)
+        with _quiet(args):
+            return int(getattr(module, main_name)(args) or 0)
     except ModuleNotFoundError as e:
         if e.name != "torch":
             raise
