@@ -53,7 +53,9 @@ def test_every_setting_has_one_flag_and_round_trips():
             "--max-depth", "80", "--resize", "64", "80", "--val-fraction", "0.1",
             "--test-fraction", "0.3", "--steps-per-epoch", "5", "--no-progress",
             "--precision", "bf16", "--memory-format", "contiguous", "--schedule", "cosine",
-            "--warmup-steps", "4", "--select", "val_miou", "--sync-bn", "--verify"]
+            "--warmup-steps", "4", "--select", "val_miou", "--sync-bn", "--verify",
+            "--decoder", "paper", "--class-weights", "sqrt-inv",
+            "--init", "other.pt"]
     config = config_from_args(parse(*argv))
     assert config == TrainConfig(
         data=("a", "b"), model="mp-att", task="seg", out="o", epochs=3, batch_size=2, lr=0.01,
@@ -63,12 +65,31 @@ def test_every_setting_has_one_flag_and_round_trips():
         smooth_weight=0.0, max_depth=80.0, resize=(64, 80), val_fraction=0.1,
         test_fraction=0.3, steps_per_epoch=5, progress=False, precision="bf16",
         memory_format="contiguous", schedule="cosine", warmup_steps=4, select="val_miou",
-        sync_bn=True, verify=True,
+        sync_bn=True, verify=True, decoder="paper", class_weights="sqrt-inv", init="other.pt",
     )
     # every field but those the data fills in was set from a flag above
     unset = {f.name for f in dataclasses.fields(TrainConfig)
              if getattr(config, f.name) == f.default}
-    assert unset == {"image_size", "num_classes", "num_cameras"}
+    # --seg-head separate needs --task both, the default: set on its own below
+    assert unset == {"image_size", "num_classes", "num_cameras", "seg_head"}
+    assert config_from_args(parse("--data", "d", "--seg-head", "separate")).seg_head == "separate"
+
+
+def test_a_config_saved_before_the_decoder_flag_reads_as_the_papers():
+    saved = TrainConfig(data=("d",)).to_dict()
+    for name in ("decoder", "seg_head", "class_weights", "init"):
+        del saved[name]
+    old = TrainConfig.from_dict(saved)
+    assert (old.decoder, old.seg_head, old.class_weights) == ("paper", "shared", "none")
+    assert TrainConfig.from_dict(TrainConfig(data=("d",), decoder="skip").to_dict()).decoder \
+        == "skip"
+
+
+def test_levers_that_need_a_segmentation_head_are_refused_without_one():
+    with pytest.raises(ConfigError, match="seg_head needs two heads"):
+        TrainConfig(data=("d",), task="seg", seg_head="separate")
+    with pytest.raises(ConfigError, match="class_weights needs a segmentation head"):
+        TrainConfig(data=("d",), task="depth", class_weights="sqrt-inv")
 
 
 def test_data_is_required_and_out_defaults_to_none(capsys):

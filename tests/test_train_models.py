@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from train.config import MODELS, TASKS, TrainConfig
+from train.config import DECODERS, MODELS, TASKS, TrainConfig
 from train.data import relative_poses
 from train.models import CollaborativeNet, bandwidth
 from train.models.encoder import MobileNetV2Encoder, feature_size
@@ -208,10 +208,11 @@ def tiny(model: str, task: str = "both", n: int = 3, size=(32, 32), **kw) -> Col
     return CollaborativeNet(model, tasks, n, 11, size, **args).eval()
 
 
+@pytest.mark.parametrize("decoder", DECODERS)
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("model", MODELS)
-def test_output_shapes_every_model_and_task(model, task):
-    net = tiny(model, task, size=(40, 48))
+def test_output_shapes_every_model_and_task(model, task, decoder):
+    net = tiny(model, task, size=(40, 48), decoder=decoder)
     image, p_ij, adj, _ = inputs(2, 3, size=(40, 48))
     with torch.no_grad():
         out = net(image, p_ij, adj)
@@ -223,9 +224,10 @@ def test_output_shapes_every_model_and_task(model, task):
         assert out["seg"].shape == (2, 3, 11, 40, 48)
 
 
+@pytest.mark.parametrize("decoder", DECODERS)
 @pytest.mark.parametrize("model", ["mp", "mp-pose", "mp-att"])
-def test_permutation_equivariance(model):
-    net = tiny(model, levels=2)
+def test_permutation_equivariance(model, decoder):
+    net = tiny(model, levels=2, decoder=decoder)
     image, _, adj, poses = inputs(1, 4)
     perm = [2, 0, 3, 1]
     p_ij = torch.from_numpy(relative_poses(poses[0])).float()[None]
@@ -247,8 +249,9 @@ def test_baseline_mp_is_not_permutation_equivariant():
     assert not torch.allclose(out_perm, out[:, perm], atol=1e-5)
 
 
-def test_baseline_robots_are_independent():
-    net = tiny("baseline")
+@pytest.mark.parametrize("decoder", DECODERS)
+def test_baseline_robots_are_independent(decoder):
+    net = tiny("baseline", decoder=decoder)
     image, p_ij, adj, _ = inputs(1, 3)
     other = image.clone()
     other[:, 1:] = torch.randn_like(other[:, 1:])
@@ -256,6 +259,79 @@ def test_baseline_robots_are_independent():
         a = net(image, p_ij, adj)["depth"][:, 0]
         b = net(other, p_ij, adj)["depth"][:, 0]
     torch.testing.assert_close(a, b)
+
+
+def impulse_footprint(net: CollaborativeNet, stride: int, cell: tuple[int, int],
+                      size=(64, 64)) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where robot 0's outputs change when the feature its decoder receives at ``stride``
+    (32: the node feature ``[h0 || hL]``; 16/8/4: the encoder's skips) changes at one cell.
+
+    Returns:
+        (H, W) bool of robot 0's changed pixels, and the largest change of the other robots.
+    """
+    image, p_ij, adj, _ = inputs(1, 3, size=size)
+    r, c = cell
+
+    def poke(module, args):
+        x, out_size, skips = args
+        if stride == 32:
+            x = x.clone()
+            x[0, :, r, c] += 5.0  # robot 0 of frame 0 (rows of x are B * N robot images)
+            return x, out_size, skips
+        e = skips[stride].clone()
+        e[0, :, r, c] += 5.0
+        return x, out_size, {**skips, stride: e}
+
+    with torch.no_grad():
+        base = net(image, p_ij, adj)
+        hook = net.decoder.register_forward_pre_hook(poke)
+        poked = net(image, p_ij, adj)
+        hook.remove()
+    change = (poked["seg"] - base["seg"]).abs().sum(2) + (poked["depth"] - base["depth"]).abs()
+    return change[0, 0] > 0, change[0, 1:].abs().max()
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize(("stride", "cell"), [(8, (3, 4)), (4, (7, 9))])
+def test_skip_decoder_output_stride_is_at_most_8(model, stride, cell):
+    # One cell of the stride-s feature changes the output only around that cell's s x s
+    # pixels: the output resolves detail at stride s, not at the node feature's 32.
+    net = tiny(model, size=(64, 64), decoder="skip")
+    changed, others = impulse_footprint(net, stride, cell)
+    rows, cols = torch.nonzero(changed, as_tuple=True)
+    r, c = cell
+    assert changed[r * stride:(r + 1) * stride, c * stride:(c + 1) * stride].any()
+    assert rows.min() >= (r - 1) * stride and rows.max() < (r + 2) * stride
+    assert cols.min() >= (c - 1) * stride and cols.max() < (c + 2) * stride
+    assert others == 0  # a robot's skips are its own: nothing reaches the other robots
+
+
+def test_a_node_feature_cell_reaches_far_wider_than_a_skip_cell():
+    # The contrast: the paper's decoder (and the node-feature path of both) spreads one
+    # stride-32 cell over more than 32 pixels each way.
+    for decoder in DECODERS:
+        changed, _ = impulse_footprint(tiny("mp-pose", size=(64, 64), decoder=decoder), 32,
+                                       (0, 1))
+        rows, cols = torch.nonzero(changed, as_tuple=True)
+        assert int(cols.max() - cols.min()) + 1 > 32 and int(rows.max() - rows.min()) + 1 > 32
+
+
+def test_skip_and_paper_decoders_share_the_paper_weights_names():
+    # The skip decoder is the paper's plus laterals: a paper checkpoint's decoder keys are a
+    # subset of a skip model's, and the paper model has no lateral weights at all.
+    paper = set(tiny("mp-pose", decoder="paper").state_dict())
+    skip = set(tiny("mp-pose", decoder="skip").state_dict())
+    assert paper < skip
+    assert {k.split(".")[1] for k in skip - paper} == {"lateral"}
+
+
+def test_separate_segmentation_decoder():
+    net = tiny("mp", seg_head="separate", decoder="skip")
+    assert net.decoder.seg_head is None and net.seg_decoder.depth_head is None
+    image, p_ij, adj, _ = inputs(1, 3)
+    with torch.no_grad():
+        out = net(image, p_ij, adj)
+    assert out["seg"].shape == (1, 3, 11, 32, 32) and out["depth"].shape == (1, 3, 32, 32)
 
 
 def test_mean_aggregate_by_hand():

@@ -95,8 +95,10 @@ def save_atomic(obj: dict, path: Path) -> None:
 def make_checkpoint(model: torch.nn.Module, optimizer: torch.optim.Optimizer,
                     scaler: torch.amp.GradScaler, config: TrainConfig, epoch: int,
                     best: dict[str, Any], class_names: Sequence[str],
-                    val: dict[str, Any] | None) -> dict[str, Any]:
-    """The checkpoint of ``epoch``; ``best`` is ``{"metric": name, "value": figure}``."""
+                    val: dict[str, Any] | None,
+                    class_weights: torch.Tensor | None = None) -> dict[str, Any]:
+    """The checkpoint of ``epoch``; ``best`` is ``{"metric": name, "value": figure}``;
+    ``class_weights`` (K,) those of the cross entropy (``--class-weights``), None without."""
     return {
         "format": CHECKPOINT_FORMAT,
         "config": config.to_dict(),
@@ -109,6 +111,7 @@ def make_checkpoint(model: torch.nn.Module, optimizer: torch.optim.Optimizer,
         "class_names": list(class_names),
         "normalization": {"mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD)},
         "val": json_safe(val),
+        "class_weights": None if class_weights is None else class_weights.tolist(),
         "torch_version": str(torch.__version__),
     }
 
@@ -144,6 +147,49 @@ def load_weights(model: torch.nn.Module, state: dict, path: Path | str) -> None:
         raise UsageError(
             f"{path}: its weights do not fit the model its config describes ({first})"
         ) from None
+
+
+def check_init(config: TrainConfig) -> None:
+    """Refuse an ``--init`` checkpoint that cannot start this run's encoder, before the run
+    writes anything.
+
+    Raises:
+        UsageError: no such file, not a checkpoint, or another encoder width or channels.
+    """
+    path = Path(config.init)
+    if not path.is_file():
+        raise UsageError(f"--init {path}: no such file (give best.pt or last.pt of a run)")
+    other = load_checkpoint(path)["config"]
+    mine = (config.width_mult, config.feature_channels)
+    theirs = (other.width_mult, other.feature_channels)
+    if mine != theirs:
+        raise UsageError(
+            f"--init {path}: its encoder has --width-mult {theirs[0]:g} --feature-channels "
+            f"{theirs[1]}, this run {mine[0]:g} and {mine[1]}; pass the same two flags")
+
+
+def init_encoder(model: CollaborativeNet, path: str | os.PathLike) -> None:
+    """Start ``model``'s encoder from the encoder of another run's checkpoint (``--init``).
+
+    Only the ``encoder.*`` weights are taken; message passing and decoder start fresh, so the
+    other run may have had another model, task, decoder or image size.
+
+    Raises:
+        UsageError: a missing or foreign file, or an encoder of another width or feature
+            channel count (named, with the flags that would match).
+    """
+    ckpt = load_checkpoint(path)
+    state = {k.removeprefix("encoder."): v for k, v in ckpt["model"].items()
+             if k.startswith("encoder.")}
+    try:
+        model.encoder.load_state_dict(state, strict=True)
+    except RuntimeError as e:
+        other = ckpt["config"]
+        first = str(e).splitlines()[0]
+        raise UsageError(
+            f"--init {path}: its encoder (--width-mult {other.width_mult:g}, "
+            f"--feature-channels {other.feature_channels}) does not fit this model's; pass "
+            f"the same two flags ({first})") from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -198,7 +244,7 @@ def open_checkpoint(checkpoint: str | os.PathLike, data: Sequence[str | os.PathL
     if len(dataset) == 0:
         raise UsageError(f"--split {split}: no frames of {', '.join(map(str, data))} fall in it "
                          "(too few shards); use --split all")
-    model = build_model(config.replace(encoder_weights=None))
+    model = build_model(config.replace(encoder_weights=None, init=None))
     load_weights(model, ckpt["model"], checkpoint)
     model.to(dev, memory_format=memory_format(config.memory_format)).eval()
     return OpenCheckpoint(ckpt, config, model, dataset, dev)

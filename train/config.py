@@ -31,6 +31,16 @@ SCHEDULES: tuple[str, ...] = ("constant", "cosine", "onecycle")
 SELECT_LOWER_IS_BETTER: dict[str, bool] = {"val_loss": True, "val_miou": False,
                                            "val_abs_rel": True}
 SELECTS: tuple[str, ...] = tuple(SELECT_LOWER_IS_BETTER)
+#: ``--decoder``: the paper's five transposed convolutions from stride 32, or the same with
+#: lateral skips from the encoder's stride-16/8/4 features (train.models.decoder).
+DECODERS: tuple[str, ...] = ("paper", "skip")
+#: ``--seg-head``: segmentation shares the depth decoder (two 3x3 heads), or has its own.
+SEG_HEADS: tuple[str, ...] = ("shared", "separate")
+#: ``--class-weights``: plain cross entropy, or classes weighted by 1/sqrt(pixel frequency).
+CLASS_WEIGHTS: tuple[str, ...] = ("none", "sqrt-inv")
+#: What a checkpoint without these fields was trained with (they came with version 0.x).
+LEGACY_DEFAULTS: dict[str, Any] = {"decoder": "paper", "seg_head": "shared",
+                                   "class_weights": "none"}
 
 #: Decoder widths of the 5 upsampling stages (the paper gives the count, not the widths).
 DEFAULT_DECODER_CHANNELS: tuple[int, ...] = (256, 128, 64, 32, 16)
@@ -48,7 +58,7 @@ DEFAULT_MAX_DEPTH = 250.0
 #: config agrees on all of them (``--resume`` checks them too).
 ARCHITECTURE_FIELDS: tuple[str, ...] = (
     "model", "task", "width_mult", "feature_channels", "levels", "heads", "film_hidden",
-    "decoder_channels", "image_size", "num_classes", "num_cameras",
+    "decoder_channels", "decoder", "seg_head", "image_size", "num_classes", "num_cameras",
 )
 
 
@@ -124,6 +134,16 @@ class TrainConfig:
         film_hidden: hidden width of the two-layer FiLM network of ``mp-pose``.
         comm_range: metres; keep only edges between robots closer than this (None = all).
         decoder_channels: output channels of the 5 transposed-conv stages.
+        decoder: ``paper`` (five transposed convolutions from the stride-32 node feature) or
+            ``skip`` (the same, plus 1x1 lateral projections of the encoder's stride-16/8/4
+            features: output stride 4 instead of 32; message passing unchanged).
+        seg_head: ``shared`` (one decoder, a 3x3 head per task) or ``separate`` (segmentation
+            gets a decoder of its own; ``task="both"`` only).
+        class_weights: ``none`` or ``sqrt-inv``: the cross entropy weighs class k by
+            1 / sqrt(f_k), f_k its pixel share in the training split, normalised so
+            that the pixel-weighted mean weight is 1.
+        init: checkpoint of another run to start the encoder from (its width and feature
+            channels must match); the rest starts fresh.
         smooth_weight: alpha of the edge-aware smoothness term (eq. 11).
         depth_scale: metres; the depth loss is measured in this unit (so it weighs like the
             cross entropy under ``task="both"``), and the depth head outputs
@@ -183,10 +203,20 @@ class TrainConfig:
         metavar="METRES")
     decoder_channels: tuple[int, ...] = setting(
         DEFAULT_DECODER_CHANNELS, "widths of the 5 transposed-conv stages", group=_MODEL)
+    decoder: str = setting("skip", "paper: transposed convs from stride 32 (the paper's); "
+                           "skip: adds the encoder's stride-16/8/4 features", group=_MODEL,
+                           choices=DECODERS)
+    seg_head: str = setting("shared", "segmentation shares the decoder, or has its own",
+                            group=_MODEL, choices=SEG_HEADS)
+    init: str | None = setting(None, "a checkpoint of another run to start the encoder from",
+                               group=_MODEL, metavar="CKPT")
     depth_scale: float = setting(
         10.0, "metres; depth head outputs depth-scale * softplus(x)", group=_MODEL)
     smooth_weight: float = setting(1e-3, "alpha of the edge-aware smoothness term",
                                    group=_DATA)
+    class_weights: str = setting("none", "cross entropy weights by class: none, or "
+                                 "1/sqrt(pixel share) in the training split", group=_DATA,
+                                 choices=CLASS_WEIGHTS)
     max_depth: float | None = setting(
         DEFAULT_MAX_DEPTH, "metres; ground truth beyond it is left out of the depth loss and "
         "metrics (evaluate also reports the uncapped figures); 0: no cap", group=_DATA,
@@ -271,6 +301,12 @@ class TrainConfig:
         check(self.steps_per_epoch is None or self.steps_per_epoch >= 1, "steps_per_epoch",
               "must be a positive integer")
         check(self.warmup_steps >= 0, "warmup_steps", "must be 0 or more")
+        if self.seg_head == "separate":
+            check(self.task == "both", "seg_head", f"needs two heads (task is {self.task!r}); "
+                  "use --task both or --seg-head shared")
+        if self.class_weights != "none":
+            check("seg" in self.tasks, "class_weights", f"needs a segmentation head (task is "
+                  f"{self.task!r})")
         if self.select == "val_miou":
             check("seg" in self.tasks, "select", f"needs a segmentation head (task is "
                   f"{self.task!r}); use val_loss or val_abs_rel")
@@ -305,7 +341,8 @@ class TrainConfig:
     def from_dict(cls, obj: Mapping[str, Any]) -> TrainConfig:
         """Rebuild from :meth:`to_dict` output, ignoring keys this version does not know."""
         names = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in obj.items() if k in names})
+        known = {**LEGACY_DEFAULTS, **obj}  # older runs predate these fields
+        return cls(**{k: v for k, v in known.items() if k in names})
 
     def architecture(self) -> dict[str, Any]:
         """The fields that fix the network (see :data:`ARCHITECTURE_FIELDS`)."""

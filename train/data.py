@@ -498,6 +498,20 @@ def read_box_table(path: str, f: h5py.File) -> BoxTable:
     return table
 
 
+def class_pixel_counts(dataset: FrameDataset) -> torch.Tensor:
+    """Pixels of each class over every camera of every frame of ``dataset``, at the shards'
+    native size (only ``seg`` is read; :data:`~train.losses.IGNORE_INDEX` is not counted).
+
+    Shapes:
+        -> (K,) int64, K = ``len(dataset.class_names)``.
+    """
+    k = len(dataset.class_names)
+    counts = np.zeros(256, dtype=np.int64)
+    for path, i in dataset.index:
+        counts += np.bincount(dataset._file(path)["seg"][i].ravel(), minlength=256)
+    return torch.from_numpy(counts[:k].copy())
+
+
 def denormalize(image: torch.Tensor) -> torch.Tensor:
     """Undo the ImageNet normalisation: (..., 3, H, W) back to RGB in [0, 1]."""
     mean = image.new_tensor(IMAGENET_MEAN).view(3, 1, 1)

@@ -28,7 +28,9 @@ from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from simgen.errors import DatasetError, UsageError
 from train.checkpoint import (
+    check_init,
     clear_out,
+    init_encoder,
     json_safe,
     load_checkpoint,
     load_weights,
@@ -38,7 +40,13 @@ from train.checkpoint import (
     save_atomic,
 )
 from train.config import SELECT_LOWER_IS_BETTER, TrainConfig
-from train.data import FrameDataset, denormalize, loader_error, open_datasets
+from train.data import (
+    FrameDataset,
+    class_pixel_counts,
+    denormalize,
+    loader_error,
+    open_datasets,
+)
 from train.data import native_size as _native_size
 from train.device import (
     autocast,
@@ -51,7 +59,7 @@ from train.device import (
     memory_format,
     resolve_device,
 )
-from train.losses import total_loss
+from train.losses import sqrt_inverse_weights, total_loss
 from train.metrics import GroupMetrics
 from train.models import bandwidth, build_model
 from train.schedule import lr_factor
@@ -133,14 +141,15 @@ def available_only(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]
 
 
 def loss_of(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor],
-            config: TrainConfig) -> torch.Tensor:
-    """The training loss (float32) of a batch, over its available robots."""
+            config: TrainConfig, class_weights: torch.Tensor | None = None) -> torch.Tensor:
+    """The training loss (float32) of a batch, over its available robots; ``class_weights``
+    (K,) weigh the cross entropy (``--class-weights``)."""
     out, batch = available_only(out, batch)
     if batch["image"].shape[1] == 0:  # nobody sent anything: no loss, a zero with a graph
         return sum(v.sum() for v in out.values()) * 0.0
     rgb = denormalize(batch["image"]) if config.smooth_weight and "depth" in out else None
     return total_loss(out, batch, rgb, config.smooth_weight, config.depth_scale,
-                      config.max_depth)["loss"]
+                      config.max_depth, class_weights)["loss"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,11 +164,13 @@ class EpochStats:
     frames: int = 0  # frames this process trained on
     data_wait: float = 0.0  # seconds waiting for the DataLoader
     last_lr: float = 0.0
+    seconds: float = 0.0  # wall time of the epoch's steps
 
 
 def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.optim.Optimizer,
                     scaler: torch.amp.GradScaler, config: TrainConfig, device: torch.device,
-                    epoch: int, steps: int, world: int, bar, kept: str) -> EpochStats:
+                    epoch: int, steps: int, world: int, bar, kept: str,
+                    class_weights: torch.Tensor | None = None) -> EpochStats:
     """``steps`` optimiser steps over ``loader``.
 
     Args:
@@ -168,11 +179,13 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
             process stops together).
         bar: a tqdm bar to advance.
         kept: what the run keeps, for the error message of a NaN loss.
+        class_weights: (K,) of the cross entropy, or None.
 
     Raises:
         TrainingError: the loss became NaN or infinite.
     """
     net.train()
+    t0 = time.perf_counter()
     stats = EpochStats()
     total_steps = config.epochs * steps
     pending: list[torch.Tensor] = []  # loss x frames of the steps since the last sync
@@ -187,7 +200,8 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
                                               config.warmup_steps)
         for group in optimizer.param_groups:
             group["lr"] = stats.last_lr
-        loss = loss_of(forward(net, batch, device, config.precision), batch, config)
+        loss = loss_of(forward(net, batch, device, config.precision), batch, config,
+                       class_weights)
         optimizer.zero_grad(set_to_none=True)
         scaler.scale(loss).backward()
         scaler.step(optimizer)
@@ -214,14 +228,17 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
             bar.update(len(pending))
             pending.clear()
             frames.clear()
+    stats.seconds = time.perf_counter() - t0
     return stats
 
 
 @torch.no_grad()
 def run_evaluation(model: torch.nn.Module, loader: Iterable, config: TrainConfig,
                    device: torch.device, precision: str = "fp32", progress: bool = False,
-                   desc: str = "eval") -> GroupMetrics:
-    """Metrics and mean loss of ``model`` over ``loader`` (reduced over DDP processes)."""
+                   desc: str = "eval", class_weights: torch.Tensor | None = None
+                   ) -> GroupMetrics:
+    """Metrics and mean loss of ``model`` over ``loader`` (reduced over DDP processes); the
+    loss weighs classes by ``class_weights`` (K,) as training did."""
     from tqdm import tqdm
 
     model.eval()
@@ -231,7 +248,7 @@ def run_evaluation(model: torch.nn.Module, loader: Iterable, config: TrainConfig
         batch = to_device(batch, device, EVAL_KEYS)
         out = {k: v.float() for k, v in forward(model, batch, device, precision).items()}
         n = batch["image"].shape[0]
-        loss_sum += loss_of(out, batch, config).double() * n
+        loss_sum += loss_of(out, batch, config, class_weights).double() * n
         acc.frames += n
         acc.update(out, batch)
     acc.loss_sum = float(loss_sum)
@@ -275,6 +292,8 @@ def train(config: TrainConfig) -> Path:
     check_precision(config.precision, device)
     check_sync_bn(config.sync_bn, device, distributed)
     config, specs = complete_config(config)
+    if config.init and not config.resume:
+        check_init(config)
     out = prepare_out(config)  # every rank checks before any rank writes
     if distributed and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
@@ -291,18 +310,87 @@ def train(config: TrainConfig) -> Path:
 
 def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
            device: torch.device) -> Path:
-    from tqdm import tqdm
+    """One run, phase by phase (as torchvision's reference ``main`` reads): data, model and
+    optimiser, then per epoch: train, validate, checkpoint and log."""
+    data = get_data(config, specs, rank, world, device)
+    parts = build_parts(config, data, out, world, device)
+    if rank == 0:
+        write_run_info(config, data, parts, out, world, device)
+    for epoch in range(parts.start, config.epochs + 1):
+        record, val = run_epoch(config, data, parts, epoch, out, rank, world, device)
+        if rank == 0:
+            save_epoch(config, data, parts, epoch, record, val, out)
+    if world > 1:
+        dist.barrier()
+    return out
 
-    class_names = specs[0].class_names
+
+@dataclass
+class RunData:
+    """What a run reads: its splits, their loaders and the criterion's class weights."""
+
+    train_set: FrameDataset
+    val_set: FrameDataset | None
+    test_shards: dict[str, list[str]]
+    sampler: DistributedSampler
+    loader: DataLoader
+    val_loader: DataLoader | None
+    steps: int  # optimiser steps per epoch
+    class_names: tuple[str, ...]
+    class_weights: torch.Tensor | None  # (K,) on the device; None: plain cross entropy
+    metric: str  # the figure that picks best.pt
+
+
+def get_data(config: TrainConfig, specs: list, rank: int, world: int,
+             device: torch.device) -> RunData:
+    """The splits, their loaders (training sharded over DDP processes) and class weights."""
     kw = dict(val_fraction=config.val_fraction, test_fraction=config.test_fraction,
               size=config.image_size, comm_range=config.comm_range)
     train_set = FrameDataset(specs, "train", **kw)
     val_set = FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None
-    metric = config.selected if val_set is not None else "train_loss"
+    sampler = DistributedSampler(train_set, num_replicas=world, rank=rank, shuffle=True,
+                                 seed=config.seed)
+    loader = make_loader(train_set, config.batch_size, config.workers, device, sampler)
+    val_loader = None
+    if val_set is not None:
+        val_loader = make_loader(Subset(val_set, range(rank, len(val_set), world)),
+                                 config.batch_size, config.workers, device)
+    steps = len(loader) if config.steps_per_epoch is None else min(len(loader),
+                                                                   config.steps_per_epoch)
+    weights = None
+    if config.class_weights == "sqrt-inv":
+        weights = sqrt_inverse_weights(class_pixel_counts(train_set)).to(device)
+    return RunData(
+        train_set=train_set, val_set=val_set,
+        test_shards=FrameDataset(specs, "test", **kw).shards, sampler=sampler, loader=loader,
+        val_loader=val_loader, steps=steps, class_names=specs[0].class_names,
+        class_weights=weights, metric=config.selected if val_set is not None else "train_loss",
+    )
 
+
+@dataclass
+class RunParts:
+    """What a run trains: the model (``net`` is its DDP wrapper, or itself), the optimiser and
+    grad scaler, and where it starts (1, or after the epoch of ``--resume``'s checkpoint)."""
+
+    model: torch.nn.Module
+    net: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scaler: torch.amp.GradScaler
+    start: int
+    best: Any  # the best value of the selected figure so far (None: none yet)
+
+
+def build_parts(config: TrainConfig, data: RunData, out: Path, world: int,
+                device: torch.device) -> RunParts:
+    """Model (seeded; ``--init``'s encoder or ``--resume``'s weights), optimiser and scaler.
+
+    Raises:
+        UsageError: a ``--resume`` checkpoint of another architecture, or an ``--init``
+            checkpoint whose encoder does not fit.
+    """
     torch.manual_seed(config.seed)
-    model = build_model(config).to(device, memory_format=memory_format(config.memory_format))
-    scaler = grad_scaler(device, config.precision)
+    model = build_model(config)
     start, best, resumed = 1, None, None
     if config.resume:
         resumed = load_checkpoint(out / "last.pt")
@@ -315,7 +403,11 @@ def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
         start = int(resumed["epoch"]) + 1
         saved = resumed.get("best") or {"metric": "val_loss",
                                         "value": resumed.get("best_val_loss")}
-        best = saved["value"] if saved["metric"] == metric else None
+        best = saved["value"] if saved["metric"] == data.metric else None
+    elif config.init:
+        init_encoder(model, config.init)
+    model = model.to(device, memory_format=memory_format(config.memory_format))
+    scaler = grad_scaler(device, config.precision)
     net = model
     if world > 1:
         net, model = distribute(model, device, config.sync_bn)
@@ -325,90 +417,105 @@ def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
         optimizer.load_state_dict(resumed["optimizer"])
         if "scaler" in resumed:
             scaler.load_state_dict(resumed["scaler"])
+    return RunParts(model, net, optimizer, scaler, start, best)
 
-    if rank == 0:
-        (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-        run_info = {
-            "splits": {"train": train_set.shards, "val": val_set.shards if val_set else {},
-                       "test": FrameDataset(specs, "test", **kw).shards},
-            "frames": {"train": len(train_set), "val": len(val_set) if val_set else 0},
-            "bandwidth": bandwidth(config),
-            "parameters": sum(p.numel() for p in model.parameters()),
-            "class_names": list(class_names),
-            "select": metric, "precision": config.precision,
-            "memory_format": config.memory_format, "max_depth": config.max_depth,
-            "world_size": world, "device": str(device), "torch_version": str(torch.__version__),
-        }
-        (out / "run.json").write_text(json.dumps(json_safe(run_info), indent=2) + "\n")
-        bw = run_info["bandwidth"]
-        print(f"simgen train: {config.model} / {config.task} on {len(train_set)} train and "
-              f"{run_info['frames']['val']} val frames, {run_info['parameters']:,} parameters; "
-              f"message {bw['message_bytes'] / 1e6:.3f} MB vs raw image "
-              f"{bw['raw_image_bytes'] / 1e6:.3f} MB; best.pt by {metric}; run folder {out}",
-              flush=True)
 
-    sampler = DistributedSampler(train_set, num_replicas=world, rank=rank, shuffle=True,
-                                 seed=config.seed)
-    loader = make_loader(train_set, config.batch_size, config.workers, device, sampler)
-    val_loader = None
-    if val_set is not None:
-        val_loader = make_loader(Subset(val_set, range(rank, len(val_set), world)),
-                                 config.batch_size, config.workers, device)
-    steps = len(loader) if config.steps_per_epoch is None else min(len(loader),
-                                                                   config.steps_per_epoch)
-    eval_precision = inference_precision(config.precision, device)
-    for epoch in range(start, config.epochs + 1):
-        sampler.set_epoch(epoch)
-        t0 = time.perf_counter()
-        bar = tqdm(total=steps, desc=f"epoch {epoch}/{config.epochs}", dynamic_ncols=True,
-                   disable=not (config.progress and rank == 0), file=sys.stderr)
-        kept = (f"{out}/last.pt keeps epoch {epoch - 1}" if epoch > 1
-                else "no checkpoint was written")
-        try:
-            stats = train_one_epoch(net, loader, optimizer, scaler, config, device, epoch,
-                                    steps, world, bar, kept)
-            bar.close()
-            val = None
-            if val_loader is not None:
-                acc = run_evaluation(model, val_loader, config, device, eval_precision)
-                val = _val_record(acc, class_names)
-        except Exception as e:  # a damaged chunk: one line, the last checkpoint stays
-            bar.close()
-            damaged = loader_error(e)
-            if damaged is None:
-                raise
-            raise DatasetError(f"{damaged} (epoch {epoch}; {kept})") from None
-        train_seconds = time.perf_counter() - t0
-        record: dict[str, Any] = {"epoch": epoch,
-                                  "train_loss": stats.loss_sum / max(stats.frames, 1)}
-        if val is not None:
-            record.update(val)
-        score = record.get(metric)
-        improved = _improves(score, best, metric)
-        if improved:
-            best = score
-        record.update({
-            "best": improved, "select": metric, "lr": stats.last_lr,
-            "seconds": time.perf_counter() - t0, "train_seconds": train_seconds,
-            "train_samples_per_s": stats.frames * world / max(train_seconds, 1e-9),
-            "data_wait_share": stats.data_wait / max(train_seconds, 1e-9), "steps": steps,
-        })
-        if rank == 0:
-            ckpt = make_checkpoint(model, optimizer, scaler, config, epoch,
-                                   {"metric": metric, "value": best}, class_names, val)
-            save_atomic(ckpt, out / "last.pt")
-            if improved:
-                save_atomic(ckpt, out / "best.pt")
-            with open(out / "metrics.jsonl", "a") as f:
-                f.write(json.dumps(json_safe(record)) + "\n")
-            shown = " ".join(f"{k}={record[k]:.4g}" for k in
-                             ("train_loss", "val_loss", "val_abs_rel", "val_miou") if k in record
-                             and record[k] is not None and math.isfinite(record[k]))
-            print(f"epoch {epoch}/{config.epochs}: {shown}{' (best)' if improved else ''}",
-                  flush=True)
-    if world > 1:
-        dist.barrier()
-    return out
+def write_run_info(config: TrainConfig, data: RunData, parts: RunParts, out: Path, world: int,
+                   device: torch.device) -> None:
+    """``config.json`` and ``run.json`` of the run folder, and the one line that opens a run."""
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    weights = data.class_weights
+    run_info = {
+        "splits": {"train": data.train_set.shards,
+                   "val": data.val_set.shards if data.val_set else {}, "test": data.test_shards},
+        "frames": {"train": len(data.train_set), "val": len(data.val_set) if data.val_set else 0},
+        "bandwidth": bandwidth(config),
+        "parameters": sum(p.numel() for p in parts.model.parameters()),
+        "class_names": list(data.class_names),
+        "class_weights": None if weights is None else weights.tolist(),
+        "select": data.metric, "precision": config.precision,
+        "memory_format": config.memory_format, "max_depth": config.max_depth,
+        "world_size": world, "device": str(device), "torch_version": str(torch.__version__),
+    }
+    (out / "run.json").write_text(json.dumps(json_safe(run_info), indent=2) + "\n")
+    bw = run_info["bandwidth"]
+    print(f"simgen train: {config.model} / {config.task} ({config.decoder} decoder) on "
+          f"{len(data.train_set)} train and {run_info['frames']['val']} val frames, "
+          f"{run_info['parameters']:,} parameters; message {bw['message_bytes'] / 1e6:.3f} MB "
+          f"vs raw image {bw['raw_image_bytes'] / 1e6:.3f} MB; best.pt by {data.metric}; "
+          f"run folder {out}", flush=True)
+
+
+def run_epoch(config: TrainConfig, data: RunData, parts: RunParts, epoch: int, out: Path,
+              rank: int, world: int, device: torch.device
+              ) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Train one epoch, then validate: the epoch's ``metrics.jsonl`` record and the
+    validation figures (None without a validation split); updates ``parts.best``.
+
+    Raises:
+        DatasetError: a damaged chunk (one line; the last checkpoint stays).
+        TrainingError: a NaN loss.
+    """
+    from tqdm import tqdm
+
+    data.sampler.set_epoch(epoch)
+    t0 = time.perf_counter()
+    bar = tqdm(total=data.steps, desc=f"epoch {epoch}/{config.epochs}", dynamic_ncols=True,
+               disable=not (config.progress and rank == 0), file=sys.stderr)
+    kept = (f"{out}/last.pt keeps epoch {epoch - 1}" if epoch > 1
+            else "no checkpoint was written")
+    try:
+        stats = train_one_epoch(parts.net, data.loader, parts.optimizer, parts.scaler, config,
+                                device, epoch, data.steps, world, bar, kept,
+                                data.class_weights)
+        bar.close()
+        val = None
+        if data.val_loader is not None:
+            acc = run_evaluation(parts.model, data.val_loader, config, device,
+                                 inference_precision(config.precision, device),
+                                 class_weights=data.class_weights)
+            val = _val_record(acc, data.class_names)
+    except Exception as e:  # a damaged chunk: one line, the last checkpoint stays
+        bar.close()
+        damaged = loader_error(e)
+        if damaged is None:
+            raise
+        raise DatasetError(f"{damaged} (epoch {epoch}; {kept})") from None
+    train_seconds = stats.seconds
+    record: dict[str, Any] = {"epoch": epoch,
+                              "train_loss": stats.loss_sum / max(stats.frames, 1)}
+    if val is not None:
+        record.update(val)
+    score = record.get(data.metric)
+    improved = _improves(score, parts.best, data.metric)
+    if improved:
+        parts.best = score
+    record.update({
+        "best": improved, "select": data.metric, "lr": stats.last_lr,
+        "seconds": time.perf_counter() - t0, "train_seconds": train_seconds,
+        "train_samples_per_s": stats.frames * world / max(train_seconds, 1e-9),
+        "data_wait_share": stats.data_wait / max(train_seconds, 1e-9), "steps": data.steps,
+    })
+    return record, val
+
+
+def save_epoch(config: TrainConfig, data: RunData, parts: RunParts, epoch: int,
+               record: dict[str, Any], val: dict[str, Any] | None, out: Path) -> None:
+    """``last.pt`` (and ``best.pt`` when the epoch improved), its ``metrics.jsonl`` line and
+    the printed summary (rank 0)."""
+    ckpt = make_checkpoint(parts.model, parts.optimizer, parts.scaler, config, epoch,
+                           {"metric": data.metric, "value": parts.best}, data.class_names, val,
+                           data.class_weights)
+    save_atomic(ckpt, out / "last.pt")
+    if record["best"]:
+        save_atomic(ckpt, out / "best.pt")
+    with open(out / "metrics.jsonl", "a") as f:
+        f.write(json.dumps(json_safe(record)) + "\n")
+    shown = " ".join(f"{k}={record[k]:.4g}" for k in
+                     ("train_loss", "val_loss", "val_abs_rel", "val_miou") if k in record
+                     and record[k] is not None and math.isfinite(record[k]))
+    print(f"epoch {epoch}/{config.epochs}: {shown}{' (best)' if record['best'] else ''}",
+          flush=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -456,7 +563,10 @@ def evaluate(
     config, names = run.config, run.ckpt["class_names"]
     precision = inference_precision(config.precision, run.device)
     loader = make_loader(run.dataset, batch_size or config.batch_size, workers, run.device)
-    acc = run_evaluation(run.model, loader, config, run.device, precision, progress=progress)
+    weights = run.ckpt.get("class_weights")
+    weights = None if weights is None else torch.tensor(weights, device=run.device)
+    acc = run_evaluation(run.model, loader, config, run.device, precision, progress=progress,
+                         class_weights=weights)
     run.dataset.close()
     result: dict[str, Any] = acc.result("all", names)
     for g in ("noisy", "clean"):

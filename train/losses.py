@@ -14,7 +14,8 @@ import torch.nn.functional as F
 
 #: Label that the loss and the metrics ignore (unused by simgen's class table, which has 11).
 IGNORE_INDEX = 255
-#: beta of the smooth L1 (eq. 12), metres: quadratic below 1 m, linear above (torch default).
+#: beta of the smooth L1 (eq. 12), in the loss's depth unit (``--depth-scale``, 10 m by
+#: default): quadratic below 1 unit, linear above (torch's default), so 10 m in metres.
 SMOOTH_L1_BETA = 1.0
 
 
@@ -90,19 +91,45 @@ def depth_loss(
     return per_robot.mean()
 
 
-def seg_loss(logits: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+def seg_loss(logits: torch.Tensor, gt: torch.Tensor,
+             class_weights: torch.Tensor | None = None) -> torch.Tensor:
     """Cross entropy (eq. 14); every robot image has H x W pixels, so the pixel mean equals the
     mean over robots of each robot's mean.
 
+    With ``class_weights`` each pixel's term is weighted by its true class's weight and the
+    sum divided by the sum of those weights (torch's weighted mean), so the loss stays a mean.
+
     Shapes:
-        logits (B, N, K, H, W), gt (B, N, H, W) int64 -> scalar.
+        logits (B, N, K, H, W), gt (B, N, H, W) int64, class_weights (K,) -> scalar.
     """
-    return F.cross_entropy(logits.flatten(0, 1), gt.flatten(0, 1), ignore_index=IGNORE_INDEX)
+    return F.cross_entropy(logits.flatten(0, 1), gt.flatten(0, 1), weight=class_weights,
+                           ignore_index=IGNORE_INDEX)
+
+
+def sqrt_inverse_weights(counts: torch.Tensor) -> torch.Tensor:
+    r"""Class weights :math:`w_k \propto 1 / \sqrt{f_k}` from pixel counts, normalised so that
+    the pixel-weighted mean weight is 1 (:math:`\sum_k f_k w_k = 1`): the loss keeps its
+    scale, and a rare class weighs more per pixel without the common ones vanishing.
+
+    A class with no pixel gets the weight of the rarest class that has some.
+
+    Shapes:
+        counts (K,) pixels per class -> (K,) float32.
+    """
+    counts = counts.double()
+    share = counts / counts.sum().clamp(min=1.0)  # f_k
+    present = share > 0
+    if not bool(present.any()):
+        return torch.ones_like(share, dtype=torch.float32)
+    w = torch.where(present, share.clamp(min=1e-12).rsqrt(), torch.zeros_like(share))
+    w[~present] = w[present].max()
+    return (w / (share * w).sum()).float()
 
 
 def total_loss(
     outputs: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], rgb: torch.Tensor,
     smooth_weight: float, depth_unit: float = 1.0, max_depth: float | None = None,
+    class_weights: torch.Tensor | None = None,
 ) -> dict[str, torch.Tensor]:
     """Losses of the heads present in ``outputs``, and their sum under ``"loss"``.
 
@@ -113,6 +140,6 @@ def total_loss(
         parts["depth_loss"] = depth_loss(outputs["depth"].float(), batch["depth"], rgb,
                                          smooth_weight, depth_unit, max_depth)
     if "seg" in outputs:
-        parts["seg_loss"] = seg_loss(outputs["seg"].float(), batch["seg"])
+        parts["seg_loss"] = seg_loss(outputs["seg"].float(), batch["seg"], class_weights)
     parts["loss"] = sum(parts.values())
     return parts

@@ -26,6 +26,22 @@ INVERTED_RESIDUAL_SETTING: tuple[tuple[int, int, int, int], ...] = (
 ROUND_NEAREST = 8
 
 
+#: Strides whose features a skip decoder receives (U-Net / FPN laterals).
+SKIP_STRIDES: tuple[int, ...] = (16, 8, 4)
+
+
+def _layer_stride(layer: nn.Module) -> int:
+    """The spatial stride of one layer of ``features`` (1 or 2)."""
+    convs = [m for m in layer.modules() if isinstance(m, nn.Conv2d)]
+    return max(int(m.stride[0]) for m in convs)
+
+
+def _layer_channels(layer: nn.Module) -> int:
+    """Output channels of one layer of ``features``."""
+    convs = [m for m in layer.modules() if isinstance(m, nn.Conv2d)]
+    return int(convs[-1].out_channels)
+
+
 def make_divisible(v: float, divisor: int = ROUND_NEAREST) -> int:
     """Round ``v`` to the nearest multiple of ``divisor``, never more than 10% down.
 
@@ -86,6 +102,9 @@ class MobileNetV2Encoder(nn.Module):
 
     Shapes:
         input (B, 3, H, W) normalised RGB -> output (B, C, ceil(H / 32), ceil(W / 32)).
+        With ``skips=True`` also the lateral features for a skip decoder (:data:`SKIP_STRIDES`):
+        ``{16: (B, c16, H/16, W/16), 8: (B, c8, H/8, W/8), 4: (B, c4, H/4, W/4)}``, each
+        rounded up like the output.
     """
 
     def __init__(self, width_mult: float = 1.0, feature_channels: int | None = None) -> None:
@@ -101,6 +120,13 @@ class MobileNetV2Encoder(nn.Module):
         layers.append(ConvBNReLU(cin, last, kernel=1))
         self.features = nn.Sequential(*layers)
         self.out_channels = last
+        #: {stride: (index of the last layer at that stride, its channels)} for the skips.
+        self.taps: dict[int, tuple[int, int]] = {}
+        stride = 1
+        for i, layer in enumerate(layers):
+            stride *= _layer_stride(layer)
+            if stride in SKIP_STRIDES:
+                self.taps[stride] = (i, _layer_channels(layer))
         # torchvision's initialisation, so a fresh encoder trains like theirs.
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
@@ -109,8 +135,22 @@ class MobileNetV2Encoder(nn.Module):
                 nn.init.ones_(m.weight)
                 nn.init.zeros_(m.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.features(x)
+    @property
+    def skip_channels(self) -> dict[int, int]:
+        """Channels of the lateral feature at each stride of :data:`SKIP_STRIDES`."""
+        return {s: c for s, (_, c) in self.taps.items()}
+
+    def forward(self, x: torch.Tensor, skips: bool = False
+                ) -> torch.Tensor | tuple[torch.Tensor, dict[int, torch.Tensor]]:
+        if not skips:
+            return self.features(x)
+        at = {i: s for s, (i, _) in self.taps.items()}
+        lateral: dict[int, torch.Tensor] = {}
+        for i, layer in enumerate(self.features):
+            x = layer(x)
+            if i in at:
+                lateral[at[i]] = x  # the last (deepest) feature at this stride
+        return x, lateral
 
     def load_torchvision(self, path: str) -> None:
         """Load a torchvision MobileNetV2 state dict (``features.*`` keys; a full model's

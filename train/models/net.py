@@ -10,7 +10,9 @@ mp-pose        :class:`~train.models.message.PoseMessage` (FiLM of p_ij), L leve
 mp-att         :class:`~train.models.message.AttentionMessage` (D heads), L levels
 =============  ================================================================================
 
-All share one interface, so the trainer never branches on the model.
+All share one interface, so the trainer never branches on the model. Every model takes either
+decoder (``--decoder paper|skip``): the skips carry each robot's own encoder features, never
+another robot's, so what travels between robots is the stride-32 node feature in both.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import torch
 from torch import nn
 
 from train.config import TrainConfig
-from train.models.decoder import Decoder
+from train.models.decoder import DECODERS, Decoder
 from train.models.encoder import MobileNetV2Encoder, feature_size
 from train.models.message import AttentionMessage, ConcatMixer, PlainMessage, PoseMessage
 
@@ -39,6 +41,8 @@ class CollaborativeNet(nn.Module):
         film_hidden: of ``mp-pose``.
         decoder_channels: 5 widths.
         depth_scale: metres.
+        decoder: ``paper`` or ``skip`` (:mod:`train.models.decoder`).
+        seg_head: ``shared`` or ``separate`` (a second decoder for segmentation; two tasks).
 
     Shapes:
         image (B, N, 3, H, W), p_ij (B, N, N, 9), adjacency (B, N, N) bool ->
@@ -59,8 +63,12 @@ class CollaborativeNet(nn.Module):
         film_hidden: int = 128,
         decoder_channels: tuple[int, ...] = (256, 128, 64, 32, 16),
         depth_scale: float = 10.0,
+        decoder: str = "paper",
+        seg_head: str = "shared",
     ) -> None:
         super().__init__()
+        if decoder not in DECODERS:
+            raise ValueError(f"unknown decoder {decoder!r}: one of {', '.join(DECODERS)}")
         self.model = model
         self.image_size = tuple(image_size)
         self.encoder = MobileNetV2Encoder(width_mult, feature_channels)
@@ -80,21 +88,31 @@ class CollaborativeNet(nn.Module):
         else:
             raise ValueError(f"unknown model {model!r}")
         self.levels = nn.ModuleList(layers)
+        skips = self.encoder.skip_channels if decoder == "skip" else None
+        separate = seg_head == "separate" and "seg" in tasks and "depth" in tasks
         self.decoder = Decoder(2 * c, tuple(decoder_channels),
-                               num_classes if "seg" in tasks else None, "depth" in tasks,
-                               depth_scale)
+                               num_classes if "seg" in tasks and not separate else None,
+                               "depth" in tasks, depth_scale, skips)
+        self.seg_decoder = (Decoder(2 * c, tuple(decoder_channels), num_classes, False,
+                                    depth_scale, skips) if separate else None)
 
     def forward(
         self, image: torch.Tensor, p_ij: torch.Tensor, adjacency: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         b, n = image.shape[:2]
-        h0 = self.encoder(image.flatten(0, 1))  # (B*N, C, h, w)
+        skips = None
+        if self.decoder.lateral:
+            h0, skips = self.encoder(image.flatten(0, 1), skips=True)  # (B*N, C, h, w)
+        else:
+            h0 = self.encoder(image.flatten(0, 1))  # (B*N, C, h, w)
         h0 = h0.view(b, n, *h0.shape[1:])  # (B, N, C, h, w)
         h = h0
         for layer in self.levels:
             h = layer(h, p_ij, adjacency)  # (B, N, C, h, w)
         x = torch.cat([h0, h], dim=2).flatten(0, 1)  # (B*N, 2C, h, w)
-        out = self.decoder(x, image.shape[-2:])
+        out = self.decoder(x, image.shape[-2:], skips)
+        if self.seg_decoder is not None:
+            out.update(self.seg_decoder(x, image.shape[-2:], skips))
         return {k: v.view(b, n, *v.shape[1:]) for k, v in out.items()}
 
 
@@ -108,6 +126,7 @@ def build_model(config: TrainConfig) -> CollaborativeNet:
         width_mult=config.width_mult, feature_channels=config.feature_channels,
         levels=config.levels, heads=config.heads, film_hidden=config.film_hidden,
         decoder_channels=config.decoder_channels, depth_scale=config.depth_scale,
+        decoder=config.decoder, seg_head=config.seg_head,
     )
     if config.encoder_weights:
         net.encoder.load_torchvision(config.encoder_weights)
