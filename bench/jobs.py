@@ -6,7 +6,7 @@ scale's image size and network (128 x 160, width 0.5), then trains and evaluates
 ``--jobs 1`` with torch's threads on every core, and ``--jobs N`` with the cores divided
 among the jobs. Prints the wall times, then the figures as one JSON object on the last line.
 
-Usage: python bench/jobs.py [--steps 60] [--runs 4] [--jobs 2]
+Usage: python bench/jobs.py [--steps 60] [--runs 4] [--jobs 2] [--tiny]
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=60, help="optimiser steps per run")
     parser.add_argument("--runs", type=int, default=4, choices=range(1, len(MODELS) + 1))
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--tiny", action="store_true",
+                        help="8 frames at 32x40, a tiny network, 1 step, 2 runs (CI's smoke run)")
     args = parser.parse_args()
     select_gl_backend()  # before anything imports mujoco
     import torch
@@ -49,6 +51,12 @@ def main() -> None:
         film_hidden=64, steps=args.steps, steps_per_epoch=None, batch_size=4, lr=1e-3,
         budget="minutes",
     )
+    if args.tiny:
+        scale = Scale(
+            name="bench-jobs-tiny", frames=8, frames_per_shard=2, height=32, width=40,
+            resize=None, width_mult=0.25, feature_channels=16, decoder_channels=(8,) * 5,
+            film_hidden=8, steps=1, steps_per_epoch=1, batch_size=1, lr=1e-3, budget="seconds")
+        args.runs = min(args.runs, 2)
     check_split(scale)
     specs = [RunSpec("circle", model) for model in MODELS[:args.runs]]
     figures: dict = {"cores": cores, "machine": platform.processor() or platform.machine(),

@@ -5,11 +5,12 @@ experiment scale (width 0.5, C = 256, batch 4):
 
 - ``train_samples_per_s``: frames (each of all robots) per second of ``train.api.train``
   through data loading, forward, loss, backward and Adam, from the second epoch (warm);
-- ``bare_samples_per_s``: the same model, batch, threads, precision and memory format in a
-  bare loop in the same process: one batch already in memory, forward, the sum of the
-  outputs' means as the loss, backward, Adam (measured before and after the trainer, the
-  faster of the two: on a shared CPU the other was disturbed; ``bare_spread`` says by how
-  much they differ, and figures with a spread over 0.1 are noise);
+- ``bare_samples_per_s``: the same model, batch, threads and precision in a bare loop in the
+  same process: one batch already in memory, forward, the sum of the outputs' means as the
+  loss, backward, Adam; the best of channels-last and contiguous layouts (the trainer's
+  ``--memory-format`` is then measured against the faster one), each measured before and
+  after the trainer, the faster of the two: on a shared CPU the other was disturbed
+  (``bare_spread`` says by how much they differ; figures with a spread over 0.1 are noise);
   ``bare_loss_samples_per_s`` the same with the trainer's loss instead;
   ``trainer_to_bare`` = train / bare (target at least 0.9);
 - ``eval_samples_per_s``: frames per second of ``train.api.evaluate``;
@@ -25,7 +26,8 @@ patterns, so gzip is quick), or ``--data DIR`` for the throughput figures on rea
 Each training measurement runs in a fresh process so peak memory is its own.
 
 Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 4]
-[--precision fp32|bf16] [--memory-format channels_last|contiguous] [--workers 0]``
+[--precision fp32|bf16] [--memory-format channels_last|contiguous] [--workers 0]
+[--decoder paper|skip]``; ``--tiny`` runs every part on 32 x 40 images in seconds (CI).
 """
 
 from __future__ import annotations
@@ -44,52 +46,13 @@ from pathlib import Path
 # (bench/train.py) instead of the trainer package: put the checkout's root there instead.
 _BENCH = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(_BENCH)
-sys.path[:] = [REPO] + [p for p in sys.path if os.path.abspath(p or ".") != _BENCH]
+sys.path[:] = [REPO] + [p for p in sys.path if os.path.abspath(p or ".") != _BENCH] + [_BENCH]
 
 import numpy as np  # noqa: E402
+from synthetic import CAMERAS, HEIGHT, WIDTH, write_dataset  # noqa: E402
 
-from simgen import __version__  # noqa: E402
-from simgen.conventions import CLASS_NAMES, intrinsics  # noqa: E402
-from simgen.shards import ShardWriter, shard_name, write_dataset_json  # noqa: E402
-
-HEIGHT, WIDTH, CAMERAS = 128, 160, 5
-FRAMES_PER_SHARD = 10
 #: Memory is compared between a dataset and one this many times larger.
 SCALE = 4
-
-
-def write_dataset(out: Path, frames: int, rng: np.random.Generator) -> Path:
-    """Synthetic 128 x 160 shards: smooth colour patterns, plane depth, banded classes."""
-    out.mkdir(parents=True, exist_ok=True)
-    K = np.repeat(intrinsics(60.0, HEIGHT, WIDTH)[None], CAMERAS, axis=0)
-    v, u = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
-    attrs = {"formation": "circle", "num_cameras": CAMERAS, "height": HEIGHT, "width": WIDTH,
-             "fovy_deg": 60.0, "seed": 0, "class_names": list(CLASS_NAMES),
-             "scene": {"synthetic": True}, "simgen_version": __version__,
-             "mujoco_version": "none"}
-    shards = []
-    for s in range(-(-frames // FRAMES_PER_SHARD)):
-        n = min(FRAMES_PER_SHARD, frames - s * FRAMES_PER_SHARD)
-        path = out / shard_name(s)
-        with ShardWriter(path, n, K, HEIGHT, WIDTH, {**attrs, "shard_index": s}) as w:
-            for f in range(n):
-                phase = rng.uniform(0, 2 * np.pi, size=(CAMERAS, 1, 1, 3)).astype(np.float32)
-                wave = np.sin(u[None, ..., None] / 9.0 + v[None, ..., None] / 13.0 + phase)
-                rgb = (127 + 100 * wave).astype(np.uint8)  # (N, H, W, 3)
-                depth = np.broadcast_to(5.0 + v / 8.0, (CAMERAS, HEIGHT, WIDTH))
-                depth = np.ascontiguousarray(depth, dtype=np.float32)
-                seg = np.broadcast_to((v // 12 % len(CLASS_NAMES)).astype(np.uint8),
-                                      (CAMERAS, HEIGHT, WIDTH)).copy()
-                pose = np.tile(np.eye(4), (CAMERAS, 1, 1))
-                pose[:, :3, 3] = rng.normal(scale=5.0, size=(CAMERAS, 3))
-                g = s * FRAMES_PER_SHARD + f
-                w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
-            sha = w.finalize()
-        shards.append({"file": path.name, "frames": n, "sha256": sha})
-    meta = {"formation": "circle", "seed": 0, "num_cameras": CAMERAS, "height": HEIGHT,
-            "width": WIDTH, "class_names": list(CLASS_NAMES)}
-    write_dataset_json(out, meta, shards)
-    return out
 
 
 def _config(args: argparse.Namespace):
@@ -99,9 +62,10 @@ def _config(args: argparse.Namespace):
         data=(args.data,), model="mp-pose", task="both", out=args.out, epochs=2,
         batch_size=args.batch_size, workers=args.workers, steps_per_epoch=args.steps,
         val_fraction=0.0, test_fraction=0.0, device=args.device, progress=False, force=True,
-        resize=(HEIGHT, WIDTH), width_mult=args.width_mult,
+        resize=tuple(args.size), width_mult=args.width_mult,
         feature_channels=args.feature_channels, precision=args.precision,
-        memory_format=args.memory_format,
+        memory_format=args.memory_format, decoder=args.decoder,
+        decoder_channels=tuple(args.decoder_channels),
     )
 
 
@@ -157,15 +121,20 @@ def child(args: argparse.Namespace) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     config = _config(args)
-    bare = [bare_loop(config, args.steps)]
+    layouts = ("channels_last", "contiguous")
+    bare = {m: [bare_loop(config.replace(memory_format=m), args.steps)] for m in layouts}
     bare_loss = bare_loop(config, args.steps, same_loss=True)
     run = train(config)
-    bare.append(bare_loop(config, args.steps))
+    for m in layouts:
+        bare[m].append(bare_loop(config.replace(memory_format=m), args.steps))
+    best = max(layouts, key=lambda m: max(bare[m]))
     last = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
     print(json.dumps({
         "train_samples_per_s": last["train_samples_per_s"],
-        "bare_samples_per_s": max(bare),
-        "bare_spread": abs(bare[0] - bare[1]) / max(bare),
+        "bare_samples_per_s": max(bare[best]),
+        "bare_layout": best,
+        "bare_by_layout": {m: max(v) for m, v in bare.items()},
+        "bare_spread": abs(bare[best][0] - bare[best][1]) / max(bare[best]),
         "bare_loss_samples_per_s": bare_loss,
         "data_wait_share": last["data_wait_share"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -179,7 +148,9 @@ def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
            "--workers", str(args.workers), "--threads", str(args.threads),
            "--width-mult", str(args.width_mult), "--precision", args.precision,
            "--memory-format", args.memory_format, "--device", args.device,
-           "--size", str(HEIGHT), str(WIDTH)]
+           "--decoder", args.decoder,
+           "--decoder-channels", *map(str, args.decoder_channels),
+           "--size", str(args.size[0]), str(args.size[1])]
     if args.feature_channels:
         cmd += ["--feature-channels", str(args.feature_channels)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
@@ -208,11 +179,18 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     parser.add_argument("--size", type=int, nargs=2, default=(HEIGHT, WIDTH), metavar=("H", "W"),
                         help="image size of the synthetic data and the network")
+    parser.add_argument("--decoder", default="skip", choices=("paper", "skip"))
+    parser.add_argument("--decoder-channels", type=int, nargs=5, default=[128, 64, 32, 16, 16],
+                        help="widths of the 5 decoder stages (the default scale's)")
+    parser.add_argument("--tiny", action="store_true",
+                        help="8 frames at 32 x 40, a tiny network, 2 steps: seconds (CI)")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    global HEIGHT, WIDTH
-    HEIGHT, WIDTH = args.size
+    if args.tiny:
+        args.frames, args.steps, args.batch_size, args.size = 8, 2, 2, [32, 40]
+        args.width_mult, args.feature_channels, args.decoder_channels = 0.25, 16, [8] * 5
+    size = tuple(args.size)
     if args.child:
         child(args)
         return
@@ -226,11 +204,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory(prefix="bench-train-") as tmp:
         tmp = Path(tmp)
-        small = write_dataset(tmp / "small", args.frames, rng)
-        large = write_dataset(tmp / "large", SCALE * args.frames, rng)
+        small = write_dataset(tmp / "small", args.frames, rng, size)
+        large = write_dataset(tmp / "large", SCALE * args.frames, rng, size)
         data = Path(args.data) if args.data else small
         print(f"datasets: {args.frames} and {SCALE * args.frames} frames, "
-              f"{HEIGHT}x{WIDTH}, {CAMERAS} cameras", file=sys.stderr)
+              f"{size[0]}x{size[1]}, {CAMERAS} cameras", file=sys.stderr)
         fig = run_child(data, tmp / "run-small", args)
         big = fig if args.no_memory else run_child(large, tmp / "run-large", args)
         t0 = time.perf_counter()
@@ -241,13 +219,16 @@ def main() -> None:
         "device": args.device if args.device == "cpu" else torch.cuda.get_device_name(0),
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
-        "model": "mp-pose", "task": "both", "image_size": [HEIGHT, WIDTH], "robots": CAMERAS,
+        "model": "mp-pose", "task": "both", "image_size": list(size), "robots": CAMERAS,
         "batch_size": args.batch_size, "workers": args.workers,
         "width_mult": args.width_mult, "feature_channels": args.feature_channels,
+        "decoder": args.decoder, "decoder_channels": args.decoder_channels,
         "precision": args.precision, "memory_format": args.memory_format,
         "data": "real" if args.data else "synthetic",
         "train_samples_per_s": round(fig["train_samples_per_s"], 3),
         "bare_samples_per_s": round(fig["bare_samples_per_s"], 3),
+        "bare_layout": fig["bare_layout"],
+        "bare_by_layout": {k: round(v, 3) for k, v in fig["bare_by_layout"].items()},
         "bare_loss_samples_per_s": round(fig["bare_loss_samples_per_s"], 3),
         "trainer_to_bare": round(fig["train_samples_per_s"] / fig["bare_samples_per_s"], 3),
         "bare_spread": round(fig["bare_spread"], 3),

@@ -1,0 +1,95 @@
+"""Every program in bench/ and scripts/ runs, end to end, on tiny inputs (CI's smoke run).
+
+A benchmark that does not start is found here, not on the first GPU lent: each program runs
+as a user runs it (a fresh interpreter, from the checkout) and must exit 0 and print its
+figures as one JSON object on its last line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def run(args: list[str], tmp_path: Path, timeout: float = 600,
+        env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """Run a program from the checkout with one torch thread (the test suite's setting)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1",
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "TMPDIR": str(tmp_path),
+           **(env or {})}
+    done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, f"{args} failed:\n{done.stderr[-3000:]}"
+    return done
+
+
+def last_json(done: subprocess.CompletedProcess) -> dict:
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def tiny_run(root: Path, data: Path, name: str) -> Path:
+    """A real two-epoch training run of a tiny network (for the scripts that read runs)."""
+    from train.api import TrainConfig, train
+
+    return train(TrainConfig(
+        data=(str(data),), model="baseline", out=str(root / name), epochs=2, steps_per_epoch=1,
+        batch_size=1, width_mult=0.25, feature_channels=16, decoder_channels=(8,) * 5,
+        device="cpu", progress=False, val_fraction=0.25, test_fraction=0.25))
+
+
+#: program -> its tiny arguments (``{tmp}`` is the test's tmp_path)
+PROGRAMS: dict[str, list[str]] = {
+    "bench/train.py": ["--tiny"],
+    "bench/levers.py": ["--tiny", "--seeds", "0", "--arms", "ref", "skip", "class-weights",
+                        "5x-frames", "seg-head", "init"],
+    "bench/render.py": ["--frames", "2", "--height", "48", "--width", "64",
+                        "--renderers", "classic"],
+    "bench/corrupt.py": ["--repeats", "1", "--frames", "4", "--frames-per-shard", "2"],
+    "bench/jobs.py": ["--tiny"],
+    "bench/scene_draw.py": ["--repeats", "1"],
+    "scripts/realism.py": ["--frame", "0", "--height", "24", "--width", "32",
+                           "--out", "{tmp}/realism.png"],
+}
+
+
+def test_every_program_is_covered():
+    programs = {str(p.relative_to(REPO)) for p in (REPO / "bench").glob("*.py")}
+    programs |= {str(p.relative_to(REPO)) for p in (REPO / "scripts").glob("*.py")}
+    library = {"bench/synthetic.py"}  # imported by the benchmarks, not run
+    covered = set(PROGRAMS) | {"scripts/steps_probe.py", "scripts/stride_oracle.py"}
+    assert programs - library == covered
+
+
+@pytest.mark.parametrize("program", sorted(PROGRAMS))
+def test_program_runs_on_tiny_inputs(program, tmp_path):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in PROGRAMS[program]]
+    figures = last_json(run([sys.executable, program, *args], tmp_path))
+    assert figures
+
+
+def test_steps_probe_and_stride_oracle_on_real_runs(synthetic_dataset, tmp_path):
+    data = synthetic_dataset(frames=8, frames_per_shard=2, height=32, width=40)
+    runs = [tiny_run(tmp_path, data, name) for name in ("a", "b")]
+    out = tmp_path / "probe.png"
+    run([sys.executable, "scripts/steps_probe.py", "--out", str(out), *map(str, runs)],
+        tmp_path)
+    assert out.stat().st_size > 0
+    report = last_json(run([sys.executable, "scripts/stride_oracle.py", str(data)], tmp_path))
+    assert report["oracle_miou"][str(data)]["frames"] == 2
+
+
+def test_gpu_script_rehearses_every_stage_on_the_cpu(tmp_path):
+    done = run(["bash", "bench/gpu.sh", "--rehearse"], tmp_path, timeout=900,
+               env={"PYTHON": sys.executable})
+    stages = [line for line in done.stdout.splitlines() if line.startswith("== ")]
+    assert stages[0] == "== rehearsal on the CPU: every stage, tiny"
+    assert stages[-1] == "== done" and len(stages) == 8
+    assert "failed" not in done.stdout
