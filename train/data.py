@@ -73,6 +73,9 @@ MAX_OPEN_FILES = 8
 CHUNK_CACHE_BYTES = 1 << 20
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
+#: Per-frame datasets of a shard that a sample may read.
+SAMPLE_DATASETS: tuple[str, ...] = ("rgb", "depth", "seg", "pose", "instance", "noisy",
+                                    "corruption", "available")
 
 #: Boxes per robot a sample is padded to: the default collate needs one size. A 240 x 320
 #: view of the yard holds 150-600 boxes (every visible container, most of a few pixels);
@@ -360,6 +363,9 @@ class FrameDataset(Dataset):
         self._files: OrderedDict[str, h5py.File] = OrderedDict()
         #: per open file, its box table (:class:`simgen.shards.BoxTable`), read once
         self._box_tables: dict[str, BoxTable] = {}
+        #: per open file, its datasets by name (looking one up by name costs more than the
+        #: read of a small one)
+        self._handles: dict[str, dict[str, h5py.Dataset]] = {}
         self._pid = os.getpid()
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
@@ -372,6 +378,7 @@ class FrameDataset(Dataset):
         state = self.__dict__.copy()
         state["_files"] = OrderedDict()
         state["_box_tables"] = {}
+        state["_handles"] = {}
         return state
 
     def close(self) -> None:
@@ -379,11 +386,13 @@ class FrameDataset(Dataset):
         while self._files:
             self._files.popitem()[1].close()
         self._box_tables = {}
+        self._handles = {}
 
     def _file(self, path: str) -> h5py.File:
         if os.getpid() != self._pid:  # forked after opening: the handles belong to the parent
             self._files = OrderedDict()
             self._box_tables = {}
+            self._handles = {}
             self._pid = os.getpid()
         f = self._files.get(path)
         if f is None:
@@ -391,6 +400,7 @@ class FrameDataset(Dataset):
                 evicted, old = self._files.popitem(last=False)
                 old.close()
                 self._box_tables.pop(evicted, None)
+                self._handles.pop(evicted, None)
             f = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
             self._files[path] = f
         else:
@@ -400,9 +410,12 @@ class FrameDataset(Dataset):
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         path, i = self.index[k]
         f = self._file(path)
+        handles = self._handles.get(path)
+        if handles is None:
+            handles = self._handles[path] = {n: f[n] for n in SAMPLE_DATASETS if n in f}
         names = ("rgb", "depth", "seg", "pose") + (("instance",) if self.instances else ())
         try:
-            arrays = {name: f[name][i] for name in names}
+            arrays = {name: handles[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
         rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8
@@ -410,9 +423,11 @@ class FrameDataset(Dataset):
         seg = torch.from_numpy(arrays["seg"].astype(np.int64))  # (N, H, W)
         pose = arrays["pose"]  # (N, 4, 4) float64
         n = pose.shape[0]
-        noisy = f["noisy"][i] if "noisy" in f else np.zeros(n, dtype=bool)
-        codes = f["corruption"][i] if "corruption" in f else np.zeros(n, dtype=np.uint8)
-        available = f["available"][i] if "available" in f else np.ones(n, dtype=bool)
+        noisy = handles["noisy"][i] if "noisy" in handles else np.zeros(n, dtype=bool)
+        codes = (handles["corruption"][i] if "corruption" in handles
+                 else np.zeros(n, dtype=np.uint8))
+        available = (handles["available"][i] if "available" in handles
+                     else np.ones(n, dtype=bool))
         image = rgb.permute(0, 3, 1, 2).float() / 255.0  # (N, 3, H, W) in [0, 1]
         if tuple(image.shape[-2:]) != self.size:
             image = F.interpolate(image, size=self.size, mode="bilinear", align_corners=False,

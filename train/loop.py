@@ -7,7 +7,10 @@ all-reduced; rank 0 alone writes.
 A step does only the work a bare forward + backward + Adam loop does, plus the loss: the
 tensors it needs go to the device (not the poses or noise flags), and the loss stays on the
 device until every :data:`SYNC_EVERY` steps, when one host transfer checks it is finite,
-adds it up and updates the progress bar.
+adds it up and updates the progress bar. The next batch is read by one prefetch thread while
+the current one computes (with ``--workers 0`` the read would otherwise add to every step;
+torch's kernels and the backward pass release the GIL, so the read runs beside them). The
+batches and their order are those of a serial loop, so a run stays bit-deterministic.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -191,45 +195,60 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
     pending: list[torch.Tensor] = []  # loss x frames of the steps since the last sync
     frames: list[int] = []  # frames of those steps
     it = iter(loader)
-    for step in range(1, steps + 1):
-        t_wait = time.perf_counter()
-        batch = to_device(next(it), device, TRAIN_KEYS)
-        stats.data_wait += time.perf_counter() - t_wait
-        global_step = (epoch - 1) * steps + step - 1
-        stats.last_lr = config.lr * lr_factor(config.schedule, global_step, total_steps,
-                                              config.warmup_steps)
-        for group in optimizer.param_groups:
-            group["lr"] = stats.last_lr
-        loss = loss_of(forward(net, batch, device, config.precision), batch, config,
-                       class_weights)
-        optimizer.zero_grad(set_to_none=True)
-        scaler.scale(loss).backward()
-        scaler.step(optimizer)
-        scaler.update()
-        n = batch["image"].shape[0]
-        pending.append(loss.detach() * n)
-        frames.append(n)
-        stats.frames += n
-        if len(pending) == SYNC_EVERY or step == steps:
-            values = torch.stack(pending)
-            if world > 1:
-                dist.all_reduce(values)
-                values /= world
-            values = values.cpu().double()  # the one host sync of these steps
-            bad = (~torch.isfinite(values)).nonzero()
-            if len(bad):
-                bar.close()
-                i = int(bad[0])
-                raise TrainingError(f"loss became {float(values[i]) / frames[i]} at epoch "
-                                    f"{epoch}, step {step - len(pending) + 1 + i}; stopped "
-                                    f"({kept}); try a lower --lr")
-            stats.loss_sum += float(values.sum())
-            bar.set_postfix(loss=f"{float(values[-1]) / frames[-1]:.4f}")
-            bar.update(len(pending))
-            pending.clear()
-            frames.clear()
+    with ThreadPoolExecutor(1, thread_name_prefix="simgen-prefetch") as prefetch:
+        upcoming = prefetch.submit(next, it)
+        for step in range(1, steps + 1):
+            t_wait = time.perf_counter()
+            batch = to_device(upcoming.result(), device, TRAIN_KEYS)
+            stats.data_wait += time.perf_counter() - t_wait
+            global_step = (epoch - 1) * steps + step - 1
+            stats.last_lr = config.lr * lr_factor(config.schedule, global_step, total_steps,
+                                                  config.warmup_steps)
+            for group in optimizer.param_groups:
+                group["lr"] = stats.last_lr
+            loss = loss_of(forward(net, batch, device, config.precision), batch, config,
+                           class_weights)
+            if step < steps:  # the next batch is read while backward runs (no GIL needed)
+                upcoming = prefetch.submit(next, it)
+            optimizer.zero_grad(set_to_none=True)
+            scaler.scale(loss).backward()
+            scaler.step(optimizer)
+            scaler.update()
+            n = batch["image"].shape[0]
+            pending.append(loss.detach() * n)
+            frames.append(n)
+            stats.frames += n
+            if len(pending) == SYNC_EVERY or step == steps:
+                _sync(pending, frames, stats, world, bar, epoch, step, kept)
     stats.seconds = time.perf_counter() - t0
     return stats
+
+
+def _sync(pending: list[torch.Tensor], frames: list[int], stats: EpochStats, world: int, bar,
+          epoch: int, step: int, kept: str) -> None:
+    """The one host sync of the last steps: average over processes, check every loss is
+    finite, add them up, advance the bar; empties ``pending`` and ``frames``.
+
+    Raises:
+        TrainingError: a loss was NaN or infinite (naming its epoch and step).
+    """
+    values = torch.stack(pending)
+    if world > 1:
+        dist.all_reduce(values)
+        values /= world
+    values = values.cpu().double()
+    bad = (~torch.isfinite(values)).nonzero()
+    if len(bad):
+        bar.close()
+        i = int(bad[0])
+        raise TrainingError(f"loss became {float(values[i]) / frames[i]} at epoch {epoch}, "
+                            f"step {step - len(pending) + 1 + i}; stopped ({kept}); try a "
+                            "lower --lr")
+    stats.loss_sum += float(values.sum())
+    bar.set_postfix(loss=f"{float(values[-1]) / frames[-1]:.4f}")
+    bar.update(len(pending))
+    pending.clear()
+    frames.clear()
 
 
 @torch.no_grad()
