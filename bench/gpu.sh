@@ -10,15 +10,16 @@
 #   5. one --paper-scale pair: baseline and mp-pose, each with the paper's decoder and with
 #      skips (256 x 256, width 1.0, C = 1280, bf16, batch 4), on a 1000-frame pose render.
 # Data is rendered on the machine (classic on EGL), never carried. Every stage has its own
-# timeout, so a slow stage costs its share and no more; the sum of the timeouts is 530 s.
+# timeout, so a slow stage costs its share and no more: the timeouts add up to 500 s, and the
+# wheels install and nvidia-smi take ~20 s before them.
 #
 # Budget (per-step costs on an H100 are estimates, not measured: no GPU has been lent yet):
 # a 128 x 160 step of 4 frames x 5 robots at width 0.5 is launch-bound, about 25 ms with the
 # loader's 4 workers keeping up (a frame reads in ~10 ms of CPU), so 12 runs x 300 steps are
-# ~90 s plus ~3 s start and test per run: ~130 s (timeout 170). A 256 x 256 step at width
-# 1.0 in bf16 is ~45 ms: 4 runs x 600 steps ~110 s plus start and test (timeout 160).
+# ~90 s plus ~3 s start and test per run: ~130 s (timeout 160). A 256 x 256 step at width
+# 1.0 in bf16 is ~45 ms: 4 runs x 600 steps ~110 s plus start and test (timeout 150).
 # Rendering 5 x 200 frames at 128 x 160 and 1000 at 256 x 256 with 8 workers is bounded by
-# gzip (~5 ms a camera): ~40 s (timeout 70).
+# gzip (~5 ms a camera): ~40 s (timeout 60).
 #
 # The GPU machine has PyTorch but not MuJoCo: prepare the wheels here first with
 #   bash bench/gpu.sh --wheels        (downloads them into bench/wheels/, git-ignored)
@@ -37,7 +38,7 @@ export PYTHONPATH=$PWD MUJOCO_GL=egl
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 if [ "$MODE" = "--rehearse" ]; then
-  DEV=cpu; WORKERS=0
+  DEV=cpu; WORKERS=0; RWORKERS=1
   RENDER=(--frames 2 --height 48 --width 64 --renderers classic)
   SMOKE=(--tiny)
   FRAMES=12; SIZE=(--height 32 --width 40); PFRAMES=12; PSIZE=(--height 32 --width 40)
@@ -49,7 +50,7 @@ if [ "$MODE" = "--rehearse" ]; then
   BF16=()
   echo "== rehearsal on the CPU: every stage, tiny"
 else
-  DEV=cuda; WORKERS=4
+  DEV=cuda; WORKERS=4; RWORKERS=8
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   $PY -m pip install -q --no-index --find-links bench/wheels mujoco==4.0.1 shapely 2>&1 | tail -2
   $PY -m pip install -q --no-deps --no-build-isolation -e . 2>&1 | tail -2
@@ -64,48 +65,57 @@ else
   BF16=(--precision bf16)
 fi
 
-# stage SECONDS NAME COMMAND...: on the GPU a stage that fails or runs out of time is reported
-# and the next one runs; in the rehearsal every stage must pass (CI fails otherwise).
+# stage SECONDS NAME COMMAND...: on the GPU a stage that fails or runs out of its time is
+# reported and the next one runs; in the rehearsal every stage must pass (CI fails otherwise).
+# Commands inside a stage run through `t`, which gives each what is left of the stage's time.
 stage() {
   local limit=$1 name=$2; shift 2
   echo "== $name"
+  DEADLINE=$((SECONDS + limit))
   if [ "$MODE" = "--rehearse" ]; then
     "$@"
   else
-    timeout "$limit" "$@" || echo "$name: failed or timed out (limit $limit s)"
+    "$@" || echo "$name: failed or timed out (limit $limit s)"
   fi
+}
+t() {
+  if [ "$MODE" = "--rehearse" ]; then "$@"; return; fi
+  local left=$((DEADLINE - SECONDS))
+  [ "$left" -gt 0 ] || return 124
+  timeout "$left" "$@"
 }
 render() {  # DIR SEED FRAMES SIZE...: a pose render, classic on EGL
   local dir=$1 seed=$2 frames=$3; shift 3
-  $PY -m simgen render --formation pose --renderer classic --seed "$seed" --frames "$frames" \
-    --frames-per-shard $((frames / 10)) "$@" --out "$dir" --no-progress --workers 8 >/dev/null
+  t $PY -m simgen render --formation pose --renderer classic --seed "$seed" --frames "$frames" \
+    --frames-per-shard $((frames / 10)) "$@" --out "$dir" --no-progress --workers "$RWORKERS" \
+    >/dev/null
 }
 lever_data() {
-  for s in 0 1 2 3 4; do render "$tmp/pose-$s" "$s" "$FRAMES" "${SIZE[@]}"; done
+  for s in 0 1 2 3 4; do render "$tmp/pose-$s" "$s" "$FRAMES" "${SIZE[@]}" || return; done
   render "$tmp/paper" 0 "$PFRAMES" "${PSIZE[@]}"
 }
+render_bench() { t $PY bench/render.py "${RENDER[@]}" | tail -1; }
+train_bench() { t $PY bench/train.py "${SMOKE[@]}" | tail -1; }
 torchrun_smoke() {
-  $PY -m simgen render --renderer classic --frames 8 --frames-per-shard 2 --height 32 \
-    --width 40 --out "$tmp/d" --no-progress --workers 1 >/dev/null
-  $PY -m torch.distributed.run --nproc_per_node 1 -m train --data "$tmp/d" --model mp --task both \
-    --device "$DEV" "${RUN[@]}" --out "$tmp/run" --no-progress | tail -2
+  t $PY -m simgen render --renderer classic --frames 8 --frames-per-shard 2 --height 32 \
+    --width 40 --out "$tmp/d" --no-progress --workers 1 >/dev/null || return
+  t $PY -m torch.distributed.run --nproc_per_node 1 -m train --data "$tmp/d" --model mp \
+    --task both --device "$DEV" "${RUN[@]}" --out "$tmp/run" --no-progress | tail -2
 }
 MORE=()
 for s in 1 2 3 4; do MORE+=(--more "$tmp/pose-$s"); done
 
-stage 60 "render (classic on EGL, filament on Vulkan): bench/render.py ${RENDER[*]}" \
-  bash -c "$PY bench/render.py ${RENDER[*]} | tail -1"
-stage 60 "training smoke beside the bare loop: bench/train.py ${SMOKE[*]}" \
-  bash -c "$PY bench/train.py ${SMOKE[*]} | tail -1"
-stage 40 "torchrun, 1 process (nccl on CUDA, gloo in the rehearsal)" torchrun_smoke
-stage 70 "lever data: pose x 5 harbour seeds ($FRAMES frames), pose at paper size ($PFRAMES)" \
+stage 45 "render (classic on EGL, filament on Vulkan): bench/render.py ${RENDER[*]}" render_bench
+stage 50 "training smoke beside the bare loop: bench/train.py ${SMOKE[*]}" train_bench
+stage 35 "torchrun, 1 process (nccl on CUDA, gloo in the rehearsal)" torchrun_smoke
+stage 60 "lever data: pose x 5 harbour seeds ($FRAMES frames), pose at paper size ($PFRAMES)" \
   lever_data
-stage 170 "lever ablation: ref, +skip, +class weights, +5x frames; seeds ${SEEDS[*]}" \
-  $PY bench/levers.py --data "$tmp/pose-0" "${MORE[@]}" --device "$DEV" \
+stage 160 "lever ablation: ref, +skip, +class weights, +5x frames; seeds ${SEEDS[*]}" \
+  t $PY bench/levers.py --data "$tmp/pose-0" "${MORE[@]}" --device "$DEV" \
   --arms ref skip class-weights 5x-frames --seeds "${SEEDS[@]}" --steps "$STEPS" \
   --batch-size 4 --workers "$WORKERS" "${NET[@]}"
-stage 160 "paper-scale pair: baseline and mp-pose, paper decoder and skip; $PSTEPS steps" \
-  $PY bench/levers.py --data "$tmp/paper" --device "$DEV" --arms ref skip \
+stage 150 "paper-scale pair: baseline and mp-pose, paper decoder and skip; $PSTEPS steps" \
+  t $PY bench/levers.py --data "$tmp/paper" --device "$DEV" --arms ref skip \
   --models baseline mp-pose --seeds 0 --steps "$PSTEPS" --batch-size 4 --lr 2e-4 \
   --workers "$WORKERS" "${BF16[@]}" "${PNET[@]}"
 echo "== done"

@@ -152,6 +152,12 @@ def test_nan_loss_stops_with_epoch_and_step_and_keeps_last_checkpoint(
         (["--select", "val_rmse"], "--select val_rmse: must be one of: val_loss, val_miou"),
         (["--task", "depth", "--select", "val_miou"],
          "--select val_miou: needs a segmentation head"),
+        (["--decoder", "unet"], "--decoder unet: must be one of: paper, skip"),
+        (["--task", "seg", "--seg-head", "separate"], "--seg-head separate: needs two heads"),
+        (["--task", "depth", "--class-weights", "sqrt-inv"],
+         "--class-weights sqrt-inv: needs a segmentation head"),
+        (["--class-weights", "inv"], "--class-weights inv: must be one of: none, sqrt-inv"),
+        (["--init", "nope.pt"], "--init nope.pt: no such file"),
     ],
 )
 def test_bad_train_flags_are_one_line_exit_2(dataset, tmp_path, capsys, argv, message):
