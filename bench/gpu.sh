@@ -13,7 +13,11 @@
 # timeout, so a slow stage costs its share and no more: the timeouts add up to 500 s, and the
 # wheels install and nvidia-smi take ~20 s before them.
 #
-# Budget (per-step costs on an H100 are estimates, not measured: no GPU has been lent yet):
+# Budget (per-step costs on an H100 are estimates, not measured: no GPU has been lent yet).
+# How: a step's work counted by hand (a 256 x 256 step at width 1.0 is ~200 GFLOP, 3/4 of it
+# the decoder's transposed convolutions; a 128 x 160 step at width 0.5 ~15 GFLOP), against
+# ~1,200 kernel launches a step (forward, backward, foreach Adam) at 5-10 us each, and the
+# loader's CPU cost measured here (a 128 x 160 frame of 5 cameras reads in ~10 ms):
 # a 128 x 160 step of 4 frames x 5 robots at width 0.5 is launch-bound, about 25 ms with the
 # loader's 4 workers keeping up (a frame reads in ~10 ms of CPU), so 12 runs x 300 steps are
 # ~90 s plus ~3 s start and test per run: ~130 s (timeout 160). A 256 x 256 step at width

@@ -38,7 +38,7 @@ DECODERS: tuple[str, ...] = ("paper", "skip")
 SEG_HEADS: tuple[str, ...] = ("shared", "separate")
 #: ``--class-weights``: plain cross entropy, or classes weighted by 1/sqrt(pixel frequency).
 CLASS_WEIGHTS: tuple[str, ...] = ("none", "sqrt-inv")
-#: What a checkpoint without these fields was trained with (they came with version 0.x).
+#: What a config.json or checkpoint written before these fields existed was trained with.
 LEGACY_DEFAULTS: dict[str, Any] = {"decoder": "paper", "seg_head": "shared",
                                    "class_weights": "none"}
 
