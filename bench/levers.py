@@ -126,11 +126,11 @@ def summary(runs: list[dict], model: str, arm: str) -> dict:
 
 
 def tiny_dataset(root: Path) -> Path:
-    """A synthetic dataset of 10 frames at 32 x 40 (the CI smoke run)."""
+    """A synthetic dataset of 10 frames at 32 x 40 in 5 shards (the CI smoke run)."""
     import numpy as np
     from synthetic import write_dataset
 
-    return write_dataset(root, 10, np.random.default_rng(0), (32, 40))
+    return write_dataset(root, 10, np.random.default_rng(0), (32, 40), frames_per_shard=2)
 
 
 def main() -> None:

@@ -20,7 +20,8 @@ FRAMES_PER_SHARD = 10
 
 
 def write_dataset(out: Path, frames: int, rng: np.random.Generator,
-                  size: tuple[int, int] = (HEIGHT, WIDTH)) -> Path:
+                  size: tuple[int, int] = (HEIGHT, WIDTH),
+                  frames_per_shard: int = FRAMES_PER_SHARD) -> Path:
     """Synthetic shards of (H, W) = ``size`` (default 128 x 160): smooth colour patterns,
     plane depth, banded classes."""
     height, width = size
@@ -32,8 +33,8 @@ def write_dataset(out: Path, frames: int, rng: np.random.Generator,
              "scene": {"synthetic": True}, "simgen_version": __version__,
              "mujoco_version": "none"}
     shards = []
-    for s in range(-(-frames // FRAMES_PER_SHARD)):
-        n = min(FRAMES_PER_SHARD, frames - s * FRAMES_PER_SHARD)
+    for s in range(-(-frames // frames_per_shard)):
+        n = min(frames_per_shard, frames - s * frames_per_shard)
         path = out / shard_name(s)
         with ShardWriter(path, n, K, height, width, {**attrs, "shard_index": s}) as w:
             for f in range(n):
@@ -46,7 +47,7 @@ def write_dataset(out: Path, frames: int, rng: np.random.Generator,
                                       (CAMERAS, height, width)).copy()
                 pose = np.tile(np.eye(4), (CAMERAS, 1, 1))
                 pose[:, :3, 3] = rng.normal(scale=5.0, size=(CAMERAS, 3))
-                g = s * FRAMES_PER_SHARD + f
+                g = s * frames_per_shard + f
                 w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
             sha = w.finalize()
         shards.append({"file": path.name, "frames": n, "sha256": sha})
