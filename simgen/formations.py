@@ -18,6 +18,7 @@ MuJoCo; :func:`add_drones` and :func:`set_frame` place them in a model.
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -62,7 +63,10 @@ class FormationConfig:
         pitch_deg: camera pitch below the horizon, degrees (None: default).
         speed: speed of the ring centre along its path, m/s.
         fps: frames per second (time between frames is 1 / fps).
-        seed: seed of the path's shape and of the ``pose`` offsets.
+        seed: seed of the harbour layout, and of the path unless ``path_seed`` is set.
+        path_seed: seed of the path's shape and of the ``pose`` offsets (None = ``seed``): a
+            different path over the same harbour. Left out of :meth:`to_json` when None, so
+            datasets made before it existed keep their settings and bytes.
     """
 
     formation: str = "circle"
@@ -77,6 +81,7 @@ class FormationConfig:
     speed: float = 3.0
     fps: float = 5.0
     seed: int = 0
+    path_seed: int | None = None
 
     def __post_init__(self) -> None:
         if self.formation not in FORMATIONS:
@@ -89,6 +94,8 @@ class FormationConfig:
                 raise UsageError(f"--{name} must be a positive integer, got {value!r}")
         if not 1.0 <= self.fovy_deg <= 170.0:
             raise UsageError(f"--fovy {self.fovy_deg} is outside 1..170 degrees")
+        if self.path_seed is not None and not isinstance(self.path_seed, (int, np.integer)):
+            raise UsageError(f"--path-seed must be an integer, got {self.path_seed!r}")
         if self.speed < 0 or self.fps <= 0:
             raise UsageError(f"--speed must be >= 0 and --fps > 0, got {self.speed}, {self.fps}")
         # Unset geometry takes the formation's default; the resolved value is what is stored.
@@ -103,24 +110,31 @@ class FormationConfig:
             raise UsageError(f"--pitch {self.pitch_deg} is outside -90..90 degrees")
 
     def to_json(self) -> dict:
-        """All settings, defaults resolved (stored in every shard)."""
-        return asdict(self)
+        """All settings, defaults resolved (stored in every shard); ``path_seed`` only when
+        set."""
+        out = asdict(self)
+        if out["path_seed"] is None:
+            del out["path_seed"]
+        return out
+
+    @property
+    def flight_seed(self) -> int:
+        """The seed of the path and the ``pose`` offsets: ``path_seed``, else ``seed``."""
+        return self.seed if self.path_seed is None else self.path_seed
 
 
 # ---------------------------------------------------------------------------------------------
 # The path of the ring centre
 
 
-def _centre_path(
+def _closed_path(
     config: FormationConfig, area: tuple[float, float, float, float], rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Centre position and heading per frame on a closed, smooth, constant-speed path.
-
-    The path is a Lissajous figure (1:2 frequencies, random phases and amplitudes) inside the
-    flight area, reparametrised by arc length so the centre moves at ``config.speed``.
+    """The closed path of the ring centre: a Lissajous figure (1:2 frequencies, random phases
+    and amplitudes) inside the flight area, sampled densely.
 
     Returns:
-        centres (F, 2) metres and headings (F,) radians.
+        curve (P, 2) metres, a closed polyline, and arclen (P,) metres from its start.
     """
     # Keep the whole ring inside the area, not only its centre.
     reach = config.radius + (POSE_RADIUS_JITTER if config.formation == "pose" else 0.0)
@@ -134,7 +148,26 @@ def _centre_path(
     u = np.linspace(0.0, 2 * np.pi, 4097)
     curve = np.stack([cx + ax * np.sin(u + phase_x), cy + ay * np.sin(2 * u + phase_y)], axis=1)
     seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
-    arclen = np.concatenate([[0.0], np.cumsum(seg)])
+    return curve, np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _path_rng(config: FormationConfig) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([config.flight_seed, _PATH_STREAM]))
+
+
+def _centre_path(
+    config: FormationConfig, area: tuple[float, float, float, float], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre position and heading per frame on a closed, smooth, constant-speed path.
+
+    The path (:func:`_closed_path`) is reparametrised by arc length so the centre moves at
+    ``config.speed``.
+
+    Returns:
+        centres (F, 2) metres and headings (F,) radians.
+    """
+    curve, arclen = _closed_path(config, area, rng)
+
     def at(length: np.ndarray) -> np.ndarray:
         length = length % arclen[-1]
         return np.stack([np.interp(length, arclen, curve[:, k]) for k in (0, 1)], axis=1)
@@ -143,6 +176,40 @@ def _centre_path(
     centres, nxt = at(s), at(s + 1.0)
     heading = np.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
     return centres, heading
+
+
+def loop_length(config: FormationConfig, area: tuple[float, float, float, float]) -> float:
+    """Metres of the closed path the ring centre flies (one lap), for ``config``'s path seed.
+
+    Args:
+        config: the formation.
+        area: (xmin, xmax, ymin, ymax), as for :func:`trajectory`.
+    """
+    return float(_closed_path(config, area, _path_rng(config))[1][-1])
+
+
+def flight_distance(config: FormationConfig) -> float:
+    """Metres the ring centre travels from the first frame to the last:
+    ``(frames - 1) / fps * speed``."""
+    return (config.frames - 1) / config.fps * config.speed
+
+
+def check_no_wrap(config: FormationConfig, area: tuple[float, float, float, float]) -> None:
+    """Refuse a trajectory that flies past its own start (frames / fps * speed beyond one lap):
+    its later frames would revisit the ground of its first ones, so a split by shard would put
+    test frames over training ground.
+
+    Raises:
+        UsageError: naming the distance, the lap and the remedy.
+    """
+    lap, flown = loop_length(config, area), flight_distance(config)
+    if flown >= lap:
+        most = math.ceil(lap / config.speed * config.fps)  # (most - 1) / fps * speed < lap
+        raise UsageError(
+            f"--frames {config.frames} at --speed {config.speed} m/s and --fps {config.fps} "
+            f"fly {flown:.0f} m, past the {lap:.0f} m loop of this path (later frames would "
+            f"revisit the first ones); use at most --frames {most}, or render more flights "
+            "with other --path-seed values")
 
 
 def _look_pose(position: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
@@ -174,8 +241,7 @@ def trajectory(
     Returns:
         poses (F, N, 4, 4) float64 camera-to-world (OpenCV axes) and times (F,) float64 s.
     """
-    path_rng = np.random.default_rng(np.random.SeedSequence([config.seed, _PATH_STREAM]))
-    centres, heading = _centre_path(config, area, path_rng)
+    centres, heading = _centre_path(config, area, _path_rng(config))
     n, frames = config.cameras, config.frames
     times = np.arange(frames) / config.fps
     ring = 2 * np.pi * np.arange(n) / n  # (N,) angle of each drone on the ring
@@ -185,7 +251,7 @@ def trajectory(
     pitch = np.full((frames, n), np.deg2rad(config.pitch_deg))
     if config.formation == "pose":
         # Per-drone offsets: slow sinusoids with random frequency and phase, one per quantity.
-        rng = np.random.default_rng(np.random.SeedSequence([config.seed, _POSE_STREAM]))
+        rng = np.random.default_rng(np.random.SeedSequence([config.flight_seed, _POSE_STREAM]))
         freq = rng.uniform(0.02, 0.08, size=(4, n))  # Hz
         phase = rng.uniform(0, 2 * np.pi, size=(4, n))
         wave = np.sin(2 * np.pi * freq[:, None, :] * times[None, :, None] + phase[:, None, :])
@@ -301,6 +367,9 @@ def add_formation_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--speed", type=float, default=d.speed, help="speed of the ring centre, m/s")
     g.add_argument("--fps", type=float, default=d.fps, help="frames per second of trajectory time")
     g.add_argument("--seed", type=int, default=0, help="seed of the scene layout and the path")
+    g.add_argument("--path-seed", type=int, default=None,
+                   help="seed of the path alone: another flight over the same harbour "
+                   "(default: --seed)")
 
 
 def formation_config_from_args(args: argparse.Namespace) -> FormationConfig:
@@ -309,4 +378,5 @@ def formation_config_from_args(args: argparse.Namespace) -> FormationConfig:
         formation=args.formation, frames=args.frames, cameras=args.cameras, height=args.height,
         width=args.width, fovy_deg=args.fovy, radius=args.radius, altitude=args.altitude,
         pitch_deg=args.pitch, speed=args.speed, fps=args.fps, seed=args.seed,
+        path_seed=getattr(args, "path_seed", None),
     )

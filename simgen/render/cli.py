@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from simgen.errors import UsageError
-from simgen.formations import add_formation_arguments, formation_config_from_args
+from simgen.formations import add_formation_arguments, check_no_wrap, formation_config_from_args
 from simgen.harbour.look import WEATHERS, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import RENDERERS, RenderError, choose_renderer, select_gl_backend
 from simgen.render.dataset import render_dataset
@@ -97,7 +97,7 @@ def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, di
 def main(args: argparse.Namespace) -> int:
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
-    from simgen.harbour import SceneConfig
+    from simgen.harbour import SceneConfig, flight_area
     from simgen.harbour.cli import layout_from_args
 
     try:
@@ -110,6 +110,7 @@ def main(args: argparse.Namespace) -> int:
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
                       randomize=args.randomize, instances=args.instances)
+    check_no_wrap(formation, flight_area(plan.scene_config()))  # test frames over train ground
     try:
         select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()

@@ -1,0 +1,89 @@
+"""Formations: a path seed apart from the harbour seed, and the loop length that bounds a
+trajectory (``simgen render`` refuses one that flies onto its own start)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simgen.cli import main
+from simgen.formations import (
+    FormationConfig,
+    check_no_wrap,
+    flight_distance,
+    loop_length,
+    trajectory,
+)
+from simgen.harbour import SceneConfig, flight_area
+from simgen.render.cli import render_command
+
+AREA = flight_area(SceneConfig(seed=0))
+
+
+def test_no_path_seed_is_the_harbour_seed_and_stores_nothing() -> None:
+    """Datasets made before ``path_seed`` existed keep their settings (and shard bytes)."""
+    old = FormationConfig(formation="pose", frames=12, seed=3)
+    same = FormationConfig(formation="pose", frames=12, seed=3, path_seed=3)
+    assert "path_seed" not in old.to_json()
+    assert same.to_json()["path_seed"] == 3
+    np.testing.assert_array_equal(trajectory(old, AREA)[0], trajectory(same, AREA)[0])
+
+
+@pytest.mark.parametrize("formation", ["circle", "pose"])
+def test_path_seed_flies_another_path_over_the_same_harbour(formation: str) -> None:
+    a = FormationConfig(formation=formation, frames=30, seed=0)
+    b = FormationConfig(formation=formation, frames=30, seed=0, path_seed=1)
+    pa, pb = trajectory(a, AREA)[0], trajectory(b, AREA)[0]
+    # The ring centres start tens of metres apart, and stay inside the same flight area.
+    start = np.linalg.norm(pa[0, :, :2, 3].mean(0) - pb[0, :, :2, 3].mean(0))
+    assert start > 10.0
+    xmin, xmax, ymin, ymax = AREA
+    for p in (pa, pb):
+        assert (xmin <= p[..., 0, 3]).all() and (p[..., 0, 3] <= xmax).all()
+        assert (ymin <= p[..., 1, 3]).all() and (p[..., 1, 3] <= ymax).all()
+    # The same path seed gives the same path whatever else is asked (determinism).
+    np.testing.assert_array_equal(pb, trajectory(
+        FormationConfig(formation=formation, frames=30, seed=0, path_seed=1), AREA)[0])
+
+
+def test_loop_length_is_one_lap_of_the_path() -> None:
+    """A trajectory of exactly one lap ends where it started."""
+    config = FormationConfig(formation="circle", frames=10, seed=0, path_seed=2)
+    lap = loop_length(config, AREA)
+    assert 100.0 < lap < 2000.0
+    # fps chosen so that frame 9 lies one lap (and a hair) from frame 0.
+    one_lap = FormationConfig(formation="circle", frames=10, seed=0, path_seed=2,
+                              speed=3.0, fps=9 * 3.0 / lap * (1 - 1e-12))
+    poses = trajectory(one_lap, AREA)[0]
+    np.testing.assert_allclose(poses[-1, :, :3, 3], poses[0, :, :3, 3], atol=1e-6)
+    assert flight_distance(one_lap) == pytest.approx(lap)
+    with pytest.raises(Exception, match="past the .* loop of this path"):
+        check_no_wrap(one_lap, AREA)
+
+
+def test_check_no_wrap_names_the_most_frames_that_fit() -> None:
+    config = FormationConfig(formation="pose", frames=100, seed=0)
+    check_no_wrap(config, AREA)  # 59 m of a ~500 m loop
+    lap = loop_length(config, AREA)
+    most = int(np.ceil(lap / config.speed * config.fps))
+    check_no_wrap(FormationConfig(formation="pose", frames=most, seed=0), AREA)
+    with pytest.raises(Exception, match=f"use at most --frames {most},"):
+        check_no_wrap(FormationConfig(formation="pose", frames=most + 1, seed=0), AREA)
+
+
+def test_render_refuses_a_wrapping_trajectory(tmp_path, capsys) -> None:
+    out = tmp_path / "wraps"
+    code = main(["render", "--frames", "5000", "--height", "32", "--width", "40",
+                 "--renderer", "classic", "--out", str(out), "--no-progress"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--frames 5000" in err[0] and "--path-seed" in err[0]
+    assert not out.exists()
+
+
+def test_render_command_keeps_the_path_seed() -> None:
+    config = FormationConfig(formation="circle", frames=4, seed=0, path_seed=7)
+    cmd = render_command({"formation": config.to_json()}, "out")
+    assert "--path-seed 7" in cmd and "--seed 0" in cmd
+    assert "--path-seed" not in render_command(
+        {"formation": FormationConfig(frames=4).to_json()}, "out")
