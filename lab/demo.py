@@ -22,7 +22,7 @@ import argparse
 from collections.abc import Mapping
 from pathlib import Path
 
-from lab.experiment import ensure_failure_dataset, failure_dataset, failure_metrics, failure_tables
+from lab.failures import ensure_failure_dataset, failure_dataset, failure_metrics, failure_tables
 from lab.figures import new_figure, plot_metrics, qualitative_rows, save_figure
 from lab.runs import RunResult, run_all
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, TINY, RunSpec, Scale

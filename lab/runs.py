@@ -32,8 +32,15 @@ def run_key(config: Mapping[str, Any]) -> dict[str, Any]:
     may be moved or named differently on the command line)."""
     skip = {*_RUN_KEY_IGNORED, "out", "image_size", "num_classes", "num_cameras"}
     key = {k: v for k, v in config.items() if k not in skip}
-    key["data"] = [Path(d).name for d in config["data"]]
+    for name in ("data", "val_data", "test_data"):
+        if name in config:
+            key[name] = [Path(d).name for d in config[name] or ()]
     return json.loads(json.dumps(key))
+
+
+def unseen_key(noisy: int) -> str:
+    """The metrics key of the unseen harbour's flights at ``noisy`` cameras."""
+    return "unseen" if noisy == 0 else f"unseen{noisy}"
 
 
 def _stored_key(config_path: Path) -> dict[str, Any] | None:
@@ -45,21 +52,23 @@ def _stored_key(config_path: Path) -> dict[str, Any] | None:
 
 @dataclass
 class RunResult:
-    """A finished run: its spec, config and the test metrics of every noise level."""
+    """A finished run: its spec, config and the test metrics of every noise level (keys 0, 1,
+    2) and of the unseen harbour (:func:`unseen_key`)."""
 
     spec: RunSpec
     directory: Path
     config: dict[str, Any]
-    metrics: dict[int, dict[str, Any]]
+    metrics: dict[int | str, dict[str, Any]]
     seconds: dict[str, float] = field(default_factory=dict)
 
-    def value(self, noisy: int, key: str) -> float | None:
-        v = self.metrics[noisy].get(key)
+    def value(self, noisy: int | str, key: str) -> float | None:
+        v = self.metrics.get(noisy, {}).get(key)
         return None if v is None or not math.isfinite(v) else float(v)
 
     def to_json(self) -> dict[str, Any]:
         return {
             "formation": self.spec.formation, "model": self.spec.model,
+            "seed_offset": self.spec.seed, "decoder_override": self.spec.decoder,
             "dataset": DATASET_LABELS.get(self.spec.formation, self.spec.formation),
             "trained_on_noise_levels": list(self.spec.train_levels),
             "directory": str(self.directory), "config": self.config,
@@ -68,8 +77,10 @@ class RunResult:
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any]) -> RunResult:
-        return cls(RunSpec(obj["formation"], obj["model"]), Path(obj["directory"]),
-                   obj["config"], {int(k): v for k, v in obj["metrics"].items()},
+        spec = RunSpec(obj["formation"], obj["model"], obj.get("seed_offset", 0),
+                       obj.get("decoder_override"))
+        return cls(spec, Path(obj["directory"]), obj["config"],
+                   {int(k) if k.isdigit() else k: v for k, v in obj["metrics"].items()},
                    obj.get("seconds", {}))
 
 
@@ -96,9 +107,10 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     from train import api
 
     out = ws.run_dir(spec)
-    data = [ws.dataset(spec.formation, k) for k in spec.train_levels]
-    config = ws.scale.train_config(data, spec.model, out, ws.seed, device, progress,
-                                   encoder_weights)
+    data = ws.split_data(spec)
+    config = ws.scale.train_config(data["train"], spec.model, out, ws.seed + spec.seed, device,
+                                   progress, encoder_weights, val_data=data["val"],
+                                   test_data=data["test"], decoder=spec.decoder)
     key = run_key(config.to_dict())
     marker = out / RESULT_JSON
     if marker.is_file():
@@ -112,10 +124,15 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     t0 = time.perf_counter()
     run_dir = Path(api.train(config.replace(resume=resume, force=not resume)))
     t1 = time.perf_counter()
-    metrics = {}
+    metrics: dict[int | str, dict[str, Any]] = {}
     for k in NOISE_LEVELS:
-        metrics[k] = api.evaluate(run_dir / "best.pt", [ws.dataset(spec.formation, k)],
-                                  split="test", device=device)
+        metrics[k] = api.evaluate(run_dir / "best.pt", ws.test_data(spec.formation, k),
+                                  split=ws.test_split, device=device)
+    unseen = ws.flights("unseen")
+    for k in ws.levels(unseen[0]) if unseen and unseen[0] is not None else ():
+        metrics[unseen_key(k)] = api.evaluate(
+            run_dir / "best.pt", ws.test_data(spec.formation, k, "unseen"), split="all",
+            device=device)
     completed = json.loads((run_dir / "config.json").read_text())
     result = RunResult(spec, run_dir, completed, metrics,
                        {"train": round(t1 - t0, 2), "evaluate": round(time.perf_counter() - t1, 2)})
@@ -130,9 +147,10 @@ def _run_line(ws: Workspace, spec: RunSpec) -> str:
 
 
 def _result_line(result: RunResult, made: bool) -> str:
+    names = {k: f"{k} noisy" if isinstance(k, int) else k for k in result.metrics}
     summary = "; ".join(
-        f"{k} noisy: abs_rel {fmt(result.value(k, 'abs_rel'))} "
-        f"mIoU {fmt(result.value(k, 'miou'))}" for k in NOISE_LEVELS)
+        f"{names[k]}: abs_rel {fmt(result.value(k, 'abs_rel'))} "
+        f"mIoU {fmt(result.value(k, 'miou'))}" for k in result.metrics)
     return f"{'done' if made else 'finished earlier; kept'}: {summary}"
 
 

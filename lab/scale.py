@@ -1,4 +1,5 @@
-"""How big a workspace is (:class:`Scale`) and what it trains (:class:`RunSpec`).
+"""How big a workspace is (:class:`Scale`), which flights it renders (:class:`Flights`), what
+it trains (:class:`RunSpec`), and what that costs (:func:`estimate_seconds`).
 
 Every model of a workspace gets the same number of optimiser steps; ``baseline`` trains on
 the clean dataset, every other model on all noise levels together (Sec. V-B).
@@ -6,6 +7,7 @@ the clean dataset, every other model on all noise levels together (Sec. V-B).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -18,7 +20,64 @@ NOISE_LEVELS: tuple[int, ...] = (0, 1, 2)
 DATASET_LABELS: dict[str, str] = {
     "pose": "Industrial-pose", "circle": "Industrial-circle", "rotation": "Industrial-rotation",
 }
-#: One colour per model in every chart (matplotlib's tab10), so rows and reports compare.
+#: The unseen harbour's seed is the workspace seed plus this: a layout no model trained on.
+UNSEEN_HARBOUR_OFFSET = 1000
+#: The split of each flight role (``unseen`` flights are test flights over another harbour).
+ROLES: tuple[str, ...] = ("train", "val", "test", "unseen")
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One trajectory of a formation: its role in the split, harbour and path seeds.
+
+    Attributes:
+        role: ``train | val | test | unseen``.
+        index: the flight's number within its role.
+        harbour_seed: seed of the harbour layout (``FormationConfig.seed``).
+        path_seed: seed of the path (``FormationConfig.path_seed``).
+    """
+
+    role: str
+    index: int
+    harbour_seed: int
+    path_seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.role}{self.index}"
+
+
+@dataclass(frozen=True)
+class Flights:
+    """How many trajectories of each formation a workspace renders, per split.
+
+    Splits fall between trajectories, never inside one: ``train`` flights train (every frame),
+    the ``val`` flight picks ``best.pt``, the ``test`` flight is scored; all fly different
+    paths over the same harbour. ``unseen`` flights fly over another harbour (seed + 1000)
+    and are scored only, at the noise levels ``unseen_levels``.
+    """
+
+    train: int = 2
+    val: int = 1
+    test: int = 1
+    unseen: int = 1
+    unseen_levels: tuple[int, ...] = (0,)
+
+    def __post_init__(self) -> None:
+        if self.train < 1 or self.test < 1 or min(self.val, self.unseen) < 0:
+            raise ValueError(f"flights {self}: need a train and a test flight")
+
+    def plan(self, seed: int) -> tuple[Flight, ...]:
+        """Every flight of a workspace of ``seed``: path seeds ``seed, seed + 1, ...`` over the
+        home harbour (train first, then val, test), and the unseen harbour's own path."""
+        out, path = [], seed
+        for role in ("train", "val", "test"):
+            for i in range(getattr(self, role)):
+                out.append(Flight(role, i, seed, path))
+                path += 1
+        unseen = seed + UNSEEN_HARBOUR_OFFSET
+        out += [Flight("unseen", i, unseen, unseen + i) for i in range(self.unseen)]
+        return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -50,7 +109,13 @@ class Scale:
         select: the validation figure that picks ``best.pt``: mIoU, because on these small
             runs the validation loss bottoms early (its depth term) while mIoU keeps rising
             and Abs Rel stays flat (the demo: epoch 20 of 60 by loss, mIoU 0.115 then 0.155).
-        val_fraction, test_fraction: shares of shards held out (validation picks best.pt).
+        val_fraction, test_fraction: shares of shards held out (validation picks best.pt);
+            used only without ``flights``.
+        flights: the trajectories of each formation and their split (``frames`` each);
+            None = one trajectory split by shard (the demo).
+        seeds: training seeds of the seed-spread runs (workspace seed + 0, 1, ...).
+        decoder: the trainer's ``decoder`` setting of every run (None = the trainer's default);
+            passed through when the trainer has that setting (see :func:`trainer_settings`).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
 
@@ -73,6 +138,9 @@ class Scale:
     select: str = "val_miou"
     val_fraction: float = 0.2
     test_fraction: float = 0.2
+    flights: Flights | None = None
+    seeds: int = 1
+    decoder: str | None = None
     budget: str = ""
 
     def __post_init__(self) -> None:
@@ -85,9 +153,12 @@ class Scale:
         return -(-self.frames // self.frames_per_shard)
 
     def train_frames(self) -> int:
-        """Frames of one dataset's training split (the split is by shard, as in training)."""
+        """Frames of one noise level's training data: every frame of the training flights, or
+        without flights one dataset's training split (by shard, as in training)."""
         from train.data import split_shards
 
+        if self.flights is not None:
+            return self.frames * self.flights.train
         split = split_shards(self.num_shards, self.val_fraction, self.test_fraction)
         return sum(min(self.frames_per_shard, self.frames - i * self.frames_per_shard)
                    for i in split["train"])
@@ -98,20 +169,29 @@ class Scale:
         per_epoch = min(batches, self.steps_per_epoch or batches)
         return -(-self.steps // per_epoch), per_epoch
 
-    def formation_config(self, formation: str, seed: int):
-        """The :class:`~simgen.formations.FormationConfig` of one formation's trajectory."""
+    def formation_config(self, formation: str, seed: int, path_seed: int | None = None):
+        """The :class:`~simgen.formations.FormationConfig` of one trajectory: harbour ``seed``,
+        path ``path_seed`` (None = the harbour's seed)."""
         from simgen.formations import FormationConfig
 
         return FormationConfig(formation=formation, frames=self.frames, height=self.height,
-                               width=self.width, seed=seed)
+                               width=self.width, seed=seed,
+                               path_seed=None if path_seed == seed else path_seed)
 
     def train_config(self, data: Sequence[Path], model: str, out: Path, seed: int,
-                     device: str, progress: bool, encoder_weights: str | None = None):
+                     device: str, progress: bool, encoder_weights: str | None = None,
+                     val_data: Sequence[Path] = (), test_data: Sequence[Path] = (),
+                     decoder: str | None = None):
         """The :class:`~train.config.TrainConfig` of one run (task ``both``: one network
-        predicts depth and segmentation, as each row of the paper's tables reports both)."""
+        predicts depth and segmentation, as each row of the paper's tables reports both).
+
+        ``val_data`` / ``test_data`` make the split explicit (other flights); ``decoder``
+        (default the scale's) is passed through as the trainer's ``decoder`` setting.
+        """
         from train.config import TrainConfig
 
         epochs, per_epoch = self.schedule(len(data))
+        extra = trainer_settings(decoder=decoder or self.decoder)
         return TrainConfig(
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
             epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
@@ -121,7 +201,8 @@ class Scale:
             encoder_weights=encoder_weights, decoder_channels=self.decoder_channels,
             film_hidden=self.film_hidden, resize=self.resize, val_fraction=self.val_fraction,
             test_fraction=self.test_fraction, steps_per_epoch=per_epoch,
-            progress=progress,
+            progress=progress, val_data=tuple(map(str, val_data)),
+            test_data=tuple(map(str, test_data)), **extra,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -138,22 +219,109 @@ TINY = Scale(
 )
 
 
+def trainer_settings(**wanted: object) -> dict[str, object]:
+    """The settings of ``wanted`` (not None) that this trainer's :class:`TrainConfig` has.
+
+    The lab names settings that a newer trainer adds (``decoder``) as plain fields; where
+    the trainer lacks one, it is left out here and :func:`missing_settings` says so.
+    """
+    from train.config import TrainConfig
+
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    return {k: v for k, v in wanted.items() if v is not None and k in names}
+
+
+def missing_settings(**wanted: object) -> list[str]:
+    """The settings of ``wanted`` (not None) that this trainer lacks."""
+    have = trainer_settings(**wanted)
+    return [k for k, v in wanted.items() if v is not None and k not in have]
+
+
 @dataclass(frozen=True)
 class RunSpec:
-    """One row of a table: a model trained on one formation's data.
+    """One training run: a model trained on one formation's data, a row of a table (or of the
+    seed spread or the decoder ablation beside them).
 
     ``baseline`` is trained on the clean dataset only; every other model on all noise levels
     together (the paper's protocol, Sec. V-B). Both are tested at every noise level.
+
+    Attributes:
+        formation, model: the row.
+        seed: added to the workspace seed for training (0 = the table's run).
+        decoder: the trainer's decoder for this run (None = the scale's).
     """
 
     formation: str
     model: str
+    seed: int = 0
+    decoder: str | None = None
 
     @property
     def name(self) -> str:
-        return f"{self.formation}-{self.model}"
+        seed = f"-seed{self.seed}" if self.seed else ""
+        decoder = f"-{self.decoder}-decoder" if self.decoder else ""
+        return f"{self.formation}-{self.model}{seed}{decoder}"
+
+    @property
+    def in_tables(self) -> bool:
+        """A row of Tables I and II (the first seed, the scale's decoder)."""
+        return self.seed == 0 and self.decoder is None
 
     @property
     def train_levels(self) -> tuple[int, ...]:
         return (0,) if self.model == "baseline" else NOISE_LEVELS
 
+
+
+# ---------------------------------------------------------------------------------------------
+# What a workspace costs
+
+#: Measured by the default-scale run of 2026-12-15 (results/paper-cpu/results.json; 2-core
+#: x86_64 VM, two jobs of one torch thread, the machine busy with other work part of the
+#: time), for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256, batch 4):
+#: seconds of one optimiser step of one run while another trains beside it (12,435 s of
+#: training over 13 runs x 800 steps), ...
+STEP_SECONDS = 1.2
+#: ... seconds per clean frame rendered with Filament, its two corrupted copies included
+#: (270 s for 3 x 200 frames, 15 datasets), ...
+RENDER_SECONDS_PER_FRAME = 0.45
+#: ... and seconds per frame evaluated (224 s for 13 runs x 3 noise levels x 40 frames).
+EVALUATE_SECONDS_PER_FRAME = 0.14
+#: ``--jobs 2`` on 2 cores finishes 1.22x sooner than one run at a time with two threads
+#: (bench/jobs.py, README "Reproducing the paper").
+JOBS_SPEEDUP = 1.22
+
+
+def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
+                     jobs: int = 2, failure_evaluations: int = 0) -> dict[str, float]:
+    """Wall seconds a workspace should take on the 2-core CPU the costs above were measured
+    on: steps x :data:`STEP_SECONDS` / 2 (two runs side by side; x :data:`JOBS_SPEEDUP` with
+    ``jobs = 1``), frames rendered x :data:`RENDER_SECONDS_PER_FRAME`, frames evaluated x
+    :data:`EVALUATE_SECONDS_PER_FRAME`. Other image sizes and batches scale by pixels; the
+    network's width is not modelled, so the figure holds for the cpu scale's network.
+
+    Args:
+        scale: the sizes.
+        runs: every training run.
+        formations: formations rendered.
+        jobs: ``--jobs``.
+        failure_evaluations: (model, failed cameras) test passes on a failure dataset.
+
+    Returns:
+        ``{"render", "train", "evaluate", "total"}`` in seconds.
+    """
+    pixels = scale.height * scale.width / (128 * 160)  # per frame, against the measured size
+    parallel = 2.0 if jobs >= 2 else 2.0 / JOBS_SPEEDUP  # runs' worth of work per second
+    flights = scale.flights or Flights(train=1, val=0, test=1, unseen=0)
+    n_flights = 1 if scale.flights is None else \
+        flights.train + flights.val + flights.test + flights.unseen
+    render = scale.frames * n_flights * formations * RENDER_SECONDS_PER_FRAME * pixels
+    step = STEP_SECONDS * pixels * scale.batch_size / 4
+    train = len(runs) * scale.steps * step / parallel
+    test_frames = scale.frames * (flights.test if scale.flights else scale.test_fraction)
+    per_run = test_frames * len(NOISE_LEVELS) \
+        + scale.frames * flights.unseen * len(flights.unseen_levels)
+    evaluate = (len(runs) * per_run / parallel + failure_evaluations * test_frames) \
+        * EVALUATE_SECONDS_PER_FRAME * pixels
+    return {"render": render, "train": train, "evaluate": evaluate,
+            "total": render + train + evaluate}

@@ -139,6 +139,18 @@ def machine_description() -> dict[str, Any]:
     return info
 
 
+def _split_words(scale: Scale) -> str:
+    """The data and its split, in words."""
+    size = f"{scale.height}x{scale.width}"
+    f = scale.flights
+    if f is None:
+        return (f"{scale.frames} frames per formation at {size} in {scale.num_shards} shards "
+                f"(split by shard: test = the last {scale.test_fraction:.0%} of the trajectory)")
+    return (f"per formation {f.train} training, {f.val} validation and {f.test} test flight(s) "
+            f"on different paths over one harbour and {f.unseen} over an unseen harbour, "
+            f"{scale.frames} frames each at {size} (split by flight)")
+
+
 def report_header(command: str, scale: Scale, seconds: float,
                   results: Mapping[RunSpec, RunResult]) -> str:
     """Markdown lines: the command, the date, the machine, the scale, the times.
@@ -157,9 +169,7 @@ def report_header(command: str, scale: Scale, seconds: float,
         f"Date: {when}; machine: {m['platform']}, {hw}, torch threads "
         f"{torch.get_num_threads()}; simgen {__version__}, torch {m.get('torch_version', '?')}"
         "  \n"
-        f"Scale `{scale.name}`: {scale.frames} frames per formation at "
-        f"{scale.height}x{scale.width} in {scale.num_shards} shards (split by shard: test = "
-        f"the last {scale.test_fraction:.0%} of the trajectory); networks at "
+        f"Scale `{scale.name}`: {_split_words(scale)}; networks at "
         f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
         f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
         f"per model  \n"
@@ -180,8 +190,14 @@ def results_document(ws: Workspace, results: Mapping[RunSpec, RunResult],
             "noise_levels": list(NOISE_LEVELS), "metrics": [k for k, _, _ in METRICS],
             "baseline": "trained on the clean dataset",
             "others": "trained on the clean, 1-noisy and 2-noisy datasets together",
-            "test_split": "the last shards of each trajectory (train.data.split_shards); "
-                          "metrics over all cameras, and under noisy/clean per camera group",
+            "test_split": ("the last shards of each trajectory (train.data.split_shards)"
+                           if ws.scale.flights is None else
+                           "whole flights: the test flight (another path over the training "
+                           "harbour) and the unseen-harbour flight; never a training flight")
+                          + "; metrics over all cameras, and under noisy/clean per camera group",
+            "flights": {f"{f.role}{f.index}": {"harbour_seed": f.harbour_seed,
+                                              "path_seed": f.path_seed}
+                        for f in ws.flights() if f is not None},
         },
         "runs": [r.to_json() for r in results.values()],
     }

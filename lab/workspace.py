@@ -1,8 +1,13 @@
-"""A workspace directory and its datasets: the clean render and its noisy copies.
+"""A workspace directory and its datasets: each flight's clean render and its noisy copies.
 
 Layout: ``data/`` (datasets), ``runs/`` (training runs), ``workspace.json`` (command, scale,
 seed) and the command's reports. Every finished step leaves a marker written atomically (a
 dataset its ``dataset.json``), so running the same command again skips what is finished.
+
+A scale with :class:`~lab.scale.Flights` renders several trajectories per formation,
+``data/<formation>-<role><i>[-noisy<k>]`` (``pose-train0``, ``pose-val0``, ``pose-test0``,
+``pose-unseen0``), and its runs train, validate and test on whole flights. Without flights a
+formation is one trajectory, ``data/<formation>[-noisy<k>]``, split by shard.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from lab.scale import NOISE_LEVELS, RunSpec, Scale
+from lab.scale import NOISE_LEVELS, Flight, RunSpec, Scale
 from lab.session import Stages
 from simgen.errors import UsageError
 from simgen.files import write_json_atomic
@@ -92,10 +97,46 @@ class Workspace:
         self.root.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.root / WORKSPACE_JSON, self.settings)
 
-    def dataset(self, formation: str, noisy: int) -> Path:
-        """``data/<formation>`` (clean) or ``data/<formation>-noisy<k>``."""
-        name = formation if noisy == 0 else f"{formation}-noisy{noisy}"
-        return self.root / "data" / name
+    def flights(self, role: str | None = None) -> tuple[Flight | None, ...]:
+        """The flights of each formation (of ``role``); ``(None,)`` without flights."""
+        if self.scale.flights is None:
+            return (None,)
+        return tuple(f for f in self.scale.flights.plan(self.seed)
+                     if role is None or f.role == role)
+
+    def levels(self, flight: Flight | None) -> tuple[int, ...]:
+        """The noise levels rendered of a flight (the unseen harbour's: ``unseen_levels``)."""
+        if flight is not None and flight.role == "unseen":
+            return self.scale.flights.unseen_levels
+        return NOISE_LEVELS
+
+    def dataset(self, formation: str, noisy: int, flight: Flight | None = None) -> Path:
+        """``data/<formation>[-<flight>]`` (clean) or ``...-noisy<k>``; without ``flight``
+        the test flight (or the formation's one trajectory)."""
+        if flight is None and self.scale.flights is not None:
+            flight = self.flights("test")[0]
+        name = formation if flight is None else f"{formation}-{flight.name}"
+        return self.root / "data" / (name if noisy == 0 else f"{name}-noisy{noisy}")
+
+    def split_data(self, spec: RunSpec) -> dict[str, list[Path]]:
+        """A run's datasets per split: ``{"train", "val", "test"}`` -> directories (val and
+        test empty without flights: the run splits its datasets by shard)."""
+        levels = spec.train_levels
+        if self.scale.flights is None:
+            return {"train": [self.dataset(spec.formation, k) for k in levels],
+                    "val": [], "test": []}
+        return {role: [self.dataset(spec.formation, k, f) for f in self.flights(role)
+                       for k in levels] for role in ("train", "val", "test")}
+
+    def test_data(self, formation: str, noisy: int, role: str = "test") -> list[Path]:
+        """The datasets scored at ``noisy`` cameras (``role`` test or unseen)."""
+        return [self.dataset(formation, noisy, f) for f in self.flights(role)]
+
+    @property
+    def test_split(self) -> str:
+        """The split of :meth:`test_data` that is scored: all of a test flight, or the test
+        shards of the one trajectory."""
+        return "test" if self.scale.flights is None else "all"
 
     def run_dir(self, spec: RunSpec) -> Path:
         return self.root / "runs" / spec.name
@@ -113,6 +154,8 @@ def check_split(scale: Scale) -> None:
     """Raise if the scale's shards leave no test shard (a programming error in a scale)."""
     from train.data import split_shards
 
+    if scale.flights is not None:
+        return  # whole flights are the split
     split = split_shards(scale.num_shards, scale.val_fraction, scale.test_fraction)
     if not split["test"]:
         raise ValueError(f"scale {scale.name}: {scale.num_shards} shards leave no test shard")
@@ -127,16 +170,19 @@ def _same(a: Any, b: Any) -> bool:
     return json.loads(json.dumps(a)) == json.loads(json.dumps(b))
 
 
-def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple[Path, bool]:
-    """Render ``formation``'s clean dataset unless it is already there.
+def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool,
+                         flight: Flight | None = None) -> tuple[Path, bool]:
+    """Render a flight's clean dataset (the formation's one trajectory without flights)
+    unless it is already there.
 
     Returns:
         (directory, whether it was rendered now).
     """
     from simgen.render import RenderPlan, render_dataset
 
-    out = ws.dataset(formation, 0)
-    plan = RenderPlan(ws.scale.formation_config(formation, ws.seed),
+    out = ws.dataset(formation, 0, flight)
+    seeds = (ws.seed, None) if flight is None else (flight.harbour_seed, flight.path_seed)
+    plan = RenderPlan(ws.scale.formation_config(formation, *seeds),
                       frames_per_shard=ws.scale.frames_per_shard, out=out, renderer=ws.renderer)
     meta_path = out / DATASET_JSON
     if meta_path.is_file() and _same(json.loads(meta_path.read_text()).get("render"),
@@ -147,9 +193,9 @@ def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool) -> tuple
     return out, True
 
 
-def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int,
-                             progress: bool) -> tuple[Path, bool]:
-    """Corrupt the first ``noisy`` cameras of the clean dataset (the paper's six corruptions,
+def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int, progress: bool,
+                             flight: Flight | None = None) -> tuple[Path, bool]:
+    """Corrupt the first ``noisy`` cameras of a clean dataset (the paper's six corruptions,
     severity uniform in 1..5 per image) unless that is already done.
 
     Returns:
@@ -157,7 +203,7 @@ def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int,
     """
     from simgen.corrupt import CorruptSettings, corrupt_dataset
 
-    source, out = ws.dataset(formation, 0), ws.dataset(formation, noisy)
+    source, out = ws.dataset(formation, 0, flight), ws.dataset(formation, noisy, flight)
     settings = CorruptSettings(noisy=noisy, seed=ws.seed)
     meta_path = out / DATASET_JSON
     if meta_path.is_file():
@@ -172,16 +218,24 @@ def ensure_corrupted_dataset(ws: Workspace, formation: str, noisy: int,
 
 def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
                      progress: bool) -> None:
-    """Every formation's clean, 1-noisy and 2-noisy datasets (one stage each)."""
+    """Every formation's flights, clean and at each noise level (one stage each)."""
     for formation in formations:
-        stages.begin(f"render {ws.dataset(formation, 0)} ({ws.scale.frames} frames, "
-                     f"{ws.scale.height}x{ws.scale.width})")
-        _, made = ensure_clean_dataset(ws, formation, progress)
-        if not made:
-            stages.say("  already rendered; kept")
-        for k in NOISE_LEVELS[1:]:
-            stages.begin(f"corrupt {ws.dataset(formation, k)} (first {k} camera(s) noisy)")
-            _, made = ensure_corrupted_dataset(ws, formation, k, progress)
+        for flight in ws.flights():
+            seeds = "" if flight is None else \
+                f", harbour seed {flight.harbour_seed}, path seed {flight.path_seed}"
+            stages.begin(f"render {ws.dataset(formation, 0, flight)} ({ws.scale.frames} "
+                         f"frames, {ws.scale.height}x{ws.scale.width}{seeds})")
+            _, made = ensure_clean_dataset(ws, formation, progress, flight)
             if not made:
-                stages.say("  already corrupted; kept")
+                stages.say("  already rendered; kept")
+            for k in ws.levels(flight)[1:]:
+                stages.begin(f"corrupt {ws.dataset(formation, k, flight)} (first {k} "
+                             "camera(s) noisy)")
+                _, made = ensure_corrupted_dataset(ws, formation, k, progress, flight)
+                if not made:
+                    stages.say("  already corrupted; kept")
 
+
+def dataset_stages(ws: Workspace, formations: Iterable[str]) -> int:
+    """How many stages :func:`prepare_datasets` prints."""
+    return sum(len(ws.levels(f)) for _ in formations for f in ws.flights())

@@ -103,6 +103,10 @@ class TrainConfig:
 
     Attributes:
         data: dataset directories, trained on together (e.g. 0, 1 and 2 noisy cameras).
+        val_data, test_data: dataset directories of an explicit split (e.g. other flights):
+            when either is given, every frame of ``data`` trains, ``val_data`` picks
+            ``best.pt``, ``test_data`` is recorded as the run's test set, and the split by
+            shard fraction is off (``val_fraction`` and ``test_fraction`` become 0).
         model: ``baseline | baseline-mp | mp | mp-pose | mp-att``.
         task: ``depth | seg | both`` (``both`` shares the decoder, two heads).
         out: run folder (``config.json``, ``metrics.jsonl``, ``last.pt``, ``best.pt``).
@@ -155,6 +159,12 @@ class TrainConfig:
 
     data: tuple[str, ...] = setting(
         help="dataset directory; repeat to train on several together", metavar="DIR")
+    val_data: tuple[str, ...] = setting(
+        (), "validation dataset; repeat for several; with it or --test-data every frame of "
+        "--data trains (no split by shard)", metavar="DIR")
+    test_data: tuple[str, ...] = setting(
+        (), "test dataset of an explicit split (recorded in run.json); repeat for several",
+        metavar="DIR")
     model: str = setting("mp-pose", "network", choices=MODELS)
     task: str = setting("both", "depth, segmentation, or both heads on one decoder",
                         choices=TASKS)
@@ -223,6 +233,12 @@ class TrainConfig:
         set_ = object.__setattr__
         data = (self.data,) if isinstance(self.data, str) else tuple(str(d) for d in self.data)
         set_(self, "data", data)
+        for name in ("val_data", "test_data"):
+            value = getattr(self, name) or ()
+            set_(self, name, (value,) if isinstance(value, str) else tuple(map(str, value)))
+        if self.explicit_split:  # the datasets are the split: no shards held out of --data
+            set_(self, "val_fraction", 0.0)
+            set_(self, "test_fraction", 0.0)
         set_(self, "decoder_channels", tuple(int(c) for c in self.decoder_channels))
         for name in ("resize", "image_size"):
             value = getattr(self, name)
@@ -237,6 +253,10 @@ class TrainConfig:
                 raise ConfigError(name, getattr(self, name), reason)
 
         check(bool(self.data), "data", "must name at least one dataset directory")
+        for name in ("val_data", "test_data"):
+            shared = set(getattr(self, name)) & set(self.data)
+            check(not shared, name, f"must not repeat a training dataset "
+                  f"({', '.join(sorted(shared))}): a split shares no frames")
         for f in dataclasses.fields(self):
             choices = f.metadata.get("choices")
             value = getattr(self, f.name)
@@ -277,6 +297,11 @@ class TrainConfig:
         if self.select == "val_abs_rel":
             check("depth" in self.tasks, "select", f"needs a depth head (task is "
                   f"{self.task!r}); use val_loss or val_miou")
+
+    @property
+    def explicit_split(self) -> bool:
+        """Whether the split is given as datasets (``val_data``/``test_data``), not fractions."""
+        return bool(self.val_data or self.test_data)
 
     @property
     def tasks(self) -> tuple[str, ...]:

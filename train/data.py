@@ -301,6 +301,30 @@ def adjacency(pose: np.ndarray, comm_range: float | None,
     return adj
 
 
+def split_datasets(config, specs: list[DatasetSpec]) -> dict[str, FrameDataset | None]:
+    """The train, val and test sets of a run (:class:`~train.config.TrainConfig`).
+
+    With ``config.val_data`` / ``config.test_data`` (an explicit split) every frame of
+    ``specs`` (the training datasets) trains and the other splits are those datasets whole;
+    else each dataset is split by shard fraction (:func:`split_shards`).
+
+    Returns:
+        ``{"train", "val", "test"}`` -> a dataset, None for a split with nothing in it.
+    """
+    kw = dict(size=config.image_size, comm_range=config.comm_range)
+    if config.explicit_split:
+        sets = {"train": FrameDataset(specs, "all", **kw)}
+        for split, dirs in (("val", config.val_data), ("test", config.test_data)):
+            # Opened beside the training datasets: the same class table and camera count.
+            opened = open_datasets([*config.data, *dirs], config.verify)[len(config.data):]
+            sets[split] = FrameDataset(opened, "all", **kw) if dirs else None
+        return sets
+    kw.update(val_fraction=config.val_fraction, test_fraction=config.test_fraction)
+    return {"train": FrameDataset(specs, "train", **kw),
+            "val": FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None,
+            "test": FrameDataset(specs, "test", **kw)}
+
+
 class FrameDataset(Dataset):
     """Frames of one or more datasets, restricted to one split.
 

@@ -38,7 +38,7 @@ from train.checkpoint import (
     save_atomic,
 )
 from train.config import SELECT_LOWER_IS_BETTER, TrainConfig
-from train.data import FrameDataset, denormalize, loader_error, open_datasets
+from train.data import denormalize, loader_error, open_datasets, split_datasets
 from train.data import native_size as _native_size
 from train.device import (
     autocast,
@@ -294,10 +294,8 @@ def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
     from tqdm import tqdm
 
     class_names = specs[0].class_names
-    kw = dict(val_fraction=config.val_fraction, test_fraction=config.test_fraction,
-              size=config.image_size, comm_range=config.comm_range)
-    train_set = FrameDataset(specs, "train", **kw)
-    val_set = FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None
+    sets = split_datasets(config, specs)
+    train_set, val_set, test_set = sets["train"], sets["val"], sets["test"]
     metric = config.selected if val_set is not None else "train_loss"
 
     torch.manual_seed(config.seed)
@@ -330,7 +328,7 @@ def _train(config: TrainConfig, specs: list, out: Path, rank: int, world: int,
         (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
         run_info = {
             "splits": {"train": train_set.shards, "val": val_set.shards if val_set else {},
-                       "test": FrameDataset(specs, "test", **kw).shards},
+                       "test": test_set.shards if test_set else {}},
             "frames": {"train": len(train_set), "val": len(val_set) if val_set else 0},
             "bandwidth": bandwidth(config),
             "parameters": sum(p.numel() for p in model.parameters()),
