@@ -194,22 +194,23 @@ def flight_distance(config: FormationConfig) -> float:
     return (config.frames - 1) / config.fps * config.speed
 
 
-def check_no_wrap(config: FormationConfig, area: tuple[float, float, float, float]) -> None:
-    """Refuse a trajectory that flies past its own start (frames / fps * speed beyond one lap):
-    its later frames would revisit the ground of its first ones, so a split by shard would put
-    test frames over training ground.
+def wrap_warning(config: FormationConfig, area: tuple[float, float, float, float]) -> str | None:
+    """Why a trajectory that flies past its own start (frames / fps * speed beyond one lap)
+    makes a poor dataset, or None when it does not: its later frames revisit the ground of its
+    first ones, so a split by shard would put test frames over training ground.
 
-    Raises:
-        UsageError: naming the distance, the lap and the remedy.
+    Returns:
+        One line naming the distance, the lap and the remedy; None for a trajectory that fits.
     """
     lap, flown = loop_length(config, area), flight_distance(config)
-    if flown >= lap:
-        most = math.ceil(lap / config.speed * config.fps)  # (most - 1) / fps * speed < lap
-        raise UsageError(
-            f"--frames {config.frames} at --speed {config.speed} m/s and --fps {config.fps} "
-            f"fly {flown:.0f} m, past the {lap:.0f} m loop of this path (later frames would "
-            f"revisit the first ones); use at most --frames {most}, or render more flights "
-            "with other --path-seed values")
+    if flown < lap:
+        return None
+    most = math.ceil(lap / config.speed * config.fps)  # (most - 1) / fps * speed < lap
+    return (f"--frames {config.frames} at --speed {config.speed:g} m/s and --fps "
+            f"{config.fps:g} fly {flown:.0f} m, past the {lap:.0f} m loop of this path: later "
+            "frames revisit the first ones, so a split by shard puts test frames over training "
+            f"ground; for split data use at most --frames {most} per flight and render more "
+            "flights with other --path-seed values")
 
 
 def _look_pose(position: np.ndarray, yaw: float, pitch: float) -> np.ndarray:

@@ -9,10 +9,10 @@ import pytest
 from simgen.cli import main
 from simgen.formations import (
     FormationConfig,
-    check_no_wrap,
     flight_distance,
     loop_length,
     trajectory,
+    wrap_warning,
 )
 from simgen.harbour import SceneConfig, flight_area
 from simgen.render.cli import render_command
@@ -57,28 +57,29 @@ def test_loop_length_is_one_lap_of_the_path() -> None:
     poses = trajectory(one_lap, AREA)[0]
     np.testing.assert_allclose(poses[-1, :, :3, 3], poses[0, :, :3, 3], atol=1e-6)
     assert flight_distance(one_lap) == pytest.approx(lap)
-    with pytest.raises(Exception, match="past the .* loop of this path"):
-        check_no_wrap(one_lap, AREA)
+    assert "past the" in wrap_warning(one_lap, AREA)
 
 
-def test_check_no_wrap_names_the_most_frames_that_fit() -> None:
+def test_wrap_warning_names_the_most_frames_that_fit() -> None:
     config = FormationConfig(formation="pose", frames=100, seed=0)
-    check_no_wrap(config, AREA)  # 59 m of a ~500 m loop
+    assert wrap_warning(config, AREA) is None  # 59 m of a ~500 m loop
     lap = loop_length(config, AREA)
     most = int(np.ceil(lap / config.speed * config.fps))
-    check_no_wrap(FormationConfig(formation="pose", frames=most, seed=0), AREA)
-    with pytest.raises(Exception, match=f"use at most --frames {most},"):
-        check_no_wrap(FormationConfig(formation="pose", frames=most + 1, seed=0), AREA)
+    assert wrap_warning(FormationConfig(formation="pose", frames=most, seed=0), AREA) is None
+    warning = wrap_warning(FormationConfig(formation="pose", frames=most + 1, seed=0), AREA)
+    assert f"use at most --frames {most} per flight" in warning
 
 
-def test_render_refuses_a_wrapping_trajectory(tmp_path, capsys) -> None:
+def test_render_warns_about_a_wrapping_trajectory(tmp_path, capsys) -> None:
+    """4 frames at 1 km/s fly 600 m, past the ~555 m loop: rendered, with one warning line."""
     out = tmp_path / "wraps"
-    code = main(["render", "--frames", "5000", "--height", "32", "--width", "40",
-                 "--renderer", "classic", "--out", str(out), "--no-progress"])
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--frames 5000" in err[0] and "--path-seed" in err[0]
-    assert not out.exists()
+    code = main(["render", "--frames", "4", "--speed", "1000", "--frames-per-shard", "4",
+                 "--height", "32", "--width", "40", "--renderer", "classic", "--out", str(out),
+                 "--no-progress"])
+    assert code == 0 and (out / "dataset.json").is_file()
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "--frames 4 at --speed 1000 m/s" in warnings[0]
+    assert "--path-seed" in warnings[0]
 
 
 def test_render_command_keeps_the_path_seed() -> None:

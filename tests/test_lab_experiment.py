@@ -1,5 +1,7 @@
-"""``simgen experiment paper --tiny``: both tables filled, resuming after an interruption
-without redoing finished runs; the table layout and the claim counts on hand-made numbers."""
+"""``simgen experiment paper --tiny``: both tables filled with the unseen-harbour column, the
+seed spread and what made the numbers; no trajectory in two splits; resuming after an
+interruption without redoing finished runs; the table layout, the claim counts and their
+verdicts on hand-made numbers."""
 
 from __future__ import annotations
 
@@ -10,7 +12,9 @@ from pathlib import Path
 
 import pytest  # noqa: E402
 
-from lab.experiment import PAPER_OVERLAP, RUNS, claims, paper_value  # noqa: E402
+from lab.claims import claims, verdicts  # noqa: E402
+from lab.experiment import SCALES, experiment_runs  # noqa: E402
+from lab.paper import PAPER_OVERLAP, paper_value  # noqa: E402
 from lab.scale import NOISE_LEVELS  # noqa: E402
 from lab.tables import markdown_table  # noqa: E402
 from simgen.cli import main  # noqa: E402
@@ -27,6 +31,9 @@ class Interrupted(RuntimeError):
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
+#: Every run of the tiny experiment: the tables' rows, the spread's second seed, and the
+#: decoder ablation where the trainer has a decoder setting.
+RUNS = experiment_runs(SCALES["tiny"])
 
 
 def _fingerprint(paths: list[Path]) -> dict[Path, tuple[int, str]]:
@@ -107,13 +114,14 @@ def test_tables_have_every_cell(experiment: dict) -> None:
         assert [r[1].strip() for r in rows] == methods
         for r in rows:
             cells = [c.strip() for c in r[2:]]
-            assert len(cells) == 12 and all(NUMBER.match(c) for c in cells), r
+            # 0, 1, 2 noisy cameras and the unseen harbour, four metrics each.
+            assert len(cells) == 16 and all(NUMBER.match(c) for c in cells), r
     assert "Industrial-rotation" in _section(text, "## Table II")
     assert "(paper)" in text and "0.1174" in text  # the paper's mp-pose Abs Rel beside ours
     results = json.loads((out / "results.json").read_text())
     assert len(results["runs"]) == len(RUNS)
     for run in results["runs"]:
-        for k in NOISE_LEVELS:
+        for k in (*NOISE_LEVELS, "unseen"):
             m = run["metrics"][str(k)]
             assert all(m[key] is not None for key in ("abs_rel", "sq_rel", "rmse", "miou"))
         assert run["config"]["image_size"] == [32, 40]
@@ -122,6 +130,89 @@ def test_tables_have_every_cell(experiment: dict) -> None:
     assert results["scale"]["name"] == "tiny" and results["machine"]["cpu_count"]
     assert (out / "chart.png").stat().st_size > 10_000
     assert (out / "curves.png").stat().st_size > 10_000
+    assert "[unseen]" in _section(text, "## Table I")
+    assert "Stride-oracle ceiling of the pose test flight" in _section(text, "## Table I")
+
+
+def test_results_say_what_made_them(experiment: dict) -> None:
+    out = experiment["out"]
+    made = json.loads((out / "results.json").read_text())["provenance"]
+    datasets = sorted(p for p in (out / "data").iterdir() if p.is_dir())
+    assert sorted(made["datasets"]) == [p.name for p in datasets]
+    for p in datasets:
+        record = made["datasets"][p.name]
+        assert record["manifest_sha256"] == hashlib.sha256(
+            (p / "dataset.json").read_bytes()).hexdigest()
+        shards = json.loads((p / "dataset.json").read_text())["shards"]
+        assert record["shard_sha256"] == [s["sha256"] for s in shards]
+    renderer = made["renderer"]
+    assert renderer["renderer"] in ("filament", "classic")
+    assert renderer.get("gl_renderer") or renderer.get("gl_error")
+    assert made["cpu"]["count"] and made["cpu"]["model"]
+    import mujoco
+    import numpy
+
+    assert made["versions"]["mujoco"] == mujoco.__version__
+    assert made["versions"]["numpy"] == numpy.__version__
+    assert {"simgen", "torch"} <= set(made["versions"])
+
+
+def test_seed_spread_is_mean_and_std_over_seeds(experiment: dict) -> None:
+    from lab.spread import mean_std
+
+    out = experiment["out"]
+    section = _section((out / "tables.md").read_text(), "## Seed spread")
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    miou = [r["metrics"]["0"]["miou"] for r in runs
+            if (r["formation"], r["model"], r["decoder_override"]) == ("pose", "baseline", None)]
+    assert len(miou) == SCALES["tiny"].seeds
+    mean, std = mean_std(miou)
+    row = next(line for line in section.splitlines() if line.startswith("| baseline |"))
+    assert f"{mean:.4f} ± {std:.4f}" in row
+
+
+def _trajectory(dataset: Path) -> tuple[str, int, int]:
+    """(formation, harbour seed, path seed) of a dataset, through a corrupted copy's source."""
+    meta = json.loads((dataset / "dataset.json").read_text())
+    while "render" not in meta:
+        dataset = Path(meta["source"])
+        meta = json.loads((dataset / "dataset.json").read_text())
+    f = meta["render"]["formation"]
+    return f["formation"], f["seed"], f.get("path_seed", f["seed"])
+
+
+def _poses(dataset: Path) -> set[bytes]:
+    import h5py
+
+    out = set()
+    for shard in sorted(dataset.glob("shard-*.h5")):
+        with h5py.File(shard, "r") as f:
+            out |= {frame.tobytes() for frame in f["pose"][:]}
+    return out
+
+
+def test_no_trajectory_lies_in_two_splits(experiment: dict) -> None:
+    """Every run trains on flights that neither its validation nor any scored dataset flies,
+    and no frame it is scored on was seen in training; the unseen harbour is in no training
+    set at all."""
+    out = experiment["out"]
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    trained_harbours = set()
+    for run in runs:
+        config = run["config"]
+        train = {_trajectory(Path(d)) for d in config["data"]}
+        val = {_trajectory(Path(d)) for d in config["val_data"]}
+        scored = {_trajectory(Path(d)) for m in run["metrics"].values() for d in m["data"]}
+        assert train and scored
+        assert not train & val and not train & scored and not val & scored, run["directory"]
+        assert all(m["split"] == "all" for m in run["metrics"].values())  # whole flights
+        seen = set().union(*(_poses(Path(d)) for d in config["data"]))
+        for m in run["metrics"].values():
+            for d in m["data"]:
+                assert not seen & _poses(Path(d)), (run["directory"], d)
+        trained_harbours |= {(f, h) for f, h, _ in train}
+        unseen = {_trajectory(Path(d)) for d in run["metrics"]["unseen"]["data"]}
+        assert {(f, h) for f, h, _ in unseen}.isdisjoint(trained_harbours)
 
 
 def test_markdown_table_bold_best_underline_second() -> None:
@@ -149,6 +240,24 @@ def test_claims_on_the_papers_numbers() -> None:
     assert "overlap more" in lines[-1]
 
 
+def test_verdicts_are_recounted_from_the_numbers() -> None:
+    """The paper against itself agrees on every claim; numbers where the baseline wins every
+    cell and baseline-mp is never the worst disagree on both counted claims."""
+    same = verdicts(paper_value, paper_value, PAPER_OVERLAP, PAPER_OVERLAP)
+    assert [line.split(":")[0] for line in same] == ["- **Agrees"] * 3
+
+    def flipped(dataset, method, noisy, key):
+        v = paper_value(dataset, "baseline" if method == "mp-pose" else
+                        "mp-pose" if method == "baseline" else method, noisy, key)
+        if method == "baseline-mp" and v is not None:
+            v = paper_value(dataset, "mp-pose", noisy, key)  # ties the best, never the worst
+        return v
+
+    lines = verdicts(flipped, paper_value, PAPER_OVERLAP, PAPER_OVERLAP)
+    assert lines[0].startswith("- **Disagrees: mp-pose beats baseline**: pose 0/8 (paper 8/8)")
+    assert lines[1].startswith("- **Disagrees: baseline-mp is the worst method**: pose 0/12")
+
+
 def test_unknown_experiment_is_rejected(capsys) -> None:
     with pytest.raises(SystemExit) as e:
         main(["experiment", "table3", "--tiny"])
@@ -157,14 +266,20 @@ def test_unknown_experiment_is_rejected(capsys) -> None:
 
 
 def test_jobs_give_the_same_numbers_as_one_run_at_a_time(experiment: dict, tmp_path) -> None:
+    import shutil
+
     out = tmp_path / "jobs"
+    # The same datasets (rendering is not what this compares); every run trains again.
+    out.mkdir()
+    shutil.copytree(experiment["out"] / "data", out / "data")
+    shutil.copy(experiment["out"] / "workspace.json", out / "workspace.json")
     args = ["experiment", "paper", "--tiny", "--out", str(out), "--no-progress", "--jobs", "2",
             "--threads", "1"]
     assert main(args) == 0
 
     def metrics(root: Path) -> dict:
         runs = json.loads((root / "results.json").read_text())["runs"]
-        return {(r["formation"], r["model"]): r["metrics"] for r in runs}
+        return {Path(r["directory"]).name: r["metrics"] for r in runs}
 
     # The same runs to float rounding (another process may sum in another order).
     ours, theirs = metrics(out), metrics(experiment["out"])

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from simgen.errors import UsageError
-from simgen.formations import add_formation_arguments, check_no_wrap, formation_config_from_args
+from simgen.formations import add_formation_arguments, formation_config_from_args, wrap_warning
 from simgen.harbour.look import WEATHERS, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import RENDERERS, RenderError, choose_renderer, select_gl_backend
 from simgen.render.dataset import render_dataset
@@ -110,7 +110,8 @@ def main(args: argparse.Namespace) -> int:
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
                       randomize=args.randomize, instances=args.instances)
-    check_no_wrap(formation, flight_area(plan.scene_config()))  # test frames over train ground
+    if warning := wrap_warning(formation, flight_area(plan.scene_config())):
+        print(f"simgen render: warning: {warning}", file=sys.stderr)
     try:
         select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()
