@@ -163,6 +163,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``simgen experiment``; returns the exit status."""
+    import torch
+
     setup(args)
     scale = SCALES[getattr(args, "scale", "cpu")]
     check_split(scale)
@@ -225,6 +227,10 @@ def main(args: argparse.Namespace) -> int:
                decoder={"scale": scale.decoder, "missing_in_trainer": missing},
                provenance=provenance(sorted(p for p in (out / "data").iterdir() if p.is_dir()),
                                      ws.renderer))
+    # The thread count changes torch's float sums (bench/rerun.py): record it beside the data.
+    doc["provenance"]["training"] = {
+        "jobs": args.jobs,
+        "torch_threads_per_job": job_threads(args) if args.jobs > 1 else torch.get_num_threads()}
     write_json_atomic(out / "results.json", doc)
     chart(tables, FORMATIONS, out / "chart.png")
     learning_curves(tables, FORMATIONS, out / "curves.png")

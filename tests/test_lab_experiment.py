@@ -155,6 +155,7 @@ def test_results_say_what_made_them(experiment: dict) -> None:
     assert made["versions"]["mujoco"] == mujoco.__version__
     assert made["versions"]["numpy"] == numpy.__version__
     assert {"simgen", "torch"} <= set(made["versions"])
+    assert made["training"] == {"jobs": 1, "torch_threads_per_job": 1}  # one_torch_thread
 
 
 def test_seed_spread_is_mean_and_std_over_seeds(experiment: dict) -> None:
