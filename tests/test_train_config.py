@@ -68,7 +68,8 @@ def test_every_setting_has_one_flag_and_round_trips():
     # every field but those the data fills in was set from a flag above
     unset = {f.name for f in dataclasses.fields(TrainConfig)
              if getattr(config, f.name) == f.default}
-    assert unset == {"image_size", "num_classes", "num_cameras"}
+    # (and --val-data/--test-data, which turn the fractions set above off: test_lab_split.py)
+    assert unset == {"image_size", "num_classes", "num_cameras", "val_data", "test_data"}
 
 
 def test_data_is_required_and_out_defaults_to_none(capsys):
