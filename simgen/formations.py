@@ -18,6 +18,7 @@ MuJoCo; :func:`add_drones` and :func:`set_frame` place them in a model.
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -84,7 +85,10 @@ class FormationConfig:
         pitch_deg: camera pitch below the horizon, degrees (None: default).
         speed: speed of the ring centre along its path, m/s.
         fps: frames per second (time between frames is 1 / fps).
-        seed: seed of the path's shape and of the ``pose`` offsets.
+        seed: seed of the harbour layout, and of the path unless ``path_seed`` is set.
+        path_seed: seed of the path's shape and of the ``pose`` offsets (None = ``seed``): a
+            different path over the same harbour. Left out of :meth:`to_json` when None, so
+            datasets made before it existed keep their settings and bytes.
     """
 
     formation: str = setting(
@@ -111,6 +115,9 @@ class FormationConfig:
                          high=1000.0)
     seed: int = setting(0, "seed of the scene layout and the path", group=_GROUP, low=0,
                         high=MAX_SEED)
+    path_seed: int | None = setting(
+        None, "seed of the path alone: another flight over the same harbour (default: --seed)",
+        group=_GROUP, type=int, low=0, high=MAX_SEED)
 
     def __post_init__(self) -> None:
         if self.formation not in FORMATIONS:
@@ -124,24 +131,31 @@ class FormationConfig:
                 object.__setattr__(self, name, value)
 
     def to_json(self) -> dict:
-        """All settings, defaults resolved (stored in every shard)."""
-        return asdict(self)
+        """All settings, defaults resolved (stored in every shard); ``path_seed`` only when
+        set."""
+        out = asdict(self)
+        if out["path_seed"] is None:
+            del out["path_seed"]
+        return out
+
+    @property
+    def flight_seed(self) -> int:
+        """The seed of the path and the ``pose`` offsets: ``path_seed``, else ``seed``."""
+        return self.seed if self.path_seed is None else self.path_seed
 
 
 # ---------------------------------------------------------------------------------------------
 # The path of the ring centre
 
 
-def _centre_path(
+def _closed_path(
     config: FormationConfig, area: tuple[float, float, float, float], rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Centre position and heading per frame on a closed, smooth, constant-speed path.
-
-    The path is a Lissajous figure (1:2 frequencies, random phases and amplitudes) inside the
-    flight area, reparametrised by arc length so the centre moves at ``config.speed``.
+    """The closed path of the ring centre: a Lissajous figure (1:2 frequencies, random phases
+    and amplitudes) inside the flight area, sampled densely.
 
     Returns:
-        centres (F, 2) metres and headings (F,) radians.
+        curve (P, 2) metres, a closed polyline, and arclen (P,) metres from its start.
     """
     # Keep the whole ring inside the area, not only its centre.
     reach = config.radius + (POSE_RADIUS_JITTER if config.formation == "pose" else 0.0)
@@ -155,7 +169,26 @@ def _centre_path(
     u = np.linspace(0.0, 2 * np.pi, 4097)
     curve = np.stack([cx + ax * np.sin(u + phase_x), cy + ay * np.sin(2 * u + phase_y)], axis=1)
     seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
-    arclen = np.concatenate([[0.0], np.cumsum(seg)])
+    return curve, np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _path_rng(config: FormationConfig) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([config.flight_seed, _PATH_STREAM]))
+
+
+def _centre_path(
+    config: FormationConfig, area: tuple[float, float, float, float], rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre position and heading per frame on a closed, smooth, constant-speed path.
+
+    The path (:func:`_closed_path`) is reparametrised by arc length so the centre moves at
+    ``config.speed``.
+
+    Returns:
+        centres (F, 2) metres and headings (F,) radians.
+    """
+    curve, arclen = _closed_path(config, area, rng)
+
     def at(length: np.ndarray) -> np.ndarray:
         length = length % arclen[-1]
         return np.stack([np.interp(length, arclen, curve[:, k]) for k in (0, 1)], axis=1)
@@ -164,6 +197,41 @@ def _centre_path(
     centres, nxt = at(s), at(s + 1.0)
     heading = np.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
     return centres, heading
+
+
+def loop_length(config: FormationConfig, area: tuple[float, float, float, float]) -> float:
+    """Metres of the closed path the ring centre flies (one lap), for ``config``'s path seed.
+
+    Args:
+        config: the formation.
+        area: (xmin, xmax, ymin, ymax), as for :func:`trajectory`.
+    """
+    return float(_closed_path(config, area, _path_rng(config))[1][-1])
+
+
+def flight_distance(config: FormationConfig) -> float:
+    """Metres the ring centre travels from the first frame to the last:
+    ``(frames - 1) / fps * speed``."""
+    return (config.frames - 1) / config.fps * config.speed
+
+
+def wrap_warning(config: FormationConfig, area: tuple[float, float, float, float]) -> str | None:
+    """Why a trajectory that flies past its own start (frames / fps * speed beyond one lap)
+    makes a poor dataset, or None when it does not: its later frames revisit the ground of its
+    first ones, so a split by shard would put test frames over training ground.
+
+    Returns:
+        One line naming the distance, the lap and the remedy; None for a trajectory that fits.
+    """
+    lap, flown = loop_length(config, area), flight_distance(config)
+    if flown < lap:
+        return None
+    most = math.ceil(lap / config.speed * config.fps)  # (most - 1) / fps * speed < lap
+    return (f"--frames {config.frames} at --speed {config.speed:g} m/s and --fps "
+            f"{config.fps:g} fly {flown:.0f} m, past the {lap:.0f} m loop of this path: later "
+            "frames revisit the first ones, so a split by shard puts test frames over training "
+            f"ground; for split data use at most --frames {most} per flight and render more "
+            "flights with other --path-seed values")
 
 
 def _look_pose(position: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
@@ -195,8 +263,7 @@ def trajectory(
     Returns:
         poses (F, N, 4, 4) float64 camera-to-world (OpenCV axes) and times (F,) float64 s.
     """
-    path_rng = np.random.default_rng(np.random.SeedSequence([config.seed, _PATH_STREAM]))
-    centres, heading = _centre_path(config, area, path_rng)
+    centres, heading = _centre_path(config, area, _path_rng(config))
     n, frames = config.cameras, config.frames
     times = np.arange(frames) / config.fps
     ring = 2 * np.pi * np.arange(n) / n  # (N,) angle of each drone on the ring
@@ -206,7 +273,7 @@ def trajectory(
     pitch = np.full((frames, n), np.deg2rad(config.pitch_deg))
     if config.formation == "pose":
         # Per-drone offsets: slow sinusoids with random frequency and phase, one per quantity.
-        rng = np.random.default_rng(np.random.SeedSequence([config.seed, _POSE_STREAM]))
+        rng = np.random.default_rng(np.random.SeedSequence([config.flight_seed, _POSE_STREAM]))
         freq = rng.uniform(0.02, 0.08, size=(4, n))  # Hz
         phase = rng.uniform(0, 2 * np.pi, size=(4, n))
         wave = np.sin(2 * np.pi * freq[:, None, :] * times[None, :, None] + phase[:, None, :])

@@ -70,8 +70,10 @@ def test_every_setting_has_one_flag_and_round_trips():
     # every field but those the data fills in was set from a flag above
     unset = {f.name for f in dataclasses.fields(TrainConfig)
              if getattr(config, f.name) == f.default}
+    # (--val-data/--test-data turn the fractions set above off: test_lab_split.py)
     # --seg-head separate needs --task both, the default: set on its own below
-    assert unset == {"image_size", "num_classes", "num_cameras", "seg_head"}
+    assert unset == {"image_size", "num_classes", "num_cameras", "seg_head",
+                     "val_data", "test_data"}
     assert config_from_args(parse("--data", "d", "--seg-head", "separate")).seg_head == "separate"
 
 

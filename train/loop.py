@@ -50,6 +50,7 @@ from train.data import (
     denormalize,
     loader_error,
     open_datasets,
+    split_datasets,
 )
 from train.data import native_size as _native_size
 from train.device import (
@@ -363,10 +364,8 @@ class RunData:
 def get_data(config: TrainConfig, specs: list, rank: int, world: int,
              device: torch.device) -> RunData:
     """The splits, their loaders (training sharded over DDP processes) and class weights."""
-    kw = dict(val_fraction=config.val_fraction, test_fraction=config.test_fraction,
-              size=config.image_size, comm_range=config.comm_range)
-    train_set = FrameDataset(specs, "train", **kw)
-    val_set = FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None
+    sets = split_datasets(config, specs)  # by shard fraction, or --val-data/--test-data
+    train_set, val_set, test_set = sets["train"], sets["val"], sets["test"]
     sampler = DistributedSampler(train_set, num_replicas=world, rank=rank, shuffle=True,
                                  seed=config.seed)
     loader = make_loader(train_set, config.batch_size, config.workers, device, sampler)
@@ -381,7 +380,7 @@ def get_data(config: TrainConfig, specs: list, rank: int, world: int,
         weights = sqrt_inverse_weights(class_pixel_counts(train_set)).to(device)
     return RunData(
         train_set=train_set, val_set=val_set,
-        test_shards=FrameDataset(specs, "test", **kw).shards, sampler=sampler, loader=loader,
+        test_shards=test_set.shards if test_set else {}, sampler=sampler, loader=loader,
         val_loader=val_loader, steps=steps, class_names=specs[0].class_names,
         class_weights=weights, metric=config.selected if val_set is not None else "train_loss",
     )

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from simgen.errors import UsageError
 from simgen.flags import add_setting_arguments, add_shared_argument, values_from_args
-from simgen.formations import add_formation_arguments, formation_config_from_args
+from simgen.formations import add_formation_arguments, formation_config_from_args, wrap_warning
 from simgen.harbour.look import LOOK_GROUP, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import choose_renderer
 from simgen.render.dataset import render_dataset
@@ -91,7 +91,7 @@ def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, di
 def main(args: argparse.Namespace) -> int:
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
-    from simgen.harbour import SceneConfig
+    from simgen.harbour import SceneConfig, flight_area
     from simgen.harbour.cli import layout_from_args
 
     renderer, look, sun = look_from_args(args)
@@ -100,6 +100,8 @@ def main(args: argparse.Namespace) -> int:
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
                       randomize=args.randomize, instances=args.instances)
+    if warning := wrap_warning(formation, flight_area(plan.scene_config())):
+        print(f"simgen render: warning: {warning}", file=sys.stderr)
     t0 = time.perf_counter()
     meta = render_dataset(plan, workers=args.workers, shard_index=args.shard_index,
                           num_shards=args.num_shards, resume=args.resume, force=args.force,
