@@ -84,4 +84,4 @@ def test_evaluate_flags_keep_their_defaults():
     args = parser.parse_args(["--checkpoint", "c.pt", "--data", "d", "--data", "e"])
     assert vars(args) == {"checkpoint": "c.pt", "data": ["d", "e"], "split": "all",
                           "json": None, "device": "auto", "batch_size": None, "workers": 0,
-                          "progress": True}
+                          "progress": True, "force": False}
