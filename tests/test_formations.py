@@ -15,7 +15,7 @@ from simgen.formations import (
     wrap_warning,
 )
 from simgen.harbour import SceneConfig, flight_area
-from simgen.render.cli import render_command
+from simgen.render.shard import render_command
 
 AREA = flight_area(SceneConfig(seed=0))
 
