@@ -32,10 +32,18 @@ from simgen.errors import UsageError
 # Dimensions (metres) and fixed parts of the layout
 # ---------------------------------------------------------------------------------------------
 
-#: ISO container outer dimensions: 20 ft and 40 ft long, 8 ft wide, 8 ft 6 in high.
+#: ISO 668 container outer dimensions: 20 ft and 40 ft long, 8 ft wide, 8 ft 6 in high.
 CONTAINER_20FT = (6.058, 2.438, 2.591)
 CONTAINER_40FT = (12.192, 2.438, 2.591)
 CONTAINER_HEIGHT = CONTAINER_20FT[2]
+#: High cube (9 ft 6 in): most 40 ft boxes built in the last 15 years.
+HIGH_CUBE_HEIGHT = 2.896
+#: Share of 40 ft boxes that are high cubes (allocated by count, so every seed matches it).
+HIGH_CUBE_SHARE = 0.6
+#: Gross density of an RTG block (TEU per hectare of the block band) the yard plan aims at.
+BLOCK_DENSITY_TEU_HA = (900.0, 1500.0)
+#: Reefer racks hold at most this many tiers (steel plug-in frames with walkways).
+REEFER_TIERS = 3
 #: Yard slot pitch along a row: one 20 ft (0.44 m gap) or two slots per 40 ft (0.81 m gap).
 SLOT_PITCH = 6.5
 #: Row pitch across a block: 0.35 m between neighbouring rows (no shared faces).
@@ -81,8 +89,11 @@ SKY_HORIZON = FOG_RGB  # the haze band and the fogged far ground meet without a 
 #: Faces of a box drawn by default: all but the bottom, which no camera above sees.
 SIDES = ("+x", "-x", "+y", "-y", "+z")
 
-#: Tiles in the container atlas's colour strip (the longest run a stack can use is 7).
-STRIP_LEN = 32
+#: Colour tiles of the container atlas's strip (the longest run a stack can use is 7)...
+STRIP_COLOURS = 32
+#: ...followed by the same tiles with high-cube hatching: tile i + STRIP_COLOURS is tile i of
+#: a high cube. STRIP_LEN rows in all.
+STRIP_LEN = 2 * STRIP_COLOURS
 TEXTURE_CELL = 128  # pixels: height of every atlas tile, width a multiple of it
 ATLAS_WIDTH = 1024
 
@@ -100,12 +111,18 @@ class SceneConfig:
         yard_length: terminal length along the quay (x), metres.
         block_rows: container blocks across the yard (y), each a band of six rows.
         block_columns: container blocks along the quay (x), separated by cross roads.
-        max_tier: highest container stack, in containers.
-        fill: mean fraction of yard stack positions holding containers.
+        max_tier: highest container stack, in containers (the stacking height of the yard
+            cranes, "1 over max_tier"); export blocks reach it.
+        fill: mean fraction of the yard's bays in use (a bay: one 20 ft or 40 ft slot
+            across all six rows of a block); the empty bays gather at each block's working
+            face.
         sts_cranes: ship-to-shore gantry cranes on the quay.
         rtg_cranes: rubber-tyred gantry cranes over the container blocks.
         ships: moored container ships at the quay.
-        trucks: container trucks and terminal tractors on the roads.
+        trucks: container trucks and terminal tractors on the roads (besides the tractor
+            queues under working quay cranes and the trucks under yard cranes).
+        reefer_blocks: blocks racked for reefers (white, at most REEFER_TIERS high).
+        reach_stackers: reach stackers working at the blocks' empty working faces.
         sun_elevation_deg: sun elevation above the horizon, degrees.
         sun_azimuth_deg: direction towards the sun, degrees counter-clockwise from +x
             (225 = from the south-west over the sea, an afternoon sun).
@@ -115,13 +132,15 @@ class SceneConfig:
     seed: int = 0
     yard_length: float = 360.0
     block_rows: int = 4
-    block_columns: int = 4
+    block_columns: int = 2
     max_tier: int = 5
     fill: float = 0.7
     sts_cranes: int = 4
     rtg_cranes: int = 6
     ships: int = 2
     trucks: int = 16
+    reefer_blocks: int = 1
+    reach_stackers: int = 3
     sun_elevation_deg: float = 50.0
     sun_azimuth_deg: float = 225.0
     shadow_size: int = 1024
@@ -133,7 +152,8 @@ class SceneConfig:
                     f"scene {name}={getattr(self, name)!r} is out of range; valid: {valid}")
 
         for name in ("seed", "block_rows", "block_columns", "max_tier", "sts_cranes",
-                     "rtg_cranes", "ships", "trucks", "shadow_size"):
+                     "rtg_cranes", "ships", "trucks", "reefer_blocks", "reach_stackers",
+                     "shadow_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise SceneConfigError(f"scene {name}={value!r} must be an integer")
@@ -153,6 +173,9 @@ class SceneConfig:
         check("ships", 0 <= self.ships <= int(self.yard_length // 160),
               f"0 to {int(self.yard_length // 160)} (160 m of quay per ship)")
         check("trucks", 0 <= self.trucks <= 64, "0 to 64")
+        check("reefer_blocks", 0 <= self.reefer_blocks <= self.block_rows * self.block_columns,
+              f"0 to {self.block_rows * self.block_columns} (the number of blocks)")
+        check("reach_stackers", 0 <= self.reach_stackers <= 8, "0 to 8")
         check("sun_elevation_deg", 10.0 <= self.sun_elevation_deg <= 90.0, "10 to 90 degrees")
         check("sun_azimuth_deg", -360.0 <= self.sun_azimuth_deg <= 360.0, "-360 to 360 degrees")
         check("shadow_size", self.shadow_size in (512, 1024, 2048, 4096),
@@ -181,8 +204,31 @@ class SceneConfig:
 
 
 
-def palettes() -> dict:
-    """The paint colours shipped in ``scenes/palettes.json``."""
-    text = resources.files("simgen.scenes").joinpath("palettes.json").read_text()
-    return json.loads(text)
+#: Container paints (sRGB, slightly weathered) and their share of the boxes: the liners'
+#: colours weighted by fleet share and the lessors' (about half the fleet: maroon, brown,
+#: beige, grey); white is one-way boxes and, in reefer blocks, reefers
+#: (/work/shared/TERMINAL-FACTS.md). Weighted CIELAB chroma 26.7; 8 % above chroma 50.
+CONTAINER_PAINTS: tuple[tuple[str, tuple[int, int, int], float], ...] = (
+    ("lessor maroon", (118, 44, 40), 0.17),
+    ("lessor brown", (104, 72, 54), 0.07),
+    ("lessor beige", (190, 180, 158), 0.06),
+    ("lessor grey", (132, 136, 136), 0.06),
+    ("Maersk grey", (192, 194, 192), 0.14),
+    ("MSC ochre", (186, 152, 84), 0.12),
+    ("CMA CGM navy", (38, 54, 90), 0.10),
+    ("COSCO blue", (52, 88, 140), 0.07),
+    ("Hapag-Lloyd orange", (204, 106, 40), 0.05),
+    ("Evergreen green", (48, 98, 64), 0.05),
+    ("ONE magenta", (150, 44, 98), 0.04),
+    ("white", (218, 218, 212), 0.04),
+    ("Hamburg Sud red", (156, 44, 38), 0.03),
+)
 
+
+def palettes() -> dict:
+    """The paint colours shipped in ``scenes/palettes.json``, plus ``"container"``: the
+    CONTAINER_PAINTS colours (palette index = position)."""
+    text = resources.files("simgen.scenes").joinpath("palettes.json").read_text()
+    out = json.loads(text)
+    out["container"] = [list(rgb) for _, rgb, _ in CONTAINER_PAINTS]
+    return out

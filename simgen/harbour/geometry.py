@@ -17,17 +17,20 @@ from simgen.harbour.config import (
     APRON_WIDTH,
     CONTAINER_20FT,
     CONTAINER_40FT,
-    CONTAINER_HEIGHT,
+    HIGH_CUBE_HEIGHT,
+    ROW_PITCH,
+    ROWS_PER_BLOCK,
     SIDES,
     STS_RAILS_Y,
     WATER_Z,
     WORLD_HALF,
 )
 from simgen.harbour.layout import (
+    REACH_STACKER,
+    SHIP_BAY,
     SHIP_DECK_Z,
     SHIP_HATCH_TOP,
     TRAILER_DECK,
-    TRUCK_CAB,
     Building,
     Container,
     Layout,
@@ -41,6 +44,9 @@ from simgen.harbour.layout import (
 )
 from simgen.harbour.materials import strip_tile
 from simgen.harbour.mesh import BOX_FACES, MeshBuilder, Tile, rot_z
+
+#: Lashing bridges between a ship's bays stand this high above the hatch covers (2 tiers).
+LASHING_BRIDGE = 5.4
 
 #: Neighbours closer than this hide a face (yard: 0.35 m between rows, 0.44 or 0.81 m between
 #: ends in a row; ships: 0.11 m between rows). Wider gaps (ship bays, trucks) keep their faces.
@@ -79,14 +85,15 @@ def add_stacks(mb: MeshBuilder, containers: list[Container]) -> None:
         rot = np.eye(3) if c.along_x else rot_z(np.pi / 2)
         centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0])
         half = np.array([length / 2, width / 2, 0.0])
+        tier = c.height
         for name in ("+x", "-x", "+y", "-y"):
-            covered = _covered_tiers(name, box, same, k)
+            covered = _covered_tiers(name, box, same, k, tier)
             if covered >= k:
                 continue
             n, rt, up = (np.asarray(a, np.float64) for a in BOX_FACES[name])
             column = ("side40" if c.forty else "side20") if name in ("+y", "-y") else (
                 "door" if name == "+x" else "roof")
-            lo, hi = z0 + covered * CONTAINER_HEIGHT, z1
+            lo, hi = z0 + covered * tier, z1
             fc = centre + rot @ (n * half) + np.array([0, 0, (lo + hi) / 2])
             mb.face(fc, rot @ (rt * half), np.array([0.0, 0.0, (hi - lo) / 2]),
                     strip_tile(column, top_tile, top_tile + k - 1 - covered))
@@ -94,8 +101,10 @@ def add_stacks(mb: MeshBuilder, containers: list[Container]) -> None:
                 rot @ np.array([0, width / 2, 0]), strip_tile("roof", top_tile, top_tile))
 
 
-def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int) -> int:
-    """How many tiers (from the bottom) of a stack's ``face`` neighbouring stacks cover."""
+def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int,
+                   tier: float) -> int:
+    """How many tiers (``tier`` metres each, from the bottom) of a stack's ``face``
+    neighbouring stacks cover."""
     x0, y0, z0, x1, y1, _ = box
     if len(same) == 0:
         return 0
@@ -110,7 +119,7 @@ def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int) -> 
     lo, hi = (y0, y1) if axis == 0 else (x0, x1)
     covered = 0
     for t in range(1, tiers + 1):
-        level = z0 + t * CONTAINER_HEIGHT - 1e-6
+        level = z0 + t * tier - 1e-6
         spans = [(b[other], b[other + 3]) for b in near if b[5] >= level]
         if not _covered(lo, hi, spans):
             break
@@ -131,6 +140,18 @@ def add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
             mb.span((x - 0.8, y - 0.8, 1.6), (x + 0.8, y + 0.8, top), main)  # leg
         mb.span((x - 0.7, sea + 0.4, 12.0), (x + 0.7, land - 0.4, 14.5), main)  # sill beam
         mb.beam((x, sea + 0.4, 14.5), (x, land - 0.4, top - 2.0), 0.8, main)  # portal brace
+        mb.beam((x, land - 0.4, 14.5), (x, sea + 0.4, top - 2.0), 0.6, main)  # leg frame X
+        for y in (sea, land):  # knee braces under the sill beam and the stair tower
+            mb.beam((x, y + (0.5 if y == sea else -0.5), 5.0),
+                    (x, y + (5.0 if y == sea else -5.0), 12.0), 0.5, main)
+    for y in (sea, land):  # leg frames along the rails: a tie and diagonals between legs
+        mb.span((xc - 7.2, y - 0.5, 22.0), (xc + 7.2, y + 0.5, 23.2), main)
+        mb.beam((xc - 7.4, y, 23.5), (xc + 7.4, y, top - 2.5), 0.45, main)
+        mb.beam((xc + 7.4, y, 23.5), (xc - 7.4, y, top - 2.5), 0.45, main)
+    mb.span((xc + 8.9, land - 2.2, 1.6), (xc + 10.9, land + 0.2, top), tiles["grey"],
+            faces=("+x", "-x", "+y", "-y"))  # stair tower
+    mb.span((xc + 5.3, land - 2.6, top + 0.5), (xc + 8.6, land + 1.6, top + 3.6),
+            tiles["house"])  # electrical house on the portal
     for y in (sea, land):
         mb.span((xc - 8.6, y - 0.9, top - 2.0), (xc + 8.6, y + 0.9, top + 0.5), main)
     boom_lo, boom_hi = top + 0.5, top + 3.5
@@ -164,6 +185,9 @@ def add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
         if abs(y - trolley_y) > 5.0:
             mb.span((xc - 3.4, y - 0.3, boom_lo), (xc + 3.4, y + 0.3, boom_lo + 0.6), white)
     mb.span((xc - 5.5, 38.0, boom_hi), (xc + 5.5, 51.0, boom_hi + 5.5), tiles["house"])
+    mb.span((xc - 5.5, 38.0, boom_hi + 5.5), (xc + 5.5, 51.0, boom_hi + 5.8), tiles["grey"],
+            faces=("+x", "-x", "+y", "-y", "+z"))  # machinery house roof
+    mb.span((xc - 2.5, 44.0, boom_hi + 5.8), (xc + 2.5, 49.0, boom_hi + 7.2), main)  # fans
     mb.span((xc - 4.8, trolley_y - 3.5, boom_lo - 1.2), (xc + 4.8, trolley_y + 3.5, boom_hi - 1.0),
             white)  # trolley
     mb.span((xc + 0.6, trolley_y - 1.6, boom_lo - 4.4), (xc + 3.6, trolley_y + 1.6, boom_lo - 1.2),
@@ -186,14 +210,18 @@ def add_rtg(mb: MeshBuilder, r: RtgCrane, tiles: dict[str, Tile]) -> None:
             mb.span((x - 1.8, y - 0.45, 0.0), (x + 1.8, y + 0.45, 1.1), dark)
             mb.span((x - 0.45, y - 0.45, 1.1), (x + 0.45, y + 0.45, 19.0), main)
         mb.span((r.x - 3.5, y - 0.4, 2.0), (r.x + 3.5, y + 0.4, 2.8), main)
+        mb.span((r.x - 3.5, y - 0.4, 10.2), (r.x + 3.5, y + 0.4, 10.9), main)  # mid tie
         mb.span((r.x - 3.5, y - 0.5, 18.2), (r.x + 3.5, y + 0.5, 19.6), main)
-        mb.beam((r.x - 3.2, y, 3.0), (r.x + 3.2, y, 17.8), 0.35, main)
+        for z0, z1 in ((3.0, 10.1), (11.0, 18.0)):  # leg frame: an X in each panel
+            mb.beam((r.x - 3.0, y, z0), (r.x + 3.0, y, z1), 0.3, main)
+            mb.beam((r.x + 3.0, y, z0), (r.x - 3.0, y, z1), 0.3, main)
     for sx in (-3.2, 3.2):
         mb.span((r.x + sx - 0.5, ya - 0.4, 19.6), (r.x + sx + 0.5, yb + 0.4, 21.0), main)
     mb.span((r.x - 3.8, r.trolley_y - 2.0, 21.0), (r.x + 3.8, r.trolley_y + 2.0, 22.8), white)
     mb.span((r.x + 0.6, r.trolley_y - 1.2, 18.0), (r.x + 2.4, r.trolley_y + 1.2, 20.6),
             tiles["cabin"])
-    mb.span((r.x - 2.2, yb - 0.5, 3.0), (r.x + 2.2, yb + 0.55, 5.6), white)  # diesel house
+    mb.span((r.x - 2.6, yb - 0.5, 2.9), (r.x + 2.6, yb + 0.55, 5.8), tiles["house"])  # engine
+    mb.span((r.x + 1.4, yb - 0.3, 5.8), (r.x + 1.8, yb + 0.1, 7.0), dark)  # exhaust
     mb.span((r.x - 6.1, r.trolley_y - 1.25, r.spreader_z),
             (r.x + 6.1, r.trolley_y + 1.25, r.spreader_z + 0.6), tiles["yellow"])
     for rx in (-2.5, 2.5):
@@ -236,9 +264,19 @@ def add_ship(mb: MeshBuilder, ship: Ship, tiles: dict[str, Tile]) -> None:
     fore = [(lh - bow - 10, -bh + 0.3), (lh - bow, -bh + 0.3), (lh - 0.6, 0.0),
             (lh - bow, bh - 0.3), (lh - bow - 10, bh - 0.3)]
     mb.prism(world(fore), SHIP_DECK_Z, SHIP_DECK_Z + 2.5, plain, tiles["deck"])
-    for bx in ship_bays(ship):
+    bays = ship_bays(ship)
+    for bx in bays:
         _local_box(mb, rot, origin, (bx - 6.4, -bh + 1.6, SHIP_DECK_Z),
                    (bx + 6.4, bh - 1.6, SHIP_HATCH_TOP), tiles["hatch"])
+    lash = tiles["lashing"]
+    for gx in sorted({round(bx + side * SHIP_BAY / 2, 3) for bx in bays for side in (-1, 1)}):
+        # lashing bridge between two bays: posts and two walkway decks across the hatches
+        for py in np.linspace(-bh + 1.8, bh - 1.8, 6):
+            _local_box(mb, rot, origin, (gx - 0.3, py - 0.15, SHIP_DECK_Z),
+                       (gx + 0.3, py + 0.15, SHIP_HATCH_TOP + LASHING_BRIDGE), lash)
+        for z in (SHIP_HATCH_TOP + LASHING_BRIDGE / 2, SHIP_HATCH_TOP + LASHING_BRIDGE):
+            _local_box(mb, rot, origin, (gx - 0.35, -bh + 1.6, z - 0.25),
+                       (gx + 0.35, bh - 1.6, z), lash, faces=SIDES + ("-z",))
     hz = SHIP_DECK_Z + ship.house_height
     _local_box(mb, rot, origin, (-lh + 10, -bh + 2, SHIP_DECK_Z), (-lh + 22, bh - 2, hz),
                {"*": tiles["super"].sized(8.0, 3.0), "+z": tiles["white"]})
@@ -297,21 +335,69 @@ def add_building(mb: MeshBuilder, b: Building, tiles: dict[str, Tile]) -> None:
 
 
 def add_truck(mb: MeshBuilder, t: Truck, tiles: dict[str, Tile]) -> None:
+    """A vehicle of ``t.kind``: a road truck (cab and flat trailer), a terminal tractor
+    (low body, single offset cab, skeletal chassis), a parked chassis (landing legs) or a
+    reach stacker. Local x runs to the front; the footprint is ``t.length`` long."""
     rot, origin = rot_z(t.yaw), np.array([t.x, t.y, 0.0])
-    trailer = 7.2 if t.trailer == "20" else 13.0
-    half = (TRUCK_CAB + trailer) / 2
+    if t.kind == "reach":
+        _reach_stacker(mb, rot, origin, tiles)
+        return
+    half = t.length / 2
     cab, paint = tiles[f"cab{t.cab}"], tiles[f"paint{t.cab}"]
     tyre, chassis = tiles["tyre"], tiles["chassis"]
-    front = half - 2.4
-    _local_box(mb, rot, origin, (front, -1.25, 1.0), (half, 1.25, 3.6),
-               {"*": cab, "+z": paint, "-x": paint})
-    _local_box(mb, rot, origin, (front - 0.8, -1.0, 0.5), (half, 1.0, 1.0), chassis)
-    deck_end = half - TRUCK_CAB
-    _local_box(mb, rot, origin, (-half, -1.22, TRAILER_DECK - 0.3), (deck_end, 1.22, TRAILER_DECK),
-               chassis)
-    for ax in (half - 1.4, front - 0.4, -half + 1.2, -half + 2.6):
+    deck_end = half - t.front
+    axles = [-half + 1.2, -half + 2.6] if t.trailer != "none" else []
+    if t.kind == "road":
+        front = half - 2.4
+        _local_box(mb, rot, origin, (front, -1.25, 1.0), (half, 1.25, 3.6),
+                   {"*": cab, "+z": paint, "-x": paint})
+        _local_box(mb, rot, origin, (front - 0.8, -1.0, 0.5), (half, 1.0, 1.0), chassis)
+        axles += [half - 1.4, front - 0.4]
+    elif t.kind == "tractor":
+        _local_box(mb, rot, origin, (deck_end - 1.2, -1.25, 0.45), (half, 1.25, 1.35), paint)
+        _local_box(mb, rot, origin, (half - 2.3, 0.05, 1.35), (half - 0.2, 1.25, 3.2),
+                   {"*": cab, "+z": paint})  # single offset cab
+        _local_box(mb, rot, origin, (half - 3.0, -1.0, 1.35), (half - 2.6, -0.6, 2.9),
+                   chassis)  # exhaust stack
+        axles += [half - 1.0, deck_end - 0.4]
+    if t.trailer == "none":
+        pass
+    elif t.kind == "road":
+        _local_box(mb, rot, origin, (-half, -1.22, TRAILER_DECK - 0.3),
+                   (deck_end, 1.22, TRAILER_DECK), chassis)
+    else:  # skeletal chassis: two main beams, cross members, twistlock bolsters
+        for sy in (-0.75, 0.45):
+            _local_box(mb, rot, origin, (-half, sy, TRAILER_DECK - 0.35),
+                       (deck_end, sy + 0.3, TRAILER_DECK - 0.05), chassis)
+        for bx in (-half, deck_end - 0.3):
+            _local_box(mb, rot, origin, (bx, -1.22, TRAILER_DECK - 0.3),
+                       (bx + 0.3, 1.22, TRAILER_DECK), chassis)
+        if t.kind == "chassis":  # landing legs under the front end
+            for sy in (-0.9, 0.7):
+                _local_box(mb, rot, origin, (deck_end - 2.0, sy, 0.0),
+                           (deck_end - 1.8, sy + 0.2, TRAILER_DECK - 0.35), chassis)
+    for ax in axles:
         for sy in (-1.0, 1.0):
             _local_box(mb, rot, origin, (ax - 0.5, sy - 0.24, 0.0), (ax + 0.5, sy + 0.24, 1.0),
+                       tyre)
+
+
+def _reach_stacker(mb: MeshBuilder, rot: np.ndarray, origin: np.ndarray,
+                   tiles: dict[str, Tile]) -> None:
+    """A reach stacker (REACH_STACKER long and wide), boom raised to the front (+x)."""
+    length, width, top = REACH_STACKER
+    hl, hw = length / 2, width / 2
+    body, dark, tyre = tiles["paint3"], tiles["chassis"], tiles["tyre"]
+    _local_box(mb, rot, origin, (-hl, -hw + 0.3, 0.7), (hl - 1.6, hw - 0.3, 1.9), body)
+    _local_box(mb, rot, origin, (-hl, -hw + 0.3, 1.9), (-hl + 1.4, hw - 0.3, 3.0), dark)
+    _local_box(mb, rot, origin, (-1.6, 0.2, 1.9), (0.4, hw - 0.3, 4.2),
+               {"*": tiles["cab3"], "+z": body})
+    mb.beam(tuple(origin + rot @ np.array([-3.5, -0.6, 2.6])),
+            tuple(origin + rot @ np.array([hl - 1.2, -0.6, top - 0.6])), 0.45, body)
+    _local_box(mb, rot, origin, (hl - 1.9, -hw, top - 1.0), (hl - 0.5, hw, top), dark)
+    for ax, r in ((hl - 3.2, 0.85), (-hl + 1.6, 0.7)):
+        for sy in (-hw + 0.45, hw - 0.45):
+            _local_box(mb, rot, origin, (ax - r, sy - 0.45, 0.0), (ax + r, sy + 0.45, 2 * r),
                        tyre)
 
 
@@ -355,6 +441,17 @@ def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
                     faces=("+x", "-x", "+y", "-y"))
         for z in (1.2, 2.3):
             mb.beam((ax, ay, z), (bx, by, z), 0.05, galv)
+    for gx, ry0, ry1, height in lay.racks:  # reefer racks: posts between rows, walkways
+        for k in range(ROWS_PER_BLOCK + 1):
+            py = ry0 + k * ROW_PITCH - 0.25 * (k == 0) + 0.25 * (k == ROWS_PER_BLOCK)
+            mb.span((gx - 0.08, py - 0.08, 0.0), (gx + 0.08, py + 0.08, height + 1.1), galv,
+                    faces=("+x", "-x", "+y", "-y", "+z"))
+        for z in np.arange(HIGH_CUBE_HEIGHT, height, HIGH_CUBE_HEIGHT):
+            mb.span((gx - 0.34, ry0 - 0.3, z + 0.05), (gx + 0.34, ry1 + 0.3, z + 0.15), galv,
+                    faces=SIDES + ("-z",))
+        mb.span((gx - 0.34, ry0 - 0.3, height), (gx + 0.34, ry1 + 0.3, height + 0.1), galv,
+                faces=SIDES + ("-z",))
+        mb.beam((gx, ry0 - 0.25, height + 1.05), (gx, ry1 + 0.25, height + 1.05), 0.05, galv)
     for px, py, layers in lay.pallets:
         mb.span((px - 0.6, py - 0.5, 0.0), (px + 0.6, py + 0.5, 0.15 * layers), tiles["wood"])
         if layers < 3:

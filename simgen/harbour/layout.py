@@ -22,13 +22,17 @@ from simgen.harbour.config import (
     CONTAINER_20FT,
     CONTAINER_40FT,
     CONTAINER_HEIGHT,
+    CONTAINER_PAINTS,
     CROSS_ROAD_WIDTH,
+    HIGH_CUBE_HEIGHT,
+    HIGH_CUBE_SHARE,
     LEG_LANE,
+    REEFER_TIERS,
     ROAD_WIDTH,
     ROW_PITCH,
     ROWS_PER_BLOCK,
     SLOT_PITCH,
-    STRIP_LEN,
+    STRIP_COLOURS,
     STS_BACKREACH_CLEARANCE,
     SUN_DISTANCE,
     TRUCK_LANE,
@@ -41,6 +45,9 @@ from simgen.harbour.mesh import rot_z
 #: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
 TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
 TRAILER_DECK = 1.45  # trailer deck height: a container's floor
+TRACTOR_CAB = 4.0  # terminal tractor ahead of its chassis (fifth wheel under the deck)
+#: Reach stacker: length with the boom stowed, width, height of the raised boom (metres).
+REACH_STACKER = (11.5, 4.2, 9.0)
 
 SHIP_DECK_Z = 7.0
 SHIP_HATCH_TOP = SHIP_DECK_Z + 1.0
@@ -59,7 +66,8 @@ def stream(config: SceneConfig, name: str) -> np.random.Generator:
 
 @dataclass(frozen=True)
 class Container:
-    """One container: bottom centre (x, y, z), long axis along x or y, 20/40 ft, colour."""
+    """One container: bottom centre (x, y, z), long axis along x or y, 20/40 ft, colour,
+    standard (2.591 m) or high cube (2.896 m)."""
 
     x: float
     y: float
@@ -67,13 +75,47 @@ class Container:
     along_x: bool
     forty: bool
     colour: int  # palette index (= strip[tile])
-    tile: int  # position in the colour strip of the container atlas (see container_strip)
+    tile: int  # row of the container atlas (see container_strip); >= STRIP_COLOURS: high cube
+    high: bool = False  # high cube
+
+    @property
+    def height(self) -> float:
+        """Outer height, metres."""
+        return HIGH_CUBE_HEIGHT if self.high else CONTAINER_HEIGHT
+
+    @property
+    def teu(self) -> int:
+        """Twenty-foot equivalent units: 1 or 2."""
+        return 2 if self.forty else 1
 
     def bounds(self) -> tuple[float, float, float, float, float, float]:
         """(xmin, ymin, zmin, xmax, ymax, zmax) of the container, metres."""
-        length, width, height = CONTAINER_40FT if self.forty else CONTAINER_20FT
+        length, width, _ = CONTAINER_40FT if self.forty else CONTAINER_20FT
         hx, hy = (length / 2, width / 2) if self.along_x else (width / 2, length / 2)
-        return (self.x - hx, self.y - hy, self.z, self.x + hx, self.y + hy, self.z + height)
+        return (self.x - hx, self.y - hy, self.z, self.x + hx, self.y + hy,
+                self.z + self.height)
+
+
+@dataclass(frozen=True)
+class YardBlock:
+    """The plan of one container block.
+
+    Attributes:
+        rect: (x0, y0, x1, y1) of the block band, metres (gross area: rows, truck lane,
+            crane leg lanes).
+        target: the stack height most stacks reach, tiers.
+        reefer: a racked reefer block.
+        face: +1 or -1, the side (along x) of the working face; the empty bays lie there.
+        bays: (x centre, forty) of every bay, in order along x.
+        used: indices into ``bays`` of the bays in use.
+    """
+
+    rect: Rect
+    target: int
+    reefer: bool
+    face: int
+    bays: tuple[tuple[float, bool], ...]
+    used: frozenset[int]
 
 
 @dataclass(frozen=True)
@@ -121,13 +163,32 @@ class Building:
     style: int
 
 
+#: Vehicle kinds: a road truck (cab and trailer), a terminal tractor (short offset cab and a
+#: skeletal 40 ft yard chassis), a parked chassis, a reach stacker.
+VEHICLE_KINDS = ("road", "tractor", "chassis", "reach")
+
+
 @dataclass(frozen=True)
 class Truck:
+    """A vehicle of the terminal (see VEHICLE_KINDS): centre of its footprint, heading."""
+
     x: float  # centre of the footprint
     y: float
     yaw: float  # heading
     cab: int  # vehicle palette index
     trailer: str  # "40", "20" or "none"
+    kind: str = "road"
+
+    @property
+    def front(self) -> float:
+        """Length ahead of the trailer deck (cab), metres."""
+        return {"road": TRUCK_CAB, "tractor": TRACTOR_CAB, "chassis": 0.0,
+                "reach": REACH_STACKER[0]}[self.kind]
+
+    @property
+    def length(self) -> float:
+        """Footprint length, metres."""
+        return self.front + {"40": 13.0, "20": 7.2, "none": 0.0}[self.trailer]
 
 
 @dataclass
@@ -136,7 +197,7 @@ class Layout:
 
     terminal: Rect
     yard_end: float  # y where the back road ends and the buildings zone starts
-    strip: np.ndarray  # (STRIP_LEN,) palette index of each tile of the container colour strip
+    strip: np.ndarray  # (STRIP_LEN,) palette index of each row of the container atlas
     roads: list[Road] = field(default_factory=list)
     pavement: list[Rect] = field(default_factory=list)
     hinterland: list[Rect] = field(default_factory=list)
@@ -151,6 +212,9 @@ class Layout:
     masts: list[tuple[float, float]] = field(default_factory=list)  # 30 m floodlight masts
     lamps: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, arm direction
     pallets: list[tuple[float, float, int]] = field(default_factory=list)  # x, y, layers
+    yard: list[YardBlock] = field(default_factory=list)  # the plan of every block
+    racks: list[tuple[float, float, float, float]] = field(default_factory=list)  # reefer
+    # rack frames across a block at a bay gap: x, y0, y1, height
 
 
 def _spaced(rng: np.random.Generator, lo: float, hi: float, widths: Sequence[float],
@@ -181,12 +245,13 @@ def plan_layout(config: SceneConfig) -> Layout:
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
                  strip=_colour_strip(stream(config, "strip")))
+    stacker = _Stacker(lay, stream(config, "paint"))
     _plan_ground(config, lay)
-    _plan_containers(config, lay, stream(config, "yard"))
+    _plan_containers(config, lay, stream(config, "yard"), stacker)
     _plan_cranes(config, lay, stream(config, "cranes"))
-    _plan_ships(config, lay, stream(config, "ships"))
+    _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
-    _plan_traffic(config, lay, stream(config, "traffic"))
+    _plan_traffic(config, lay, stream(config, "traffic"), stacker)
     return lay
 
 
@@ -205,20 +270,86 @@ def _bands(config: SceneConfig) -> list[tuple[float, float]]:
 
 
 
-def _colour_strip(rng: np.random.Generator) -> np.ndarray:
-    """(STRIP_LEN,) int palette indices: the strip's colour order.
+def fleet_shares() -> np.ndarray:
+    """(n,) float64 share of the boxes of each of CONTAINER_PAINTS, summing to 1."""
+    shares = np.array([share for *_, share in CONTAINER_PAINTS], np.float64)
+    return shares / shares.sum()
 
-    Shuffled rounds of the whole palette (every colour about equally often), no two
-    neighbours alike, so stacks that use neighbouring runs still differ.
+
+def reefer_colour() -> int:
+    """Palette index of the reefers' white."""
+    return [name for name, *_ in CONTAINER_PAINTS].index("white")
+
+
+def _colour_strip(rng: np.random.Generator) -> np.ndarray:
+    """(STRIP_LEN,) int palette indices: the strip's colour order, then the same again for the
+    high-cube copies of the tiles.
+
+    Each paint gets tiles in proportion to its fleet share (largest remainders, at least
+    one), laid out in runs of one line (the big lines in two), in a shuffled order; the
+    reefers' white gets one run of REEFER_TIERS. A stack uses a window of the strip, so its
+    boxes come in runs of one line, as in a yard where a line's boxes arrive and leave
+    together.
     """
-    n = len(palettes()["container"])
-    out: list[int] = []
-    while len(out) < STRIP_LEN:
-        perm = [int(c) for c in rng.permutation(n)]
-        if out and perm[0] == out[-1]:
-            perm = perm[1:] + perm[:1]
-        out += perm
-    return np.array(out[:STRIP_LEN])
+    shares, white = fleet_shares(), reefer_colour()
+    n = len(shares)
+    tiles = np.ones(n, int)
+    tiles[white] = REEFER_TIERS
+    quota = shares * STRIP_COLOURS
+    while tiles.sum() < STRIP_COLOURS:
+        tiles[int(np.argmax(quota - tiles))] += 1
+    runs: list[list[int]] = []
+    for colour, k in enumerate(tiles):
+        if k >= 5 and colour != white:  # a big line in two runs
+            runs += [[colour] * (k // 2), [colour] * (k - k // 2)]
+        else:
+            runs.append([colour] * int(k))
+    while True:  # no two runs of one line side by side
+        order = [runs[i] for i in rng.permutation(len(runs))]
+        if all(a[0] != b[0] for a, b in zip(order[:-1], order[1:], strict=True)):
+            break
+    strip = np.array([c for run in order for c in run])
+    return np.concatenate([strip, strip])
+
+
+class _Paints:
+    """Hands out windows of the colour strip so that the boxes' colours follow the fleet
+    shares: allocation by share, not independent draws, so every seed matches them.
+
+    Each stack takes the window that brings the running colour counts closest to the
+    shares (squared error, a little noise to vary ties), preferring, when it costs little,
+    the top colour of the stack before it (so neighbouring stacks form runs of one line).
+    """
+
+    def __init__(self, strip: np.ndarray, rng: np.random.Generator) -> None:
+        self.strip, self.rng = strip[:STRIP_COLOURS], rng
+        self.shares = fleet_shares()
+        self.counts = np.zeros(len(self.shares))
+        onehot = np.eye(len(self.shares))[self.strip]  # (STRIP_COLOURS, n)
+        self._cum = np.concatenate([np.zeros((1, len(self.shares))), onehot.cumsum(0)])
+        self.last_top = -1
+
+    def window(self, tiers: int) -> int:
+        """First tile (top box) of a window of ``tiers`` tiles; counts its colours."""
+        starts = np.arange(STRIP_COLOURS - tiers + 1)
+        adds = self._cum[starts + tiers] - self._cum[starts]  # (starts, n) boxes per colour
+        total = self.counts.sum() + tiers
+        cost = ((self.counts + adds - self.shares * total) ** 2).sum(1)
+        cost = cost + self.rng.uniform(0.0, 0.6, len(starts))
+        cost = cost - 0.8 * (self.strip[starts] == self.last_top)
+        best = int(np.argmin(cost))
+        self.counts += adds[best]
+        self.last_top = int(self.strip[best])
+        return best
+
+
+def _white_window(strip: np.ndarray, tiers: int) -> int:
+    """First tile of a window of ``tiers`` white (reefer) tiles of the strip."""
+    white = strip[:STRIP_COLOURS] == reefer_colour()
+    for start in range(STRIP_COLOURS - tiers + 1):
+        if white[start:start + tiers].all():
+            return start
+    raise AssertionError("the strip holds no white run of that length")
 
 
 def _plan_ground(config: SceneConfig, lay: Layout) -> None:
@@ -244,42 +375,132 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
     lay.hinterland += [(-w, 0.0, x0, w), (x1, 0.0, w, w), (x0, terminal_end, x1, w)]
 
 
-def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Stacks in every block: rows along x, 20 ft in one slot or 40 ft in two, exact tiers."""
-    strip = lay.strip
-    for bx0, by0, bx1, _ in lay.blocks:
+def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator,
+                     stacker: _Stacker) -> None:
+    """Every block planned as an RTG block of a terminal.
+
+    A block is a row of bays across its six rows, each bay one length (20 ft in one slot,
+    40 ft in two), in runs of several bays of one length. ``fill`` of the bays are used,
+    from the block's far end up to its working face; the empty bays lie beyond the face.
+    Each block has a target height (export blocks ``max_tier``, import blocks one lower)
+    that most stacks reach, give or take one or two tiers, and the stacks step down
+    at the working face. Reefer blocks hold 40 ft high cubes, white, in racks at most
+    REEFER_TIERS high.
+    """
+    n_blocks = len(lay.blocks)
+    reefer = set(rng.choice(n_blocks, config.reefer_blocks, replace=False).tolist()) if (
+        config.reefer_blocks) else set()
+    for b, (bx0, by0, bx1, by1) in enumerate(lay.blocks):
         n_slots = int((bx1 - bx0) // SLOT_PITCH)
         sx0 = bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
-        fill = float(np.clip(config.fill + rng.normal(0.0, 0.12), 0.0, 1.0))
-        for row in range(ROWS_PER_BLOCK):
-            y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
-            s = 0
-            while s < n_slots:
-                forty = s + 1 < n_slots and rng.random() < 0.6
-                width = 2 if forty else 1
-                x = sx0 + (s + width / 2) * SLOT_PITCH
-                s += width
-                if rng.random() >= fill:
-                    continue
-                tiers = int(np.clip(config.max_tier - abs(rng.normal(0, config.max_tier / 2.5)),
-                                    1, config.max_tier))
-                _stack(lay, strip, rng, x, y, 0.0, forty, tiers)
+        is_reefer = b in reefer
+        bays = _bays(rng, n_slots, is_reefer)
+        fill = float(np.clip(config.fill + rng.normal(0.0, 0.03), config.fill - 0.05,
+                             config.fill + 0.05))
+        if is_reefer:
+            target = min(REEFER_TIERS, config.max_tier)
+        else:
+            target = config.max_tier if rng.random() < 0.65 else max(1, config.max_tier - 1)
+        face = 1 if rng.random() < 0.5 else -1  # the working face looks towards +x or -x
+        order = list(range(len(bays))) if face == 1 else list(range(len(bays)))[::-1]
+        slots = np.cumsum([bays[k][1] for k in order])  # slots of the first k + 1 bays
+        used = int(np.searchsorted(slots, fill * n_slots - 0.5)) + 1 if fill > 0 else 0
+        in_use = order[:used]  # from the far end up to the working face (fill of the length)
+        lay.yard.append(YardBlock((bx0, by0, bx1, by1), target, is_reefer, face,
+                                  tuple((sx0 + (s + w / 2) * SLOT_PITCH, w == 2)
+                                        for s, w in bays), frozenset(in_use)))
+        for d, k in enumerate(in_use[::-1]):  # d: bays from the working face
+            s, width = bays[k]
+            x = sx0 + (s + width / 2) * SLOT_PITCH
+            forty = width == 2
+            if is_reefer and not forty:  # a lone slot at the block's end stays empty
+                continue
+            cap = target - 1 if d == 0 else target  # the face bay is dug down
+            for row in range(ROWS_PER_BLOCK):
+                y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
+                tiers = _stack_height(rng, target, config.max_tier, cap)
+                if is_reefer:
+                    stacker.stack(x, y, 0.0, True, tiers, _white_window(lay.strip, tiers),
+                                  high=True)
+                else:
+                    stacker.stack(x, y, 0.0, forty, tiers)
+        if is_reefer:  # a rack frame at every bay gap of the used bays, and at both ends
+            height = target * HIGH_CUBE_HEIGHT + 0.3
+            gaps = sorted({round(sx0 + s * SLOT_PITCH, 3) for k in in_use
+                           for s in (bays[k][0], bays[k][0] + bays[k][1])})
+            y0 = by0 + LEG_LANE + TRUCK_LANE + 0.25
+            for gx in gaps:
+                lay.racks.append((gx, y0, y0 + ROWS_PER_BLOCK * ROW_PITCH, height))
 
 
-def _stack(lay: Layout, strip: np.ndarray, rng: np.random.Generator, x: float, y: float,
-           z: float, forty: bool, tiers: int) -> None:
-    """A stack of ``tiers`` containers standing at height ``z``, exactly one on another.
+def _bays(rng: np.random.Generator, n_slots: int, reefer: bool) -> list[tuple[int, int]]:
+    """(first slot, slots) of every bay of a block: runs of 40 ft (2 slots) or 20 ft bays."""
+    out: list[tuple[int, int]] = []
+    s = 0
+    while s < n_slots:
+        width = 2 if reefer or rng.random() < 0.65 else 1
+        for _ in range(int(rng.integers(2, 7))):
+            if s + width > n_slots:
+                width = 1
+            if s >= n_slots:
+                break
+            out.append((s, width))
+            s += width
+    return out
 
-    Its colours are a run of the colour strip, top container first, so each face of the
-    whole stack is one quad textured with that run of the atlas.
-    """
-    if tiers == 0:
-        return
-    start = int(rng.integers(STRIP_LEN - tiers + 1))
-    for t in range(tiers):
-        tile = start + tiers - 1 - t
-        lay.containers.append(Container(x, y, z + t * CONTAINER_HEIGHT, True, forty,
-                                        int(strip[tile]), tile))
+
+#: Stack height around the block's target: P(target - 2), P(target - 1), P(target),
+#: P(target + 1) (clipped to max_tier, so at the target in export blocks).
+_HEIGHT_SPREAD = ((-2, 0.05), (-1, 0.17), (0, 0.6), (1, 0.18))
+
+
+def _stack_height(rng: np.random.Generator, target: int, max_tier: int, cap: int) -> int:
+    """Tiers of one stack: the block's target give or take 1-2, at most ``cap``."""
+    steps, probs = zip(*_HEIGHT_SPREAD, strict=True)
+    tiers = target + int(rng.choice(steps, p=probs))
+    return int(np.clip(tiers, 1, min(max_tier, cap)))
+
+
+class _Stacker:
+    """Adds stacks to a layout: colours by fleet share (:class:`_Paints`), high cubes by
+    count (HIGH_CUBE_SHARE of the 40 ft boxes), tiers exactly one on another."""
+
+    def __init__(self, lay: Layout, rng: np.random.Generator) -> None:
+        self.lay, self.rng = lay, rng
+        self.paints = _Paints(lay.strip, rng)
+        self.forty = self.high = 0
+
+    def _is_high(self, forty: bool, tiers: int) -> bool:
+        if not forty:
+            return False
+        gap = HIGH_CUBE_SHARE * (self.forty + tiers) - self.high
+        return bool(gap + self.rng.uniform(-1.0, 1.0) > tiers / 2)
+
+    def stack(self, x: float, y: float, z: float, forty: bool, tiers: int,
+              start: int | None = None, high: bool | None = None, along_x: bool = True
+              ) -> None:
+        """A stack of ``tiers`` containers standing at height ``z``.
+
+        Its colours are a window of the colour strip, top container first (``start``: its
+        first tile; None: the paint allocator's choice), so each face of the whole stack is
+        one quad textured with that run of the atlas; high cubes use the hatched copies.
+        """
+        if tiers == 0:
+            return
+        if start is None:
+            start = self.paints.window(tiers)
+        if high is None:
+            high = self._is_high(forty, tiers)
+        if forty:
+            self.forty += tiers
+            self.high += tiers * high
+        height = HIGH_CUBE_HEIGHT if high else CONTAINER_HEIGHT
+        offset = STRIP_COLOURS if high else 0
+        for t in range(tiers):
+            tile = start + tiers - 1 - t
+            self.lay.containers.append(Container(x, y, z + t * height, along_x, forty,
+                                                 int(self.lay.strip[tile]), tile + offset,
+                                                 high))
 
 
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
@@ -291,7 +512,7 @@ def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> 
                                 float(rng.uniform(26, 36))))
     rtg_colour = str(rng.choice(["yellow", "white", "orange"]))
     placed: list[tuple[int, float]] = []
-    stack_top = config.max_tier * CONTAINER_HEIGHT
+    stack_top = config.max_tier * HIGH_CUBE_HEIGHT
     for _ in range(config.rtg_cranes):
         for _try in range(30):
             b = int(rng.integers(len(lay.blocks)))
@@ -304,35 +525,52 @@ def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> 
                 placed.append((b, x))
                 lay.rtgs.append(RtgCrane(x, by0, by1, rtg_colour,
                                          float(rng.uniform(by0 + 4, by1 - 4)),
-                                         float(rng.uniform(stack_top + 1.0, 17.0))))
+                                         float(rng.uniform(stack_top + 1.0,
+                                                           max(stack_top + 1.2, 17.5)))))
                 break
 
 
-def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Container ships along the quay and their deck cargo (exact tiers on hatch covers)."""
+def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
+                stacker: _Stacker) -> None:
+    """Container ships along the quay and their deck cargo, stowed bay by bay.
+
+    The first ship is a mainliner of the size the quay cranes serve (280-340 m, beam
+    40-48 m: 15-17 rows under the cranes' 58 m outreach), the others feeders; the quay runs
+    on past the terminal's ends, so a long ship may overhang them. Each loaded bay is
+    stowed to one height set by its lashing bridges (4-7 tiers on the hatch covers), the
+    outer rows sometimes one lower.
+    """
     x0, _, x1, _ = lay.terminal
-    if config.ships:
-        room = (config.yard_length - 20.0 * (config.ships + 1)) / config.ships
-        lengths = [float(rng.uniform(min(140.0, room), min(250.0, room)))
-                   for _ in range(config.ships)]
-        centres = _spaced(rng, x0 + 10, x1 - 10, lengths, 20.0)
-    else:
-        lengths, centres = [], []
-    for length, cx in zip(lengths, centres, strict=True):
-        beam = float(np.clip(length * 0.14, 22.0, 36.0))
+    n = config.ships
+    lengths = [float(rng.uniform(280.0, 340.0))] + [float(rng.uniform(120.0, 170.0))
+                                                   for _ in range(n - 1)]
+    lo, hi = x0 - 80.0, x1 + 80.0
+    room = hi - lo - 20.0 * max(0, n - 1) - 10.0
+    while n and sum(lengths) > room:  # shrink the feeders first, then the mainliner
+        k = int(np.argmax(lengths[1:])) + 1 if n > 1 and max(lengths[1:]) > 90.0 else 0
+        lengths[k] *= 0.95
+    order = [int(k) for k in rng.permutation(n)]
+    centres = _spaced(rng, lo, hi, [lengths[k] for k in order], 20.0) if n else []
+    for k, cx in zip(order, centres, strict=True):
+        length = lengths[k]
+        beam = float(rng.uniform(40.0, 48.0)) if k == 0 else float(np.clip(
+            length * 0.16, 22.0, 28.0))
         ship = Ship(cx, length, beam, float(rng.choice([0.0, np.pi])),
                     int(rng.integers(len(palettes()["hull"]))), float(rng.uniform(16, 24)))
         lay.ships.append(ship)
-        load = rng.uniform(0.35, 0.95)
-        for bx, row_y in _ship_stack_positions(ship):
-            tiers = int(rng.integers(0, 7)) if rng.random() < load else 0
-            _stack(lay, lay.strip, rng, bx, row_y, SHIP_HATCH_TOP, True, tiers)
-    # tug boats off the quay
-    for _ in range(int(rng.integers(1, 3))):
-        lay.ships.append(Ship(float(rng.uniform(x0, x1)), 26.0, 9.0,
-                              float(rng.uniform(0, 2 * np.pi)), int(rng.integers(4)), 0.0))
-
-
+        load = rng.uniform(0.5, 0.9)
+        for bay in _ship_stack_positions(ship):
+            if rng.random() >= load:
+                continue
+            tiers = int(rng.integers(4, 8))
+            outer_low = rng.random() < 0.4
+            for r, (x, y) in enumerate(bay):
+                low = outer_low and r in (0, len(bay) - 1)
+                stacker.stack(x, y, SHIP_HATCH_TOP, True, tiers - low)
+    # tug boats off the quay, apart
+    for x in _spaced(rng, x0, x1, [30.0] * int(rng.integers(1, 3)), 10.0):
+        lay.ships.append(Ship(x, 26.0, 9.0, float(rng.uniform(0, 2 * np.pi)),
+                              int(rng.integers(4)), 0.0))
 
 
 def ship_frame(ship: Ship) -> tuple[np.ndarray, np.ndarray]:
@@ -350,16 +588,23 @@ def ship_bays(ship: Ship) -> list[float]:
     return [start + (i + 0.5) * SHIP_BAY for i in range(n)]
 
 
-def _ship_stack_positions(ship: Ship) -> list[tuple[float, float]]:
-    """World (x, y) of every container stack on the ship's hatch covers."""
+def ship_rows(ship: Ship) -> int:
+    """Container rows across the ship's hatch covers."""
+    return int((ship.beam - 4.0) // SHIP_ROW)
+
+
+def _ship_stack_positions(ship: Ship) -> list[list[tuple[float, float]]]:
+    """World (x, y) of every container stack on the ship's hatch covers, bay by bay."""
     rot, origin = ship_frame(ship)
-    rows = int((ship.beam - 4.0) // SHIP_ROW)
+    rows = ship_rows(ship)
     out = []
     for bx in ship_bays(ship):
+        bay = []
         for r in range(rows):
             ly = (r - (rows - 1) / 2) * SHIP_ROW
             p = origin + rot @ np.array([bx, ly, 0.0])
-            out.append((float(p[0]), float(p[1])))
+            bay.append((float(p[0]), float(p[1])))
+        out.append(bay)
     return out
 
 
@@ -419,18 +664,29 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
             lay.buildings.append(Building("tank", rect, float(rng.uniform(10, 20)), 0))
 
 
-def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Trucks in lanes (roads between junctions, apron, RTG truck lanes); lamps and masts."""
+def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
+                  stacker: _Stacker) -> None:
+    """The terminal at work, then lamps and masts.
+
+    Tractor queues (3-5 terminal tractors with 40 ft chassis) under every working quay
+    crane, a truck under every yard crane in its block's truck lane, reach stackers at the
+    blocks' empty working faces, chassis parked along the back road, and ``trucks`` road
+    trucks in the lanes (roads between junctions, apron, RTG truck lanes). A trailer or
+    chassis carries a container or not; no two vehicles share lane space.
+    """
     x0, _, x1, terminal_end = lay.terminal
     crosses = _cross_roads(config)
     lanes: list[tuple[float, float, float, str, float]] = []  # lo, hi, offset, axis, yaw
     road_rows = [APRON_WIDTH] + [b[1] for b in _bands(config)]
+    truck_lane: dict[tuple[float, float], int] = {}  # block (x0, y0) -> its truck lane
     for k in range(len(crosses) - 1):
         lo, hi = crosses[k] + CROSS_ROAD_WIDTH + 1.0, crosses[k + 1] - 1.0
         for ry in road_rows:
             lanes += [(lo, hi, ry + 3.0, "x", np.pi), (lo, hi, ry + 9.0, "x", 0.0)]
         for by0, _ in _bands(config):
+            truck_lane[(round(lo - 1.0, 3), round(by0, 3))] = len(lanes)
             lanes.append((lo + 4.0, hi - 4.0, by0 + LEG_LANE + TRUCK_LANE / 2, "x", 0.0))
+    apron = len(lanes)
     for ly in (15.0, 21.0, 27.0):
         lanes.append((x0 + 5.0, x1 - 5.0, ly, "x", float(rng.choice([0.0, np.pi]))))
     for cx in crosses:
@@ -438,29 +694,52 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
             lanes += [(by0 + 1.0, by1 - 1.0, cx + 3.75, "y", -np.pi / 2),
                       (by0 + 1.0, by1 - 1.0, cx + 11.25, "y", np.pi / 2)]
     used: dict[int, list[tuple[float, float]]] = {}
+
+    def place(li: int, c: float, kind: str, trailer: str, cab: int, load: float) -> bool:
+        """A vehicle centred at ``c`` along lane ``li`` if it fits there; True if placed."""
+        lo, hi, off, axis, yaw = lanes[li]
+        truck = Truck(0.0, 0.0, yaw, cab, trailer, kind)
+        length = truck.length
+        if c - length / 2 < lo or c + length / 2 > hi or any(
+                abs(c - u) < (length + w) / 2 + 2.0 for u, w in used.get(li, [])):
+            return False
+        used.setdefault(li, []).append((c, length))
+        x, y = (c, off) if axis == "x" else (off, c)
+        _add_vehicle(lay, stacker, Truck(x, y, yaw, cab, trailer, kind),
+                     rng.random() < load, axis == "x")
+        return True
+
+    fleet = int(rng.integers(len(palettes()["vehicle"])))  # the terminal's tractors
+    for crane in lay.sts:
+        if crane.boom_raised:
+            continue
+        li = apron + int(rng.integers(2))  # the lanes under the crane's portal
+        step = TRACTOR_CAB + 13.0 + 2.5
+        heading = 1.0 if lanes[li][4] == 0.0 else -1.0
+        for q in range(int(rng.integers(3, 6))):
+            place(li, crane.x - heading * q * step, "tractor", "40", fleet, 0.5)
+    for rtg in lay.rtgs:
+        li = truck_lane.get((round(_block_of(lay, rtg)[0], 3), round(rtg.y0, 3)))
+        if li is not None:
+            kind = "tractor" if rng.random() < 0.6 else "road"
+            place(li, rtg.x, kind, "40", fleet if kind == "tractor" else int(rng.integers(6)),
+                  0.7)
+    _plan_reach_stackers(config, lay, rng)
+    for x in np.arange(x0 + 12.0, x1 - 20.0, 14.5):  # chassis parked along the back road
+        if rng.random() < 0.45:
+            _add_vehicle(lay, stacker, Truck(float(x) + 6.5, lay.yard_end + 3.1, 0.0, 5, "40",
+                                             "chassis"), rng.random() < 0.2, True)
     for _ in range(config.trucks):
         for _try in range(40):
             li = int(rng.integers(len(lanes)))
-            lo, hi, off, axis, yaw = lanes[li]
+            lo, hi = lanes[li][:2]
             trailer = str(rng.choice(["40", "20", "none"], p=[0.55, 0.25, 0.2]))
-            length = TRUCK_CAB + (7.2 if trailer == "20" else 13.0)
+            length = Truck(0.0, 0.0, 0.0, 0, trailer).length
             if hi - lo < length + 1.0:
                 continue
-            c = float(rng.uniform(lo + length / 2, hi - length / 2))
-            if any(abs(c - u) < (length + w) / 2 + 2.0 for u, w in used.get(li, [])):
-                continue
-            used.setdefault(li, []).append((c, length))
-            x, y = (c, off) if axis == "x" else (off, c)
-            truck = Truck(x, y, yaw, int(rng.integers(6)), trailer)
-            lay.trucks.append(truck)
-            if trailer != "none":
-                rot = rot_z(yaw)
-                p = np.array([x, y, 0.0]) + rot @ np.array([-TRUCK_CAB / 2, 0.0, 0.0])
-                tile = int(rng.integers(STRIP_LEN))
-                lay.containers.append(Container(float(p[0]), float(p[1]), TRAILER_DECK,
-                                                axis == "x", trailer == "40",
-                                                int(lay.strip[tile]), tile))
-            break
+            if place(li, float(rng.uniform(lo + length / 2, hi - length / 2)), "road",
+                     trailer, int(rng.integers(6)), 1.0):
+                break
     for k, cx in enumerate(crosses):
         for j, (by0, by1) in enumerate(_bands(config)):
             if (k + j) % 2 == 0:
@@ -469,6 +748,45 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
         lay.lamps.append((float(x), lay.yard_end + 1.5, -1.0))
         lay.lamps.append((float(x) + 16.0, APRON_WIDTH - 1.0, 1.0))
 
+
+def _block_of(lay: Layout, rtg: RtgCrane) -> Rect:
+    """The block an RTG crane stands over."""
+    return next(b for b in lay.blocks if b[0] <= rtg.x <= b[2] and abs(b[1] - rtg.y0) < 1e-6)
+
+
+def _add_vehicle(lay: Layout, stacker: _Stacker, truck: Truck, loaded: bool,
+                 along_x: bool) -> None:
+    """``truck`` and, if ``loaded`` and it has a trailer, a container on its deck."""
+    lay.trucks.append(truck)
+    if loaded and truck.trailer != "none":
+        deck = np.array([-truck.front / 2, 0.0, 0.0])  # the deck's centre, behind the cab
+        p = np.array([truck.x, truck.y, 0.0]) + rot_z(truck.yaw) @ deck
+        stacker.stack(float(p[0]), float(p[1]), TRAILER_DECK, truck.trailer == "40", 1,
+                      along_x=along_x)
+
+
+def _plan_reach_stackers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
+    """Reach stackers in the empty bays at the working faces, their boom towards the stacks."""
+    length, width, _ = REACH_STACKER
+    spots = []
+    for block in lay.yard:
+        free = [k for k in range(len(block.bays)) if k not in block.used]
+        if not free:
+            continue
+        xs = [block.bays[k][0] for k in free]
+        lo, hi = min(xs) - 3.3, max(xs) + 3.3  # the empty bays' extent (slot half-pitch)
+        if hi - lo < length + 3.0:
+            continue
+        x = (lo + length / 2 + 1.0) if block.face == 1 else (hi - length / 2 - 1.0)
+        spots.append((x, block))
+    for k in rng.permutation(len(spots))[:config.reach_stackers]:
+        x, block = spots[int(k)]
+        _, by0, _, _ = block.rect
+        y0 = by0 + LEG_LANE + TRUCK_LANE + 0.25
+        y = float(rng.uniform(y0 + width / 2 + 0.5, y0 + ROWS_PER_BLOCK * ROW_PITCH - width / 2
+                              - 0.5))
+        yaw = np.pi if block.face == 1 else 0.0  # facing the stacks, away from the face
+        lay.trucks.append(Truck(float(x), y, yaw, 3, "none", "reach"))
 
 
 def sun_direction(config: SceneConfig) -> np.ndarray:

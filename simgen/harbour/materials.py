@@ -14,7 +14,7 @@ from importlib import resources
 
 import numpy as np
 
-from simgen.harbour.config import ATLAS_WIDTH, STRIP_LEN, TEXTURE_CELL, palettes
+from simgen.harbour.config import ATLAS_WIDTH, STRIP_COLOURS, STRIP_LEN, TEXTURE_CELL, palettes
 from simgen.harbour.mesh import Tile
 from simgen.harbour.textures import (
     apron_texture,
@@ -27,8 +27,10 @@ from simgen.harbour.textures import (
     funnel,
     hatch,
     hazard,
+    high_cube_marks,
     hinterland_texture,
     hull,
+    logo_layout,
     office_window,
     paint,
     pavement_texture,
@@ -36,6 +38,7 @@ from simgen.harbour.textures import (
     road_texture,
     roller_door,
     roof,
+    steel_paint,
     superstructure,
     water_texture,
     wood,
@@ -84,7 +87,7 @@ def class_atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     out = {name: Atlas(name) for name in ("crane", "building", "ship", "vehicle", "clutter")}
     a = out["crane"]
     for name, rgb in pal["crane"].items():
-        a.add(name, paint(rng, rgb, edge=0.3))
+        a.add(name, steel_paint(rng, rgb))
     a.add("cabin", cab(rng, pal["crane"]["white"]))
     a.add("house", cladding(rng, pal["crane"]["white"]))
     a = out["building"]
@@ -108,6 +111,7 @@ def class_atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     a.add("hatch", hatch(rng))
     a.add("funnel", funnel(rng, (232, 232, 226)))
     a.add("white", paint(rng, (226, 226, 220), edge=0.1))
+    a.add("lashing", steel_paint(rng, (150, 152, 150)))
     a = out["vehicle"]
     for k, rgb in enumerate(pal["vehicle"]):
         a.add(f"cab{k}", cab(rng, rgb))
@@ -137,15 +141,28 @@ _STRIP_COLUMNS = {"side20": (0, 256), "side40": (256, 768), "door": (768, 896),
 def container_strip(rng: np.random.Generator, strip: np.ndarray) -> np.ndarray:
     """The container atlas: row i holds every face texture of a container of colour strip[i].
 
+    Rows STRIP_COLOURS and on repeat the first STRIP_COLOURS with high-cube hatching (the
+    layout's high cubes use them). Every box of one paint (one line) carries that line's
+    marking layout.
+
     Returns:
         (STRIP_LEN * TEXTURE_CELL, 1024, 3) uint8.
     """
     pal = palettes()["container"]
+    layouts = [logo_layout(rng) for _ in pal]
     rows = []
-    for colour in strip:
-        rgb = pal[int(colour)]
-        rows.append(np.concatenate([container_side(rng, rgb), container_side(rng, rgb, True),
+    for colour in strip[:STRIP_COLOURS]:
+        rgb, layout = pal[int(colour)], layouts[int(colour)]
+        rows.append(np.concatenate([container_side(rng, rgb, False, layout),
+                                    container_side(rng, rgb, True, layout),
                                     container_door(rng, rgb), container_roof(rng, rgb)], 1))
+    for row in rows[:STRIP_COLOURS]:
+        c = _STRIP_COLUMNS
+        marked = row.copy()
+        for col, side in (("side20", True), ("side40", True), ("door", False)):
+            u0, u1 = c[col]
+            marked[:, u0:u1] = high_cube_marks(row[:, u0:u1], side)
+        rows.append(marked)
     return np.concatenate(rows, 0)
 
 

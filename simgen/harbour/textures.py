@@ -145,10 +145,67 @@ def paint(rng: np.random.Generator, rgb: Sequence[float], h: int = TEXTURE_CELL,
     return u8(_shade(rgb, f))
 
 
-def container_side(rng: np.random.Generator, rgb: Sequence[float], forty: bool = False
-                    ) -> np.ndarray:
-    """Long side of a 20 ft (or 40 ft) container: corrugation, rails, corner posts, rust,
-    markings. One quad per side, so a 40 ft side has its own, twice as wide, tile."""
+def steel_paint(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
+    """Painted structural steel of a crane: an even coat (little grain), faint rain streaks
+    running down, a slightly darker weld seam at the tile's ends and a thin lit edge (the
+    flange), unlike the grainy :func:`paint`."""
+    h = w = TEXTURE_CELL
+    yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
+    f = 1.0 + 0.012 * _noise(rng, h, w, beta=1.0) + 0.02 * _noise(rng, h, w, beta=2.8)
+    f = f - 0.035 * _smooth01(_noise(rng, h, w, beta=1.8, stretch=(0.08, 1.0)), 0.6, 2.2)
+    d = np.minimum(np.minimum(yy, h - 1 - yy) / h, np.minimum(xx, w - 1 - xx) / w)
+    f = f * (1.0 + 0.06 * (d < 0.025)) * (1.0 - 0.08 * (1.0 - _smooth01(d, 0.025, 0.07)))
+    return u8(_shade(rgb, f))
+
+
+#: Rust brown of Corten steel where the paint has gone.
+_RUST = (112, 62, 36)
+
+
+def _rust_runs(rng: np.random.Generator, h: int, w: int, top: int) -> np.ndarray:
+    """(h, w) in [0, 1]: rust that starts at the top rail (row ``top``) and at a few spots
+    and runs down in thin streaks, fading with the distance it has run."""
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    streak = _smooth01(_noise(rng, h, w, beta=1.4, stretch=(0.06, 1.0)), 1.0, 2.4)
+    length = (0.25 + 0.6 * rng.random()) * h
+    run = np.exp(-np.clip(yy - top, 0, None) / length) * (yy >= top - 2)
+    spots = _smooth01(_noise(rng, h, w, beta=2.4), 1.8, 2.8)
+    return np.clip(streak * run + spots, 0, 1).astype(np.float32)
+
+
+def _repair(rng: np.random.Generator, img: np.ndarray, rgb: Sequence[float],
+            lo: int, hi: int) -> np.ndarray:
+    """A repair patch between columns lo and hi: a rectangle repainted a slightly different
+    shade, with a dark seam (no-op with probability 0.6)."""
+    h, w = img.shape[:2]
+    if rng.random() < 0.6 or hi - lo < 24:
+        return img
+    pw, ph = int(rng.integers(12, max(13, (hi - lo) // 3))), int(rng.integers(20, h // 2))
+    x0, y0 = int(rng.integers(lo, hi - pw)), int(rng.integers(10, h - 10 - ph))
+    shade = np.asarray(rgb, np.float32) * float(rng.uniform(0.88, 1.1))
+    patch = img[y0:y0 + ph, x0:x0 + pw]
+    patch[:] = patch * 0.35 + 0.65 * shade
+    patch[[0, -1], :] *= 0.75
+    patch[:, [0, -1]] *= 0.75
+    return img
+
+
+def logo_layout(rng: np.random.Generator) -> dict:
+    """One line's marking layout: its logo (a pale block pattern), where it sits on a side
+    and its owner code's pattern; one per paint, so every box of a line looks alike."""
+    return {"logo": rng.random((3, 9)) < 0.55, "code": rng.random((2, 11)) < 0.6,
+            "row": int(rng.integers(36, 56)), "size": int(rng.integers(9, 13)),
+            "has_logo": bool(rng.random() < 0.7), "pale": float(rng.uniform(0.55, 0.8))}
+
+
+def container_side(rng: np.random.Generator, rgb: Sequence[float], forty: bool = False,
+                   layout: dict | None = None) -> np.ndarray:
+    """Long side of a 20 ft (or 40 ft) container: corrugation, rails, corner posts, rust
+    that runs down from the top rail, a repair patch, the line's owner code and logo
+    (``layout``, see :func:`logo_layout`). One quad per side, so a 40 ft side has its own,
+    twice as wide, tile."""
+    layout = layout or logo_layout(rng)
     h, w = TEXTURE_CELL, (4 if forty else 2) * TEXTURE_CELL
     xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
     yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
@@ -158,25 +215,40 @@ def container_side(rng: np.random.Generator, rgb: Sequence[float], forty: bool =
     f = f * (1 - 0.25 * ((yy < 7) | (yy > h - 9)))  # top and bottom side rails
     f = f * (1 - 0.3 * ((xx < 6) | (xx > w - 7)))  # corner posts
     f = f * (1 - 0.18 * _smooth01(yy, h * 0.7, h))  # road dirt near the bottom
-    img = _shade(rgb, f)
-    rust = _noise(rng, h, w, beta=2.2, stretch=(0.25, 1.0))
-    rust_amount = _smooth01(rust + 0.8 * (np.abs(yy - h / 2) / (h / 2)) ** 4, 1.3, 2.4)
-    img = _mix(img, np.array([112, 62, 36], np.float32)[None, None] * (0.8 + 0.2 * f[..., None]),
-               0.85 * rust_amount)
-    # owner code (fake text) top right and sometimes a big pale logo
-    code = rng.random((2, 11)) < 0.6
-    block = np.kron(code, np.ones((4, 3), bool))
+    img = _repair(rng, _shade(rgb, f), rgb, 8, w - 8)
+    rust = _rust_runs(rng, h, w, 7)
+    img = _mix(img, np.array(_RUST, np.float32)[None, None] * (0.8 + 0.2 * f[..., None]),
+               0.7 * rust)
+    block = np.kron(layout["code"], np.ones((4, 3), bool))  # owner code, top right
     img[13:13 + block.shape[0], w - 48:w - 48 + block.shape[1]][block] = 235
-    if rng.random() < 0.5:
-        logo = np.kron(rng.random((3, 9)) < 0.55, np.ones((10, 12), bool))
-        y0, x0 = 44, (w - logo.shape[1]) // 2
+    if layout["has_logo"]:
+        size = layout["size"]
+        logo = np.kron(layout["logo"], np.ones((size, size + 2), bool))
+        logo = logo[:, :w - 16]
+        y0, x0 = layout["row"], (w - logo.shape[1]) // 2
         sub = img[y0:y0 + logo.shape[0], x0:x0 + logo.shape[1]]
-        sub[logo] = sub[logo] * 0.25 + 0.75 * np.array([232, 232, 226], np.float32)
+        pale = layout["pale"]
+        sub[logo[:sub.shape[0]]] = sub[logo[:sub.shape[0]]] * (1 - pale) + pale * np.array(
+            [232, 232, 226], np.float32)
     return u8(img)
 
 
+def high_cube_marks(img: np.ndarray, side: bool) -> np.ndarray:
+    """A copy of a container face with high-cube hatching: yellow and black diagonal
+    stripes along the top rail at both corners (sides) or across the top (door end)."""
+    out = img.copy()
+    h, w = out.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+    stripes = ((xx + yy) % 10) < 5
+    band = (yy >= 2) & (yy < 12)
+    where = band & ((xx < 40) | (xx >= w - 40)) if side else band & (xx > 8) & (xx < w - 8)
+    out[where & stripes] = (222, 178, 36)
+    out[where & ~stripes] = (34, 32, 30)
+    return out
+
+
 def container_door(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
-    """Door end of a container: two leaves, four locking bars, frame."""
+    """Door end of a container: two leaves, four locking bars, frame, rust running down."""
     h = w = TEXTURE_CELL
     xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
     yy = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
@@ -189,17 +261,18 @@ def container_door(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray
     for bx in (18, 44, 84, 110):  # locking bars and handles
         img[8:h - 8, bx - 1:bx + 2] = (150, 150, 146)
         img[60:66, bx - 4:bx + 4] = (120, 120, 116)
-    rust = _smooth01(_noise(rng, h, w, beta=2.0, stretch=(0.3, 1.0)), 1.4, 2.4)
-    return u8(_mix(img, (110, 60, 35), 0.8 * rust))
+    return u8(_mix(img, _RUST, 0.7 * _rust_runs(rng, h, w, 8)))
 
 
 def container_roof(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
-    """Roof (and blank front end) of a container: shallow ribs, rust patches, dirt."""
+    """Roof (and blank front end) of a container: chalked paler and less saturated than the
+    sides, shallow ribs, dents holding puddle stains, rust patches."""
     h = w = TEXTURE_CELL
+    chalk = np.asarray(rgb, np.float32) * 0.72 + 0.28 * np.float32(188)
     xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
     f = 1.0 + 0.06 * np.sin(2 * np.pi * xx * 12 / w) + 0.06 * _noise(rng, h, w, beta=1.5)
     f = f * (1 - 0.12 * _smooth01(_noise(rng, h, w, beta=2.5), 0.5, 2.0))
-    img = _shade(rgb, f)
+    img = _shade(chalk, f)
     rust = _smooth01(_noise(rng, h, w, beta=2.2), 1.2, 2.3)
     return u8(_mix(img, (105, 60, 36), 0.8 * rust))
 
