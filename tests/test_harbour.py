@@ -87,13 +87,17 @@ def test_containers_have_real_sizes_and_never_overlap(seed: int) -> None:
     size = boxes[:, 3:] - boxes[:, :3]
     length = size[:, :2].max(1)
     assert np.all(np.isclose(length, 6.058) | np.isclose(length, 12.192))
-    assert np.allclose(size[:, :2].min(1), 2.438) and np.allclose(size[:, 2], 2.591)
-    # strict interior overlap of any two boxes (touching faces of a stack are allowed)
-    lo, hi = boxes[:, None, :3], boxes[:, None, 3:]
-    inter = np.minimum(hi, boxes[None, :, 3:]) - np.maximum(lo, boxes[None, :, :3])
-    overlap = np.all(inter > 1e-6, axis=-1)
-    np.fill_diagonal(overlap, False)
-    assert not overlap.any()
+    assert np.allclose(size[:, :2].min(1), 2.438)
+    assert np.all(np.isclose(size[:, 2], 2.591) | np.isclose(size[:, 2], 2.896))  # high cube
+    # strict interior overlap of any two boxes (touching faces of a stack are allowed),
+    # swept along x
+    order = np.argsort(boxes[:, 0])
+    for i in range(len(boxes)):
+        a = boxes[order[i]]
+        rest = boxes[order[i + 1:]]
+        rest = rest[rest[:, 0] < a[3] - 1e-6]
+        inter = np.minimum(a[3:], rest[:, 3:]) - np.maximum(a[:3], rest[:, :3])
+        assert not np.all(inter > 1e-6, axis=1).any()
     # every container rests on the ground, a trailer, a hatch cover or another container
     tops = set(np.round(boxes[:, 5], 4).tolist())
     floors = {0.0, round(TRAILER_DECK, 4), round(SHIP_HATCH_TOP, 4)}

@@ -19,20 +19,12 @@ from simgen.harbour.config import (
     APRON_WIDTH,
     BLOCK_DEPTH,
     BUILDING_ZONE_DEPTH,
-    CONTAINER_20FT,
-    CONTAINER_40FT,
-    CONTAINER_HEIGHT,
-    CONTAINER_PAINTS,
     CROSS_ROAD_WIDTH,
     HIGH_CUBE_HEIGHT,
-    HIGH_CUBE_SHARE,
     LEG_LANE,
-    REEFER_TIERS,
     ROAD_WIDTH,
     ROW_PITCH,
     ROWS_PER_BLOCK,
-    SLOT_PITCH,
-    STRIP_COLOURS,
     STS_BACKREACH_CLEARANCE,
     SUN_DISTANCE,
     TRUCK_LANE,
@@ -41,6 +33,16 @@ from simgen.harbour.config import (
     palettes,
 )
 from simgen.harbour.mesh import rot_z
+from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: part of the layout
+    Container,
+    Rect,
+    Stacker,
+    YardBlock,
+    _colour_strip,
+    fleet_shares,
+    plan_yard,
+    reefer_colour,
+)
 
 #: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
 TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
@@ -54,7 +56,6 @@ SHIP_HATCH_TOP = SHIP_DECK_Z + 1.0
 SHIP_BAY = 13.6  # one 40 ft bay plus the gap between hatch covers
 SHIP_ROW = 2.55
 
-Rect = tuple[float, float, float, float]  # (x0, y0, x1, y1), metres
 
 
 def stream(config: SceneConfig, name: str) -> np.random.Generator:
@@ -62,60 +63,6 @@ def stream(config: SceneConfig, name: str) -> np.random.Generator:
     name, so that changing how one part draws never reshuffles another."""
     key = int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "little")
     return np.random.default_rng([config.seed, key])
-
-
-@dataclass(frozen=True)
-class Container:
-    """One container: bottom centre (x, y, z), long axis along x or y, 20/40 ft, colour,
-    standard (2.591 m) or high cube (2.896 m)."""
-
-    x: float
-    y: float
-    z: float
-    along_x: bool
-    forty: bool
-    colour: int  # palette index (= strip[tile])
-    tile: int  # row of the container atlas (see container_strip); >= STRIP_COLOURS: high cube
-    high: bool = False  # high cube
-
-    @property
-    def height(self) -> float:
-        """Outer height, metres."""
-        return HIGH_CUBE_HEIGHT if self.high else CONTAINER_HEIGHT
-
-    @property
-    def teu(self) -> int:
-        """Twenty-foot equivalent units: 1 or 2."""
-        return 2 if self.forty else 1
-
-    def bounds(self) -> tuple[float, float, float, float, float, float]:
-        """(xmin, ymin, zmin, xmax, ymax, zmax) of the container, metres."""
-        length, width, _ = CONTAINER_40FT if self.forty else CONTAINER_20FT
-        hx, hy = (length / 2, width / 2) if self.along_x else (width / 2, length / 2)
-        return (self.x - hx, self.y - hy, self.z, self.x + hx, self.y + hy,
-                self.z + self.height)
-
-
-@dataclass(frozen=True)
-class YardBlock:
-    """The plan of one container block.
-
-    Attributes:
-        rect: (x0, y0, x1, y1) of the block band, metres (gross area: rows, truck lane,
-            crane leg lanes).
-        target: the stack height most stacks reach, tiers.
-        reefer: a racked reefer block.
-        face: +1 or -1, the side (along x) of the working face; the empty bays lie there.
-        bays: (x centre, forty) of every bay, in order along x.
-        used: indices into ``bays`` of the bays in use.
-    """
-
-    rect: Rect
-    target: int
-    reefer: bool
-    face: int
-    bays: tuple[tuple[float, bool], ...]
-    used: frozenset[int]
 
 
 @dataclass(frozen=True)
@@ -245,9 +192,9 @@ def plan_layout(config: SceneConfig) -> Layout:
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
                  strip=_colour_strip(stream(config, "strip")))
-    stacker = _Stacker(lay, stream(config, "paint"))
+    stacker = Stacker(lay, stream(config, "paint"))
     _plan_ground(config, lay)
-    _plan_containers(config, lay, stream(config, "yard"), stacker)
+    plan_yard(config, lay, stream(config, "yard"), stacker)
     _plan_cranes(config, lay, stream(config, "cranes"))
     _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
@@ -268,88 +215,6 @@ def _bands(config: SceneConfig) -> list[tuple[float, float]]:
     return [(y0 + k * band, y0 + k * band + BLOCK_DEPTH) for k in range(config.block_rows)]
 
 
-
-
-def fleet_shares() -> np.ndarray:
-    """(n,) float64 share of the boxes of each of CONTAINER_PAINTS, summing to 1."""
-    shares = np.array([share for *_, share in CONTAINER_PAINTS], np.float64)
-    return shares / shares.sum()
-
-
-def reefer_colour() -> int:
-    """Palette index of the reefers' white."""
-    return [name for name, *_ in CONTAINER_PAINTS].index("white")
-
-
-def _colour_strip(rng: np.random.Generator) -> np.ndarray:
-    """(STRIP_LEN,) int palette indices: the strip's colour order, then the same again for the
-    high-cube copies of the tiles.
-
-    Each paint gets tiles in proportion to its fleet share (largest remainders, at least
-    one), laid out in runs of one line (the big lines in two), in a shuffled order; the
-    reefers' white gets one run of REEFER_TIERS. A stack uses a window of the strip, so its
-    boxes come in runs of one line, as in a yard where a line's boxes arrive and leave
-    together.
-    """
-    shares, white = fleet_shares(), reefer_colour()
-    n = len(shares)
-    tiles = np.ones(n, int)
-    tiles[white] = REEFER_TIERS
-    quota = shares * STRIP_COLOURS
-    while tiles.sum() < STRIP_COLOURS:
-        tiles[int(np.argmax(quota - tiles))] += 1
-    runs: list[list[int]] = []
-    for colour, k in enumerate(tiles):
-        if k >= 5 and colour != white:  # a big line in two runs
-            runs += [[colour] * (k // 2), [colour] * (k - k // 2)]
-        else:
-            runs.append([colour] * int(k))
-    while True:  # no two runs of one line side by side
-        order = [runs[i] for i in rng.permutation(len(runs))]
-        if all(a[0] != b[0] for a, b in zip(order[:-1], order[1:], strict=True)):
-            break
-    strip = np.array([c for run in order for c in run])
-    return np.concatenate([strip, strip])
-
-
-class _Paints:
-    """Hands out windows of the colour strip so that the boxes' colours follow the fleet
-    shares: allocation by share, not independent draws, so every seed matches them.
-
-    Each stack takes the window that brings the running colour counts closest to the
-    shares (squared error, a little noise to vary ties), preferring, when it costs little,
-    the top colour of the stack before it (so neighbouring stacks form runs of one line).
-    """
-
-    def __init__(self, strip: np.ndarray, rng: np.random.Generator) -> None:
-        self.strip, self.rng = strip[:STRIP_COLOURS], rng
-        self.shares = fleet_shares()
-        self.counts = np.zeros(len(self.shares))
-        onehot = np.eye(len(self.shares))[self.strip]  # (STRIP_COLOURS, n)
-        self._cum = np.concatenate([np.zeros((1, len(self.shares))), onehot.cumsum(0)])
-        self.last_top = -1
-
-    def window(self, tiers: int) -> int:
-        """First tile (top box) of a window of ``tiers`` tiles; counts its colours."""
-        starts = np.arange(STRIP_COLOURS - tiers + 1)
-        adds = self._cum[starts + tiers] - self._cum[starts]  # (starts, n) boxes per colour
-        total = self.counts.sum() + tiers
-        cost = ((self.counts + adds - self.shares * total) ** 2).sum(1)
-        cost = cost + self.rng.uniform(0.0, 0.6, len(starts))
-        cost = cost - 0.8 * (self.strip[starts] == self.last_top)
-        best = int(np.argmin(cost))
-        self.counts += adds[best]
-        self.last_top = int(self.strip[best])
-        return best
-
-
-def _white_window(strip: np.ndarray, tiers: int) -> int:
-    """First tile of a window of ``tiers`` white (reefer) tiles of the strip."""
-    white = strip[:STRIP_COLOURS] == reefer_colour()
-    for start in range(STRIP_COLOURS - tiers + 1):
-        if white[start:start + tiers].all():
-            return start
-    raise AssertionError("the strip holds no white run of that length")
 
 
 def _plan_ground(config: SceneConfig, lay: Layout) -> None:
@@ -375,141 +240,13 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
     lay.hinterland += [(-w, 0.0, x0, w), (x1, 0.0, w, w), (x0, terminal_end, x1, w)]
 
 
-def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator,
-                     stacker: _Stacker) -> None:
-    """Every block planned as an RTG block of a terminal.
-
-    A block is a row of bays across its six rows, each bay one length (20 ft in one slot,
-    40 ft in two), in runs of several bays of one length. ``fill`` of the bays are used,
-    from the block's far end up to its working face; the empty bays lie beyond the face.
-    Each block has a target height (export blocks ``max_tier``, import blocks one lower)
-    that most stacks reach, give or take one or two tiers, and the stacks step down
-    at the working face. Reefer blocks hold 40 ft high cubes, white, in racks at most
-    REEFER_TIERS high.
-    """
-    n_blocks = len(lay.blocks)
-    reefer = set(rng.choice(n_blocks, config.reefer_blocks, replace=False).tolist()) if (
-        config.reefer_blocks) else set()
-    for b, (bx0, by0, bx1, by1) in enumerate(lay.blocks):
-        n_slots = int((bx1 - bx0) // SLOT_PITCH)
-        sx0 = bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
-        is_reefer = b in reefer
-        bays = _bays(rng, n_slots, is_reefer)
-        fill = float(np.clip(config.fill + rng.normal(0.0, 0.03), config.fill - 0.05,
-                             config.fill + 0.05))
-        if is_reefer:
-            target = min(REEFER_TIERS, config.max_tier)
-        else:
-            target = config.max_tier if rng.random() < 0.65 else max(1, config.max_tier - 1)
-        face = 1 if rng.random() < 0.5 else -1  # the working face looks towards +x or -x
-        order = list(range(len(bays))) if face == 1 else list(range(len(bays)))[::-1]
-        slots = np.cumsum([bays[k][1] for k in order])  # slots of the first k + 1 bays
-        used = int(np.searchsorted(slots, fill * n_slots - 0.5)) + 1 if fill > 0 else 0
-        in_use = order[:used]  # from the far end up to the working face (fill of the length)
-        lay.yard.append(YardBlock((bx0, by0, bx1, by1), target, is_reefer, face,
-                                  tuple((sx0 + (s + w / 2) * SLOT_PITCH, w == 2)
-                                        for s, w in bays), frozenset(in_use)))
-        for d, k in enumerate(in_use[::-1]):  # d: bays from the working face
-            s, width = bays[k]
-            x = sx0 + (s + width / 2) * SLOT_PITCH
-            forty = width == 2
-            if is_reefer and not forty:  # a lone slot at the block's end stays empty
-                continue
-            cap = target - 1 if d == 0 else target  # the face bay is dug down
-            for row in range(ROWS_PER_BLOCK):
-                y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
-                tiers = _stack_height(rng, target, config.max_tier, cap)
-                if is_reefer:
-                    stacker.stack(x, y, 0.0, True, tiers, _white_window(lay.strip, tiers),
-                                  high=True)
-                else:
-                    stacker.stack(x, y, 0.0, forty, tiers)
-        if is_reefer:  # a rack frame at every bay gap of the used bays, and at both ends
-            height = target * HIGH_CUBE_HEIGHT + 0.3
-            gaps = sorted({round(sx0 + s * SLOT_PITCH, 3) for k in in_use
-                           for s in (bays[k][0], bays[k][0] + bays[k][1])})
-            y0 = by0 + LEG_LANE + TRUCK_LANE + 0.25
-            for gx in gaps:
-                lay.racks.append((gx, y0, y0 + ROWS_PER_BLOCK * ROW_PITCH, height))
-
-
-def _bays(rng: np.random.Generator, n_slots: int, reefer: bool) -> list[tuple[int, int]]:
-    """(first slot, slots) of every bay of a block: runs of 40 ft (2 slots) or 20 ft bays."""
-    out: list[tuple[int, int]] = []
-    s = 0
-    while s < n_slots:
-        width = 2 if reefer or rng.random() < 0.65 else 1
-        for _ in range(int(rng.integers(2, 7))):
-            if s + width > n_slots:
-                width = 1
-            if s >= n_slots:
-                break
-            out.append((s, width))
-            s += width
-    return out
-
-
-#: Stack height around the block's target: P(target - 2), P(target - 1), P(target),
-#: P(target + 1) (clipped to max_tier, so at the target in export blocks).
-_HEIGHT_SPREAD = ((-2, 0.05), (-1, 0.17), (0, 0.6), (1, 0.18))
-
-
-def _stack_height(rng: np.random.Generator, target: int, max_tier: int, cap: int) -> int:
-    """Tiers of one stack: the block's target give or take 1-2, at most ``cap``."""
-    steps, probs = zip(*_HEIGHT_SPREAD, strict=True)
-    tiers = target + int(rng.choice(steps, p=probs))
-    return int(np.clip(tiers, 1, min(max_tier, cap)))
-
-
-class _Stacker:
-    """Adds stacks to a layout: colours by fleet share (:class:`_Paints`), high cubes by
-    count (HIGH_CUBE_SHARE of the 40 ft boxes), tiers exactly one on another."""
-
-    def __init__(self, lay: Layout, rng: np.random.Generator) -> None:
-        self.lay, self.rng = lay, rng
-        self.paints = _Paints(lay.strip, rng)
-        self.forty = self.high = 0
-
-    def _is_high(self, forty: bool, tiers: int) -> bool:
-        if not forty:
-            return False
-        gap = HIGH_CUBE_SHARE * (self.forty + tiers) - self.high
-        return bool(gap + self.rng.uniform(-1.0, 1.0) > tiers / 2)
-
-    def stack(self, x: float, y: float, z: float, forty: bool, tiers: int,
-              start: int | None = None, high: bool | None = None, along_x: bool = True
-              ) -> None:
-        """A stack of ``tiers`` containers standing at height ``z``.
-
-        Its colours are a window of the colour strip, top container first (``start``: its
-        first tile; None: the paint allocator's choice), so each face of the whole stack is
-        one quad textured with that run of the atlas; high cubes use the hatched copies.
-        """
-        if tiers == 0:
-            return
-        if start is None:
-            start = self.paints.window(tiers)
-        if high is None:
-            high = self._is_high(forty, tiers)
-        if forty:
-            self.forty += tiers
-            self.high += tiers * high
-        height = HIGH_CUBE_HEIGHT if high else CONTAINER_HEIGHT
-        offset = STRIP_COLOURS if high else 0
-        for t in range(tiers):
-            tile = start + tiers - 1 - t
-            self.lay.containers.append(Container(x, y, z + t * height, along_x, forty,
-                                                 int(self.lay.strip[tile]), tile + offset,
-                                                 high))
-
-
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
     x0, _, x1, _ = lay.terminal
     sts_colour = str(rng.choice(["red", "blue", "white", "orange"]))
     for x in _spaced(rng, x0 + 4, x1 - 4, [30.0] * config.sts_cranes, 4.0):
         lay.sts.append(StsCrane(x, sts_colour if rng.random() < 0.8 else "blue",
                                 bool(rng.random() < 0.25), float(rng.uniform(-38, -10)),
-                                float(rng.uniform(26, 36))))
+                                float(rng.uniform(30, 38))))  # above 7 tiers on deck
     rtg_colour = str(rng.choice(["yellow", "white", "orange"]))
     placed: list[tuple[int, float]] = []
     stack_top = config.max_tier * HIGH_CUBE_HEIGHT
@@ -517,11 +254,11 @@ def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> 
         for _try in range(30):
             b = int(rng.integers(len(lay.blocks)))
             bx0, by0, bx1, by1 = lay.blocks[b]
-            lo, hi = bx0 + 6.0, bx1 - 6.0
+            lo, hi = bx0 + 13.5, bx1 - 13.5  # room for a truck under it in the lane
             if hi <= lo:
                 continue
             x = float(rng.uniform(lo, hi))
-            if all(pb != b or abs(px - x) > 14.0 for pb, px in placed):
+            if all(pb != b or abs(px - x) > 22.0 for pb, px in placed):
                 placed.append((b, x))
                 lay.rtgs.append(RtgCrane(x, by0, by1, rtg_colour,
                                          float(rng.uniform(by0 + 4, by1 - 4)),
@@ -531,7 +268,7 @@ def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> 
 
 
 def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
-                stacker: _Stacker) -> None:
+                stacker: Stacker) -> None:
     """Container ships along the quay and their deck cargo, stowed bay by bay.
 
     The first ship is a mainliner of the size the quay cranes serve (280-340 m, beam
@@ -665,7 +402,7 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
 
 
 def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
-                  stacker: _Stacker) -> None:
+                  stacker: Stacker) -> None:
     """The terminal at work, then lamps and masts.
 
     Tractor queues (3-5 terminal tractors with 40 ft chassis) under every working quay
@@ -754,7 +491,7 @@ def _block_of(lay: Layout, rtg: RtgCrane) -> Rect:
     return next(b for b in lay.blocks if b[0] <= rtg.x <= b[2] and abs(b[1] - rtg.y0) < 1e-6)
 
 
-def _add_vehicle(lay: Layout, stacker: _Stacker, truck: Truck, loaded: bool,
+def _add_vehicle(lay: Layout, stacker: Stacker, truck: Truck, loaded: bool,
                  along_x: bool) -> None:
     """``truck`` and, if ``loaded`` and it has a trailer, a container on its deck."""
     lay.trucks.append(truck)
