@@ -18,7 +18,8 @@ _FLAGS = {  # flag -> (field, type, help)
     "--block-rows": ("block_rows", int, "container blocks across the yard"),
     "--block-columns": ("block_columns", int, "container blocks along the quay"),
     "--max-tier": ("max_tier", int, "highest container stack"),
-    "--fill": ("fill", float, "mean fraction of yard stack positions in use"),
+    "--fill": ("fill", float, "share of the yard's bays in use (the empty ones gather at "
+              "each block's working face)"),
     "--sts-cranes": ("sts_cranes", int, "ship-to-shore cranes on the quay"),
     "--rtg-cranes": ("rtg_cranes", int, "yard gantry cranes over the blocks"),
     "--ships": ("ships", int, "moored container ships"),

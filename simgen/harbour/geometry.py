@@ -212,9 +212,8 @@ def add_rtg(mb: MeshBuilder, r: RtgCrane, tiles: dict[str, Tile]) -> None:
         mb.span((r.x - 3.5, y - 0.4, 2.0), (r.x + 3.5, y + 0.4, 2.8), main)
         mb.span((r.x - 3.5, y - 0.4, 10.2), (r.x + 3.5, y + 0.4, 10.9), main)  # mid tie
         mb.span((r.x - 3.5, y - 0.5, 18.2), (r.x + 3.5, y + 0.5, 19.6), main)
-        for z0, z1 in ((3.0, 10.1), (11.0, 18.0)):  # leg frame: an X in each panel
-            mb.beam((r.x - 3.0, y, z0), (r.x + 3.0, y, z1), 0.3, main)
-            mb.beam((r.x + 3.0, y, z0), (r.x - 3.0, y, z1), 0.3, main)
+        mb.beam((r.x - 3.2, y, 3.0), (r.x + 3.2, y, 17.8), 0.35, main)  # leg frame: an X
+        mb.beam((r.x + 3.2, y, 3.0), (r.x - 3.2, y, 17.8), 0.35, main)
     for sx in (-3.2, 3.2):
         mb.span((r.x + sx - 0.5, ya - 0.4, 19.6), (r.x + sx + 0.5, yb + 0.4, 21.0), main)
     mb.span((r.x - 3.8, r.trolley_y - 2.0, 21.0), (r.x + 3.8, r.trolley_y + 2.0, 22.8), white)
@@ -270,13 +269,14 @@ def add_ship(mb: MeshBuilder, ship: Ship, tiles: dict[str, Tile]) -> None:
                    (bx + 6.4, bh - 1.6, SHIP_HATCH_TOP), tiles["hatch"])
     lash = tiles["lashing"]
     for gx in sorted({round(bx + side * SHIP_BAY / 2, 3) for bx in bays for side in (-1, 1)}):
-        # lashing bridge between two bays: posts and two walkway decks across the hatches
-        for py in np.linspace(-bh + 1.8, bh - 1.8, 6):
+        # lashing bridge between two bays: posts and a walkway deck across the hatches
+        for py in (-bh + 1.8, 0.0, bh - 1.8):
             _local_box(mb, rot, origin, (gx - 0.3, py - 0.15, SHIP_DECK_Z),
-                       (gx + 0.3, py + 0.15, SHIP_HATCH_TOP + LASHING_BRIDGE), lash)
-        for z in (SHIP_HATCH_TOP + LASHING_BRIDGE / 2, SHIP_HATCH_TOP + LASHING_BRIDGE):
-            _local_box(mb, rot, origin, (gx - 0.35, -bh + 1.6, z - 0.25),
-                       (gx + 0.35, bh - 1.6, z), lash, faces=SIDES + ("-z",))
+                       (gx + 0.3, py + 0.15, SHIP_HATCH_TOP + LASHING_BRIDGE), lash,
+                       faces=("+x", "-x", "+y", "-y"))
+        _local_box(mb, rot, origin, (gx - 0.35, -bh + 1.6, SHIP_HATCH_TOP + LASHING_BRIDGE),
+                   (gx + 0.35, bh - 1.6, SHIP_HATCH_TOP + LASHING_BRIDGE + 0.3), lash,
+                   faces=SIDES + ("-z",))
     hz = SHIP_DECK_Z + ship.house_height
     _local_box(mb, rot, origin, (-lh + 10, -bh + 2, SHIP_DECK_Z), (-lh + 22, bh - 2, hz),
                {"*": tiles["super"].sized(8.0, 3.0), "+z": tiles["white"]})
@@ -376,10 +376,9 @@ def add_truck(mb: MeshBuilder, t: Truck, tiles: dict[str, Tile]) -> None:
             for sy in (-0.9, 0.7):
                 _local_box(mb, rot, origin, (deck_end - 2.0, sy, 0.0),
                            (deck_end - 1.8, sy + 0.2, TRAILER_DECK - 0.35), chassis)
-    for ax in axles:
-        for sy in (-1.0, 1.0):
-            _local_box(mb, rot, origin, (ax - 0.5, sy - 0.24, 0.0), (ax + 0.5, sy + 0.24, 1.0),
-                       tyre)
+    for ax in axles:  # both wheels of an axle as one box (the middle hides under the deck)
+        _local_box(mb, rot, origin, (ax - 0.5, -1.24, 0.0), (ax + 0.5, 1.24, 1.0), tyre,
+                   faces=("+x", "-x", "+y", "-y"))
 
 
 def _reach_stacker(mb: MeshBuilder, rot: np.ndarray, origin: np.ndarray,
@@ -396,9 +395,8 @@ def _reach_stacker(mb: MeshBuilder, rot: np.ndarray, origin: np.ndarray,
             tuple(origin + rot @ np.array([hl - 1.2, -0.6, top - 0.6])), 0.45, body)
     _local_box(mb, rot, origin, (hl - 1.9, -hw, top - 1.0), (hl - 0.5, hw, top), dark)
     for ax, r in ((hl - 3.2, 0.85), (-hl + 1.6, 0.7)):
-        for sy in (-hw + 0.45, hw - 0.45):
-            _local_box(mb, rot, origin, (ax - r, sy - 0.45, 0.0), (ax + r, sy + 0.45, 2 * r),
-                       tyre)
+        _local_box(mb, rot, origin, (ax - r, -hw, 0.0), (ax + r, hw, 2 * r), tyre,
+                   faces=("+x", "-x", "+y", "-y"))
 
 
 def add_car(mb: MeshBuilder, car: tuple[float, float, float, int], tiles: dict[str, Tile]) -> None:
@@ -442,10 +440,10 @@ def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
         for z in (1.2, 2.3):
             mb.beam((ax, ay, z), (bx, by, z), 0.05, galv)
     for gx, ry0, ry1, height in lay.racks:  # reefer racks: posts between rows, walkways
-        for k in range(ROWS_PER_BLOCK + 1):
+        for k in range(0, ROWS_PER_BLOCK + 1, 2):
             py = ry0 + k * ROW_PITCH - 0.25 * (k == 0) + 0.25 * (k == ROWS_PER_BLOCK)
             mb.span((gx - 0.08, py - 0.08, 0.0), (gx + 0.08, py + 0.08, height + 1.1), galv,
-                    faces=("+x", "-x", "+y", "-y", "+z"))
+                    faces=("+x", "-x", "+y", "-y"))
         for z in np.arange(HIGH_CUBE_HEIGHT, height, HIGH_CUBE_HEIGHT):
             mb.span((gx - 0.34, ry0 - 0.3, z + 0.05), (gx + 0.34, ry1 + 0.3, z + 0.15), galv,
                     faces=SIDES + ("-z",))

@@ -295,7 +295,7 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
         ship = Ship(cx, length, beam, float(rng.choice([0.0, np.pi])),
                     int(rng.integers(len(palettes()["hull"]))), float(rng.uniform(16, 24)))
         lay.ships.append(ship)
-        load = rng.uniform(0.5, 0.9)
+        load = rng.uniform(0.4, 0.75)  # bays loaded: the ship is being worked
         for bay in _ship_stack_positions(ship):
             if rng.random() >= load:
                 continue
