@@ -134,7 +134,13 @@ def test_truncation_marks_objects_cut_by_the_border(datasets):
     x0, y0, x1, y1 = s["box_xyxy"].T
     border = (x0 == 0) | (y0 == 0) | (x1 == W) | (y1 == H)
     assert border.any() and (~border).any()
-    assert (s["box_truncation"][border] > 0).mean() > 0.9
+    # a mask that touches the border is cut by it unless the object's projected box lies in
+    # the image (to half a pixel): such an object is seen whole, its edge on the last pixel
+    u, v = s["box_corners"][..., 0], s["box_corners"][..., 1]
+    held = ~np.isnan(u).any(1) & (u.min(1) >= -0.5) & (v.min(1) >= -0.5) & (
+        u.max(1) <= W - 0.5) & (v.max(1) <= H - 0.5)
+    assert (border & ~held).sum() > 0.8 * border.sum()
+    assert (s["box_truncation"][border & ~held] > 0).mean() > 0.9
     # an object the image holds whole, and that nothing hides, is untruncated and fully seen
     whole = ~border & (s["box_truncation"] == 0)
     assert whole.any()

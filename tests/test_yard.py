@@ -24,7 +24,7 @@ from simgen.harbour.config import (
     palettes,
 )
 from simgen.harbour.layout import SHIP_HATCH_TOP, Layout, fleet_shares, ship_bays, ship_frame
-from simgen.harbour.materials import container_strip
+from simgen.harbour.materials import class_atlases, container_strip
 from simgen.harbour.objects import scene_objects
 
 SEEDS = range(5)
@@ -201,10 +201,9 @@ def test_a_mainliner_lies_under_the_quay_cranes_stowed_bay_by_bay() -> None:
     assert loaded >= len(bays) // 3
 
 
-@pytest.mark.parametrize("seed", [0, 4])
-def test_tractors_queue_under_working_cranes_and_trucks_under_yard_cranes(seed: int) -> None:
-    config = SceneConfig(seed=seed)
-    lay = plan_layout(config)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_tractors_queue_under_working_cranes_and_trucks_under_yard_cranes(layouts, seed):
+    config, lay = SceneConfig(seed=seed), layouts[seed]
     tractors = [t for t in lay.trucks if t.kind == "tractor"]
     for crane in lay.sts:
         if not crane.boom_raised:
@@ -297,3 +296,14 @@ def test_container_pixels_are_muted_along_the_path(pose_frames) -> None:
     pixels = rgb[seg == CLASS_INDEX["container"]]
     assert len(pixels) > 0.1 * seg.size
     assert colourfulness(pixels) <= 45.0
+
+
+def test_crane_steel_is_an_even_coat_of_paint() -> None:
+    atlas = class_atlases(np.random.default_rng(0))["crane"]
+    img = atlas.pack().astype(np.float64)
+    h, w = img.shape[:2]
+    for key in palettes()["crane"]:
+        t = atlas.tiles[key]
+        luma = img[int(t.v0 * h):int(t.v1 * h), int(t.u0 * w):int(t.u1 * w)] @ [
+            0.2126, 0.7152, 0.0722]
+        assert luma.std() / luma.mean() <= 0.05, key  # the old grainy paint: 0.107

@@ -174,7 +174,7 @@ def _white_window(strip: np.ndarray, tiers: int) -> int:
 
 
 def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
-                     stacker: Stacker) -> None:
+              stacker: Stacker) -> None:
     """Every block planned as an RTG block of a terminal.
 
     A block is a row of bays across its six rows, each bay one length (20 ft in one slot,
