@@ -436,8 +436,11 @@ class PreviewFigure:
             x0, y0, x1, y1 = (float(v) for v in boxes.xyxy[k])
             cls = int(boxes.cls[k])
             colour = class_colour(cls) / 255.0
+            # each box and its label above every larger box and label (matplotlib otherwise
+            # draws all texts after all patches: a big box's label could hide a small box)
             rect = Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False,
-                             edgecolor=colour, linewidth=BOX_LINEWIDTH, antialiased=False)
+                             edgecolor=colour, linewidth=BOX_LINEWIDTH, antialiased=False,
+                             zorder=2 + 2 * drawn)
             self._box_artists.append(ax.add_patch(rect))
             drawn += 1
             name = class_names[cls] if 0 <= cls < len(class_names) else "?"
@@ -445,7 +448,7 @@ class PreviewFigure:
             if (x1 - x0) * self.scale >= label_w and (y1 - y0) * self.scale >= 2 * label_h:
                 self._box_artists.append(ax.text(
                     x0 - 0.5, y0 - 0.5, name, fontsize=LABEL_FONTSIZE, ha="left", va="top",
-                    color="black", clip_on=True,
+                    color="black", clip_on=True, zorder=3 + 2 * (drawn - 1),
                     bbox={"boxstyle": "square,pad=0.15", "facecolor": colour,
                           "edgecolor": "none"}))
         return drawn
