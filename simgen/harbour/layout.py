@@ -19,16 +19,12 @@ from simgen.harbour.config import (
     APRON_WIDTH,
     BLOCK_DEPTH,
     BUILDING_ZONE_DEPTH,
-    CONTAINER_20FT,
-    CONTAINER_40FT,
-    CONTAINER_HEIGHT,
     CROSS_ROAD_WIDTH,
+    HIGH_CUBE_HEIGHT,
     LEG_LANE,
     ROAD_WIDTH,
     ROW_PITCH,
     ROWS_PER_BLOCK,
-    SLOT_PITCH,
-    STRIP_LEN,
     STS_BACKREACH_CLEARANCE,
     SUN_DISTANCE,
     TRUCK_LANE,
@@ -37,17 +33,29 @@ from simgen.harbour.config import (
     palettes,
 )
 from simgen.harbour.mesh import rot_z
+from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: part of the layout
+    Container,
+    Rect,
+    Stacker,
+    YardBlock,
+    _colour_strip,
+    fleet_shares,
+    plan_yard,
+    reefer_colour,
+)
 
 #: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
 TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
 TRAILER_DECK = 1.45  # trailer deck height: a container's floor
+TRACTOR_CAB = 4.0  # terminal tractor ahead of its chassis (fifth wheel under the deck)
+#: Reach stacker: length with the boom stowed, width, height of the raised boom (metres).
+REACH_STACKER = (11.5, 4.2, 9.0)
 
 SHIP_DECK_Z = 7.0
 SHIP_HATCH_TOP = SHIP_DECK_Z + 1.0
 SHIP_BAY = 13.6  # one 40 ft bay plus the gap between hatch covers
 SHIP_ROW = 2.55
 
-Rect = tuple[float, float, float, float]  # (x0, y0, x1, y1), metres
 
 
 def stream(config: SceneConfig, name: str) -> np.random.Generator:
@@ -55,25 +63,6 @@ def stream(config: SceneConfig, name: str) -> np.random.Generator:
     name, so that changing how one part draws never reshuffles another."""
     key = int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "little")
     return np.random.default_rng([config.seed, key])
-
-
-@dataclass(frozen=True)
-class Container:
-    """One container: bottom centre (x, y, z), long axis along x or y, 20/40 ft, colour."""
-
-    x: float
-    y: float
-    z: float
-    along_x: bool
-    forty: bool
-    colour: int  # palette index (= strip[tile])
-    tile: int  # position in the colour strip of the container atlas (see container_strip)
-
-    def bounds(self) -> tuple[float, float, float, float, float, float]:
-        """(xmin, ymin, zmin, xmax, ymax, zmax) of the container, metres."""
-        length, width, height = CONTAINER_40FT if self.forty else CONTAINER_20FT
-        hx, hy = (length / 2, width / 2) if self.along_x else (width / 2, length / 2)
-        return (self.x - hx, self.y - hy, self.z, self.x + hx, self.y + hy, self.z + height)
 
 
 @dataclass(frozen=True)
@@ -121,13 +110,32 @@ class Building:
     style: int
 
 
+#: Vehicle kinds: a road truck (cab and trailer), a terminal tractor (short offset cab and a
+#: skeletal 40 ft yard chassis), a parked chassis, a reach stacker.
+VEHICLE_KINDS = ("road", "tractor", "chassis", "reach")
+
+
 @dataclass(frozen=True)
 class Truck:
+    """A vehicle of the terminal (see VEHICLE_KINDS): centre of its footprint, heading."""
+
     x: float  # centre of the footprint
     y: float
     yaw: float  # heading
     cab: int  # vehicle palette index
     trailer: str  # "40", "20" or "none"
+    kind: str = "road"
+
+    @property
+    def front(self) -> float:
+        """Length ahead of the trailer deck (cab), metres."""
+        return {"road": TRUCK_CAB, "tractor": TRACTOR_CAB, "chassis": 0.0,
+                "reach": REACH_STACKER[0]}[self.kind]
+
+    @property
+    def length(self) -> float:
+        """Footprint length, metres."""
+        return self.front + {"40": 13.0, "20": 7.2, "none": 0.0}[self.trailer]
 
 
 @dataclass
@@ -136,7 +144,7 @@ class Layout:
 
     terminal: Rect
     yard_end: float  # y where the back road ends and the buildings zone starts
-    strip: np.ndarray  # (STRIP_LEN,) palette index of each tile of the container colour strip
+    strip: np.ndarray  # (STRIP_LEN,) palette index of each row of the container atlas
     roads: list[Road] = field(default_factory=list)
     pavement: list[Rect] = field(default_factory=list)
     hinterland: list[Rect] = field(default_factory=list)
@@ -151,6 +159,9 @@ class Layout:
     masts: list[tuple[float, float]] = field(default_factory=list)  # 30 m floodlight masts
     lamps: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, arm direction
     pallets: list[tuple[float, float, int]] = field(default_factory=list)  # x, y, layers
+    yard: list[YardBlock] = field(default_factory=list)  # the plan of every block
+    racks: list[tuple[float, float, float, float]] = field(default_factory=list)  # reefer
+    # rack frames across a block at a bay gap: x, y0, y1, height
 
 
 def _spaced(rng: np.random.Generator, lo: float, hi: float, widths: Sequence[float],
@@ -181,12 +192,13 @@ def plan_layout(config: SceneConfig) -> Layout:
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
                  strip=_colour_strip(stream(config, "strip")))
+    stacker = Stacker(lay, stream(config, "paint"))
     _plan_ground(config, lay)
-    _plan_containers(config, lay, stream(config, "yard"))
+    plan_yard(config, lay, stream(config, "yard"), stacker)
     _plan_cranes(config, lay, stream(config, "cranes"))
-    _plan_ships(config, lay, stream(config, "ships"))
+    _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
-    _plan_traffic(config, lay, stream(config, "traffic"))
+    _plan_traffic(config, lay, stream(config, "traffic"), stacker)
     return lay
 
 
@@ -203,22 +215,6 @@ def _bands(config: SceneConfig) -> list[tuple[float, float]]:
     return [(y0 + k * band, y0 + k * band + BLOCK_DEPTH) for k in range(config.block_rows)]
 
 
-
-
-def _colour_strip(rng: np.random.Generator) -> np.ndarray:
-    """(STRIP_LEN,) int palette indices: the strip's colour order.
-
-    Shuffled rounds of the whole palette (every colour about equally often), no two
-    neighbours alike, so stacks that use neighbouring runs still differ.
-    """
-    n = len(palettes()["container"])
-    out: list[int] = []
-    while len(out) < STRIP_LEN:
-        perm = [int(c) for c in rng.permutation(n)]
-        if out and perm[0] == out[-1]:
-            perm = perm[1:] + perm[:1]
-        out += perm
-    return np.array(out[:STRIP_LEN])
 
 
 def _plan_ground(config: SceneConfig, lay: Layout) -> None:
@@ -244,95 +240,74 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
     lay.hinterland += [(-w, 0.0, x0, w), (x1, 0.0, w, w), (x0, terminal_end, x1, w)]
 
 
-def _plan_containers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Stacks in every block: rows along x, 20 ft in one slot or 40 ft in two, exact tiers."""
-    strip = lay.strip
-    for bx0, by0, bx1, _ in lay.blocks:
-        n_slots = int((bx1 - bx0) // SLOT_PITCH)
-        sx0 = bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
-        fill = float(np.clip(config.fill + rng.normal(0.0, 0.12), 0.0, 1.0))
-        for row in range(ROWS_PER_BLOCK):
-            y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
-            s = 0
-            while s < n_slots:
-                forty = s + 1 < n_slots and rng.random() < 0.6
-                width = 2 if forty else 1
-                x = sx0 + (s + width / 2) * SLOT_PITCH
-                s += width
-                if rng.random() >= fill:
-                    continue
-                tiers = int(np.clip(config.max_tier - abs(rng.normal(0, config.max_tier / 2.5)),
-                                    1, config.max_tier))
-                _stack(lay, strip, rng, x, y, 0.0, forty, tiers)
-
-
-def _stack(lay: Layout, strip: np.ndarray, rng: np.random.Generator, x: float, y: float,
-           z: float, forty: bool, tiers: int) -> None:
-    """A stack of ``tiers`` containers standing at height ``z``, exactly one on another.
-
-    Its colours are a run of the colour strip, top container first, so each face of the
-    whole stack is one quad textured with that run of the atlas.
-    """
-    if tiers == 0:
-        return
-    start = int(rng.integers(STRIP_LEN - tiers + 1))
-    for t in range(tiers):
-        tile = start + tiers - 1 - t
-        lay.containers.append(Container(x, y, z + t * CONTAINER_HEIGHT, True, forty,
-                                        int(strip[tile]), tile))
-
-
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
     x0, _, x1, _ = lay.terminal
     sts_colour = str(rng.choice(["red", "blue", "white", "orange"]))
     for x in _spaced(rng, x0 + 4, x1 - 4, [30.0] * config.sts_cranes, 4.0):
         lay.sts.append(StsCrane(x, sts_colour if rng.random() < 0.8 else "blue",
                                 bool(rng.random() < 0.25), float(rng.uniform(-38, -10)),
-                                float(rng.uniform(26, 36))))
+                                float(rng.uniform(30, 38))))  # above 7 tiers on deck
     rtg_colour = str(rng.choice(["yellow", "white", "orange"]))
     placed: list[tuple[int, float]] = []
-    stack_top = config.max_tier * CONTAINER_HEIGHT
+    stack_top = config.max_tier * HIGH_CUBE_HEIGHT
     for _ in range(config.rtg_cranes):
         for _try in range(30):
             b = int(rng.integers(len(lay.blocks)))
             bx0, by0, bx1, by1 = lay.blocks[b]
-            lo, hi = bx0 + 6.0, bx1 - 6.0
+            lo, hi = bx0 + 13.5, bx1 - 13.5  # room for a truck under it in the lane
             if hi <= lo:
                 continue
             x = float(rng.uniform(lo, hi))
-            if all(pb != b or abs(px - x) > 14.0 for pb, px in placed):
+            if all(pb != b or abs(px - x) > 22.0 for pb, px in placed):
                 placed.append((b, x))
                 lay.rtgs.append(RtgCrane(x, by0, by1, rtg_colour,
                                          float(rng.uniform(by0 + 4, by1 - 4)),
-                                         float(rng.uniform(stack_top + 1.0, 17.0))))
+                                         float(rng.uniform(stack_top + 1.0,
+                                                           max(stack_top + 1.2, 17.5)))))
                 break
 
 
-def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Container ships along the quay and their deck cargo (exact tiers on hatch covers)."""
+def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
+                stacker: Stacker) -> None:
+    """Container ships along the quay and their deck cargo, stowed bay by bay.
+
+    The first ship is a mainliner of the size the quay cranes serve (280-340 m, beam
+    40-48 m: 15-17 rows under the cranes' 58 m outreach), the others feeders; the quay runs
+    on past the terminal's ends, so a long ship may overhang them. Each loaded bay is
+    stowed to one height set by its lashing bridges (4-7 tiers on the hatch covers), the
+    outer rows sometimes one lower.
+    """
     x0, _, x1, _ = lay.terminal
-    if config.ships:
-        room = (config.yard_length - 20.0 * (config.ships + 1)) / config.ships
-        lengths = [float(rng.uniform(min(140.0, room), min(250.0, room)))
-                   for _ in range(config.ships)]
-        centres = _spaced(rng, x0 + 10, x1 - 10, lengths, 20.0)
-    else:
-        lengths, centres = [], []
-    for length, cx in zip(lengths, centres, strict=True):
-        beam = float(np.clip(length * 0.14, 22.0, 36.0))
+    n = config.ships
+    lengths = [float(rng.uniform(280.0, 340.0))] + [float(rng.uniform(120.0, 170.0))
+                                                   for _ in range(n - 1)]
+    lo, hi = x0 - 80.0, x1 + 80.0
+    room = hi - lo - 20.0 * max(0, n - 1) - 10.0
+    while n and sum(lengths) > room:  # shrink the feeders first, then the mainliner
+        k = int(np.argmax(lengths[1:])) + 1 if n > 1 and max(lengths[1:]) > 90.0 else 0
+        lengths[k] *= 0.95
+    order = [int(k) for k in rng.permutation(n)]
+    centres = _spaced(rng, lo, hi, [lengths[k] for k in order], 20.0) if n else []
+    for k, cx in zip(order, centres, strict=True):
+        length = lengths[k]
+        beam = float(rng.uniform(40.0, 48.0)) if k == 0 else float(np.clip(
+            length * 0.16, 22.0, 28.0))
         ship = Ship(cx, length, beam, float(rng.choice([0.0, np.pi])),
                     int(rng.integers(len(palettes()["hull"]))), float(rng.uniform(16, 24)))
         lay.ships.append(ship)
-        load = rng.uniform(0.35, 0.95)
-        for bx, row_y in _ship_stack_positions(ship):
-            tiers = int(rng.integers(0, 7)) if rng.random() < load else 0
-            _stack(lay, lay.strip, rng, bx, row_y, SHIP_HATCH_TOP, True, tiers)
-    # tug boats off the quay
-    for _ in range(int(rng.integers(1, 3))):
-        lay.ships.append(Ship(float(rng.uniform(x0, x1)), 26.0, 9.0,
-                              float(rng.uniform(0, 2 * np.pi)), int(rng.integers(4)), 0.0))
-
-
+        load = rng.uniform(0.4, 0.75)  # bays loaded: the ship is being worked
+        for bay in _ship_stack_positions(ship):
+            if rng.random() >= load:
+                continue
+            tiers = int(rng.integers(4, 8))
+            outer_low = rng.random() < 0.4
+            for r, (x, y) in enumerate(bay):
+                low = outer_low and r in (0, len(bay) - 1)
+                stacker.stack(x, y, SHIP_HATCH_TOP, True, tiers - low)
+    # tug boats off the quay, apart
+    for x in _spaced(rng, x0, x1, [30.0] * int(rng.integers(1, 3)), 10.0):
+        lay.ships.append(Ship(x, 26.0, 9.0, float(rng.uniform(0, 2 * np.pi)),
+                              int(rng.integers(4)), 0.0))
 
 
 def ship_frame(ship: Ship) -> tuple[np.ndarray, np.ndarray]:
@@ -350,16 +325,23 @@ def ship_bays(ship: Ship) -> list[float]:
     return [start + (i + 0.5) * SHIP_BAY for i in range(n)]
 
 
-def _ship_stack_positions(ship: Ship) -> list[tuple[float, float]]:
-    """World (x, y) of every container stack on the ship's hatch covers."""
+def ship_rows(ship: Ship) -> int:
+    """Container rows across the ship's hatch covers."""
+    return int((ship.beam - 4.0) // SHIP_ROW)
+
+
+def _ship_stack_positions(ship: Ship) -> list[list[tuple[float, float]]]:
+    """World (x, y) of every container stack on the ship's hatch covers, bay by bay."""
     rot, origin = ship_frame(ship)
-    rows = int((ship.beam - 4.0) // SHIP_ROW)
+    rows = ship_rows(ship)
     out = []
     for bx in ship_bays(ship):
+        bay = []
         for r in range(rows):
             ly = (r - (rows - 1) / 2) * SHIP_ROW
             p = origin + rot @ np.array([bx, ly, 0.0])
-            out.append((float(p[0]), float(p[1])))
+            bay.append((float(p[0]), float(p[1])))
+        out.append(bay)
     return out
 
 
@@ -419,18 +401,29 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
             lay.buildings.append(Building("tank", rect, float(rng.uniform(10, 20)), 0))
 
 
-def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
-    """Trucks in lanes (roads between junctions, apron, RTG truck lanes); lamps and masts."""
+def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
+                  stacker: Stacker) -> None:
+    """The terminal at work, then lamps and masts.
+
+    Tractor queues (3-5 terminal tractors with 40 ft chassis) under every working quay
+    crane, a truck under every yard crane in its block's truck lane, reach stackers at the
+    blocks' empty working faces, chassis parked along the back road, and ``trucks`` road
+    trucks in the lanes (roads between junctions, apron, RTG truck lanes). A trailer or
+    chassis carries a container or not; no two vehicles share lane space.
+    """
     x0, _, x1, terminal_end = lay.terminal
     crosses = _cross_roads(config)
     lanes: list[tuple[float, float, float, str, float]] = []  # lo, hi, offset, axis, yaw
     road_rows = [APRON_WIDTH] + [b[1] for b in _bands(config)]
+    truck_lane: dict[tuple[float, float], int] = {}  # block (x0, y0) -> its truck lane
     for k in range(len(crosses) - 1):
         lo, hi = crosses[k] + CROSS_ROAD_WIDTH + 1.0, crosses[k + 1] - 1.0
         for ry in road_rows:
             lanes += [(lo, hi, ry + 3.0, "x", np.pi), (lo, hi, ry + 9.0, "x", 0.0)]
         for by0, _ in _bands(config):
+            truck_lane[(round(lo - 1.0, 3), round(by0, 3))] = len(lanes)
             lanes.append((lo + 4.0, hi - 4.0, by0 + LEG_LANE + TRUCK_LANE / 2, "x", 0.0))
+    apron = len(lanes)
     for ly in (15.0, 21.0, 27.0):
         lanes.append((x0 + 5.0, x1 - 5.0, ly, "x", float(rng.choice([0.0, np.pi]))))
     for cx in crosses:
@@ -438,29 +431,52 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
             lanes += [(by0 + 1.0, by1 - 1.0, cx + 3.75, "y", -np.pi / 2),
                       (by0 + 1.0, by1 - 1.0, cx + 11.25, "y", np.pi / 2)]
     used: dict[int, list[tuple[float, float]]] = {}
+
+    def place(li: int, c: float, kind: str, trailer: str, cab: int, load: float) -> bool:
+        """A vehicle centred at ``c`` along lane ``li`` if it fits there; True if placed."""
+        lo, hi, off, axis, yaw = lanes[li]
+        truck = Truck(0.0, 0.0, yaw, cab, trailer, kind)
+        length = truck.length
+        if c - length / 2 < lo or c + length / 2 > hi or any(
+                abs(c - u) < (length + w) / 2 + 2.0 for u, w in used.get(li, [])):
+            return False
+        used.setdefault(li, []).append((c, length))
+        x, y = (c, off) if axis == "x" else (off, c)
+        _add_vehicle(lay, stacker, Truck(x, y, yaw, cab, trailer, kind),
+                     rng.random() < load, axis == "x")
+        return True
+
+    fleet = int(rng.integers(len(palettes()["vehicle"])))  # the terminal's tractors
+    for crane in lay.sts:
+        if crane.boom_raised:
+            continue
+        li = apron + int(rng.integers(2))  # the lanes under the crane's portal
+        step = TRACTOR_CAB + 13.0 + 2.5
+        heading = 1.0 if lanes[li][4] == 0.0 else -1.0
+        for q in range(int(rng.integers(3, 6))):
+            place(li, crane.x - heading * q * step, "tractor", "40", fleet, 0.5)
+    for rtg in lay.rtgs:
+        li = truck_lane.get((round(_block_of(lay, rtg)[0], 3), round(rtg.y0, 3)))
+        if li is not None:
+            kind = "tractor" if rng.random() < 0.6 else "road"
+            place(li, rtg.x, kind, "40", fleet if kind == "tractor" else int(rng.integers(6)),
+                  0.7)
+    _plan_reach_stackers(config, lay, rng)
+    for x in np.arange(x0 + 12.0, x1 - 20.0, 14.5):  # chassis parked along the back road
+        if rng.random() < 0.45:
+            _add_vehicle(lay, stacker, Truck(float(x) + 6.5, lay.yard_end + 3.1, 0.0, 5, "40",
+                                             "chassis"), rng.random() < 0.2, True)
     for _ in range(config.trucks):
         for _try in range(40):
             li = int(rng.integers(len(lanes)))
-            lo, hi, off, axis, yaw = lanes[li]
+            lo, hi = lanes[li][:2]
             trailer = str(rng.choice(["40", "20", "none"], p=[0.55, 0.25, 0.2]))
-            length = TRUCK_CAB + (7.2 if trailer == "20" else 13.0)
+            length = Truck(0.0, 0.0, 0.0, 0, trailer).length
             if hi - lo < length + 1.0:
                 continue
-            c = float(rng.uniform(lo + length / 2, hi - length / 2))
-            if any(abs(c - u) < (length + w) / 2 + 2.0 for u, w in used.get(li, [])):
-                continue
-            used.setdefault(li, []).append((c, length))
-            x, y = (c, off) if axis == "x" else (off, c)
-            truck = Truck(x, y, yaw, int(rng.integers(6)), trailer)
-            lay.trucks.append(truck)
-            if trailer != "none":
-                rot = rot_z(yaw)
-                p = np.array([x, y, 0.0]) + rot @ np.array([-TRUCK_CAB / 2, 0.0, 0.0])
-                tile = int(rng.integers(STRIP_LEN))
-                lay.containers.append(Container(float(p[0]), float(p[1]), TRAILER_DECK,
-                                                axis == "x", trailer == "40",
-                                                int(lay.strip[tile]), tile))
-            break
+            if place(li, float(rng.uniform(lo + length / 2, hi - length / 2)), "road",
+                     trailer, int(rng.integers(6)), 1.0):
+                break
     for k, cx in enumerate(crosses):
         for j, (by0, by1) in enumerate(_bands(config)):
             if (k + j) % 2 == 0:
@@ -469,6 +485,45 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator) ->
         lay.lamps.append((float(x), lay.yard_end + 1.5, -1.0))
         lay.lamps.append((float(x) + 16.0, APRON_WIDTH - 1.0, 1.0))
 
+
+def _block_of(lay: Layout, rtg: RtgCrane) -> Rect:
+    """The block an RTG crane stands over."""
+    return next(b for b in lay.blocks if b[0] <= rtg.x <= b[2] and abs(b[1] - rtg.y0) < 1e-6)
+
+
+def _add_vehicle(lay: Layout, stacker: Stacker, truck: Truck, loaded: bool,
+                 along_x: bool) -> None:
+    """``truck`` and, if ``loaded`` and it has a trailer, a container on its deck."""
+    lay.trucks.append(truck)
+    if loaded and truck.trailer != "none":
+        deck = np.array([-truck.front / 2, 0.0, 0.0])  # the deck's centre, behind the cab
+        p = np.array([truck.x, truck.y, 0.0]) + rot_z(truck.yaw) @ deck
+        stacker.stack(float(p[0]), float(p[1]), TRAILER_DECK, truck.trailer == "40", 1,
+                      along_x=along_x)
+
+
+def _plan_reach_stackers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
+    """Reach stackers in the empty bays at the working faces, their boom towards the stacks."""
+    length, width, _ = REACH_STACKER
+    spots = []
+    for block in lay.yard:
+        free = [k for k in range(len(block.bays)) if k not in block.used]
+        if not free:
+            continue
+        xs = [block.bays[k][0] for k in free]
+        lo, hi = min(xs) - 3.3, max(xs) + 3.3  # the empty bays' extent (slot half-pitch)
+        if hi - lo < length + 3.0:
+            continue
+        x = (lo + length / 2 + 1.0) if block.face == 1 else (hi - length / 2 - 1.0)
+        spots.append((x, block))
+    for k in rng.permutation(len(spots))[:config.reach_stackers]:
+        x, block = spots[int(k)]
+        _, by0, _, _ = block.rect
+        y0 = by0 + LEG_LANE + TRUCK_LANE + 0.25
+        y = float(rng.uniform(y0 + width / 2 + 0.5, y0 + ROWS_PER_BLOCK * ROW_PITCH - width / 2
+                              - 0.5))
+        yaw = np.pi if block.face == 1 else 0.0  # facing the stacks, away from the face
+        lay.trucks.append(Truck(float(x), y, yaw, 3, "none", "reach"))
 
 
 def sun_direction(config: SceneConfig) -> np.ndarray:
