@@ -39,6 +39,7 @@ from simgen.harbour.geometry import (
     add_stacks,
     add_sts,
     add_truck,
+    foam_mesh,
     ground_meshes,
 )
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
@@ -52,7 +53,7 @@ from simgen.harbour.materials import (
     container_strip,
 )
 from simgen.harbour.mesh import MeshBuilder
-from simgen.harbour.textures import add_texture, png, texture_image
+from simgen.harbour.textures import add_texture, foam_texture, png, texture_image
 
 
 def _add_textured(spec: mujoco.MjSpec, name: str, image: np.ndarray,
@@ -145,6 +146,9 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
         params = GROUND_MATERIALS[name]
         material = _add_textured(spec, name, GROUND_TEXTURES[name](tex_rng), params)
         _add_mesh_geom(spec, mb, params.cls, name, material)
+    foam = foam_mesh(lay)  # on the water along the quay wall and the hulls: class water
+    material = _add_textured(spec, "water_foam", foam_texture(tex_rng), GROUND_MATERIALS["water"])
+    _add_mesh_geom(spec, foam, GROUND_MATERIALS["water"].cls, "foam", material)
 
     # ---- everything else: one atlas and one merged mesh per class
     atlases = class_atlases(tex_rng)

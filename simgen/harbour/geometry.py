@@ -19,6 +19,7 @@ from simgen.harbour.config import (
     CONTAINER_40FT,
     CONTAINER_HEIGHT,
     SIDES,
+    SLOT_PITCH,
     STS_RAILS_Y,
     WATER_Z,
     WORLD_HALF,
@@ -362,53 +363,178 @@ def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
                                                              0.15 * layers + 1.1), tiles["wrap"])
 
 
+#: Spacing of the ground's regular grid lines, metres: large areas are split into cells this
+#: size so per-vertex fog and specular stay smooth.
+GROUND_CELL = 150.0
+#: Inset of texcoords from the edge of a half-texture (roads, yard pavement), so filtering
+#: does not bleed the other half in.
+UV_INSET = 0.004
+
+UvMap = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def slot_origin(block: Rect) -> float:
+    """x of the first slot boundary of a yard block: its slots (SLOT_PITCH apart) are centred
+    in it, as :func:`simgen.harbour.layout.plan_layout` places the stacks."""
+    bx0, _, bx1, _ = block
+    n_slots = int((bx1 - bx0) // SLOT_PITCH)
+    return bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
+
+
+def _grid_lines(values: Iterable[float], lo: float, hi: float) -> np.ndarray:
+    """Sorted, de-duplicated (1 mm) cut lines: the given edges plus every GROUND_CELL."""
+    regular = np.arange(math.ceil(lo / GROUND_CELL), math.floor(hi / GROUND_CELL) + 1)
+    v = np.sort(np.concatenate([np.asarray(list(values), np.float64), regular * GROUND_CELL]))
+    return v[np.concatenate([[True], np.diff(v) > 1e-3])]
+
+
+def _snap(lines: np.ndarray, value: float) -> int:
+    return int(np.argmin(np.abs(lines - value)))
+
+
+class _Ground:
+    """Land rectangles cut on one global grid: every edge two rectangles share carries the
+    same vertices on both sides (no T-junctions), so rasterisation leaves no cracks there.
+
+    A crack between two merged meshes let the sky (depth 0) through as isolated pixels in
+    the middle of the ground; cutting every rectangle at every grid line closes them.
+    """
+
+    def __init__(self, rects: Sequence[Rect]) -> None:
+        w = WORLD_HALF
+        self.xs = _grid_lines([v for r in rects for v in (r[0], r[2])], -w, w)
+        self.ys = _grid_lines([v for r in rects for v in (r[1], r[3])], -w, w)
+
+    def add(self, mb: MeshBuilder, rect: Rect, uv: UvMap) -> None:
+        """``rect`` at z = 0, cut at the grid, texcoords ``uv(x, y)`` (an affine map)."""
+        i0, i1 = _snap(self.xs, rect[0]), _snap(self.xs, rect[2])
+        j0, j1 = _snap(self.ys, rect[1]), _snap(self.ys, rect[3])
+        for i in range(i0, i1):
+            for j in range(j0, j1):
+                a, b, c, d = self.xs[i], self.xs[i + 1], self.ys[j], self.ys[j + 1]
+                x = np.array([a, b, b, a])
+                y = np.array([c, c, d, d])
+                mb.polygon(np.stack([x, y, np.zeros(4)], -1), uv(x, y))
+
+
+def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
+               dv_dy: float) -> UvMap:
+    def uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.stack([u0 + du_dx * x + du_dy * y, v0 + dv_dx * x + dv_dy * y], -1)
+    return uv
+
+
 def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     """Water, apron, pavement, hinterland, quay wall and roads, with repeating texcoords.
 
     Texcoords are world metres over each texture's tile size, so the textures repeat
-    seamlessly; large areas are split into cells so per-vertex fog and specular stay smooth.
+    seamlessly. The land (apron, pavement, roads, hinterland at z = 0) is cut on one global
+    grid (:class:`_Ground`), so neighbouring meshes share their edge vertices; the quay wall
+    is cut at the same x lines. Yard blocks take the marked half of the pavement texture,
+    aligned to their slots and rows; other pavement takes its plain half.
     """
-    from simgen.harbour.textures import TILE_M  # metres per texture copy, set by the textures
+    from simgen.harbour.textures import TILE_M, YARD_TILE_M  # metres per texture copy
 
     x0, _, x1, _ = lay.terminal
     w = WORLD_HALF
     out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
                                             "quay_wall", "road")}
+    land = ([(x0, 0.0, x1, APRON_WIDTH)] + list(lay.pavement) + list(lay.hinterland)
+            + [r.rect for r in lay.roads])
+    ground = _Ground(land)
 
-    def tiled(mb: MeshBuilder, rect: Rect, z: float, tile_m: float, cell: float) -> None:
-        rx0, ry0, rx1, ry1 = rect
-        xs = np.linspace(rx0, rx1, max(1, math.ceil((rx1 - rx0) / cell)) + 1)
-        ys = np.linspace(ry0, ry1, max(1, math.ceil((ry1 - ry0) / cell)) + 1)
-        for a, b in zip(xs[:-1], xs[1:], strict=True):
-            for c, d in zip(ys[:-1], ys[1:], strict=True):
-                mb.quad_uv((a, c), (b, d), z, (a / tile_m, c / tile_m), (b / tile_m, d / tile_m))
+    def repeat(tile_m: float) -> UvMap:
+        return _affine_uv(0.0, 1 / tile_m, 0.0, 0.0, 0.0, 1 / tile_m)
 
-    tiled(out["water"], (-w, -w, w, 0.0), WATER_Z, TILE_M["water"], 150.0)
+    # the sea: its own plane below the quay, in cells
+    sea = MeshBuilder()
+    xs = np.linspace(-w, w, round(2 * w / GROUND_CELL) + 1)
+    ys = np.linspace(-w, 0.0, round(w / GROUND_CELL) + 1)
+    water_m = TILE_M["water"]
+    for a, b in zip(xs[:-1], xs[1:], strict=True):
+        for c, d in zip(ys[:-1], ys[1:], strict=True):
+            sea.quad_uv((a, c), (b, d), WATER_Z, (a / water_m, c / water_m),
+                        (b / water_m, d / water_m))
+    out["water"] = sea
     for rect in lay.hinterland:
-        tiled(out["hinterland"], rect, 0.0, TILE_M["hinterland"], 300.0)
+        ground.add(out["hinterland"], rect, repeat(TILE_M["hinterland"]))
+    half = 0.5 - 2 * UV_INSET
+    blocks = {tuple(round(v, 6) for v in b) for b in lay.blocks}
     for rect in lay.pavement:
-        tiled(out["pavement"], rect, 0.0, TILE_M["pavement"], 200.0)
+        rx0, ry0, rx1, ry1 = rect
+        if tuple(round(v, 6) for v in rect) in blocks:  # slots and lanes across the block
+            sx0 = slot_origin(rect)
+            uv = _affine_uv(-sx0 / YARD_TILE_M, 1 / YARD_TILE_M, 0.0,
+                            UV_INSET - ry0 * half / (ry1 - ry0), 0.0, half / (ry1 - ry0))
+        else:  # plain pavement: the lower half, stretched across the rectangle
+            uv = _affine_uv(0.0, 1 / YARD_TILE_M, 0.0,
+                            0.5 + UV_INSET - ry0 * half / (ry1 - ry0), 0.0, half / (ry1 - ry0))
+        ground.add(out["pavement"], rect, uv)
     apron, quay, road_m = TILE_M["apron"], TILE_M["quay_wall"], TILE_M["road"]
-    out["apron"].quad_uv((x0, 0.0), (x1, APRON_WIDTH), 0.0, (x0 / apron, 0.0),
-                         (x1 / apron, 1.0))
-    out["quay_wall"].polygon(
-        np.array([[-w, 0, WATER_Z - 0.5], [w, 0, WATER_Z - 0.5], [w, 0, 0.0], [-w, 0, 0.0]]),
-        np.array([[-w / quay, 1.0], [w / quay, 1.0], [w / quay, 0.0], [-w / quay, 0.0]]))
+    ground.add(out["apron"], (x0, 0.0, x1, APRON_WIDTH),
+               _affine_uv(0.0, 1 / apron, 0.0, 0.0, 0.0, 1 / APRON_WIDTH))
+    for a, b in zip(ground.xs[:-1], ground.xs[1:], strict=True):  # cut where the land is
+        out["quay_wall"].polygon(
+            np.array([[a, 0, WATER_Z - 0.5], [b, 0, WATER_Z - 0.5], [b, 0, 0.0], [a, 0, 0.0]]),
+            np.array([[a / quay, 1.0], [b / quay, 1.0], [b / quay, 0.0], [a / quay, 0.0]]))
     # road texture: v in [0, 0.5] = the marked road across its width, [0.5, 1] = plain asphalt
-    eps = 0.004
+    eps = UV_INSET
     for road in lay.roads:
         rx0, ry0, rx1, ry1 = road.rect
-        mb = out["road"]
-        if road.axis == "x":
-            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / road_m, eps), (rx1 / road_m, 0.5 - eps))
-        elif road.axis == "y":  # travel along y: u runs along y, v across x
-            pts = np.array([[rx0, ry0, 0], [rx1, ry0, 0], [rx1, ry1, 0], [rx0, ry1, 0]], float)
-            uv = np.array([[ry0 / road_m, 0.5 - eps], [ry0 / road_m, eps], [ry1 / road_m, eps],
-                           [ry1 / road_m, 0.5 - eps]])
-            mb.polygon(pts, uv)
+        if road.axis == "x":  # u along x, v across y
+            uv = _affine_uv(0.0, 1 / road_m, 0.0, eps - ry0 * (0.5 - 2 * eps) / (ry1 - ry0),
+                            0.0, (0.5 - 2 * eps) / (ry1 - ry0))
+        elif road.axis == "y":  # travel along y: u runs along y, v across x (from rx1)
+            uv = _affine_uv(0.0, 0.0, 1 / road_m, eps + rx1 * (0.5 - 2 * eps) / (rx1 - rx0),
+                            -(0.5 - 2 * eps) / (rx1 - rx0), 0.0)
         else:
-            mb.quad_uv((rx0, ry0), (rx1, ry1), 0.0, (rx0 / road_m, 0.5 + 4 * eps),
-                       (rx1 / road_m, 1.0 - 4 * eps))
+            uv = _affine_uv(0.0, 1 / road_m, 0.0, 0.5 + 4 * eps - ry0 * (0.5 - 8 * eps)
+                            / (ry1 - ry0), 0.0, (0.5 - 8 * eps) / (ry1 - ry0))
+        ground.add(out["road"], road.rect, uv)
     return out
 
 
+#: Foam strips on the water, metres wide: along the quay wall and around every hull.
+FOAM_QUAY_M, FOAM_HULL_M = 2.0, 2.5
+#: Heights of the foam above the water surface, metres (apart, so they never fight).
+FOAM_QUAY_DZ, FOAM_HULL_DZ = 0.03, 0.06
+
+
+def foam_mesh(lay: Layout) -> MeshBuilder:
+    """Foam on the water (its own material, class water): a strip along the quay wall the
+    length of the terminal and a ring around every hull at the waterline, texcoords u along
+    the edge (metres / FOAM_TILE_M), v from 0 at the wall or hull to 1 at the outer edge."""
+    from simgen.harbour.textures import FOAM_TILE_M
+
+    mb = MeshBuilder()
+    x0, _, x1, _ = lay.terminal
+    z = WATER_Z + FOAM_QUAY_DZ
+    xs = np.linspace(x0 - 60.0, x1 + 60.0, max(2, math.ceil((x1 - x0 + 120.0) / 150.0)) + 1)
+    for a, b in zip(xs[:-1], xs[1:], strict=True):
+        mb.polygon(np.array([[a, -FOAM_QUAY_M, z], [b, -FOAM_QUAY_M, z], [b, 0.0, z],
+                             [a, 0.0, z]]),
+                   np.array([[a / FOAM_TILE_M, 1.0], [b / FOAM_TILE_M, 1.0],
+                             [b / FOAM_TILE_M, 0.0], [a / FOAM_TILE_M, 0.0]]))
+    for ship in lay.ships:
+        rot, origin = ship_frame(ship)
+        lh, bh = ship.length / 2, ship.beam / 2
+        if ship.house_height == 0.0:
+            outline = [(-lh + 1, -bh), (lh - 5, -bh), (lh, 0), (lh - 5, bh), (-lh + 1, bh),
+                       (-lh, bh - 1), (-lh, -bh + 1)]
+        else:
+            bow = 0.18 * ship.length
+            outline = [(-lh + 3, -bh), (lh - bow, -bh), (lh, 0), (lh - bow, bh),
+                       (-lh + 3, bh), (-lh, bh - 3), (-lh, -bh + 3)]
+        pts = np.asarray(outline, np.float64) @ rot[:2, :2].T + origin[:2]
+        zh = WATER_Z + FOAM_HULL_DZ
+        along = 0.0
+        for p, q in zip(pts, np.roll(pts, -1, axis=0), strict=True):
+            edge = q - p
+            length = float(np.hypot(*edge))
+            out = np.array([edge[1], -edge[0]]) / length  # outward for a CCW outline
+            u0, u1 = along / FOAM_TILE_M, (along + length) / FOAM_TILE_M
+            po, qo = p + FOAM_HULL_M * out, q + FOAM_HULL_M * out
+            mb.polygon(np.array([[*p, zh], [*po, zh], [*qo, zh], [*q, zh]]),
+                       np.array([[u0, 0.0], [u0, 1.0], [u1, 1.0], [u1, 0.0]]))
+            along += length
+    return mb

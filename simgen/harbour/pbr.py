@@ -37,7 +37,6 @@ import numpy as np
 from simgen.harbour.config import APRON_WIDTH, STRIP_LEN, STS_RAILS_Y, TEXTURE_CELL
 from simgen.harbour.textures import (
     APRON_SLAB_M,
-    PAVEMENT_SLAB_PX,
     TILE_M,
     _noise,
     _smooth01,
@@ -155,11 +154,8 @@ def _concrete_maps(albedo: np.ndarray, rng: np.random.Generator,
 
 
 def _pavement(albedo, rng):
-    h, w = albedo.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    slab = PAVEMENT_SLAB_PX * h / 1024.0
-    joints = np.maximum(_grooves(yy + 1, slab, 2.0), _grooves(xx + 1, slab, 2.0))
-    return _concrete_maps(albedo, rng, joints)
+    # no joint grid: the yard concrete is poured in lanes (textures.pavement_texture)
+    return _concrete_maps(albedo, rng, None)
 
 
 def _apron(albedo, rng):
@@ -243,6 +239,14 @@ def _water(albedo, rng):
         np.zeros((h, w)), 1.0)
     rough = ROUGH_METAL["water"][0] + 0.03 * _smooth01(_noise(rng, h, w, beta=3.0), 0.0, 2.0)
     return {"normal": normal, "orm": _orm(1.0, rough, 0.0)}
+
+
+def _foam(albedo, rng):
+    h, w = albedo.shape[:2]
+    foam = _smooth01(_lum(albedo), 0.25, 0.6)  # white foam on dark water
+    height = 0.6 * foam + 0.1 * _noise(rng, h, w, beta=1.5)
+    rough = ROUGH_METAL["water"][0] + (0.7 - ROUGH_METAL["water"][0]) * foam
+    return {"normal": normal_from_height(height, 1.0), "orm": _orm(1.0, rough, 0.0)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -423,7 +427,7 @@ def _strip_columns() -> dict[str, tuple[int, int]]:
 
 
 _GROUND = {"water": _water, "apron": _apron, "pavement": _pavement, "hinterland": _hinterland,
-           "quay_wall": _quay_wall, "road": _road}
+           "quay_wall": _quay_wall, "road": _road, "water_foam": _foam}
 _ATLASES = {"container_atlas": "container", "crane_atlas": "crane",
             "building_atlas": "building", "ship_atlas": "ship", "vehicle_atlas": "vehicle",
             "clutter_atlas": "clutter"}
@@ -435,7 +439,7 @@ def material_maps(name: str, albedo: np.ndarray, rng: np.random.Generator
     """Normal and ORM maps of harbour material ``name``, texel-aligned with its albedo.
 
     Args:
-        name: one of :data:`MATERIALS` (the 12 materials build.py makes).
+        name: one of :data:`MATERIALS` (the 13 materials build.py makes).
         albedo: (H, W, 3) uint8, the material's colour texture as build.py makes it (for the
             atlases: the packed atlas, whose tile layout the maps follow).
         rng: source of all randomness (grain, dents, wave phases).

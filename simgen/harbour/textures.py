@@ -13,16 +13,37 @@ from collections.abc import Sequence
 import numpy as np
 from PIL import Image
 
-from simgen.harbour.config import APRON_WIDTH, ROAD_WIDTH, STS_RAILS_Y, TEXTURE_CELL, WATER_Z
+from simgen.harbour.config import (
+    APRON_WIDTH,
+    BLOCK_DEPTH,
+    LEG_LANE,
+    ROAD_WIDTH,
+    ROW_PITCH,
+    ROWS_PER_BLOCK,
+    SLOT_PITCH,
+    STS_RAILS_Y,
+    TEXTURE_CELL,
+    TRUCK_LANE,
+    WATER_Z,
+)
 
 #: Metres one copy of each ground texture covers (along u; the apron and road also across v).
 #: Large enough that no repeat is visible from the drones (35-45 m up, ~0.1-1 m per pixel):
 #: 1024 px over 40-60 m is 4-6 cm per texel, and each tile carries low-frequency stains and
 #: wear, so neighbouring copies do not read as a grid. geometry.ground_meshes uses these.
-TILE_M = {"water": 160.0, "pavement": 40.0, "apron": 60.0, "hinterland": 150.0,
-          "quay_wall": 40.0, "road": 48.0}
-#: Concrete slab of the pavement (5 m x 5 m) in pixels of its 1024 px / 40 m texture.
-PAVEMENT_SLAB_PX = 128
+TILE_M = {"water": 160.0, "apron": 60.0, "hinterland": 150.0, "quay_wall": 40.0,
+          "road": 48.0}
+#: Metres along one copy of the foam texture (geometry.foam_mesh).
+FOAM_TILE_M = 40.0
+#: Metres along x one copy of the pavement texture covers: eight yard slots, so its slot
+#: markings repeat at SLOT_PITCH; across, its upper half spans one block (BLOCK_DEPTH).
+YARD_TILE_M = 8 * SLOT_PITCH
+#: Where the lines of a block lie, metres across it from its sea-side edge: the RTG tyre
+#: lines (wheel centres 0.6 m inside the block) and the truck lane.
+RTG_TRACKS_M = (0.6, BLOCK_DEPTH - 0.6)
+TRUCK_LANE_M = (LEG_LANE, LEG_LANE + TRUCK_LANE)
+#: First row's edge: the layout's rows start 0.25 m past the truck lane.
+ROWS_START_M = LEG_LANE + TRUCK_LANE + 0.25
 #: Apron slabs: 5 m across (rows) x 6 m along (columns) of its 1024 x 1024 texture.
 APRON_SLAB_M = (5.0, 6.0)
 
@@ -219,14 +240,96 @@ def concrete(rng: np.random.Generator, h: int, w: int, rgb: Sequence[float],
     return _shade(rgb, f)
 
 
+def _blobs(rng: np.random.Generator, h: int, w: int, n: int, radius_px: tuple[float, float],
+           where: np.ndarray | None = None) -> np.ndarray:
+    """``n`` soft round stains in [0, 1] (oil drips, puddle marks), centres drawn where
+    ``where`` ((h, w) bool) holds; wrapped along the columns so the texture still tiles."""
+    out = np.zeros((h, w), np.float32)
+    rows, cols = np.nonzero(where) if where is not None else (None, None)
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    xx = np.arange(w, dtype=np.float32)[None, :]
+    for _ in range(n):
+        if rows is None:
+            cy, cx = rng.uniform(0, h), rng.uniform(0, w)
+        else:
+            k = int(rng.integers(len(rows)))
+            cy, cx = float(rows[k]), float(cols[k])
+        r = rng.uniform(*radius_px)
+        dx = np.abs(xx - cx)
+        dx = np.minimum(dx, w - dx)
+        d2 = ((yy - cy) / (r * rng.uniform(0.6, 1.0))) ** 2 + (dx / r) ** 2
+        out = np.maximum(out, np.exp(-d2 * 2.0) * rng.uniform(0.5, 1.0))
+    return out
+
+
+def _patches(rng: np.random.Generator, h: int, w: int, n: int, size_px: tuple[int, int]
+             ) -> np.ndarray:
+    """(h, w) float32 tone offsets of ``n`` rectangular repairs (a different pour), 0
+    elsewhere; wrapped along the columns."""
+    out = np.zeros((h, w), np.float32)
+    for _ in range(n):
+        ph, pw = (int(rng.integers(size_px[0], size_px[1])) for _ in range(2))
+        y0, x0 = int(rng.integers(0, max(1, h - ph))), int(rng.integers(0, w))
+        cols = np.arange(x0, x0 + pw) % w
+        out[y0:y0 + ph, cols] = rng.choice([-1.0, 1.0]) * rng.uniform(0.05, 0.10)
+    return out
+
+
 def pavement_texture(rng: np.random.Generator) -> np.ndarray:
-    """Yard pavement, TILE_M["pavement"] (40 m) square: 5 m concrete slabs with joints, each
-    slab its own tone, broad stains and repairs, tyre marks along x and y."""
-    n = 1024
-    img = concrete(rng, n, n, (158, 156, 150), (PAVEMENT_SLAB_PX, PAVEMENT_SLAB_PX))
-    marks = np.maximum(tyre_marks(rng, n, n, True), tyre_marks(rng, n, n, False))
-    img *= (ground_wear(rng, n, n) * (1 - 0.12 * marks))[..., None]
-    return u8(img)
+    """Yard pavement: YARD_TILE_M (52 m, eight slots) along u, tileable along u.
+
+    Rows 0..511 span one yard block across (BLOCK_DEPTH, the sea-side edge at row 0), drawn
+    as a working RTG block is: concrete runway beams under the two tyre lines with dark rubber
+    tracks, the truck lane with yellow edge lines, oil drips and tyre marks, and the stacking
+    area with white ground-slot markings (row edges and a tick every SLOT_PITCH, fading)
+    and repair patches. Rows 512..1023: plain, worn yard concrete (the buildings zone). No
+    slab joints: a regular joint grid (5 m) reads as floor tiles from the air.
+    """
+    w, h = 1024, 512
+    px_u = w / YARD_TILE_M  # pixels per metre along
+    top = concrete(rng, h, w, (146, 144, 139), None, stains=0.06)
+    y = (np.arange(h, dtype=np.float32)[:, None] + 0.5) * BLOCK_DEPTH / h + np.zeros((1, w))
+    x = (np.arange(w, dtype=np.float32)[None, :] + 0.5) / px_u + np.zeros((h, 1))
+    top *= ground_wear(rng, h, w, 0.8)[..., None]
+    top *= (1 + _patches(rng, h, w, 10, (20, 70)))[..., None]
+    # RTG runway beams (lighter concrete) with the rubber of the tyres down their middle
+    for ty in RTG_TRACKS_M:
+        beam = np.abs(y - ty) < 0.75
+        top = _mix(top, top * 1.10, beam)
+        rubber = np.exp(-((y - ty) / 0.28) ** 2) * (0.7 + 0.3 * _smooth01(
+            _noise(rng, h, w, 2.0, (1.0, 0.2)), -1.0, 1.0))
+        top = _mix(top, (52, 52, 54), 0.75 * rubber)
+    # truck lane: darker, tyre marks, oil down the middle, yellow edge lines
+    lane_lo, lane_hi = TRUCK_LANE_M
+    lane = (y > lane_lo) & (y < lane_hi)
+    top = _mix(top, top * 0.86, lane)
+    centre = (lane_lo + lane_hi) / 2
+    tracks = sum(np.exp(-((y - centre - off) / 0.3) ** 2) for off in (-0.95, 0.95))
+    top = _mix(top, (70, 70, 72), 0.35 * tracks * _smooth01(_noise(rng, h, w, 2.0, (1.0, 0.3)),
+                                                             -1.2, 1.0))
+    oil = _blobs(rng, h, w, 60, (4.0, 14.0), np.abs(y - centre) < 0.6)
+    top = _mix(top, (44, 42, 40), 0.7 * oil)
+    paint_wear = np.clip(1.0 - 0.6 * _smooth01(_noise(rng, h, w, beta=1.0), 0.3, 1.8), 0, 1)
+    for edge in (lane_lo + 0.1, lane_hi - 0.1):
+        top = _mix(top, (214, 172, 46), 0.9 * (np.abs(y - edge) < 0.075) * paint_wear)
+    # stacking area: slot markings (row edges along x, a tick every slot) and drips under boxes
+    rows_lo, rows_hi = ROWS_START_M, ROWS_START_M + ROWS_PER_BLOCK * ROW_PITCH
+    in_rows = (y > rows_lo - 0.1) & (y < rows_hi + 0.1)
+    edges = np.zeros_like(y, dtype=bool)
+    for k in range(ROWS_PER_BLOCK + 1):
+        edges |= np.abs(y - (rows_lo + k * ROW_PITCH)) < 0.06
+    slot = (x % SLOT_PITCH)
+    ticks = (np.minimum(slot, SLOT_PITCH - slot) < 0.06) & in_rows
+    top = _mix(top, (222, 222, 214), 0.85 * ((edges & in_rows) | ticks) * paint_wear)
+    drips = _blobs(rng, h, w, 90, (2.0, 8.0), in_rows)
+    top = _mix(top, (60, 58, 54), 0.55 * drips)
+    # plain yard concrete for the rest of the pavement
+    plain = concrete(rng, h, w, (150, 148, 142), None)
+    marks = np.maximum(tyre_marks(rng, h, w, True), tyre_marks(rng, h, w, False))
+    plain *= (ground_wear(rng, h, w) * (1 - 0.12 * marks) * (1 + _patches(rng, h, w, 6, (30, 90)))
+              )[..., None]
+    plain = _mix(plain, (50, 48, 46), 0.6 * _blobs(rng, h, w, 30, (3.0, 12.0)))
+    return u8(np.concatenate([top, plain]))
 
 
 def _asphalt(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
@@ -289,15 +392,32 @@ def apron_texture(rng: np.random.Generator) -> np.ndarray:
 
 
 def water_texture(rng: np.random.Generator) -> np.ndarray:
-    """Sea surface colour, TILE_M["water"] (160 m) square: deep blue-green with swell and
+    """Harbour water, TILE_M["water"] (160 m) square: dark, turbid olive-grey (silt and
+    plankton: dock water is not open-sea blue), broad patches of murk and wind slicks, and
     faint baked glints (PBR adds the real ones through the normal map)."""
     n = 1024
     waves = _noise(rng, n, n, beta=1.6, stretch=(1.0, 0.35))
-    swell = _noise(rng, n, n, beta=3.0)
-    f = 1.0 + 0.10 * waves + 0.08 * swell
-    img = _shade((44, 78, 92), f)
-    glint = _smooth01(waves, 1.8, 3.0)
-    return u8(_mix(img, (170, 190, 196), 0.3 * glint))
+    murk = _noise(rng, n, n, beta=3.0)
+    slicks = _smooth01(_noise(rng, n, n, beta=2.6, stretch=(0.3, 1.0)), 0.8, 2.0)
+    f = 1.0 + 0.07 * waves + 0.10 * murk - 0.12 * slicks
+    img = _shade((30, 46, 44), f)
+    img = _mix(img, (50, 56, 44), 0.25 * _smooth01(murk, 0.2, 1.6))  # silt
+    glint = _smooth01(waves, 2.0, 3.2)
+    return u8(_mix(img, (150, 162, 160), 0.2 * glint))
+
+
+def foam_texture(rng: np.random.Generator) -> np.ndarray:
+    """Foam along the quay wall and around hulls: 1024 px along (FOAM_TILE_M) x 128 px
+    across the strip, row 0 at the wall or hull, fading into the water colour of
+    :func:`water_texture` at the outer rows."""
+    w, h = 1024, 128
+    water = water_texture(rng)[:h].astype(np.float32)
+    across = (np.arange(h, dtype=np.float32)[:, None] + 0.5) / h
+    streaks = _noise(rng, h, w, beta=1.4, stretch=(0.25, 1.0))
+    clumps = _noise(rng, h, w, beta=2.2)
+    amount = (_smooth01(streaks + 1.6 * (1 - across) ** 2 - 0.2 * clumps, 0.6, 1.8)
+              * (1 - _smooth01(across, 0.55, 0.95)))
+    return u8(_mix(water, (196, 200, 194), 0.85 * amount))
 
 
 def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
@@ -313,12 +433,34 @@ def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
 
 
 def hinterland_texture(rng: np.random.Generator) -> np.ndarray:
-    """Gravel, dirt and dry grass beyond the terminal fence (tiles every TILE_M m)."""
+    """Port land beyond the terminal fence (TILE_M["hinterland"], 150 m square, tiles both
+    ways): a rail siding of four tracks along x (ballast, sleepers, steel rails), the paved
+    pads of an empty-container depot and a neighbouring yard with faded lane markings, and
+    gravel lots; no grass plane (from 40 m up a grass field made the top third of a frame)."""
     n = 1024
-    base = concrete(rng, n, n, (138, 132, 118), None, stains=0.1)
-    grass = _smooth01(_noise(rng, n, n, beta=2.4), 0.2, 1.2)
-    img = _mix(base, np.array([98, 112, 70], np.float32) * (
-        1 + 0.15 * _noise(rng, n, n, beta=0.8))[..., None], 0.8 * grass)
+    px = n / TILE_M["hinterland"]
+    y = (np.arange(n, dtype=np.float32)[:, None] + 0.5) / px + np.zeros((1, n), np.float32)
+    x = (np.arange(n, dtype=np.float32)[None, :] + 0.5) / px + np.zeros((n, 1), np.float32)
+    gravel = concrete(rng, n, n, (128, 124, 114), None, stains=0.12)
+    asphalt = _asphalt(rng, n, n) * 1.15
+    img = _mix(gravel, asphalt, _smooth01(np.sin(2 * np.pi * y / 150.0), -0.2, 0.2))
+    img *= ground_wear(rng, n, n, 1.2)[..., None]
+    # the depot / neighbouring yard (paved half): lane lines along x, pads every 6.5 m
+    paved = np.sin(2 * np.pi * y / 150.0) > 0.2
+    lines = (np.abs((y % 25.0) - 12.5) < 0.08) | ((np.abs((x % 6.5)) < 0.08) &
+                                                   ((y % 25.0) > 15.0))
+    fade = 0.5 + 0.5 * _smooth01(_noise(rng, n, n, beta=1.2), -0.5, 1.0)
+    img = _mix(img, (206, 204, 194), 0.7 * (lines & paved) * fade)
+    img = _mix(img, (46, 44, 42), 0.6 * _blobs(rng, n, n, 50, (3.0, 12.0), paved))
+    # the rail siding (gravel half): four tracks, 4.5 m apart
+    for k in range(4):
+        cy = 100.0 + 4.5 * k
+        img = _mix(img, (112, 104, 94), np.abs(y - cy) < 1.6)  # ballast bed
+        img = _mix(img, (84, 66, 50), (np.abs(y - cy) < 1.25) & ((x % 0.6) < 0.25))  # sleepers
+        for rail in (-0.72, 0.72):
+            img = _mix(img, (96, 92, 90), np.abs(y - cy - rail) < 0.08)
+    weeds = _smooth01(_noise(rng, n, n, beta=2.4), 1.4, 2.4) * ~paved
+    img = _mix(img, (92, 98, 72), 0.5 * weeds)  # a little scrub on the gravel, not a lawn
     return u8(img)
 
 
