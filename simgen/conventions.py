@@ -34,6 +34,30 @@ SKY = CLASS_INDEX["sky"]
 MUJOCO_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 
+#: Camera models of ``simgen render --camera``: ``paper`` keeps the formation's vertical field
+#: of view (90 deg in the paper); ``drone`` is a mapping drone's camera, about 84 deg across
+#: the image diagonal (a 24 mm-equivalent lens, as on DJI Mavic/Phantom-class drones).
+CAMERAS: tuple[str, ...] = ("paper", "drone")
+DRONE_DIAGONAL_FOV_DEG = 84.0
+
+
+def camera_fovy(camera: str, height: int, width: int, fovy_deg: float = 90.0) -> float:
+    """Vertical field of view, degrees, of camera model ``camera`` at ``height`` x ``width``.
+
+    ``paper`` returns ``fovy_deg``; ``drone`` spreads DRONE_DIAGONAL_FOV_DEG over the image
+    diagonal: ``tan(fovy / 2) = tan(dfov / 2) H / sqrt(H^2 + W^2)`` (56.7 deg at 4:3).
+
+    Raises:
+        ValueError: an unknown camera; the message names the valid ones.
+    """
+    if camera not in CAMERAS:
+        raise ValueError(f"camera {camera!r} is not one of: {', '.join(CAMERAS)}")
+    if camera == "paper":
+        return float(fovy_deg)
+    t = np.tan(np.deg2rad(DRONE_DIAGONAL_FOV_DEG) / 2.0) * height / np.hypot(height, width)
+    return float(np.rad2deg(2.0 * np.arctan(t)))
+
+
 def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
     """Pinhole intrinsics of a MuJoCo camera with vertical field of view ``fovy_deg``.
 

@@ -392,12 +392,22 @@ def _snap(lines: np.ndarray, value: float) -> int:
     return int(np.argmin(np.abs(lines - value)))
 
 
-class _Ground:
-    """Land rectangles cut on one global grid: every edge two rectangles share carries the
-    same vertices on both sides (no T-junctions), so rasterisation leaves no cracks there.
+#: Depth of the skirt every land rectangle hangs below its edges, metres.
+SKIRT_M = 0.5
 
-    A crack between two merged meshes let the sky (depth 0) through as isolated pixels in
-    the middle of the ground; cutting every rectangle at every grid line closes them.
+
+class _Ground:
+    """Land rectangles cut on one global grid, each with a skirt hanging below its edges.
+
+    Cracks between two merged meshes let the sky (depth 0) through as isolated pixels in the
+    middle of the ground. Two causes, two fixes: (1) T-junctions, where one mesh's edge
+    vertex lies mid-edge of its neighbour's; cutting every rectangle at every grid line gives
+    both sides of a shared edge the same vertices. (2) MuJoCo re-centres and rotates each
+    mesh into its inertial frame and stores it in float32, so two meshes' copies of the same
+    vertex differ by rounding (~1e-5 m): a hairline gap remains. A ray through it passes
+    below the edge of one of the two rectangles, so a vertical skirt under every edge (part
+    of the same mesh, so watertight with its quads) stops it there. Edges on the quay line
+    (y = 0, the quay wall hangs there) and the world's edge get none.
     """
 
     def __init__(self, rects: Sequence[Rect]) -> None:
@@ -415,6 +425,24 @@ class _Ground:
                 x = np.array([a, b, b, a])
                 y = np.array([c, c, d, d])
                 mb.polygon(np.stack([x, y, np.zeros(4)], -1), uv(x, y))
+        self._skirts(mb, (i0, j0, i1, j1), uv)
+
+    def _skirts(self, mb: MeshBuilder, cells: tuple[int, int, int, int], uv: UvMap) -> None:
+        """Outward-facing vertical quads from z = 0 down to -SKIRT_M under ``cells``' edges."""
+        i0, j0, i1, j1 = cells
+        xs, ys, s, w = self.xs, self.ys, -SKIRT_M, WORLD_HALF - 1e-3
+        runs = []  # (start, end) corners along each edge, ordered so the face looks outward
+        if abs(ys[j0]) > 1e-6 and abs(ys[j0]) < w:  # south edge, facing -y
+            runs += [((xs[i], ys[j0]), (xs[i + 1], ys[j0])) for i in range(i0, i1)]
+        if abs(ys[j1]) < w:  # north edge, facing +y
+            runs += [((xs[i + 1], ys[j1]), (xs[i], ys[j1])) for i in range(i0, i1)]
+        if abs(xs[i0]) < w:  # west edge, facing -x
+            runs += [((xs[i0], ys[j + 1]), (xs[i0], ys[j])) for j in range(j0, j1)]
+        if abs(xs[i1]) < w:  # east edge, facing +x
+            runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1])) for j in range(j0, j1)]
+        for (ax, ay), (bx, by) in runs:
+            x, y = np.array([ax, bx, bx, ax]), np.array([ay, by, by, ay])
+            mb.polygon(np.stack([x, y, np.array([s, s, 0.0, 0.0])], -1), uv(x, y))
 
 
 def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,

@@ -32,20 +32,33 @@ from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS
 from simgen.harbour.textures import texture_image
 
 WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
+#: Filament's vignette midpoint that gives a mild lens fall-off: corner / centre brightness
+#: 0.82 at 4:3 (tests/test_look_camera.py measures it; the issue asks for 0.75-0.9).
+VIGNETTE_MIDPOINT = 0.5
+#: The camera chain's ranges (LookConfig validates against them; --randomize stays inside).
+GRADE_RANGES: dict[str, tuple[float, float]] = {
+    "temperature": (-0.5, 0.5), "contrast": (0.8, 1.2), "saturation": (0.6, 1.3),
+    "vignette": (0.3, 1.0), "bloom": (0.0, 0.3)}
 
 #: Per weather: sun illuminance (lux on a surface facing the sun), sky light intensity, fog
 #: density (1/m), fog colour (linear RGB), cloud cover (0..1), exposure (EV) and the sky's
-#: zenith and horizon colours (linear RGB of the gradient sky).
+#: zenith and horizon colours (linear RGB of the gradient sky); then the camera chain:
+#: white balance (``temperature``, -1 cool .. 1 warm), ``contrast`` and ``saturation``
+#: (1 = neutral), the vignette's midpoint (Filament's, 0..1: lower darkens more of the frame)
+#: and the bloom strength (0..1).
 WEATHER_DEFAULTS: dict[str, dict] = {
     "clear": dict(sun_lux=110000.0, sky_lux=8000.0, fog=0.0012, fog_rgb=(0.75, 0.80, 0.88),
                   clouds=0.15, exposure=0.3, zenith=(0.42, 0.62, 0.86),
-                  horizon=(0.80, 0.85, 0.90)),
+                  horizon=(0.80, 0.85, 0.90), temperature=0.06, contrast=1.04,
+                  saturation=0.92, vignette=VIGNETTE_MIDPOINT, bloom=0.05),
     "haze": dict(sun_lux=60000.0, sky_lux=10000.0, fog=0.0030, fog_rgb=(0.82, 0.82, 0.80),
                  clouds=0.35, exposure=0.4, zenith=(0.58, 0.66, 0.76),
-                 horizon=(0.86, 0.85, 0.82)),
+                 horizon=(0.86, 0.85, 0.82), temperature=0.03, contrast=0.96,
+                 saturation=0.88, vignette=VIGNETTE_MIDPOINT, bloom=0.08),
     "overcast": dict(sun_lux=12000.0, sky_lux=26000.0, fog=0.0025, fog_rgb=(0.74, 0.76, 0.79),
                      clouds=1.0, exposure=0.0, zenith=(0.62, 0.65, 0.70),
-                     horizon=(0.82, 0.83, 0.85)),
+                     horizon=(0.82, 0.83, 0.85), temperature=-0.06, contrast=1.0,
+                     saturation=0.85, vignette=VIGNETTE_MIDPOINT, bloom=0.03),
 }
 #: Where the harbour lies, for :func:`sun_from_hour`: a North Sea port at midsummer.
 LATITUDE_DEG = 51.9
@@ -85,6 +98,10 @@ class LookConfig:
         haze: fog extinction per metre (aerial perspective).
         cloud_cover: 0 (clear sky) .. 1 (overcast).
         palette_shift: rotates the container paint palette (domain randomisation).
+        temperature, contrast, saturation: Filament colour grading (white balance -1..1,
+            1 = neutral contrast and saturation).
+        vignette: the vignette's midpoint (0..1; lower darkens more of the frame).
+        bloom: bloom strength (0..1; glare around bright surfaces).
     """
 
     weather: str = "clear"
@@ -92,6 +109,11 @@ class LookConfig:
     haze: float | None = None
     cloud_cover: float | None = None
     palette_shift: int = 0
+    temperature: float | None = None
+    contrast: float | None = None
+    saturation: float | None = None
+    vignette: float | None = None
+    bloom: float | None = None
 
     def __post_init__(self) -> None:
         if self.weather not in WEATHERS:
@@ -107,11 +129,16 @@ class LookConfig:
                 or self.palette_shift < 0:
             raise LookError(f"palette shift {self.palette_shift!r} must be an integer >= 0",
                             field="palette_shift")
+        for name, (lo, hi) in GRADE_RANGES.items():
+            value = getattr(self, name)
+            if value is not None and not lo <= value <= hi:
+                raise LookError(f"{name} {value} is outside {lo:g}..{hi:g}", field=name)
 
     def resolved(self) -> dict:
         """Every parameter of the look, the weather's defaults filled in."""
         d = dict(WEATHER_DEFAULTS[self.weather])
-        for field, key in (("exposure", "exposure"), ("haze", "fog"), ("cloud_cover", "clouds")):
+        for field, key in (("exposure", "exposure"), ("haze", "fog"), ("cloud_cover", "clouds"),
+                           *((name, name) for name in GRADE_RANGES)):
             if getattr(self, field) is not None:
                 d[key] = getattr(self, field)
         return d
@@ -164,8 +191,10 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
     """One shard's domain-randomised sun and look (``simgen render --randomize``).
 
     Draws the sun (elevation 20-70 deg, any azimuth), the weather, haze (x0.5..2 of the
-    weather's), cloud cover, exposure (+-0.4 EV) and the container palette rotation, from
-    ``rng`` alone, so a shard's look depends only on the seed and the shard index.
+    weather's), cloud cover, exposure (+-0.4 EV), the container palette rotation and the
+    camera chain (white balance +-0.08, contrast and saturation +-0.06, vignette midpoint
+    +-0.1, bloom x0.5..1.5), from ``rng`` alone, so a shard's look depends only on the seed
+    and the shard index.
     """
     weather = str(rng.choice(WEATHERS, p=[0.6, 0.25, 0.15]))
     base = WEATHER_DEFAULTS[weather]
@@ -177,6 +206,11 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
         haze=float(base["fog"] * np.exp(rng.uniform(np.log(0.5), np.log(2.0)))),
         cloud_cover=float(np.clip(base["clouds"] + rng.uniform(-0.15, 0.15), 0.0, 1.0)),
         palette_shift=int(rng.integers(0, 12)),
+        temperature=float(base["temperature"] + rng.uniform(-0.08, 0.08)),
+        contrast=float(base["contrast"] + rng.uniform(-0.06, 0.06)),
+        saturation=float(base["saturation"] + rng.uniform(-0.06, 0.06)),
+        vignette=float(base["vignette"] + rng.uniform(-0.1, 0.1)),
+        bloom=float(base["bloom"] * rng.uniform(0.5, 1.5)),
     )
     return sun, new
 
@@ -230,3 +264,11 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     _flag(spec, "filament.cg.exposure", d["exposure"])
     _flag(spec, "filament.fog.density", d["fog"])
     _flag(spec, "filament.fog.color", d["fog_rgb"])
+    # the camera chain: white balance, contrast, saturation, lens vignette, bloom
+    _flag(spec, "filament.cg.temperature", d["temperature"])
+    _flag(spec, "filament.cg.contrast", d["contrast"])
+    _flag(spec, "filament.cg.saturation", d["saturation"])
+    _flag(spec, "filament.vignette.enabled", 1.0)
+    _flag(spec, "filament.vignette.midpoint", d["vignette"])
+    _flag(spec, "filament.bloom.enabled", 1.0 if d["bloom"] > 0 else 0.0)
+    _flag(spec, "filament.bloom.strength", d["bloom"])

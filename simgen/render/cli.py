@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from simgen.conventions import CAMERAS
 from simgen.errors import UsageError
 from simgen.formations import add_formation_arguments, formation_config_from_args
 from simgen.harbour.look import WEATHERS, LookConfig, LookError, sun_from_hour
@@ -35,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="keep complete shards of the same settings, redo the rest")
     g.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = parser.add_argument_group("camera")
+    g.add_argument("--camera", default="paper", metavar="|".join(CAMERAS),
+                   help="paper: the formation's --fovy (90, as the paper); drone: a mapping "
+                   "drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in K and the "
+                   "shard (default: paper)")
     g = parser.add_argument_group("annotations")
     g.add_argument("--instances", action="store_true",
                    help="also label every container, vehicle, ship, crane, building and drone: "
@@ -109,7 +115,7 @@ def main(args: argparse.Namespace) -> int:
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
-                      randomize=args.randomize, instances=args.instances)
+                      randomize=args.randomize, instances=args.instances, camera=args.camera)
     try:
         select_gl_backend()  # a no-op after the CLI's choice; kept for callers of main()
         t0 = time.perf_counter()
@@ -154,6 +160,8 @@ def render_command(settings: dict, out: str | Path) -> str:
         parts.append("--randomize")
     if settings.get("instances"):
         parts.append("--instances")
+    if settings.get("camera"):
+        parts.append(f"--camera {settings['camera']}")
     defaults = SceneConfig().to_json()
     flags = layout_flags()
     for name, value in settings.get("scene", {}).items():

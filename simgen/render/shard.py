@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from simgen import __version__
-from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
+from simgen.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
 from simgen.errors import UsageError
 from simgen.formations import FormationConfig, drone_bodies, drone_mocap_poses, trajectory
 from simgen.harbour.config import SceneConfig
@@ -42,6 +42,9 @@ class RenderPlan:
             (:func:`simgen.harbour.look.randomized`), for domain randomisation.
         instances: also label every object: instance maps, the object table with 3-D boxes
             and the 2-D boxes (:mod:`simgen.render.instances`; schema version 2).
+        camera: camera model (:data:`simgen.conventions.CAMERAS`): ``paper`` keeps the
+            formation's fovy; ``drone`` sets it from an 84 deg diagonal field of view (K
+            and the shard's ``fovy_deg`` follow).
     """
 
     formation: FormationConfig
@@ -52,9 +55,21 @@ class RenderPlan:
     look: LookConfig | None = None
     randomize: bool = False
     instances: bool = False
+    camera: str = "paper"
 
     def __post_init__(self) -> None:
+        import dataclasses
+
         f = self.formation
+        if self.camera not in CAMERAS:
+            raise UsageError(f"--camera {self.camera!r} is not one of: {', '.join(CAMERAS)}")
+        if self.camera != "paper":
+            fovy = camera_fovy(self.camera, f.height, f.width)
+            if f.fovy_deg != 90.0 and abs(f.fovy_deg - fovy) > 1e-9:
+                raise UsageError(f"--camera {self.camera} sets the field of view ({fovy:.2f} "
+                                 f"deg at {f.height}x{f.width}); drop --fovy {f.fovy_deg:g}")
+            object.__setattr__(self, "formation", dataclasses.replace(f, fovy_deg=fovy))
+            f = self.formation
         if not isinstance(self.frames_per_shard, int) or self.frames_per_shard <= 0:
             raise UsageError(
                 f"--frames-per-shard must be a positive integer, got {self.frames_per_shard!r}"
@@ -103,6 +118,8 @@ class RenderPlan:
                "look": look, "randomize": self.randomize}
         if self.instances:  # absent otherwise, so datasets made before the flag still resume
             out["instances"] = True
+        if self.camera != "paper":  # likewise
+            out["camera"] = self.camera
         return out
 
 
@@ -250,7 +267,8 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
     scene, look = plan.shard_look(index)
     return {
         "formation": f.formation, "num_cameras": f.cameras, "height": f.height,
-        "width": f.width, "fovy_deg": f.fovy_deg, "seed": f.seed, "shard_index": index,
+        "width": f.width, "fovy_deg": f.fovy_deg, "camera": plan.camera, "seed": f.seed,
+        "shard_index": index,
         "class_names": list(CLASS_NAMES), "scene": scene.to_json(),
         "simgen_version": __version__, "mujoco_version": mujoco.__version__,
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
