@@ -26,8 +26,15 @@ With ``--instances`` (or ``--instances-only``, which skips the rest), per render
 2-D boxes), alternated with the plain pipeline in the same rounds, and ``instances_cost``:
 its extra time per frame over the plain pipeline's (target <= 0.30).
 
+With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add /tmp/main
+main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare renderer of
+that tree against this one's, each in a fresh process (model build excluded), alternated
+over ROUNDS rounds; ``look_cost`` is this tree's extra time per frame (target <= 0.15 for a
+change of the look). ``--baseline-only`` skips the rest.
+
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
-[--renderers filament,classic] [--instances | --instances-only]``
+[--renderers filament,classic] [--instances | --instances-only]
+[--baseline TREE [--baseline-only]]``
 """
 
 from __future__ import annotations
@@ -127,6 +134,48 @@ def measure_instances(renderer: str, f: int, height: int, width: int, tmp: Path)
             "rounds_instances_fps": [round(x, 2) for x in with_]}
 
 
+def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: int) -> float:
+    """Bare-renderer frames/s of the simgen in ``tree``, in a fresh process."""
+    code = "\n".join([
+        "import time",
+        "from pathlib import Path",
+        "from simgen.render.backend import select_gl_backend",
+        "select_gl_backend()",
+        "from simgen.formations import FormationConfig",
+        "from simgen.render import FrameSource, RenderPlan",
+        f"plan = RenderPlan(FormationConfig(frames={frames}, height={height}, width={width}), "
+        f"{frames}, Path('unused'), renderer={renderer!r})",
+        "s = FrameSource(plan)",
+        "def run(n):",
+        "    for f in range(n):",
+        "        s.set_frame(f)",
+        "        s.renderer.render(s.data)",
+        "run(2)",
+        "t0 = time.perf_counter()",
+        f"run({frames})",
+        f"print({frames} / (time.perf_counter() - t0))",
+        "s.close()",
+    ])
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                          text=True, cwd=tree, env=env)
+    return float(done.stdout.split()[-1])
+
+
+def measure_baseline(renderer: str, f: int, height: int, width: int, baseline: Path) -> dict:
+    """This tree's bare renderer against ``baseline``'s, alternated in fresh processes."""
+    here = Path(__file__).resolve().parent.parent
+    before, after = [], []
+    for _ in range(ROUNDS):
+        before.append(tree_bare_fps(baseline, renderer, f, height, width))
+        after.append(tree_bare_fps(here, renderer, f, height, width))
+    return {"baseline_bare_fps": round(float(np.median(before)), 2),
+            "this_bare_fps": round(float(np.median(after)), 2),
+            "look_cost": round(float(np.median(np.array(before) / np.array(after))) - 1, 3),
+            "rounds_baseline_fps": [round(x, 2) for x in before],
+            "rounds_this_fps": [round(x, 2) for x in after]}
+
+
 def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     """Every figure of one renderer."""
     config = FormationConfig(frames=f, height=height, width=width)
@@ -176,15 +225,28 @@ def main() -> None:
                         help="also measure the pipeline with --instances")
     parser.add_argument("--instances-only", action="store_true",
                         help="only the --instances figures")
+    parser.add_argument("--baseline", type=Path, default=None,
+                        help="a checkout of another simgen: compare its bare renderer's fps")
+    parser.add_argument("--baseline-only", action="store_true",
+                        help="only the --baseline figures")
     args = parser.parse_args()
+    if args.baseline is not None and not (args.baseline / "simgen" / "__init__.py").exists():
+        parser.error(f"--baseline {args.baseline}: no simgen/ there; pass a checkout, e.g. "
+                     "git worktree add /tmp/main main")
+    if args.baseline_only and args.baseline is None:
+        parser.error("--baseline-only needs --baseline TREE")
     load_before = os.getloadavg()[0]
     figures: dict = {"height": args.height, "width": args.width, "cameras": 5,
                      "frames": args.frames, "cpus": os.cpu_count(),
                      "loadavg_before": round(load_before, 2)}
     with tempfile.TemporaryDirectory() as tmp:
         for renderer in args.renderers.split(","):
-            figures[renderer] = {} if args.instances_only else measure(
+            skip = args.instances_only or args.baseline_only
+            figures[renderer] = {} if skip else measure(
                 renderer, args.frames, args.height, args.width, Path(tmp))
+            if args.baseline is not None:
+                figures[renderer].update(measure_baseline(renderer, args.frames, args.height,
+                                                          args.width, args.baseline.resolve()))
             if args.instances or args.instances_only:
                 figures[renderer].update(measure_instances(renderer, args.frames, args.height,
                                                            args.width, Path(tmp)))

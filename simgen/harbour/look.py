@@ -34,7 +34,9 @@ from simgen.harbour.textures import texture_image
 WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
 #: Filament's vignette midpoint that gives a mild lens fall-off: corner / centre brightness
 #: 0.82 at 4:3 (tests/test_look_camera.py measures it; the issue asks for 0.75-0.9).
-VIGNETTE_MIDPOINT = 0.5
+VIGNETTE_MIDPOINT = 0.82
+#: Bloom blur levels: a mild glare needs few, and each level is a pass on a CPU.
+BLOOM_LEVELS = 3.0
 #: The camera chain's ranges (LookConfig validates against them; --randomize stays inside).
 GRADE_RANGES: dict[str, tuple[float, float]] = {
     "temperature": (-0.5, 0.5), "contrast": (0.8, 1.2), "saturation": (0.6, 1.3),
@@ -193,8 +195,8 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
     Draws the sun (elevation 20-70 deg, any azimuth), the weather, haze (x0.5..2 of the
     weather's), cloud cover, exposure (+-0.4 EV), the container palette rotation and the
     camera chain (white balance +-0.08, contrast and saturation +-0.06, vignette midpoint
-    +-0.1, bloom x0.5..1.5), from ``rng`` alone, so a shard's look depends only on the seed
-    and the shard index.
+    +-0.03, i.e. corner/centre brightness 0.77-0.88; bloom x0.5..1.5), from ``rng`` alone,
+    so a shard's look depends only on the seed and the shard index.
     """
     weather = str(rng.choice(WEATHERS, p=[0.6, 0.25, 0.15]))
     base = WEATHER_DEFAULTS[weather]
@@ -209,7 +211,7 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
         temperature=float(base["temperature"] + rng.uniform(-0.08, 0.08)),
         contrast=float(base["contrast"] + rng.uniform(-0.06, 0.06)),
         saturation=float(base["saturation"] + rng.uniform(-0.06, 0.06)),
-        vignette=float(base["vignette"] + rng.uniform(-0.1, 0.1)),
+        vignette=float(base["vignette"] + rng.uniform(-0.03, 0.03)),
         bloom=float(base["bloom"] * rng.uniform(0.5, 1.5)),
     )
     return sun, new
@@ -272,3 +274,4 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     _flag(spec, "filament.vignette.midpoint", d["vignette"])
     _flag(spec, "filament.bloom.enabled", 1.0 if d["bloom"] > 0 else 0.0)
     _flag(spec, "filament.bloom.strength", d["bloom"])
+    _flag(spec, "filament.bloom.levels", BLOOM_LEVELS)
