@@ -1,17 +1,25 @@
-"""docs/realism.png: the same frames through the classic and the Filament renderer, the three
-formations, then weathers and times of day; prints each panel's luminance statistics as one
-JSON object on its last line (mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and
-the share of clipped pixels), so a look can be judged neither washed out nor crushed.
+"""docs/realism.png: the look before and after, side by side on the same frames.
 
-Usage: ``python scripts/realism.py [--frame 40] [--height 480 --width 640]
-[--out docs/realism.png]``
+One row per view (the three formations with Filament, then the classic renderer); columns:
+``before`` (the simgen checked out at ``--before TREE``, e.g. ``git worktree add /tmp/main
+main``; rendered by this script in a subprocess with that tree first on the path), ``after``
+(this tree), and a variant of this tree (another weather, the drone camera, a time of day).
+Prints each panel's luminance statistics as one JSON object on its last line (mean and
+5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels), so a look
+can be judged neither washed out nor crushed.
+
+Usage: ``python scripts/realism.py [--before TREE] [--frame 40] [--height 480 --width 640]
+[--out docs/realism.png]`` (without ``--before`` the before column is left out).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from simgen.render.backend import select_gl_backend
@@ -21,23 +29,13 @@ select_gl_backend()  # before anything imports mujoco
 import numpy as np  # noqa: E402
 from PIL import Image, ImageDraw  # noqa: E402
 
-from simgen.formations import FormationConfig  # noqa: E402
-from simgen.harbour.look import LookConfig, sun_from_hour  # noqa: E402
-from simgen.render import FrameSource, RenderPlan  # noqa: E402
-
-#: (row label, formation, renderer, look, time of day) of every panel, a row of three.
-ROWS = (
-    ("circle", [("classic", "circle", "classic", None, None),
-                ("filament, clear", "circle", "filament", LookConfig(), None),
-                ("filament, haze", "circle", "filament", LookConfig(weather="haze"), None)]),
-    ("rotation", [("classic", "rotation", "classic", None, None),
-                  ("filament, clear", "rotation", "filament", LookConfig(), None),
-                  ("filament, overcast", "rotation", "filament", LookConfig(weather="overcast"),
-                   None)]),
-    ("pose", [("classic", "pose", "classic", None, None),
-              ("filament, clear", "pose", "filament", LookConfig(), None),
-              ("filament, 07:00", "pose", "filament", LookConfig(), 7.0)]),
-)
+#: (row label, formation, renderer) of every row; a panel spec adds weather, hour, camera.
+ROWS = (("circle", "circle", "filament"), ("rotation", "rotation", "filament"),
+        ("pose", "pose", "filament"), ("classic, circle", "circle", "classic"))
+#: The third column of each row: (label, weather, time of day, camera).
+VARIANTS = (("overcast", "overcast", None, "paper"), ("haze", "haze", None, "paper"),
+            ("07:00, drone camera", "clear", 7.0, "drone"), ("drone camera", None, None,
+                                                            "drone"))
 CAMERA = 0
 
 
@@ -51,15 +49,24 @@ def luma_stats(rgb: np.ndarray) -> dict:
             "clip_lo": round(float(np.mean(rgb.max(axis=-1) <= 1)), 4)}
 
 
-def render_panel(formation: str, renderer: str, look: LookConfig | None, hour: float | None,
-                 frame: int, height: int, width: int, tmp: Path) -> np.ndarray:
+def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path) -> np.ndarray:
+    """Camera CAMERA's RGB of ``frame`` for a panel spec (formation, renderer, weather, hour,
+    camera), with whatever simgen is on the path."""
+    from simgen.formations import FormationConfig
+    from simgen.harbour.look import LookConfig, sun_from_hour
+    from simgen.render import FrameSource, RenderPlan
+
     scene = {}
-    if hour is not None:
-        elevation, azimuth = sun_from_hour(hour)
+    if spec["hour"] is not None:
+        elevation, azimuth = sun_from_hour(spec["hour"])
         scene = {"sun_elevation_deg": elevation, "sun_azimuth_deg": azimuth}
-    plan = RenderPlan(FormationConfig(formation=formation, frames=frame + 1, height=height,
-                                      width=width), frame + 1, tmp, scene_params=scene,
-                      renderer=renderer, look=look)
+    look = None
+    if spec["renderer"] == "filament":
+        look = LookConfig(weather=spec["weather"] or "clear")
+    extra = {} if spec["camera"] == "paper" else {"camera": spec["camera"]}
+    plan = RenderPlan(FormationConfig(formation=spec["formation"], frames=frame + 1,
+                                      height=height, width=width), frame + 1, tmp,
+                      scene_params=scene, renderer=spec["renderer"], look=look, **extra)
     source = FrameSource(plan)
     try:
         source.set_frame(frame)
@@ -69,26 +76,67 @@ def render_panel(formation: str, renderer: str, look: LookConfig | None, hour: f
     return rgb[CAMERA]
 
 
+def _specs() -> tuple[list[dict], list[dict]]:
+    """(the after and before panels of the plain columns, the variant panels)."""
+    plain = [{"formation": f, "renderer": r, "weather": None, "hour": None, "camera": "paper"}
+             for _, f, r in ROWS]
+    variants = [{"formation": f, "renderer": r,
+                 "weather": weather if r == "filament" else None,
+                 "hour": hour, "camera": camera}
+                for (_, f, r), (_, weather, hour, camera) in zip(ROWS, VARIANTS, strict=True)]
+    return plain, variants
+
+
+def render_before(tree: Path, specs: list[dict], frame: int, height: int, width: int
+                  ) -> list[np.ndarray]:
+    """The panels as the simgen in ``tree`` renders them (this script, in a subprocess)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "before.npz"
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        subprocess.run([sys.executable, __file__, "--emit", str(out), "--specs",
+                        json.dumps(specs), "--frame", str(frame), "--height", str(height),
+                        "--width", str(width)], check=True, env=env, cwd=tree)
+        with np.load(out) as z:
+            return [z[f"p{i}"] for i in range(len(specs))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", type=Path, default=None,
+                        help="a checkout of the version to compare with (the before column)")
     parser.add_argument("--frame", type=int, default=40)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--out", type=Path, default=Path("docs/realism.png"))
+    parser.add_argument("--emit", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--specs", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    h, w, label_h = args.height, args.width, 28
-    sheet = Image.new("RGB", (3 * w, len(ROWS) * (h + label_h)), "white")
+    h, w = args.height, args.width
+    tmp = Path(tempfile.mkdtemp(prefix="simgen-realism-"))
+    if args.emit is not None:  # the before tree's half of the work
+        panels = [render_panel(s, args.frame, h, w, tmp) for s in json.loads(args.specs)]
+        np.savez(args.emit, **{f"p{i}": p for i, p in enumerate(panels)})
+        return
+    if args.before is not None and not (args.before / "simgen" / "__init__.py").exists():
+        parser.error(f"--before {args.before}: no simgen/ there; pass a checkout, e.g. "
+                     "git worktree add /tmp/main main")
+    plain, variants = _specs()
+    columns = [("after", [render_panel(s, args.frame, h, w, tmp) for s in plain]),
+               ("", [render_panel(s, args.frame, h, w, tmp) for s in variants])]
+    if args.before is not None:
+        columns.insert(0, ("before", render_before(args.before.resolve(), plain, args.frame,
+                                                   h, w)))
+    label_h = 28
+    sheet = Image.new("RGB", (len(columns) * w, len(ROWS) * (h + label_h)), "white")
     draw = ImageDraw.Draw(sheet)
     stats = {}
-    for r, (row, panels) in enumerate(ROWS):
-        for c, (label, formation, renderer, look, hour) in enumerate(panels):
-            rgb = render_panel(formation, renderer, look, hour, args.frame, h, w,
-                               Path("/tmp/simgen-realism"))
+    for c, (column, panels) in enumerate(columns):
+        for r, rgb in enumerate(panels):
+            label = column or VARIANTS[r][0]
+            key = f"{ROWS[r][0]}: {label}"
             x, y = c * w, r * (h + label_h)
             sheet.paste(Image.fromarray(rgb), (x, y + label_h))
-            key = f"{row}: {label}"
-            stats[key] = luma_stats(rgb)
-            s = stats[key]
+            stats[key] = s = luma_stats(rgb)
             draw.text((x + 6, y + 6), f"{key}   luma mean {s['mean']:.2f}, p5 {s['p5']:.2f}, "
                       f"p95 {s['p95']:.2f}", fill="black")
             print(key, json.dumps(s), file=sys.stderr, flush=True)
