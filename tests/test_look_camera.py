@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import mujoco
 import numpy as np
 import pytest
 
@@ -59,6 +60,7 @@ def test_render_records_the_drone_camera_in_k_and_the_shard(tmp_path):
     fovy = camera_fovy("drone", 48, 64)
     with h5py.File(out / "shard-00000.h5", "r") as f:
         assert f.attrs["camera"] == "drone"
+        assert f.attrs["mujoco_version"] == mujoco.__version__  # shards keep the versions
         assert f.attrs["fovy_deg"] == pytest.approx(fovy)
         K = f["K"][()]
         assert K.shape == (2, 5, 3, 3) or K.shape[-2:] == (3, 3)
@@ -146,3 +148,18 @@ def test_vignette_is_mild_and_labels_do_not_see_the_chain(tmp_path):
     assert VIGNETTE_BAND[0] <= ratio <= VIGNETTE_BAND[1], ratio
     np.testing.assert_array_equal(labels[1.0][1], labels[0.0][1])
     np.testing.assert_array_equal(labels[1.0][0], labels[0.0][0])
+
+
+def test_bloom_glows_around_bright_surfaces_only():
+    from simgen.harbour.look import bloom
+
+    rgb = np.full((1, 64, 96, 3), 40, np.uint8)
+    rgb[0, 28:36, 44:52] = 255  # a white box
+    out = bloom(rgb, 0.08)
+    assert out.shape == rgb.shape and out.dtype == np.uint8
+    assert out[0, 26, 48, 0] > rgb[0, 26, 48, 0]  # glare just outside the box
+    assert np.array_equal(out[0, :8, :8], rgb[0, :8, :8])  # far away: untouched
+    assert np.array_equal(bloom(rgb, 0.0), rgb)
+    assert np.array_equal(bloom(rgb, 0.08), out)  # deterministic
+    dark = np.full((2, 48, 64, 3), 150, np.uint8)  # nothing above the threshold
+    assert np.array_equal(bloom(dark, 0.08), dark)

@@ -35,8 +35,13 @@ WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
 #: Filament's vignette midpoint that gives a mild lens fall-off: corner / centre brightness
 #: 0.82 at 4:3 (tests/test_look_camera.py measures it; the issue asks for 0.75-0.9).
 VIGNETTE_MIDPOINT = 0.82
-#: Bloom blur levels: a mild glare needs few, and each level is a pass on a CPU.
-BLOOM_LEVELS = 3.0
+#: The model's custom numeric that carries the bloom strength to the renderer. Filament's own
+#: bloom (``filament.bloom.*``, even at 3 levels) cost +31 % per frame on lavapipe; the glare
+#: of :func:`bloom`, on the read-back RGB, costs about 2 %.
+BLOOM_FLAG = "simgen.bloom.strength"
+#: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
+#: quarter-resolution blur) and its passes.
+BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3
 #: The camera chain's ranges (LookConfig validates against them; --randomize stays inside).
 GRADE_RANGES: dict[str, tuple[float, float]] = {
     "temperature": (-0.5, 0.5), "contrast": (0.8, 1.2), "saturation": (0.6, 1.3),
@@ -272,6 +277,54 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     _flag(spec, "filament.cg.saturation", d["saturation"])
     _flag(spec, "filament.vignette.enabled", 1.0)
     _flag(spec, "filament.vignette.midpoint", d["vignette"])
-    _flag(spec, "filament.bloom.enabled", 1.0 if d["bloom"] > 0 else 0.0)
-    _flag(spec, "filament.bloom.strength", d["bloom"])
-    _flag(spec, "filament.bloom.levels", BLOOM_LEVELS)
+    _flag(spec, BLOOM_FLAG, d["bloom"])  # applied to RGB by simgen.render.filament (bloom())
+
+
+def _box_blur(x: np.ndarray, axis: int) -> np.ndarray:
+    """3-tap box blur along ``axis``, edges repeated."""
+    pad = [(0, 0)] * x.ndim
+    pad[axis] = (1, 1)
+    p = np.pad(x, pad, mode="edge")
+    n = x.shape[axis]
+    take = [slice(None)] * x.ndim
+    parts = []
+    for k in range(3):
+        take[axis] = slice(k, k + n)
+        parts.append(p[tuple(take)])
+    return (parts[0] + parts[1] + parts[2]) / 3.0
+
+
+def bloom(rgb: np.ndarray, strength: float) -> np.ndarray:
+    """Glare around bright surfaces (white boxes, glints, the sun-lit sky), like a lens's.
+
+    The part of each pixel above BLOOM_THRESHOLD, at quarter resolution, blurred (three box
+    passes per axis, ~a Gaussian of 1.4 quarter-pixels), upsampled and added back with
+    weight ``strength``. Deterministic; labels never see it.
+
+    Args:
+        rgb: (N, H, W, 3) uint8 sRGB.
+        strength: 0 (none) .. 1; the looks use 0.03-0.08.
+
+    Returns:
+        (N, H, W, 3) uint8.
+    """
+    if strength <= 0.0:
+        return rgb
+    f = BLOOM_DOWNSAMPLE
+    n, h, w, _ = rgb.shape
+    hh, ww = h // f * f, w // f * f
+    if hh == 0 or ww == 0:
+        return rgb
+    sums = rgb[:, :hh, :ww].reshape(n, hh // f, f, ww // f, f, 3).sum(axis=(2, 4),
+                                                                     dtype=np.uint16)
+    small = sums.astype(np.float32) / (255.0 * f * f)  # (N, H/f, W/f, 3), 0..1
+    glow = np.clip(small - BLOOM_THRESHOLD, 0.0, None) / (1.0 - BLOOM_THRESHOLD)
+    if not glow.any():
+        return rgb
+    for axis in (1, 2):
+        for _ in range(BLOOM_PASSES):
+            glow = _box_blur(glow, axis)
+    add = np.round((255.0 * strength) * glow).astype(np.uint16)  # integer work at full size
+    out = rgb.astype(np.uint16)
+    out[:, :hh, :ww] += np.repeat(np.repeat(add, f, axis=1), f, axis=2)
+    return np.minimum(out, 255).astype(np.uint8)

@@ -39,6 +39,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from simgen.conventions import SKY, pose_from_mujoco
+from simgen.harbour.look import BLOOM_FLAG, bloom
 from simgen.render.backend import RenderError
 
 
@@ -54,6 +55,14 @@ def _quiet_stdout() -> Iterator[None]:
     finally:
         os.dup2(saved, 1)
         os.close(saved)
+
+
+def _bloom_strength(model) -> float:
+    """The look's bloom strength (:data:`simgen.harbour.look.BLOOM_FLAG`), 0 without one."""
+    import mujoco
+
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, BLOOM_FLAG)
+    return 0.0 if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
 
 
 class FilamentRenderer:
@@ -95,6 +104,7 @@ class FilamentRenderer:
         self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
         self._id_lut()
         self._targets()
+        self._bloom = _bloom_strength(model)
 
     @property
     def num_cameras(self) -> int:
@@ -175,7 +185,7 @@ class FilamentRenderer:
             # Views of the read-back buffers: each target has its own, and the stacks below copy.
             views.update({key: buffer[rows] for key, rows in where.items()})
         n = self.num_cameras
-        rgb = np.stack([views[("rgb", i)] for i in range(n)])
+        rgb = bloom(np.stack([views[("rgb", i)] for i in range(n)]), self._bloom)
         packed = np.stack([views[("seg", i)] for i in range(n)]).astype(np.int32)
         ids = packed[..., 0] | (packed[..., 1] << 8) | (packed[..., 2] << 16)
         seg = self._id_class[np.where(ids < len(self._id_class), ids, 0)]
