@@ -29,8 +29,9 @@ its extra time per frame over the plain pipeline's (target <= 0.30).
 With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add /tmp/main
 main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare renderer of
 that tree against this one's, each in a fresh process (model build excluded), alternated
-over ROUNDS rounds; ``look_cost`` is this tree's extra time per frame (target <= 0.15 for a
-change of the look). ``--baseline-only`` skips the rest.
+over ROUNDS rounds; ``look_cost`` is this tree's extra CPU time per frame (every thread of
+the renderer's process; robust on a loaded machine), ``look_cost_wall`` the same from wall
+time (target <= 0.15 for a change of the look). ``--baseline-only`` skips the rest.
 
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
 [--renderers filament,classic] [--instances | --instances-only]
@@ -134,8 +135,11 @@ def measure_instances(renderer: str, f: int, height: int, width: int, tmp: Path)
             "rounds_instances_fps": [round(x, 2) for x in with_]}
 
 
-def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: int) -> float:
-    """Bare-renderer frames/s of the simgen in ``tree``, in a fresh process."""
+def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: int
+                  ) -> tuple[float, float]:
+    """(Bare-renderer frames/s, CPU seconds per frame) of the simgen in ``tree``, in a fresh
+    process. CPU time counts every thread of the process (llvmpipe's and lavapipe's
+    rasteriser threads included), so on a loaded machine it moves far less than wall time."""
     code = "\n".join([
         "import time",
         "from pathlib import Path",
@@ -151,29 +155,35 @@ def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: in
         "        s.set_frame(f)",
         "        s.renderer.render(s.data)",
         "run(2)",
-        "t0 = time.perf_counter()",
+        "t0, c0 = time.perf_counter(), time.process_time()",
         f"run({frames})",
-        f"print({frames} / (time.perf_counter() - t0))",
+        f"print({frames} / (time.perf_counter() - t0), (time.process_time() - c0) / {frames})",
         "s.close()",
     ])
     env = {**os.environ, "PYTHONPATH": str(tree)}
     done = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                           text=True, cwd=tree, env=env)
-    return float(done.stdout.split()[-1])
+    fps, cpu = done.stdout.split()[-2:]
+    return float(fps), float(cpu)
 
 
 def measure_baseline(renderer: str, f: int, height: int, width: int, baseline: Path) -> dict:
-    """This tree's bare renderer against ``baseline``'s, alternated in fresh processes."""
+    """This tree's bare renderer against ``baseline``'s, alternated in fresh processes:
+    ``look_cost`` from CPU seconds per frame, ``look_cost_wall`` from frames/s."""
     here = Path(__file__).resolve().parent.parent
     before, after = [], []
     for _ in range(ROUNDS):
         before.append(tree_bare_fps(baseline, renderer, f, height, width))
         after.append(tree_bare_fps(here, renderer, f, height, width))
-    return {"baseline_bare_fps": round(float(np.median(before)), 2),
-            "this_bare_fps": round(float(np.median(after)), 2),
-            "look_cost": round(float(np.median(np.array(before) / np.array(after))) - 1, 3),
-            "rounds_baseline_fps": [round(x, 2) for x in before],
-            "rounds_this_fps": [round(x, 2) for x in after]}
+    b, a = np.array(before), np.array(after)  # (rounds, 2): fps, CPU s per frame
+    return {"baseline_bare_fps": round(float(np.median(b[:, 0])), 2),
+            "this_bare_fps": round(float(np.median(a[:, 0])), 2),
+            "baseline_cpu_s_per_frame": round(float(np.median(b[:, 1])), 3),
+            "this_cpu_s_per_frame": round(float(np.median(a[:, 1])), 3),
+            "look_cost": round(float(np.median(a[:, 1] / b[:, 1])) - 1, 3),
+            "look_cost_wall": round(float(np.median(b[:, 0] / a[:, 0])) - 1, 3),
+            "rounds_baseline": [[round(x, 3) for x in r] for r in before],
+            "rounds_this": [[round(x, 3) for x in r] for r in after]}
 
 
 def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:

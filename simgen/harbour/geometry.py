@@ -363,9 +363,9 @@ def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
                                                              0.15 * layers + 1.1), tiles["wrap"])
 
 
-#: Spacing of the ground's regular grid lines, metres: large areas are split into cells this
-#: size so per-vertex fog and specular stay smooth.
-GROUND_CELL = 150.0
+#: Spacing of the regular grid lines of the land and the sea, metres: large areas are split
+#: into cells this size so per-vertex fog and specular stay smooth.
+GROUND_CELL, SEA_CELL = 300.0, 150.0
 #: Inset of texcoords from the edge of a half-texture (roads, yard pavement), so filtering
 #: does not bleed the other half in.
 UV_INSET = 0.004
@@ -405,41 +405,59 @@ class _Ground:
     both sides of a shared edge the same vertices. (2) MuJoCo re-centres and rotates each
     mesh into its inertial frame and stores it in float32, so two meshes' copies of the same
     vertex differ by rounding (~1e-5 m): a hairline gap remains. A ray through it passes
-    below the edge of one of the two rectangles, so a vertical skirt under every edge (part
-    of the same mesh, so watertight with its quads) stops it there. Edges on the quay line
-    (y = 0, the quay wall hangs there) and the world's edge get none.
+    below the edge of one of the two rectangles, so a vertical skirt under every edge where
+    two meshes meet (part of its rectangle's mesh, so watertight with its quads) stops it
+    there. Edges inside one mesh, on the quay line (y = 0, the quay wall hangs there) and on
+    the world's edge get none.
     """
 
-    def __init__(self, rects: Sequence[Rect]) -> None:
+    def __init__(self, rects: Sequence[tuple[str, Rect]]) -> None:
         w = WORLD_HALF
-        self.xs = _grid_lines([v for r in rects for v in (r[0], r[2])], -w, w)
-        self.ys = _grid_lines([v for r in rects for v in (r[1], r[3])], -w, w)
+        self.xs = _grid_lines([v for _, r in rects for v in (r[0], r[2])], -w, w)
+        self.ys = _grid_lines([v for _, r in rects for v in (r[1], r[3])], -w, w)
+        # which mesh owns each grid cell ("" = none): skirts go only where meshes meet
+        self.owner = np.full((len(self.xs) - 1, len(self.ys) - 1), "", dtype=object)
+        for name, rect in rects:
+            i0, j0, i1, j1 = self._cells(rect)
+            self.owner[i0:i1, j0:j1] = name
 
-    def add(self, mb: MeshBuilder, rect: Rect, uv: UvMap) -> None:
-        """``rect`` at z = 0, cut at the grid, texcoords ``uv(x, y)`` (an affine map)."""
-        i0, i1 = _snap(self.xs, rect[0]), _snap(self.xs, rect[2])
-        j0, j1 = _snap(self.ys, rect[1]), _snap(self.ys, rect[3])
+    def _cells(self, rect: Rect) -> tuple[int, int, int, int]:
+        return (_snap(self.xs, rect[0]), _snap(self.ys, rect[1]), _snap(self.xs, rect[2]),
+                _snap(self.ys, rect[3]))
+
+    def add(self, mb: MeshBuilder, name: str, rect: Rect, uv: UvMap) -> None:
+        """``rect`` of mesh ``name`` at z = 0, cut at the grid, texcoords ``uv(x, y)`` (an
+        affine map), with skirts where it borders another mesh."""
+        i0, j0, i1, j1 = self._cells(rect)
         for i in range(i0, i1):
             for j in range(j0, j1):
                 a, b, c, d = self.xs[i], self.xs[i + 1], self.ys[j], self.ys[j + 1]
                 x = np.array([a, b, b, a])
                 y = np.array([c, c, d, d])
                 mb.polygon(np.stack([x, y, np.zeros(4)], -1), uv(x, y))
-        self._skirts(mb, (i0, j0, i1, j1), uv)
+        self._skirts(mb, name, (i0, j0, i1, j1), uv)
 
-    def _skirts(self, mb: MeshBuilder, cells: tuple[int, int, int, int], uv: UvMap) -> None:
-        """Outward-facing vertical quads from z = 0 down to -SKIRT_M under ``cells``' edges."""
+    def _other(self, name: str, i: int, j: int) -> bool:
+        """Whether cell (i, j) exists and belongs to a mesh other than ``name``."""
+        inside = 0 <= i < self.owner.shape[0] and 0 <= j < self.owner.shape[1]
+        return inside and self.owner[i, j] not in ("", name)
+
+    def _skirts(self, mb: MeshBuilder, name: str, cells: tuple[int, int, int, int],
+                uv: UvMap) -> None:
+        """Outward-facing vertical quads from z = 0 down to -SKIRT_M under the edges of
+        ``cells`` that border another mesh (inside one mesh the shared vertices are the same
+        numbers, so no crack opens there)."""
         i0, j0, i1, j1 = cells
-        xs, ys, s, w = self.xs, self.ys, -SKIRT_M, WORLD_HALF - 1e-3
+        xs, ys, s = self.xs, self.ys, -SKIRT_M
         runs = []  # (start, end) corners along each edge, ordered so the face looks outward
-        if abs(ys[j0]) > 1e-6 and abs(ys[j0]) < w:  # south edge, facing -y
-            runs += [((xs[i], ys[j0]), (xs[i + 1], ys[j0])) for i in range(i0, i1)]
-        if abs(ys[j1]) < w:  # north edge, facing +y
-            runs += [((xs[i + 1], ys[j1]), (xs[i], ys[j1])) for i in range(i0, i1)]
-        if abs(xs[i0]) < w:  # west edge, facing -x
-            runs += [((xs[i0], ys[j + 1]), (xs[i0], ys[j])) for j in range(j0, j1)]
-        if abs(xs[i1]) < w:  # east edge, facing +x
-            runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1])) for j in range(j0, j1)]
+        runs += [((xs[i], ys[j0]), (xs[i + 1], ys[j0])) for i in range(i0, i1)
+                 if self._other(name, i, j0 - 1)]  # south edge, facing -y
+        runs += [((xs[i + 1], ys[j1]), (xs[i], ys[j1])) for i in range(i0, i1)
+                 if self._other(name, i, j1)]  # north edge, facing +y
+        runs += [((xs[i0], ys[j + 1]), (xs[i0], ys[j])) for j in range(j0, j1)
+                 if self._other(name, i0 - 1, j)]  # west edge, facing -x
+        runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1])) for j in range(j0, j1)
+                 if self._other(name, i1, j)]  # east edge, facing +x
         for (ax, ay), (bx, by) in runs:
             x, y = np.array([ax, bx, bx, ax]), np.array([ay, by, by, ay])
             mb.polygon(np.stack([x, y, np.array([s, s, 0.0, 0.0])], -1), uv(x, y))
@@ -467,8 +485,8 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     w = WORLD_HALF
     out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
                                             "quay_wall", "road")}
-    land = ([(x0, 0.0, x1, APRON_WIDTH)] + list(lay.pavement) + list(lay.hinterland)
-            + [r.rect for r in lay.roads])
+    land = ([("apron", (x0, 0.0, x1, APRON_WIDTH))] + [("pavement", r) for r in lay.pavement]
+            + [("hinterland", r) for r in lay.hinterland] + [("road", r.rect) for r in lay.roads])
     ground = _Ground(land)
 
     def repeat(tile_m: float) -> UvMap:
@@ -476,8 +494,8 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
 
     # the sea: its own plane below the quay, in cells
     sea = MeshBuilder()
-    xs = np.linspace(-w, w, round(2 * w / GROUND_CELL) + 1)
-    ys = np.linspace(-w, 0.0, round(w / GROUND_CELL) + 1)
+    xs = np.linspace(-w, w, round(2 * w / SEA_CELL) + 1)
+    ys = np.linspace(-w, 0.0, round(w / SEA_CELL) + 1)
     water_m = TILE_M["water"]
     for a, b in zip(xs[:-1], xs[1:], strict=True):
         for c, d in zip(ys[:-1], ys[1:], strict=True):
@@ -485,7 +503,7 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
                         (b / water_m, d / water_m))
     out["water"] = sea
     for rect in lay.hinterland:
-        ground.add(out["hinterland"], rect, repeat(TILE_M["hinterland"]))
+        ground.add(out["hinterland"], "hinterland", rect, repeat(TILE_M["hinterland"]))
     half = 0.5 - 2 * UV_INSET
     blocks = {tuple(round(v, 6) for v in b) for b in lay.blocks}
     for rect in lay.pavement:
@@ -497,9 +515,9 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
         else:  # plain pavement: the lower half, stretched across the rectangle
             uv = _affine_uv(0.0, 1 / YARD_TILE_M, 0.0,
                             0.5 + UV_INSET - ry0 * half / (ry1 - ry0), 0.0, half / (ry1 - ry0))
-        ground.add(out["pavement"], rect, uv)
+        ground.add(out["pavement"], "pavement", rect, uv)
     apron, quay, road_m = TILE_M["apron"], TILE_M["quay_wall"], TILE_M["road"]
-    ground.add(out["apron"], (x0, 0.0, x1, APRON_WIDTH),
+    ground.add(out["apron"], "apron", (x0, 0.0, x1, APRON_WIDTH),
                _affine_uv(0.0, 1 / apron, 0.0, 0.0, 0.0, 1 / APRON_WIDTH))
     for a, b in zip(ground.xs[:-1], ground.xs[1:], strict=True):  # cut where the land is
         out["quay_wall"].polygon(
@@ -518,7 +536,7 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
         else:
             uv = _affine_uv(0.0, 1 / road_m, 0.0, 0.5 + 4 * eps - ry0 * (0.5 - 8 * eps)
                             / (ry1 - ry0), 0.0, (0.5 - 8 * eps) / (ry1 - ry0))
-        ground.add(out["road"], road.rect, uv)
+        ground.add(out["road"], "road", road.rect, uv)
     return out
 
 
