@@ -35,20 +35,40 @@ from simgen.harbour.textures import texture_image
 WEATHERS: tuple[str, ...] = ("clear", "haze", "overcast")
 #: The help group of the look's flags (and ``--renderer``'s).
 LOOK_GROUP = "renderer and look"
+#: Filament's vignette midpoint that gives a mild lens fall-off: corner / centre brightness
+#: 0.82 at 4:3 (tests/test_look_camera.py measures it; the issue asks for 0.75-0.9).
+VIGNETTE_MIDPOINT = 0.82
+#: The model's custom numeric that carries the bloom strength to the renderer. Filament's own
+#: bloom (``filament.bloom.*``, even at 3 levels) cost +31 % per frame on lavapipe; the glare
+#: of :func:`bloom`, on the read-back RGB, costs about 2 %.
+BLOOM_FLAG = "simgen.bloom.strength"
+#: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
+#: quarter-resolution blur) and its passes.
+BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3
+#: The camera chain's ranges (LookConfig validates against them; --randomize stays inside).
+GRADE_RANGES: dict[str, tuple[float, float]] = {
+    "temperature": (-0.5, 0.5), "contrast": (0.8, 1.2), "saturation": (0.6, 1.3),
+    "vignette": (0.3, 1.0), "bloom": (0.0, 0.3)}
 
 #: Per weather: sun illuminance (lux on a surface facing the sun), sky light intensity, fog
 #: density (1/m), fog colour (linear RGB), cloud cover (0..1), exposure (EV) and the sky's
-#: zenith and horizon colours (linear RGB of the gradient sky).
+#: zenith and horizon colours (linear RGB of the gradient sky); then the camera chain:
+#: white balance (``temperature``, -1 cool .. 1 warm), ``contrast`` and ``saturation``
+#: (1 = neutral), the vignette's midpoint (Filament's, 0..1: lower darkens more of the frame)
+#: and the bloom strength (0..1).
 WEATHER_DEFAULTS: dict[str, dict] = {
     "clear": dict(sun_lux=110000.0, sky_lux=8000.0, fog=0.0012, fog_rgb=(0.75, 0.80, 0.88),
                   clouds=0.15, exposure=0.3, zenith=(0.42, 0.62, 0.86),
-                  horizon=(0.80, 0.85, 0.90)),
+                  horizon=(0.80, 0.85, 0.90), temperature=0.06, contrast=1.04,
+                  saturation=0.92, vignette=VIGNETTE_MIDPOINT, bloom=0.05),
     "haze": dict(sun_lux=60000.0, sky_lux=10000.0, fog=0.0030, fog_rgb=(0.82, 0.82, 0.80),
                  clouds=0.35, exposure=0.4, zenith=(0.58, 0.66, 0.76),
-                 horizon=(0.86, 0.85, 0.82)),
+                 horizon=(0.86, 0.85, 0.82), temperature=0.03, contrast=0.96,
+                 saturation=0.88, vignette=VIGNETTE_MIDPOINT, bloom=0.08),
     "overcast": dict(sun_lux=12000.0, sky_lux=26000.0, fog=0.0025, fog_rgb=(0.74, 0.76, 0.79),
                      clouds=1.0, exposure=0.0, zenith=(0.62, 0.65, 0.70),
-                     horizon=(0.82, 0.83, 0.85)),
+                     horizon=(0.82, 0.83, 0.85), temperature=-0.06, contrast=1.0,
+                     saturation=0.85, vignette=VIGNETTE_MIDPOINT, bloom=0.03),
 }
 #: Where the harbour lies, for :func:`sun_from_hour`: a North Sea port at midsummer.
 LATITUDE_DEG = 51.9
@@ -88,6 +108,10 @@ class LookConfig:
         haze: fog extinction per metre (aerial perspective).
         cloud_cover: 0 (clear sky) .. 1 (overcast).
         palette_shift: rotates the container paint palette (domain randomisation).
+        temperature, contrast, saturation: Filament colour grading (white balance -1..1,
+            1 = neutral contrast and saturation).
+        vignette: the vignette's midpoint (0..1; lower darkens more of the frame).
+        bloom: bloom strength (0..1; glare around bright surfaces).
     """
 
     weather: str = setting("clear", "sky, sun and haze of the Filament look",
@@ -99,6 +123,11 @@ class LookConfig:
                                  "0.0012 clear)", group=LOOK_GROUP, metavar="PER_M", type=float)
     cloud_cover: float | None = setting(None, cli=False)
     palette_shift: int = setting(0, cli=False)
+    temperature: float | None = setting(None, cli=False)
+    contrast: float | None = setting(None, cli=False)
+    saturation: float | None = setting(None, cli=False)
+    vignette: float | None = setting(None, cli=False)
+    bloom: float | None = setting(None, cli=False)
 
     def __post_init__(self) -> None:
         if self.weather not in WEATHERS:
@@ -114,11 +143,16 @@ class LookConfig:
                 or self.palette_shift < 0:
             raise LookError(f"palette shift {self.palette_shift!r} must be an integer >= 0",
                             field="palette_shift")
+        for name, (lo, hi) in GRADE_RANGES.items():
+            value = getattr(self, name)
+            if value is not None and not lo <= value <= hi:
+                raise LookError(f"{name} {value} is outside {lo:g}..{hi:g}", field=name)
 
     def resolved(self) -> dict:
         """Every parameter of the look, the weather's defaults filled in."""
         d = dict(WEATHER_DEFAULTS[self.weather])
-        for field, key in (("exposure", "exposure"), ("haze", "fog"), ("cloud_cover", "clouds")):
+        for field, key in (("exposure", "exposure"), ("haze", "fog"), ("cloud_cover", "clouds"),
+                           *((name, name) for name in GRADE_RANGES)):
             if getattr(self, field) is not None:
                 d[key] = getattr(self, field)
         return d
@@ -171,8 +205,10 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
     """One shard's domain-randomised sun and look (``simgen render --randomize``).
 
     Draws the sun (elevation 20-70 deg, any azimuth), the weather, haze (x0.5..2 of the
-    weather's), cloud cover, exposure (+-0.4 EV) and the container palette rotation, from
-    ``rng`` alone, so a shard's look depends only on the seed and the shard index.
+    weather's), cloud cover, exposure (+-0.4 EV), the container palette rotation and the
+    camera chain (white balance +-0.08, contrast and saturation +-0.06, vignette midpoint
+    +-0.03, i.e. corner/centre brightness 0.77-0.88; bloom x0.5..1.5), from ``rng`` alone,
+    so a shard's look depends only on the seed and the shard index.
     """
     weather = str(rng.choice(WEATHERS, p=[0.6, 0.25, 0.15]))
     base = WEATHER_DEFAULTS[weather]
@@ -184,6 +220,11 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
         haze=float(base["fog"] * np.exp(rng.uniform(np.log(0.5), np.log(2.0)))),
         cloud_cover=float(np.clip(base["clouds"] + rng.uniform(-0.15, 0.15), 0.0, 1.0)),
         palette_shift=int(rng.integers(0, 12)),
+        temperature=float(base["temperature"] + rng.uniform(-0.08, 0.08)),
+        contrast=float(base["contrast"] + rng.uniform(-0.06, 0.06)),
+        saturation=float(base["saturation"] + rng.uniform(-0.06, 0.06)),
+        vignette=float(base["vignette"] + rng.uniform(-0.03, 0.03)),
+        bloom=float(base["bloom"] * rng.uniform(0.5, 1.5)),
     )
     return sun, new
 
@@ -237,3 +278,60 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     _flag(spec, "filament.cg.exposure", d["exposure"])
     _flag(spec, "filament.fog.density", d["fog"])
     _flag(spec, "filament.fog.color", d["fog_rgb"])
+    # the camera chain: white balance, contrast, saturation, lens vignette, bloom
+    _flag(spec, "filament.cg.temperature", d["temperature"])
+    _flag(spec, "filament.cg.contrast", d["contrast"])
+    _flag(spec, "filament.cg.saturation", d["saturation"])
+    _flag(spec, "filament.vignette.enabled", 1.0)
+    _flag(spec, "filament.vignette.midpoint", d["vignette"])
+    _flag(spec, BLOOM_FLAG, d["bloom"])  # applied to RGB by simgen.render.filament (bloom())
+
+
+def _box_blur(x: np.ndarray, axis: int) -> np.ndarray:
+    """3-tap box blur along ``axis``, edges repeated."""
+    pad = [(0, 0)] * x.ndim
+    pad[axis] = (1, 1)
+    p = np.pad(x, pad, mode="edge")
+    n = x.shape[axis]
+    take = [slice(None)] * x.ndim
+    parts = []
+    for k in range(3):
+        take[axis] = slice(k, k + n)
+        parts.append(p[tuple(take)])
+    return (parts[0] + parts[1] + parts[2]) / 3.0
+
+
+def bloom(rgb: np.ndarray, strength: float) -> np.ndarray:
+    """Glare around bright surfaces (white boxes, glints, the sun-lit sky), like a lens's.
+
+    The part of each pixel above BLOOM_THRESHOLD, at quarter resolution, blurred (three box
+    passes per axis, ~a Gaussian of 1.4 quarter-pixels), upsampled and added back with
+    weight ``strength``. Deterministic; labels never see it.
+
+    Args:
+        rgb: (N, H, W, 3) uint8 sRGB.
+        strength: 0 (none) .. 1; the looks use 0.03-0.08.
+
+    Returns:
+        (N, H, W, 3) uint8.
+    """
+    if strength <= 0.0:
+        return rgb
+    f = BLOOM_DOWNSAMPLE
+    n, h, w, _ = rgb.shape
+    hh, ww = h // f * f, w // f * f
+    if hh == 0 or ww == 0:
+        return rgb
+    sums = rgb[:, :hh, :ww].reshape(n, hh // f, f, ww // f, f, 3).sum(axis=(2, 4),
+                                                                     dtype=np.uint16)
+    small = sums.astype(np.float32) / (255.0 * f * f)  # (N, H/f, W/f, 3), 0..1
+    glow = np.clip(small - BLOOM_THRESHOLD, 0.0, None) / (1.0 - BLOOM_THRESHOLD)
+    if not glow.any():
+        return rgb
+    for axis in (1, 2):
+        for _ in range(BLOOM_PASSES):
+            glow = _box_blur(glow, axis)
+    add = np.round((255.0 * strength) * glow).astype(np.uint16)  # integer work at full size
+    out = rgb.astype(np.uint16)
+    out[:, :hh, :ww] += np.repeat(np.repeat(add, f, axis=1), f, axis=2)
+    return np.minimum(out, 255).astype(np.uint8)

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from simgen.conventions import CAMERAS
 from simgen.errors import UsageError
 from simgen.flags import add_setting_arguments, add_shared_argument, values_from_args
 from simgen.formations import add_formation_arguments, formation_config_from_args, wrap_warning
@@ -36,6 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    "already complete with these settings is left as it is")
     g.add_argument("--force", action="store_true", help="overwrite an existing dataset")
     add_shared_argument(g, "no_progress")
+    g = parser.add_argument_group("camera")
+    g.add_argument("--camera", default="paper", metavar="|".join(CAMERAS),
+                   help="paper: the formation's --fovy (90, as the paper); drone: a mapping "
+                   "drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in K and the "
+                   "shard (default: paper)")
     g = parser.add_argument_group("annotations")
     g.add_argument("--instances", action="store_true",
                    help="also label every container, vehicle, ship, crane, building and drone: "
@@ -99,7 +105,7 @@ def main(args: argparse.Namespace) -> int:
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
     plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
                       scene_params=scene_params, renderer=renderer, look=look,
-                      randomize=args.randomize, instances=args.instances)
+                      randomize=args.randomize, instances=args.instances, camera=args.camera)
     if warning := wrap_warning(formation, flight_area(plan.scene_config())):
         print(f"simgen render: warning: {warning}", file=sys.stderr)
     t0 = time.perf_counter()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from simgen import __version__
-from simgen.conventions import CLASS_NAMES, intrinsics, pose_from_mujoco
+from simgen.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
 from simgen.errors import UsageError
 from simgen.formations import (
     MAX_FRAMES,
@@ -47,6 +47,9 @@ class RenderPlan:
             (:func:`simgen.harbour.look.randomized`), for domain randomisation.
         instances: also label every object: instance maps, the object table with 3-D boxes
             and the 2-D boxes (:mod:`simgen.render.instances`; schema version 2).
+        camera: camera model (:data:`simgen.conventions.CAMERAS`): ``paper`` keeps the
+            formation's fovy; ``drone`` sets it from an 84 deg diagonal field of view (K
+            and the shard's ``fovy_deg`` follow).
     """
 
     formation: FormationConfig
@@ -57,8 +60,21 @@ class RenderPlan:
     look: LookConfig | None = None
     randomize: bool = False
     instances: bool = False
+    camera: str = "paper"
 
     def __post_init__(self) -> None:
+        import dataclasses
+
+        f = self.formation
+        if self.camera not in CAMERAS:
+            raise UsageError(f"--camera {self.camera!r} is not one of: {', '.join(CAMERAS)}")
+        if self.camera != "paper":
+            fovy = camera_fovy(self.camera, f.height, f.width)
+            if f.fovy_deg != 90.0 and abs(f.fovy_deg - fovy) > 1e-9:
+                raise UsageError(f"--camera {self.camera} sets the field of view ({fovy:.2f} "
+                                 f"deg at {f.height}x{f.width}); drop --fovy {f.fovy_deg:g}")
+            object.__setattr__(self, "formation", dataclasses.replace(f, fovy_deg=fovy))
+            f = self.formation
         fps = self.frames_per_shard
         if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FRAMES:
             raise UsageError(f"--frames-per-shard {fps!r}: must be an integer in 1..{MAX_FRAMES}")
@@ -105,6 +121,8 @@ class RenderPlan:
                "look": look, "randomize": self.randomize}
         if self.instances:  # absent otherwise, so datasets made before the flag still resume
             out["instances"] = True
+        if self.camera != "paper":  # likewise
+            out["camera"] = self.camera
         return out
 
 
@@ -255,7 +273,8 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
     scene, look = plan.shard_look(index)
     return {
         "formation": f.formation, "num_cameras": f.cameras, "height": f.height,
-        "width": f.width, "fovy_deg": f.fovy_deg, "seed": f.seed, "shard_index": index,
+        "width": f.width, "fovy_deg": f.fovy_deg, "camera": plan.camera, "seed": f.seed,
+        "shard_index": index,
         "class_names": list(CLASS_NAMES), "scene": scene.to_json(),
         "simgen_version": __version__, "mujoco_version": mujoco.__version__,
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
@@ -348,6 +367,8 @@ def render_command(settings: dict, out: str | Path) -> str:
         parts.append("--randomize")
     if settings.get("instances"):
         parts.append("--instances")
+    if settings.get("camera"):  # recorded only when not the paper's
+        parts.append(f"--camera {settings['camera']}")
     parts += command_flags(SceneConfig, settings.get("scene", {}), changed_only=True)
     parts += [f"--out {out}", "--resume"]
     return " ".join(parts)
