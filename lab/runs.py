@@ -111,7 +111,7 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     config = ws.scale.train_config(data["train"], spec.model, out, ws.seed + spec.seed, device,
                                    progress, encoder_weights, val_data=data["val"],
                                    test_data=data["test"], decoder=spec.decoder)
-    key = run_key(config.to_dict())
+    key = run_key(config.to_json())
     marker = out / RESULT_JSON
     if marker.is_file():
         stored = RunResult.from_json(json.loads(marker.read_text()))

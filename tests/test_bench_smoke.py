@@ -57,14 +57,19 @@ PROGRAMS: dict[str, list[str]] = {
     "bench/scene_draw.py": ["--repeats", "1"],
     "scripts/realism.py": ["--frame", "0", "--height", "24", "--width", "32",
                            "--out", "{tmp}/realism.png"],
+    "bench/export_hf.py": ["--frames", "8", "--frames-per-shard", "4", "--height", "24",
+                           "--width", "32"],
+    "bench/rerun.py": ["--frames", "2", "--steps", "1"],
 }
+#: smoke-run by their own module's tests
+ELSEWHERE = {"bench/soak.py"}  # tests/test_render_memory.py
 
 
 def test_every_program_is_covered():
     programs = {str(p.relative_to(REPO)) for p in (REPO / "bench").glob("*.py")}
     programs |= {str(p.relative_to(REPO)) for p in (REPO / "scripts").glob("*.py")}
     library = {"bench/synthetic.py"}  # imported by the benchmarks, not run
-    covered = set(PROGRAMS) | {"scripts/steps_probe.py", "scripts/stride_oracle.py"}
+    covered = set(PROGRAMS) | ELSEWHERE | {"scripts/steps_probe.py", "scripts/stride_oracle.py"}
     assert programs - library == covered
 
 

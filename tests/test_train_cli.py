@@ -46,7 +46,7 @@ def test_train_writes_run_folder_and_evaluate_reproduces_validation(dataset, tmp
     assert run_train(dataset, out) == 0
     assert {p.name for p in out.iterdir()} == {"config.json", "run.json", "metrics.jsonl",
                                                "last.pt", "best.pt"}
-    config = TrainConfig.from_dict(json.loads((out / "config.json").read_text()))
+    config = TrainConfig.from_json(json.loads((out / "config.json").read_text()))
     assert config.model == "mp-pose" and config.image_size == (32, 32)
     assert config.num_cameras == 5 and config.num_classes == 11
     records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]

@@ -78,12 +78,12 @@ def test_every_setting_has_one_flag_and_round_trips():
 
 
 def test_a_config_saved_before_the_decoder_flag_reads_as_the_papers():
-    saved = TrainConfig(data=("d",)).to_dict()
+    saved = TrainConfig(data=("d",)).to_json()
     for name in ("decoder", "seg_head", "class_weights", "init"):
         del saved[name]
-    old = TrainConfig.from_dict(saved)
+    old = TrainConfig.from_json(saved)
     assert (old.decoder, old.seg_head, old.class_weights) == ("paper", "shared", "none")
-    assert TrainConfig.from_dict(TrainConfig(data=("d",), decoder="skip").to_dict()).decoder \
+    assert TrainConfig.from_json(TrainConfig(data=("d",), decoder="skip").to_json()).decoder \
         == "skip"
 
 

@@ -101,7 +101,7 @@ def make_checkpoint(model: torch.nn.Module, optimizer: torch.optim.Optimizer,
     ``class_weights`` (K,) those of the cross entropy (``--class-weights``), None without."""
     return {
         "format": CHECKPOINT_FORMAT,
-        "config": config.to_dict(),
+        "config": config.to_json(),
         "model": model.state_dict(),
         "optimizer": optimizer.state_dict(),
         "scaler": scaler.state_dict(),
@@ -134,7 +134,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         raise UsageError(f"{path}: not a simgen-train checkpoint ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise UsageError(f"{path}: not a simgen-train checkpoint (format {CHECKPOINT_FORMAT})")
-    ckpt["config"] = TrainConfig.from_dict(ckpt["config"])
+    ckpt["config"] = TrainConfig.from_json(ckpt["config"])
     return ckpt
 
 

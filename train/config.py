@@ -397,13 +397,13 @@ class TrainConfig:
         """A copy with ``changes`` applied (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict; :meth:`from_dict` inverts it."""
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict; :meth:`from_json` inverts it."""
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, obj: Mapping[str, Any]) -> TrainConfig:
-        """Rebuild from :meth:`to_dict` output, ignoring keys this version does not know."""
+    def from_json(cls, obj: Mapping[str, Any]) -> TrainConfig:
+        """Rebuild from :meth:`to_json` output, ignoring keys this version does not know."""
         names = {f.name for f in dataclasses.fields(cls)}
         known = {**LEGACY_DEFAULTS, **obj}  # older runs predate these fields
         return cls(**{k: v for k, v in known.items() if k in names})

@@ -441,7 +441,7 @@ def build_parts(config: TrainConfig, data: RunData, out: Path, world: int,
 def write_run_info(config: TrainConfig, data: RunData, parts: RunParts, out: Path, world: int,
                    device: torch.device) -> None:
     """``config.json`` and ``run.json`` of the run folder, and the one line that opens a run."""
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    (out / "config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
     weights = data.class_weights
     run_info = {
         "splits": {"train": data.train_set.shards,

@@ -205,10 +205,11 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
     """One shard's domain-randomised sun and look (``simgen render --randomize``).
 
     Draws the sun (elevation 20-70 deg, any azimuth), the weather, haze (x0.5..2 of the
-    weather's), cloud cover, exposure (+-0.4 EV), the container palette rotation and the
-    camera chain (white balance +-0.08, contrast and saturation +-0.06, vignette midpoint
-    +-0.03, i.e. corner/centre brightness 0.77-0.88; bloom x0.5..1.5), from ``rng`` alone,
-    so a shard's look depends only on the seed and the shard index.
+    weather's), cloud cover, exposure (+-0.4 EV) and the camera chain (white balance +-0.08,
+    contrast and saturation +-0.06, vignette midpoint +-0.03, i.e. corner/centre brightness
+    0.77-0.88; bloom x0.5..1.5), from ``rng`` alone, so a shard's look depends only on the
+    seed and the shard index. The container palette is not rotated: the liners' paints are
+    allocated by fleet share (simgen.harbour.yard), which a rotation would break.
     """
     weather = str(rng.choice(WEATHERS, p=[0.6, 0.25, 0.15]))
     base = WEATHER_DEFAULTS[weather]
@@ -219,7 +220,6 @@ def randomized(scene: SceneConfig, look: LookConfig, rng: np.random.Generator
         exposure=float(base["exposure"] + rng.uniform(-0.4, 0.4)),
         haze=float(base["fog"] * np.exp(rng.uniform(np.log(0.5), np.log(2.0)))),
         cloud_cover=float(np.clip(base["clouds"] + rng.uniform(-0.15, 0.15), 0.0, 1.0)),
-        palette_shift=int(rng.integers(0, 12)),
         temperature=float(base["temperature"] + rng.uniform(-0.08, 0.08)),
         contrast=float(base["contrast"] + rng.uniform(-0.06, 0.06)),
         saturation=float(base["saturation"] + rng.uniform(-0.06, 0.06)),
