@@ -17,13 +17,13 @@ STRIDES: tuple[int, ...] = (32, 16, 8)
 
 
 def oracle_function():
-    """The trainer's ``stride_oracle(datasets, strides, split) -> {stride: mIoU}``, or None
-    when this trainer has no ``train.oracle``."""
+    """The trainer's ``dataset_oracle(directories, split, strides=...)`` (train.oracle), or
+    None when this trainer has none."""
     try:
-        from train.oracle import stride_oracle
+        from train.oracle import dataset_oracle
     except ImportError:
         return None
-    return stride_oracle
+    return dataset_oracle
 
 
 def stride_ceilings(datasets: Sequence[Path], split: str = "all",
@@ -33,14 +33,14 @@ def stride_ceilings(datasets: Sequence[Path], split: str = "all",
     oracle = oracle_function()
     if oracle is None:
         return None
-    result = oracle([str(d) for d in datasets], strides=tuple(strides), split=split)
-    return {int(s): float(v) for s, v in dict(result).items()}
+    result = oracle([str(d) for d in datasets], split=split, strides=tuple(strides))
+    return {int(s): float(v["miou"]) for s, v in result["strides"].items()}
 
 
 def ceiling_line(ceilings: Mapping[int, float] | None, what: str) -> str:
     """One Markdown line: the ceilings of ``what``, or why there are none."""
     if ceilings is None:
         return (f"Stride-oracle ceiling of {what}: not available (this trainer has no "
-                "`train.oracle.stride_oracle`).\n")
+                "`train.oracle.dataset_oracle`).\n")
     parts = ", ".join(f"stride {s}: {v:.3f}" for s, v in sorted(ceilings.items(), reverse=True))
     return f"Stride-oracle ceiling of {what} (mIoU of a perfect map at that stride): {parts}.\n"

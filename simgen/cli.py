@@ -7,7 +7,7 @@ and ``simgen --help`` loads nothing heavy.
 
 Shared flags: every command takes ``--quiet``; those with a progress bar ``--no-progress``;
 those whose result is data ``--json`` (see :data:`PROGRESS_COMMANDS`, :data:`JSON_COMMANDS`).
-A bare ``simgen`` prints the usage and the commands on stderr and exits 2.
+A bare ``simgen`` names the commands in one line on stderr and exits 2.
 
 Errors: :class:`simgen.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
@@ -147,8 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
-        print("simgen: error: no command given; run 'simgen --help' for the commands",
-              file=sys.stderr)
+        print(f"simgen: error: a command is required ({', '.join(COMMANDS)}); run "
+              "'simgen --help' for what each does", file=sys.stderr)
         return 2
     if argv[0].startswith("-") or argv[0] not in COMMANDS:
         _top_parser().parse_args(argv[:1] or ["--help"])

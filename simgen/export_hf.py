@@ -321,7 +321,7 @@ def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapp
 
 
 def _render_command(render: Mapping[str, Any], out: str | Path) -> str:
-    from simgen.render.cli import render_command
+    from simgen.render.shard import render_command
 
     return render_command(dict(render), out).removesuffix(" --resume")
 

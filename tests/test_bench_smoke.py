@@ -59,7 +59,7 @@ PROGRAMS: dict[str, list[str]] = {
                            "--out", "{tmp}/realism.png"],
     "bench/export_hf.py": ["--frames", "8", "--frames-per-shard", "4", "--height", "24",
                            "--width", "32"],
-    "bench/rerun.py": ["--frames", "2", "--steps", "1"],
+    "bench/rerun.py": ["--steps", "1"],
 }
 #: smoke-run by their own module's tests
 ELSEWHERE = {"bench/soak.py"}  # tests/test_render_memory.py

@@ -48,9 +48,10 @@ def test_bare_simgen_is_a_usage_error(capsys):
     assert cli.main([]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert "usage: simgen" in captured.err and "a command is required" in captured.err
+    assert len(captured.err.splitlines()) == 1  # one line, as every error (test_hostile.py)
+    assert "a command is required" in captured.err and "simgen --help" in captured.err
     for name in cli.COMMANDS:
-        assert f"  {name} " in captured.err
+        assert name in captured.err
     with pytest.raises(SystemExit) as e:
         cli.main(["--help"])
     assert e.value.code == 0

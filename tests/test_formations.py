@@ -71,14 +71,16 @@ def test_wrap_warning_names_the_most_frames_that_fit() -> None:
 
 
 def test_render_warns_about_a_wrapping_trajectory(tmp_path, capsys) -> None:
-    """4 frames at 1 km/s fly 600 m, past the ~555 m loop: rendered, with one warning line."""
+    """4 frames at 100 m/s and 0.5 frames/s fly 800 m, past the loop: rendered, with one
+    warning line."""
     out = tmp_path / "wraps"
-    code = main(["render", "--frames", "4", "--speed", "1000", "--frames-per-shard", "4",
+    code = main(["render", "--frames", "4", "--speed", "100", "--fps", "0.5",
+                 "--frames-per-shard", "4",
                  "--height", "32", "--width", "40", "--renderer", "classic", "--out", str(out),
                  "--no-progress"])
     assert code == 0 and (out / "dataset.json").is_file()
     warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
-    assert len(warnings) == 1 and "--frames 4 at --speed 1000 m/s" in warnings[0]
+    assert len(warnings) == 1 and "--frames 4 at --speed 100 m/s" in warnings[0]
     assert "--path-seed" in warnings[0]
 
 

@@ -236,10 +236,11 @@ def test_markdown_table_bold_best_underline_second() -> None:
 
 
 def test_claims_on_the_papers_numbers() -> None:
-    lines = claims(paper_value, PAPER_OVERLAP_RATIO)
-    assert "- Industrial-pose: mp-pose beats baseline in 8 of 8 cells" in lines[0]
-    assert "baseline-mp is the worst method in 12 of 12 cells" in lines[3]
-    assert "overlap more" in lines[-1]
+    text = "\n".join(claims(paper_value, PAPER_OVERLAP_RATIO))
+    # by content, not by line index: each claim is counted somewhere in the text
+    assert "- Industrial-pose: mp-pose beats baseline in 8 of 8 cells" in text
+    assert "baseline-mp is the worst method in 12 of 12 cells" in text
+    assert "overlap more" in text
 
 
 def test_verdicts_are_recounted_from_the_numbers() -> None:

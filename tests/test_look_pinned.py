@@ -21,10 +21,11 @@ from simgen.render.backend import filament_problem
 
 #: The reference view: camera 0 of frame 40 of the default circle, seed 0, 120 x 160.
 FRAME, H, W = 40, 120, 160
-#: Measured with the pins of constraints.txt (mujoco 4.0.1, lavapipe / llvmpipe).
+#: Measured with the pins of constraints.txt (mujoco 4.0.1, lavapipe / llvmpipe) on the
+#: terminal of issue 20 (liner paints, high cubes, used ground), 2026-12-17.
 REFERENCE = {
-    "filament": {"mean": 0.375, "p5": 0.139, "p95": 0.656},
-    "classic": {"mean": 0.385, "p5": 0.129, "p95": 0.714},
+    "filament": {"mean": 0.441, "p5": 0.139, "p95": 0.779},
+    "classic": {"mean": 0.460, "p5": 0.133, "p95": 0.888},
 }
 #: Half-widths of the bands. 0.7 EV darker moves the mean by ~0.15 and p95 by ~0.2.
 BAND = {"mean": 0.03, "p5": 0.03, "p95": 0.03}
