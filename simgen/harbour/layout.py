@@ -450,10 +450,16 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
     for crane in lay.sts:
         if crane.boom_raised:
             continue
-        li = apron + int(rng.integers(2))  # the lanes under the crane's portal
+        first = apron + int(rng.integers(2))  # the lanes under the crane's portal
         step = TRACTOR_CAB + 13.0 + 2.5
-        heading = 1.0 if lanes[li][4] == 0.0 else -1.0
-        for q in range(int(rng.integers(3, 6))):
+        queued = int(rng.integers(3, 6))
+        # The head of the queue stands under the crane: in the other portal lane when a
+        # neighbouring crane's queue already reaches this spot.
+        for li in (first, 2 * apron + 1 - first):
+            heading = 1.0 if lanes[li][4] == 0.0 else -1.0
+            if place(li, crane.x, "tractor", "40", fleet, 0.5):
+                break
+        for q in range(1, queued):
             place(li, crane.x - heading * q * step, "tractor", "40", fleet, 0.5)
     for rtg in lay.rtgs:
         li = truck_lane.get((round(_block_of(lay, rtg)[0], 3), round(rtg.y0, 3)))
