@@ -55,6 +55,7 @@ from simgen.files import (
     os_error_message,
     write_text_atomic,
 )
+from simgen.flags import add_shared_argument
 from simgen.output import add_output_flags, report
 from simgen.schema import INSTANCE_DATASETS
 from simgen.shards import read_attrs
@@ -447,7 +448,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="replace an existing --out and existing PNGs")
     coco.add_argument("--verify", action="store_true",
                       help="check every shard's sha256 against dataset.json first")
-    coco.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_shared_argument(coco, "no_progress")
     add_output_flags(coco)
     from simgen import export_hf
 

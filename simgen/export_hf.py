@@ -54,6 +54,7 @@ from simgen import __version__
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import DatasetError, UsageError
 from simgen.files import partial_path, refuse_existing, write_text_atomic
+from simgen.flags import add_shared_argument
 from simgen.output import add_output_flags, report
 from simgen.selection import ShardFrames, parse_frames, plan_frames, split_shards
 from simgen.shards import BoxTable, read_attrs
@@ -474,7 +475,7 @@ def add_parser(formats: argparse._SubParsersAction, formatter_class) -> None:
     hf.add_argument("--force", action="store_true", help="replace an earlier export at --out")
     hf.add_argument("--verify", action="store_true",
                     help="check every shard's sha256 against dataset.json first")
-    hf.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_shared_argument(hf, "no_progress")
     add_output_flags(hf)
 
 

@@ -42,6 +42,7 @@ import numpy as np
 from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError
 from simgen.files import atomic_path, refuse_existing
+from simgen.flags import add_shared_argument
 from simgen.output import add_output_flags, report
 from simgen.selection import ShardFrames, parse_cameras, parse_frames, plan_frames
 from simgen.shards import BoxTable, read_attrs
@@ -411,7 +412,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
     parser.add_argument("--verify", action="store_true",
                         help="check every shard's sha256 against dataset.json first")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_shared_argument(parser, "no_progress")
     add_output_flags(parser)
 
 

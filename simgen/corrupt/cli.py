@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "an output already complete with these settings is left as it is")
     parser.add_argument("--list", action="store_true",
                         help="list the corruptions and exit")
-    parser.add_argument("--no-progress", action="store_true",
+    add_shared_argument(parser, "no_progress",
                         help="no progress bar (default: a bar on a terminal)")
 
 
