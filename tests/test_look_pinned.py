@@ -6,6 +6,8 @@ and 5th/95th percentiles of its sRGB values against the figures measured with th
 MuJoCo 4.1.0 renders the same Filament frame about 0.7 EV darker (luma mean 0.42 -> 0.26 on
 main's look, as issue 20 measured): the bands (+-0.03 on each figure) are far tighter,
 so a dependency bump that shifts the look fails here rather than silently changing data.
+Checked with mujoco 4.1.0 installed over the pins (2026-12-17): this reference frame measures
+0.277 / 0.060 / 0.544 with Filament and fails; the classic frame stays inside its bands.
 A deliberate change of the look re-measures the reference (the failure message prints it).
 """
 
