@@ -143,6 +143,29 @@ def _quiet(args: argparse.Namespace) -> Iterator[None]:
         yield
 
 
+def exit_status(prog: str, command, *args: object) -> int:
+    """Run ``command(*args)`` and answer its failures the command line's way: one line
+    ``<prog>: error: <message>`` on stderr, exit status 2 for :class:`UsageError`, 1 for
+    :class:`ResourceError` and OS errors (read-only file system, permission denied, ...).
+
+    The one mapping of ``simgen <command>`` and ``python -m train``.
+
+    Returns:
+        the command's own status (None = 0), or the error's.
+    """
+    try:
+        return int(command(*args) or 0)
+    except UsageError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    except ResourceError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:
+        print(f"{prog}: error: {os_error_message(e)}", file=sys.stderr)
+        return 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -168,20 +191,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             select_gl_backend()
         with _quiet(args):
-            return int(getattr(module, main_name)(args) or 0)
+            return exit_status(f"simgen {name}", getattr(module, main_name), args)
     except ModuleNotFoundError as e:
         if e.name != "torch":
             raise
         return _no_torch(name)
-    except UsageError as e:
-        print(f"simgen {name}: error: {e}", file=sys.stderr)
-        return 2
-    except ResourceError as e:
-        print(f"simgen {name}: error: {e}", file=sys.stderr)
-        return 1
-    except OSError as e:  # read-only file system, permission denied, ...: one line
-        print(f"simgen {name}: error: {os_error_message(e)}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print(f"simgen {name}: interrupted; partial files were removed", file=sys.stderr)
         return 130

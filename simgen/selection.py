@@ -103,15 +103,22 @@ def iter_frames(plan: list[ShardFrames]) -> Iterator[tuple[Path, int, int]]:
             yield part.shard, f, part.first + f
 
 
-def split_shards(num_shards: int, val_fraction: float,
-                 test_fraction: float) -> dict[str, list[int]]:
-    """The trainer's split of shard indices into train / val / test (the rule of
-    ``train.data.split_shards``, which a test keeps equal to this one; simgen cannot import
-    the trainer).
+def split_shards(num_shards: int, val_fraction: float, test_fraction: float,
+                 remedy: str = "pass --split NAME (e.g. --split train) to put every frame in "
+                               "one split, or render more shards") -> dict[str, list[int]]:
+    """The split of shard indices into train / val / test, deterministically: the trainer's,
+    the lab's and ``export hf``'s (``train.data.split_shards`` is this function).
 
     The test shards are the last ``S * test_fraction`` (rounded half up), validation the
     ``max(1, S * val_fraction)`` before them (when ``val_fraction > 0``); training gets the
-    rest, at least one.
+    rest, at least one. Splitting by index means the same trajectory segment lands in the
+    same split in a clean dataset and in its corrupted copies (same shard count), so training
+    on 0, 1 and 2 noisy cameras together never validates on frames it trained on.
+
+    Args:
+        num_shards: shards of the dataset.
+        val_fraction, test_fraction: shares of the shards held out.
+        remedy: what the error tells the user to do (the calling command's flags).
 
     Raises:
         UsageError: with fewer shards than the split needs.
@@ -125,8 +132,7 @@ def split_shards(num_shards: int, val_fraction: float,
         n_test = max(0, num_shards - n_val - 1)
     if num_shards - n_val < 1:
         raise UsageError(f"{num_shards} shard(s) cannot be split into train and validation: "
-                         "pass --split NAME (e.g. --split train) to put every frame in one "
-                         "split, or render more shards")
+                         f"{remedy}")
     train = list(range(num_shards - n_test - n_val))
     val = list(range(len(train), len(train) + n_val))
     test = list(range(len(train) + n_val, num_shards))

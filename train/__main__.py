@@ -7,8 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from simgen.errors import ResourceError, UsageError
-from simgen.files import os_error_message
+from simgen.cli import exit_status
 from train.cli import add_evaluate_arguments, add_train_arguments, evaluate_main, train_main
 
 
@@ -20,17 +19,8 @@ def main(argv: list[str]) -> int:
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     (add_evaluate_arguments if command == "evaluate" else add_train_arguments)(parser)
     args = parser.parse_args(argv)
-    try:
-        return int((evaluate_main if command == "evaluate" else train_main)(args) or 0)
-    except UsageError as e:
-        print(f"python -m train {command}: error: {e}", file=sys.stderr)
-        return 2
-    except ResourceError as e:
-        print(f"python -m train {command}: error: {e}", file=sys.stderr)
-        return 1
-    except OSError as e:  # read-only file system, permission denied, ...: one line
-        print(f"python -m train {command}: error: {os_error_message(e)}", file=sys.stderr)
-        return 1
+    return exit_status(f"python -m train {command}",
+                       evaluate_main if command == "evaluate" else train_main, args)
 
 
 if __name__ == "__main__":

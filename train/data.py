@@ -58,6 +58,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
+from simgen import selection
 from simgen.errors import DatasetError, UsageError
 from simgen.gate import check_labels
 from simgen.schema import INSTANCE_DATASETS
@@ -239,36 +240,17 @@ def native_size(specs: list[DatasetSpec]) -> tuple[int, int]:
     return sizes.pop()
 
 
-def split_shards(
-    num_shards: int, val_fraction: float, test_fraction: float
-) -> dict[str, list[int]]:
-    """Assign shard indices to train / val / test, deterministically.
-
-    The test shards are the last ``S * test_fraction`` (rounded half up), validation the
-    ``max(1, S * val_fraction)`` before them (when ``val_fraction > 0``); training gets
-    the rest, at least one. Splitting by index means the same trajectory segment lands in the
-    same split in a clean dataset and in its corrupted copies (same shard count), so training
-    on 0, 1 and 2 noisy cameras together never validates on frames it trained on.
+def split_shards(num_shards: int, val_fraction: float, test_fraction: float
+                 ) -> dict[str, list[int]]:
+    """Assign shard indices to train / val / test: :func:`simgen.selection.split_shards`
+    (one rule for the trainer, the lab and ``export hf``), with the trainer's remedy.
 
     Raises:
         UsageError: with fewer shards than the split needs.
     """
-    def half_up(x: float) -> int:  # not round(): banker's rounding makes round(2.5) == 2
-        return int(x + 0.5)
-
-    n_test = half_up(num_shards * test_fraction)
-    n_val = max(1, half_up(num_shards * val_fraction)) if val_fraction > 0 else 0
-    if num_shards - n_test - n_val < 1:
-        n_test = max(0, num_shards - n_val - 1)
-    if num_shards - n_val < 1:
-        raise UsageError(
-            f"{num_shards} shard(s) cannot be split into train and validation: render more "
-            "frames (or smaller --frames-per-shard), or pass --val-fraction 0"
-        )
-    train = list(range(num_shards - n_test - n_val))
-    val = list(range(len(train), len(train) + n_val))
-    test = list(range(len(train) + n_val, num_shards))
-    return {"train": train, "val": val, "test": test, "all": list(range(num_shards))}
+    return selection.split_shards(
+        num_shards, val_fraction, test_fraction,
+        remedy="render more frames (or smaller --frames-per-shard), or pass --val-fraction 0")
 
 
 def relative_poses(pose: np.ndarray) -> np.ndarray:
