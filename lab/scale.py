@@ -152,20 +152,22 @@ class Scale:
     def num_shards(self) -> int:
         return -(-self.frames // self.frames_per_shard)
 
-    def train_frames(self) -> int:
-        """Frames of one noise level's training data: every frame of the training flights, or
-        without flights one dataset's training split (by shard, as in training)."""
+    def dataset_train_frames(self) -> int:
+        """Training frames one dataset of a run contributes: every frame of a training flight
+        (a run trains on each flight at each of its noise levels, one dataset apiece), or
+        without flights the dataset's training split (by shard, as in training)."""
         from train.data import split_shards
 
         if self.flights is not None:
-            return self.frames * self.flights.train
+            return self.frames
         split = split_shards(self.num_shards, self.val_fraction, self.test_fraction)
         return sum(min(self.frames_per_shard, self.frames - i * self.frames_per_shard)
                    for i in split["train"])
 
     def schedule(self, datasets: int) -> tuple[int, int]:
-        """(epochs, steps per epoch) that give :attr:`steps` steps on ``datasets`` datasets."""
-        batches = -(-self.train_frames() * datasets // self.batch_size)
+        """(epochs, steps per epoch) that give :attr:`steps` steps on ``datasets`` training
+        datasets (a run's ``data``: its flights x its noise levels)."""
+        batches = -(-self.dataset_train_frames() * datasets // self.batch_size)
         per_epoch = min(batches, self.steps_per_epoch or batches)
         return -(-self.steps // per_epoch), per_epoch
 

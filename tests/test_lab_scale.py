@@ -36,3 +36,25 @@ def test_cost_model_reproduces_the_run_it_was_measured_on() -> None:
     old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1)
     estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES)
     assert abs(estimate["total"] - measured["wall_seconds"]) < 0.1 * measured["wall_seconds"]
+
+
+def test_every_model_gets_the_scales_steps(tmp_path) -> None:
+    """The baseline (clean data) and the message-passing models (three noise levels) train for
+    the same number of optimiser steps, the scale's, counted from the frames their training
+    datasets really hold (a run's datasets are its flights x its noise levels)."""
+    from lab.workspace import Workspace
+
+    for name, scale in SCALES.items():
+        ws = Workspace(tmp_path / name, "experiment", scale, seed=0, force=False, outputs=())
+        for model in ("baseline", "mp-pose"):
+            data = ws.split_data(RunSpec("pose", model))["train"]
+            config = scale.train_config(data, model, tmp_path / "run", seed=0, device="cpu",
+                                        progress=False)
+            frames = scale.dataset_train_frames() * len(data)
+            batches = -(-frames // scale.batch_size)  # what one pass over the data holds
+            per_epoch = min(batches, config.steps_per_epoch)
+            steps = config.epochs * per_epoch
+            assert scale.steps <= steps < scale.steps + per_epoch, (name, model, steps)
+            if scale.flights is not None:  # each training dataset is one whole flight
+                assert frames == scale.frames * scale.flights.train * len(
+                    RunSpec("pose", model).train_levels)
