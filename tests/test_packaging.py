@@ -24,6 +24,6 @@ def test_pyproject_lists_every_package():
 def test_scene_data_ships_with_the_package():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     patterns = config["package-data"]["simgen.scenes"]
-    for data in (ROOT / "scenes").iterdir():
+    for data in (ROOT / "simgen" / "scenes").iterdir():
         if data.suffix != ".py":
             assert any(data.match(p) for p in patterns), data.name

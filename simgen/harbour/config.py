@@ -232,7 +232,7 @@ CONTAINER_PAINTS: tuple[tuple[str, tuple[int, int, int], float], ...] = (
 
 
 def palettes() -> dict:
-    """The paint colours shipped in ``scenes/palettes.json``, plus ``"container"``: the
+    """The paint colours shipped in ``simgen/scenes/palettes.json``, plus ``"container"``: the
     CONTAINER_PAINTS colours (palette index = position)."""
     text = resources.files("simgen.scenes").joinpath("palettes.json").read_text()
     out = json.loads(text)

@@ -177,7 +177,7 @@ def strip_tile(column: str, first: int, last: int) -> Tile:
 
 @dataclass(frozen=True)
 class MaterialParams:
-    """One material's parameters (``scenes/materials.json``).
+    """One material's parameters (``simgen/scenes/materials.json``).
 
     Attributes:
         cls: the semantic class of the mesh that wears it.
@@ -199,7 +199,7 @@ def _material_table(group: str) -> dict[str, MaterialParams]:
             for name, m in table[group].items()}
 
 
-#: Ground materials (repeating textures): name -> parameters, from scenes/materials.json.
+#: Ground materials (repeating textures): name -> parameters, from simgen/scenes/materials.json.
 GROUND_MATERIALS: dict[str, MaterialParams] = _material_table("ground")
 #: Atlas materials (one per class): atlas name -> parameters (the container atlas included).
 ATLAS_MATERIALS: dict[str, MaterialParams] = _material_table("atlas")
