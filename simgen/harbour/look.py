@@ -6,7 +6,8 @@ materials (``simgen/scenes/materials.json``), a photometric sun (the shadow-cast
 directional light, ``intensity`` in lux), the sky as an image-based light, PCF shadows,
 screen-space ambient occlusion, homogeneous fog for aerial perspective and the
 ``pbr_neutral`` tone mapper. The sun's direction is the scene's
-(:class:`~simgen.harbour.config.SceneConfig`), so both renderers cast the same shadows; :func:`sun_from_hour` derives it from a time of day.
+(:class:`~simgen.harbour.config.SceneConfig`), so both renderers cast the same shadows;
+:func:`sun_from_hour` derives it from a time of day.
 
 Measured choices (MuJoCo 4.0.1 on lavapipe, see the README's realism section):
 
