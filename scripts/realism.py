@@ -120,6 +120,12 @@ def main() -> None:
     if args.before is not None and not (args.before / "simgen" / "__init__.py").exists():
         parser.error(f"--before {args.before}: no simgen/ there; pass a checkout, e.g. "
                      "git worktree add /tmp/main main")
+    if args.before is not None and not (args.before / "simgen" / "scenes").is_dir():
+        # Older checkouts keep the harbour's data in scenes/ at the root, which only their own
+        # editable install maps to simgen.scenes: this venv would read this checkout's instead.
+        parser.error(f"--before {args.before}: its harbour data is in scenes/, not simgen/scenes/ "
+                     f"(a checkout older than the move); copy it there first: cp -r "
+                     f"{args.before / 'scenes'} {args.before / 'simgen' / 'scenes'}")
     plain, variants = _specs()
     columns = [("after", [render_panel(s, args.frame, h, w, tmp) for s in plain]),
                ("", [render_panel(s, args.frame, h, w, tmp) for s in variants])]
