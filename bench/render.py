@@ -282,8 +282,8 @@ def main() -> None:
         parser.error(f"--baseline {args.baseline}: no simgen/ there; pass a checkout, e.g. "
                      "git worktree add /tmp/main main")
     if args.baseline is not None and not (args.baseline / "simgen" / "scenes").is_dir():
-        # Older checkouts keep the harbour's data in scenes/ at the root, which only their own
-        # editable install maps to simgen.scenes: this venv would read this checkout's instead.
+        # Older checkouts keep the harbour data in scenes/ at the root, which only their own
+        # editable install maps to simgen.scenes: this venv would read this one's instead.
         parser.error(f"--baseline {args.baseline}: its harbour data is in scenes/, not simgen/scenes/ "
                      f"(a checkout older than the move); copy it there first: cp -r "
                      f"{args.baseline / 'scenes'} {args.baseline / 'simgen' / 'scenes'}")

@@ -121,8 +121,8 @@ def main() -> None:
         parser.error(f"--before {args.before}: no simgen/ there; pass a checkout, e.g. "
                      "git worktree add /tmp/main main")
     if args.before is not None and not (args.before / "simgen" / "scenes").is_dir():
-        # Older checkouts keep the harbour's data in scenes/ at the root, which only their own
-        # editable install maps to simgen.scenes: this venv would read this checkout's instead.
+        # Older checkouts keep the harbour data in scenes/ at the root, which only their own
+        # editable install maps to simgen.scenes: this venv would read this one's instead.
         parser.error(f"--before {args.before}: its harbour data is in scenes/, not simgen/scenes/ "
                      f"(a checkout older than the move); copy it there first: cp -r "
                      f"{args.before / 'scenes'} {args.before / 'simgen' / 'scenes'}")
