@@ -284,8 +284,8 @@ def main() -> None:
     if args.baseline is not None and not (args.baseline / "simgen" / "scenes").is_dir():
         # Older checkouts keep the harbour data in scenes/ at the root, which only their own
         # editable install maps to simgen.scenes: this venv would read this one's instead.
-        parser.error(f"--baseline {args.baseline}: its harbour data is in scenes/, not simgen/scenes/ "
-                     f"(a checkout older than the move); copy it there first: cp -r "
+        parser.error(f"--baseline {args.baseline}: its harbour data is in scenes/, not "
+                     f"simgen/scenes/ (a checkout older than the move); copy it there first: cp -r "
                      f"{args.baseline / 'scenes'} {args.baseline / 'simgen' / 'scenes'}")
     if args.baseline_only and args.baseline is None:
         parser.error("--baseline-only needs --baseline TREE")
