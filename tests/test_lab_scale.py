@@ -4,7 +4,6 @@ committed default-scale run it was measured on."""
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 from lab.experiment import DECODERS, RUNS, SCALES, experiment_runs
@@ -30,12 +29,16 @@ def test_default_scale_fits_two_hours_on_two_cores() -> None:
     assert estimate["total"] <= 2 * 3600, estimate
 
 
+#: Wall seconds of the run the costs were measured on (the default scale of 2026-12-15: 13 runs
+#: of 800 steps on one 200-frame trajectory per formation; its results.json is in git history,
+#: results/paper-cpu/results.json at commit 96748eb).
+MEASURED_RUN_SECONDS = 6830.4
+
+
 def test_cost_model_reproduces_the_run_it_was_measured_on() -> None:
-    """results/paper-cpu: 13 runs of 800 steps on one 200-frame trajectory per formation."""
-    measured = json.loads((REPO / "results/paper-cpu/results.json").read_text())
     old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1)
     estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES)
-    assert abs(estimate["total"] - measured["wall_seconds"]) < 0.1 * measured["wall_seconds"]
+    assert abs(estimate["total"] - MEASURED_RUN_SECONDS) < 0.1 * MEASURED_RUN_SECONDS
 
 
 def test_every_model_gets_the_scales_steps(tmp_path) -> None:
