@@ -278,9 +278,10 @@ class RunSpec:
 # ---------------------------------------------------------------------------------------------
 # What a workspace costs
 
-#: Measured by the default-scale run of 2026-12-15 (results/paper-cpu/results.json; 2-core
-#: x86_64 VM, two jobs of one torch thread, the machine busy with other work part of the
-#: time), for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256, batch 4):
+#: Measured by the default-scale run of 2026-12-15 (results/paper-cpu/results.json at commit
+#: 96748eb; 2-core x86_64 VM, two jobs of one torch thread, the machine busy with other work
+#: part of the time), for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256,
+#: batch 4):
 #: seconds of one optimiser step of one run while another trains beside it (12,435 s of
 #: training over 13 runs x 800 steps), ...
 STEP_SECONDS = 1.2
