@@ -21,6 +21,8 @@ renderer's run is exactly that, so its growth is the floor a run can show on thi
 Usage: ``python bench/soak.py [--frames 1000] [--shards 100] [--size 96x128]
 [--renderers filament,classic] [--workers 1,2] [--plot soak.png]``; a smoke run:
 ``python bench/soak.py --frames 6 --shards 3 --size 32x48 --renderers classic --workers 1``.
+Issue 24's check compares ``peak_mb`` of ``--frames 100 --shards 10`` with that of
+``--frames 20 --shards 2`` (``--renderers filament --workers 1``): within 150 MB.
 """
 
 from __future__ import annotations

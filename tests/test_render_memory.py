@@ -56,7 +56,7 @@ def test_classic_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
 
 def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
     """6 shards of 5 frames: each shard's renderer hands its memory back, and what lavapipe
-    keeps per lit view goes with the process that is replaced every 10 frames here (100 by
+    keeps per lit view goes with the process that is replaced every 10 frames here (20 by
     default). Before both, one process grew 158 MB from shard 2 to shard 6 at this size."""
     env = {**os.environ, filament.FRAMES_PER_PROCESS_ENV: "10"}
     done = soak(tmp_path, "--frames", "30", "--shards", "6", "--size", "48x64",
@@ -65,6 +65,75 @@ def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
     run = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
     assert len(run["rss_mb"]) == 6
     assert run["rss_mb"][5] - run["rss_mb"][1] <= 100, f"RSS after each shard: {run['rss_mb']}"
+
+
+@pytest.mark.slow
+def test_filament_6_shards_peak_within_150_mb_of_2_shards(tmp_path):
+    """The issue's check at the default bound, on small images (what lavapipe leaks per lit
+    view does not depend on the size): a render of 10-frame shards peaks within 150 MB of a
+    2-shard one however many shards it has, because no process renders more frames than the
+    2-shard render does. With the earlier bound of 100 frames, 10 shards peaked 429 MB above
+    2 at 96 x 128."""
+    env = {k: v for k, v in os.environ.items() if k != filament.FRAMES_PER_PROCESS_ENV}
+    peaks = {}
+    for shards in (2, 6):
+        done = soak(tmp_path, "--frames", str(10 * shards), "--shards", str(shards), "--size",
+                    "32x48", "--renderers", "filament", "--workers", "1", env=env)
+        assert done.returncode == 0, done.stderr
+        peaks[shards] = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
+    assert len(peaks[6]["rss_mb"]) == 6 and peaks[6]["processes"] > peaks[2]["processes"]
+    assert peaks[6]["peak_mb"] - peaks[2]["peak_mb"] <= 150, \
+        f"peak RSS (MB): 2 shards {peaks[2]['peak_mb']}, 6 shards {peaks[6]['peak_mb']}"
+
+
+#: One Filament renderer, RSS growth per frame (MB) with the look's ambient occlusion on, then
+#: off: run in a fresh interpreter so nothing else moves its RSS.
+GROWTH_PROBE = """
+import json, mujoco
+from simgen.formations import FormationConfig
+from simgen.render import RenderPlan
+from simgen.render.backend import release_freed_memory
+from simgen.render.filament import FilamentRenderer
+from simgen.render.shard import FrameSource
+
+def rss_mb():
+    with open("/proc/self/status") as f:
+        return next(int(ln.split()[1]) / 1024 for ln in f if ln.startswith("VmRSS"))
+
+def growth(renderer, frames=4, warmup=3):
+    # warm-up: a new context compiles its pipelines over its first frames (~30 MB each)
+    for k in range(warmup + frames):
+        source.set_frame(k)
+        renderer.render(source.data)
+        if k == warmup - 1:
+            release_freed_memory()
+            start = rss_mb()
+    release_freed_memory()
+    return (rss_mb() - start) / frames
+
+source = FrameSource(RenderPlan(FormationConfig(frames=7, height=32, width=48), 7, "unused"))
+out = {"ao_on": growth(source.renderer)}
+source.close()
+source.model.numeric("filament.ao.enabled").data[:] = 0.0
+with FilamentRenderer(source.model, 32, 48, source.geom_class) as renderer:
+    out["ao_off"] = growth(renderer)
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+def test_what_a_filament_process_keeps_comes_from_the_ambient_occlusion_pass():
+    """simgen.render.filament's Memory note: lavapipe compiles (and never frees) a shader each
+    time the ambient-occlusion pass is bound, once per lit view; without that pass a frame
+    leaves next to nothing. If lavapipe stops keeping it, the bound can rise."""
+    done = subprocess.run([sys.executable, "-c", GROWTH_PROBE], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600)
+    assert done.returncode == 0, done.stderr
+    mb = json.loads(done.stdout.splitlines()[-1])
+    if mb["ao_on"] < 2.0:
+        pytest.skip(f"lavapipe keeps {mb['ao_on']:.1f} MB a frame here: raise "
+                    f"simgen.render.filament.FRAMES_PER_PROCESS")
+    assert mb["ao_on"] > 4.0 and mb["ao_off"] < 2.0, f"RSS growth per frame (MB): {mb}"
 
 
 def test_frames_per_process_refuses_a_bad_value(monkeypatch):

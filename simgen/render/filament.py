@@ -31,16 +31,26 @@ Render k of a fresh context has the same bytes in every process, so every shard 
 by a fresh renderer, and a shard's bytes depend on the shard alone, whatever the number of
 workers.
 
-Memory: a context and the model it uploads take about 400 MB while open (the harbour's
-94 MB of textures as images with mipmaps, lavapipe's pipelines, the targets);
+Memory: a context and the model it uploads take about 400 MB while open (the harbour's 94 MB of
+textures as images with mipmaps, lavapipe's pipelines, the targets);
 :meth:`FilamentRenderer.close` frees them and hands the freed heap back
 (:func:`~simgen.render.backend.release_freed_memory`; without it the freed blocks stayed mapped
-and fragmented, and every shard added 20-40 MB more). What no API frees, measured on
-MuJoCo 4.0.1 with Mesa 22.3 lavapipe: about 12 MB a context (its first render: the pipelines
-lavapipe compiles), and about 7.5 MB per render call of the five lit RGB views at 48 x 64 (a
-call of the segmentation or depth views leaves nothing; with shadows off it leaves about
-2 MB), which stays after the context is destroyed. Only the process's exit frees it, so a
-process renders at most :func:`frames_per_process` frames, then a fresh one takes over.
+and fragmented, and every shard added 20-40 MB more); a context opened and closed without a
+render leaves nothing after the first. What is never freed (measured on MuJoCo 4.0.1 with Mesa
+22.3 lavapipe and LLVM 15) comes from lavapipe's uniform inlining: every time Filament binds a
+pipeline of its screen-space ambient occlusion (one compile per lit view, so by all signs the
+occlusion pass itself), lavapipe compiles a new fragment shader with the bound uniform values
+folded in (a new LLVM module, JIT code and NIR) and, in that version's source, keeps no
+reference to it: nothing frees it, not even destroying the context. That is about 1.5 MB per
+lit view whatever the image size: 7.5 MB a frame of five lit views at 48 x 64 and at 96 x 128,
+in small anonymous heap blocks plus 16 kB of JIT code per view. ``filament.ao.enabled 0`` stops
+it (0.5 MB a frame left) but changes the look; none of the request flags (shadows,
+post-processing, reflections, skybox, haze), reused ``mjrf.Camera`` objects, one render call
+per view, glibc's ``MALLOC_ARENA_MAX=1`` or skipping the light and renderable updates changes
+it; segmentation and depth views (no ambient occlusion) leave nothing. Later lavapipe versions
+keep inlined shaders in a cache keyed by the uniform values (read in Mesa's source, not
+measured here). Only the process's exit frees it, so a process renders at most
+:func:`frames_per_process` frames, then a fresh one takes over.
 """
 
 from __future__ import annotations
@@ -57,10 +67,12 @@ from simgen.harbour.look import BLOOM_FLAG, bloom
 from simgen.render.backend import RenderError, release_freed_memory
 
 #: Frames a process renders with Filament before a fresh process replaces it (at a shard
-#: boundary, at least one shard): what the lit views leave (see Memory above) only the
-#: process's exit frees. A replacement costs the model build (about 6 s), ~10 % of 100
-#: frames at 240 x 320.
-FRAMES_PER_PROCESS = 100
+#: boundary, at least one shard): what the lit views leave (see Memory above, ~7.5 MB a frame
+#: of five cameras) only the process's exit frees. With 20, no process renders more than a
+#: 2-shard render of 10-frame shards does, so 10 such shards peak within 150 MB of 2
+#: (``bench/soak.py`` at 96 x 128: +100 MB; +137 MB with 30, +198 MB with 40, +429 MB with
+#: the earlier 100); a replacement costs a model build (about 6 s) per 20 frames.
+FRAMES_PER_PROCESS = 20
 #: Environment variable that overrides :data:`FRAMES_PER_PROCESS` (a positive integer).
 FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
 
