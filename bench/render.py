@@ -22,10 +22,11 @@ compiled model:
   fps_1_one_thread``;
 - ``rss_mb_2_shards`` / ``rss_mb_10_shards``: peak resident memory of ``simgen render`` for
   2 and 10 shards of 4 frames (8 and 40 frames). The classic renderer is made once and is
-  flat. Filament is not: a closed renderer hands its memory back, but lavapipe keeps ~12 MB
-  a context and a few MB per frame of lit views until the process exits, so a process
-  renders at most ``frames_per_process()`` frames (100) and is then replaced; within that,
-  memory grows with the frames (``bench/soak.py`` samples it shard by shard).
+  flat. Filament is not: lavapipe (Mesa 22.3) compiles the ambient-occlusion pass anew for
+  every lit view it renders and never frees it (~1.5 MB a view, 7.5 MB a frame of five
+  cameras), so a process renders at most ``frames_per_process()`` frames (20, rounded up to
+  whole shards) and is then replaced; within that, memory grows with the frames
+  (``bench/soak.py`` samples it shard by shard).
 
 ``filament_over_classic`` is the time per frame of Filament's pipeline over classic's, both
 measured in this run (target <= 3); ``filament_over_classic_shard4`` the same in 4-frame
