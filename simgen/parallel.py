@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing.context import SpawnContext
@@ -32,14 +33,25 @@ def process_pool(workers: int, initializer: Callable[..., None] | None = None,
                                initargs=initargs)
 
 
-def death_of(pool: ProcessPoolExecutor) -> str:
+def death_of(pool: ProcessPoolExecutor, grace: float = 2.0) -> str:
     """How a broken pool's worker died, for the message: ``was killed by SIGKILL (the OOM
-    killer, or kill -9)``, ``exited with status 3``, or ``died``."""
-    codes = [p.exitcode for p in (getattr(pool, "_processes", None) or {}).values()
-             if p.exitcode not in (None, 0)]
+    killer, or kill -9)``, ``exited with status 3``, or ``died``.
+
+    The pool reports a death when the worker's pipe closes, which the kernel does a moment
+    before the process can be reaped; so the exit codes are polled for up to ``grace``
+    seconds. The SIGTERMs the pool sends the survivors are named only when nothing else is.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    deadline = time.monotonic() + grace
+    while True:
+        codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]
+        cause = [c for c in codes if c != -signal.SIGTERM]
+        if cause or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
     if not codes:
         return "died"
-    code = codes[0]
+    code = (cause or codes)[0]
     if code < 0:
         name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
         why = " (the OOM killer, or kill -9)" if -code == signal.SIGKILL else ""
