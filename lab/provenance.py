@@ -13,25 +13,13 @@ import os
 import platform
 import shutil
 import subprocess
-import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from simgen.render.backend import render_driver
 from simgen.shards import DATASET_JSON
 
-#: Prints the OpenGL renderer and version strings of an offscreen MuJoCo context (EGL or
-#: OSMesa, as MUJOCO_GL says): the driver the classic renderer draws with. Filament's Vulkan
-#: driver on a CPU is Mesa's lavapipe, which shares Mesa's and LLVM's version with it.
-_GL_PROBE = """
-import mujoco
-ctx = mujoco.GLContext(8, 8)
-ctx.make_current()
-from OpenGL import GL
-print(GL.glGetString(GL.GL_RENDERER).decode())
-print(GL.glGetString(GL.GL_VERSION).decode())
-ctx.free()
-"""
 #: Where Vulkan drivers (ICDs) are declared; lavapipe's is ``lvp_icd.*.json``.
 _VULKAN_ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d")
 
@@ -60,19 +48,6 @@ def dataset_records(directories: Iterable[Path]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _gl_strings() -> dict[str, str]:
-    try:
-        done = subprocess.run([sys.executable, "-c", _GL_PROBE], capture_output=True,
-                              text=True, timeout=60, env=os.environ.copy())
-    except (OSError, subprocess.TimeoutExpired) as e:
-        return {"gl_error": str(e)}
-    lines = done.stdout.strip().splitlines()
-    if done.returncode != 0 or len(lines) < 2:
-        tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
-        return {"gl_error": tail}
-    return {"gl_renderer": lines[-2], "gl_version": lines[-1]}
-
-
 def _package_version(name: str) -> str | None:
     """A Debian package's version (``mesa-vulkan-drivers``), None where there is no dpkg."""
     if shutil.which("dpkg-query") is None:
@@ -83,11 +58,11 @@ def _package_version(name: str) -> str | None:
 
 
 def renderer_description(renderer: str) -> dict[str, Any]:
-    """The renderer and its driver: the OpenGL renderer string (``llvmpipe (LLVM 15.0.6, 256
-    bits)``) and version (``4.5 ... Mesa 22.3.6``), the Vulkan ICDs installed and the Mesa
-    Vulkan package (lavapipe) for Filament, and ``MUJOCO_GL``."""
-    info: dict[str, Any] = {"renderer": renderer, "mujoco_gl": os.environ.get("MUJOCO_GL")}
-    info.update(_gl_strings())
+    """The renderer and its driver (:func:`simgen.render.backend.render_driver`: the Vulkan
+    device and Mesa for Filament, the OpenGL renderer and version for classic), the Vulkan ICDs
+    installed and the Mesa Vulkan package (lavapipe) for Filament, and ``MUJOCO_GL``."""
+    info: dict[str, Any] = {"renderer": renderer, "mujoco_gl": os.environ.get("MUJOCO_GL"),
+                            "driver": render_driver(renderer)}
     if renderer == "filament":
         icds = sorted(p.name for d in _VULKAN_ICD_DIRS if Path(d).is_dir()
                       for p in Path(d).glob("*.json"))

@@ -6,14 +6,34 @@
 # which 2.13.0 satisfies, so nothing more is fetched.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# The Filament renderer (the default) runs on Vulkan; without a GPU, on Mesa's lavapipe.
+# The Filament renderer (the default) runs on Vulkan; without a GPU, on Mesa's lavapipe. The
+# look is pinned to lavapipe of Mesa 25.0 (tests/test_look_pinned.py): Debian 12's own Mesa
+# 22.3 keeps ~7.5 MB a rendered frame until the process exits (simgen/render/filament.py), so
+# on Debian 12 lavapipe comes from bookworm-backports.
 VULKAN_PACKAGES="mesa-vulkan-drivers libvulkan1"
-if ! ldconfig -p 2>/dev/null | grep -q libvulkan.so.1 || [ ! -d /usr/share/vulkan/icd.d ]; then
+PINNED_MESA="25.0"
+codename=$( (. /etc/os-release 2>/dev/null && echo "${VERSION_CODENAME:-}") || true)
+mesa=$(dpkg-query -W -f '${Version}' mesa-vulkan-drivers 2>/dev/null || true)
+if ! ldconfig -p 2>/dev/null | grep -q libvulkan.so.1 || [ ! -d /usr/share/vulkan/icd.d ] \
+    || { [ "$codename" = bookworm ] && [ "${mesa#"$PINNED_MESA".}" = "$mesa" ]; }; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    echo "installing Vulkan for the Filament renderer: apt-get install $VULKAN_PACKAGES"
-    DEBIAN_FRONTEND=noninteractive apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      $VULKAN_PACKAGES >/dev/null
+    export DEBIAN_FRONTEND=noninteractive
+    if [ "$codename" = bookworm ]; then
+      echo "installing lavapipe of Mesa $PINNED_MESA for the Filament renderer (bookworm-backports)"
+      echo "deb http://deb.debian.org/debian bookworm-backports main" \
+        > /etc/apt/sources.list.d/simgen-bookworm-backports.list
+      apt-get update -qq
+      apt-get install -y -qq --no-install-recommends libvulkan1 >/dev/null
+      apt-get install -y -qq --no-install-recommends -t bookworm-backports \
+        mesa-vulkan-drivers >/dev/null
+    else
+      echo "installing Vulkan for the Filament renderer: apt-get install $VULKAN_PACKAGES"
+      apt-get update -qq
+      apt-get install -y -qq --no-install-recommends $VULKAN_PACKAGES >/dev/null
+    fi
+  else
+    echo "NOTE: the Filament look is pinned to lavapipe of Mesa $PINNED_MESA (found: ${mesa:-none});" >&2
+    echo "      as root, scripts/setup.sh installs it (Debian 12: from bookworm-backports)." >&2
   fi
 fi
 [ -x .venv/bin/python ] || python3 -m venv .venv

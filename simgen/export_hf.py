@@ -262,6 +262,7 @@ def _versions(attrs: Mapping[str, Any], meta: Mapping[str, Any] | None) -> dict[
     return {"simgen (that rendered it)": str(attrs.get("simgen_version", "?")),
             "simgen (that exported it)": __version__,
             "MuJoCo": str(attrs.get("mujoco_version", "?")),
+            "render driver": str(attrs.get("render_driver", "?")),
             "renderer": str(render.get("renderer", "?") if isinstance(render, Mapping) else "?")}
 
 

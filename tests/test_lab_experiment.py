@@ -148,7 +148,7 @@ def test_results_say_what_made_them(experiment: dict) -> None:
         assert record["shard_sha256"] == [s["sha256"] for s in shards]
     renderer = made["renderer"]
     assert renderer["renderer"] in ("filament", "classic")
-    assert renderer.get("gl_renderer") or renderer.get("gl_error")
+    assert isinstance(renderer["driver"], str) and renderer["driver"]
     assert made["cpu"]["count"] and made["cpu"]["model"]
     import mujoco
     import numpy

@@ -19,7 +19,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from simgen.render.backend import filament_problem
+from simgen.render.backend import filament_problem, render_driver
+from simgen.render.vulkan import mesa_version
 
 #: The reference view: camera 0 of frame 40 of the default circle, seed 0, 120 x 160.
 FRAME, H, W = 40, 120, 160
@@ -32,6 +33,8 @@ REFERENCE = {
 #: Half-widths of the bands. 0.7 EV darker moves the mean by ~0.15 and p95 by ~0.2.
 BAND = {"mean": 0.03, "p5": 0.03, "p95": 0.03}
 PINNED_MUJOCO = "4.0.1"
+#: The Mesa of the lavapipe (software Vulkan) the Filament reference was measured with.
+PINNED_LAVAPIPE = (25, 0)
 
 
 def luma_stats(rgb: np.ndarray) -> dict[str, float]:
@@ -56,6 +59,21 @@ def test_the_pinned_mujoco_is_installed():
     assert mujoco.__version__ == PINNED_MUJOCO, (
         f"mujoco {mujoco.__version__} is installed, the look is pinned to {PINNED_MUJOCO}: "
         "pip install -c constraints.txt -e .")
+
+
+def test_filament_draws_with_the_pinned_lavapipe():
+    """The Filament reference was measured on lavapipe of Mesa 25.0 (Debian 12 backports);
+    Mesa 22.3 draws the same frame to within 1 level in a few pixels, but keeps 7.5 MB a
+    frame (simgen.render.filament), so the pin is a version, not a band."""
+    if filament_problem() is not None:
+        pytest.skip(f"Filament cannot start here: {filament_problem()}")
+    driver = render_driver("filament")
+    if "llvmpipe" not in driver:
+        pytest.skip(f"Filament draws with {driver}: the references were measured on lavapipe")
+    assert mesa_version(driver) == PINNED_LAVAPIPE, (
+        f"Filament draws with {driver}; the look is pinned to lavapipe of Mesa "
+        f"{'.'.join(map(str, PINNED_LAVAPIPE))}: run scripts/setup.sh as root (Debian 12: "
+        "apt-get install -t bookworm-backports mesa-vulkan-drivers)")
 
 
 @pytest.mark.parametrize("renderer", ["filament", "classic"])

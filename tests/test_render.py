@@ -18,6 +18,7 @@ from simgen.files import partial_path  # noqa: E402
 from simgen.formations import FormationConfig, formation_config_from_args, trajectory  # noqa: E402
 from simgen.harbour import flight_area  # noqa: E402
 from simgen.render import RenderPlan, render_dataset  # noqa: E402
+from simgen.render.backend import render_driver  # noqa: E402
 from simgen.schema import REQUIRED_ATTRS  # noqa: E402
 from simgen.shards import read_dataset_json, sha256_file  # noqa: E402
 
@@ -67,6 +68,8 @@ def test_schema_of_a_small_render(circle):
             assert f["seg"].shuffle
             assert set(REQUIRED_ATTRS) <= set(f.attrs)
             assert json.loads(f.attrs["class_names"]) == list(CLASS_NAMES)
+            # the OpenGL renderer and version that drew it, e.g. "llvmpipe (...); 4.5 ... Mesa"
+            assert f.attrs["render_driver"] == render_driver("classic") != "unknown"
             np.testing.assert_allclose(f["K"][0], intrinsics(90.0, H, W))
     np.testing.assert_array_equal(load(circle, "frame"), np.arange(4))
     np.testing.assert_allclose(load(circle, "time"), np.arange(4) / 5.0)

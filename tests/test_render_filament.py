@@ -17,6 +17,8 @@ from simgen.formations import FormationConfig
 from simgen.harbour.look import LookConfig, LookError, sun_from_hour
 from simgen.render import FrameSource, RenderPlan, render_dataset
 from simgen.render import backend as render_backend
+from simgen.render.backend import render_driver
+from simgen.render.vulkan import vulkan_driver
 from simgen.shards import read_attrs, sha256_file
 
 H, W = 60, 80
@@ -99,6 +101,7 @@ def test_the_renderer_and_look_are_recorded(tmp_path):
     with h5py.File(out / "shard-00000.h5") as f:
         attrs = read_attrs(f)
     assert attrs["renderer"] == "filament" and "filament" in attrs["renderer_version"]
+    assert attrs["render_driver"] == render_driver("filament") == vulkan_driver()
     assert attrs["look"]["weather"] == "haze" and attrs["look"]["resolved"]["fog"] > 0
     assert attrs["render"]["renderer"] == "filament"
 

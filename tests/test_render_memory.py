@@ -14,6 +14,7 @@ import pytest
 import simgen.render.filament as filament
 from simgen.formations import FormationConfig
 from simgen.render import RenderError, RenderPlan, render_dataset
+from simgen.render.backend import render_driver
 
 ROOT = Path(__file__).resolve().parent.parent
 SOAK = ROOT / "bench" / "soak.py"
@@ -55,10 +56,11 @@ def test_classic_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
 
 
 def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
-    """6 shards of 5 frames: each shard's renderer hands its memory back, and what lavapipe
-    keeps per lit view goes with the process that is replaced every 10 frames here (20 by
-    default). Before both, one process grew 158 MB from shard 2 to shard 6 at this size."""
-    env = {**os.environ, filament.FRAMES_PER_PROCESS_ENV: "10"}
+    """6 shards of 5 frames: each shard's renderer hands its memory back. On Mesa 25's
+    lavapipe nothing else stays; an older lavapipe's per-view shaders go with the process that
+    is replaced every 20 frames. Before both, one process grew 158 MB from shard 2 to shard 6
+    at this size."""
+    env = {k: v for k, v in os.environ.items() if k != filament.FRAMES_PER_PROCESS_ENV}
     done = soak(tmp_path, "--frames", "30", "--shards", "6", "--size", "48x64",
                 "--renderers", "filament", "--workers", "1", env=env)
     assert done.returncode == 0, done.stderr
@@ -81,7 +83,9 @@ def test_filament_6_shards_peak_within_150_mb_of_2_shards(tmp_path):
                     "32x48", "--renderers", "filament", "--workers", "1", env=env)
         assert done.returncode == 0, done.stderr
         peaks[shards] = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
-    assert len(peaks[6]["rss_mb"]) == 6 and peaks[6]["processes"] > peaks[2]["processes"]
+    assert len(peaks[6]["rss_mb"]) == 6
+    if filament.frames_per_process() is not None:  # a leaking lavapipe: processes replaced
+        assert peaks[6]["processes"] > peaks[2]["processes"]
     assert peaks[6]["peak_mb"] - peaks[2]["peak_mb"] <= 150, \
         f"peak RSS (MB): 2 shards {peaks[2]['peak_mb']}, 6 shards {peaks[6]['peak_mb']}"
 
@@ -130,10 +134,12 @@ def test_what_a_filament_process_keeps_comes_from_the_ambient_occlusion_pass():
                           cwd=ROOT, timeout=600)
     assert done.returncode == 0, done.stderr
     mb = json.loads(done.stdout.splitlines()[-1])
-    if mb["ao_on"] < 2.0:
-        pytest.skip(f"lavapipe keeps {mb['ao_on']:.1f} MB a frame here: raise "
-                    f"simgen.render.filament.FRAMES_PER_PROCESS")
-    assert mb["ao_on"] > 4.0 and mb["ao_off"] < 2.0, f"RSS growth per frame (MB): {mb}"
+    driver = render_driver("filament")
+    if filament.driver_frames_per_process(driver) is None:
+        # No bound on this driver (Mesa 25 lavapipe): it must keep nothing per frame.
+        assert mb["ao_on"] < 2.0, f"{driver} keeps {mb} MB a frame: it needs a bound"
+    else:
+        assert mb["ao_on"] > 4.0 and mb["ao_off"] < 2.0, f"RSS growth per frame (MB): {mb}"
 
 
 def test_frames_per_process_refuses_a_bad_value(monkeypatch):
@@ -142,7 +148,20 @@ def test_frames_per_process_refuses_a_bad_value(monkeypatch):
                                           r"positive integer; unset it"):
         filament.frames_per_process()
     monkeypatch.delenv(filament.FRAMES_PER_PROCESS_ENV)
-    assert filament.frames_per_process() == filament.FRAMES_PER_PROCESS
+    assert filament.frames_per_process() == filament.driver_frames_per_process(
+        render_driver("filament"))
+
+
+@pytest.mark.parametrize("driver, frames", [
+    ("llvmpipe (LLVM 15.0.6, 256 bits); Mesa 22.3.6 (LLVM 15.0.6)", filament.FRAMES_PER_PROCESS),
+    ("llvmpipe (LLVM 15.0.6, 256 bits); Mesa 24.2.8-1 (LLVM 19.1.7)", filament.FRAMES_PER_PROCESS),
+    ("llvmpipe (LLVM 15.0.6, 256 bits); Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)", None),
+    ("llvmpipe (LLVM 19.1.7, 256 bits); Mesa 26.1.0 (LLVM 19.1.7)", None),
+    ("unknown", filament.FRAMES_PER_PROCESS),
+    ("NVIDIA H100 80GB HBM3; 550.54.15", None),
+])
+def test_only_a_lavapipe_that_keeps_shaders_gets_a_bound(driver, frames):
+    assert filament.driver_frames_per_process(driver) == frames
 
 
 def test_replaced_worker_processes_write_the_same_bytes(tmp_path, monkeypatch):

@@ -98,11 +98,40 @@ VULKAN_PACKAGES = "mesa-vulkan-drivers libvulkan1"
 #: Set once Filament was found to start, so worker processes need not probe again.
 _FILAMENT_OK_ENV = "SIMGEN_FILAMENT_OK"
 
+#: Set with it: the Vulkan driver Filament draws with (:func:`filament_driver`).
+_FILAMENT_DRIVER_ENV = "SIMGEN_FILAMENT_DRIVER"
+#: Set once asked: the OpenGL renderer and version the classic renderer draws with.
+_CLASSIC_DRIVER_ENV = "SIMGEN_CLASSIC_DRIVER"
+
 _FILAMENT_PROBE = (
     "from mujoco import mjrf\n"
     "mjrf.Context(mjrf.ContextConfig(graphics_api=mjrf.GraphicsApi.GRAPHICS_API_VULKAN))\n"
     "print('FILAMENT_OK')\n"
+    "from simgen.render.vulkan import vulkan_driver\n"
+    "print('DRIVER', vulkan_driver())\n"
 )
+_VULKAN_PROBE = "from simgen.render.vulkan import vulkan_driver\nprint('DRIVER', vulkan_driver())\n"
+#: The OpenGL renderer and version strings of an offscreen MuJoCo context (``MUJOCO_GL``).
+_GL_PROBE = (
+    "import mujoco\n"
+    "ctx = mujoco.GLContext(8, 8)\n"
+    "ctx.make_current()\n"
+    "from OpenGL import GL\n"
+    "print('DRIVER', GL.glGetString(GL.GL_RENDERER).decode() + '; '\n"
+    "      + GL.glGetString(GL.GL_VERSION).decode())\n"
+    "ctx.free()\n"
+)
+
+
+def _probe_driver(code: str) -> str | None:
+    """The ``DRIVER`` line a probe prints in a subprocess, None if it printed none."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    lines = [ln[7:].strip() for ln in proc.stdout.splitlines() if ln.startswith("DRIVER ")]
+    return lines[-1] if lines else None
 
 
 def filament_problem() -> str | None:
@@ -120,12 +149,34 @@ def filament_problem() -> str | None:
         return "starting Filament timed out"
     if proc.returncode == 0 and "FILAMENT_OK" in proc.stdout:
         os.environ[_FILAMENT_OK_ENV] = "1"
+        driver = [ln[7:].strip() for ln in proc.stdout.splitlines() if ln.startswith("DRIVER ")]
+        if driver:
+            os.environ[_FILAMENT_DRIVER_ENV] = driver[-1]
         return None
     lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
     why = next((ln for ln in lines if ln.startswith("reason:")), None) \
         or next((ln for ln in lines if "Vulkan" in ln), None) \
         or (lines[-1] if lines else f"exit status {proc.returncode}")
     return why[:160]
+
+
+def render_driver(renderer: str) -> str:
+    """The driver that draws a renderer's pixels, for the shards (attribute ``render_driver``)
+    and ``results.json``:
+
+    - ``filament``: the Vulkan device and driver, ``llvmpipe (LLVM 15.0.6, 256 bits); Mesa
+      25.0.7-2~bpo12+1 (LLVM 15.0.6)`` on lavapipe (:mod:`simgen.render.vulkan`);
+    - ``classic``: the OpenGL renderer and version, ``llvmpipe (LLVM 15.0.6, 256 bits); 4.5
+      (Core Profile) Mesa 22.3.6``.
+
+    Asked once per process tree, in a subprocess (the answer goes into the environment, where
+    workers inherit it); ``unknown`` if the probe printed nothing.
+    """
+    env = _FILAMENT_DRIVER_ENV if renderer == "filament" else _CLASSIC_DRIVER_ENV
+    if not os.environ.get(env):
+        found = _probe_driver(_VULKAN_PROBE if renderer == "filament" else _GL_PROBE)
+        os.environ[env] = found or "unknown"
+    return os.environ[env]
 
 
 def choose_renderer(requested: str | None) -> tuple[str, str | None]:

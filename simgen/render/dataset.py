@@ -140,9 +140,9 @@ def _shards_per_process(plan: RenderPlan) -> int | float:
     only the process's exit frees: :func:`simgen.render.filament.frames_per_process`)."""
     from simgen.render.filament import frames_per_process
 
-    if plan.renderer != "filament":
+    if plan.renderer != "filament" or (frames := frames_per_process()) is None:
         return float("inf")
-    return max(1, frames_per_process() // plan.frames_per_shard)
+    return max(1, frames // plan.frames_per_shard)
 
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,

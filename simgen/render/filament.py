@@ -36,21 +36,19 @@ textures as images with mipmaps, lavapipe's pipelines, the targets);
 :meth:`FilamentRenderer.close` frees them and hands the freed heap back
 (:func:`~simgen.render.backend.release_freed_memory`; without it the freed blocks stayed mapped
 and fragmented, and every shard added 20-40 MB more); a context opened and closed without a
-render leaves nothing after the first. What is never freed (measured on MuJoCo 4.0.1 with Mesa
-22.3 lavapipe and LLVM 15) comes from lavapipe's uniform inlining: every time Filament binds a
-pipeline of its screen-space ambient occlusion (one compile per lit view, so by all signs the
-occlusion pass itself), lavapipe compiles a new fragment shader with the bound uniform values
-folded in (a new LLVM module, JIT code and NIR) and, in that version's source, keeps no
-reference to it: nothing frees it, not even destroying the context. That is about 1.5 MB per
-lit view whatever the image size: 7.5 MB a frame of five lit views at 48 x 64 and at 96 x 128,
-in small anonymous heap blocks plus 16 kB of JIT code per view. ``filament.ao.enabled 0`` stops
-it (0.5 MB a frame left) but changes the look; none of the request flags (shadows,
-post-processing, reflections, skybox, haze), reused ``mjrf.Camera`` objects, one render call
-per view, glibc's ``MALLOC_ARENA_MAX=1`` or skipping the light and renderable updates changes
-it; segmentation and depth views (no ambient occlusion) leave nothing. Later lavapipe versions
-keep inlined shaders in a cache keyed by the uniform values (read in Mesa's source, not
-measured here). Only the process's exit frees it, so a process renders at most
-:func:`frames_per_process` frames, then a fresh one takes over.
+render leaves nothing after the first. What lavapipe before Mesa 25 never frees (measured on
+Mesa 22.3, Debian 12's own, with LLVM 15) comes from its uniform inlining: every time Filament
+binds a pipeline of its screen-space ambient occlusion (once per lit view), that lavapipe
+compiles a new fragment shader with the bound uniform values folded in (a new LLVM module, JIT
+code and NIR) and keeps no reference to it: nothing frees it, not even destroying the context.
+That is about 1.5 MB per lit view whatever the image size: 7.5 MB a frame of five lit views,
+and an LLVM compile per view. ``filament.ao.enabled 0`` stops it but changes the look; nothing
+else tried did. Mesa 25's lavapipe keeps its inlined shaders in a cache keyed by the uniform
+values: measured on 25.0.7 (Debian 12 backports), 0.7 MB a frame over the first 30 frames,
+then flat, with the same pixels (depth and ids byte for byte; RGB off by 1 level in 2 of the
+1.15 million values of a five-camera 240 x 320 frame). That is the driver ``scripts/setup.sh`` installs and the look is pinned to
+(``tests/test_look_pinned.py``). On an older lavapipe (or one whose version cannot be read) a
+process renders at most :func:`frames_per_process` frames, then a fresh one takes over.
 """
 
 from __future__ import annotations
@@ -64,33 +62,51 @@ import numpy as np
 
 from simgen.conventions import SKY, pose_from_mujoco
 from simgen.harbour.look import BLOOM_FLAG, bloom
-from simgen.render.backend import RenderError, release_freed_memory
+from simgen.render.backend import RenderError, release_freed_memory, render_driver
+from simgen.render.vulkan import mesa_version
 
 #: Frames a process renders with Filament before a fresh process replaces it (at a shard
-#: boundary, at least one shard): what the lit views leave (see Memory above, ~7.5 MB a frame
-#: of five cameras) only the process's exit frees. With 20, no process renders more than a
-#: 2-shard render of 10-frame shards does, so 10 such shards peak within 150 MB of 2
-#: (``bench/soak.py`` at 96 x 128: +100 MB; +137 MB with 30, +198 MB with 40, +429 MB with
-#: the earlier 100); a replacement costs a model build (about 6 s) per 20 frames.
+#: boundary, at least one shard), where its driver keeps what it inlines (see Memory above:
+#: lavapipe before Mesa 25, ~7.5 MB a frame of five cameras; or a lavapipe whose version
+#: cannot be read). With 20, no process renders more than a 2-shard render of 10-frame shards
+#: does, so 10 such shards peak within 150 MB of 2 (``bench/soak.py`` at 96 x 128 on Mesa
+#: 22.3: +100 MB; +137 MB with 30, +198 MB with 40, +429 MB with 100); a replacement costs a
+#: model build (about 6 s) per 20 frames.
 FRAMES_PER_PROCESS = 20
-#: Environment variable that overrides :data:`FRAMES_PER_PROCESS` (a positive integer).
+#: The first Mesa whose lavapipe was measured to keep nothing per frame: 25.0.7 (Debian 12
+#: backports), 0.7 MB a frame over the first 30 frames, then flat (843 -> 863 MB over 80
+#: frames at 96 x 128). Mesa 23 and 24 cache inlined shaders too by their source, but were
+#: not measured here, so they keep the bound.
+MESA_WITHOUT_LEAK = (25, 0)
+#: Environment variable that overrides :func:`frames_per_process` (a positive integer).
 FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
 
 
-def frames_per_process() -> int:
-    """Frames one process renders before it is replaced (:data:`FRAMES_PER_PROCESS`, or
-    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS``).
+def frames_per_process() -> int | None:
+    """Frames one process renders before it is replaced; None: no bound.
+
+    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS`` if set; else :data:`FRAMES_PER_PROCESS` on a
+    lavapipe older than :data:`MESA_WITHOUT_LEAK` or of unknown version, and None on a newer
+    lavapipe or a GPU's driver (which compiles no shader per frame).
 
     Raises:
         RenderError: the variable is not a positive integer.
     """
     text = os.environ.get(FRAMES_PER_PROCESS_ENV)
-    if text is None:
-        return FRAMES_PER_PROCESS
-    if not text.strip().isdigit() or int(text) < 1:
-        raise RenderError(f"${FRAMES_PER_PROCESS_ENV}={text!r} is not a positive integer; "
-                          f"unset it or set a frame count such as {FRAMES_PER_PROCESS}")
-    return int(text)
+    if text is not None:
+        if not text.strip().isdigit() or int(text) < 1:
+            raise RenderError(f"${FRAMES_PER_PROCESS_ENV}={text!r} is not a positive integer; "
+                              f"unset it or set a frame count such as {FRAMES_PER_PROCESS}")
+        return int(text)
+    return driver_frames_per_process(render_driver("filament"))
+
+
+def driver_frames_per_process(driver: str) -> int | None:
+    """:func:`frames_per_process` for a :func:`~simgen.render.backend.render_driver` string."""
+    if "llvmpipe" not in driver and driver != "unknown":
+        return None
+    version = mesa_version(driver)
+    return None if version is not None and version >= MESA_WITHOUT_LEAK else FRAMES_PER_PROCESS
 
 
 @contextlib.contextmanager

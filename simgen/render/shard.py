@@ -22,7 +22,7 @@ from simgen.formations import (
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
-from simgen.render.backend import RENDERERS, RenderError, release_freed_memory
+from simgen.render.backend import RENDERERS, RenderError, release_freed_memory, render_driver
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
 
@@ -278,6 +278,7 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
         "class_names": list(CLASS_NAMES), "scene": scene.to_json(),
         "simgen_version": __version__, "mujoco_version": mujoco.__version__,
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
+        "render_driver": render_driver(plan.renderer),
         "look": None if look is None else look.to_json(),
         "render": plan.to_json(),
         **({"instances": True, "thing_classes": list(THING_CLASSES)} if plan.instances else {}),
