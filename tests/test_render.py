@@ -68,8 +68,9 @@ def test_schema_of_a_small_render(circle):
             assert f["seg"].shuffle
             assert set(REQUIRED_ATTRS) <= set(f.attrs)
             assert json.loads(f.attrs["class_names"]) == list(CLASS_NAMES)
-            # the OpenGL renderer and version that drew it, e.g. "llvmpipe (...); 4.5 ... Mesa"
-            assert f.attrs["render_driver"] == render_driver("classic") != "unknown"
+            # the driver that drew it: "llvmpipe (...); Mesa 25.0..." (Vulkan) or "...; 4.5 ..."
+            renderer = f.attrs["renderer"]
+            assert f.attrs["render_driver"] == render_driver(renderer) != "unknown"
             np.testing.assert_allclose(f["K"][0], intrinsics(90.0, H, W))
     np.testing.assert_array_equal(load(circle, "frame"), np.arange(4))
     np.testing.assert_allclose(load(circle, "time"), np.arange(4) / 5.0)
@@ -316,3 +317,13 @@ def test_the_remake_command_makes_the_same_settings(tmp_path):
                        scene_params=layout_from_args(args), renderer=args.renderer,
                        instances=args.instances)
     assert again.to_json() == plan.to_json()
+
+
+def test_a_classic_shard_names_its_opengl_driver(tmp_path):
+    plan = RenderPlan(FormationConfig(frames=1, height=16, width=24), 1, tmp_path / "c",
+                      renderer="classic")
+    render_dataset(plan, progress=False)
+    with h5py.File(tmp_path / "c" / "shard-00000.h5") as f:
+        driver = f.attrs["render_driver"]
+    # the OpenGL renderer and version: "llvmpipe (LLVM 15.0.6, 256 bits); 4.5 (...) Mesa 25.0.7"
+    assert driver == render_driver("classic") and "; " in driver and driver != "unknown"
