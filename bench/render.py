@@ -21,12 +21,12 @@ compiled model:
   F-frame run); ``speedup_2 = fps_2 / fps_1`` and ``speedup_2_per_process = fps_2 /
   fps_1_one_thread``;
 - ``rss_mb_2_shards`` / ``rss_mb_10_shards``: peak resident memory of ``simgen render`` for
-  2 and 10 shards of 4 frames (8 and 40 frames). The classic renderer is made once and is
-  flat. Filament is not: lavapipe (Mesa 22.3) compiles the ambient-occlusion pass anew for
-  every lit view it renders and never frees it (~1.5 MB a view, 7.5 MB a frame of five
-  cameras), so a process renders at most ``frames_per_process()`` frames (20, rounded up to
-  whole shards) and is then replaced; within that, memory grows with the frames
-  (``bench/soak.py`` samples it shard by shard).
+  2 and 10 shards of 4 frames (8 and 40 frames). The classic renderer is made once; Filament
+  makes a fresh renderer per shard and frees the last. Both are flat on lavapipe of Mesa 25.0
+  (the pinned driver). An older lavapipe (Mesa 22.3) compiles the ambient-occlusion pass anew
+  for every lit view and never frees it (~7.5 MB a frame of five cameras); there a process
+  renders at most ``frames_per_process()`` frames (20, rounded up to whole shards) and is then
+  replaced (``bench/soak.py`` samples memory shard by shard).
 
 ``filament_over_classic`` is the time per frame of Filament's pipeline over classic's, both
 measured in this run (target <= 3); ``filament_over_classic_shard4`` the same in 4-frame

@@ -173,3 +173,17 @@ def test_replaced_worker_processes_write_the_same_bytes(tmp_path, monkeypatch):
     replaced = render_dataset(RenderPlan(config, 1, tmp_path / "replaced"), workers=1,
                               progress=False)
     assert [s["sha256"] for s in replaced["shards"]] == [s["sha256"] for s in one["shards"]]
+
+
+def test_a_lavapipe_that_keeps_shaders_is_named_with_the_remedy(monkeypatch):
+    from simgen.render.backend import choose_renderer
+
+    monkeypatch.setenv("SIMGEN_FILAMENT_OK", "1")
+    monkeypatch.setenv("SIMGEN_FILAMENT_DRIVER",
+                       "llvmpipe (LLVM 15.0.6, 256 bits); Mesa 22.3.6 (LLVM 15.0.6)")
+    renderer, notice = choose_renderer(None)
+    assert renderer == "filament" and "Mesa 22.3.6" in notice
+    assert "every 20 frames" in notice and "bookworm-backports mesa-vulkan-drivers" in notice
+    monkeypatch.setenv("SIMGEN_FILAMENT_DRIVER",
+                       "llvmpipe (LLVM 15.0.6, 256 bits); Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)")
+    assert choose_renderer("filament") == ("filament", None)

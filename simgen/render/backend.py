@@ -195,9 +195,22 @@ def choose_renderer(requested: str | None) -> tuple[str, str | None]:
         return "classic", None
     problem = filament_problem()
     if problem is None:
-        return "filament", None
+        return "filament", _leaking_driver_notice()
     advice = (f"the Filament renderer cannot start ({problem}); install Vulkan (Debian: "
               f"apt-get install {VULKAN_PACKAGES})")
     if requested == "filament":
         raise RenderError(f"{advice}, or pass --renderer classic")
     return "classic", f"{advice}; rendering with --renderer classic (MuJoCo's OpenGL look)"
+
+
+def _leaking_driver_notice() -> str | None:
+    """A line for a user whose lavapipe keeps memory per frame (before Mesa 25), else None."""
+    from simgen.render.filament import driver_frames_per_process
+
+    driver = render_driver("filament")
+    if "llvmpipe" not in driver or (frames := driver_frames_per_process(driver)) is None:
+        return None
+    return (f"Filament draws with {driver}, which keeps ~7.5 MB a frame until its process "
+            f"exits, so a fresh process takes over every {frames} frames (slower); lavapipe of "
+            "Mesa 25 keeps nothing and is the look's pinned driver (scripts/setup.sh as root "
+            "installs it; Debian 12: apt-get install -t bookworm-backports mesa-vulkan-drivers)")

@@ -46,9 +46,10 @@ and an LLVM compile per view. ``filament.ao.enabled 0`` stops it but changes the
 else tried did. Mesa 25's lavapipe keeps its inlined shaders in a cache keyed by the uniform
 values: measured on 25.0.7 (Debian 12 backports), 0.7 MB a frame over the first 30 frames,
 then flat, with the same pixels (depth and ids byte for byte; RGB off by 1 level in 2 of the
-1.15 million values of a five-camera 240 x 320 frame). That is the driver ``scripts/setup.sh`` installs and the look is pinned to
-(``tests/test_look_pinned.py``). On an older lavapipe (or one whose version cannot be read) a
-process renders at most :func:`frames_per_process` frames, then a fresh one takes over.
+1.15 million values of a five-camera 240 x 320 frame). That is the driver
+``scripts/setup.sh`` installs and the look is pinned to (``tests/test_look_pinned.py``). On
+an older lavapipe (or one whose version cannot be read) a process renders at most
+:func:`frames_per_process` frames, then a fresh one takes over.
 """
 
 from __future__ import annotations
