@@ -78,3 +78,38 @@ def test_quiet_prints_nothing_and_json_prints_one_object(synthetic_dataset, tmp_
         if argv[0] in cli.JSON_COMMANDS:
             assert cli.main([*argv, "--json"]) == 0, argv
             json.loads(capsys.readouterr().out)  # one JSON object, nothing else
+
+
+def _env_without_a_gl_choice() -> dict[str, str]:
+    import os
+
+    return {k: v for k, v in os.environ.items()
+            if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "SIMGEN_CLASSIC_DRIVER")}
+
+
+def test_no_command_imports_mujoco_before_its_gl_backend_is_chosen():
+    """MuJoCo binds its OpenGL backend when it is imported: a parser that imports it (as
+    simgen scene's once did through the harbour builder) leaves a render without one."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom simgen import cli\nfor name in cli.COMMANDS:\n"
+            "    try:\n        cli.command_parser(name)\n    except ModuleNotFoundError:\n"
+            "        pass\n    if 'mujoco' in sys.modules:\n        print(name)\n        break\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=_env_without_a_gl_choice(), timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "", done.stdout + done.stderr
+
+
+def test_a_classic_render_chooses_its_own_gl_backend(tmp_path):
+    """As a user runs it: a fresh shell with no MUJOCO_GL (the tests' own process has one)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "c"
+    done = subprocess.run([sys.executable, "-m", "simgen", "render", "--renderer", "classic",
+                           "--frames", "1", "--height", "16", "--width", "24", "--no-progress",
+                           "--out", str(out)], capture_output=True, text=True,
+                          env=_env_without_a_gl_choice(), timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (out / "dataset.json").is_file()

@@ -13,7 +13,6 @@ from pathlib import Path
 from simgen.errors import ResourceError, UsageError
 from simgen.files import check_output, os_error_message, partial_path
 from simgen.flags import add_setting_arguments, values_from_args
-from simgen.harbour.build import build_spec, write_mjcf
 from simgen.harbour.config import SceneConfig
 
 
@@ -53,6 +52,8 @@ def main(args: argparse.Namespace) -> int:
     if textures.exists() and not textures.is_dir():
         raise UsageError(f"--out {out}: {textures} is in the way of its texture folder and is "
                          "not a folder; move it or choose another --out")
+    from simgen.harbour.build import build_spec  # imports mujoco: after the GL choice
+
     spec = build_spec(config)
     spec.compile()  # validate before writing anything
     written = write_scene(spec, out)
@@ -77,6 +78,8 @@ def write_scene(spec, out: Path) -> list[Path]:
     try:
         shutil.rmtree(staging, ignore_errors=True)
         staging.mkdir()
+        from simgen.harbour.build import write_mjcf
+
         staged = write_mjcf(spec, staging / out.name)
         if textures.exists():
             shutil.rmtree(textures)

@@ -167,7 +167,7 @@ def render_driver(renderer: str) -> str:
     - ``filament``: the Vulkan device and driver, ``llvmpipe (LLVM 15.0.6, 256 bits); Mesa
       25.0.7-2~bpo12+1 (LLVM 15.0.6)`` on lavapipe (:mod:`simgen.render.vulkan`);
     - ``classic``: the OpenGL renderer and version, ``llvmpipe (LLVM 15.0.6, 256 bits); 4.5
-      (Core Profile) Mesa 22.3.6``.
+      (Compatibility Profile) Mesa 25.0.7-2~bpo12+1``.
 
     Asked once per process tree, in a subprocess (the answer goes into the environment, where
     workers inherit it); ``unknown`` if the probe printed nothing.
