@@ -12,7 +12,8 @@ every 50 ms from ``/proc`` (Linux):
 - ``peak_mb``: the largest summed RSS any poll saw; ``peak_process_mb``: the largest peak
   (``VmHWM``) of any one process, i.e. what one worker needs;
 - ``processes``: how many processes the render started (its backend probes, the workers,
-  which Filament replaces every :func:`simgen.render.filament.frames_per_process` frames);
+  which Filament replaces every :func:`simgen.render.filament.frames_per_process` frames on
+  a lavapipe older than Mesa 25);
 - ``seconds``: the run's wall time.
 
 The ceiling of "flat" is a bare renderer that is made once and never freed: the classic

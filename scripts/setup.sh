@@ -24,8 +24,12 @@ if ! ldconfig -p 2>/dev/null | grep -q libvulkan.so.1 || [ ! -d /usr/share/vulka
         > /etc/apt/sources.list.d/simgen-bookworm-backports.list
       apt-get update -qq
       apt-get install -y -qq --no-install-recommends libvulkan1 >/dev/null
-      apt-get install -y -qq --no-install-recommends -t bookworm-backports \
-        mesa-vulkan-drivers >/dev/null
+      if ! apt-get install -y -qq --no-install-recommends -t bookworm-backports \
+          mesa-vulkan-drivers >/dev/null; then
+        echo "NOTE: bookworm-backports' Mesa did not install; Debian 12's own is used instead" \
+          "(Filament keeps ~7.5 MB a frame there; tests/test_look_pinned.py will say so)" >&2
+        apt-get install -y -qq --no-install-recommends mesa-vulkan-drivers >/dev/null
+      fi
     else
       echo "installing Vulkan for the Filament renderer: apt-get install $VULKAN_PACKAGES"
       apt-get update -qq
