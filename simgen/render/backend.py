@@ -98,7 +98,7 @@ VULKAN_PACKAGES = "mesa-vulkan-drivers libvulkan1"
 #: Set once Filament was found to start, so worker processes need not probe again.
 _FILAMENT_OK_ENV = "SIMGEN_FILAMENT_OK"
 
-#: Set with it: the Vulkan driver Filament draws with (:func:`filament_driver`).
+#: Set with it: the Vulkan driver Filament draws with (:func:`render_driver`).
 _FILAMENT_DRIVER_ENV = "SIMGEN_FILAMENT_DRIVER"
 #: Set once asked: the OpenGL renderer and version the classic renderer draws with.
 _CLASSIC_DRIVER_ENV = "SIMGEN_CLASSIC_DRIVER"
@@ -106,9 +106,12 @@ _CLASSIC_DRIVER_ENV = "SIMGEN_CLASSIC_DRIVER"
 _FILAMENT_PROBE = (
     "from mujoco import mjrf\n"
     "mjrf.Context(mjrf.ContextConfig(graphics_api=mjrf.GraphicsApi.GRAPHICS_API_VULKAN))\n"
-    "print('FILAMENT_OK')\n"
-    "from simgen.render.vulkan import vulkan_driver\n"
-    "print('DRIVER', vulkan_driver())\n"
+    "print('FILAMENT_OK', flush=True)\n"
+    "try:\n"
+    "    from simgen.render.vulkan import vulkan_driver\n"
+    "    print('DRIVER', vulkan_driver())\n"
+    "except Exception:\n"  # the driver's name is a record, not a reason to refuse Filament
+    "    pass\n"
 )
 _VULKAN_PROBE = "from simgen.render.vulkan import vulkan_driver\nprint('DRIVER', vulkan_driver())\n"
 #: The OpenGL renderer and version strings of an offscreen MuJoCo context (``MUJOCO_GL``).

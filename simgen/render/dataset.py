@@ -13,7 +13,7 @@ from simgen.conventions import CLASS_NAMES
 from simgen.errors import UsageError, WorkerError
 from simgen.job import DatasetJob, PlannedShard, complete_dataset
 from simgen.parallel import death_of, process_pool, spawn_context
-from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem
+from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem, render_driver
 from simgen.render.shard import FrameSource, RenderPlan, render_shard
 from simgen.shards import shard_name
 
@@ -95,6 +95,7 @@ def render_dataset(
         raise RenderError(f"the Filament renderer cannot start ({problem}); install Vulkan "
                           f"(Debian: apt-get install {VULKAN_PACKAGES}) or render with "
                           "renderer='classic'")
+    render_driver(plan.renderer)  # probed once here: the workers inherit the answer
     out, f = plan.out, plan.formation
     with DatasetJob(out, planned_shards(plan), force=force, resume=resume,
                     part=(shard_index, num_shards)) as job:

@@ -8,7 +8,7 @@ decides how much memory a Filament process keeps (:mod:`simgen.render.filament`)
 string goes into every shard (attribute ``render_driver``, docs/schema.md).
 
 Call it in a subprocess where a failing Vulkan must not take the caller down
-(:func:`simgen.render.backend.filament_driver` does).
+(:func:`simgen.render.backend.render_driver` does).
 """
 
 from __future__ import annotations
