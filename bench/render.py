@@ -66,6 +66,7 @@ select_gl_backend()  # before anything imports mujoco
 
 import numpy as np  # noqa: E402
 
+from simgen.checkout import checkout_problem  # noqa: E402
 from simgen.formations import FormationConfig  # noqa: E402
 from simgen.render import FrameSource, RenderPlan, render_dataset, render_shard  # noqa: E402
 
@@ -279,15 +280,9 @@ def main() -> None:
     parser.add_argument("--baseline-only", action="store_true",
                         help="only the --baseline figures")
     args = parser.parse_args()
-    if args.baseline is not None and not (args.baseline / "simgen" / "__init__.py").exists():
-        parser.error(f"--baseline {args.baseline}: no simgen/ there; pass a checkout, e.g. "
-                     "git worktree add /tmp/main main")
-    if args.baseline is not None and not (args.baseline / "simgen" / "scenes").is_dir():
-        # Older checkouts keep the harbour data in scenes/ at the root, which only their own
-        # editable install maps to simgen.scenes: this venv would read this one's instead.
-        parser.error(f"--baseline {args.baseline}: its harbour data is in scenes/, not "
-                     f"simgen/scenes/ (a checkout older than the move); copy it there first: cp -r "
-                     f"{args.baseline / 'scenes'} {args.baseline / 'simgen' / 'scenes'}")
+    if args.baseline is not None and (problem := checkout_problem(args.baseline,
+                                                                   "--baseline")):
+        parser.error(problem)
     if args.baseline_only and args.baseline is None:
         parser.error("--baseline-only needs --baseline TREE")
     load_before = os.getloadavg()[0]

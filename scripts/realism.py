@@ -22,6 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from simgen.checkout import checkout_problem
 from simgen.render.backend import select_gl_backend
 
 select_gl_backend()  # before anything imports mujoco
@@ -117,15 +118,8 @@ def main() -> None:
         panels = [render_panel(s, args.frame, h, w, tmp) for s in json.loads(args.specs)]
         np.savez(args.emit, **{f"p{i}": p for i, p in enumerate(panels)})
         return
-    if args.before is not None and not (args.before / "simgen" / "__init__.py").exists():
-        parser.error(f"--before {args.before}: no simgen/ there; pass a checkout, e.g. "
-                     "git worktree add /tmp/main main")
-    if args.before is not None and not (args.before / "simgen" / "scenes").is_dir():
-        # Older checkouts keep the harbour data in scenes/ at the root, which only their own
-        # editable install maps to simgen.scenes: this venv would read this one's instead.
-        parser.error(f"--before {args.before}: its harbour data is in scenes/, not simgen/scenes/ "
-                     f"(a checkout older than the move); copy it there first: cp -r "
-                     f"{args.before / 'scenes'} {args.before / 'simgen' / 'scenes'}")
+    if args.before is not None and (problem := checkout_problem(args.before, "--before")):
+        parser.error(problem)
     plain, variants = _specs()
     columns = [("after", [render_panel(s, args.frame, h, w, tmp) for s in plain]),
                ("", [render_panel(s, args.frame, h, w, tmp) for s in variants])]

@@ -98,3 +98,19 @@ def test_gpu_script_rehearses_every_stage_on_the_cpu(tmp_path):
     assert stages[0] == "== rehearsal on the CPU: every stage, tiny"
     assert stages[-1] == "== done" and len(stages) == 8
     assert "failed" not in done.stdout
+
+
+def test_a_checkout_older_than_the_scenes_move_is_refused_with_the_copy(tmp_path):
+    from simgen.checkout import checkout_problem
+
+    assert "no simgen/ there" in checkout_problem(tmp_path, "--baseline")
+    (tmp_path / "simgen").mkdir()
+    (tmp_path / "simgen" / "__init__.py").write_text("")
+    (tmp_path / "scenes").mkdir()
+    problem = checkout_problem(tmp_path, "--before")
+    assert problem.startswith(f"--before {tmp_path}: its harbour data is in scenes/")
+    assert f"cp -r {tmp_path / 'scenes'} {tmp_path / 'simgen' / 'scenes'}" in problem
+    (tmp_path / "simgen" / "scenes").mkdir()
+    assert checkout_problem(tmp_path, "--before") is None
+    root = Path(__file__).resolve().parent.parent
+    assert checkout_problem(root, "--baseline") is None  # this checkout itself
