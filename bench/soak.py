@@ -6,7 +6,10 @@ frames in ``--shards`` shards, for every renderer and worker count asked. A samp
 render process and all its descendants (the workers, multiprocessing's resource tracker)
 every 50 ms from ``/proc`` (Linux):
 
-- ``rss_mb``: after shard k (when its file appears), the summed RSS of the process tree, MB;
+- ``rss_mb``: after shard k (when its file appears), the summed RSS of the process tree, MB
+  (for Filament it lands at a random phase of a shard's renderer: open, or just closed);
+- ``shard_peak_mb``: the largest summed RSS while shard k was rendered (since shard k-1's file
+  appeared), MB: the memory a shard needs, steady from shard to shard when nothing builds up;
 - ``growth_mb_per_shard``: the least-squares slope of ``rss_mb`` over the shards after the
   first two (their warm-up: the model build, the first pipelines), MB a shard (target ~0);
 - ``peak_mb``: the largest summed RSS any poll saw; ``peak_process_mb``: the largest peak
@@ -89,17 +92,21 @@ def soak(renderer: str, frames: int, shards: int, height: int, width: int, worke
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rss_mb: list[float] = []
-    peak, hwm, seen = 0.0, {}, set()
+    shard_peak_mb: list[float] = []
+    peak, window, hwm, seen = 0.0, 0.0, {}, set()
     while True:
         done = proc.poll() is not None
         stats = {pid: _status(pid) for pid in _tree(proc.pid)}
         total = sum(s.get("VmRSS", 0) for s in stats.values()) / 1024
-        peak = max(peak, total)
+        peak, window = max(peak, total), max(window, total)
         for pid, s in stats.items():
             hwm[pid] = max(hwm.get(pid, 0), s.get("VmHWM", 0) / 1024)
         seen |= {pid for pid in stats if pid != proc.pid}
         finished = len(list(out.glob("shard-*.h5"))) if out.is_dir() else 0
-        rss_mb += [round(total, 1)] * (finished - len(rss_mb))
+        if finished > len(rss_mb):
+            rss_mb += [round(total, 1)] * (finished - len(rss_mb))
+            shard_peak_mb += [round(window, 1)] * (finished - len(shard_peak_mb))
+            window = total
         if done:
             break
         time.sleep(POLL_S)
@@ -110,7 +117,8 @@ def soak(renderer: str, frames: int, shards: int, height: int, width: int, worke
     return {
         "renderer": renderer, "workers": workers, "frames": frames, "shards": shards,
         "frames_per_shard": per_shard, "height": height, "width": width,
-        "rss_mb": rss_mb, "growth_mb_per_shard": round(growth_per_shard(rss_mb), 2),
+        "rss_mb": rss_mb, "shard_peak_mb": shard_peak_mb,
+        "growth_mb_per_shard": round(growth_per_shard(rss_mb), 2),
         "peak_mb": round(peak, 1), "peak_process_mb": round(max(hwm.values()), 1),
         "processes": len(seen) + 1, "seconds": round(seconds, 1),
     }
@@ -172,7 +180,8 @@ def main() -> None:
                 run = soak(renderer, args.frames, args.shards, height, width, workers,
                            Path(tmp) / name.replace(" ", ""))
                 figures["runs"][name] = run
-                print(name, json.dumps({k: v for k, v in run.items() if k != "rss_mb"}),
+                print(name, json.dumps({k: v for k, v in run.items()
+                                        if k not in ("rss_mb", "shard_peak_mb")}),
                       file=sys.stderr, flush=True)
     figures["loadavg_after"] = round(os.getloadavg()[0], 2)
     plot(figures["runs"], args.plot)

@@ -65,8 +65,11 @@ def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
                 "--renderers", "filament", "--workers", "1", env=env)
     assert done.returncode == 0, done.stderr
     run = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
-    assert len(run["rss_mb"]) == 6
-    assert run["rss_mb"][5] - run["rss_mb"][1] <= 100, f"RSS after each shard: {run['rss_mb']}"
+    # A shard's peak, not RSS at the moment its file appears: that lands at a random phase of
+    # the shard's fresh renderer (open: ~+300 MB at this size, or just closed).
+    peaks = run["shard_peak_mb"]
+    assert len(peaks) == 6
+    assert peaks[5] - peaks[1] <= 100, f"peak RSS of each shard: {peaks}"
 
 
 @pytest.mark.slow

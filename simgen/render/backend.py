@@ -208,7 +208,7 @@ def choose_renderer(requested: str | None) -> tuple[str, str | None]:
 
 def _leaking_driver_notice() -> str | None:
     """A line for a user whose lavapipe keeps memory per frame (before Mesa 25), else None."""
-    from simgen.render.filament import driver_frames_per_process
+    from simgen.render.vulkan import driver_frames_per_process
 
     driver = render_driver("filament")
     if "llvmpipe" not in driver or (frames := driver_frames_per_process(driver)) is None:

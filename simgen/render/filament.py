@@ -64,21 +64,8 @@ import numpy as np
 from simgen.conventions import SKY, pose_from_mujoco
 from simgen.harbour.look import BLOOM_FLAG, bloom
 from simgen.render.backend import RenderError, release_freed_memory, render_driver
-from simgen.render.vulkan import mesa_version
+from simgen.render.vulkan import FRAMES_PER_PROCESS, driver_frames_per_process
 
-#: Frames a process renders with Filament before a fresh process replaces it (at a shard
-#: boundary, at least one shard), where its driver keeps what it inlines (see Memory above:
-#: lavapipe before Mesa 25, ~7.5 MB a frame of five cameras; or a lavapipe whose version
-#: cannot be read). With 20, no process renders more than a 2-shard render of 10-frame shards
-#: does, so 10 such shards peak within 150 MB of 2 (``bench/soak.py`` at 96 x 128 on Mesa
-#: 22.3: +100 MB; +137 MB with 30, +198 MB with 40, +429 MB with 100); a replacement costs a
-#: model build (about 6 s) per 20 frames.
-FRAMES_PER_PROCESS = 20
-#: The first Mesa whose lavapipe was measured to keep nothing per frame: 25.0.7 (Debian 12
-#: backports), 0.7 MB a frame over the first 30 frames, then flat (843 -> 863 MB over 80
-#: frames at 96 x 128). Mesa 23 and 24 cache inlined shaders too by their source, but were
-#: not measured here, so they keep the bound.
-MESA_WITHOUT_LEAK = (25, 0)
 #: Environment variable that overrides :func:`frames_per_process` (a positive integer).
 FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
 
@@ -86,9 +73,9 @@ FRAMES_PER_PROCESS_ENV = "SIMGEN_FILAMENT_FRAMES_PER_PROCESS"
 def frames_per_process() -> int | None:
     """Frames one process renders before it is replaced; None: no bound.
 
-    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS`` if set; else :data:`FRAMES_PER_PROCESS` on a
-    lavapipe older than :data:`MESA_WITHOUT_LEAK` or of unknown version, and None on a newer
-    lavapipe or a GPU's driver (which compiles no shader per frame).
+    ``$SIMGEN_FILAMENT_FRAMES_PER_PROCESS`` if set; else what
+    :func:`simgen.render.vulkan.driver_frames_per_process` gives for the driver Filament draws
+    with (a bound of :data:`FRAMES_PER_PROCESS` only on a lavapipe older than Mesa 25).
 
     Raises:
         RenderError: the variable is not a positive integer.
@@ -100,14 +87,6 @@ def frames_per_process() -> int | None:
                               f"unset it or set a frame count such as {FRAMES_PER_PROCESS}")
         return int(text)
     return driver_frames_per_process(render_driver("filament"))
-
-
-def driver_frames_per_process(driver: str) -> int | None:
-    """:func:`frames_per_process` for a :func:`~simgen.render.backend.render_driver` string."""
-    if "llvmpipe" not in driver and driver != "unknown":
-        return None
-    version = mesa_version(driver)
-    return None if version is not None and version >= MESA_WITHOUT_LEAK else FRAMES_PER_PROCESS
 
 
 @contextlib.contextmanager

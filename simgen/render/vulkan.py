@@ -91,5 +91,34 @@ def mesa_version(driver: str) -> tuple[int, int] | None:
     return (int(m.group(1)), int(m.group(2))) if m else None
 
 
+#: Frames a process renders with Filament before a fresh process replaces it (at a shard
+#: boundary, at least one shard), where its driver keeps what it inlines: lavapipe before
+#: Mesa 25, ~7.5 MB a frame of five cameras (:mod:`simgen.render.filament`, Memory), or a
+#: lavapipe whose version cannot be read. With 20, no process renders more than a 2-shard
+#: render of 10-frame shards does, so 10 such shards peak within 150 MB of 2
+#: (``bench/soak.py`` at 96 x 128 on Mesa 22.3: +100 MB; +137 MB with 30, +198 MB with 40,
+#: +429 MB with 100); a replacement costs a model build (about 6 s) per 20 frames.
+FRAMES_PER_PROCESS = 20
+#: The first Mesa whose lavapipe was measured to keep nothing per frame: 25.0.7 (Debian 12
+#: backports), 0.7 MB a frame over the first 30 frames, then flat (843 -> 863 MB over 80
+#: frames at 96 x 128). Mesa 23 and 24 cache inlined shaders too by their source, but were
+#: not measured here, so they keep the bound.
+MESA_WITHOUT_LEAK = (25, 0)
+
+
+def driver_frames_per_process(driver: str) -> int | None:
+    """Frames a Filament process renders on ``driver`` (a
+    :func:`~simgen.render.backend.render_driver` string) before it is replaced; None: no bound.
+
+    :data:`FRAMES_PER_PROCESS` on a lavapipe older than :data:`MESA_WITHOUT_LEAK` or of
+    unknown version (``unknown``: the probe failed); None on a newer lavapipe or a GPU's driver
+    (which compiles no shader per frame; not measured here).
+    """
+    if "llvmpipe" not in driver and driver != "unknown":
+        return None
+    version = mesa_version(driver)
+    return None if version is not None and version >= MESA_WITHOUT_LEAK else FRAMES_PER_PROCESS
+
+
 if __name__ == "__main__":
     print(vulkan_driver())
