@@ -126,15 +126,20 @@ _GL_PROBE = (
 )
 
 
+def _driver_line(stdout: str) -> str | None:
+    """What follows the last ``DRIVER`` a probe printed, None if it printed none."""
+    lines = [ln[7:].strip() for ln in stdout.splitlines() if ln.startswith("DRIVER ")]
+    return lines[-1] if lines else None
+
+
 def _probe_driver(code: str) -> str | None:
-    """The ``DRIVER`` line a probe prints in a subprocess, None if it printed none."""
+    """The driver a probe prints in a subprocess (:func:`_driver_line`)."""
     try:
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                               timeout=120)
     except (OSError, subprocess.TimeoutExpired):
         return None
-    lines = [ln[7:].strip() for ln in proc.stdout.splitlines() if ln.startswith("DRIVER ")]
-    return lines[-1] if lines else None
+    return _driver_line(proc.stdout)
 
 
 def filament_problem() -> str | None:
@@ -152,9 +157,8 @@ def filament_problem() -> str | None:
         return "starting Filament timed out"
     if proc.returncode == 0 and "FILAMENT_OK" in proc.stdout:
         os.environ[_FILAMENT_OK_ENV] = "1"
-        driver = [ln[7:].strip() for ln in proc.stdout.splitlines() if ln.startswith("DRIVER ")]
-        if driver:
-            os.environ[_FILAMENT_DRIVER_ENV] = driver[-1]
+        if (driver := _driver_line(proc.stdout)) is not None:
+            os.environ[_FILAMENT_DRIVER_ENV] = driver
         return None
     lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
     why = next((ln for ln in lines if ln.startswith("reason:")), None) \
