@@ -8,10 +8,13 @@ The paper's protocol (Zhou et al., RA-L 2022, Sec. V-B) over a workspace directo
    render the clean dataset and corrupt its first 1 and 2 cameras with the paper's six
    corruptions, into ``<out>/data/<formation>-<flight>[-noisy<k>]`` (the demo: one trajectory,
    ``<out>/data/<formation>[-noisy<k>]``, split by shard).
-2. **Runs** (:mod:`lab.runs`): train each :class:`~lab.scale.RunSpec` on its training flights
+2. **Warm start** (:mod:`lab.warm`, where the scale has one): one ``baseline`` trained on
+   every formation's clean training flights, into ``<out>/runs/warm-start/``; every run starts
+   its encoder from it (``simgen train --init``).
+3. **Runs** (:mod:`lab.runs`): train each :class:`~lab.scale.RunSpec` on its training flights
    (validated on the validation flight) and evaluate its ``best.pt`` on the test flight at each
    noise level and on the unseen harbour, into ``<out>/runs/<name>/``.
-3. **Tables and figures** (:mod:`lab.report`, :mod:`lab.tables`, :mod:`lab.spread`,
+4. **Tables and figures** (:mod:`lab.report`, :mod:`lab.tables`, :mod:`lab.spread`,
    :mod:`lab.claims`, :mod:`lab.figures`): Markdown tables in the paper's layout, the seed
    spread and decoder ablation, the claims with their verdicts, a chart of every metric over
    the number of noisy cameras, learning curves, the qualitative rows of the demo's report;

@@ -70,6 +70,7 @@ from lab.spread import (
     columns_of,
     spread_table,
 )
+from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
 from simgen.files import write_json_atomic, write_text_atomic
 
@@ -89,12 +90,12 @@ DECODERS: tuple[str, ...] = ("skip", "paper")
 SCALES: dict[str, Scale] = {
     # One frame per flight: a train, a test and an unseen-harbour flight, two seeds.
     "tiny": replace(TINY, frames=1, flights=Flights(train=1, val=0, test=1, unseen=1),
-                    seeds=2, decoder="skip"),
+                    seeds=2, decoder="skip", warm_start=1),
     "quick": Scale(
         name="quick", frames=40, frames_per_shard=10, height=96, width=128, resize=None,
         width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
         film_hidden=32, steps=300, steps_per_epoch=None, batch_size=2, lr=1e-3,
-        flights=Flights(), seeds=2, decoder="skip",
+        flights=Flights(), seeds=2, decoder="skip", warm_start=600,
         budget="about 25 min on a 2-core CPU with --jobs 2 (estimated)",
     ),
     # Sized by estimate_seconds (measured per-step and per-frame costs): 19 runs x 500 steps
@@ -103,7 +104,7 @@ SCALES: dict[str, Scale] = {
         name="cpu", frames=80, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
         film_hidden=64, steps=500, steps_per_epoch=None, batch_size=4, lr=1e-3,
-        flights=Flights(), seeds=3, decoder="skip",
+        flights=Flights(), seeds=3, decoder="skip", warm_start=1440,
         budget="about 1.9 h on a 2-core CPU with --jobs 2 (estimated)",
     ),
     # 256x256, MobileNetV2 at full width, the trainer's default Adam at 2e-4 and batch 4; the
@@ -180,7 +181,8 @@ def main(args: argparse.Namespace) -> int:
               "trains its one decoder and the decoder ablation is left out", file=sys.stderr)
     estimate = estimate_seconds(scale, runs, len(FORMATIONS), args.jobs,
                                 len(FAILURE_MODELS) * len(FAILURE_LEVELS))
-    stages = Stages(dataset_stages(ws, FORMATIONS) + len(FAILURE_LEVELS) + len(runs) + 2)
+    stages = Stages(dataset_stages(ws, FORMATIONS) + len(FAILURE_LEVELS) + len(runs) + 2
+                    + bool(scale.warm_start))
     stages.say(f"simgen experiment {args.name} at scale {scale.name} ({scale.budget}; "
                f"estimate {estimate['total'] / 3600:.1f} h on 2 cores) in {out}: "
                f"{dataset_stages(ws, FORMATIONS)} datasets, {len(runs)} training runs; "
@@ -192,8 +194,9 @@ def main(args: argparse.Namespace) -> int:
         stages.begin(f"fail {failure_dataset(ws, FAILURE_FORMATION, k)} (first {k} camera(s))")
         if not ensure_failure_dataset(ws, FAILURE_FORMATION, k, progress)[1]:
             stages.say("  already failed; kept")
+    init = ensure_warm_start(ws, FORMATIONS, stages, args.device, progress, weights)
     results = run_all(ws, runs, stages, args.device, progress, weights, jobs=args.jobs,
-                      threads=job_threads(args))
+                      threads=job_threads(args), init=init)
     tables = {spec: r for spec, r in results.items() if spec.in_tables}
     stages.begin(f"test {', '.join(FAILURE_MODELS)} with 1 and 2 failed cameras")
     failed = failure_metrics(ws, tables, FAILURE_FORMATION, FAILURE_MODELS, args.device,
@@ -225,6 +228,7 @@ def main(args: argparse.Namespace) -> int:
                        for f, c in oracle.items()},
                estimate_seconds={k: round(v) for k, v in estimate.items()},
                decoder={"scale": scale.decoder, "missing_in_trainer": missing},
+               warm_start=warm_start_summary(ws, FORMATIONS),
                provenance=provenance(sorted(p for p in (out / "data").iterdir() if p.is_dir()),
                                      ws.renderer))
     # The thread count changes torch's float sums (bench/rerun.py): record it beside the data.

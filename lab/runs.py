@@ -35,6 +35,8 @@ def run_key(config: Mapping[str, Any]) -> dict[str, Any]:
     for name in ("data", "val_data", "test_data"):
         if name in config:
             key[name] = [Path(d).name for d in config[name] or ()]
+    if config.get("init"):  # the warm start's checkpoint, by its run folder and file
+        key["init"] = "/".join(Path(config["init"]).parts[-2:])
     return json.loads(json.dumps(key))
 
 
@@ -85,7 +87,8 @@ class RunResult:
 
 
 def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
-               encoder_weights: str | None = None) -> tuple[RunResult, bool]:
+               encoder_weights: str | None = None,
+               init: str | Path | None = None) -> tuple[RunResult, bool]:
     """Train ``spec`` and evaluate it at every noise level, unless ``result.json`` says done.
 
     An interrupted run with the same config continues from its ``last.pt``; anything else in
@@ -97,6 +100,7 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
         device: ``auto | cpu | cuda``.
         progress: progress bars.
         encoder_weights: torchvision MobileNetV2 weights to start the encoder from.
+        init: a checkpoint to start the encoder from instead (the warm start, :mod:`lab.warm`).
 
     Returns:
         (result, whether anything was computed now).
@@ -110,7 +114,7 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
     data = ws.split_data(spec)
     config = ws.scale.train_config(data["train"], spec.model, out, ws.seed + spec.seed, device,
                                    progress, encoder_weights, val_data=data["val"],
-                                   test_data=data["test"], decoder=spec.decoder)
+                                   test_data=data["test"], decoder=spec.decoder, init=init)
     key = run_key(config.to_json())
     marker = out / RESULT_JSON
     if marker.is_file():
@@ -155,18 +159,19 @@ def _result_line(result: RunResult, made: bool) -> str:
 
 
 def _run_job(ws: Workspace, spec: RunSpec, device: str, encoder_weights: str | None,
-             threads: int) -> tuple[RunResult, bool]:
+             threads: int, init: Path | None) -> tuple[RunResult, bool]:
     """:func:`ensure_run` in a worker process of ``run_all(jobs > 1)``."""
     import torch
 
     torch.set_num_threads(threads)
-    return ensure_run(ws, spec, device, False, encoder_weights)
+    return ensure_run(ws, spec, device, False, encoder_weights, init)
 
 
 def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str,
             progress: bool, encoder_weights: str | None = None, jobs: int = 1,
-            threads: int = 1) -> dict[RunSpec, RunResult]:
+            threads: int = 1, init: Path | None = None) -> dict[RunSpec, RunResult]:
     """:func:`ensure_run` of every spec, one stage each; prints each run's test metrics.
+    ``init``: the checkpoint every run starts its encoder from (the warm start).
 
     With ``jobs > 1`` that many runs train at once, each in a spawned process with ``threads``
     torch threads and no progress bar; a line marks each start and end. Runs are independent
@@ -176,7 +181,7 @@ def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str
     if jobs <= 1:
         for spec in specs:
             stages.begin(_run_line(ws, spec))
-            result, made = ensure_run(ws, spec, device, progress, encoder_weights)
+            result, made = ensure_run(ws, spec, device, progress, encoder_weights, init)
             results[spec] = result
             stages.say(f"  {_result_line(result, made)}")
         return results
@@ -192,7 +197,8 @@ def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str
             while todo and len(running) < jobs:
                 spec = todo.pop(0)
                 stages.begin(f"{_run_line(ws, spec)} (job started)")
-                running[pool.submit(_run_job, ws, spec, device, encoder_weights, threads)] = spec
+                running[pool.submit(_run_job, ws, spec, device, encoder_weights, threads,
+                                    init)] = spec
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
                 spec = running.pop(future)

@@ -116,6 +116,12 @@ class Scale:
         seeds: training seeds of the seed-spread runs (workspace seed + 0, 1, ...).
         decoder: the trainer's ``decoder`` setting of every run (None = the trainer's default);
             passed through when the trainer has that setting (see :func:`trainer_settings`).
+        warm_start: optimiser steps of the shared warm start (:mod:`lab.warm`), a
+            ``baseline`` on every formation's clean training flights that every run starts
+            from; 0 = none (every run starts from random weights).
+        warm_start_parts: what a run takes from the warm start (``train --init-parts``):
+            ``encoder+decoder`` (message passing starts fresh), or ``encoder``. A run of
+            another decoder than the scale's (the decoder ablation) takes the encoder only.
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
 
@@ -141,6 +147,8 @@ class Scale:
     flights: Flights | None = None
     seeds: int = 1
     decoder: str | None = None
+    warm_start: int = 0
+    warm_start_parts: str = "encoder+decoder"
     budget: str = ""
 
     def __post_init__(self) -> None:
@@ -164,12 +172,12 @@ class Scale:
         return sum(min(self.frames_per_shard, self.frames - i * self.frames_per_shard)
                    for i in split["train"])
 
-    def schedule(self, datasets: int) -> tuple[int, int]:
-        """(epochs, steps per epoch) that give :attr:`steps` steps on ``datasets`` training
-        datasets (a run's ``data``: its flights x its noise levels)."""
+    def schedule(self, datasets: int, steps: int | None = None) -> tuple[int, int]:
+        """(epochs, steps per epoch) that give ``steps`` (default :attr:`steps`) steps on
+        ``datasets`` training datasets (a run's ``data``: its flights x its noise levels)."""
         batches = -(-self.dataset_train_frames() * datasets // self.batch_size)
         per_epoch = min(batches, self.steps_per_epoch or batches)
-        return -(-self.steps // per_epoch), per_epoch
+        return -(-(steps or self.steps) // per_epoch), per_epoch
 
     def formation_config(self, formation: str, seed: int, path_seed: int | None = None):
         """The :class:`~simgen.formations.FormationConfig` of one trajectory: harbour ``seed``,
@@ -183,28 +191,36 @@ class Scale:
     def train_config(self, data: Sequence[Path], model: str, out: Path, seed: int,
                      device: str, progress: bool, encoder_weights: str | None = None,
                      val_data: Sequence[Path] = (), test_data: Sequence[Path] = (),
-                     decoder: str | None = None):
+                     decoder: str | None = None, init: str | None = None,
+                     steps: int | None = None):
         """The :class:`~train.config.TrainConfig` of one run (task ``both``: one network
         predicts depth and segmentation, as each row of the paper's tables reports both).
 
         ``val_data`` / ``test_data`` make the split explicit (other flights); ``decoder``
-        (default the scale's) is passed through as the trainer's ``decoder`` setting.
+        (default the scale's) is passed through as the trainer's ``decoder`` setting; ``init``
+        is the warm start's checkpoint, of which the run takes :attr:`warm_start_parts` (the
+        encoder only with another decoder than the scale's); ``steps`` overrides
+        :attr:`steps`.
         """
         from train.config import TrainConfig
 
-        epochs, per_epoch = self.schedule(len(data))
-        extra = trainer_settings(decoder=decoder or self.decoder)
+        steps = steps or self.steps
+        epochs, per_epoch = self.schedule(len(data), steps)
+        same_decoder = (decoder or self.decoder) == self.decoder
+        parts = self.warm_start_parts if init is not None and same_decoder else None
+        extra = trainer_settings(decoder=decoder or self.decoder, init_parts=parts)
         return TrainConfig(
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
             epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
-            schedule=self.lr_schedule, warmup_steps=min(self.warmup_steps, self.steps // 4),
+            schedule=self.lr_schedule, warmup_steps=min(self.warmup_steps, steps // 4),
             select=self.select,
             device=device, width_mult=self.width_mult, feature_channels=self.feature_channels,
             encoder_weights=encoder_weights, decoder_channels=self.decoder_channels,
             film_hidden=self.film_hidden, resize=self.resize, val_fraction=self.val_fraction,
             test_fraction=self.test_fraction, steps_per_epoch=per_epoch,
             progress=progress, val_data=tuple(map(str, val_data)),
-            test_data=tuple(map(str, test_data)), **extra,
+            test_data=tuple(map(str, test_data)), init=None if init is None else str(init),
+            **extra,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -320,7 +336,9 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
         flights.train + flights.val + flights.test + flights.unseen
     render = scale.frames * n_flights * formations * RENDER_SECONDS_PER_FRAME * pixels
     step = STEP_SECONDS * pixels * scale.batch_size / 4
-    train = len(runs) * scale.steps * step / parallel
+    # The warm start trains alone on both cores: half a step, less the two threads' loss.
+    train = len(runs) * scale.steps * step / parallel \
+        + scale.warm_start * step * JOBS_SPEEDUP / 2.0
     test_frames = scale.frames * (flights.test if scale.flights else scale.test_fraction)
     per_run = test_frames * len(NOISE_LEVELS) \
         + scale.frames * flights.unseen * len(flights.unseen_levels)

@@ -17,6 +17,7 @@ from lab.experiment import SCALES, experiment_runs  # noqa: E402
 from lab.paper import paper_value  # noqa: E402
 from lab.scale import NOISE_LEVELS  # noqa: E402
 from lab.tables import markdown_table  # noqa: E402
+from lab.warm import WARM_START  # noqa: E402
 from simgen.cli import main  # noqa: E402
 from simgen.overlap import PAPER_OVERLAP_RATIO  # noqa: E402
 
@@ -81,7 +82,7 @@ def experiment(tmp_path_factory, one_torch_thread) -> dict:
 
 
 def test_resume_skips_finished_runs(experiment: dict) -> None:
-    names = [spec.name for spec in RUNS]
+    names = [WARM_START] + [spec.name for spec in RUNS]
     assert [n for n, _ in experiment["first"]] == names[:INTERRUPT_AT]
     # The second invocation trains only what was not finished; the interrupted run (trained,
     # not evaluated) continues from its last.pt instead of starting over.
@@ -92,8 +93,43 @@ def test_resume_skips_finished_runs(experiment: dict) -> None:
     # Finished runs and the datasets were not rewritten.
     before = experiment["before"]
     assert _fingerprint(list(before)) == before
-    for name in names:
+    for name in names[1:]:
         assert (experiment["out"] / "runs" / name / "result.json").is_file()
+
+
+def test_every_run_starts_from_the_warm_start_trained_on_training_flights_only(
+        experiment: dict) -> None:
+    out = experiment["out"]
+    results = json.loads((out / "results.json").read_text())
+    warm = results["warm_start"]
+    assert warm["steps"] == SCALES["tiny"].warm_start and warm["model"] == "baseline"
+    # Every formation's clean training flights, and nothing a run is scored on.
+    assert sorted(warm["data"]) == sorted(f"{f}-train0" for f in ("pose", "circle", "rotation"))
+    assert all("-val" in name for name in warm["val_data"])
+    assert (out / warm["checkpoint"]).is_file()
+    for run in results["runs"]:
+        assert Path(run["config"]["init"]) == out / "runs" / WARM_START / "best.pt"
+        # its decoder too, but for the ablation's other decoder, which takes the encoder only
+        ablation = run["decoder_override"] not in (None, SCALES["tiny"].decoder)
+        assert run["config"]["init_parts"] == ("encoder" if ablation else "encoder+decoder")
+    # A run's encoder and decoder began as the warm start's: after its few Adam steps (each
+    # moves a weight by at most about lr) they are still within lr x steps of it. A run of
+    # another seed, whose random weights differ from the warm start's, would fail this.
+    from train.checkpoint import load_checkpoint
+
+    def encoder(path: Path) -> dict:
+        return {k: v.float() for k, v in load_checkpoint(path)["model"].items()
+                if k.startswith(("encoder.", "decoder.")) and "running_" not in k
+                and "num_batches" not in k}
+
+    start = encoder(out / warm["checkpoint"])
+    assert any(k.startswith("decoder.") for k in start)
+    spec = next(s for s in RUNS if s.seed == 1)
+    run = next(r for r in results["runs"] if r["seed_offset"] == 1)
+    steps = run["config"]["epochs"] * run["config"]["steps_per_epoch"]
+    moved = max(float((v - start[k]).abs().max())
+                for k, v in encoder(out / "runs" / spec.name / "last.pt").items())
+    assert moved <= 1.01 * run["config"]["lr"] * steps, moved
 
 
 def _section(markdown: str, title: str) -> str:

@@ -11,6 +11,7 @@ import torch
 
 from simgen.errors import UsageError
 from train.api import TrainConfig, evaluate, load_checkpoint, train
+from train.config import ConfigError
 from train.checkpoint import save_atomic
 from train.data import FrameDataset, class_pixel_counts, open_datasets
 from train.losses import seg_loss, sqrt_inverse_weights
@@ -86,6 +87,34 @@ def test_init_starts_the_encoder_from_another_runs_checkpoint(dataset, tmp_path)
     fresh = weights(run(dataset, tmp_path / "fresh", model="mp-pose", decoder="skip",
                         lr=1e-30) / "last.pt", "encoder.")
     assert not all(torch.allclose(fresh[k], dst[k]) for k in floats)
+
+
+def test_init_parts_encoder_decoder_also_starts_the_decoder_not_message_passing(dataset,
+                                                                              tmp_path):
+    source = run(dataset, tmp_path / "source", model="baseline", decoder="skip", epochs=2)
+    target = run(dataset, tmp_path / "target", model="mp-pose", decoder="skip", lr=1e-30,
+                 init=str(source / "last.pt"), init_parts="encoder+decoder")
+    src, dst = weights(source / "last.pt"), weights(target / "last.pt")
+    taken = [k for k in src if src[k].is_floating_point() and "running" not in k]
+    assert any(k.startswith("decoder.") for k in taken)
+    assert all(torch.allclose(src[k], dst[k], atol=1e-20) for k in taken)
+    # the default (encoder) leaves the decoder fresh
+    fresh = weights(run(dataset, tmp_path / "encoder-only", model="mp-pose", decoder="skip",
+                        lr=1e-30, init=str(source / "last.pt")) / "last.pt", "decoder.")
+    assert not all(torch.allclose(fresh[k], dst[k]) for k in fresh if k in src
+                   and fresh[k].is_floating_point())
+
+
+def test_init_parts_of_another_decoder_or_without_init_is_refused(dataset, tmp_path):
+    source = run(dataset, tmp_path / "source", model="baseline", decoder="paper")
+    out = tmp_path / "target"
+    with pytest.raises(UsageError, match=r"--init-parts encoder\+decoder: its decoder was "
+                       r"trained with --decoder paper; pass the same, or --init-parts encoder"):
+        run(dataset, out, decoder="skip", init=str(source / "last.pt"),
+            init_parts="encoder+decoder")
+    assert not out.exists()
+    with pytest.raises(ConfigError, match="init_parts needs --init CKPT"):
+        TrainConfig(data=("d",), init_parts="encoder+decoder")
 
 
 def test_init_of_another_width_is_refused_before_anything_is_written(dataset, tmp_path):

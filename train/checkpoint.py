@@ -166,13 +166,31 @@ def check_init(config: TrainConfig) -> None:
         raise UsageError(
             f"--init {path}: its encoder has --width-mult {theirs[0]:g} --feature-channels "
             f"{theirs[1]}, this run {mine[0]:g} and {mine[1]}; pass the same two flags")
+    if config.init_parts == "encoder+decoder":
+        fields = ("decoder", "decoder_channels", "task", "seg_head")
+        differ = [f for f in fields if getattr(config, f) != getattr(other, f)]
+        if differ:
+            theirs_ = ", ".join(f"--{f.replace('_', '-')} {_flag(getattr(other, f))}"
+                                for f in differ)
+            raise UsageError(f"--init {path} --init-parts encoder+decoder: its decoder was "
+                             f"trained with {theirs_}; pass the same, or --init-parts encoder")
 
 
-def init_encoder(model: CollaborativeNet, path: str | os.PathLike) -> None:
-    """Start ``model``'s encoder from the encoder of another run's checkpoint (``--init``).
+def _flag(value: object) -> str:
+    """A setting as its flag takes it (tuples comma-separated)."""
+    return ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
 
-    Only the ``encoder.*`` weights are taken; message passing and decoder start fresh, so the
-    other run may have had another model, task, decoder or image size.
+
+def init_encoder(model: CollaborativeNet, path: str | os.PathLike,
+                 parts: str = "encoder") -> None:
+    """Start ``model``'s encoder from the encoder of another run's checkpoint (``--init``),
+    and with ``parts="encoder+decoder"`` its decoder and heads too (``--init-parts``).
+
+    With ``encoder``, only the ``encoder.*`` weights are taken; message passing and decoder
+    start fresh, so the other run may have had another model, task, decoder or image size.
+    With ``encoder+decoder`` the decoder's weights (heads included, and the segmentation
+    decoder of ``--seg-head separate``) are taken as well, which :func:`check_init` has
+    checked fit; message passing still starts fresh.
 
     Raises:
         UsageError: a missing or foreign file, or an encoder of another width or feature
@@ -183,6 +201,12 @@ def init_encoder(model: CollaborativeNet, path: str | os.PathLike) -> None:
              if k.startswith("encoder.")}
     try:
         model.encoder.load_state_dict(state, strict=True)
+        for name in ("decoder", "seg_decoder") if parts == "encoder+decoder" else ():
+            module = getattr(model, name, None)
+            if module is not None:
+                module.load_state_dict({k.removeprefix(f"{name}."): v
+                                        for k, v in ckpt["model"].items()
+                                        if k.startswith(f"{name}.")}, strict=True)
     except RuntimeError as e:
         other = ckpt["config"]
         first = str(e).splitlines()[0]
@@ -244,7 +268,7 @@ def open_checkpoint(checkpoint: str | os.PathLike, data: Sequence[str | os.PathL
     if len(dataset) == 0:
         raise UsageError(f"--split {split}: no frames of {', '.join(map(str, data))} fall in it "
                          "(too few shards); use --split all")
-    model = build_model(config.replace(encoder_weights=None, init=None))
+    model = build_model(config.replace(encoder_weights=None, init=None, init_parts="encoder"))
     load_weights(model, ckpt["model"], checkpoint)
     model.to(dev, memory_format=memory_format(config.memory_format)).eval()
     return OpenCheckpoint(ckpt, config, model, dataset, dev)

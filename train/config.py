@@ -38,6 +38,8 @@ DECODERS: tuple[str, ...] = ("paper", "skip")
 SEG_HEADS: tuple[str, ...] = ("shared", "separate")
 #: ``--class-weights``: plain cross entropy, or classes weighted by 1/sqrt(pixel frequency).
 CLASS_WEIGHTS: tuple[str, ...] = ("none", "sqrt-inv")
+#: What ``--init`` starts from the other run's checkpoint.
+INIT_PARTS: tuple[str, ...] = ("encoder", "encoder+decoder")
 #: What a config.json or checkpoint written before these fields existed was trained with.
 LEGACY_DEFAULTS: dict[str, Any] = {"decoder": "paper", "seg_head": "shared",
                                    "class_weights": "none"}
@@ -175,6 +177,9 @@ class TrainConfig:
             that the pixel-weighted mean weight is 1.
         init: checkpoint of another run to start the encoder from (its width and feature
             channels must match); the rest starts fresh.
+        init_parts: ``encoder``, or ``encoder+decoder``: ``init`` also starts the decoder and
+            its heads (the other run's decoder, decoder channels, task and segmentation head
+            must match); message passing starts fresh either way.
         smooth_weight: alpha of the edge-aware smoothness term (eq. 11).
         depth_scale: metres; the depth loss is measured in this unit (so it weighs like the
             cross entropy under ``task="both"``), and the depth head outputs
@@ -247,6 +252,9 @@ class TrainConfig:
                             group=_MODEL, choices=SEG_HEADS)
     init: str | None = setting(None, "a checkpoint of another run to start the encoder from",
                                group=_MODEL, metavar="CKPT")
+    init_parts: str = setting("encoder", "what --init starts: the encoder, or the encoder and "
+                              "the decoder with its heads (same decoder layout)", group=_MODEL,
+                              choices=INIT_PARTS)
     depth_scale: float = setting(
         10.0, "metres; depth head outputs depth-scale * softplus(x)", group=_MODEL)
     smooth_weight: float = setting(1e-3, "alpha of the edge-aware smoothness term",
@@ -363,6 +371,9 @@ class TrainConfig:
         if self.seg_head == "separate":
             check(self.task == "both", "seg_head", f"needs two heads (task is {self.task!r}); "
                   "use --task both or --seg-head shared")
+        if self.init_parts != "encoder":
+            check(self.init is not None, "init_parts", "needs --init CKPT (the run to start "
+                  "from)")
         if self.class_weights != "none":
             check("seg" in self.tasks, "class_weights", f"needs a segmentation head (task is "
                   f"{self.task!r})")

@@ -423,7 +423,7 @@ def build_parts(config: TrainConfig, data: RunData, out: Path, world: int,
                                         "value": resumed.get("best_val_loss")}
         best = saved["value"] if saved["metric"] == data.metric else None
     elif config.init:
-        init_encoder(model, config.init)
+        init_encoder(model, config.init, config.init_parts)
     model = model.to(device, memory_format=memory_format(config.memory_format))
     scaler = grad_scaler(device, config.precision)
     net = model
