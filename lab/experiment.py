@@ -96,10 +96,11 @@ SCALES: dict[str, Scale] = {
         width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
         film_hidden=32, steps=300, steps_per_epoch=None, batch_size=2, lr=1e-3,
         flights=Flights(), seeds=2, decoder="skip", warm_start=600,
-        budget="about 25 min on a 2-core CPU with --jobs 2 (estimated)",
+        budget="about 20 min on a 2-core CPU with --jobs 2 (estimated)",
     ),
-    # Sized by estimate_seconds (measured per-step and per-frame costs): 19 runs x 500 steps
-    # 1.6 h, 15 flights of 80 frames rendered and corrupted 9 min, tests 9 min.
+    # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
+    # 19 runs x 500 steps (10,920 with whole epochs) 85 min, 15 flights of 80 frames rendered
+    # and corrupted 9 min, tests 9 min: 1.9 h.
     "cpu": Scale(
         name="cpu", frames=80, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
@@ -210,8 +211,14 @@ def main(args: argparse.Namespace) -> int:
               f"{SPREAD_FORMATION}, {scale.seeds} seeds (training seed {args.seed} + 0.."
               f"{scale.seeds - 1}; same data):\n\n" + spread_table(results, columns))]
     if any(spec.decoder for spec in results):
-        extra.append(("Decoder ablation (beside the paper)",
-                      ablation_table(results, scale.decoder, other_decoder(scale), columns)))
+        started = ("" if init is None else
+                   f"Every run started from the warm start ({scale.warm_start} steps of a "
+                   f"{scale.decoder}-decoder baseline): the {scale.decoder}-decoder rows took "
+                   f"its {scale.warm_start_parts.replace('+', ' and ')}, the "
+                   f"{other_decoder(scale)}-decoder rows its encoder only (their decoder "
+                   "started fresh).\n\n")
+        extra.append(("Decoder ablation (beside the paper)", started
+                      + ablation_table(results, scale.decoder, other_decoder(scale), columns)))
     extra.append(("Camera failures (beyond the paper; models trained on noise)",
                   "[k] = number of failed cameras (each image: blackout, frozen, occlusion or "
                   "dropout); figures over the cameras that sent data.\n\n"

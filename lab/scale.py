@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -294,15 +295,15 @@ class RunSpec:
 # ---------------------------------------------------------------------------------------------
 # What a workspace costs
 
-#: Measured by the default-scale run of 2026-12-15 (results/paper-cpu/results.json at commit
-#: 96748eb; 2-core x86_64 VM, two jobs of one torch thread, the machine busy with other work
-#: part of the time), for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256,
-#: batch 4):
-#: seconds of one optimiser step of one run while another trains beside it (12,435 s of
-#: training over 13 runs x 800 steps), ...
-STEP_SECONDS = 1.2
+#: Measured for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256, batch 4) on a
+#: 2-core x86_64 VM, two jobs of one torch thread:
+#: seconds of one optimiser step of one run while another trains beside it, its validation
+#: passes included (0.92, 0.91 and 0.96 in the first three runs of the default-scale rerun of
+#: 2026-12-18, nothing else running; the run of 2026-12-15, busy with other work part of the
+#: time, measured 1.2), ...
+STEP_SECONDS = 0.93
 #: ... seconds per clean frame rendered with Filament, its two corrupted copies included
-#: (270 s for 3 x 200 frames, 15 datasets), ...
+#: (the default-scale run of 2026-12-15: 270 s for 3 x 200 frames, 15 datasets), ...
 RENDER_SECONDS_PER_FRAME = 0.45
 #: ... and seconds per frame evaluated (224 s for 13 runs x 3 noise levels x 40 frames).
 EVALUATE_SECONDS_PER_FRAME = 0.14
@@ -312,7 +313,8 @@ JOBS_SPEEDUP = 1.22
 
 
 def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
-                     jobs: int = 2, failure_evaluations: int = 0) -> dict[str, float]:
+                     jobs: int = 2, failure_evaluations: int = 0,
+                     step_seconds: float = STEP_SECONDS) -> dict[str, float]:
     """Wall seconds a workspace should take on the 2-core CPU the costs above were measured
     on: steps x :data:`STEP_SECONDS` / 2 (two runs side by side; x :data:`JOBS_SPEEDUP` with
     ``jobs = 1``), frames rendered x :data:`RENDER_SECONDS_PER_FRAME`, frames evaluated x
@@ -325,6 +327,7 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
         formations: formations rendered.
         jobs: ``--jobs``.
         failure_evaluations: (model, failed cameras) test passes on a failure dataset.
+        step_seconds: the cost of a step (default :data:`STEP_SECONDS`).
 
     Returns:
         ``{"render", "train", "evaluate", "total"}`` in seconds.
@@ -335,10 +338,16 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
     n_flights = 1 if scale.flights is None else \
         flights.train + flights.val + flights.test + flights.unseen
     render = scale.frames * n_flights * formations * RENDER_SECONDS_PER_FRAME * pixels
-    step = STEP_SECONDS * pixels * scale.batch_size / 4
-    # The warm start trains alone on both cores: half a step, less the two threads' loss.
-    train = len(runs) * scale.steps * step / parallel \
-        + scale.warm_start * step * JOBS_SPEEDUP / 2.0
+    step = step_seconds * pixels * scale.batch_size / 4
+    # Each run's steps as its schedule rounds them up to whole epochs (its datasets: its
+    # training flights x its noise levels); the warm start (every formation's clean training
+    # flights) trains alone on both cores: half a step, less the two threads' loss.
+    train_flights = flights.train if scale.flights else 1
+    steps = sum(math.prod(scale.schedule(train_flights * len(spec.train_levels)))
+                for spec in runs)
+    warm = math.prod(scale.schedule(train_flights * formations, scale.warm_start)) \
+        if scale.warm_start else 0
+    train = steps * step / parallel + warm * step * JOBS_SPEEDUP / 2.0
     test_frames = scale.frames * (flights.test if scale.flights else scale.test_fraction)
     per_run = test_frames * len(NOISE_LEVELS) \
         + scale.frames * flights.unseen * len(flights.unseen_levels)

@@ -146,6 +146,15 @@ def _split_words(scale: Scale) -> str:
             f"{scale.frames} frames each at {size} (split by flight)")
 
 
+def _warm_words(scale: Scale) -> str:
+    """The warm start, in words (empty without one)."""
+    if not scale.warm_start:
+        return ""
+    return (f", each starting from the warm start ({scale.warm_start} steps of a baseline on "
+            f"every formation's clean training flights; its "
+            f"{scale.warm_start_parts.replace('+', ' and ')})")
+
+
 def report_header(command: str, scale: Scale, seconds: float,
                   results: Mapping[RunSpec, RunResult]) -> str:
     """Markdown lines: the command, the date, the machine, the scale, the times.
@@ -167,7 +176,7 @@ def report_header(command: str, scale: Scale, seconds: float,
         f"Scale `{scale.name}`: {_split_words(scale)}; networks at "
         f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
         f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "
-        f"per model  \n"
+        f"per model{_warm_words(scale)}  \n"
         f"Wall time of this invocation {seconds / 60:.1f} min; training and evaluation of the "
         f"{len(results)} runs {run_seconds / 60:.1f} min, summed over the runs as each recorded "
         "it (runs trained side by side with --jobs overlap)\n"

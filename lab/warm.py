@@ -1,15 +1,22 @@
-"""The warm start: one network trained on every formation's training flights, whose encoder
-starts every run of a workspace (``simgen train --init``).
+"""The warm start: one network trained on every formation's training flights, from which every
+run of a workspace starts (``simgen train --init``).
 
 The paper's networks start from a MobileNetV2 trained on ImageNet; no such weights can be
 fetched here, and a few hundred steps from random weights leave a small encoder far from
-converged (the curves of ``results/paper-cpu`` still rise at their last step). So a workspace
-whose scale sets :attr:`~lab.scale.Scale.warm_start` first trains one ``baseline`` for that
-many steps on the clean training flights of all its formations (validated on their clean
-validation flights), and every run then starts its encoder from that network's ``best.pt``.
-Message passing, decoder and heads start fresh in every run, so the methods still differ only
-in what they learn in their own steps. No test or unseen-harbour frame is seen: the warm start
-trains and validates on the same flights the runs do.
+converged (the curves of the default-scale run of 2026-12-17 still rose at their last step). So
+a workspace whose scale sets :attr:`~lab.scale.Scale.warm_start` first trains one ``baseline``
+for that many steps on the clean training flights of all its formations (validated on their
+clean validation flights), and every run then starts from that network's ``best.pt``: its
+encoder, and its decoder with the heads (:attr:`~lab.scale.Scale.warm_start_parts`; a run of
+another decoder, the decoder ablation's, takes the encoder only). Message passing starts fresh
+in every run, so the methods differ in what they learn in their own steps. No test or
+unseen-harbour frame is seen: the warm start trains and validates on the same flights the runs
+do.
+
+Measured on pose (2026-12-18, the cpu scale's runs on the datasets of that run, seed 0, clean
+test flight): the baseline's test mIoU 0.176 from random weights, 0.375 from the warm start's
+encoder; mp-pose's 0.172 from random weights, 0.254 from the encoder only, 0.377 from encoder
+and decoder (Abs Rel 0.139 -> 0.135 -> 0.109).
 """
 
 from __future__ import annotations
@@ -66,8 +73,8 @@ def ensure_warm_start(ws: Workspace, formations: Sequence[str], stages: Stages, 
     key = run_key(config.to_json())
     marker, best = out / MARKER, out / "best.pt"
     stages.begin(f"warm start: baseline on the clean training flights of "
-                 f"{', '.join(formations)}, {ws.scale.warm_start} steps; every run starts its "
-                 f"encoder from it -> {out}")
+                 f"{', '.join(formations)}, {ws.scale.warm_start} steps; every run takes its "
+                 f"{ws.scale.warm_start_parts.replace('+', ' and ')} -> {out}")
     if marker.is_file():
         if json.loads(marker.read_text()) != key:
             raise UsageError(f"{out} holds a warm start of other settings; pass --force to "

@@ -29,16 +29,20 @@ def test_default_scale_fits_two_hours_on_two_cores() -> None:
     assert estimate["total"] <= 2 * 3600, estimate
 
 
-#: Wall seconds of the run the costs were measured on (the default scale of 2026-12-15: 13 runs
-#: of 800 steps on one 200-frame trajectory per formation; its results.json is in git history,
-#: results/paper-cpu/results.json at commit 96748eb).
+#: Wall seconds of the run the render and evaluation costs were measured on (the default scale
+#: of 2026-12-15: 13 runs of 800 steps on one 200-frame trajectory per formation; its
+#: results.json is in git history, results/paper-cpu/results.json at commit 96748eb), and the
+#: step cost it measured (the machine busy with other work part of the time).
 MEASURED_RUN_SECONDS = 6830.4
+MEASURED_STEP_SECONDS = 1.2
 
 
 def test_cost_model_reproduces_the_run_it_was_measured_on() -> None:
-    old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1)
-    estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES)
-    assert abs(estimate["total"] - MEASURED_RUN_SECONDS) < 0.1 * MEASURED_RUN_SECONDS
+    old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1,
+                              warm_start=0)
+    estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES,
+                                step_seconds=MEASURED_STEP_SECONDS)
+    assert abs(estimate["total"] - MEASURED_RUN_SECONDS) < 0.1 * MEASURED_RUN_SECONDS, estimate
 
 
 def test_every_model_gets_the_scales_steps(tmp_path) -> None:

@@ -11,8 +11,8 @@ import torch
 
 from simgen.errors import UsageError
 from train.api import TrainConfig, evaluate, load_checkpoint, train
-from train.config import ConfigError
 from train.checkpoint import save_atomic
+from train.config import ConfigError
 from train.data import FrameDataset, class_pixel_counts, open_datasets
 from train.losses import seg_loss, sqrt_inverse_weights
 from train.predict import predict
