@@ -100,7 +100,8 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
         device: ``auto | cpu | cuda``.
         progress: progress bars.
         encoder_weights: torchvision MobileNetV2 weights to start the encoder from.
-        init: a checkpoint to start the encoder from instead (the warm start, :mod:`lab.warm`).
+        init: the warm start's checkpoint (:mod:`lab.warm`); the run takes the parts the
+            scale names (``Scale.warm_start_parts``).
 
     Returns:
         (result, whether anything was computed now).
@@ -171,7 +172,7 @@ def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str
             progress: bool, encoder_weights: str | None = None, jobs: int = 1,
             threads: int = 1, init: Path | None = None) -> dict[RunSpec, RunResult]:
     """:func:`ensure_run` of every spec, one stage each; prints each run's test metrics.
-    ``init``: the checkpoint every run starts its encoder from (the warm start).
+    ``init``: the warm start's checkpoint, which every run starts from.
 
     With ``jobs > 1`` that many runs train at once, each in a spawned process with ``threads``
     torch threads and no progress bar; a line marks each start and end. Runs are independent

@@ -170,10 +170,10 @@ def check_init(config: TrainConfig) -> None:
         fields = ("decoder", "decoder_channels", "task", "seg_head")
         differ = [f for f in fields if getattr(config, f) != getattr(other, f)]
         if differ:
-            theirs_ = ", ".join(f"--{f.replace('_', '-')} {_flag(getattr(other, f))}"
-                                for f in differ)
+            flags = ", ".join(f"--{f.replace('_', '-')} {_flag(getattr(other, f))}"
+                              for f in differ)
             raise UsageError(f"--init {path} --init-parts encoder+decoder: its decoder was "
-                             f"trained with {theirs_}; pass the same, or --init-parts encoder")
+                             f"trained with {flags}; pass the same, or --init-parts encoder")
 
 
 def _flag(value: object) -> str:
@@ -193,27 +193,35 @@ def init_encoder(model: CollaborativeNet, path: str | os.PathLike,
     checked fit; message passing still starts fresh.
 
     Raises:
-        UsageError: a missing or foreign file, or an encoder of another width or feature
-            channel count (named, with the flags that would match).
+        UsageError: a missing or foreign file, an encoder of another width or feature
+            channel count (named, with the flags that would match), or a decoder that does
+            not fit.
     """
     ckpt = load_checkpoint(path)
     state = {k.removeprefix("encoder."): v for k, v in ckpt["model"].items()
              if k.startswith("encoder.")}
+    other = ckpt["config"]
     try:
         model.encoder.load_state_dict(state, strict=True)
-        for name in ("decoder", "seg_decoder") if parts == "encoder+decoder" else ():
-            module = getattr(model, name, None)
-            if module is not None:
-                module.load_state_dict({k.removeprefix(f"{name}."): v
-                                        for k, v in ckpt["model"].items()
-                                        if k.startswith(f"{name}.")}, strict=True)
     except RuntimeError as e:
-        other = ckpt["config"]
         first = str(e).splitlines()[0]
         raise UsageError(
             f"--init {path}: its encoder (--width-mult {other.width_mult:g}, "
             f"--feature-channels {other.feature_channels}) does not fit this model's; pass "
             f"the same two flags ({first})") from None
+    for name in ("decoder", "seg_decoder") if parts == "encoder+decoder" else ():
+        module = getattr(model, name, None)
+        if module is None:
+            continue
+        try:
+            module.load_state_dict({k.removeprefix(f"{name}."): v
+                                    for k, v in ckpt["model"].items()
+                                    if k.startswith(f"{name}.")}, strict=True)
+        except RuntimeError as e:  # e.g. another number of classes in the heads
+            first = str(e).splitlines()[0]
+            raise UsageError(f"--init {path} --init-parts encoder+decoder: its {name} does "
+                             f"not fit this model's ({first}); use --init-parts encoder"
+                             ) from None
 
 
 # ---------------------------------------------------------------------------------------------
