@@ -48,6 +48,37 @@ def test_training_is_bit_deterministic(dataset, tmp_path):
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
 
 
+def test_a_run_resumed_at_an_epoch_boundary_ends_as_one_never_interrupted(dataset, tmp_path,
+                                                                         monkeypatch):
+    # What an interrupted experiment relies on: last.pt holds the weights and Adam's state,
+    # and the data order is the sampler's (seed, epoch), so resuming changes no bit.
+    import train.loop
+
+    kw = dict(model="mp-pose", decoder="skip", epochs=3, schedule="cosine", warmup_steps=2)
+    whole = run(dataset, tmp_path / "whole", **kw)
+    real = train.loop.save_epoch
+
+    def stop_after_the_first(config, data, parts, epoch, *args):
+        real(config, data, parts, epoch, *args)
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(train.loop, "save_epoch", stop_after_the_first)
+        with pytest.raises(KeyboardInterrupt):
+            run(dataset, tmp_path / "cut", **kw)
+    cut = run(dataset, tmp_path / "cut", resume=True, **kw)
+
+    def lines(r):
+        return [{k: v for k, v in json.loads(line).items() if "second" not in k
+                 and "per_s" not in k and "wait" not in k}
+                for line in (r / "metrics.jsonl").read_text().splitlines()]
+
+    assert lines(cut) == lines(whole)
+    wa, wb = weights(whole / "last.pt"), weights(cut / "last.pt")
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
 @pytest.mark.parametrize("decoder", ["paper", "skip"])
 def test_checkpoint_records_the_decoder_and_evaluate_predict_read_it(dataset, tmp_path,
                                                                      decoder):
