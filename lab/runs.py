@@ -45,6 +45,12 @@ def unseen_key(noisy: int) -> str:
     return "unseen" if noisy == 0 else f"unseen{noisy}"
 
 
+def resumable(out: Path, key: Mapping[str, Any]) -> bool:
+    """Whether the run folder ``out`` holds an interrupted run of :func:`run_key` ``key``
+    (its ``last.pt`` continues it)."""
+    return (out / "last.pt").is_file() and _stored_key(out / "config.json") == key
+
+
 def _stored_key(config_path: Path) -> dict[str, Any] | None:
     """:func:`run_key` of a run folder's ``config.json``, None when there is none."""
     if not config_path.is_file():
@@ -125,7 +131,7 @@ def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,
                              "start the workspace over, or choose another --out")
         stored.directory = out  # where it is now, if the workspace was moved
         return stored, False
-    resume = (out / "last.pt").is_file() and _stored_key(out / "config.json") == key
+    resume = resumable(out, key)
     t0 = time.perf_counter()
     run_dir = Path(api.train(config.replace(resume=resume, force=not resume)))
     t1 = time.perf_counter()

@@ -25,8 +25,9 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from lab.runs import run_key
+from lab.runs import resumable, run_key
 from lab.session import Stages
+from lab.tables import fmt
 from lab.workspace import Workspace
 from simgen.errors import UsageError
 
@@ -81,21 +82,16 @@ def ensure_warm_start(ws: Workspace, formations: Sequence[str], stages: Stages, 
                              "start the workspace over, or choose another --out")
         stages.say("  finished earlier; kept")
         return best
-    stored = out / "config.json"
-    resume = (out / "last.pt").is_file() and stored.is_file() \
-        and run_key(json.loads(stored.read_text())) == key
+    resume = resumable(out, key)
     api.train(config.replace(resume=resume, force=not resume))
     from simgen.files import write_json_atomic
 
     write_json_atomic(marker, key)
     summary = warm_start_summary(ws, formations)
     stages.say(f"  done: best.pt of epoch {summary['epoch']}, validation mIoU "
-               f"{_fmt(summary['val_miou'])}, Abs Rel {_fmt(summary['val_abs_rel'])}")
+               f"{fmt(summary['val_miou'])}, Abs Rel {fmt(summary['val_abs_rel'])}")
     return best
 
-
-def _fmt(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.3f}"
 
 
 def warm_start_summary(ws: Workspace, formations: Sequence[str]) -> dict | None:
