@@ -107,7 +107,7 @@ def rss_mb():
     with open("/proc/self/status") as f:
         return next(int(ln.split()[1]) / 1024 for ln in f if ln.startswith("VmRSS"))
 
-def growth(renderer, frames=4, warmup=3):
+def growth(renderer, frames=8, warmup=3):
     # warm-up: a new context compiles its pipelines over its first frames (~30 MB each)
     for k in range(warmup + frames):
         source.set_frame(k)
@@ -118,7 +118,7 @@ def growth(renderer, frames=4, warmup=3):
     release_freed_memory()
     return (rss_mb() - start) / frames
 
-source = FrameSource(RenderPlan(FormationConfig(frames=7, height=32, width=48), 7, "unused"))
+source = FrameSource(RenderPlan(FormationConfig(frames=11, height=32, width=48), 11, "unused"))
 out = {"ao_on": growth(source.renderer)}
 source.close()
 source.model.numeric("filament.ao.enabled").data[:] = 0.0
@@ -138,11 +138,13 @@ def test_what_a_filament_process_keeps_comes_from_the_ambient_occlusion_pass():
     assert done.returncode == 0, done.stderr
     mb = json.loads(done.stdout.splitlines()[-1])
     driver = render_driver("filament")
+    # A leaking lavapipe keeps ~7.5 MB a frame (1.5 per lit view); Mesa 25's ~0.7 is the
+    # allocator's noise, which CI has seen reach 2.2 over 4 frames. The line between: 4 MB.
     if filament.driver_frames_per_process(driver) is None:
-        # No bound on this driver (Mesa 25 lavapipe): it must keep nothing per frame.
-        assert mb["ao_on"] < 2.0, f"{driver} keeps {mb} MB a frame: it needs a bound"
+        # No bound on this driver (Mesa 25 lavapipe): it must keep no shader per lit view.
+        assert mb["ao_on"] < 4.0, f"{driver} keeps {mb} MB a frame: it needs a bound"
     else:
-        assert mb["ao_on"] > 4.0 and mb["ao_off"] < 2.0, f"RSS growth per frame (MB): {mb}"
+        assert mb["ao_on"] > 4.0 and mb["ao_off"] < 4.0, f"RSS growth per frame (MB): {mb}"
 
 
 def test_frames_per_process_refuses_a_bad_value(monkeypatch):
