@@ -1,3 +1,3 @@
 """simgen: multi-drone harbour datasets on MuJoCo (RGB, depth, segmentation, poses)."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -31,6 +31,7 @@ from simgen.harbour.config import (
     palettes,
 )
 from simgen.harbour.geometry import (
+    FLAT_GROUND,
     add_building,
     add_car,
     add_clutter,
@@ -43,7 +44,7 @@ from simgen.harbour.geometry import (
     ground_meshes,
 )
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
-from simgen.harbour.look import LookConfig, apply_look
+from simgen.harbour.look import SHADOWLESS_FLAG, LookConfig, apply_look
 from simgen.harbour.materials import (
     ATLAS_MATERIALS,
     GROUND_MATERIALS,
@@ -149,6 +150,9 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
     foam = foam_mesh(lay)  # on the water along the quay wall and the hulls: class water
     material = _add_textured(spec, "water_foam", foam_texture(tex_rng), GROUND_MATERIALS["water"])
     _add_mesh_geom(spec, foam, GROUND_MATERIALS["water"].cls, "foam", material)
+    # planes that can shadow nothing, out of Filament's shadow maps (the foam lies on the sea)
+    flat = [f"{GROUND_MATERIALS[name].cls}/{name}" for name in FLAT_GROUND] + ["water/foam"]
+    spec.add_text(name=SHADOWLESS_FLAG, data=" ".join(flat))
 
     # ---- everything else: one atlas and one merged mesh per class
     atlases = class_atlases(tex_rng)

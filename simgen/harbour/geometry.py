@@ -565,6 +565,11 @@ def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
     return uv
 
 
+#: The meshes of :func:`ground_meshes` that rise nowhere above z = 0 (all but the quay wall):
+#: the land (its top at z = 0, skirts below it) and the sea below that.
+FLAT_GROUND: tuple[str, ...] = ("water", "apron", "pavement", "hinterland", "road")
+
+
 def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     """Water, apron, pavement, hinterland, quay wall and roads, with repeating texcoords.
 

@@ -20,7 +20,7 @@ from simgen.formations import (
     trajectory,
 )
 from simgen.harbour.config import SceneConfig
-from simgen.harbour.look import LookConfig, randomized
+from simgen.harbour.look import LOOK_REVISION, LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
 from simgen.render.backend import RENDERERS, RenderError, release_freed_memory, render_driver
 from simgen.render.classic import MultiCameraRenderer
@@ -123,6 +123,8 @@ class RenderPlan:
             out["instances"] = True
         if self.camera != "paper":  # likewise
             out["camera"] = self.camera
+        if self.renderer == "filament":  # absent before 0.2.0, whose Filament RGB differs
+            out["look_revision"] = LOOK_REVISION
         return out
 
 

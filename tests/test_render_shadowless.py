@@ -1,0 +1,112 @@
+"""Filament draws the harbour's flat land and sea into no shadow map (they can shadow nothing
+the cameras see): the model names them, none rises above the land, the renderer honours the
+names, and the labels and the look stay as they were."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import simgen.render.filament as filament
+from simgen.conventions import CLASS_INDEX
+from simgen.formations import FormationConfig
+from simgen.harbour.look import SHADOWLESS_FLAG
+from simgen.render import RenderPlan
+from simgen.render.shard import FrameSource
+
+H, W = 96, 128
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    src = FrameSource(RenderPlan(FormationConfig(frames=2, height=H, width=W), 2,
+                                 tmp_path_factory.mktemp("unused")))
+    src.close()  # each test opens its own renderers on the compiled model
+    yield src
+
+
+def frame(source: FrameSource, shadowless=None) -> tuple[np.ndarray, ...]:
+    """Render 0 of a fresh renderer (the same noise in each), ``shadowless`` geoms (None: the
+    model's own) out of the shadow maps."""
+    saved = filament._shadowless_geoms
+    if shadowless is not None:
+        filament._shadowless_geoms = lambda model: list(shadowless)
+    try:
+        with filament.FilamentRenderer(source.model, H, W, source.geom_class) as renderer:
+            source.set_frame(0)
+            return renderer.render(source.data)
+    finally:
+        filament._shadowless_geoms = saved
+
+
+def test_the_shadowless_geoms_are_the_flat_land_and_sea(source):
+    model = source.model
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, SHADOWLESS_FLAG) >= 0
+    ids = filament._shadowless_geoms(model)
+    names = {model.geom(g).name for g in ids}
+    assert names == {"water/water", "water/foam", "ground/apron", "ground/pavement",
+                     "ground/hinterland", "road/road"}
+    assert "ground/quay_wall" not in names  # it casts the quay's shadow on the water
+    source.set_frame(0)
+    data = source.data
+    # world z of every vertex: none rises above the land (the land's 0.5 m skirts, which close
+    # its seams, hang below it), so none can shadow what stands on it
+    for g in ids:
+        mesh = model.geom_dataid[g]
+        start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        verts = model.mesh_vert[start:start + count]
+        z = verts @ data.geom_xmat[g].reshape(3, 3)[2] + data.geom_xpos[g][2]
+        assert z.max() < 0.05, (model.geom(g).name, z.max())
+    # the whole sea is among them
+    water = {g for g in range(model.ngeom) if source.geom_class[g] == CLASS_INDEX["water"]}
+    assert water <= set(ids)
+
+
+def test_labels_are_unchanged_and_the_look_barely_moves(source):
+    rgb, depth, seg = frame(source)
+    rgb0, depth0, seg0 = frame(source, shadowless=[])  # every geom casts, as before
+    np.testing.assert_array_equal(depth, depth0)
+    np.testing.assert_array_equal(seg, seg0)
+    moved = np.abs(rgb.astype(int) - rgb0.astype(int)).max(axis=-1) > 8
+    assert moved.mean() < 1e-3, f"{moved.mean():.2%} of pixels moved by more than 8 levels"
+
+
+def test_the_renderer_honours_the_names(source):
+    """Naming the containers takes their shadows off the yard: the flag is not a no-op."""
+    containers = [g for g in range(source.model.ngeom)
+                  if source.geom_class[g] == CLASS_INDEX["container"]]
+    assert containers
+    rgb = frame(source)[0].astype(int)
+    unshadowed = frame(source, shadowless=filament._shadowless_geoms(source.model)
+                       + containers)[0].astype(int)
+    brighter = (unshadowed - rgb).max(axis=-1) > 8
+    assert brighter.mean() > 0.01, f"only {brighter.mean():.2%} of pixels lit up"
+
+
+def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_bytes(tmp_path):
+    """Its RGB bytes changed (0.2.0), so a Filament shard records ``look_revision`` in its
+    ``render`` settings, and ``--resume`` refuses a shard without it instead of mixing."""
+    import h5py
+
+    from simgen.errors import UsageError
+    from simgen.harbour.look import LOOK_REVISION
+    from simgen.render import render_dataset
+    from simgen.shards import read_attrs, write_attrs
+
+    plan = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "d",
+                      renderer="filament")
+    render_dataset(plan, progress=False)
+    shard = tmp_path / "d" / "shard-00000.h5"
+    with h5py.File(shard, "r+") as f:
+        settings = read_attrs(f)["render"]
+        assert settings["look_revision"] == LOOK_REVISION
+        del settings["look_revision"]  # what simgen 0.1.0 wrote
+        write_attrs(f, {"render": settings})
+    with pytest.raises(UsageError, match="shard-00000.h5 was made with other settings"):
+        render_dataset(plan, resume=True, progress=False)
+    with h5py.File(shard, "r") as f:  # and left it as it was
+        assert "look_revision" not in read_attrs(f)["render"]
+    classic = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "c",
+                         renderer="classic")
+    assert "look_revision" not in classic.to_json()  # its pixels did not change
