@@ -196,7 +196,9 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
     pending: list[torch.Tensor] = []  # loss x frames of the steps since the last sync
     frames: list[int] = []  # frames of those steps
     it = iter(loader)
-    with ThreadPoolExecutor(1, thread_name_prefix="simgen-prefetch") as prefetch:
+    with ThreadPoolExecutor(1, thread_name_prefix="simgen-prefetch",
+                            initializer=_prefetch_threads,
+                            initargs=(torch.get_num_threads(),)) as prefetch:
         upcoming = prefetch.submit(next, it)
         for step in range(1, steps + 1):
             t_wait = time.perf_counter()
@@ -223,6 +225,20 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
                 _sync(pending, frames, stats, world, bar, epoch, step, kept)
     stats.seconds = time.perf_counter() - t0
     return stats
+
+
+def _prefetch_threads(compute_threads: int) -> None:
+    """The prefetch thread's own torch work (arrays into tensors, the resize, the collation's
+    copies) runs on one intra-op thread when the compute threads hold every core: with torch's
+    default it starts an OpenMP team of its own, whose threads spin against them. Measured on
+    2 cores (README, *Training*): trainer / bare 0.87-0.95 against 0.68-0.87 with two threads
+    of compute; with one (``--jobs 2``) the default was the faster, so it stays there."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity API (macOS, Windows)
+        cores = os.cpu_count() or 1
+    if compute_threads >= cores:
+        torch.set_num_threads(1)
 
 
 def _sync(pending: list[torch.Tensor], frames: list[int], stats: EpochStats, world: int, bar,
