@@ -327,3 +327,38 @@ def test_a_classic_shard_names_its_opengl_driver(tmp_path):
         driver = f.attrs["render_driver"]
     # the OpenGL renderer and version: "llvmpipe (LLVM 15.0.6, 256 bits); 4.5 (...) Mesa 25.0.7"
     assert driver == render_driver("classic") and "; " in driver and driver != "unknown"
+
+
+def test_the_flights_of_one_harbour_share_one_model_build(tmp_path):
+    """A model holds the harbour, the drones and their cameras, not the path: other paths,
+    formations and frame counts over one harbour reuse the build (seconds each); other
+    cameras or image sizes do not, and a shared model renders what a fresh one does."""
+    import simgen.render.shard as shard_module
+    from simgen.render.shard import FrameSource, build_model
+
+    def plan(**kw):
+        return RenderPlan(FormationConfig(**{"frames": 2, "height": 24, "width": 32, **kw}), 1,
+                          tmp_path / "unused", renderer="classic")
+
+    model = build_model(plan())[0]
+    assert build_model(plan(path_seed=7, frames=5))[0] is model
+    assert build_model(plan(formation="pose"))[0] is model
+    other = build_model(plan(fovy_deg=70.0))[0]
+    assert other is not model
+    assert other.cam_fovy[0] == 70.0 and model.cam_fovy[0] == 90.0
+    assert build_model(plan(cameras=3))[0].ncam == 3
+
+    def first_frame(p):
+        source = FrameSource(p)
+        try:
+            source.set_frame(0)
+            return source.renderer.render(source.data)
+        finally:
+            source.close()
+
+    flight = plan(path_seed=7, frames=5)
+    shared = first_frame(flight)  # on the model built for another flight
+    shard_module._compiled.cache_clear()
+    fresh = first_frame(flight)  # on a model built for this one
+    for a, b in zip(shared, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)

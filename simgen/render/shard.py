@@ -133,24 +133,29 @@ def build_model(plan: RenderPlan, index: int = 0):
 
     The last few models are kept per process (building the physically based harbour takes
     seconds: textures, normal and roughness maps, the sky), keyed by the frozen settings they
-    depend on; the renderers only read them.
+    depend on: the scene, the look, and of the formation only what the model holds (the
+    drones and their cameras' fovy, the image size), so the flights of one harbour (other
+    paths, formations, frame counts) share one build; the renderers only read them.
 
     Returns:
         (model, geom_class (ngeom,) uint8).
     """
     scene, look = plan.shard_look(index)
-    return _compiled(scene, look, plan.formation)
+    f = plan.formation
+    return _compiled(scene, look, f.cameras, f.fovy_deg, f.height, f.width)
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig):
+def _compiled(scene: SceneConfig, look: LookConfig | None, cameras: int, fovy_deg: float,
+              height: int, width: int):
     from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
 
     spec = build_spec(scene, look)
-    add_drones(spec, formation)
-    spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
-    spec.visual.global_.offheight = max(formation.height, spec.visual.global_.offheight)
+    add_drones(spec, FormationConfig(cameras=cameras, fovy_deg=fovy_deg, height=height,
+                                     width=width))
+    spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
+    spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
     model = spec.compile()
     return model, geom_classes(model)
 
