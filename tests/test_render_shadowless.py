@@ -1,17 +1,17 @@
 """Filament draws the harbour's flat land and sea into no shadow map (they can shadow nothing
-the cameras see): the model names them, none rises above the land, the renderer honours the
-names, and the labels and the look stay as they were."""
+the cameras see): the model marks them ``castshadow`` false, none rises above the land, the
+renderer honours the mark, and the labels and the look stay as they were."""
 
 from __future__ import annotations
 
-import mujoco
+import copy
+
 import numpy as np
 import pytest
 
 import simgen.render.filament as filament
 from simgen.conventions import CLASS_INDEX
 from simgen.formations import FormationConfig
-from simgen.harbour.look import SHADOWLESS_FLAG
 from simgen.render import RenderPlan
 from simgen.render.shard import FrameSource
 
@@ -26,24 +26,27 @@ def source(tmp_path_factory):
     yield src
 
 
+def shadowless_geoms(model) -> list[int]:
+    """Geom ids the model keeps out of the shadow maps."""
+    return np.flatnonzero(~model.geom_castshadow.astype(bool)).tolist()
+
+
 def frame(source: FrameSource, shadowless=None) -> tuple[np.ndarray, ...]:
     """Render 0 of a fresh renderer (the same noise in each), ``shadowless`` geoms (None: the
     model's own) out of the shadow maps."""
-    saved = filament._shadowless_geoms
+    model = source.model
     if shadowless is not None:
-        filament._shadowless_geoms = lambda model: list(shadowless)
-    try:
-        with filament.FilamentRenderer(source.model, H, W, source.geom_class) as renderer:
-            source.set_frame(0)
-            return renderer.render(source.data)
-    finally:
-        filament._shadowless_geoms = saved
+        model = copy.copy(model)
+        model.geom_castshadow[:] = True
+        model.geom_castshadow[list(shadowless)] = False
+    with filament.FilamentRenderer(model, H, W, source.geom_class) as renderer:
+        source.set_frame(0)
+        return renderer.render(source.data)
 
 
 def test_the_shadowless_geoms_are_the_flat_land_and_sea(source):
     model = source.model
-    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, SHADOWLESS_FLAG) >= 0
-    ids = filament._shadowless_geoms(model)
+    ids = shadowless_geoms(model)
     names = {model.geom(g).name for g in ids}
     assert names == {"water/water", "water/foam", "ground/apron", "ground/pavement",
                      "ground/hinterland", "road/road"}
@@ -73,12 +76,12 @@ def test_labels_are_unchanged_and_the_look_barely_moves(source):
 
 
 def test_the_renderer_honours_the_names(source):
-    """Naming the containers takes their shadows off the yard: the flag is not a no-op."""
+    """Marking the containers takes their shadows off the yard: the mark is not a no-op."""
     containers = [g for g in range(source.model.ngeom)
                   if source.geom_class[g] == CLASS_INDEX["container"]]
     assert containers
     rgb = frame(source)[0].astype(int)
-    unshadowed = frame(source, shadowless=filament._shadowless_geoms(source.model)
+    unshadowed = frame(source, shadowless=shadowless_geoms(source.model)
                        + containers)[0].astype(int)
     brighter = (unshadowed - rgb).max(axis=-1) > 8
     assert brighter.mean() > 0.01, f"only {brighter.mean():.2%} of pixels lit up"
@@ -110,4 +113,3 @@ def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_b
     classic = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "c",
                          renderer="classic")
     assert "look_revision" not in classic.to_json()  # its pixels did not change
-

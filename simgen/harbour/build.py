@@ -44,7 +44,7 @@ from simgen.harbour.geometry import (
     ground_meshes,
 )
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
-from simgen.harbour.look import SHADOWLESS_FLAG, LookConfig, apply_look
+from simgen.harbour.look import LookConfig, apply_look
 from simgen.harbour.materials import (
     ATLAS_MATERIALS,
     GROUND_MATERIALS,
@@ -69,8 +69,9 @@ def _add_textured(spec: mujoco.MjSpec, name: str, image: np.ndarray,
 
 
 def _add_mesh_geom(spec: mujoco.MjSpec, mb: MeshBuilder, cls: str, part: str,
-                   material: str) -> None:
-    """One merged, static, collision-free mesh geom named ``"<cls>/<part>"``."""
+                   material: str, castshadow: bool = True) -> None:
+    """One merged, static, collision-free mesh geom named ``"<cls>/<part>"``; ``castshadow``
+    False keeps it out of the shadow maps (it still receives shadows)."""
     if cls not in CLASS_INDEX:
         raise ValueError(f"unknown class {cls!r}; valid: {', '.join(CLASS_NAMES)}")
     verts, normals, uvs, faces = mb.arrays()
@@ -81,7 +82,8 @@ def _add_mesh_geom(spec: mujoco.MjSpec, mb: MeshBuilder, cls: str, part: str,
     mesh.userface = faces.ravel().tolist()
     mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat parts have no volume
     spec.worldbody.add_geom(name=f"{cls}/{part}", type=mujoco.mjtGeom.mjGEOM_MESH,
-                            meshname=mesh.name, material=material, contype=0, conaffinity=0)
+                            meshname=mesh.name, material=material, contype=0, conaffinity=0,
+                            castshadow=castshadow)
 
 
 def _setup_visual(spec: mujoco.MjSpec, config: SceneConfig) -> None:
@@ -142,17 +144,20 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
     _setup_visual(spec, config)
     tex_rng = stream(config, "textures")
 
-    # ---- ground, water, roads: repeating textures
+    # ---- ground, water, roads: repeating textures. With the physically based look the flat
+    # land and the sea (and the foam on it), which can shadow nothing, stay out of Filament's
+    # shadow maps, most of what they rasterized (see simgen.render.filament); the classic
+    # scene keeps its shadows as they were.
+    flat_casts = look is None
     for name, mb in ground_meshes(lay).items():
         params = GROUND_MATERIALS[name]
         material = _add_textured(spec, name, GROUND_TEXTURES[name](tex_rng), params)
-        _add_mesh_geom(spec, mb, params.cls, name, material)
+        _add_mesh_geom(spec, mb, params.cls, name, material,
+                       castshadow=flat_casts or name not in FLAT_GROUND)
     foam = foam_mesh(lay)  # on the water along the quay wall and the hulls: class water
     material = _add_textured(spec, "water_foam", foam_texture(tex_rng), GROUND_MATERIALS["water"])
-    _add_mesh_geom(spec, foam, GROUND_MATERIALS["water"].cls, "foam", material)
-    # planes that can shadow nothing, out of Filament's shadow maps (the foam lies on the sea)
-    flat = [f"{GROUND_MATERIALS[name].cls}/{name}" for name in FLAT_GROUND] + ["water/foam"]
-    spec.add_text(name=SHADOWLESS_FLAG, data=" ".join(flat))
+    _add_mesh_geom(spec, foam, GROUND_MATERIALS["water"].cls, "foam", material,
+                   castshadow=flat_casts)
 
     # ---- everything else: one atlas and one merged mesh per class
     atlases = class_atlases(tex_rng)

@@ -43,11 +43,6 @@ VIGNETTE_MIDPOINT = 0.82
 #: bloom (``filament.bloom.*``, even at 3 levels) cost +31 % per frame on lavapipe; the glare
 #: of :func:`bloom`, on the read-back RGB, costs about 2 %.
 BLOOM_FLAG = "simgen.bloom.strength"
-#: The model's custom text that names the geoms Filament draws into no shadow map: the flat
-#: land at z = 0 and the sea below it, which can shadow nothing the cameras see (the quay wall
-#: still casts the quay's shadow on the water). Each lit view rasterizes its own 2048-texel
-#: shadow map, and these planes filled most of it; see :mod:`simgen.render.filament`.
-SHADOWLESS_FLAG = "simgen.shadowless"
 #: What a Filament shard's RGB bytes depend on beyond its settings (attr ``render``, compared on
 #: ``--resume``): 1 up to simgen 0.1.0 (recorded as absent); 2 since 0.2.0, the flat land and
 #: sea out of the shadow maps (the same depth and ids; 0.01 % of the RGB values move by more

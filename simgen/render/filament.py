@@ -15,10 +15,10 @@ vertically (mjrf takes one read-back per render call, so a frame is two calls):
 Data passes run without post-processing, sky, haze or shadows, so ids and depths are exact.
 
 Shadows: each lit view rasterizes the sun's 2048-texel shadow map of what it sees, and the
-flat land and the sea filled most of it while they can shadow nothing above them. The model
-names them in :data:`simgen.harbour.look.SHADOWLESS_FLAG` (water, apron, pavement, hinterland,
-roads, foam; the quay wall still casts) and :meth:`FilamentRenderer.render` takes them out of
-the shadow maps; they still receive every shadow. Measured on the same frames (240 x 320, five
+flat land and the sea filled most of it while they can shadow nothing above them. The
+physically based harbour builds them with MuJoCo's ``castshadow="false"`` (water, apron,
+pavement, hinterland, roads, foam; the quay wall still casts), which mjrf honours: they stay
+out of the shadow maps and still receive every shadow. Measured on the same frames (240 x 320, five
 cameras, Mesa 25.0.7, fresh processes alternated): 1.70 -> 1.95 frames/s (-15 % wall time,
 -18 % CPU seconds a frame); depth and ids byte-identical; 0.01 % of the RGB values move by
 more than 8 levels, at the far field where the shadow map's depth bias meets the ground
@@ -73,7 +73,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from simgen.conventions import SKY, pose_from_mujoco
-from simgen.harbour.look import BLOOM_FLAG, SHADOWLESS_FLAG, bloom
+from simgen.harbour.look import BLOOM_FLAG, bloom
 from simgen.render.backend import RenderError, release_freed_memory, render_driver
 from simgen.render.vulkan import FRAMES_PER_PROCESS, driver_frames_per_process
 
@@ -122,20 +122,6 @@ def _bloom_strength(model) -> float:
     return 0.0 if i < 0 else float(model.numeric_data[model.numeric_adr[i]])
 
 
-def _shadowless_geoms(model) -> list[int]:
-    """Geom ids the model names in :data:`simgen.harbour.look.SHADOWLESS_FLAG` (none without
-    it; names the model lacks are skipped)."""
-    import mujoco
-
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, SHADOWLESS_FLAG)
-    if i < 0:
-        return []
-    adr = model.text_adr[i]
-    names = model.text_data[adr:adr + model.text_size[i]].split(b"\0")[0].decode().split()
-    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
-    return [g for g in ids if g >= 0]
-
-
 class FilamentRenderer:
     """Renders RGB, z-depth and segmentation of every camera of a compiled model with Filament.
 
@@ -149,11 +135,9 @@ class FilamentRenderer:
     """
 
     def __init__(self, model, height: int, width: int, geom_class: np.ndarray) -> None:
-        import mujoco
         from mujoco import mjrf
 
         self._ctx = None
-        self._shadowless: list = []
         self._keep: list = []
         self._calls: list = []
         self.model, self.height, self.width = model, int(height), int(width)
@@ -176,9 +160,6 @@ class FilamentRenderer:
         self._lights = mjrf.ModelLights(self._scene, self._resources)
         self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
         self._id_lut()
-        geom = mujoco.mjtObj.mjOBJ_GEOM
-        found = (self._renderables.get_renderable(geom, g, -1) for g in _shadowless_geoms(model))
-        self._shadowless = [r for r in found if r is not None]
         self._targets()
         self._bloom = _bloom_strength(model)
 
@@ -252,8 +233,6 @@ class FilamentRenderer:
             raise RuntimeError("the Filament renderer is closed")
         self._lights.update(data)
         self._renderables.update(data)
-        for renderable in self._shadowless:  # update() sets every renderable's casting anew
-            renderable.set_cast_shadow(False)
         cameras = [self._camera(data, i) for i in range(self.num_cameras)]
         views: dict[tuple[str, int], np.ndarray] = {}
         for requests, read, buffer, where in self._calls:
@@ -282,7 +261,6 @@ class FilamentRenderer:
             if free is not None:
                 free()
         self._keep, self._calls = [], []
-        self._shadowless = []
         for name in ("_renderables", "_lights", "_scene", "_resources"):
             setattr(self, name, None)
         self._ctx = None

@@ -142,20 +142,20 @@ def build_model(plan: RenderPlan, index: int = 0):
     """
     scene, look = plan.shard_look(index)
     f = plan.formation
-    return _compiled(scene, look, f.cameras, f.fovy_deg, f.height, f.width)
+    drones = FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg, height=f.height,
+                             width=f.width)  # the rest is the path, which the model lacks
+    return _compiled(scene, look, drones)
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled(scene: SceneConfig, look: LookConfig | None, cameras: int, fovy_deg: float,
-              height: int, width: int):
+def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig):
     from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
 
     spec = build_spec(scene, look)
-    add_drones(spec, FormationConfig(cameras=cameras, fovy_deg=fovy_deg, height=height,
-                                     width=width))
-    spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
-    spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
+    add_drones(spec, formation)
+    spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
+    spec.visual.global_.offheight = max(formation.height, spec.visual.global_.offheight)
     model = spec.compile()
     return model, geom_classes(model)
 
