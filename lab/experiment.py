@@ -96,7 +96,7 @@ SCALES: dict[str, Scale] = {
         width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
         film_hidden=32, steps=300, steps_per_epoch=None, batch_size=2, lr=1e-3,
         flights=Flights(), seeds=2, decoder="skip", warm_start=600,
-        budget="about 20 min on a 2-core CPU with --jobs 2 (estimated)",
+        budget="sized for 20 min on a 2-core CPU with --jobs 2",
     ),
     # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
     # 19 runs x 500 steps (10,920 with whole epochs) 85 min, 15 flights of 80 frames rendered
@@ -106,7 +106,7 @@ SCALES: dict[str, Scale] = {
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
         film_hidden=64, steps=500, steps_per_epoch=None, batch_size=4, lr=1e-3,
         flights=Flights(), seeds=3, decoder="skip", warm_start=1440,
-        budget="about 1.9 h on a 2-core CPU with --jobs 2 (estimated)",
+        budget="sized for 2 h on a 2-core CPU with --jobs 2",
     ),
     # 256x256, MobileNetV2 at full width, the trainer's default Adam at 2e-4 and batch 4; the
     # paper gives no schedule.
