@@ -23,6 +23,11 @@ Value = Callable[[str, str, int, str], "float | None"]
 AGREE, HALF = 0.75, 0.25
 
 
+def gain_text(gain: float | None) -> str:
+    """A relative gain as printed: percent to 0.1 point, signed; ``n/a`` when unknown."""
+    return "n/a" if gain is None else f"{100 * gain:+.1f}%"
+
+
 @dataclass(frozen=True)
 class Count:
     """One claim on one dataset: ``hits`` of ``cells`` cells bear it out."""
@@ -82,15 +87,27 @@ def overlap_gains(value: Value) -> dict[str, float | None]:
     return gains
 
 
+def gains_tie(gains: Mapping[str, float | None]) -> bool:
+    """Whether circle's and rotation's gains print the same (:func:`gain_text`, 0.1 point).
+
+    A tie puts the larger gain on neither side: a difference this small is far below the seed
+    spread the experiment measures (about 1 % of a model's mIoU), and a verdict that flips on
+    it would read as a finding.
+    """
+    a, b = gains.get("circle"), gains.get("rotation")
+    return a is not None and b is not None and gain_text(a) == gain_text(b)
+
+
 def overlap_follows(gains: Mapping[str, float | None],
                     overlap: Mapping[str, float | None]) -> bool | None:
-    """Whether the larger gain is where the views overlap more; None when it cannot be told."""
+    """Whether the larger gain is where the views overlap more; None when it cannot be told:
+    a figure is missing, the overlaps are equal, or the gains tie (:func:`gains_tie`)."""
     values = (gains.get("circle"), gains.get("rotation"), overlap.get("circle"),
               overlap.get("rotation"))
-    if None in values:
+    if None in values or gains_tie(gains):
         return None
     d_gain, d_overlap = values[0] - values[1], values[2] - values[3]
-    if d_overlap == 0 or d_gain == 0:
+    if d_overlap == 0:
         return None
     return (d_overlap > 0) == (d_gain > 0)
 
@@ -107,12 +124,13 @@ def claims(value: Value, overlap: Mapping[str, float | None]) -> list[str]:
         o, g = overlap.get(formation), gains[formation]
         parts.append(f"{DATASET_LABELS[formation]} (overlap "
                      f"{'n/a' if o is None else f'{100 * o:.1f}%'}): "
-                     f"{'n/a' if g is None else f'{100 * g:+.1f}%'}")
+                     f"{gain_text(g)}")
     follows = overlap_follows(gains, overlap)
     verdict = "" if follows is None else (
         " -> the larger gain is where the views overlap " + ("more" if follows else "less"))
     if follows is None and None not in (*gains.values(), *overlap.values()):
-        verdict = " -> no difference to compare"
+        verdict = (" -> the gains are equal at this precision: no difference to compare"
+                   if gains_tie(gains) else " -> the overlaps are equal: nothing to compare")
     lines.append("- mean relative gain of mp-pose over mp (all 12 cells): " + "; ".join(parts)
                  + verdict)
     return lines
@@ -129,7 +147,8 @@ def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None]
              paper_overlap: Mapping[str, float | None]) -> list[str]:
     """Per claim, ours against the paper's: **agrees** (our count reaches 75 % of the paper's
     in every dataset), **half agrees** (above 25 % in every dataset), **disagrees**; claim 3 by
-    whether both put the larger gain on the same side. Written from the numbers alone, so a
+    whether both put the larger gain on the same side (**cannot tell** when either's two
+    gains print the same, :func:`gains_tie`). Written from the numbers alone, so a
     rerun rewrites it.
 
     Returns:
@@ -150,12 +169,10 @@ def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None]
                                                                               paper_overlap)
     word = "cannot tell" if f_ours is None or f_paper is None else \
         "agrees" if f_ours == f_paper else "disagrees"
-
-    def pct(g: float | None) -> str:
-        return "n/a" if g is None else f"{100 * g:+.1f}%"
-
+    tie = "; ours are equal at this precision" if gains_tie(g_ours) else ""
+    ours_text = (f"{gain_text(g_ours['circle'])} on circle, "
+                 f"{gain_text(g_ours['rotation'])} on rotation")
+    paper_text = f"{gain_text(g_paper['circle'])}, {gain_text(g_paper['rotation'])}"
     lines.append(f"- **{word[0].upper() + word[1:]}: spatial encoding helps more where the "
-                 f"views overlap more**: mp-pose over mp {pct(g_ours['circle'])} on circle, "
-                 f"{pct(g_ours['rotation'])} on rotation (paper {pct(g_paper['circle'])}, "
-                 f"{pct(g_paper['rotation'])})")
+                 f"views overlap more**: mp-pose over mp {ours_text} (paper {paper_text}){tie}")
     return lines

@@ -297,6 +297,39 @@ def test_verdicts_are_recounted_from_the_numbers() -> None:
     assert lines[1].startswith("- **Disagrees: baseline-mp is the worst method**: pose 0/12")
 
 
+def test_overlap_claim_calls_gains_that_print_the_same_a_tie() -> None:
+    """mp-pose over mp by -0.44 % on circle and -0.45 % on rotation (the 0.2.0 run's figures)
+    print as the same -0.4 %: no side has the larger gain, so the verdict cannot be told; the
+    same gains 0.2 point apart put the larger gain on circle, where the views overlap more."""
+
+    def gained(circle: float, rotation: float):
+        def value(dataset, method, noisy, key):
+            if method != "mp-pose":
+                return paper_value(dataset, method, noisy, key)
+            v = paper_value(dataset, "mp", noisy, key)
+            g = circle if dataset == "Industrial-circle" else rotation
+            # every cell gains g relative to mp: higher-is-better up, lower-is-better down
+            return None if v is None else v * (1 + g) if key == "miou" else v * (1 - g)
+        return value
+
+    tied = gained(-0.0044, -0.0045)
+    text = "\n".join(claims(tied, PAPER_OVERLAP_RATIO))
+    assert "Industrial-circle (overlap 24.4%): -0.4%; Industrial-rotation (overlap 18.4%): " \
+        "-0.4% -> the gains are equal at this precision: no difference to compare" in text
+    line = verdicts(tied, paper_value, PAPER_OVERLAP_RATIO, PAPER_OVERLAP_RATIO)[-1]
+    assert line.startswith("- **Cannot tell: spatial encoding helps more")
+    assert line.endswith("(paper +1.4%, -5.5%); ours are equal at this precision")
+
+    apart = gained(-0.0030, -0.0050)
+    assert "-> the larger gain is where the views overlap more" in \
+        "\n".join(claims(apart, PAPER_OVERLAP_RATIO))
+    line = verdicts(apart, paper_value, PAPER_OVERLAP_RATIO, PAPER_OVERLAP_RATIO)[-1]
+    assert line.startswith("- **Agrees: spatial encoding") and "-0.3% on circle" in line
+    reversed_ = verdicts(gained(-0.0050, -0.0030), paper_value, PAPER_OVERLAP_RATIO,
+                         PAPER_OVERLAP_RATIO)[-1]
+    assert reversed_.startswith("- **Disagrees: spatial encoding")
+
+
 def test_unknown_experiment_is_rejected(capsys) -> None:
     with pytest.raises(SystemExit) as e:
         main(["experiment", "table3", "--tiny"])
