@@ -97,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
     stages = Stages(len(NOISE_LEVELS) + len(RUNS) + 3)
     stages.say(f"simgen demo ({scale.budget}) in {args.out}: render, corrupt, train baseline "
                "and mp-pose, test, report")
-    prepare_datasets(ws, (FORMATION,), stages, progress)
+    prepare_datasets(ws, (FORMATION,), stages, progress, jobs=args.jobs)
     stages.begin(f"fail {failure_dataset(ws, FORMATION, FAILED_CAMERAS)} (camera 0)")
     if not ensure_failure_dataset(ws, FORMATION, FAILED_CAMERAS, progress)[1]:
         stages.say("  already failed; kept")

@@ -100,7 +100,7 @@ SCALES: dict[str, Scale] = {
     ),
     # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
     # 19 runs x 500 steps (10,920 with whole epochs) 85 min, 15 flights of 80 frames rendered
-    # and corrupted 9 min, tests 9 min: 1.9 h.
+    # and corrupted 7.6 min (two datasets at a time), tests 8 min: 1.9 h.
     "cpu": Scale(
         name="cpu", frames=80, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
@@ -189,7 +189,7 @@ def main(args: argparse.Namespace) -> int:
                f"{dataset_stages(ws, FORMATIONS)} datasets, {len(runs)} training runs; "
                "finished steps are kept, so an interrupted experiment continues where it "
                "stopped")
-    prepare_datasets(ws, FORMATIONS, stages, progress)
+    prepare_datasets(ws, FORMATIONS, stages, progress, jobs=args.jobs)
     weights = getattr(args, "encoder_weights", None)
     for k in FAILURE_LEVELS:
         stages.begin(f"fail {failure_dataset(ws, FAILURE_FORMATION, k)} (first {k} camera(s))")

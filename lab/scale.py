@@ -302,9 +302,13 @@ class RunSpec:
 #: 2026-12-18, nothing else running; the run of 2026-12-15, busy with other work part of the
 #: time, measured 1.2), ...
 STEP_SECONDS = 0.93
-#: ... seconds per clean frame rendered with Filament, its two corrupted copies included
-#: (the default-scale run of 2026-12-15: 270 s for 3 x 200 frames, 15 datasets), ...
-RENDER_SECONDS_PER_FRAME = 0.45
+#: ... seconds per clean frame rendered with Filament, its two corrupted copies included, one
+#: dataset at a time (the default-scale runs of 2026-12-22: 10.0 and 11.1 min for 15 flights
+#: of 80 frames, 39 datasets; 2026-12-15: 270 s for 3 x 200 frames, 15 datasets), ...
+RENDER_SECONDS_PER_FRAME = 0.5
+#: ... ``--jobs 2`` makes the datasets 1.32x sooner on 2 cores (bench/jobs.py, 2026-12-22: one
+#: formation's 13 datasets of 80 frames in 327 s one at a time, 248 s two at a time), ...
+DATASET_JOBS_SPEEDUP = 1.32
 #: ... and seconds per frame evaluated (224 s for 13 runs x 3 noise levels x 40 frames).
 EVALUATE_SECONDS_PER_FRAME = 0.14
 #: ``--jobs 2`` on 2 cores finishes 1.22x sooner than one run at a time with two threads
@@ -314,10 +318,12 @@ JOBS_SPEEDUP = 1.22
 
 def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
                      jobs: int = 2, failure_evaluations: int = 0,
-                     step_seconds: float = STEP_SECONDS) -> dict[str, float]:
+                     step_seconds: float = STEP_SECONDS,
+                     dataset_jobs: int | None = None) -> dict[str, float]:
     """Wall seconds a workspace should take on the 2-core CPU the costs above were measured
     on: steps x :data:`STEP_SECONDS` / 2 (two runs side by side; x :data:`JOBS_SPEEDUP` with
-    ``jobs = 1``), frames rendered x :data:`RENDER_SECONDS_PER_FRAME`, frames evaluated x
+    ``jobs = 1``), frames rendered x :data:`RENDER_SECONDS_PER_FRAME` (/
+    :data:`DATASET_JOBS_SPEEDUP` with two or more jobs), frames evaluated x
     :data:`EVALUATE_SECONDS_PER_FRAME`. Other image sizes and batches scale by pixels; the
     network's width is not modelled, so the figure holds for the cpu scale's network.
 
@@ -328,6 +334,8 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
         jobs: ``--jobs``.
         failure_evaluations: (model, failed cameras) test passes on a failure dataset.
         step_seconds: the cost of a step (default :data:`STEP_SECONDS`).
+        dataset_jobs: datasets made at once (default ``jobs``; the committed runs of
+            2026-12-22 and before made them one at a time whatever ``--jobs``).
 
     Returns:
         ``{"render", "train", "evaluate", "total"}`` in seconds.
@@ -338,6 +346,8 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
     n_flights = 1 if scale.flights is None else \
         flights.train + flights.val + flights.test + flights.unseen
     render = scale.frames * n_flights * formations * RENDER_SECONDS_PER_FRAME * pixels
+    if (jobs if dataset_jobs is None else dataset_jobs) >= 2:
+        render /= DATASET_JOBS_SPEEDUP
     step = step_seconds * pixels * scale.batch_size / 4
     # Each run's steps as its schedule rounds them up to whole epochs (its datasets: its
     # training flights x its noise levels); the warm start (every formation's clean training

@@ -66,10 +66,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "on a machine busy with other jobs, 1 is often several times "
                              "faster (OpenMP threads wait on each other)")
     parser.add_argument("--jobs", type=int, default=1,
-                        help="training runs at once, each in its own process (default 1); "
-                             "on a CPU, --jobs 2 on two cores finishes sooner than one run "
-                             "with two threads; each job gets --threads threads (default: "
-                             "the cores divided among the jobs)")
+                        help="datasets rendered or corrupted, and training runs, at once, "
+                             "each in its own process (default 1; a dataset's bytes do "
+                             "not depend on it); on a CPU, --jobs 2 on two cores "
+                             "finishes sooner than one run with two threads; each training "
+                             "job gets --threads threads (default: the cores divided among "
+                             "the jobs)")
     add_shared_argument(parser, "seed", help="seed of rendering, corruption and training")
     add_shared_argument(parser, "no_progress", help="no progress bars")
     add_shared_argument(parser, "renderer")

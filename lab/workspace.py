@@ -214,24 +214,71 @@ def ensure_copy(source: Path, out: Path, settings, progress: bool) -> tuple[Path
     return out, True
 
 
+def _dataset_line(ws: Workspace, formation: str, noisy: int, flight: Flight | None) -> str:
+    out = ws.dataset(formation, noisy, flight)
+    if noisy:
+        return f"corrupt {out} (first {noisy} camera(s) noisy)"
+    seeds = "" if flight is None else \
+        f", harbour seed {flight.harbour_seed}, path seed {flight.path_seed}"
+    return f"render {out} ({ws.scale.frames} frames, {ws.scale.height}x{ws.scale.width}{seeds})"
+
+
+def _ensure_dataset(ws: Workspace, formation: str, noisy: int, flight: Flight | None,
+                    progress: bool) -> bool:
+    """A flight's clean render (``noisy`` 0) or one noisy copy; whether it was made now."""
+    if noisy == 0:
+        return ensure_clean_dataset(ws, formation, progress, flight)[1]
+    return ensure_corrupted_dataset(ws, formation, noisy, progress, flight)[1]
+
+
+def _init_dataset_job() -> None:
+    """Worker start of ``prepare_datasets(jobs > 1)``: one rasterizer thread (set before the
+    first renderer is made) and one OpenCV thread, as simgen's own render and corrupt workers
+    have; neither changes a byte (the shards are the same for any ``--workers``)."""
+    from simgen.corrupt.dataset import init_worker
+
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    init_worker()
+
+
 def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
-                     progress: bool) -> None:
-    """Every formation's flights, clean and at each noise level (one stage each)."""
-    for formation in formations:
-        for flight in ws.flights():
-            seeds = "" if flight is None else \
-                f", harbour seed {flight.harbour_seed}, path seed {flight.path_seed}"
-            stages.begin(f"render {ws.dataset(formation, 0, flight)} ({ws.scale.frames} "
-                         f"frames, {ws.scale.height}x{ws.scale.width}{seeds})")
-            _, made = ensure_clean_dataset(ws, formation, progress, flight)
-            if not made:
-                stages.say("  already rendered; kept")
-            for k in ws.levels(flight)[1:]:
-                stages.begin(f"corrupt {ws.dataset(formation, k, flight)} (first {k} "
-                             "camera(s) noisy)")
-                _, made = ensure_corrupted_dataset(ws, formation, k, progress, flight)
-                if not made:
-                    stages.say("  already corrupted; kept")
+                     progress: bool, jobs: int = 1) -> None:
+    """Every formation's flights, clean and at each noise level (one stage each).
+
+    With ``jobs > 1`` that many datasets are made at once, each in a spawned process (no
+    progress bar; a line marks each start and end); a flight's noisy copies start once its
+    clean render is done. The bytes are those of ``jobs = 1``: a dataset depends on its
+    settings alone.
+    """
+    todo = [(formation, k, flight) for formation in formations for flight in ws.flights()
+            for k in ws.levels(flight)[:1]]
+    if jobs <= 1:
+        for formation, _, flight in todo:
+            for k in ws.levels(flight):
+                stages.begin(_dataset_line(ws, formation, k, flight))
+                if not _ensure_dataset(ws, formation, k, flight, progress):
+                    stages.say(f"  already {'corrupted' if k else 'rendered'}; kept")
+        return
+
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from simgen.parallel import process_pool
+
+    with process_pool(jobs, _init_dataset_job) as pool:
+        running: dict[Any, tuple[str, int, Flight | None]] = {}
+        while todo or running:
+            while todo and len(running) < jobs:
+                item = todo.pop(0)
+                stages.begin(f"{_dataset_line(ws, *item)} (job started)")
+                running[pool.submit(_ensure_dataset, ws, *item, False)] = item
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                formation, k, flight = running.pop(future)
+                made = future.result()
+                done = "done" if made else f"already {'corrupted' if k else 'rendered'}; kept"
+                stages.say(f"  [{stages.clock()}] {ws.dataset(formation, k, flight).name} {done}")
+                if k == 0:  # its noisy copies next, before the next flight's render
+                    todo[:0] = [(formation, j, flight) for j in ws.levels(flight)[1:]]
 
 
 def dataset_stages(ws: Workspace, formations: Iterable[str]) -> int:

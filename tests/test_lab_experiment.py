@@ -337,17 +337,26 @@ def test_unknown_experiment_is_rejected(capsys) -> None:
     assert "invalid choice: 'table3'" in capsys.readouterr().err
 
 
-def test_jobs_give_the_same_numbers_as_one_run_at_a_time(experiment: dict, tmp_path) -> None:
-    import shutil
-
+def test_jobs_give_the_same_data_and_numbers_as_one_step_at_a_time(experiment: dict, tmp_path,
+                                                                   capsys) -> None:
+    """``--jobs 2`` renders and corrupts two datasets at once and trains two runs at once:
+    every shard has the bytes of the one-at-a-time experiment, every metric its value."""
     out = tmp_path / "jobs"
-    # The same datasets (rendering is not what this compares); every run trains again.
-    out.mkdir()
-    shutil.copytree(experiment["out"] / "data", out / "data")
-    shutil.copy(experiment["out"] / "workspace.json", out / "workspace.json")
     args = ["experiment", "paper", "--tiny", "--out", str(out), "--no-progress", "--jobs", "2",
             "--threads", "1"]
     assert main(args) == 0
+    log = capsys.readouterr().out
+    assert re.search(r"\] render \S+pose-train0 .*\(job started\)", log)
+    assert re.search(r"\] corrupt \S+pose-train0-noisy2 .*\(job started\)", log)
+    assert re.search(r"\] pose-train0-noisy2 done", log)
+
+    def shards(root: Path) -> dict:
+        datasets = json.loads((root / "results.json").read_text())["provenance"]["datasets"]
+        return {name: d["shard_sha256"] for name, d in datasets.items()}
+
+    ours_data, theirs_data = shards(out), shards(experiment["out"])
+    assert len(ours_data) == len(list((experiment["out"] / "data").iterdir())) > 10
+    assert ours_data == theirs_data
 
     def metrics(root: Path) -> dict:
         runs = json.loads((root / "results.json").read_text())["runs"]

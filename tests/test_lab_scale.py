@@ -41,7 +41,7 @@ def test_cost_model_reproduces_the_run_it_was_measured_on() -> None:
     old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1,
                               warm_start=0)
     estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES,
-                                step_seconds=MEASURED_STEP_SECONDS)
+                                step_seconds=MEASURED_STEP_SECONDS, dataset_jobs=1)
     assert abs(estimate["total"] - MEASURED_RUN_SECONDS) < 0.1 * MEASURED_RUN_SECONDS, estimate
 
 
