@@ -13,7 +13,10 @@ experiment scale (width 0.5, C = 256, batch 4):
   (``bare_spread`` says by how much they differ; figures with a spread over 0.1 are noise);
   ``bare_loss_samples_per_s`` the same with the trainer's loss instead;
   ``trainer_to_bare`` = train / bare (target at least 0.9);
-- ``eval_samples_per_s``: frames per second of ``train.api.evaluate``;
+- ``eval_samples_per_s``: frames per second of ``train.api.evaluate`` (reading, forward, loss,
+  metrics), beside ``bare_eval_samples_per_s``, the forward pass alone on one batch held in
+  memory (its ceiling), and their ratio ``eval_to_bare``; each the faster of two alternated
+  measurements;
 - ``data_wait_share``: share of training step time spent waiting for the DataLoader
   (``--workers 0``, the trainer's default, by default here: on a 2-core CPU two worker
   processes oversubscribe the cores that torch's two threads compute on, 2.8 against 10.6
@@ -109,6 +112,35 @@ def bare_loop(config, steps: int, same_loss: bool = False) -> float:
     if device.type == "cuda":
         torch.cuda.synchronize()
     return steps * config.batch_size / (time.perf_counter() - t0)
+
+
+def bare_eval(checkpoint: Path, data: Path, batch_size: int, device: str, frames: int) -> float:
+    """Frames/s of the checkpoint's forward pass on one batch held in memory, as many frames
+    as ``evaluate`` scored (no reading, no metrics, no loss): evaluation's ceiling."""
+    import math
+
+    import torch
+    from torch.utils.data import default_collate
+
+    from train.checkpoint import open_checkpoint
+    from train.device import inference_precision
+    from train.loop import EVAL_KEYS, forward, to_device
+
+    run = open_checkpoint(checkpoint, [data], "all", device)
+    precision = inference_precision(run.config.precision, run.device)
+    batch = default_collate([run.dataset[i] for i in range(batch_size)])
+    batch = to_device(batch, run.device, EVAL_KEYS)
+    run.dataset.close()
+    run.model.eval()
+    steps = math.ceil(frames / batch_size)
+    with torch.no_grad():
+        forward(run.model, batch, run.device, precision)  # warm
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            forward(run.model, batch, run.device, precision)
+        if run.device.type == "cuda":
+            torch.cuda.synchronize()
+    return steps * batch_size / (time.perf_counter() - t0)
 
 
 def child(args: argparse.Namespace) -> None:
@@ -211,10 +243,16 @@ def main() -> None:
               f"{size[0]}x{size[1]}, {CAMERAS} cameras", file=sys.stderr)
         fig = run_child(data, tmp / "run-small", args)
         big = fig if args.no_memory else run_child(large, tmp / "run-large", args)
-        t0 = time.perf_counter()
-        result = evaluate(tmp / "run-small" / "last.pt", [data], device=args.device,
-                          batch_size=args.batch_size)
-        eval_rate = result["frames"] / (time.perf_counter() - t0)
+        # evaluation and its bare loop alternated, twice: the faster of each
+        eval_rates, bare_eval_rates = [], []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            result = evaluate(tmp / "run-small" / "last.pt", [data], device=args.device,
+                              batch_size=args.batch_size)
+            eval_rates.append(result["frames"] / (time.perf_counter() - t0))
+            bare_eval_rates.append(bare_eval(tmp / "run-small" / "last.pt", data,
+                                             args.batch_size, args.device, result["frames"]))
+        eval_rate, bare_eval_rate = max(eval_rates), max(bare_eval_rates)
     report = {
         "device": args.device if args.device == "cpu" else torch.cuda.get_device_name(0),
         "torch_threads": torch.get_num_threads(),
@@ -233,6 +271,8 @@ def main() -> None:
         "trainer_to_bare": round(fig["train_samples_per_s"] / fig["bare_samples_per_s"], 3),
         "bare_spread": round(fig["bare_spread"], 3),
         "eval_samples_per_s": round(eval_rate, 3),
+        "bare_eval_samples_per_s": round(bare_eval_rate, 3),
+        "eval_to_bare": round(eval_rate / bare_eval_rate, 3),
         "data_wait_share": round(fig["data_wait_share"], 4),
         "peak_rss_mb": {"1x": round(fig["peak_rss_mb"], 1),
                         f"{SCALE}x": round(big["peak_rss_mb"], 1)},

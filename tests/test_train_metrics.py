@@ -7,7 +7,13 @@ import math
 import pytest
 import torch
 
-from train.metrics import DEPTH_KEYS, ConfusionMatrix, DepthErrors, depth_errors
+from train.metrics import (
+    DEPTH_KEYS,
+    ConfusionMatrix,
+    DepthErrors,
+    depth_errors,
+    image_confusion,
+)
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -84,3 +90,26 @@ def test_confusion_matrix_is_global_not_per_image():
     assert cm.iou()[1] == 0.0
     with pytest.raises(ValueError, match="differ in shape"):
         cm.update(torch.zeros(2), torch.zeros(3))
+
+
+def test_image_confusion_rows_sum_to_each_groups_matrix():
+    """A group's matrix from the per-image rows is the one ConfusionMatrix counts on the group's
+    pixels, ignored (255) and out-of-range labels left out alike."""
+    g = torch.Generator().manual_seed(0)
+    pred = torch.randint(0, 11, (6, 8, 10), generator=g)
+    gt = torch.randint(0, 11, (6, 8, 10), generator=g)
+    gt[0, :3] = 255
+    gt[1, 0, :4] = 11  # not a class of the table
+    per_image = image_confusion(pred, gt, 11)
+    assert per_image.shape == (6, 11, 11) and per_image.dtype == torch.int64
+    assert int(per_image[0].sum()) == 8 * 10 - 3 * 10
+    assert int(per_image[1].sum()) == 8 * 10 - 4
+    for mask in (torch.ones(6, dtype=torch.bool), torch.tensor([1, 0, 1, 0, 0, 1]).bool(),
+                 torch.zeros(6, dtype=torch.bool)):
+        direct = ConfusionMatrix(11)
+        direct.update(pred[mask], gt[mask])
+        summed = ConfusionMatrix(11)
+        summed.add(per_image[mask].sum(dim=0))
+        assert torch.equal(summed.mat, direct.mat)
+    with pytest.raises(ValueError, match="differ in shape"):
+        image_confusion(pred, gt[:, :4], 11)

@@ -43,3 +43,34 @@ def test_torch_default_when_cores_are_left():
     t.start()
     t.join()
     assert free == fresh[0]  # what a thread of this process gets by default
+
+
+def test_prefetched_yields_the_loaders_batches_in_order_read_one_ahead():
+    """Evaluation's prefetch: the loader's own batches in its order, each read by the prefetch
+    thread, never more than one beyond the batch the caller holds; stopping early is clean."""
+    from train.loop import prefetched
+
+    reads: list[tuple[int, str]] = []
+
+    class Loader:
+        def __len__(self) -> int:
+            return 6
+
+        def __iter__(self):
+            for i in range(6):
+                reads.append((i, threading.current_thread().name))
+                yield {"i": torch.tensor([i])}
+
+    seen = []
+    for batch in prefetched(Loader()):
+        i = int(batch["i"])
+        assert len(reads) <= i + 2  # this one and at most the next
+        seen.append(i)
+    assert seen == list(range(6))
+    assert all(name.startswith("simgen-prefetch") for _, name in reads)
+
+    reads.clear()
+    for batch in prefetched(Loader()):
+        if int(batch["i"]) == 2:
+            break
+    assert [i for i, _ in reads] in ([0, 1, 2], [0, 1, 2, 3])

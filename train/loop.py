@@ -8,8 +8,9 @@ A step does only the work a bare forward + backward + Adam loop does, plus the l
 tensors it needs go to the device (not the poses or noise flags), and the loss stays on the
 device until every :data:`SYNC_EVERY` steps, when one host transfer checks it is finite,
 adds it up and updates the progress bar. The next batch is read by one prefetch thread while
-the current one computes (with ``--workers 0`` the read would otherwise add to every step;
-torch's kernels and the backward pass release the GIL, so the read runs beside them). The
+the current one computes, in training and in evaluation (with ``--workers 0`` the read would
+otherwise add to every step; torch's kernels and the backward pass release the GIL, so the
+read runs beside them). The
 batches and their order are those of a serial loop, so a run stays bit-deterministic.
 """
 
@@ -227,6 +228,23 @@ def train_one_epoch(net: torch.nn.Module, loader: Iterable, optimizer: torch.opt
     return stats
 
 
+_END = object()
+
+
+def prefetched(loader: Iterable) -> Iterable:
+    """The batches of ``loader`` in order, each next one read by a thread while the caller
+    computes on the one it holds (the evaluation loop's form of the training loop's prefetch:
+    the same batches, so the same metrics)."""
+    it = iter(loader)
+    with ThreadPoolExecutor(1, thread_name_prefix="simgen-prefetch",
+                            initializer=_prefetch_threads,
+                            initargs=(torch.get_num_threads(),)) as prefetch:
+        upcoming = prefetch.submit(next, it, _END)
+        while (batch := upcoming.result()) is not _END:
+            upcoming = prefetch.submit(next, it, _END)
+            yield batch
+
+
 def _prefetch_threads(compute_threads: int) -> None:
     """The prefetch thread's own torch work (arrays into tensors, the resize, the collation's
     copies) runs on one intra-op thread when the compute threads hold every core: with torch's
@@ -280,13 +298,17 @@ def run_evaluation(model: torch.nn.Module, loader: Iterable, config: TrainConfig
     model.eval()
     acc = GroupMetrics(config.tasks, config.num_classes, config.max_depth)
     loss_sum = torch.zeros((), dtype=torch.float64, device=device)
-    for batch in tqdm(loader, desc=desc, disable=not progress, leave=False, dynamic_ncols=True):
+    total = len(loader) if hasattr(loader, "__len__") else None
+    bar = tqdm(total=total, desc=desc, disable=not progress, leave=False, dynamic_ncols=True)
+    for batch in prefetched(loader):
+        bar.update()
         batch = to_device(batch, device, EVAL_KEYS)
         out = {k: v.float() for k, v in forward(model, batch, device, precision).items()}
         n = batch["image"].shape[0]
         loss_sum += loss_of(out, batch, config, class_weights).double() * n
         acc.frames += n
         acc.update(out, batch)
+    bar.close()
     acc.loss_sum = float(loss_sum)
     acc.all_reduce()
     return acc

@@ -1,10 +1,11 @@
 """Evaluation metrics: depth errors of Eigen et al. and a global confusion matrix for mIoU.
 
 Public API (others call it): :func:`depth_errors`, :class:`DepthErrors`,
-:class:`ConfusionMatrix`; :class:`GroupMetrics` accumulates both for the camera groups of an
-evaluation. Depth errors follow monodepth2's ``compute_errors`` line by line,
-computed per image over valid pixels and then averaged over images; the segmentation scores come
-from one confusion matrix over the whole evaluation set, never from per-image averages.
+:class:`ConfusionMatrix`, :func:`image_confusion`; :class:`GroupMetrics` accumulates both for
+the camera groups of an evaluation. Depth errors follow monodepth2's ``compute_errors`` line
+by line, computed per image over valid pixels and then averaged over images; the segmentation
+scores come from one confusion matrix over the whole evaluation set, never from per-image
+averages.
 """
 
 from __future__ import annotations
@@ -58,14 +59,19 @@ def image_errors(
     def mean(x: torch.Tensor) -> torch.Tensor:  # per image, over valid pixels
         return torch.where(valid, x, 0.0).sum(dim=1) / n
 
+    def share(hit: torch.Tensor) -> torch.Tensor:  # of valid pixels; exact counts, as mean's
+        return (hit & valid).sum(dim=1).double() / n
+
     thresh = torch.maximum(gt / pred, pred / gt)
-    a1 = mean((thresh < 1.25).double())
-    a2 = mean((thresh < 1.25**2).double())
-    a3 = mean((thresh < 1.25**3).double())
-    rmse = mean((gt - pred) ** 2).sqrt()
+    a1 = share(thresh < 1.25)
+    a2 = share(thresh < 1.25**2)
+    a3 = share(thresh < 1.25**3)
+    diff = gt - pred
+    sq = diff**2
+    rmse = mean(sq).sqrt()
     rmse_log = mean((gt.log() - pred.log()) ** 2).sqrt()
-    abs_rel = mean((gt - pred).abs() / gt)
-    sq_rel = mean((gt - pred) ** 2 / gt)
+    abs_rel = mean(diff.abs() / gt)
+    sq_rel = mean(sq / gt)
     return torch.stack([abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3], dim=1), count > 0
 
 
@@ -143,6 +149,10 @@ class ConfusionMatrix:
         n = self.num_classes
         self.mat += torch.bincount(n * gt[k] + pred[k], minlength=n * n).view(n, n)
 
+    def add(self, counts: torch.Tensor) -> None:
+        """Add counts ``(K, K)`` (``M[gt, pred]``), e.g. a sum of :func:`image_confusion` rows."""
+        self.mat += counts
+
     def iou(self) -> torch.Tensor:
         """Per-class IoU = TP / (TP + FP + FN), NaN where the class is absent from gt and pred.
 
@@ -163,6 +173,25 @@ class ConfusionMatrix:
         iou = self.iou()
         keep = ~iou.isnan()
         return float(iou[keep].mean()) if keep.any() else math.nan
+
+
+def image_confusion(pred: torch.Tensor, gt: torch.Tensor, num_classes: int,
+                    ignore_index: int = IGNORE_INDEX) -> torch.Tensor:
+    """Each image's confusion matrix ``M[gt, pred]``, all in one ``bincount``: a group of
+    images then sums its rows (the counts :meth:`ConfusionMatrix.update` gives the group's
+    pixels, to the pixel, at a third of the time for three groups).
+
+    Shapes:
+        pred, gt (M, H, W) integer labels -> (M, K, K) int64.
+    """
+    if pred.shape != gt.shape:
+        raise ValueError(f"pred {tuple(pred.shape)} and gt {tuple(gt.shape)} differ in shape")
+    m, n = pred.shape[0], num_classes
+    pred = pred.detach().reshape(m, -1).long().cpu()
+    gt = gt.detach().reshape(m, -1).long().cpu()
+    k = (gt >= 0) & (gt < n) & (gt != ignore_index)
+    image = torch.arange(m).unsqueeze(1).expand_as(gt)
+    return torch.bincount(((image * n + gt) * n + pred)[k], minlength=m * n * n).view(m, n, n)
 
 
 class GroupMetrics:
@@ -227,9 +256,10 @@ class GroupMetrics:
                     acc[g].add(errors[0][m], errors[1][m])
         if "seg" in out:
             pred_seg = out["seg"].argmax(dim=2).cpu().flatten(0, 1)  # (B*N, H, W)
-            gt_seg = batch["seg"].cpu().flatten(0, 1)
+            per_image = image_confusion(pred_seg, batch["seg"].cpu().flatten(0, 1),
+                                        self.conf["all"].num_classes)  # (B*N, K, K)
             for g, m in masks.items():
-                self.conf[g].update(pred_seg[m], gt_seg[m])
+                self.conf[g].add(per_image[m].sum(dim=0))
 
     def all_reduce(self) -> None:
         """Sum the accumulators over DDP processes (no-op without a process group)."""
