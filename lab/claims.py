@@ -87,15 +87,21 @@ def overlap_gains(value: Value) -> dict[str, float | None]:
     return gains
 
 
-def gains_tie(gains: Mapping[str, float | None]) -> bool:
-    """Whether circle's and rotation's gains print the same (:func:`gain_text`, 0.1 point).
+#: Claim 3's two gains closer than this (1 percentage point) are a tie: about the seed spread
+#: of one model's clean mIoU at the default scale (mp-pose 0.373 ± 0.005, 1.3 %; the baseline
+#: 0.401 ± 0.002), and each gain is a difference of two such models.
+GAIN_TIE = 0.01
 
-    A tie puts the larger gain on neither side: a difference this small is far below the seed
-    spread the experiment measures (about 1 % of a model's mIoU), and a verdict that flips on
-    it would read as a finding.
+
+def gains_tie(gains: Mapping[str, float | None]) -> bool:
+    """Whether circle's and rotation's gains lie within :data:`GAIN_TIE` of each other.
+
+    A tie puts the larger gain on neither side: a verdict that flips on a difference inside
+    the seed spread would read as a finding (the 0.2.0 runs: -0.44 % against -0.45 % at the
+    default scale, -6.3 % against -6.4 % at the quick one).
     """
     a, b = gains.get("circle"), gains.get("rotation")
-    return a is not None and b is not None and gain_text(a) == gain_text(b)
+    return a is not None and b is not None and abs(a - b) < GAIN_TIE
 
 
 def overlap_follows(gains: Mapping[str, float | None],
@@ -129,7 +135,7 @@ def claims(value: Value, overlap: Mapping[str, float | None]) -> list[str]:
     verdict = "" if follows is None else (
         " -> the larger gain is where the views overlap " + ("more" if follows else "less"))
     if follows is None and None not in (*gains.values(), *overlap.values()):
-        verdict = (" -> the gains are equal at this precision: no difference to compare"
+        verdict = (" -> the gains lie within 1 point (a tie): no difference to compare"
                    if gains_tie(gains) else " -> the overlaps are equal: nothing to compare")
     lines.append("- mean relative gain of mp-pose over mp (all 12 cells): " + "; ".join(parts)
                  + verdict)
@@ -148,7 +154,7 @@ def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None]
     """Per claim, ours against the paper's: **agrees** (our count reaches 75 % of the paper's
     in every dataset), **half agrees** (above 25 % in every dataset), **disagrees**; claim 3 by
     whether both put the larger gain on the same side (**cannot tell** when either's two
-    gains print the same, :func:`gains_tie`). Written from the numbers alone, so a
+    gains lie within a point, :func:`gains_tie`). Written from the numbers alone, so a
     rerun rewrites it.
 
     Returns:
@@ -169,7 +175,7 @@ def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None]
                                                                               paper_overlap)
     word = "cannot tell" if f_ours is None or f_paper is None else \
         "agrees" if f_ours == f_paper else "disagrees"
-    tie = "; ours are equal at this precision" if gains_tie(g_ours) else ""
+    tie = "; ours lie within 1 point, a tie" if gains_tie(g_ours) else ""
     ours_text = (f"{gain_text(g_ours['circle'])} on circle, "
                  f"{gain_text(g_ours['rotation'])} on rotation")
     paper_text = f"{gain_text(g_paper['circle'])}, {gain_text(g_paper['rotation'])}"

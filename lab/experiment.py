@@ -96,7 +96,7 @@ SCALES: dict[str, Scale] = {
         width_mult=0.35, feature_channels=128, decoder_channels=(64, 32, 16, 16, 8),
         film_hidden=32, steps=300, steps_per_epoch=None, batch_size=2, lr=1e-3,
         flights=Flights(), seeds=2, decoder="skip", warm_start=600,
-        budget="sized for 20 min on a 2-core CPU with --jobs 2",
+        budget="about 30 min on a 2-core CPU with --jobs 2 (measured)",
     ),
     # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
     # 19 runs x 500 steps (10,920 with whole epochs) 85 min, 15 flights of 80 frames rendered
@@ -184,8 +184,13 @@ def main(args: argparse.Namespace) -> int:
                                 len(FAILURE_MODELS) * len(FAILURE_LEVELS))
     stages = Stages(dataset_stages(ws, FORMATIONS) + len(FAILURE_LEVELS) + len(runs) + 2
                     + bool(scale.warm_start))
-    stages.say(f"simgen experiment {args.name} at scale {scale.name} ({scale.budget}; "
-               f"estimate {estimate['total'] / 3600:.1f} h on 2 cores) in {out}: "
+    # The cost model is measured on the cpu scale; its pixel scaling misses a small batch's
+    # fixed costs (the quick scale took 30.5 min against its 20 min estimate), so the other
+    # scales print their budget alone.
+    guess = f"; estimate {estimate['total'] / 3600:.1f} h on 2 cores" if scale.name == "cpu" \
+        else ""
+    stages.say(f"simgen experiment {args.name} at scale {scale.name} ({scale.budget}{guess}) "
+               f"in {out}: "
                f"{dataset_stages(ws, FORMATIONS)} datasets, {len(runs)} training runs; "
                "finished steps are kept, so an interrupted experiment continues where it "
                "stopped")

@@ -325,7 +325,10 @@ def estimate_seconds(scale: Scale, runs: Sequence[RunSpec], formations: int,
     ``jobs = 1``), frames rendered x :data:`RENDER_SECONDS_PER_FRAME` (/
     :data:`DATASET_JOBS_SPEEDUP` with two or more jobs), frames evaluated x
     :data:`EVALUATE_SECONDS_PER_FRAME`. Other image sizes and batches scale by pixels; the
-    network's width is not modelled, so the figure holds for the cpu scale's network.
+    network's width is not modelled, so the figure holds for the cpu scale's network. It does
+    not hold for small scales: the quick scale (96 x 128, batch 2) took 30.5 min against its
+    20 min (2026-12-22: 0.35-0.47 s a step against 0.14, a small batch's fixed costs; datasets
+    5.4 min against 2.3, each flight's model build and per-shard renderers).
 
     Args:
         scale: the sizes.

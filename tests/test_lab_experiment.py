@@ -297,10 +297,11 @@ def test_verdicts_are_recounted_from_the_numbers() -> None:
     assert lines[1].startswith("- **Disagrees: baseline-mp is the worst method**: pose 0/12")
 
 
-def test_overlap_claim_calls_gains_that_print_the_same_a_tie() -> None:
-    """mp-pose over mp by -0.44 % on circle and -0.45 % on rotation (the 0.2.0 run's figures)
-    print as the same -0.4 %: no side has the larger gain, so the verdict cannot be told; the
-    same gains 0.2 point apart put the larger gain on circle, where the views overlap more."""
+def test_overlap_claim_calls_gains_within_a_point_a_tie() -> None:
+    """mp-pose over mp by -0.44 % on circle and -0.45 % on rotation (the 0.2.0 run's figures),
+    or -6.3 % and -6.4 % (its quick run's), lie within the seed spread: no side has the larger
+    gain, so the verdict cannot be told; gains 2 points apart put the larger gain on circle,
+    where the views overlap more."""
 
     def gained(circle: float, rotation: float):
         def value(dataset, method, noisy, key):
@@ -315,17 +316,19 @@ def test_overlap_claim_calls_gains_that_print_the_same_a_tie() -> None:
     tied = gained(-0.0044, -0.0045)
     text = "\n".join(claims(tied, PAPER_OVERLAP_RATIO))
     assert "Industrial-circle (overlap 24.4%): -0.4%; Industrial-rotation (overlap 18.4%): " \
-        "-0.4% -> the gains are equal at this precision: no difference to compare" in text
+        "-0.4% -> the gains lie within 1 point (a tie): no difference to compare" in text
     line = verdicts(tied, paper_value, PAPER_OVERLAP_RATIO, PAPER_OVERLAP_RATIO)[-1]
     assert line.startswith("- **Cannot tell: spatial encoding helps more")
-    assert line.endswith("(paper +1.4%, -5.5%); ours are equal at this precision")
+    assert line.endswith("(paper +1.4%, -5.5%); ours lie within 1 point, a tie")
+    assert verdicts(gained(-0.063, -0.064), paper_value, PAPER_OVERLAP_RATIO,
+                    PAPER_OVERLAP_RATIO)[-1].startswith("- **Cannot tell:")
 
-    apart = gained(-0.0030, -0.0050)
+    apart = gained(-0.030, -0.050)
     assert "-> the larger gain is where the views overlap more" in \
         "\n".join(claims(apart, PAPER_OVERLAP_RATIO))
     line = verdicts(apart, paper_value, PAPER_OVERLAP_RATIO, PAPER_OVERLAP_RATIO)[-1]
-    assert line.startswith("- **Agrees: spatial encoding") and "-0.3% on circle" in line
-    reversed_ = verdicts(gained(-0.0050, -0.0030), paper_value, PAPER_OVERLAP_RATIO,
+    assert line.startswith("- **Agrees: spatial encoding") and "-3.0% on circle" in line
+    reversed_ = verdicts(gained(-0.050, -0.030), paper_value, PAPER_OVERLAP_RATIO,
                          PAPER_OVERLAP_RATIO)[-1]
     assert reversed_.startswith("- **Disagrees: spatial encoding")
 
