@@ -252,6 +252,10 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
     """
     todo = [(formation, k, flight) for formation in formations for flight in ws.flights()
             for k in ws.levels(flight)[:1]]
+    if jobs > 1:
+        # The flights without noisy copies (the unseen ones) first: the last jobs are then
+        # corruptions of seconds, not a render that runs alone while a core idles.
+        todo.sort(key=lambda item: len(ws.levels(item[2])) > 1)
     if jobs <= 1:
         for formation, _, flight in todo:
             for k in ws.levels(flight):
