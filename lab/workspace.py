@@ -252,10 +252,6 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
     """
     todo = [(formation, k, flight) for formation in formations for flight in ws.flights()
             for k in ws.levels(flight)[:1]]
-    if jobs > 1:
-        # The flights without noisy copies (the unseen ones) first: the last jobs are then
-        # corruptions of seconds, not a render that runs alone while a core idles.
-        todo.sort(key=lambda item: len(ws.levels(item[2])) > 1)
     if jobs <= 1:
         for formation, _, flight in todo:
             for k in ws.levels(flight):
@@ -263,6 +259,9 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
                 if not _ensure_dataset(ws, formation, k, flight, progress):
                     stages.say(f"  already {'corrupted' if k else 'rendered'}; kept")
         return
+    # The flights without noisy copies (the unseen ones) first: the last jobs are then
+    # corruptions of seconds, not a render that runs alone while a core idles.
+    todo.sort(key=lambda item: len(ws.levels(item[2])) > 1)
 
     from concurrent.futures import FIRST_COMPLETED, wait
 

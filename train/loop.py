@@ -299,16 +299,14 @@ def run_evaluation(model: torch.nn.Module, loader: Iterable, config: TrainConfig
     acc = GroupMetrics(config.tasks, config.num_classes, config.max_depth)
     loss_sum = torch.zeros((), dtype=torch.float64, device=device)
     total = len(loader) if hasattr(loader, "__len__") else None
-    bar = tqdm(total=total, desc=desc, disable=not progress, leave=False, dynamic_ncols=True)
-    for batch in prefetched(loader):
-        bar.update()
+    for batch in tqdm(prefetched(loader), total=total, desc=desc, disable=not progress,
+                      leave=False, dynamic_ncols=True):
         batch = to_device(batch, device, EVAL_KEYS)
         out = {k: v.float() for k, v in forward(model, batch, device, precision).items()}
         n = batch["image"].shape[0]
         loss_sum += loss_of(out, batch, config, class_weights).double() * n
         acc.frames += n
         acc.update(out, batch)
-    bar.close()
     acc.loss_sum = float(loss_sum)
     acc.all_reduce()
     return acc

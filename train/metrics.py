@@ -143,11 +143,8 @@ class ConfusionMatrix:
         """Count pixels; ``pred`` and ``gt`` are integer label tensors of one shape."""
         if pred.shape != gt.shape:
             raise ValueError(f"pred {tuple(pred.shape)} and gt {tuple(gt.shape)} differ in shape")
-        pred = pred.detach().reshape(-1).long().cpu()
-        gt = gt.detach().reshape(-1).long().cpu()
-        k = (gt >= 0) & (gt < self.num_classes) & (gt != self.ignore_index)
-        n = self.num_classes
-        self.mat += torch.bincount(n * gt[k] + pred[k], minlength=n * n).view(n, n)
+        self.add(image_confusion(pred.reshape(1, -1), gt.reshape(1, -1), self.num_classes,
+                                 self.ignore_index)[0])
 
     def add(self, counts: torch.Tensor) -> None:
         """Add counts ``(K, K)`` (``M[gt, pred]``), e.g. a sum of :func:`image_confusion` rows."""
