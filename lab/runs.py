@@ -20,7 +20,7 @@ from lab.tables import fmt
 from lab.workspace import RESULT_JSON, Workspace
 from simgen.errors import UsageError
 from simgen.files import write_json_atomic
-from simgen.parallel import process_pool
+from simgen.parallel import as_jobs_free, process_pool
 
 #: TrainConfig fields that do not change what a run computes (ignored when resuming).
 _RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers", "memory_format")
@@ -193,24 +193,13 @@ def run_all(ws: Workspace, specs: Sequence[RunSpec], stages: Stages, device: str
             stages.say(f"  {_result_line(result, made)}")
         return results
 
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    todo = list(specs)
     with process_pool(jobs) as pool:
-        # Submitted one at a time as jobs free up, so that each start line is true; on an
-        # error nothing is queued beyond the runs already training.
-        running: dict[Any, RunSpec] = {}
-        while todo or running:
-            while todo and len(running) < jobs:
-                spec = todo.pop(0)
-                stages.begin(f"{_run_line(ws, spec)} (job started)")
-                running[pool.submit(_run_job, ws, spec, device, encoder_weights, threads,
-                                    init)] = spec
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                spec = running.pop(future)
-                result, made = future.result()
-                results[spec] = result
-                stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
+        def submit(spec: RunSpec):
+            stages.begin(f"{_run_line(ws, spec)} (job started)")
+            return pool.submit(_run_job, ws, spec, device, encoder_weights, threads, init)
+
+        for spec, (result, made) in as_jobs_free(list(specs), jobs, submit):
+            results[spec] = result
+            stages.say(f"  [{stages.clock()}] {spec.name} {_result_line(result, made)}")
     return {spec: results[spec] for spec in specs}
 

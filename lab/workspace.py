@@ -263,25 +263,18 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
     # corruptions of seconds, not a render that runs alone while a core idles.
     todo.sort(key=lambda item: len(ws.levels(item[2])) > 1)
 
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    from simgen.parallel import process_pool
+    from simgen.parallel import as_jobs_free, process_pool
 
     with process_pool(jobs, _init_dataset_job) as pool:
-        running: dict[Any, tuple[str, int, Flight | None]] = {}
-        while todo or running:
-            while todo and len(running) < jobs:
-                item = todo.pop(0)
-                stages.begin(f"{_dataset_line(ws, *item)} (job started)")
-                running[pool.submit(_ensure_dataset, ws, *item, False)] = item
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                formation, k, flight = running.pop(future)
-                made = future.result()
-                done = "done" if made else f"already {'corrupted' if k else 'rendered'}; kept"
-                stages.say(f"  [{stages.clock()}] {ws.dataset(formation, k, flight).name} {done}")
-                if k == 0:  # its noisy copies next, before the next flight's render
-                    todo[:0] = [(formation, j, flight) for j in ws.levels(flight)[1:]]
+        def submit(item: tuple[str, int, Flight | None]):
+            stages.begin(f"{_dataset_line(ws, *item)} (job started)")
+            return pool.submit(_ensure_dataset, ws, *item, False)
+
+        for (formation, k, flight), made in as_jobs_free(todo, jobs, submit):
+            done = "done" if made else f"already {'corrupted' if k else 'rendered'}; kept"
+            stages.say(f"  [{stages.clock()}] {ws.dataset(formation, k, flight).name} {done}")
+            if k == 0:  # its noisy copies next, before the next flight's render
+                todo[:0] = [(formation, j, flight) for j in ws.levels(flight)[1:]]
 
 
 def dataset_stages(ws: Workspace, formations: Iterable[str]) -> int:

@@ -11,9 +11,12 @@ from __future__ import annotations
 import multiprocessing
 import signal
 import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing.context import SpawnContext
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 def spawn_context() -> SpawnContext:
@@ -31,6 +34,25 @@ def process_pool(workers: int, initializer: Callable[..., None] | None = None,
     """
     return ProcessPoolExecutor(workers, mp_context=spawn_context(), initializer=initializer,
                                initargs=initargs)
+
+
+def as_jobs_free(todo: list[T], jobs: int,
+                 submit: Callable[[T], Future]) -> Iterator[tuple[T, Any]]:
+    """Submits ``todo``'s items in order, at most ``jobs`` running at once, and yields
+    ``(item, result)`` as each finishes.
+
+    An item is submitted only when a job is free, so a start line printed by ``submit`` is true
+    and, on an error (raised here by the failed item's result), nothing beyond the running jobs
+    was queued. Items the caller puts at the front of ``todo`` between two results go next.
+    """
+    running: dict[Future, T] = {}
+    while todo or running:
+        while todo and len(running) < jobs:
+            item = todo.pop(0)
+            running[submit(item)] = item
+        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in finished:
+            yield running.pop(future), future.result()
 
 
 def death_of(pool: ProcessPoolExecutor, grace: float = 2.0) -> str:
