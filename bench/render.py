@@ -14,6 +14,9 @@ compiled model:
   pipelines, texture uploads), median of ``ROUNDS``; ``frame_s``: a steady frame of the
   renderer alone (``1 / bare_fps``);
 - ``fps_1_shard4``: the same pipeline in 4-frame shards (so a setup every 4 frames);
+- ``build_s``: the model build (the harbour's textures, maps and sky) from an empty cache,
+  its write to the cache included; ``cached_build_s``: the same model read back from the
+  cache (:mod:`simgen.render.model_cache`), as every later process gets it;
 - ``overhead``: ``bare_fps / fps_1 - 1``, median of alternating rounds;
 - ``fps_1_one_thread``: the pipeline in a process with one llvmpipe/lavapipe thread, as each
   worker runs;
@@ -220,9 +223,20 @@ def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
     """Every figure of one renderer."""
     config = FormationConfig(frames=f, height=height, width=width)
     plan = RenderPlan(config, frames_per_shard=f, out=tmp / f"{renderer}-one", renderer=renderer)
+    # The model: built (the bench's own empty cache), then read back as the next process
+    # would read it (simgen.render.model_cache).
+    from simgen.render import build_model
+    from simgen.render import shard as shard_module
+
+    shard_module._compiled.cache_clear()
     t0 = time.perf_counter()
-    source = FrameSource(plan)
+    build_model(plan)
     build_s = time.perf_counter() - t0
+    shard_module._compiled.cache_clear()
+    t0 = time.perf_counter()
+    build_model(plan)
+    cached_build_s = time.perf_counter() - t0
+    source = FrameSource(plan)
     bare_fps(source, 2)  # warm-up (Filament compiles its pipelines on the first frames)
     setup = setup_s(source)
     small = FrameSource(RenderPlan(config, frames_per_shard=4, out=tmp / f"{renderer}-four",
@@ -251,7 +265,8 @@ def measure(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
         seconds[frames] = time.perf_counter() - t0
     fps_2 = 2 * f / max(1e-9, seconds[3 * f] - seconds[f])
     return {
-        "build_s": round(build_s, 2), "bare_fps": round(float(np.median(bares)), 2),
+        "build_s": round(build_s, 2), "cached_build_s": round(cached_build_s, 2),
+        "bare_fps": round(float(np.median(bares)), 2),
         "frame_s": round(1 / float(np.median(bares)), 3), "setup_s": round(setup, 3),
         "fps_1": round(fps_1, 2), "fps_1_shard4": round(float(np.median(pipes4)), 2),
         "overhead": round(float(np.median(np.array(bares) / np.array(pipes))) - 1, 3),
@@ -290,6 +305,7 @@ def main() -> None:
                      "frames": args.frames, "cpus": os.cpu_count(),
                      "loadavg_before": round(load_before, 2)}
     with tempfile.TemporaryDirectory() as tmp:
+        os.environ["SIMGEN_CACHE"] = str(Path(tmp) / "cache")  # starts empty: builds measured
         for renderer in args.renderers.split(","):
             skip = args.instances_only or args.baseline_only
             figures[renderer] = {} if skip else measure(

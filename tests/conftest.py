@@ -9,6 +9,7 @@ it when they need schema-correct shards fast; tests that need real renders use `
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import h5py
@@ -125,6 +126,23 @@ def _mark_noisy(path: Path, frames: int, cameras: int, noisy_cameras: int) -> No
         f.attrs["corruption_names"] = '["none", "gaussian_noise"]'
         f.attrs["noisy_cameras"] = noisy_cameras
         f.attrs["corruption_mode"] = "first-n"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def harbour_cache(tmp_path_factory):
+    """One compiled-harbour cache (simgen.render.model_cache) for the whole run, shared by the
+    xdist workers and the programs the tests start: each harbour is built once, and the
+    user's own cache is left alone. A ``$SIMGEN_CACHE`` of the caller's is kept."""
+    if "SIMGEN_CACHE" in os.environ:
+        yield
+        return
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    os.environ["SIMGEN_CACHE"] = str(root / "simgen-cache")
+    try:
+        yield
+    finally:
+        del os.environ["SIMGEN_CACHE"]
 
 
 @pytest.fixture

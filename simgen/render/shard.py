@@ -135,7 +135,11 @@ def build_model(plan: RenderPlan, index: int = 0):
     seconds: textures, normal and roughness maps, the sky), keyed by the frozen settings they
     depend on: the scene, the look, and of the formation only what the model holds (the
     drones and their cameras' fovy, the image size), so the flights of one harbour (other
-    paths, formations, frame counts) share one build; the renderers only read them.
+    paths, formations, frame counts) share one build; the renderers only read them. A
+    harbour built once is kept on disk too (:mod:`simgen.render.model_cache`), so the next
+    process reads it instead of building it; with ``randomize`` every shard has a look of
+    its own, which is read from the disk when it is there and not written (it would only
+    push the reusable harbours out).
 
     Returns:
         (model, geom_class (ngeom,) uint8).
@@ -144,20 +148,37 @@ def build_model(plan: RenderPlan, index: int = 0):
     f = plan.formation
     drones = FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg, height=f.height,
                              width=f.width)  # the rest is the path, which the model lacks
-    return _compiled(scene, look, drones)
+    return _compiled(scene, look, drones, keep=not plan.randomize)
 
 
 @functools.lru_cache(maxsize=2)
-def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig):
+def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig,
+              keep: bool = True):
+    """The compiled model, from the on-disk cache (:mod:`simgen.render.model_cache`) when
+    another process built it before; ``keep``: write a model built here to it."""
     from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
+    from simgen.render import model_cache
 
-    spec = build_spec(scene, look)
-    add_drones(spec, formation)
-    spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
-    spec.visual.global_.offheight = max(formation.height, spec.visual.global_.offheight)
-    model = spec.compile()
+    key = model_key(scene, look, formation)
+    model = model_cache.load(key)
+    if model is None:
+        spec = build_spec(scene, look)
+        add_drones(spec, formation)
+        spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
+        spec.visual.global_.offheight = max(formation.height, spec.visual.global_.offheight)
+        model = spec.compile()
+        if keep:
+            model_cache.store(key, model)
     return model, geom_classes(model)
+
+
+def model_key(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig) -> str:
+    """The model cache's key of a harbour, its look and the drones of ``formation``."""
+    from simgen.render import model_cache
+
+    return model_cache.model_key(scene.to_json(), None if look is None else look.to_json(),
+                                 formation.to_json())
 
 
 class FrameSource:

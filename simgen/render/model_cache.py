@@ -1,0 +1,159 @@
+"""Compiled harbours kept on disk, so that a process renders without rebuilding one.
+
+Building the physically based harbour is seconds of CPU in every process that renders it
+(its textures, normal and roughness maps and the sky are made from noise), and every
+``simgen render`` and every worker is a new process: the lab's 15 flights over two harbours
+built 15 of them. A compiled model is written once as MuJoCo's binary model (``.mjb``, every
+texture, mesh and material of it) and read back by the next process that asks for the same
+one. The model read back is the model compiled: renders from it are byte-identical (tested
+for both renderers).
+
+An entry is found by the sha256 of what the build depends on: the scene, the look, of the
+formation only what the model holds (drones, fovy, image size), the versions of simgen,
+MuJoCo and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an
+edited texture or a new release never reads an old harbour. Each entry carries the sha256
+of its bytes, checked on reading; an entry that fails it, or that MuJoCo cannot read, is
+deleted and the harbour rebuilt. Entries are written under a temporary name and renamed, so
+two processes building the same harbour at once leave one whole file. The cache keeps its
+:data:`MAX_ENTRIES` newest entries.
+
+Where: ``$SIMGEN_CACHE/models``, else ``$XDG_CACHE_HOME/simgen/models``, else
+``~/.cache/simgen/models``. ``SIMGEN_CACHE=off`` turns it off. A cache that cannot be written
+(a read-only home, a full disk) is skipped: the build then happens in every process, as
+without a cache.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from simgen import __version__
+
+#: Environment variable naming the cache's directory (``off`` turns the cache off).
+CACHE_ENV = "SIMGEN_CACHE"
+#: Entries kept (the newest by last use); one harbour is about as large as its textures.
+MAX_ENTRIES = 8
+#: Source the build depends on, relative to the simgen package: its hash is part of the key.
+BUILD_SOURCES = ("harbour", "scenes", "formations.py", "conventions.py", "flags.py",
+                 "render/model_cache.py")
+
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def cache_dir() -> Path | None:
+    """The directory of the model cache, None when ``$SIMGEN_CACHE`` is ``off``."""
+    root = os.environ.get(CACHE_ENV, "").strip()
+    if root.lower() == "off":
+        return None
+    if not root:
+        root = os.path.join(os.environ.get("XDG_CACHE_HOME") or
+                            os.path.join(os.path.expanduser("~"), ".cache"), "simgen")
+    return Path(root) / "models"
+
+
+@functools.cache
+def source_hash() -> str:
+    """sha256 of every file of :data:`BUILD_SOURCES` (names and bytes, sorted)."""
+    digest = hashlib.sha256()
+    for name in BUILD_SOURCES:
+        path = _PACKAGE / name
+        files = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix != ".pyc") \
+            if path.is_dir() else [path]
+        for f in files:
+            digest.update(str(f.relative_to(_PACKAGE)).encode() + b"\0")
+            digest.update(f.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def model_key(scene: dict, look: dict | None, formation: dict) -> str:
+    """The entry's name: sha256 of what the compiled model depends on."""
+    import mujoco
+    import numpy
+
+    what = {"scene": scene, "look": look, "formation": formation, "simgen": __version__,
+            "mujoco": mujoco.__version__, "numpy": numpy.__version__, "source": source_hash()}
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def load(key: str):
+    """The cached ``MjModel`` of ``key``, or None (absent, damaged: then deleted)."""
+    import mujoco
+
+    root = cache_dir()
+    if root is None:
+        return None
+    path = root / f"{key}.mjb"
+    try:
+        data = path.read_bytes()
+        want = (root / f"{key}.sha256").read_text().strip()
+    except OSError:
+        return None
+    if _sha256(data) != want:
+        _forget(root, key)
+        return None
+    try:
+        model = mujoco.MjModel.from_binary_path(path.name, {path.name: data})
+    except Exception:
+        _forget(root, key)
+        return None
+    try:
+        os.utime(path)  # last use: what the eviction keeps
+    except OSError:
+        pass
+    return model
+
+
+def store(key: str, model) -> bool:
+    """Write ``model`` under ``key``; False when the cache is off or cannot be written."""
+    import mujoco
+    import numpy as np
+
+    root = cache_dir()
+    if root is None:
+        return False
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        buffer = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
+        mujoco.mj_saveModel(model, None, buffer)
+        data = buffer.tobytes()
+        # The checksum first: an .mjb beside no checksum (or a stale one) is never read.
+        for name, content in ((f"{key}.sha256", _sha256(data).encode() + b"\n"),
+                              (f"{key}.mjb", data)):
+            fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{name}.")
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(content)
+                os.replace(tmp, root / name)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+        _evict(root)
+        return True
+    except OSError:
+        return False
+
+
+def _forget(root: Path, key: str) -> None:
+    for suffix in (".mjb", ".sha256"):
+        (root / f"{key}{suffix}").unlink(missing_ok=True)
+
+
+def _evict(root: Path) -> None:
+    """Keep the :data:`MAX_ENTRIES` entries used last."""
+    entries = []
+    for p in root.glob("*.mjb"):
+        try:
+            entries.append((p.stat().st_mtime, p))
+        except OSError:  # deleted by another process meanwhile
+            pass
+    for _, p in sorted(entries, reverse=True)[MAX_ENTRIES:]:
+        _forget(root, p.stem)
