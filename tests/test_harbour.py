@@ -170,3 +170,35 @@ def test_cli_writes_a_loadable_scene_and_refuses_to_overwrite(tmp_path, capsys) 
     assert cli.main(args + ["--force"]) == 0
     assert cli.main(["scene", "--out", str(tmp_path / "x.xml"), "--fill", "2"]) == 2
     assert not (tmp_path / "x.xml").exists()
+
+
+def _mjb(model: mujoco.MjModel) -> bytes:
+    buffer = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    return buffer.tobytes()
+
+
+def test_a_harbour_lit_from_the_kept_unlit_one_is_the_harbour_built_whole() -> None:
+    """--randomize builds each shard's sun and look on the unlit harbour the last shard kept:
+    the model must be the one a whole build gives, to the byte, and a shard must leave
+    nothing of its own lighting in what the next one copies."""
+    import dataclasses
+
+    from simgen.harbour import build
+    from simgen.harbour.look import LookConfig, randomized
+
+    scene = SceneConfig(seed=3, block_rows=2, ships=1, trucks=4)
+    rng = np.random.default_rng(0)
+    shards = [randomized(scene, LookConfig(), rng) for _ in range(2)]
+    build._unlit_cached.cache_clear()
+    try:
+        reused = [_mjb(build_spec(s, look, reuse=True).compile()) for s, look in shards]
+        assert build._unlit_cached.cache_info().hits == 1  # the second shard copied the first's
+    finally:
+        build._unlit_cached.cache_clear()
+    whole = [_mjb(build_spec(s, look).compile()) for s, look in shards]
+    assert reused == whole and whole[0] != whole[1]
+    # the default sun, the classic scene: no placeholder left behind
+    classic = dataclasses.replace(scene, sun_elevation_deg=35.0, sun_azimuth_deg=100.0)
+    m = build_spec(classic).compile()
+    assert np.allclose(m.light_dir[m.light("sun").id], sun_direction(classic))

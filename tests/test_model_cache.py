@@ -94,6 +94,7 @@ def test_the_key_moves_with_what_the_build_reads(tmp_path, monkeypatch):
     assert key != shard.model_key(scene, LookConfig(), drones)
     # The build's source is part of it: an edited texture never reads an old harbour.
     package = Path(model_cache.__file__).resolve().parents[1]
+    model_cache.source_hash.cache_clear()  # the sources as they are now
     real = model_cache.source_hash()
     copy = tmp_path / "simgen"
     for name in model_cache.BUILD_SOURCES:

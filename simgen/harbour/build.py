@@ -7,6 +7,8 @@ is named ``"<class>/<part>"``); :func:`write_mjcf` writes the scene for MuJoCo's
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from pathlib import Path
 
 import mujoco
@@ -44,7 +46,7 @@ from simgen.harbour.geometry import (
     ground_meshes,
 )
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
-from simgen.harbour.look import LookConfig, apply_look
+from simgen.harbour.look import LookConfig, apply_lighting, apply_materials
 from simgen.harbour.materials import (
     ATLAS_MATERIALS,
     GROUND_MATERIALS,
@@ -120,7 +122,8 @@ def _setup_visual(spec: mujoco.MjSpec, config: SceneConfig) -> None:
                              ambient=list(SKY_AMBIENT), specular=[0.0, 0.0, 0.0])
 
 
-def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.MjSpec:
+def build_spec(config: SceneConfig, look: LookConfig | None = None,
+               reuse: bool = False) -> mujoco.MjSpec:
     """The static harbour of ``config`` as an MjSpec (same seed -> identical spec).
 
     The spec holds: a mocap body "sun" with the one shadow-casting directional light, a dim
@@ -133,10 +136,41 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
         look: the physically based look for the Filament renderer (materials, photometric
             lights, sky light, fog, exposure; :mod:`simgen.harbour.look`); None: the scene as
             the classic renderer draws it.
+        reuse: keep what neither the sun nor the look's lighting changes (the layout, the
+            meshes, every texture and material map: most of the cost) for the next call in
+            this process, which then copies it and only lights it: the per-shard sun and look
+            of ``--randomize``. The spec is the one built without it.
 
     Returns:
         An uncompiled :class:`mujoco.MjSpec`; the caller adds drones and cameras and compiles.
     """
+    unlit = dataclasses.replace(config, sun_elevation_deg=SUN_PLACEHOLDER[0],
+                                sun_azimuth_deg=SUN_PLACEHOLDER[1])
+    shift = 0 if look is None else look.palette_shift
+    spec = _unlit_cached(unlit, look is not None, shift).copy() if reuse \
+        else _unlit(unlit, look is not None, shift)
+    _place_sun(spec, config)
+    if look is not None:
+        apply_lighting(spec, look, config)
+    return spec
+
+
+#: The sun of the unlit harbour, which :func:`_place_sun` moves: every part of the build but
+#: the sun's body and light is independent of it.
+SUN_PLACEHOLDER = (50.0, 225.0)
+
+
+def _place_sun(spec: mujoco.MjSpec, config: SceneConfig) -> None:
+    """Point the sun of ``spec`` (body and light) as ``config`` says."""
+    xmin, xmax, ymin, ymax = flight_area(config)
+    centre = [(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0]
+    spec.body("sun").pos = sun_position(config, centre).tolist()
+    spec.light("sun").dir = sun_direction(config).tolist()
+
+
+def _unlit(config: SceneConfig, physically_based: bool, palette_shift: int) -> mujoco.MjSpec:
+    """Everything of :func:`build_spec` but the sun's direction and the look's lighting."""
+    look = LookConfig(palette_shift=palette_shift) if physically_based else None
     lay = plan_layout(config)
     spec = mujoco.MjSpec()
     spec.modelname = "harbour"
@@ -190,9 +224,12 @@ def build_spec(config: SceneConfig, look: LookConfig | None = None) -> mujoco.Mj
         params = ATLAS_MATERIALS[name]
         material = _add_textured(spec, f"{name}_atlas", images[name], params)
         _add_mesh_geom(spec, mb, params.cls, name, material)
-    if look is not None:
-        apply_look(spec, look, config)
+    if physically_based:
+        apply_materials(spec, config)
     return spec
+
+
+_unlit_cached = functools.lru_cache(maxsize=1)(_unlit)
 
 
 def _strip(strip: np.ndarray, look: LookConfig | None) -> np.ndarray:

@@ -244,13 +244,20 @@ def _flag(spec, name: str, value) -> None:
 
 def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
     """Edit the harbour's ``mujoco.MjSpec`` (built by :func:`simgen.harbour.build.build_spec`)
-    in place into its physically based look. The classic renderer's lights stay for the shadow
-    geometry; Filament reads the photometric intensities instead."""
+    in place into its physically based look: :func:`apply_materials`, then
+    :func:`apply_lighting`."""
+    apply_materials(spec, config)
+    apply_lighting(spec, look, config)
+
+
+def apply_materials(spec, config: SceneConfig) -> None:
+    """The part of the look that no look setting and no sun changes (most of its cost): sRGB
+    colour textures, metallic and roughness, and the normal and occlusion/roughness/metallic
+    maps drawn from the seed."""
     import mujoco
 
-    from simgen.harbour import pbr, sky
+    from simgen.harbour import pbr
 
-    d = look.resolved()
     # Colour textures are sRGB-encoded PNGs: decoded to linear before lighting.
     for texture in spec.textures:
         if texture.type == mujoco.mjtTexture.mjTEXTURE_2D:
@@ -266,6 +273,17 @@ def apply_look(spec, look: LookConfig, config: SceneConfig) -> None:
         if spec.material(name) is not None:
             albedo = texture_image(spec.texture(name))
             pbr.attach(spec, name, pbr.material_maps(name, albedo, rng))
+
+
+def apply_lighting(spec, look: LookConfig, config: SceneConfig) -> None:
+    """The part of the look that its settings and the sun change: the sky, the photometric
+    sun and sky light, fog and the camera chain. The classic renderer's lights stay for the
+    shadow geometry; Filament reads the photometric intensities instead."""
+    import mujoco
+
+    from simgen.harbour import sky
+
+    d = look.resolved()
     # The sky: a procedural cube with sun glow and clouds, the skybox and the sky light.
     sky_image = sky.sky_texture(look.weather, sun_direction(config), d["clouds"],
                                 np.random.default_rng([config.seed, SKY_STREAM]))

@@ -137,9 +137,10 @@ def build_model(plan: RenderPlan, index: int = 0):
     drones and their cameras' fovy, the image size), so the flights of one harbour (other
     paths, formations, frame counts) share one build; the renderers only read them. A
     harbour built once is kept on disk too (:mod:`simgen.render.model_cache`), so the next
-    process reads it instead of building it; with ``randomize`` every shard has a look of
-    its own, which is read from the disk when it is there and not written (it would only
-    push the reusable harbours out).
+    process reads it instead of building it. With ``randomize`` every shard has a sun and
+    look of its own: read from the disk when there and not written (it would only push the
+    reusable harbours out), and built from the same unlit harbour (layout, meshes, textures,
+    material maps), kept in the process, so a shard builds only its sky and lights.
 
     Returns:
         (model, geom_class (ngeom,) uint8).
@@ -148,14 +149,16 @@ def build_model(plan: RenderPlan, index: int = 0):
     f = plan.formation
     drones = FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg, height=f.height,
                              width=f.width)  # the rest is the path, which the model lacks
-    return _compiled(scene, look, drones, keep=not plan.randomize)
+    return _compiled(scene, look, drones, per_shard=plan.randomize)
 
 
 @functools.lru_cache(maxsize=2)
 def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationConfig,
-              keep: bool = True):
+              per_shard: bool = False):
     """The compiled model, from the on-disk cache (:mod:`simgen.render.model_cache`) when
-    another process built it before; ``keep``: write a model built here to it."""
+    another process built it before. ``per_shard`` (``--randomize``): a model of one shard's
+    sun and look, not written to that cache; built from the unlit harbour the last shard
+    left (:func:`simgen.harbour.build.build_spec`'s ``reuse``)."""
     from simgen.formations import add_drones
     from simgen.harbour.build import build_spec, geom_classes
     from simgen.render import model_cache
@@ -163,12 +166,12 @@ def _compiled(scene: SceneConfig, look: LookConfig | None, formation: FormationC
     key = model_key(scene, look, formation)
     model = model_cache.load(key)
     if model is None:
-        spec = build_spec(scene, look)
+        spec = build_spec(scene, look, reuse=per_shard)
         add_drones(spec, formation)
         spec.visual.global_.offwidth = max(formation.width, spec.visual.global_.offwidth)
         spec.visual.global_.offheight = max(formation.height, spec.visual.global_.offheight)
         model = spec.compile()
-        if keep:
+        if not per_shard:
             model_cache.store(key, model)
     return model, geom_classes(model)
 
