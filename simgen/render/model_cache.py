@@ -100,8 +100,12 @@ def load(key: str):
     if _sha256(data) != want:
         _forget(root, key)
         return None
+    del data
     try:
-        model = mujoco.MjModel.from_binary_path(path.name, {path.name: data})
+        # From the path (0.2 s for 139 MB; through an in-memory asset, 0.85 s). An entry
+        # replaced since the check holds the same bytes: a key's build is deterministic and
+        # every write is a rename of a whole file.
+        model = mujoco.MjModel.from_binary_path(str(path))
     except Exception:
         _forget(root, key)
         return None
