@@ -126,9 +126,7 @@ def test_a_harbour_read_back_renders_the_same_bytes(renderer, cache, tmp_path, m
     built, _ = build_model(plan(tmp_path / "built"))
     monkeypatch.setenv(model_cache.CACHE_ENV, str(cache.parent))
     scene, look = plan(tmp_path).shard_look(0)
-    f = plan(tmp_path).formation
-    key = shard.model_key(scene, look, FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg,
-                                                       height=f.height, width=f.width))
+    key = shard.model_key(scene, look, shard.drones_of(plan(tmp_path).formation))
     assert model_cache.store(key, built)
 
     import simgen.harbour.build

@@ -33,6 +33,7 @@ import tempfile
 from pathlib import Path
 
 from simgen import __version__
+from simgen.files import sha256_file
 
 #: Environment variable naming the cache's directory (``off`` turns the cache off).
 CACHE_ENV = "SIMGEN_CACHE"
@@ -80,10 +81,6 @@ def model_key(scene: dict, look: dict | None, formation: dict) -> str:
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
 def load(key: str):
     """The cached ``MjModel`` of ``key``, or None (absent, damaged: then deleted)."""
     import mujoco
@@ -93,14 +90,13 @@ def load(key: str):
         return None
     path = root / f"{key}.mjb"
     try:
-        data = path.read_bytes()
         want = (root / f"{key}.sha256").read_text().strip()
+        have = sha256_file(path)
     except OSError:
         return None
-    if _sha256(data) != want:
+    if have != want:
         _forget(root, key)
         return None
-    del data
     try:
         # From the path (0.2 s for 139 MB; through an in-memory asset, 0.85 s). An entry
         # replaced since the check holds the same bytes: a key's build is deterministic and
@@ -129,8 +125,11 @@ def store(key: str, model) -> bool:
         buffer = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
         mujoco.mj_saveModel(model, None, buffer)
         data = buffer.tobytes()
+        digest = hashlib.sha256(data).hexdigest().encode() + b"\n"
         # The checksum first: an .mjb beside no checksum (or a stale one) is never read.
-        for name, content in ((f"{key}.sha256", _sha256(data).encode() + b"\n"),
+        # A temporary name of its own per writer (not simgen.files.atomic_path's one fixed
+        # name): two processes may write the same entry at once.
+        for name, content in ((f"{key}.sha256", digest),
                               (f"{key}.mjb", data)):
             fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{name}.")
             try:

@@ -146,10 +146,14 @@ def build_model(plan: RenderPlan, index: int = 0):
         (model, geom_class (ngeom,) uint8).
     """
     scene, look = plan.shard_look(index)
-    f = plan.formation
-    drones = FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg, height=f.height,
-                             width=f.width)  # the rest is the path, which the model lacks
-    return _compiled(scene, look, drones, per_shard=plan.randomize)
+    return _compiled(scene, look, drones_of(plan.formation), per_shard=plan.randomize)
+
+
+def drones_of(f: FormationConfig) -> FormationConfig:
+    """What of a formation the model holds (drones, fovy, image size); the rest is the path,
+    which the model lacks."""
+    return FormationConfig(cameras=f.cameras, fovy_deg=f.fovy_deg, height=f.height,
+                           width=f.width)
 
 
 @functools.lru_cache(maxsize=2)
