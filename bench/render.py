@@ -9,11 +9,13 @@ compiled model:
   depth and id decoding), no writing: the ceiling of the pipeline;
 - ``fps_1``: the whole pipeline in one process (mocap update, render, compressed HDF5 writing,
   and for Filament its fresh renderer per shard), model build excluded, one F-frame shard;
-- ``setup_s``: what a new shard costs before its frames (``start_shard``: for Filament a fresh
-  context and model upload, then its first frame's extra time over a steady frame: the
-  pipelines, texture uploads), median of ``ROUNDS``; ``frame_s``: a steady frame of the
-  renderer alone (``1 / bare_fps``);
-- ``fps_1_shard4``: the same pipeline in 4-frame shards (so a setup every 4 frames);
+- ``setup_s``: what a new shard costs before its frames where nothing hides it
+  (``start_shard``: for Filament a fresh context and model upload, then its first frame's
+  extra time over a steady frame: the pipelines, texture uploads), median of ``ROUNDS``;
+  ``frame_s``: a steady frame of the renderer alone (``1 / bare_fps``);
+- ``fps_1_shard4``: the same pipeline in 4-frame shards (so a setup every 4 frames; each shard
+  told the next, as ``simgen render`` does, so Filament opens the next shard's renderer and
+  draws its first frame in a thread of its own meanwhile: :class:`simgen.render.FrameSource`);
 - ``build_s``: the model build (the harbour's textures, maps and sky) from an empty cache,
   its write to the cache included; ``cached_build_s``: the same model read back from the
   cache (:mod:`simgen.render.model_cache`), as every later process gets it;
@@ -25,7 +27,8 @@ compiled model:
   fps_1_one_thread``;
 - ``rss_mb_2_shards`` / ``rss_mb_10_shards``: peak resident memory of ``simgen render`` for
   2 and 10 shards of 4 frames (8 and 40 frames). The classic renderer is made once; Filament
-  makes a fresh renderer per shard and frees the last. Both are flat on lavapipe of Mesa 25.0
+  makes a fresh renderer per shard and frees the last (with the next one open ahead: two
+  contexts at once while a shard is drawn). Both are flat on lavapipe of Mesa 25.0
   (the pinned driver). An older lavapipe (Mesa 22.3) compiles the ambient-occlusion pass anew
   for every lit view and never frees it (~7.5 MB a frame of five cameras); there a process
   renders at most ``frames_per_process()`` frames (20, rounded up to whole shards) and is then
@@ -92,8 +95,9 @@ def pipeline_fps(source: FrameSource, frames: int) -> float:
     if source.plan.renderer == "filament":
         source.close()  # as in a real run: every shard starts with a fresh Filament renderer
     t0 = time.perf_counter()
-    for i in range(source.plan.num_shards):
-        render_shard(source, i)
+    n = source.plan.num_shards
+    for i in range(n):  # as simgen render: each shard told the next (short ones open it ahead)
+        render_shard(source, i, then=i + 1 if i + 1 < n else None)
     return frames / (time.perf_counter() - t0)
 
 

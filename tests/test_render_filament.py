@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from pathlib import Path
 
 import h5py
@@ -93,6 +94,65 @@ def test_same_bytes_whatever_the_number_of_workers(tmp_path):
     render_dataset(plan(two, frames=2), workers=2, progress=False)
     for name in ("shard-00000.h5", "shard-00001.h5"):
         assert sha256_file(one / name) == sha256_file(two / name)
+
+
+def test_a_next_shard_opened_ahead_in_its_thread_writes_the_same_bytes(tmp_path, monkeypatch):
+    """One process of short shards opens each next shard's renderer in a thread of its own and
+    draws its first frame there meanwhile; the shards are those of renderers opened in turn."""
+    import simgen.render.filament as filament
+    from simgen.render import shard as shard_module
+
+    opened = []
+
+    class Spy(filament.ThreadedRenderer):
+        def __init__(self, *args):
+            opened.append(self)
+            super().__init__(*args)
+
+    monkeypatch.setattr(filament, "ThreadedRenderer", Spy)
+    ahead, in_turn = tmp_path / "ahead", tmp_path / "in_turn"
+    render_dataset(plan(ahead, frames=6, per_shard=2), workers=1, progress=False)
+    assert len(opened) == 2  # shards 1 and 2 were opened ahead
+    monkeypatch.setattr(shard_module, "PREFETCH_FRAMES", 0)
+    render_dataset(plan(in_turn, frames=6, per_shard=2), workers=1, progress=False)
+    assert len(opened) == 2
+    for name in ("shard-00000.h5", "shard-00001.h5", "shard-00002.h5"):
+        assert sha256_file(ahead / name) == sha256_file(in_turn / name)
+    assert not [t for t in threading.enumerate() if t.name.startswith("filament")]
+
+
+def test_a_renderer_opened_ahead_is_freed_with_its_source(tmp_path):
+    """Closing a source while the next shard's renderer still draws its first frame ends
+    that thread too; a source told the shard it already renders opens nothing."""
+    source = FrameSource(plan(tmp_path, frames=4, per_shard=2))
+    source.start_shard(0, then=1)
+    assert [t for t in threading.enumerate() if t.name.startswith("filament")]
+    source.close()
+    assert not [t for t in threading.enumerate() if t.name.startswith("filament")]
+    source.start_shard(1, then=1)
+    assert not [t for t in threading.enumerate() if t.name.startswith("filament")]
+    source.close()
+
+
+def test_a_failed_start_of_a_threaded_renderer_is_raised_by_its_first_frame(monkeypatch):
+    """A renderer whose Vulkan fails in its own thread says so to the caller, with the remedy."""
+    import mujoco
+    from mujoco import mjrf
+
+    import simgen.render.filament as filament
+
+    def no_vulkan(config):
+        raise RuntimeError("no Vulkan device")
+
+    monkeypatch.setattr(mjrf, "Context", no_vulkan)
+    renderer = filament.ThreadedRenderer(mujoco.MjModel.from_xml_string("<mujoco/>"), H, W,
+                                         np.zeros(1, np.uint8))
+    with pytest.raises(render_backend.RenderError, match=r"no Vulkan device.*--renderer classic"):
+        renderer.render(None)
+    renderer.close()
+    renderer.close()  # safe twice
+    with pytest.raises(RuntimeError, match="closed"):
+        renderer.render(None)
 
 
 def test_the_renderer_and_look_are_recorded(tmp_path):

@@ -56,20 +56,22 @@ def test_classic_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
 
 
 def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
-    """6 shards of 5 frames: each shard's renderer hands its memory back. On Mesa 25's
-    lavapipe nothing else stays; an older lavapipe's per-view shaders go with the process that
-    is replaced every 20 frames. Before both, one process grew 158 MB from shard 2 to shard 6
-    at this size."""
+    """6 shards of 5 frames: each shard's renderer hands its memory back, with the next
+    shard's open ahead (short shards: simgen.render.shard.prefetches). On Mesa 25's lavapipe
+    nothing else stays; an older lavapipe's per-view shaders go with the process that is
+    replaced every 20 frames. Before both, one process grew 158 MB from shard 2 to shard 6 at
+    this size."""
     env = {k: v for k, v in os.environ.items() if k != filament.FRAMES_PER_PROCESS_ENV}
     done = soak(tmp_path, "--frames", "30", "--shards", "6", "--size", "48x64",
                 "--renderers", "filament", "--workers", "1", env=env)
     assert done.returncode == 0, done.stderr
     run = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
     # A shard's peak, not RSS at the moment its file appears: that lands at a random phase of
-    # the shard's fresh renderer (open: ~+300 MB at this size, or just closed).
+    # the shard's fresh renderer (open: ~+300 MB at this size, or just closed). The highest of
+    # shards 3-6: the last one peaks lower, with no next shard's renderer opened ahead.
     peaks = run["shard_peak_mb"]
     assert len(peaks) == 6
-    assert peaks[5] - peaks[1] <= 100, f"peak RSS of each shard: {peaks}"
+    assert max(peaks[2:]) - peaks[1] <= 100, f"peak RSS of each shard: {peaks}"
 
 
 @pytest.mark.slow

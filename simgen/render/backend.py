@@ -78,6 +78,27 @@ def release_freed_memory() -> None:
         trim(0)
 
 
+def share_one_heap() -> None:
+    """Make every thread of this process allocate from glibc's main heap
+    (``mallopt(M_ARENA_MAX, 1)``; arenas made before stay in use). By default glibc gives
+    threads heaps (arenas) of their own, and what one heap frees the others cannot reuse: two
+    Filament renderers open at once, each with its threads (:class:`simgen.render.FrameSource`
+    opening the next shard's ahead), made a process's peak climb about 200 MB over its first
+    shards at 240 x 320, against 70 MB on one heap, with no time lost. A no-op where the C
+    library is not glibc."""
+    name = ctypes.util.find_library("c")
+    try:
+        mallopt = getattr(ctypes.CDLL(name), "mallopt", None) if name else None
+    except OSError:
+        mallopt = None
+    if mallopt is not None:
+        mallopt(M_ARENA_MAX, 1)
+
+
+#: glibc's ``mallopt`` parameter for the most heaps (arenas) threads may use (malloc.h).
+M_ARENA_MAX = -8
+
+
 @functools.cache
 def _malloc_trim():
     """glibc's ``malloc_trim`` or None."""

@@ -126,7 +126,8 @@ def _render_here(plan: RenderPlan, todo: list[int], job: DatasetJob, bar) -> Non
     source = FrameSource(plan)
     try:
         for k, i in enumerate(todo):
-            job.finished(shard_name(i), render_shard(source, i, tick=bar.update)["sha256"])
+            then = todo[k + 1] if k + 1 < len(todo) else None
+            job.finished(shard_name(i), render_shard(source, i, bar.update, then)["sha256"])
             if k == 0 and len(todo) > 1:  # the first shard tells the real size
                 rest = sum(len(plan.shard_frames(j)) for j in todo[1:])
                 per_frame = (plan.out / shard_name(i)).stat().st_size / len(plan.shard_frames(i))

@@ -40,7 +40,10 @@ reset (``filament.dithering`` and ``filament.aa.tsaa`` have no effect in MuJoCo 
 scene, view or render target in the same context goes on with the same generator; measured).
 Render k of a fresh context has the same bytes in every process, so every shard is rendered
 by a fresh renderer, and a shard's bytes depend on the shard alone, whatever the number of
-workers.
+workers. A context is bound to the thread that made it, and each has its own generator: a
+renderer made and used in a thread of its own (:class:`ThreadedRenderer`) draws the same
+bytes, which lets one process open the next shard's renderer while this shard's frames are
+drawn (:class:`simgen.render.FrameSource`).
 
 Memory: a context and the model it uploads take about 400 MB while open (the harbour's 94 MB of
 textures as images with mipmaps, lavapipe's pipelines, the targets);
@@ -69,6 +72,7 @@ import contextlib
 import os
 import sys
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
@@ -154,14 +158,20 @@ class FilamentRenderer:
             raise RenderError(f"cannot start the Filament renderer ({e}); install Vulkan "
                               "(Debian: apt-get install mesa-vulkan-drivers libvulkan1) or use "
                               "--renderer classic") from None
-        self._resources = mjrf.ModelResources(self._ctx, model)
-        self._scene = self._ctx.create_scene(mjrf.SceneParams())
-        self._scene.configure_from_model(model)
-        self._lights = mjrf.ModelLights(self._scene, self._resources)
-        self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
-        self._id_lut()
-        self._targets()
-        self._bloom = _bloom_strength(model)
+        try:
+            self._resources = mjrf.ModelResources(self._ctx, model)
+            self._scene = self._ctx.create_scene(mjrf.SceneParams())
+            self._scene.configure_from_model(model)
+            self._lights = mjrf.ModelLights(self._scene, self._resources)
+            self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
+            self._id_lut()
+            self._targets()
+            self._bloom = _bloom_strength(model)
+        except BaseException:
+            # Freed here, in the context's thread: the error's traceback keeps this object,
+            # and the last reference may go in another thread (ThreadedRenderer).
+            self.close()
+            raise
 
     @property
     def num_cameras(self) -> int:
@@ -267,6 +277,71 @@ class FilamentRenderer:
         release_freed_memory()
 
     def __enter__(self) -> FilamentRenderer:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class ThreadedRenderer:
+    """A :class:`FilamentRenderer` that lives in a thread of its own, made there at once.
+
+    Filament binds a context to the thread that made it (any other thread that calls it is
+    refused: "This thread has not been adopted", which aborts the process), so every call of
+    this renderer, its close included, runs in that one thread. mjrf releases the GIL while it
+    draws, so the caller goes on meanwhile: :class:`simgen.render.FrameSource` opens the next
+    shard's renderer and draws its first frame (the slow one: the context's texture uploads)
+    while the current shard's frames are drawn. Each context has its own noise sequence
+    (module docstring), so a frame's bytes are the same as from a renderer of the caller's
+    thread (``tests/test_render_filament.py``).
+
+    Args: as :class:`FilamentRenderer`'s. An error of the renderer's start is raised by the
+    first :meth:`submit` or :meth:`render`.
+    """
+
+    def __init__(self, model, height: int, width: int, geom_class: np.ndarray) -> None:
+        self._thread = ThreadPoolExecutor(1, thread_name_prefix="filament")
+        self._renderer: FilamentRenderer | None = None
+        self._opened = self._thread.submit(self._open, model, height, width, geom_class)
+        self.model = model
+
+    def _open(self, model, height: int, width: int, geom_class: np.ndarray) -> None:
+        self._renderer = FilamentRenderer(model, height, width, geom_class)
+
+    @property
+    def num_cameras(self) -> int:
+        return self.model.ncam
+
+    def submit(self, data) -> Future:
+        """Draw ``data``'s frame in the renderer's thread; the future's result is
+        :meth:`FilamentRenderer.render`'s. ``data`` must stay as it is until then."""
+        if self._thread is None:
+            raise RuntimeError("the Filament renderer is closed")
+        return self._thread.submit(self._render, data)
+
+    def _render(self, data):
+        self._opened.result()  # re-raises the start's error
+        return self._renderer.render(data)
+
+    def render(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`FilamentRenderer.render`, drawn in the renderer's thread."""
+        return self.submit(data).result()
+
+    def close(self) -> None:
+        """Free the renderer in its thread and end the thread (safe twice, after a failed
+        start, and while a frame is still being drawn: that one is finished first)."""
+        if self._thread is None:
+            return
+        self._thread.submit(self._close).result()
+        self._thread.shutdown()
+        self._thread = None
+
+    def _close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> ThreadedRenderer:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

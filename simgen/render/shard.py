@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,9 +24,18 @@ from simgen.formations import (
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.look import LOOK_REVISION, LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
-from simgen.render.backend import RENDERERS, RenderError, release_freed_memory, render_driver
+from simgen.render.backend import (
+    RENDERERS,
+    RenderError,
+    release_freed_memory,
+    render_driver,
+    share_one_heap,
+)
 from simgen.render.classic import MultiCameraRenderer
 from simgen.shards import ShardWriter, shard_name
+
+if TYPE_CHECKING:
+    from simgen.render.filament import ThreadedRenderer
 
 #: Most shards a dataset has: shard names have five digits (``shard-00000.h5``).
 MAX_SHARDS = 100_000
@@ -197,6 +208,16 @@ class FrameSource:
     ``randomize`` the model is rebuilt with the shard's own sun and look. What a model build
     or a closed renderer freed is handed back to the system, so memory stays flat over the
     shards, bar what Filament's lit views leave (:func:`simgen.render.filament.frames_per_process`).
+
+    Told the shard that comes next (``start_shard(i, then=j)``), a Filament source of short
+    shards (:func:`prefetches`) opens shard ``j``'s renderer in a thread of its own and draws
+    its first frame there while shard ``i``'s frames are drawn: a fresh renderer's first frame
+    is its slow one (the context's texture uploads, mostly one thread's page faults), and one
+    process leaves the second core half idle meanwhile. The first frame is still the new
+    renderer's first render, so the bytes are the same (a shard's frames are drawn in order:
+    its renderer's render k is its frame k); the cost is a second context in memory while a
+    shard is drawn. Such a source makes its process allocate from one heap
+    (:func:`simgen.render.backend.share_one_heap`).
     """
 
     def __init__(self, plan: RenderPlan) -> None:
@@ -208,6 +229,10 @@ class FrameSource:
         self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], f.cameras, axis=0)
         self.model = self.renderer = None
         self.shard: int | None = None
+        if prefetches(plan):  # two renderers at once: one heap, or their frees stay apart
+            share_one_heap()
+        self._next: _Prefetch | None = None  # the next shard's renderer, opened ahead
+        self._first: tuple[int, Future] | None = None  # this shard's first frame, drawn ahead
         self.labeler = None
         if plan.instances:
             from simgen.render.instances import InstanceLabeler
@@ -216,31 +241,40 @@ class FrameSource:
             self.labeler = InstanceLabeler(plan.scene_config(), f.cameras)
         self.start_shard(0)
 
-    def start_shard(self, index: int) -> None:
-        """Make the model and renderer that render shard ``index``."""
+    def start_shard(self, index: int, then: int | None = None) -> None:
+        """Make the model and renderer that render shard ``index``; with ``then`` (the shard
+        rendered after it) and :func:`prefetches`, open that shard's renderer meanwhile."""
         import mujoco
 
         plan, f = self.plan, self.plan.formation
-        if self.shard == index:
-            return
-        fresh_model = self.model is None or plan.randomize
-        if fresh_model or plan.renderer == "filament":
-            self.close()
-        if fresh_model:
-            self._scene_config, _ = plan.shard_look(index)
-            self.model, self.geom_class = build_model(plan, index)
-            self.data = mujoco.MjData(self.model)
-            self._bind_bodies()
-            release_freed_memory()  # the build's temporaries: textures, spec, meshes
-        if self.renderer is None:
-            if plan.renderer == "filament":
-                from simgen.render.filament import FilamentRenderer
+        if self.shard != index:
+            fresh_model = self.model is None or plan.randomize
+            if fresh_model or plan.renderer == "filament":
+                self._close_renderer()
+            if fresh_model:
+                self._scene_config, _ = plan.shard_look(index)
+                self.model, self.geom_class = build_model(plan, index)
+                self.data = mujoco.MjData(self.model)
+                self._bind_bodies()
+                release_freed_memory()  # the build's temporaries: textures, spec, meshes
+            if self._next is not None and self._next.shard == index:
+                self.renderer, self._first = self._next.renderer, self._next.first
+                self._next = None
+            if self.renderer is None:
+                if plan.renderer == "filament":
+                    from simgen.render.filament import FilamentRenderer
 
-                self.renderer = FilamentRenderer(self.model, f.height, f.width, self.geom_class)
-            else:
-                self.renderer = MultiCameraRenderer(self.model, f.height, f.width,
-                                                    self.geom_class)
-        self.shard = index
+                    self.renderer = FilamentRenderer(self.model, f.height, f.width,
+                                                     self.geom_class)
+                else:
+                    self.renderer = MultiCameraRenderer(self.model, f.height, f.width,
+                                                        self.geom_class)
+            self.shard = index
+        ahead = then if then is not None and then != index and prefetches(plan) else None
+        if self._next is not None and self._next.shard != ahead:
+            self._close_next()
+        if ahead is not None and self._next is None:
+            self._next = _Prefetch.open(self, ahead)
 
     def _bind_bodies(self) -> None:
         n = self.plan.formation.cameras
@@ -255,15 +289,16 @@ class FrameSource:
         except KeyError:
             pass
 
-    def set_frame(self, frame: int) -> np.ndarray:
-        """Move drones, cameras and sun to ``frame``; return the cameras' (N, 4, 4) poses as
-        MuJoCo computed them (camera-to-world, OpenCV axes)."""
+    def set_frame(self, frame: int, data=None) -> np.ndarray:
+        """Move drones, cameras and sun to ``frame`` (in ``data``, by default the source's
+        own); return the cameras' (N, 4, 4) poses as MuJoCo computed them (camera-to-world,
+        OpenCV axes)."""
         import mujoco
 
         from simgen.harbour import sun_position
 
         body_pos, body_quat, cam_pos, cam_quat = drone_mocap_poses(self.poses[frame])
-        d = self.data
+        d = self.data if data is None else data
         d.mocap_pos[self._drone_mocap] = body_pos
         d.mocap_quat[self._drone_mocap] = body_quat
         d.mocap_pos[self._camera_mocap] = cam_pos
@@ -277,12 +312,68 @@ class FrameSource:
         return np.stack([pose_from_mujoco(d.cam_xpos[i], d.cam_xmat[i])
                          for i in range(self.plan.formation.cameras)])
 
+    def render(self, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Move to ``frame`` and draw it: (poses (N, 4, 4), rgb, depth, seg), as
+        :meth:`set_frame` and the renderer's ``render``. A shard's first frame drawn ahead
+        (``start_shard``'s ``then``) is taken as it is."""
+        pose = self.set_frame(frame)
+        first, self._first = self._first, None
+        if first is not None and first[0] == frame:
+            return (pose, *first[1].result())
+        return (pose, *self.renderer.render(self.data))
+
     def close(self) -> None:
-        """Free the renderer (safe to call twice)."""
+        """Free the renderers, the one opened ahead too (safe to call twice)."""
+        self._close_next()
+        self._close_renderer()
+
+    def _close_renderer(self) -> None:
+        self._first = None
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
             self.shard = None
+
+    def _close_next(self) -> None:
+        if self._next is not None:
+            self._next.renderer.close()
+            self._next = None
+
+
+#: Longest shards whose next renderer is opened ahead (:func:`prefetches`).
+PREFETCH_FRAMES = 16
+
+
+def prefetches(plan: RenderPlan) -> bool:
+    """Whether a source of ``plan`` opens the next shard's Filament renderer ahead: shards of
+    at most :data:`PREFETCH_FRAMES` frames (a fresh renderer costs about two frames' time:
+    over a tenth of such a shard, 2.5 % of the default 50), one model for all shards (not
+    ``randomize``, whose next model is not built yet)."""
+    return (plan.renderer == "filament" and not plan.randomize
+            and plan.frames_per_shard <= PREFETCH_FRAMES)
+
+
+@dataclass
+class _Prefetch:
+    """The renderer of shard ``shard``, opened in its own thread, and its first frame (the
+    frame's index and the future of its render)."""
+
+    shard: int
+    renderer: ThreadedRenderer
+    first: tuple[int, Future]
+
+    @classmethod
+    def open(cls, source: FrameSource, shard: int) -> _Prefetch:
+        import mujoco
+
+        from simgen.render.filament import ThreadedRenderer
+
+        f = source.plan.formation
+        frame = source.plan.shard_frames(shard)[0]
+        data = mujoco.MjData(source.model)  # its own: the source's moves on meanwhile
+        source.set_frame(frame, data)
+        renderer = ThreadedRenderer(source.model, f.height, f.width, source.geom_class)
+        return cls(shard, renderer, (frame, renderer.submit(data)))
 
 
 def renderer_version(renderer: str) -> str:
@@ -321,7 +412,8 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
 
 
 def render_shard(
-    source: FrameSource, index: int, tick: Callable[[int], None] | None = None
+    source: FrameSource, index: int, tick: Callable[[int], None] | None = None,
+    then: int | None = None,
 ) -> dict:
     """Render shard ``index`` of ``source.plan`` to its final path, atomically.
 
@@ -329,12 +421,14 @@ def render_shard(
         source: the model, renderer and trajectory.
         index: shard index.
         tick: called with 1 after each frame (progress).
+        then: the shard this source renders next, if known (its renderer may be opened
+            meanwhile: :class:`FrameSource`).
 
     Returns:
         ``{"file", "frames", "sha256"}`` of the finished shard.
     """
     plan = source.plan
-    source.start_shard(index)
+    source.start_shard(index, then)
     frames = plan.shard_frames(index)
     path = plan.out / shard_name(index)
     f = plan.formation
@@ -342,8 +436,7 @@ def render_shard(
     with ShardWriter(path, len(frames), source.K, f.height, f.width,
                      shard_attrs(plan, index), instances=labels is not None) as writer:
         for g in frames:
-            pose = source.set_frame(g)
-            rgb, depth, seg = source.renderer.render(source.data)
+            pose, rgb, depth, seg = source.render(g)
             instance = None
             if labels is not None:
                 body, yaw = drone_bodies(pose)
