@@ -73,9 +73,13 @@ def release_freed_memory() -> None:
     mapped they fragment, and the next shard's renderer maps fresh memory beside them (about
     100 MB a shard in RSS). A no-op where the C library is not glibc.
     """
-    trim = _malloc_trim()
+    trim = _libc("malloc_trim")
     if trim is not None:
         trim(0)
+
+
+#: glibc's ``mallopt`` parameter for the most heaps (arenas) threads may use (malloc.h).
+M_ARENA_MAX = -8
 
 
 def share_one_heap() -> None:
@@ -86,25 +90,17 @@ def share_one_heap() -> None:
     opening the next shard's ahead), made a process's peak climb about 200 MB over its first
     shards at 240 x 320, against 70 MB on one heap, with no time lost. A no-op where the C
     library is not glibc."""
-    name = ctypes.util.find_library("c")
-    try:
-        mallopt = getattr(ctypes.CDLL(name), "mallopt", None) if name else None
-    except OSError:
-        mallopt = None
+    mallopt = _libc("mallopt")
     if mallopt is not None:
         mallopt(M_ARENA_MAX, 1)
 
 
-#: glibc's ``mallopt`` parameter for the most heaps (arenas) threads may use (malloc.h).
-M_ARENA_MAX = -8
-
-
 @functools.cache
-def _malloc_trim():
-    """glibc's ``malloc_trim`` or None."""
-    name = ctypes.util.find_library("c")
+def _libc(name: str):
+    """The C library's function ``name``, or None (no such function, or no C library)."""
+    lib = ctypes.util.find_library("c")
     try:
-        return getattr(ctypes.CDLL(name), "malloc_trim", None) if name else None
+        return getattr(ctypes.CDLL(lib), name, None) if lib else None
     except OSError:
         return None
 
