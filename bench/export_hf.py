@@ -40,8 +40,8 @@ def child(mode: str, data: Path, frames: int, out: Path) -> None:
     import h5py
     from datasets import Image
 
+    from simgen.core.shards import read_dataset_json
     from simgen.export_hf import export_hf
-    from simgen.shards import read_dataset_json
 
     start_mb, t0 = peak_mb(), time.perf_counter()
     if mode == "export":

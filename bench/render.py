@@ -71,8 +71,8 @@ from simgen.render.backend import select_gl_backend  # noqa: E402
 select_gl_backend()  # before anything imports mujoco
 
 import numpy as np  # noqa: E402
+from checkout import checkout_problem  # noqa: E402
 
-from simgen.checkout import checkout_problem  # noqa: E402
 from simgen.formations import FormationConfig  # noqa: E402
 from simgen.render import FrameSource, RenderPlan, render_dataset, render_shard  # noqa: E402
 

@@ -1,6 +1,6 @@
 """Synthetic shards for the trainer's benchmarks (bench/train.py, bench/levers.py --tiny).
 
-Written with :class:`simgen.shards.ShardWriter`, so they are schema-correct; smooth colour
+Written with :class:`simgen.core.shards.ShardWriter`, so they are schema-correct; smooth colour
 patterns (gzip is quick), a plane's depth and banded classes: data to time a trainer on, not
 to learn from.
 """
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from simgen import __version__
-from simgen.conventions import CLASS_NAMES, intrinsics
-from simgen.shards import ShardWriter, shard_name, write_dataset_json
+from simgen.core.conventions import CLASS_NAMES, intrinsics
+from simgen.core.shards import ShardWriter, shard_name, write_dataset_json
 
 HEIGHT, WIDTH, CAMERAS = 128, 160, 5
 FRAMES_PER_SHARD = 10

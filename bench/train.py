@@ -24,7 +24,7 @@ experiment scale (width 0.5, C = 256, batch 4):
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
   a dataset and for one 4x larger, same number of steps (target: within 10%).
 
-The datasets are synthetic shards written with :class:`simgen.shards.ShardWriter` (smooth
+The datasets are synthetic shards written with :class:`simgen.core.shards.ShardWriter` (smooth
 patterns, so gzip is quick), or ``--data DIR`` for the throughput figures on real renders.
 Each training measurement runs in a fresh process so peak memory is its own.
 

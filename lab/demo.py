@@ -36,7 +36,7 @@ from lab.session import (
 )
 from lab.tables import markdown_table, results_value
 from lab.workspace import Workspace, check_split, prepare_datasets
-from simgen.files import write_json_atomic, write_text_atomic
+from simgen.core.files import write_json_atomic, write_text_atomic
 from train.predict import Prediction, predict
 
 FORMATION = "circle"

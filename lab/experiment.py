@@ -72,7 +72,7 @@ from lab.spread import (
 )
 from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
-from simgen.files import write_json_atomic, write_text_atomic
+from simgen.core.files import write_json_atomic, write_text_atomic
 
 EXPERIMENTS: tuple[str, ...] = ("paper",)
 FORMATIONS: tuple[str, ...] = ("pose", "circle", "rotation")

@@ -15,8 +15,8 @@ from lab.runs import RunResult
 from lab.scale import DATASET_LABELS, RunSpec
 from lab.tables import markdown_table
 from lab.workspace import Workspace, ensure_copy
-from simgen.files import write_json_atomic
-from simgen.shards import DATASET_JSON
+from simgen.core.files import write_json_atomic
+from simgen.core.shards import DATASET_JSON
 
 #: The failed-camera counts tested, the formation and the models (Table I's).
 FAILURE_LEVELS: tuple[int, ...] = (1, 2)

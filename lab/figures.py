@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 from lab.scale import DATASET_LABELS, NOISE_LEVELS
 from lab.tables import METRICS
-from simgen.files import atomic_path
+from simgen.core.files import atomic_path
 from train.predict import Prediction
 
 if TYPE_CHECKING:
@@ -125,7 +125,7 @@ def qualitative_rows(fig, grid_rows, predictions: Mapping[int, Mapping[str, Pred
     import matplotlib
     from matplotlib.colors import LogNorm
 
-    from simgen.preview import colorize_seg
+    from simgen.core.palette import colorize_seg
 
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad="black")
     for spec_row, (k, by_model) in zip(grid_rows, predictions.items(), strict=True):

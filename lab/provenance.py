@@ -17,8 +17,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from simgen.core.shards import DATASET_JSON
 from simgen.render.backend import render_driver
-from simgen.shards import DATASET_JSON
 
 #: Where Vulkan drivers (ICDs) are declared; lavapipe's is ``lvp_icd.*.json``.
 _VULKAN_ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d")

@@ -18,9 +18,9 @@ from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
 from lab.session import Stages
 from lab.tables import fmt
 from lab.workspace import RESULT_JSON, Workspace
-from simgen.errors import UsageError
-from simgen.files import write_json_atomic
-from simgen.parallel import as_jobs_free, process_pool
+from simgen.core.errors import UsageError
+from simgen.core.files import write_json_atomic
+from simgen.core.parallel import as_jobs_free, process_pool
 
 #: TrainConfig fields that do not change what a run computes (ignored when resuming).
 _RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers", "memory_format")

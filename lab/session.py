@@ -25,8 +25,8 @@ from datetime import datetime, timezone
 from typing import Any
 
 from simgen import __version__
-from simgen.errors import UsageError
-from simgen.flags import add_shared_argument
+from simgen.core.errors import UsageError
+from simgen.core.flags import add_shared_argument
 from train.config import DEVICES
 
 

@@ -29,7 +29,7 @@ from lab.runs import resumable, run_key
 from lab.session import Stages
 from lab.tables import fmt
 from lab.workspace import Workspace
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 
 #: The warm start's folder under ``runs/``.
 WARM_START = "warm-start"
@@ -84,7 +84,7 @@ def ensure_warm_start(ws: Workspace, formations: Sequence[str], stages: Stages, 
         return best
     resume = resumable(out, key)
     api.train(config.replace(resume=resume, force=not resume))
-    from simgen.files import write_json_atomic
+    from simgen.core.files import write_json_atomic
 
     write_json_atomic(marker, key)
     summary = warm_start_summary(ws, formations)

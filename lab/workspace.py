@@ -21,8 +21,8 @@ from typing import Any
 
 from lab.scale import NOISE_LEVELS, Flight, RunSpec, Scale
 from lab.session import Stages
-from simgen.errors import UsageError
-from simgen.files import write_json_atomic
+from simgen.core.errors import UsageError
+from simgen.core.files import write_json_atomic
 
 #: Marker files: a finished workspace step writes these last, atomically.
 WORKSPACE_JSON = "workspace.json"
@@ -263,7 +263,7 @@ def prepare_datasets(ws: Workspace, formations: Iterable[str], stages: Stages,
     # corruptions of seconds, not a render that runs alone while a core idles.
     todo.sort(key=lambda item: len(ws.levels(item[2])) > 1)
 
-    from simgen.parallel import as_jobs_free, process_pool
+    from simgen.core.parallel import as_jobs_free, process_pool
 
     with process_pool(jobs, _init_dataset_job) as pool:
         def submit(item: tuple[str, int, Flight | None]):

@@ -22,8 +22,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from simgen.checkout import checkout_problem
 from simgen.render.backend import select_gl_backend
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from checkout import checkout_problem  # noqa: E402  (bench/checkout.py)
 
 select_gl_backend()  # before anything imports mujoco
 

@@ -19,7 +19,7 @@ import sys
 # and train are the ones imported.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from simgen.errors import DatasetError  # noqa: E402
+from simgen.core.errors import DatasetError  # noqa: E402
 from train.oracle import ORACLE_STRIDES, dataset_oracle  # noqa: E402
 
 

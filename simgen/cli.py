@@ -9,9 +9,9 @@ Shared flags: every command takes ``--quiet``; those with a progress bar ``--no-
 those whose result is data ``--json`` (see :data:`PROGRESS_COMMANDS`, :data:`JSON_COMMANDS`).
 A bare ``simgen`` names the commands in one line on stderr and exits 2.
 
-Errors: :class:`simgen.errors.UsageError` is printed as one line,
+Errors: :class:`simgen.core.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
-flags); a :class:`simgen.errors.ResourceError` (no GL backend, a full disk, a dead worker,
+flags); a :class:`simgen.core.errors.ResourceError` (no GL backend, a full disk, a dead worker,
 another process writing the output) the same way with exit status 1. Ctrl-C exits with
 130 after the command has removed its partial files.
 """
@@ -27,8 +27,8 @@ from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
 from simgen import __version__
-from simgen.errors import ResourceError, UsageError
-from simgen.files import os_error_message
+from simgen.core.errors import ResourceError, UsageError
+from simgen.core.files import os_error_message
 
 #: command -> (module, add-arguments function, main function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str, str]] = {

@@ -23,7 +23,7 @@ rendered with ``simgen render --instances`` (schema version 2):
 - ``info`` (simgen's version, the dataset, the date) and ``licenses`` ``[]``.
 
 Floats are written with float32's shortest exact digits. Every output goes through a hidden
-temporary name and a rename (:mod:`simgen.files`): an interrupted or failed export leaves
+temporary name and a rename (:mod:`simgen.core.files`): an interrupted or failed export leaves
 neither the JSON nor any PNG it had written.
 """
 
@@ -45,8 +45,9 @@ from PIL import Image
 from pycocotools import mask as mask_utils
 
 from simgen import __version__
-from simgen.errors import DatasetError, DiskFullError, ResourceError, UsageError
-from simgen.files import (
+from simgen.core.checks.gate import check_dataset, reading
+from simgen.core.errors import DatasetError, DiskFullError, ResourceError, UsageError
+from simgen.core.files import (
     atomic_path,
     check_output,
     dataset_files,
@@ -55,11 +56,10 @@ from simgen.files import (
     os_error_message,
     write_text_atomic,
 )
-from simgen.flags import add_shared_argument
-from simgen.output import add_output_flags, report
-from simgen.schema import INSTANCE_DATASETS
-from simgen.shards import read_attrs
-from simgen.verify import check_dataset, reading
+from simgen.core.flags import add_shared_argument
+from simgen.core.output import add_output_flags, report
+from simgen.core.schema import INSTANCE_DATASETS
+from simgen.core.shards import read_attrs
 
 #: COCO's ``supercategory`` of each thing class (a class not listed gets :data:`OTHER`).
 SUPERCATEGORY: Mapping[str, str] = {

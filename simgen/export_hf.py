@@ -51,14 +51,14 @@ import h5py
 import numpy as np
 
 from simgen import __version__
-from simgen.conventions import CLASS_NAMES
-from simgen.errors import DatasetError, UsageError
-from simgen.files import partial_path, refuse_existing, write_text_atomic
-from simgen.flags import add_shared_argument
-from simgen.output import add_output_flags, report
-from simgen.selection import ShardFrames, parse_frames, plan_frames, split_shards
-from simgen.shards import BoxTable, read_attrs
-from simgen.verify import check_dataset, reading, remake_command
+from simgen.core.checks.gate import check_dataset, reading, remake_command
+from simgen.core.conventions import CLASS_NAMES
+from simgen.core.errors import DatasetError, UsageError
+from simgen.core.files import partial_path, refuse_existing, write_text_atomic
+from simgen.core.flags import add_shared_argument
+from simgen.core.output import add_output_flags, report
+from simgen.core.selection import ShardFrames, parse_frames, plan_frames, split_shards
+from simgen.core.shards import BoxTable, read_attrs
 
 FRAMES_AS = ("rows", "cameras")
 #: Frames per Parquet row group: a few MB at 240 x 320, so a reader streams it in pieces.
@@ -353,7 +353,7 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     Raises:
         UsageError: datasets missing, a bad flag, ``out`` in the way, or a dataset the
             split cannot divide. DatasetError: a damaged or foreign shard (the check of
-            :func:`simgen.verify.check_dataset`, before anything is written).
+            :func:`simgen.core.checks.gate.check_dataset`, before anything is written).
     """
     require_datasets()
     from datasets.arrow_writer import ParquetWriter

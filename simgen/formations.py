@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from simgen.errors import UsageError
-from simgen.flags import (
+from simgen.core.errors import UsageError
+from simgen.core.flags import (
     add_setting_arguments,
     check_bounds,
     command_flags,
@@ -70,7 +70,7 @@ _GROUP = "formation and cameras"
 class FormationConfig:
     """How the drones fly and what their cameras are.
 
-    Each field carries its flag (:func:`simgen.flags.setting`): ``simgen render`` and
+    Each field carries its flag (:func:`simgen.core.flags.setting`): ``simgen render`` and
     ``simgen overlap`` derive their formation flags from it, and a shard's recorded JSON its
     remake command.
 

@@ -51,11 +51,11 @@ import shapely
 from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
 
-from simgen.errors import UsageError
-from simgen.files import check_output, dataset_files, output_file
+from simgen.core.checks.gate import check_dataset, reading
+from simgen.core.errors import UsageError
+from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.shards import read_attrs
 from simgen.harbour import SceneConfig, flight_area
-from simgen.shards import read_attrs
-from simgen.verify import check_dataset, reading
 
 #: Default clipping range, metres from the point below the camera: the renderer's far plane
 #: (``simgen.harbour.config.ZFAR``), beyond which the data has no depth, so the footprint is
@@ -346,7 +346,7 @@ def overlap_of_formation(config, area: tuple[float, float, float, float],
         area: (xmin, xmax, ymin, ymax) flight area of the ring centre, metres.
         max_range: clipping range in metres.
     """
-    from simgen.conventions import intrinsics
+    from simgen.core.conventions import intrinsics
     from simgen.formations import trajectory
 
     poses, _ = trajectory(config, area)

@@ -37,33 +37,13 @@ import h5py
 import numpy as np
 from PIL import Image
 
-from simgen.conventions import CLASS_NAMES
-from simgen.errors import DatasetError, UsageError
-from simgen.files import check_output, dataset_files, output_file
-from simgen.gate import entry_problem, source_problem
-from simgen.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
-from simgen.verify import check_dataset, check_shard, reading
-
-#: One colour per entry of CLASS_NAMES, fixed so pictures of different runs compare; classes
-#: added later must get a colour here too (unknown indices are drawn magenta-black).
-PALETTE = np.array(
-    [
-        (135, 206, 235),  # 0 sky: light blue
-        (20, 60, 140),  # 1 water: dark blue
-        (170, 160, 140),  # 2 ground: pale concrete
-        (70, 70, 75),  # 3 road: asphalt grey
-        (230, 120, 30),  # 4 container: orange
-        (170, 60, 50),  # 5 building: brick red
-        (250, 210, 0),  # 6 crane: yellow
-        (140, 80, 200),  # 7 ship: purple
-        (220, 20, 60),  # 8 vehicle: crimson
-        (255, 0, 255),  # 9 drone: magenta
-        (60, 180, 75),  # 10 clutter: green
-    ],
-    dtype=np.uint8,
-)
-assert len(PALETTE) == len(CLASS_NAMES), "one palette colour per class"
-UNKNOWN_CLASS_COLOUR = np.array((60, 0, 60), dtype=np.uint8)
+from simgen.core.checks.gate import check_dataset, check_shard, reading
+from simgen.core.checks.rules import entry_problem, source_problem
+from simgen.core.conventions import CLASS_NAMES
+from simgen.core.errors import DatasetError, UsageError
+from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.palette import PALETTE, class_colour, colorize_seg, instance_colours
+from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
 
 #: Tag written into every preview, so a rerun may replace its own earlier output.
 SOFTWARE_TAG = "simgen preview"
@@ -91,61 +71,10 @@ LABEL_FONTSIZE = 5
 INSTANCE_DIM = 0.35
 
 
-def colorize_seg(seg: np.ndarray) -> np.ndarray:
-    """Segmentation in :data:`PALETTE`.
-
-    Args:
-        seg: (..., H, W) uint8 class indices.
-
-    Returns:
-        (..., H, W, 3) uint8 RGB.
-    """
-    table = np.tile(UNKNOWN_CLASS_COLOUR, (256, 1))
-    table[: len(PALETTE)] = PALETTE
-    return table[np.asarray(seg, dtype=np.uint8)]
-
-
 def min_box_pixels(height: int, width: int) -> int:
     """The fewest visible pixels of a box the preview draws, for H x W images
     (:data:`MIN_BOX_PIXELS`, :data:`MIN_BOX_SHARE`)."""
     return max(MIN_BOX_PIXELS, round(MIN_BOX_SHARE * height * width))
-
-
-def class_colour(cls: int) -> np.ndarray:
-    """(3,) uint8: the :data:`PALETTE` colour of a class index (unknown ones as in
-    :func:`colorize_seg`)."""
-    return PALETTE[cls] if 0 <= cls < len(PALETTE) else UNKNOWN_CLASS_COLOUR
-
-
-def instance_colours(ids: np.ndarray) -> np.ndarray:
-    """A stable colour per object id, the same in every picture and shard.
-
-    The id is hashed (SplitMix64's finaliser, whose every output bit depends on every input
-    bit), so neighbouring ids, such as the containers of one stack, get unrelated colours; the
-    hash picks a hue, a saturation in 0.5..1 and a value in 0.7..1, so every object is vivid
-    and none near black, the colour of id 0.
-
-    Args:
-        ids: (...) integer object ids, 0 = no object.
-
-    Returns:
-        (..., 3) uint8 RGB, black where the id is 0.
-    """
-    from matplotlib.colors import hsv_to_rgb
-
-    ids = np.asarray(ids)
-    flat = np.atleast_1d(ids).ravel()
-    z = flat.astype(np.uint64) + np.uint64(0x9E3779B97F4A7C15)  # uint64 wraps, as intended
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
-    hue = (z >> np.uint64(48)).astype(np.float64) / 65536.0
-    saturation = 0.5 + 0.5 * ((z >> np.uint64(40)) & np.uint64(0xFF)) / 255.0
-    value = 0.7 + 0.3 * ((z >> np.uint64(32)) & np.uint64(0xFF)) / 255.0
-    rgb = np.round(hsv_to_rgb(np.stack([hue, saturation, value], axis=-1)) * 255)
-    rgb = rgb.astype(np.uint8)  # (P, 3)
-    rgb[flat == 0] = 0
-    return rgb.reshape(ids.shape + (3,))
 
 
 def colorize_instances(instance: np.ndarray, rgb: np.ndarray) -> np.ndarray:
@@ -482,7 +411,7 @@ def _depth_range(depth: np.ndarray) -> tuple[float, float]:
 
 
 def _check_overwrite(out: Path, force: bool, shard: Path | None = None) -> None:
-    """Refuse an output in the way (:func:`simgen.files.check_output`: a directory, a missing
+    """Refuse an output in the way (:func:`simgen.core.files.check_output`: a directory, a missing
     folder, a file the preview reads), and a file that is not an earlier preview unless
     ``force``."""
     inputs = [shard, *dataset_files(shard.parent)] if shard is not None else []
@@ -612,7 +541,7 @@ def preview_gif(shard_path: str | os.PathLike, out_gif: str | os.PathLike, fps: 
 def locate_frame(path: str | os.PathLike, frame: int,
                  verify: bool = False) -> tuple[Path, int]:
     """The shard and in-shard index of ``frame``, after checking the dataset
-    (:func:`simgen.verify.check_dataset`; ``verify`` adds the sha256s).
+    (:func:`simgen.core.checks.gate.check_dataset`; ``verify`` adds the sha256s).
 
     For a dataset directory ``frame`` counts over the whole dataset (0 .. frames - 1); for a
     shard file it counts within the shard.

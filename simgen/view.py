@@ -22,7 +22,7 @@ Writes a ``.rrd`` file that the Rerun viewer (``pip install 'simgen[view]'``, th
   ``world/cam{i}/image/compare`` (``Image``), DIR2's RGB of the same frame.
 
 The file is written through a hidden temporary name and renamed when complete
-(:mod:`simgen.files`); an existing ``--out`` needs ``--force``.
+(:mod:`simgen.core.files`); an existing ``--out`` needs ``--force``.
 """
 
 from __future__ import annotations
@@ -39,14 +39,14 @@ from typing import Any
 import h5py
 import numpy as np
 
-from simgen.conventions import CLASS_NAMES
-from simgen.errors import UsageError
-from simgen.files import atomic_path, refuse_existing
-from simgen.flags import add_shared_argument
-from simgen.output import add_output_flags, report
-from simgen.selection import ShardFrames, parse_cameras, parse_frames, plan_frames
-from simgen.shards import BoxTable, read_attrs
-from simgen.verify import check_dataset, reading
+from simgen.core.checks.gate import check_dataset, reading
+from simgen.core.conventions import CLASS_NAMES
+from simgen.core.errors import UsageError
+from simgen.core.files import atomic_path, refuse_existing
+from simgen.core.flags import add_shared_argument
+from simgen.core.output import add_output_flags, report
+from simgen.core.selection import ShardFrames, parse_cameras, parse_frames, plan_frames
+from simgen.core.shards import BoxTable, read_attrs
 
 #: The application id the viewer groups recordings under.
 APPLICATION_ID = "simgen"
@@ -87,7 +87,7 @@ def require_rerun() -> ModuleType:
 
 
 def _palette() -> np.ndarray:
-    from simgen.preview import PALETTE
+    from simgen.core.palette import PALETTE
 
     return PALETTE
 
@@ -104,7 +104,7 @@ def class_context(rr: ModuleType, class_names: list[str]) -> Any:
 
 def instance_context(rr: ModuleType, ids: np.ndarray, names: list[str]) -> Any:
     """``AnnotationContext`` of the objects: id = object id, its name, the preview's colour."""
-    from simgen.preview import instance_colours
+    from simgen.core.palette import instance_colours
 
     colours = instance_colours(ids)  # (K, 3) uint8
     infos = [rr.AnnotationInfo(id=int(i), label=name, color=tuple(int(c) for c in colour))

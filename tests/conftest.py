@@ -22,8 +22,8 @@ from simgen.render.backend import select_gl_backend
 select_gl_backend()
 
 from simgen import __version__  # noqa: E402
-from simgen.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402
-from simgen.shards import ShardWriter, sha256_file, shard_name, write_dataset_json  # noqa: E402
+from simgen.core.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402
+from simgen.core.shards import ShardWriter, sha256_file, shard_name, write_dataset_json  # noqa: E402
 
 
 def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

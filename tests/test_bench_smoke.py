@@ -68,7 +68,7 @@ ELSEWHERE = {"bench/soak.py"}  # tests/test_render_memory.py
 def test_every_program_is_covered():
     programs = {str(p.relative_to(REPO)) for p in (REPO / "bench").glob("*.py")}
     programs |= {str(p.relative_to(REPO)) for p in (REPO / "scripts").glob("*.py")}
-    library = {"bench/synthetic.py"}  # imported by the benchmarks, not run
+    library = {"bench/synthetic.py", "bench/checkout.py"}  # imported by the benchmarks, not run
     covered = set(PROGRAMS) | ELSEWHERE | {"scripts/steps_probe.py", "scripts/stride_oracle.py"}
     assert programs - library == covered
 
@@ -101,7 +101,8 @@ def test_gpu_script_rehearses_every_stage_on_the_cpu(tmp_path):
 
 
 def test_a_checkout_older_than_the_scenes_move_is_refused_with_the_copy(tmp_path):
-    from simgen.checkout import checkout_problem
+    sys.path.insert(0, str(REPO / "bench"))
+    from checkout import checkout_problem
 
     assert "no simgen/ there" in checkout_problem(tmp_path, "--baseline")
     (tmp_path / "simgen").mkdir()

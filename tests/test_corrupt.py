@@ -29,6 +29,7 @@ from PIL import Image
 
 from simgen import _imagecorruptions_compat as compat
 from simgen import cli
+from simgen.core.errors import UsageError
 from simgen.corrupt import (
     AIRSIM_CORRUPTION,
     ALL_CORRUPTIONS,
@@ -44,7 +45,6 @@ from simgen.corrupt import (
     corrupt_image,
     plan_frame,
 )
-from simgen.errors import UsageError
 
 SMALL = (64, 80)
 FULL = (240, 320)

@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from simgen.conventions import intrinsics
+from simgen.core.conventions import intrinsics
 from simgen.corrupt import (
     CORRUPTION_CODE,
     DEPTH_CORRUPTIONS,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from simgen import cli
+from simgen.core.checks.audit import inspect as inspect_dataset
 from simgen.corrupt import (
     CORRUPTION_CODE,
     FAILURES,
@@ -17,7 +18,6 @@ from simgen.corrupt import (
     corrupt_image,
     failures,
 )
-from simgen.info import inspect as inspect_dataset
 
 H, W = 64, 80
 
@@ -103,7 +103,7 @@ def test_info_flags_an_inconsistent_available(synthetic_dataset, tmp_path):
         a = f["available"][:]
         a[:, 3] = False  # a clean camera marked unavailable
         f["available"][...] = a
-    from simgen.shards import sha256_file
+    from simgen.core.shards import sha256_file
 
     meta["shards"][0]["sha256"] = sha256_file(path)
     (out / "dataset.json").write_text(json.dumps(meta))

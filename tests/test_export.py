@@ -16,9 +16,9 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from simgen import cli
-from simgen.errors import DiskFullError
+from simgen.core.errors import DiskFullError
+from simgen.core.shards import read_attrs, read_dataset_json
 from simgen.export import export_coco
-from simgen.shards import read_attrs, read_dataset_json
 
 # pycocotools 2.0.10's mask.decode trips numpy 2's copy-keyword deprecation, once per mask.
 pytestmark = pytest.mark.filterwarnings(

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from simgen import cli
-from simgen.selection import split_shards
-from simgen.shards import BoxTable, read_dataset_json
+from simgen.core.selection import split_shards
+from simgen.core.shards import BoxTable, read_dataset_json
 
 datasets = pytest.importorskip("datasets")
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from simgen import cli
-from simgen.files import GuardedFile
-from simgen.shards import sha256_file
+from simgen.core.files import GuardedFile
+from simgen.core.shards import sha256_file
 
 RENDER = ["--renderer", "classic", "--frames", "4", "--frames-per-shard", "2", "--height", "32",
           "--width", "40", "--no-progress"]
@@ -196,9 +196,9 @@ def test_corrupt_out_of_space_then_resume(clean, tmp_path, capsys, fill_disk_aft
 
 
 def test_a_render_that_cannot_fit_is_refused_up_front(tmp_path, capsys, monkeypatch):
-    import simgen.files
+    import simgen.core.files
 
-    monkeypatch.setattr(simgen.files, "free_bytes", lambda path: 10_000)
+    monkeypatch.setattr(simgen.core.files, "free_bytes", lambda path: 10_000)
     out = tmp_path / "big"
     assert cli.main(["render", *RENDER, "--out", str(out)]) == 1
     line = one_line_error(capsys, "render")

@@ -7,7 +7,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from simgen import cli  # noqa: E402
-from simgen.conventions import CLASS_INDEX  # noqa: E402
+from simgen.core.conventions import CLASS_INDEX  # noqa: E402
 from simgen.harbour import (  # noqa: E402
     SceneConfig,
     SceneConfigError,

@@ -25,9 +25,9 @@ import pytest
 from conftest import write_synthetic_dataset
 
 from simgen import cli
-from simgen.conventions import CLASS_INDEX
-from simgen.schema import FIELD
-from simgen.shards import COMPRESSION, sha256_file
+from simgen.core.conventions import CLASS_INDEX
+from simgen.core.schema import FIELD
+from simgen.core.shards import COMPRESSION, sha256_file
 
 SIZE = {"frames": 6, "frames_per_shard": 2, "height": 32, "width": 40, "cameras": 3}
 TRAIN = ["--model", "baseline", "--task", "both", "--width-mult", "0.35",
@@ -658,7 +658,7 @@ def test_corrupt_without_dir_skips_hostile_manifests(tmp_path, monkeypatch, caps
 
 
 def test_the_trainer_reads_corruption_names_from_the_schema_alone():
-    """The code table lives in simgen.schema: the trainer's metrics load no simgen.corrupt."""
+    """The code table lives in simgen.core.schema: the trainer's metrics load no simgen.corrupt."""
     code = ("import sys, train.metrics; "
             "print(sorted(m for m in sys.modules if m.startswith('simgen.corrupt')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

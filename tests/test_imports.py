@@ -1,9 +1,13 @@
-"""The import graph of the tree: imports run one way (simgen <- train <- lab), simgen/ has no
-circle, and only CLI modules import CLI modules.
+"""The import graph of the tree: imports run one way (simgen <- train <- lab), simgen.core
+imports nothing of simgen outside it, no package has a circle, and only CLI modules import CLI
+modules.
 
 Imports are read with ``ast`` from the source, at any depth (a function's lazy import is a
 dependency too). An import names the module it loads: ``from simgen.corrupt import settings``
 is an edge to ``simgen.corrupt.settings`` when that is a module, else to ``simgen.corrupt``.
+Importing a module of another package runs that package's ``__init__`` first, so such an edge
+brings edges to those packages too (``simgen.core.checks.gate -> simgen.corrupt.settings``
+also runs ``simgen/corrupt/__init__.py`` and whatever it imports).
 """
 
 from __future__ import annotations
@@ -68,7 +72,17 @@ def imports_of(module: str) -> set[str]:
             target = _resolve(name)
             if target is not None and target != module:
                 found.add(target)
+                found |= _packages_run(module, target)
     return found
+
+
+def _packages_run(module: str, target: str) -> set[str]:
+    """The packages whose ``__init__`` importing ``target`` from ``module`` runs: the
+    target's enclosing packages, but for those ``module`` is inside (already running)."""
+    parts = target.split(".")
+    outer = {".".join(parts[:k]) for k in range(1, len(parts))}
+    return {p for p in outer if p in MODULES and p != module
+            and not (module == p or module.startswith(p + "."))}
 
 
 GRAPH = {module: imports_of(module) for module in MODULES}
@@ -76,9 +90,9 @@ GRAPH = {module: imports_of(module) for module in MODULES}
 
 def test_the_graph_sees_known_edges():
     # Guards the parser itself: a test of an empty graph would pass whatever the tree does.
-    assert "simgen.job" in GRAPH["simgen.render.dataset"]
-    assert "simgen.job" in GRAPH["simgen.corrupt.dataset"]
-    assert "simgen.corrupt.settings" in GRAPH["simgen.verify"]  # a lazy import counts
+    assert "simgen.core.job" in GRAPH["simgen.render.dataset"]
+    assert "simgen.core.job" in GRAPH["simgen.corrupt.dataset"]
+    assert "simgen.render.shard" in GRAPH["simgen.export_hf"]  # a lazy import counts
     assert "train.config" in GRAPH["lab.scale"] or "train.config" in set().union(
         *(GRAPH[m] for m in MODULES if m.startswith("lab.")))
 
@@ -129,10 +143,33 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+def test_the_graph_sees_package_inits():
+    # Importing simgen.corrupt.settings from outside runs simgen/corrupt/__init__.py.
+    assert _packages_run("simgen.core.checks.gate", "simgen.corrupt.settings") == {
+        "simgen.corrupt"}
+    assert _packages_run("simgen.corrupt.dataset", "simgen.corrupt.settings") == set()
+    assert "simgen.corrupt" in GRAPH["train.data"] or "simgen.render" in GRAPH["lab.workspace"]
+
+
+def test_core_imports_nothing_outside_core():
+    """simgen.core is the contract every command builds on: it imports no command."""
+    wrong = sorted(f"{module} -> {target}" for module, targets in GRAPH.items()
+                   if module.startswith("simgen.core") for target in targets
+                   if not target.startswith("simgen.core") and target != "simgen")
+    assert wrong == []
+
+
 def test_no_circle_inside_simgen():
     simgen = {m: {t for t in targets if t.startswith("simgen")}
               for m, targets in GRAPH.items() if m.startswith("simgen")}
     assert _cycles(simgen) == []
+
+
+def test_no_circle_inside_train_or_lab():
+    for package in ("train", "lab"):
+        graph = {m: {t for t in targets if t.startswith(package)}
+                 for m, targets in GRAPH.items() if m.startswith(package)}
+        assert _cycles(graph) == [], package
 
 
 def test_the_cycle_finder_finds_a_cycle():
@@ -155,16 +192,16 @@ def _is_flag(node: ast.AST | None) -> bool:
 
 def test_no_hand_flag_table():
     """Flags derive from the settings' fields: no module keeps a dict of field <-> flag (the
-    flags several commands share are declared once, in ``simgen.flags.SHARED_FLAGS``)."""
+    flags several commands share are declared once, in ``simgen.core.flags.SHARED_FLAGS``)."""
     tables = []
     for module, path in MODULES.items():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Dict) and any(map(_is_flag, [*node.keys, *node.values])):
                 tables.append(f"{module}:{node.lineno}")
-    assert tables == ["simgen.flags:" + str(_shared_line())]
+    assert tables == ["simgen.core.flags:" + str(_shared_line())]
 
 
 def _shared_line() -> int:
-    tree = ast.parse(MODULES["simgen.flags"].read_text())
+    tree = ast.parse(MODULES["simgen.core.flags"].read_text())
     return next(node.value.lineno for node in ast.walk(tree) if isinstance(node, ast.AnnAssign)
                 and getattr(node.target, "id", "") == "SHARED_FLAGS")

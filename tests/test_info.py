@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from simgen.cli import main as cli_main
-from simgen.conventions import CLASS_INDEX
-from simgen.files import write_json_atomic
-from simgen.info import inspect
-from simgen.shards import read_dataset_json, sha256_file
+from simgen.core.checks.audit import inspect
+from simgen.core.conventions import CLASS_INDEX
+from simgen.core.files import write_json_atomic
+from simgen.core.shards import read_dataset_json, sha256_file
 
 BROKEN = "shard-00001.h5"
 

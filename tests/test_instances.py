@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 
 from simgen import cli
-from simgen.conventions import CLASS_INDEX, backproject
+from simgen.core.conventions import CLASS_INDEX, backproject
+from simgen.core.schema import INSTANCE_DATASETS
+from simgen.core.shards import read_attrs
 from simgen.formations import FormationConfig, add_drones, drone_bodies, drone_mocap_poses
 from simgen.harbour.build import build_spec
 from simgen.harbour.objects import THING_CLASSES, scene_objects
 from simgen.render.classic import MultiCameraRenderer
 from simgen.render.instances import InstanceLabeler, box_corners
 from simgen.render.shard import FrameSource, RenderPlan
-from simgen.schema import INSTANCE_DATASETS
-from simgen.shards import read_attrs
 
 H, W = 60, 80
 THINGS = [CLASS_INDEX[c] for c in THING_CLASSES]
@@ -272,7 +272,7 @@ def _as_version_1(directory: Path) -> None:
     for entry in meta["shards"]:
         with h5py.File(directory / entry["file"], "r+") as f:
             f.attrs["schema_version"] = 1
-        from simgen.shards import sha256_file
+        from simgen.core.shards import sha256_file
 
         entry["sha256"] = sha256_file(directory / entry["file"])
     meta["schema_version"] = 1

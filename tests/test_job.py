@@ -1,4 +1,4 @@
-"""The dataset job (simgen/job.py): one writer per output folder, the cheap answer for a
+"""The dataset job (simgen/core/job.py): one writer per output folder, the cheap answer for a
 dataset already complete, and clean-up; render and corrupt both go through it."""
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 
 from simgen import cli
+from simgen.core.errors import BusyError, UsageError
+from simgen.core.files import partial_path
+from simgen.core.job import LOCK_NAME, DatasetJob, PlannedShard
 from simgen.corrupt import CorruptSettings, corrupt_dataset
 from simgen.corrupt.dataset import corrupted
-from simgen.errors import BusyError, UsageError
-from simgen.files import partial_path
 from simgen.formations import FormationConfig
-from simgen.job import LOCK_NAME, DatasetJob, PlannedShard
 from simgen.render import RenderPlan, render_dataset
 from simgen.render.dataset import rendered
 
@@ -31,7 +31,7 @@ def _holder(out: Path, part: tuple[int, int] = (0, 1)) -> subprocess.Popen:
     """Another process that holds ``out``'s lock until its stdin closes (or it is killed)."""
     code = textwrap.dedent(f"""
         import sys
-        from simgen.job import DatasetJob, PlannedShard
+        from simgen.core.job import DatasetJob, PlannedShard
         shards = [PlannedShard("shard-00000.h5", 1), PlannedShard("shard-00001.h5", 1)]
         with DatasetJob({str(out)!r}, shards, part={part!r}):
             print("locked", flush=True)
@@ -135,7 +135,7 @@ def test_a_complete_render_is_a_cheap_no_op(tmp_path, monkeypatch):
         raise AssertionError("a complete dataset was read or rendered again")
 
     monkeypatch.setattr("simgen.render.dataset.FrameSource", no)
-    monkeypatch.setattr("simgen.job.sha256_file", no)
+    monkeypatch.setattr("simgen.core.job.sha256_file", no)
     assert render_dataset(plan, resume=True, progress=False) == meta
     assert (plan.out / "dataset.json").stat().st_mtime_ns == stamp
     other = RenderPlan(formation=FormationConfig(frames=1, height=24, width=32, seed=1),

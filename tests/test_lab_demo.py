@@ -14,7 +14,7 @@ from PIL import Image  # noqa: E402
 from lab.scale import NOISE_LEVELS, TINY  # noqa: E402
 from lab.workspace import Workspace  # noqa: E402
 from simgen.cli import main  # noqa: E402
-from simgen.errors import UsageError  # noqa: E402
+from simgen.core.errors import UsageError  # noqa: E402
 
 pytest.importorskip("torch")
 

@@ -389,7 +389,7 @@ def test_workspace_resumes_across_a_reworded_budget_but_not_another_scale(tmp_pa
 
     from lab.scale import TINY
     from lab.workspace import Workspace
-    from simgen.errors import UsageError
+    from simgen.core.errors import UsageError
 
     root = tmp_path / "ws"
     Workspace(root, "experiment paper", TINY, 0, False, ()).open()

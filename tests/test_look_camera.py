@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from simgen.conventions import DRONE_DIAGONAL_FOV_DEG, camera_fovy, intrinsics
+from simgen.core.conventions import DRONE_DIAGONAL_FOV_DEG, camera_fovy, intrinsics
 from simgen.harbour import SceneConfig
 from simgen.harbour.look import (
     GRADE_RANGES,

@@ -12,10 +12,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from simgen.core.shards import read_dataset_json
 from simgen.formations import FormationConfig
 from simgen.harbour.config import SceneConfig
 from simgen.render import RenderPlan, build_model, model_cache, render_dataset, shard
-from simgen.shards import read_dataset_json
 
 XML = "<mujoco><worldbody><geom size='{}'/></worldbody></mujoco>"
 

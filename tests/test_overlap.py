@@ -13,14 +13,14 @@ from PIL import Image
 from shapely.geometry import Point, Polygon
 
 from simgen.cli import main as cli_main
-from simgen.conventions import backproject, intrinsics
+from simgen.core.conventions import backproject, intrinsics
+from simgen.core.shards import shard_paths
 from simgen.overlap import (
     frame_overlap,
     ground_footprint,
     overlap_of_dataset,
     overlap_of_poses,
 )
-from simgen.shards import shard_paths
 
 H, W = 24, 32
 

@@ -10,7 +10,7 @@ import pytest
 from shapely.geometry import Point
 
 from simgen import cli
-from simgen.conventions import backproject, intrinsics
+from simgen.core.conventions import backproject, intrinsics
 from simgen.overlap import covisibility, depth_overlap_of_dataset, ground_footprint
 
 H, W = 24, 32

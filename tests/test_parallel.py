@@ -1,4 +1,4 @@
-"""How a broken worker pool names the death it saw (simgen.parallel.death_of), and how
+"""How a broken worker pool names the death it saw (simgen.core.parallel.death_of), and how
 as_jobs_free keeps a pool's jobs busy without queueing ahead."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 import pytest
 
-from simgen.parallel import as_jobs_free, death_of, process_pool
+from simgen.core.parallel import as_jobs_free, death_of, process_pool
 
 
 def _kill_self(_: int) -> None:

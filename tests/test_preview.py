@@ -10,18 +10,17 @@ import pytest
 from PIL import Image
 
 from simgen.cli import main as cli_main
-from simgen.conventions import CLASS_NAMES
-from simgen.files import write_json_atomic
+from simgen.core.conventions import CLASS_NAMES
+from simgen.core.files import write_json_atomic
+from simgen.core.palette import PALETTE, colorize_seg
+from simgen.core.shards import read_dataset_json, sha256_file, write_attrs
 from simgen.preview import (
-    PALETTE,
     _clean_source,
-    colorize_seg,
     locate_frame,
     preview_frame,
     preview_size,
     read_frame,
 )
-from simgen.shards import read_dataset_json, sha256_file, write_attrs
 
 H, W = 24, 32
 NAMES = ["none", "gaussian_noise", "motion_blur"]

@@ -10,12 +10,11 @@ import pytest
 from PIL import Image
 
 from simgen.cli import main as cli_main
+from simgen.core.palette import class_colour, instance_colours
 from simgen.preview import (
     INSTANCE_DIM,
     PreviewFigure,
-    class_colour,
     colorize_instances,
-    instance_colours,
     min_box_pixels,
     preview_frame,
     preview_size,

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from simgen import cli  # noqa: E402
-from simgen.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
-from simgen.files import partial_path  # noqa: E402
+from simgen.core.conventions import CLASS_INDEX, CLASS_NAMES, backproject, intrinsics  # noqa: E402
+from simgen.core.files import partial_path  # noqa: E402
+from simgen.core.schema import REQUIRED_ATTRS  # noqa: E402
+from simgen.core.shards import read_dataset_json, sha256_file  # noqa: E402
 from simgen.formations import FormationConfig, formation_config_from_args, trajectory  # noqa: E402
 from simgen.harbour import flight_area  # noqa: E402
 from simgen.render import RenderPlan, render_dataset  # noqa: E402
 from simgen.render.backend import render_driver  # noqa: E402
-from simgen.schema import REQUIRED_ATTRS  # noqa: E402
-from simgen.shards import read_dataset_json, sha256_file  # noqa: E402
 
 H, W = 60, 80
 
@@ -195,7 +195,7 @@ def test_interrupt_leaves_no_complete_looking_shard_and_resume_finishes(tmp_path
                                                                        circle):
     out = tmp_path / "interrupted"
     plan = small_plan(out)
-    from simgen.shards import ShardWriter
+    from simgen.core.shards import ShardWriter
 
     original = ShardWriter.add_frame
     calls = {"n": 0}

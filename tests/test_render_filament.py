@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from simgen import cli
-from simgen.conventions import CLASS_INDEX, backproject, intrinsics
+from simgen.core.conventions import CLASS_INDEX, backproject, intrinsics
+from simgen.core.shards import read_attrs, sha256_file
 from simgen.formations import FormationConfig
 from simgen.harbour.look import LookConfig, LookError, sun_from_hour
 from simgen.render import FrameSource, RenderPlan, render_dataset
 from simgen.render import backend as render_backend
 from simgen.render.backend import render_driver
 from simgen.render.vulkan import vulkan_driver
-from simgen.shards import read_attrs, sha256_file
 
 H, W = 60, 80
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import simgen.render.filament as filament
-from simgen.conventions import CLASS_INDEX
+from simgen.core.conventions import CLASS_INDEX
 from simgen.formations import FormationConfig
 from simgen.render import RenderPlan
 from simgen.render.shard import FrameSource
@@ -92,10 +92,10 @@ def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_b
     ``render`` settings, and ``--resume`` refuses a shard without it instead of mixing."""
     import h5py
 
-    from simgen.errors import UsageError
+    from simgen.core.errors import UsageError
+    from simgen.core.shards import read_attrs, write_attrs
     from simgen.harbour.look import LOOK_REVISION
     from simgen.render import render_dataset
-    from simgen.shards import read_attrs, write_attrs
 
     plan = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "d",
                       renderer="filament")

@@ -8,8 +8,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from simgen import schema  # noqa: E402
-from simgen.shards import ShardWriter  # noqa: E402
+from simgen.core import schema  # noqa: E402
+from simgen.core.shards import ShardWriter  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "schema.md"
 
@@ -23,7 +23,8 @@ def test_docs_schema_holds_the_declared_table():
 
 def test_every_required_attribute_is_documented():
     text = DOC.read_text()
-    for name in [*schema.REQUIRED_ATTRS, *schema.CORRUPTION_ATTRS, *schema.DATASET_JSON_KEYS]:
+    for name in [*schema.REQUIRED_ATTRS, *schema.CORRUPTION_ATTRS, *schema.DATASET_JSON_KEYS,
+                 *schema.RECORDED_ATTRS]:
         assert f"`{name}`" in text, name
 
 

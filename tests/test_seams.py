@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from simgen.conventions import CLASS_INDEX, SKY
+from simgen.core.conventions import CLASS_INDEX, SKY
 from simgen.harbour import SceneConfig
 from simgen.harbour.geometry import SKIRT_M, ground_meshes
 from simgen.harbour.layout import plan_layout

@@ -8,10 +8,10 @@ import h5py
 import numpy as np
 import pytest
 
-from simgen.conventions import backproject
-from simgen.errors import DatasetError
-from simgen.files import partial_path
-from simgen.shards import (
+from simgen.core.conventions import backproject
+from simgen.core.errors import DatasetError
+from simgen.core.files import partial_path
+from simgen.core.shards import (
     ShardWriter,
     latest_dataset,
     read_dataset_json,
@@ -64,7 +64,7 @@ def test_not_a_dataset_names_what_is_missing(tmp_path):
 @pytest.mark.parametrize("dtype", [np.uint8, np.float32])
 def test_background_compressed_chunks_equal_hdf5s_own_filters(tmp_path, dtype):
     """ShardWriter compresses chunks itself; they must be the bytes HDF5's filters make."""
-    from simgen.shards import COMPRESSION, encode_chunk
+    from simgen.core.shards import COMPRESSION, encode_chunk
 
     rng = np.random.default_rng(0)
     image = (rng.random((24, 32, 3)) * 200).astype(dtype)

@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 from train.cli import add_evaluate_arguments, add_train_arguments, config_from_args
 from train.config import ConfigError, TrainConfig
 

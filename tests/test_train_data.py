@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 from train.data import (
     IMAGENET_MEAN,
     IMAGENET_STD,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from simgen.errors import DatasetError, UsageError
+from simgen.core.errors import DatasetError, UsageError
 from train.data import MAX_BOXES, FrameDataset, open_datasets
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

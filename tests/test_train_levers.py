@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 from train.api import TrainConfig, evaluate, load_checkpoint, train
 from train.checkpoint import save_atomic
 from train.config import ConfigError

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 from train.api import TrainConfig, evaluate, train
 from train.metrics import depth_errors
 from train.predict import Prediction, predict

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from simgen import cli
-from simgen.shards import BoxTable, read_dataset_json
+from simgen.core.shards import BoxTable, read_dataset_json
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
@@ -97,8 +97,8 @@ def test_recording_holds_every_camera_with_its_K_pose_and_depth(synthetic_datase
         assert [noisy_flag[f][0] for f in ds["frame"]] == [float(x) for x in ds["noisy"][:, c]]
     times = [row["time"] for row in rec["world/cam0/image/depth"]]
     assert [t.total_seconds() for t in times] == pytest.approx(ds["time"].tolist())
-    from simgen.conventions import CLASS_NAMES
-    from simgen.preview import PALETTE
+    from simgen.core.conventions import CLASS_NAMES
+    from simgen.core.palette import PALETTE
 
     context = next(row["AnnotationContext:context"][0] for row in rec["world"]
                    if row.get("AnnotationContext:context") is not None)

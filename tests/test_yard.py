@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simgen.conventions import CLASS_INDEX
+from simgen.core.conventions import CLASS_INDEX
 from simgen.harbour import SceneConfig, plan_layout
 from simgen.harbour.config import (
     BLOCK_DENSITY_TEU_HA,

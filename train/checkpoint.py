@@ -20,8 +20,8 @@ from typing import Any
 
 import torch
 
-from simgen.errors import DiskFullError, UsageError
-from simgen.files import atomic_path, free_bytes, megabytes, refuse_existing
+from simgen.core.errors import DiskFullError, UsageError
+from simgen.core.files import atomic_path, free_bytes, megabytes, refuse_existing
 from train.config import TrainConfig
 from train.data import IMAGENET_MEAN, IMAGENET_STD, FrameDataset, open_datasets
 from train.device import memory_format, resolve_device

@@ -18,8 +18,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from simgen.errors import UsageError
-from simgen.files import check_output, dataset_files, output_file
+from simgen.core.errors import UsageError
+from simgen.core.files import check_output, dataset_files, output_file
 from train.config import BOUNDS, DEVICES, ConfigError, TrainConfig
 
 _HINTS = typing.get_type_hints(TrainConfig)

@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 
 MODELS: tuple[str, ...] = ("baseline", "baseline-mp", "mp", "mp-pose", "mp-att")
 TASKS: tuple[str, ...] = ("depth", "seg", "both")

@@ -58,12 +58,12 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
-from simgen import selection
-from simgen.errors import DatasetError, UsageError
-from simgen.gate import check_labels
-from simgen.schema import INSTANCE_DATASETS
-from simgen.shards import BoxTable, read_attrs, read_dataset_json
-from simgen.verify import check_dataset, damaged, remake_command
+from simgen.core import selection
+from simgen.core.checks.gate import check_dataset, damaged, remake_command
+from simgen.core.checks.rules import check_labels
+from simgen.core.errors import DatasetError, UsageError
+from simgen.core.schema import INSTANCE_DATASETS
+from simgen.core.shards import BoxTable, read_attrs, read_dataset_json
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
@@ -108,8 +108,9 @@ class DatasetSpec:
 
 
 def damaged_sample(path: Path, f, i: int, error: BaseException) -> DatasetError:
-    """The one-line error of a sample that cannot be read (:func:`simgen.verify.damaged`): the
-    shard, frame and camera (found by reading the cameras one at a time), and the remedy."""
+    """The one-line error of a sample that cannot be read
+    (:func:`simgen.core.checks.gate.damaged`): the shard, frame and camera (found by reading
+    the cameras one at a time), and the remedy."""
     try:
         where = f"frame {int(f['frame'][i])}{_damaged_camera(f, i)}"
     except (OSError, RuntimeError, KeyError):
@@ -185,7 +186,8 @@ def check_instances(shard: str | os.PathLike) -> None:
 
 def open_datasets(directories: list[str] | tuple[str, ...],
                   verify: bool = False, instances: bool = False) -> list[DatasetSpec]:
-    """Check (:func:`simgen.verify.check_dataset`) and cross-check every dataset directory.
+    """Check (:func:`simgen.core.checks.gate.check_dataset`) and cross-check every dataset
+    directory.
 
     Args:
         directories: the datasets.
@@ -242,7 +244,7 @@ def native_size(specs: list[DatasetSpec]) -> tuple[int, int]:
 
 def split_shards(num_shards: int, val_fraction: float, test_fraction: float
                  ) -> dict[str, list[int]]:
-    """Assign shard indices to train / val / test: :func:`simgen.selection.split_shards`
+    """Assign shard indices to train / val / test: :func:`simgen.core.selection.split_shards`
     (one rule for the trainer, the lab and ``export hf``), with the trainer's remedy.
 
     Raises:
@@ -377,7 +379,7 @@ class FrameDataset(Dataset):
                 if instances:
                     check_instances(spec.shards[i])
         self._files: OrderedDict[str, h5py.File] = OrderedDict()
-        #: per open file, its box table (:class:`simgen.shards.BoxTable`), read once
+        #: per open file, its box table (:class:`simgen.core.shards.BoxTable`), read once
         self._box_tables: dict[str, BoxTable] = {}
         #: per open file, its datasets by name (looking one up by name costs more than the
         #: read of a small one)
@@ -514,7 +516,7 @@ class FrameDataset(Dataset):
 
 
 def read_box_table(path: str, f: h5py.File) -> BoxTable:
-    """The shard's 2-D boxes (:class:`simgen.shards.BoxTable`), every id in its object table.
+    """The shard's 2-D boxes (:class:`simgen.core.shards.BoxTable`), every id in its object table.
 
     Raises:
         DatasetError: the table cannot be read, or a box's id is not in the object table.

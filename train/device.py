@@ -12,7 +12,7 @@ from collections.abc import Iterator
 
 import torch
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 from train.config import ConfigError
 
 _DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}

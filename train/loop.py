@@ -31,7 +31,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
-from simgen.errors import DatasetError, UsageError
+from simgen.core.errors import DatasetError, UsageError
 from train.checkpoint import (
     check_init,
     clear_out,

@@ -17,7 +17,7 @@ from typing import Any
 import torch
 import torch.distributed as dist
 
-from simgen.schema import CORRUPTION_NAMES
+from simgen.core.schema import CORRUPTION_NAMES
 from train.losses import IGNORE_INDEX, valid_depth
 
 DEPTH_KEYS: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
@@ -26,7 +26,7 @@ MIN_DEPTH = 1e-3
 #: Camera groups of :class:`GroupMetrics`: every camera, the perturbed ones, the others
 #: (available cameras only: a robot that sent nothing is never scored).
 GROUPS: tuple[str, ...] = ("all", "noisy", "clean")
-#: Per corruption kind (code into ``simgen.schema.CORRUPTION_NAMES``, fixed across datasets):
+#: Per corruption kind (code into ``simgen.core.schema.CORRUPTION_NAMES``, fixed across datasets):
 #: the cameras hit by it, and the unperturbed cameras of the frames it hit.
 KIND_PARTS: tuple[str, ...] = ("cameras", "others")
 

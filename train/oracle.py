@@ -27,7 +27,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from simgen.shards import read_dataset_json
+from simgen.core.shards import read_dataset_json
 
 #: Output strides the oracle reports by default: the paper's decoder (32), and skips to 16, 8.
 ORACLE_STRIDES: tuple[int, ...] = (32, 16, 8)

@@ -6,6 +6,9 @@ import argparse
 from pathlib import Path
 
 from simgen import _imagecorruptions_compat as compat
+from simgen.core.errors import UsageError
+from simgen.core.flags import add_setting_arguments, add_shared_argument
+from simgen.core.shards import latest_dataset
 from simgen.corrupt.dataset import corrupt_dataset, default_output
 from simgen.corrupt.settings import (
     AIRSIM_CORRUPTION,
@@ -20,9 +23,6 @@ from simgen.corrupt.settings import (
     SENSOR_CORRUPTIONS,
     CorruptSettings,
 )
-from simgen.errors import UsageError
-from simgen.flags import add_setting_arguments, add_shared_argument
-from simgen.shards import latest_dataset
 
 #: Words ``--corruptions`` expands to a family (``all`` stays imagecorruptions' 19, as before).
 FAMILY_WORDS: dict[str, tuple[str, ...]] = {

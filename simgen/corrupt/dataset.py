@@ -1,5 +1,5 @@
 """How a corrupted dataset's shards are made: work units in worker processes, one output
-shard, the input checks. The output folder is a :class:`simgen.job.DatasetJob`'s.
+shard, the input checks. The output folder is a :class:`simgen.core.job.DatasetJob`'s.
 """
 
 from __future__ import annotations
@@ -19,6 +19,20 @@ import numpy as np
 from tqdm import tqdm
 
 from simgen import _imagecorruptions_compat as compat
+from simgen.core.checks.gate import check_dataset, remake_command
+from simgen.core.errors import DatasetError, UsageError, WorkerError
+from simgen.core.files import PartialFile
+from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
+from simgen.core.parallel import death_of, process_pool
+from simgen.core.schema import ADDED_DATASETS, REMAKE_OUT
+from simgen.core.shards import (
+    DATASET_JSON,
+    encode_chunk,
+    has_standard_image_layout,
+    read_dataset_json,
+    sha256_file,
+    write_attrs,
+)
 from simgen.corrupt.depth import CameraContext
 from simgen.corrupt.failures import frozen_source
 from simgen.corrupt.image import NEEDS_CONTEXT, UNAVAILABLE, CameraPlan, apply_plan, plan_frame
@@ -27,21 +41,8 @@ from simgen.corrupt.settings import (
     LIBRARY_CORRUPTIONS,
     MIN_IMAGE_SIDE,
     CorruptSettings,
+    corrupt_command,
 )
-from simgen.errors import DatasetError, UsageError, WorkerError
-from simgen.files import PartialFile
-from simgen.job import DatasetJob, PlannedShard, complete_dataset
-from simgen.parallel import death_of, process_pool
-from simgen.schema import ADDED_DATASETS
-from simgen.shards import (
-    DATASET_JSON,
-    encode_chunk,
-    has_standard_image_layout,
-    read_dataset_json,
-    sha256_file,
-    write_attrs,
-)
-from simgen.verify import check_dataset, remake_command
 
 # ---------------------------------------------------------------------------------------------
 # Work units (run in worker processes or in this one)
@@ -301,7 +302,7 @@ def default_output(source: Path, settings: CorruptSettings) -> Path:
 def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_ShardInfo]]:
     """Read and validate the clean dataset (read-only); nothing is written.
 
-    The gate every reader runs (:func:`simgen.verify.check_dataset`) with each shard's
+    The gate every reader runs (:func:`simgen.core.checks.gate.check_dataset`) with each shard's
     sha256, then what corrupting needs besides: a clean dataset, images large enough.
 
     Raises:
@@ -428,6 +429,7 @@ def corrupt_dataset(
         "noisy_cameras": noisy_cameras,
         "corruption_mode": settings.mode,
         "corruption_settings": settings.to_json(),
+        "remake": corrupt_command(settings.to_json(), source, REMAKE_OUT),
     }
     out_meta = {k: v for k, v in meta.items() if k not in ("schema_version", "frames", "shards")}
     out_meta.update(
@@ -436,6 +438,7 @@ def corrupt_dataset(
         corruption_mode=settings.mode,
         source=os.fspath(source),
         corruption=settings.to_json(),
+        remake=shard_attrs["remake"],
     )
     with DatasetJob(out, planned, force=force, resume=resume, inputs=[source]) as job:
         names = {shard.name for shard in job.todo}

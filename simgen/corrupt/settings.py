@@ -8,9 +8,9 @@ from typing import Any
 
 from simgen import __version__
 from simgen import _imagecorruptions_compat as compat
-from simgen.errors import UsageError
-from simgen.flags import check_bounds, command_flags, setting
-from simgen.schema import (  # the code table lives with the schema; re-exported here
+from simgen.core.errors import UsageError
+from simgen.core.flags import check_bounds, command_flags, setting
+from simgen.core.schema import (  # the code table lives with the schema; re-exported here
     AIRSIM_CORRUPTION,
     CORRUPTION_CODE,
     CORRUPTION_NAMES,

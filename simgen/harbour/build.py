@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from simgen.conventions import CLASS_INDEX, CLASS_NAMES
+from simgen.core.conventions import CLASS_INDEX, CLASS_NAMES
 from simgen.harbour.config import (
     EXTENT,
     FOG_END,
@@ -247,7 +247,7 @@ def geom_classes(model: mujoco.MjModel) -> np.ndarray:
             meshes, the drones' ``"drone/<i>..."`` parts).
 
     Returns:
-        (model.ngeom,) uint8 index into :data:`simgen.conventions.CLASS_NAMES`.
+        (model.ngeom,) uint8 index into :data:`simgen.core.conventions.CLASS_NAMES`.
 
     Raises:
         ValueError: a geom without a name, or whose prefix is not a class; the message names

@@ -10,9 +10,9 @@ import os
 import shutil
 from pathlib import Path
 
-from simgen.errors import ResourceError, UsageError
-from simgen.files import check_output, os_error_message, partial_path
-from simgen.flags import add_setting_arguments, values_from_args
+from simgen.core.errors import ResourceError, UsageError
+from simgen.core.files import check_output, os_error_message, partial_path
+from simgen.core.flags import add_setting_arguments, values_from_args
 from simgen.harbour.config import SceneConfig
 
 

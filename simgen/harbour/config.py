@@ -26,8 +26,8 @@ from importlib import resources
 
 import numpy as np
 
-from simgen.errors import UsageError
-from simgen.flags import setting
+from simgen.core.errors import UsageError
+from simgen.core.flags import setting
 
 # ---------------------------------------------------------------------------------------------
 # Dimensions (metres) and fixed parts of the layout
@@ -107,7 +107,7 @@ class SceneConfigError(UsageError, ValueError):
 class SceneConfig:
     """Layout parameters of the harbour; everything random is drawn from ``seed``.
 
-    Each field carries its flag (:func:`simgen.flags.setting`; the seed's is the formation's
+    Each field carries its flag (:func:`simgen.core.flags.setting`; the seed's is the formation's
     ``--seed``); the ranges, some of which depend on other fields, are checked below.
 
     Attributes:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simgen.flags import setting
+from simgen.core.flags import setting
 from simgen.harbour.config import SceneConfig, SceneConfigError
 from simgen.harbour.layout import sun_direction
 from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simgen.conventions import CLASS_INDEX
+from simgen.core.conventions import CLASS_INDEX
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.geometry import add_building, add_car, add_rtg, add_ship, add_sts, add_truck
 from simgen.harbour.layout import plan_layout
@@ -34,7 +34,7 @@ class SceneObject:
 
     Attributes:
         id: instance id (>= 1; 0 means no object).
-        cls: class name (a key of :data:`simgen.conventions.CLASS_INDEX`).
+        cls: class name (a key of :data:`simgen.core.conventions.CLASS_INDEX`).
         name: ``"<class>/<label>"``, e.g. ``container/00412`` or ``crane/sts-1``.
         center: (3,) box centre, world metres.
         size: (3,) box size along the box's own x, y, z, metres.

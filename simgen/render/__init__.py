@@ -9,7 +9,7 @@ One concept a module:
   (:class:`FrameSource`) and :func:`render_shard`, deterministic in the seed and shard index;
 - :mod:`~simgen.render.dataset`: :func:`render_dataset`: worker processes and slices for
   batch schedulers; the output folder (checks, lock, ``--resume``/``--force``, clean-up,
-  ``dataset.json`` last) is :class:`simgen.job.DatasetJob`'s, as for ``corrupt``;
+  ``dataset.json`` last) is :class:`simgen.core.job.DatasetJob`'s, as for ``corrupt``;
 - :mod:`~simgen.render.cli`: the ``simgen render`` command.
 
 Nothing here imports MuJoCo at import time, so the backend can still be chosen.

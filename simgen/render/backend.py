@@ -14,7 +14,7 @@ import os
 import subprocess
 import sys
 
-from simgen.errors import RenderError, UsageError
+from simgen.core.errors import RenderError, UsageError
 
 
 def _probe_backend(name: str) -> str | None:

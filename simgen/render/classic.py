@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from simgen.conventions import SKY
+from simgen.core.conventions import SKY
 
 
 class MultiCameraRenderer:

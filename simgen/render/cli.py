@@ -7,9 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from simgen.conventions import CAMERAS
-from simgen.errors import UsageError
-from simgen.flags import add_setting_arguments, add_shared_argument, values_from_args
+from simgen.core.conventions import CAMERAS
+from simgen.core.errors import UsageError
+from simgen.core.flags import add_setting_arguments, add_shared_argument, values_from_args
 from simgen.formations import add_formation_arguments, formation_config_from_args, wrap_warning
 from simgen.harbour.look import LOOK_GROUP, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import choose_renderer

@@ -1,6 +1,6 @@
 """How a rendered dataset's shards are made: in this process or in spawned workers.
 
-The output folder is a :class:`simgen.job.DatasetJob`'s; this module only renders its shards.
+The output folder is a :class:`simgen.core.job.DatasetJob`'s; this module only renders its shards.
 """
 
 from __future__ import annotations
@@ -9,13 +9,14 @@ import os
 import time
 from concurrent.futures.process import BrokenProcessPool
 
-from simgen.conventions import CLASS_NAMES
-from simgen.errors import UsageError, WorkerError
-from simgen.job import DatasetJob, PlannedShard, complete_dataset
-from simgen.parallel import death_of, process_pool, spawn_context
+from simgen.core.conventions import CLASS_NAMES
+from simgen.core.errors import UsageError, WorkerError
+from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
+from simgen.core.parallel import death_of, process_pool, spawn_context
+from simgen.core.schema import REMAKE_OUT
+from simgen.core.shards import shard_name
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem, render_driver
-from simgen.render.shard import FrameSource, RenderPlan, render_shard
-from simgen.shards import shard_name
+from simgen.render.shard import FrameSource, RenderPlan, render_command, render_shard
 
 #: Most render processes: each holds a GL context and a compiled harbour (~1 GB).
 MAX_WORKERS = 256
@@ -67,7 +68,7 @@ def render_dataset(
 
     Shard i belongs to slice ``i % num_shards``. ``dataset.json`` is written by whichever
     slice finds every shard complete when it finishes. The output folder is handled by a
-    :class:`simgen.job.DatasetJob` (checks, lock, ``--force``/``--resume``, clean-up).
+    :class:`simgen.core.job.DatasetJob` (checks, lock, ``--force``/``--resume``, clean-up).
 
     Args:
         plan: what to render and where.
@@ -204,5 +205,6 @@ def _manifest(plan: RenderPlan) -> dict:
         "height": f.height, "width": f.width, "fovy_deg": f.fovy_deg,
         "class_names": list(CLASS_NAMES), "frames_per_shard": plan.frames_per_shard,
         "render": plan.to_json(),
+        "remake": render_command(plan.to_json(), REMAKE_OUT),
         "instances": plan.instances,
     }

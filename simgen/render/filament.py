@@ -76,7 +76,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
-from simgen.conventions import SKY, pose_from_mujoco
+from simgen.core.conventions import SKY, pose_from_mujoco
 from simgen.harbour.look import BLOOM_FLAG, bloom
 from simgen.render.backend import RenderError, release_freed_memory, render_driver
 from simgen.render.vulkan import FRAMES_PER_PROCESS, driver_frames_per_process

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from simgen.conventions import CLASS_INDEX
+from simgen.core.conventions import CLASS_INDEX
 from simgen.harbour.mesh import rot_z
 from simgen.harbour.objects import THING_CLASSES, SceneObject, box_polygons, scene_objects
 

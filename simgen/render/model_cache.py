@@ -33,14 +33,14 @@ import tempfile
 from pathlib import Path
 
 from simgen import __version__
-from simgen.files import sha256_file
+from simgen.core.files import sha256_file
 
 #: Environment variable naming the cache's directory (``off`` turns the cache off).
 CACHE_ENV = "SIMGEN_CACHE"
 #: Entries kept (the newest by last use); one harbour is about as large as its textures.
 MAX_ENTRIES = 8
 #: Source the build depends on, relative to the simgen package: its hash is part of the key.
-BUILD_SOURCES = ("harbour", "scenes", "formations.py", "conventions.py", "flags.py",
+BUILD_SOURCES = ("harbour", "scenes", "formations.py", "core/conventions.py", "core/flags.py",
                  "render/model_cache.py")
 
 _PACKAGE = Path(__file__).resolve().parents[1]
@@ -127,7 +127,7 @@ def store(key: str, model) -> bool:
         data = buffer.tobytes()
         digest = hashlib.sha256(data).hexdigest().encode() + b"\n"
         # The checksum first: an .mjb beside no checksum (or a stale one) is never read.
-        # A temporary name of its own per writer (not simgen.files.atomic_path's one fixed
+        # A temporary name of its own per writer (not simgen.core.files.atomic_path's one fixed
         # name): two processes may write the same entry at once.
         for name, content in ((f"{key}.sha256", digest),
                               (f"{key}.mjb", data)):

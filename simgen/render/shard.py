@@ -12,8 +12,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from simgen import __version__
-from simgen.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
-from simgen.errors import UsageError
+from simgen.core.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
+from simgen.core.errors import UsageError
+from simgen.core.schema import REMAKE_OUT
+from simgen.core.shards import ShardWriter, shard_name
 from simgen.formations import (
     MAX_FRAMES,
     FormationConfig,
@@ -32,7 +34,6 @@ from simgen.render.backend import (
     share_one_heap,
 )
 from simgen.render.classic import MultiCameraRenderer
-from simgen.shards import ShardWriter, shard_name
 
 if TYPE_CHECKING:
     from simgen.render.filament import ThreadedRenderer
@@ -58,7 +59,7 @@ class RenderPlan:
             (:func:`simgen.harbour.look.randomized`), for domain randomisation.
         instances: also label every object: instance maps, the object table with 3-D boxes
             and the 2-D boxes (:mod:`simgen.render.instances`; schema version 2).
-        camera: camera model (:data:`simgen.conventions.CAMERAS`): ``paper`` keeps the
+        camera: camera model (:data:`simgen.core.conventions.CAMERAS`): ``paper`` keeps the
             formation's fovy; ``drone`` sets it from an 84 deg diagonal field of view (K
             and the shard's ``fovy_deg`` follow).
     """
@@ -407,6 +408,7 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
         "render_driver": render_driver(plan.renderer),
         "look": None if look is None else look.to_json(),
         "render": plan.to_json(),
+        "remake": render_command(plan.to_json(), REMAKE_OUT),
         **({"instances": True, "thing_classes": list(THING_CLASSES)} if plan.instances else {}),
     }
 
@@ -485,7 +487,7 @@ def render_command(settings: dict, out: str | Path) -> str:
     (:meth:`RenderPlan.to_json`: a shard's ``render`` attr or ``dataset.json``'s): every
     formation flag, the layout flags that differ from the defaults, ``--out`` and ``--resume``
     (complete shards are kept). The flags come from the settings' own fields."""
-    from simgen.flags import command_flags
+    from simgen.core.flags import command_flags
     from simgen.formations import formation_flags
 
     parts = ["simgen render", *formation_flags(settings.get("formation", {}))]

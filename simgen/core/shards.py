@@ -1,6 +1,6 @@
 """HDF5 shards and ``dataset.json``: the on-disk contract between simgen and its readers.
 
-Schema version 1: the datasets and attributes are declared in :mod:`simgen.schema` and
+Schema version 1: the datasets and attributes are declared in :mod:`simgen.core.schema` and
 described in ``docs/schema.md``. A dataset is a directory holding ``shard-00000.h5``,
 ``shard-00001.h5``, ... and ``dataset.json``.
 
@@ -27,11 +27,11 @@ from typing import Any
 import h5py
 import numpy as np
 
-from simgen.errors import DatasetError
-from simgen.files import PartialFile, write_json_atomic
-from simgen.files import sha256_file as sha256_file  # where readers have always found it
-from simgen.gate import load_manifest_text, manifest_problems
-from simgen.schema import (
+from simgen.core.checks.rules import load_manifest_text, manifest_problems
+from simgen.core.errors import DatasetError
+from simgen.core.files import PartialFile, write_json_atomic
+from simgen.core.files import sha256_file as sha256_file  # where readers have always found it
+from simgen.core.schema import (
     FIELD,
     IMAGE_DATASETS,
     READABLE_VERSIONS,

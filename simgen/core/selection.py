@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 
 
 def parse_frames(text: str | None) -> slice:

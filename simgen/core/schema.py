@@ -1,6 +1,6 @@
 """The shard schema, declared once as data: datasets, dtypes, dimensions, attributes, keys.
 
-The writer (:class:`simgen.shards.ShardWriter`), ``simgen corrupt``, ``simgen info`` and the
+The writer (:class:`simgen.core.shards.ShardWriter`), ``simgen corrupt``, ``simgen info`` and the
 trainer's reader all take the schema from here; ``docs/schema.md`` is the contract in words and
 holds :func:`markdown_table` verbatim (a test checks that it does).
 
@@ -147,6 +147,13 @@ REQUIRED_ATTRS: Mapping[str, str] = {
     "scene": "JSON: the harbour's layout parameters",
     "simgen_version": "the simgen that wrote it",
     "mujoco_version": "the MuJoCo that rendered it",
+}
+#: Where a recorded ``remake`` command names the dataset's own folder (the folder may move).
+REMAKE_OUT = "{out}"
+#: Root attributes (and ``dataset.json`` keys) a writer records beside the required ones ->
+#: meaning; absent from data of simgen 0.2.0 and older, whose readers name a generic remedy.
+RECORDED_ATTRS: Mapping[str, str] = {
+    "remake": "the command that makes this data again, with ``{out}`` for its folder",
 }
 #: Root attributes of a shard rendered with ``--instances`` -> meaning.
 INSTANCE_ATTRS: Mapping[str, str] = {

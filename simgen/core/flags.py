@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from simgen.errors import UsageError
+from simgen.core.errors import UsageError
 
 
 def setting(default: Any = dataclasses.MISSING, help: str | None = None, *,

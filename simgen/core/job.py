@@ -16,7 +16,7 @@ shards the dataset has and how one is made:
 6. clean-up on any error or Ctrl-C: the partial files, the lock, and the folders this job
    created if they are left empty. Finished shards stay, for ``--resume``.
 
-Each shard being written is a :class:`simgen.files.PartialFile`.
+Each shard being written is a :class:`simgen.core.files.PartialFile`.
 """
 
 from __future__ import annotations
@@ -30,9 +30,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from simgen.errors import BusyError, ResourceError, UsageError
-from simgen.files import PARTIAL_SUFFIX, partial_path, refuse_existing, require_space, sha256_file
-from simgen.shards import DATASET_JSON, SHARD_GLOB, read_attrs, write_dataset_json
+from simgen.core.errors import BusyError, ResourceError, UsageError
+from simgen.core.files import (
+    PARTIAL_SUFFIX,
+    partial_path,
+    refuse_existing,
+    require_space,
+    sha256_file,
+)
+from simgen.core.shards import DATASET_JSON, SHARD_GLOB, read_attrs, write_dataset_json
 
 #: The lock of a whole output folder, and of one slice (``--shard-index I --num-shards S``).
 LOCK_NAME = ".simgen.lock"
@@ -389,7 +395,7 @@ class DatasetJob:
 
         Args:
             manifest: its keys besides ``shards``, ``frames`` and ``schema_version`` (see
-                :func:`simgen.shards.write_dataset_json`).
+                :func:`simgen.core.shards.write_dataset_json`).
 
         Only the shards this job did not write itself (kept by ``--resume``, or written by
         other slices) are read again to hash them.

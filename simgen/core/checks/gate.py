@@ -10,7 +10,7 @@ adds each shard's sha256 against ``dataset.json``, which reads every byte; only 
 flipped byte inside a compressed chunk up front.
 
 A problem is one line, ``<file>: <what is wrong>; <the exact command that remakes it>``, raised
-as :class:`~simgen.errors.DatasetError` (exit status 2).
+as :class:`~simgen.core.errors.DatasetError` (exit status 2).
 """
 
 from __future__ import annotations
@@ -23,29 +23,21 @@ from typing import Any
 
 import h5py
 
-from simgen import gate
-from simgen.errors import DatasetError
-from simgen.schema import CORRUPTION_DATASETS, SHARED_KEYS, expected_shapes
-from simgen.shards import DATASET_JSON, read_attrs, read_dataset_json, sha256_file
+from simgen.core.checks import rules
+from simgen.core.errors import DatasetError
+from simgen.core.schema import CORRUPTION_DATASETS, REMAKE_OUT, SHARED_KEYS, expected_shapes
+from simgen.core.shards import DATASET_JSON, read_attrs, read_dataset_json, sha256_file
 
 
 def remake_command(directory: Path, meta: Mapping[str, Any] | None,
                    attrs: Mapping[str, Any] | None = None) -> str:
-    """The command that makes ``directory``'s data again, from its own recorded settings.
-
-    A corrupted dataset names its source and corruption settings in ``dataset.json``; a clean
-    one its render settings (``dataset.json`` or the shard's ``render`` attribute).
-    """
-    meta = meta or {}
-    if "corruption" in meta and "source" in meta:
-        from simgen.corrupt.settings import corrupt_command
-
-        return corrupt_command(meta["corruption"], meta["source"], directory)
-    settings = meta.get("render") or (attrs or {}).get("render")
-    if isinstance(settings, Mapping):
-        from simgen.render.shard import render_command
-
-        return render_command(settings, directory)
+    """The command that makes ``directory``'s data again, as its writer recorded it
+    (``dataset.json``'s ``remake``, else the shard's attribute), with ``directory`` for
+    :data:`~simgen.core.schema.REMAKE_OUT`; the generic form for data that records none."""
+    for record in (meta, attrs):
+        command = (record or {}).get("remake")
+        if isinstance(command, str) and command.startswith("simgen ") and "\n" not in command:
+            return command.replace(REMAKE_OUT, str(directory))
     return f"simgen render ... --out {directory} --resume (with the flags that made it)"
 
 
@@ -58,9 +50,9 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
                    verify: bool) -> tuple[str, dict | None] | None:
     """What is wrong with one shard (None: nothing), and its attributes where readable.
 
-    The quick gate of :mod:`simgen.gate`: the file, its HDF5 structure (nothing outside the
-    shard, sizes the file backs), the schema's datasets, the dataset's settings, the values
-    readers rely on; with ``verify`` its sha256.
+    The quick gate of :mod:`simgen.core.checks.rules`: the file, its HDF5 structure (nothing
+    outside the shard, sizes the file backs), the schema's datasets, the dataset's settings,
+    the values readers rely on; with ``verify`` its sha256.
     """
     if not path.is_file():
         return "missing (dataset.json lists it)", None
@@ -70,7 +62,7 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
         return f"cannot be read as HDF5, truncated or damaged ({_first_line(e)})", None
     with f:
         try:
-            structure = gate.structure_problems(f, path.stat().st_size)
+            structure = rules.structure_problems(f, path.stat().st_size)
         except (OSError, RuntimeError) as e:
             return f"its structure cannot be read ({_first_line(e)})", None
         if structure:
@@ -83,15 +75,15 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
         if meta is not None:
             for key in SHARED_KEYS:
                 if key in meta and key in attrs and attrs[key] != meta[key]:
-                    return (f"{key} {gate.shown(attrs[key])} but dataset.json says "
-                            f"{gate.shown(meta[key])}: a shard of another dataset"), attrs
+                    return (f"{key} {rules.shown(attrs[key])} but dataset.json says "
+                            f"{rules.shown(meta[key])}: a shard of another dataset"), attrs
         else:
-            problems = [(k, why) for k, check in gate.MANIFEST_KEYS.items()
+            problems = [(k, why) for k, check in rules.MANIFEST_KEYS.items()
                         if k in ("num_cameras", "height", "width", "class_names")
                         and k in attrs and (why := check(attrs[k])) is not None]
             if problems:
                 key, why = problems[0]
-                return f"attr {key} {gate.shown(attrs[key])}: {why}", attrs
+                return f"attr {key} {rules.shown(attrs[key])}: {why}", attrs
         frames = entry.get("frames") if entry else None
         n, h, w = (meta or attrs).get("num_cameras"), (meta or attrs).get("height"), \
             (meta or attrs).get("width")
@@ -115,7 +107,7 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
                 return (f"{name} is {d.dtype} {d.shape}, expected {dtype} {shape} from "
                         "dataset.json"), attrs
         names = (meta or attrs).get("class_names")
-        values = gate.value_problems(f, len(names) if isinstance(names, list) else 256)
+        values = rules.value_problems(f, len(names) if isinstance(names, list) else 256)
         if values:
             name, what = values[0]
             return f"{name}: {what}", attrs
@@ -145,7 +137,7 @@ def check_manifest(directory: str | os.PathLike) -> dict:
     """
     directory = Path(directory)
     meta = read_dataset_json(directory)
-    problems = gate.manifest_problems(directory, meta)
+    problems = rules.manifest_problems(directory, meta)
     if problems:
         key, what = problems[0]
         remedy = _remake(directory, meta)

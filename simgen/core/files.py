@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simgen.errors import DiskFullError, ResourceError, UsageError
+from simgen.core.errors import DiskFullError, ResourceError, UsageError
 
 #: Suffix of the hidden temporary file a final file is written under.
 PARTIAL_SUFFIX = ".partial"
@@ -311,7 +311,7 @@ class PartialFile:
     """A file being written under its partial name (:func:`partial_path`), through a
     :class:`GuardedFile`, so that a full disk ends in :class:`DiskFullError`, not a crash.
 
-    The one shape of a shard being written (:class:`simgen.shards.ShardWriter`, the corrupted
+    The one shape of a shard being written (:class:`simgen.core.shards.ShardWriter`, the corrupted
     copy of :mod:`simgen.corrupt.dataset`): :meth:`finalize` completes the file, renames it onto
     its final name and returns its sha256; :meth:`abort` (also on leaving a ``with`` block)
     closes and deletes the partial file. Subclasses write through :attr:`guard` and provide

@@ -1,10 +1,10 @@
 """The dataset gate: what every reader checks before it reads a byte of a dataset it is handed.
 
 One schema checker at two depths. This module is the quick depth that every command reading a
-dataset runs through :func:`simgen.verify.check_dataset` (``corrupt``, ``overlap``,
+dataset runs through :func:`simgen.core.checks.gate.check_dataset` (``corrupt``, ``overlap``,
 ``preview``, ``export``, ``train``, ``evaluate``, the lab); ``simgen info``
-(:mod:`simgen.info`) runs the same checks and then audits every value. What it refuses, and
-why (a dataset may come from anyone):
+(:mod:`simgen.core.checks.audit`) runs the same checks and then audits every value. What it
+refuses, and why (a dataset may come from anyone):
 
 - ``dataset.json``: a JSON object of bounded size and depth whose keys have their types and
   ranges (:func:`manifest_problems`); a key's problem is one line naming the key and value.
@@ -36,7 +36,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from simgen.schema import CORRUPTED_JSON_KEYS, DATASET_JSON_KEYS, FIELD, READABLE_VERSIONS
+from simgen.core.schema import CORRUPTED_JSON_KEYS, DATASET_JSON_KEYS, FIELD, READABLE_VERSIONS
 
 #: A ``dataset.json`` larger than this is not one simgen wrote (100 000 shards take ~12 MB).
 MAX_MANIFEST_BYTES = 16 << 20
@@ -143,6 +143,7 @@ MANIFEST_KEYS = {
     "noisy_cameras": _int_in(0, MAX_CAMERAS),
     "corruption_mode": _text,
     "source": _text,
+    "remake": _text,
 }
 
 

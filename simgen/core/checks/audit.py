@@ -1,0 +1,628 @@
+"""The full audit of a dataset or shard: what ``simgen info`` reports.
+
+The quick gate (:mod:`simgen.core.checks.gate`) is what every reader runs before it reads; this
+audit reads every value. It reports a summary and every problem.
+
+The summary: formation, frames, cameras, image size, bytes, classes with their pixel shares,
+and what corruption (if any) the data went through.
+
+The validation checks everything the schema (docs/schema.md, version 2) promises, reading the shards
+one camera image at a time:
+
+- ``dataset.json``: its keys, the listed shards exist, their frame counts, their sha256, the
+  total, and that its formation/seed/cameras/size/classes agree with every shard's attrs;
+- every shard: the required root attributes; each dataset present with its dtype and shape
+  ``(F, N, H, W, ...)``; the corruption datasets and attrs together or not at all;
+- contents: no NaN or infinity anywhere; pose rotations orthonormal with determinant +1 and last
+  row (0, 0, 0, 1); K the pinhole of ``fovy_deg``; depth >= 0 and exactly 0 on sky pixels;
+  class indices below the number of classes; times non-decreasing, global frame indices
+  consecutive across shards; corruption indices and severities in range and consistent with
+  ``noisy``; every compressed chunk readable.
+
+Each problem is one line, ``FILE: FIELD: what is wrong``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from simgen.core.checks.rules import (
+    entry_problem,
+    load_manifest_text,
+    manifest_problems,
+    structure_problems,
+    value_problems,
+)
+from simgen.core.conventions import CLASS_NAMES, SKY, intrinsics
+from simgen.core.errors import DatasetError
+from simgen.core.schema import (
+    CORRUPTION_ATTRS,
+    CORRUPTION_DATASETS,
+    FIELD,
+    INSTANCE_DATASETS,
+    READABLE_VERSIONS,
+    REQUIRED_ATTRS,
+    SCHEMA_VERSION,
+    SHARED_KEYS,
+    expected_shapes,
+)
+from simgen.core.shards import (
+    DATASET_JSON,
+    SHARD_GLOB,
+    read_attrs,
+    read_dataset_json,
+    sha256_file,
+)
+
+#: |R^T R - I| and |det R - 1| above this are not rotations (float64 poses from MuJoCo's
+#: float64 frames are orthonormal to ~1e-12; 1e-6 leaves room for any careful arithmetic).
+ROTATION_TOL = 1e-6
+#: Relative tolerance of K against ``intrinsics(fovy_deg, H, W)``.
+INTRINSICS_RTOL = 1e-6
+#: Severity of a perturbed camera is 1..5 (imagecorruptions' scale), 0 = none.
+MAX_SEVERITY = 5
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One way a dataset departs from the schema.
+
+    Attributes:
+        file: the file at fault (``dataset.json`` or a shard's path).
+        field: the dataset, attribute or key at fault.
+        message: what is wrong, with the expected value.
+    """
+
+    file: str
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.file}: {self.field}: {self.message}"
+
+
+@dataclass
+class Report:
+    """What :func:`inspect` found.
+
+    Attributes:
+        path: the dataset directory or shard inspected.
+        summary: formation, frames, cameras, size, classes, corruption (JSON-ready).
+        problems: every schema violation found, in file order.
+    """
+
+    path: Path
+    summary: dict[str, Any] = field(default_factory=dict)
+    problems: list[Problem] = field(default_factory=list)
+
+    @property
+    def valid(self) -> bool:
+        """True when no problem was found."""
+        return not self.problems
+
+    def format(self) -> str:
+        """The summary and the problems as text, one problem per line."""
+        s = self.summary
+        lines = [f"{self.path}: {s.get('kind', 'simgen data')}, schema_version "
+                 f"{s.get('schema_version', '?')}"]
+
+        def row(name: str, text: str) -> None:
+            lines.append(f"  {name:<11} {text}")
+
+        row("formation", f"{s.get('formation', '?')} (seed {s.get('seed', '?')})")
+        per_shard = ", ".join("?" if n is None else str(n) for n in s.get("frames_per_shard", []))
+        row("frames", f"{s.get('frames', '?')} in {s.get('shards', '?')} shard(s) ({per_shard})")
+        row("cameras", f"{s.get('num_cameras', '?')}, {s.get('height', '?')} x "
+                       f"{s.get('width', '?')} px, fovy {s.get('fovy_deg', '?')} deg")
+        row("size", f"{s.get('bytes', 0) / 1e6:.1f} MB on disk")
+        shares = s.get("class_shares", {})
+        if shares:
+            row("classes", ", ".join(f"{name} {100 * share:.1f}%"
+                                     for name, share in sorted(shares.items(),
+                                                               key=lambda kv: -kv[1])))
+        c = s.get("corruption")
+        if c:
+            counts = ", ".join(f"{k} {v}" for k, v in c["camera_frames"].items())
+            sev = ", ".join(f"s{k}: {v}" for k, v in c["severity"].items())
+            source = c.get("source")
+            if isinstance(source, dict):  # a shard's attr: the clean shard's file and sha256
+                source = source.get("file", source)
+            row("corruption", f"{c.get('noisy_cameras', '?')} noisy camera(s), mode "
+                              f"{c.get('corruption_mode', '?')}, from {source}")
+            row("", f"perturbed camera-frames: {counts or 'none'}; severity {sev or 'none'}")
+        else:
+            row("corruption", "none (clean data)")
+        inst = s.get("instances")
+        if inst:
+            row("instances", f"{inst['boxes']} 2-D boxes of {inst['objects']} object rows "
+                             f"(classes {', '.join(inst['classes']) or 'none'})")
+        elif s.get("schema_version", SCHEMA_VERSION) >= 2:
+            row("instances", "none (render with --instances for instance labels and boxes)")
+        for note in s.get("notes", []):
+            row("note", note)
+        if self.valid:
+            lines.append("valid: every schema check passed")
+        else:
+            lines.append(f"INVALID: {len(self.problems)} problem(s):")
+            lines += [str(p) for p in self.problems]
+        return "\n".join(lines)
+
+
+def _versions() -> str:
+    return " and ".join(map(str, READABLE_VERSIONS))
+
+
+# ---------------------------------------------------------------------------------------------
+# One shard
+
+
+class _ShardChecker:
+    """Checks one shard, adding problems and statistics to a report.
+
+    Args:
+        path: the shard.
+        report: where problems go.
+        expect: what dataset.json says (``frames``, ``sha256``, ``shard_index``,
+            ``first_frame``, and the SHARED_KEYS); empty for a lone shard.
+    """
+
+    def __init__(self, path: Path, report: Report, expect: dict[str, Any]) -> None:
+        self.path, self.report, self.expect = path, report, expect
+        self.name = str(path)
+        self.attrs: dict[str, Any] = {}
+        self.frames: int | None = None
+        self.class_counts = np.zeros(256, dtype=np.int64)
+        self.corruption_counts: dict[int, int] = {}
+        self.severity_counts: dict[int, int] = {}
+        self.instances = False
+        self.objects = self.boxes = 0
+        self.instance_classes: dict[str, bool] = {}
+
+    def problem(self, field_name: str, message: str) -> None:
+        self.report.problems.append(Problem(self.name, field_name, message))
+
+    def run(self) -> None:
+        expected_sha = self.expect.get("sha256")
+        if expected_sha is not None:
+            actual = sha256_file(self.path)
+            if actual != expected_sha:
+                self.problem("sha256", f"{actual[:16]}... differs from dataset.json's "
+                                       f"{str(expected_sha)[:16]}... (the file was changed "
+                                       "after it was written)")
+        if not h5py.is_hdf5(self.path):
+            self.problem("file", "not an HDF5 file (truncated or overwritten?)")
+            return
+        try:
+            f = h5py.File(self.path, "r")
+        except OSError as e:
+            self.problem("file", f"cannot be opened ({e}); truncated? render it again")
+            return
+        with f:
+            # Nothing is read from a shard whose structure reaches outside it or whose sizes
+            # its file cannot back (simgen.core.checks.rules).
+            unsafe = structure_problems(f, self.path.stat().st_size)
+            for name, what in unsafe:
+                self.problem(name, what)
+            if unsafe:
+                return
+            self.check_attrs(f)
+            dims = self.check_datasets(f)
+            if dims is not None:
+                self.check_contents(f, *dims)
+
+    # -- attributes ---------------------------------------------------------------------------
+
+    def check_attrs(self, f: h5py.File) -> None:
+        try:
+            self.attrs = attrs = read_attrs(f)
+        except (OSError, RuntimeError) as e:
+            self.problem("attrs", f"cannot be read ({e})")
+            return
+        for key in REQUIRED_ATTRS:
+            if key not in attrs:
+                self.problem(f"attr {key}", "missing")
+        if "schema_version" in attrs and attrs["schema_version"] not in READABLE_VERSIONS:
+            self.problem("attr schema_version",
+                         f"{attrs['schema_version']}, this simgen reads {_versions()}")
+        if attrs.get("instances") and attrs.get("schema_version", SCHEMA_VERSION) < 2:
+            self.problem("attr instances", "instance labels need schema_version 2")
+        if "class_names" in attrs and not (isinstance(attrs["class_names"], list)
+                                           and all(isinstance(c, str)
+                                                   for c in attrs["class_names"])):
+            self.problem("attr class_names", "not a JSON list of names")
+        for key in ("num_cameras", "height", "width"):
+            if key in attrs and not (isinstance(attrs[key], int) and attrs[key] > 0):
+                self.problem(f"attr {key}", f"{attrs[key]!r}, expected a positive integer")
+        for key in SHARED_KEYS:
+            if key in self.expect and key in attrs and attrs[key] != self.expect[key]:
+                self.problem(f"attr {key}",
+                             f"{attrs[key]!r} but dataset.json says {self.expect[key]!r}")
+        if "shard_index" in self.expect and attrs.get("shard_index") != self.expect["shard_index"]:
+            self.problem("attr shard_index", f"{attrs.get('shard_index')!r}, expected "
+                                             f"{self.expect['shard_index']} (its place in "
+                                             "dataset.json)")
+        if any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs:
+            for key in CORRUPTION_ATTRS:
+                if key not in attrs:
+                    self.problem(f"attr {key}", "missing (required in a corrupted shard)")
+
+    # -- datasets -----------------------------------------------------------------------------
+
+    def check_datasets(self, f: h5py.File) -> tuple[int, int, int, int] | None:
+        """Dtypes and shapes; returns (F, N, H, W) when the contents can be checked."""
+        a = self.attrs
+        n, h, w = a.get("num_cameras"), a.get("height"), a.get("width")
+        frames = None
+        for name in ("frame", "time", "pose", "rgb"):
+            if name in f and isinstance(f[name], h5py.Dataset) and f[name].ndim >= 1:
+                frames = int(f[name].shape[0])
+                break
+        if frames is None:
+            self.problem("frames", "no dataset tells the number of frames")
+            return None
+        self.frames = frames
+        if "frames" in self.expect and frames != self.expect["frames"]:
+            self.problem("frames", f"{frames} but dataset.json says {self.expect['frames']}")
+        corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in a
+        self.instances = bool(a.get("instances")) or any(k in f for k in INSTANCE_DATASETS)
+        objects, boxes = (f[k].shape[0] if k in f and isinstance(f[k], h5py.Dataset)
+                          and f[k].ndim else None for k in ("object_id", "box_id"))
+        spec = expected_shapes(frames, n, h, w, corrupted, self.instances, objects, boxes)
+        for optional in ("rgb_clean", "available"):
+            if optional in f:
+                spec[optional] = (FIELD[optional].dtype,
+                                  FIELD[optional].shape(frames, n, h, w))
+        ok = True
+        for name, (dtype, shape) in spec.items():
+            if name not in f:
+                self.problem(name, "missing dataset" + (" (required in a corrupted shard)"
+                                                        if name in CORRUPTION_DATASETS else ""))
+                ok = False
+                continue
+            dset = f[name]
+            if not isinstance(dset, h5py.Dataset):
+                self.problem(name, "is a group, expected a dataset")
+                ok = False
+                continue
+            if dset.dtype != np.dtype(dtype) or len(dset.shape) != len(shape):
+                self.problem(name, f"dtype {dset.dtype}, expected {np.dtype(dtype)}")
+                ok = False
+            if None not in shape and dset.shape != shape:
+                self.problem(name, f"shape {dset.shape}, expected {shape} (F, N, H, W from "
+                                   "the attrs, K rows of object_id, M of box_id)")
+                ok = False
+        if not ok or None in (n, h, w):
+            return None
+        return frames, n, h, w
+
+    # -- contents -----------------------------------------------------------------------------
+
+    def _read(self, f: h5py.File, name: str, index: Any = ()) -> np.ndarray | None:
+        try:
+            return f[name][index]
+        except (OSError, RuntimeError, ValueError) as e:
+            where = f" at {index}" if index != () else ""
+            self.problem(name, f"cannot be read{where} ({e}); the file is damaged")
+            return None
+
+    def check_contents(self, f: h5py.File, frames: int, n: int, h: int, w: int) -> None:
+        self.check_pose(f)
+        self.check_intrinsics(f, h, w)
+        self.check_time(f)
+        self.check_images(f, frames)
+        if "noisy" in f:
+            self.check_corruption(f)
+        if self.instances:
+            self.check_instances(f, frames, n, h, w)
+
+    def check_pose(self, f: h5py.File) -> None:
+        pose = self._read(f, "pose")
+        if pose is None:
+            return
+        if not np.isfinite(pose).all():
+            self.problem("pose", f"{int((~np.isfinite(pose)).sum())} NaN/inf value(s)")
+            return
+        R = pose[..., :3, :3]  # (F, N, 3, 3)
+        gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))  # (F, N)
+        det = np.abs(np.linalg.det(R) - 1.0)  # (F, N)
+        bad = (gram > ROTATION_TOL) | (det > ROTATION_TOL)
+        if bad.any():
+            fr, cam = np.argwhere(bad)[0]
+            self.problem("pose", f"{int(bad.sum())} of {bad.size} rotation(s) not orthonormal "
+                                 f"with det +1 (first: frame {fr}, camera {cam}, "
+                                 f"|R^T R - I| = {gram[fr, cam]:.2g}, det = "
+                                 f"{np.linalg.det(R[fr, cam]):.6g})")
+        if not np.array_equal(pose[..., 3, :], np.broadcast_to([0.0, 0, 0, 1], pose.shape[:-2]
+                                                               + (4,))):
+            self.problem("pose", "last row is not (0, 0, 0, 1)")
+
+    def check_intrinsics(self, f: h5py.File, h: int, w: int) -> None:
+        K = self._read(f, "K")
+        if K is None:
+            return
+        if not np.isfinite(K).all():
+            self.problem("K", "NaN/inf value(s)")
+            return
+        if K.ndim == 3 and K.shape[1:] == (3, 3) and not ((K[:, 0, 0] > 0)
+                                                         & (K[:, 1, 1] > 0)).all():
+            self.problem("K", "a focal length fx or fy <= 0")
+        fovy = self.attrs.get("fovy_deg")
+        if isinstance(fovy, (int, float)):
+            expected = intrinsics(float(fovy), h, w)
+            off = [i for i in range(len(K)) if not np.allclose(K[i], expected,
+                                                               rtol=INTRINSICS_RTOL, atol=1e-9)]
+            if off:
+                self.problem("K", f"camera(s) {off} differ from the pinhole of fovy_deg {fovy} "
+                                  f"at {h} x {w} (fx = fy = {expected[0, 0]:.4f}, "
+                                  f"cx = {expected[0, 2]}, cy = {expected[1, 2]})")
+
+    def check_time(self, f: h5py.File) -> None:
+        time, frame = self._read(f, "time"), self._read(f, "frame")
+        if time is not None:
+            if not np.isfinite(time).all():
+                self.problem("time", "NaN/inf value(s)")
+            elif (np.diff(time) < 0).any():
+                self.problem("time", "decreases between frames")
+        if frame is not None and len(frame):
+            first = self.expect.get("first_frame", int(frame[0]))
+            expected = np.arange(first, first + len(frame))
+            if not np.array_equal(frame, expected):
+                self.problem("frame", f"{frame[:4].tolist()}..., expected consecutive global "
+                                      f"indices from {first}")
+
+    def check_images(self, f: h5py.File, frames: int) -> None:
+        num_classes = len(self.attrs.get("class_names") or CLASS_NAMES)
+        nan = negative = sky_depth = bad_class = 0
+        readable = {name: True for name in ("rgb", "rgb_clean", "depth", "seg") if name in f}
+        for k in range(frames):
+            for name in ("rgb", "rgb_clean"):
+                if readable.get(name) and self._read(f, name, k) is None:
+                    readable[name] = False
+            depth = self._read(f, "depth", k) if readable["depth"] else None
+            seg = self._read(f, "seg", k) if readable["seg"] else None
+            readable["depth"] &= depth is not None
+            readable["seg"] &= seg is not None
+            if depth is not None:
+                finite = np.isfinite(depth)
+                nan += int((~finite).sum())
+                negative += int((depth[finite] < 0).sum())
+            if seg is not None:
+                self.class_counts += np.bincount(seg.ravel(), minlength=256)
+                bad_class += int((seg >= num_classes).sum())
+            if depth is not None and seg is not None:
+                sky_depth += int(((seg == SKY) & (depth != 0)).sum())
+        self._count("depth", nan, "NaN/inf pixel(s)")
+        self._count("depth", negative, "negative pixel(s)")
+        self._count("depth", sky_depth, "sky pixel(s) with depth != 0 (sky must be 0 = invalid)")
+        self._count("seg", bad_class, f"pixel(s) with a class index >= {num_classes} "
+                                      "(the number of class_names)")
+
+    def check_instances(self, f: h5py.File, frames: int, n: int, h: int, w: int) -> None:
+        """Ids in the object table, classes as in ``seg``, boxes inside the image."""
+        table = {k: self._read(f, k) for k in INSTANCE_DATASETS if k != "instance"}
+        if any(v is None for v in table.values()):
+            return
+        ids, classes = table["object_id"].astype(np.int64), table["object_class"]
+        self.objects, self.boxes = len(ids), len(table["box_id"])
+        self._count("object_id", len(ids) - len(np.unique(ids)), "repeated id(s)")
+        self._count("object_id", int((ids == 0).sum()), "id(s) 0 (0 means no object)")
+        lut = np.full(65536, -1, np.int64)
+        lut[ids] = classes
+        thing = self.attrs.get("thing_classes") or []
+        names = list(self.attrs.get("class_names") or CLASS_NAMES)
+        thing_idx = [names.index(c) for c in thing if c in names]
+        unknown = wrong_class = 0
+        for k in range(frames):
+            inst, seg = self._read(f, "instance", k), self._read(f, "seg", k)
+            if inst is None or seg is None:
+                return
+            labelled = inst > 0
+            cls = lut[inst[labelled]]
+            unknown += int((cls < 0).sum())
+            wrong_class += int(((cls >= 0) & (cls != seg[labelled])).sum())
+            for c in np.unique(cls[cls >= 0]).tolist():
+                self.instance_classes[names[c] if c < len(names) else str(c)] = True
+        self._count("instance", unknown, "pixel(s) whose id is not in object_id")
+        self._count("instance", wrong_class, "pixel(s) whose object's class differs from seg")
+        if thing_idx:
+            self._count("object_class", int((~np.isin(classes, thing_idx)).sum()),
+                        "object(s) of a class not in attr thing_classes")
+        for name, what in value_problems(f, len(names)):
+            if name in ("object_name", "box_xyxy"):  # the rest is counted here, in detail
+                self.problem(name, what)
+        box = table["object_box"]
+        self._count("object_box", int((~np.isfinite(box)).sum()), "NaN/inf value(s)")
+        self._count("object_box", int((box[..., 3:6] <= 0).sum()), "size(s) <= 0")
+        x0, y0, x1, y1 = table["box_xyxy"].T
+        self._count("box_frame", int((table["box_frame"] >= frames).sum()),
+                    f"frame(s) >= {frames} (the shard's frames)")
+        self._count("box_camera", int((table["box_camera"] >= n).sum()), f"camera(s) >= {n}")
+        self._count("box_id", int((lut[table["box_id"].astype(np.int64)] < 0).sum()),
+                    "id(s) not in object_id")
+        self._count("box_xyxy", int(((x0 < 0) | (y0 < 0) | (x1 > w) | (y1 > h)).sum()),
+                    f"box(es) outside the {w} x {h} image")
+        self._count("box_xyxy", int(((x1 <= x0) | (y1 <= y0)).sum()), "empty box(es)")
+        self._count("box_pixels", int((table["box_pixels"] <= 0).sum()), "box(es) of no pixel")
+        for name in ("box_truncation", "box_visibility"):
+            v = table[name]
+            self._count(name, int(((v < 0) | (v > 1) | ~np.isfinite(v)).sum()),
+                        "value(s) outside [0, 1]")
+
+    def _count(self, name: str, count: int, what: str) -> None:
+        if count:
+            self.problem(name, f"{count} {what}")
+
+    def check_corruption(self, f: h5py.File) -> None:
+        noisy, kind, sev = (self._read(f, k) for k in CORRUPTION_DATASETS)
+        if noisy is None or kind is None or sev is None:
+            return
+        names = self.attrs.get("corruption_names")
+        if isinstance(names, list):
+            self._count("corruption", int((kind >= len(names)).sum()),
+                        f"index(es) >= {len(names)} (the number of corruption_names)")
+        self._count("severity", int((sev > MAX_SEVERITY).sum()), f"value(s) > {MAX_SEVERITY}")
+        self._count("severity", int((noisy & (sev == 0)).sum()),
+                    "noisy camera-frame(s) with severity 0 (expected 1..5)")
+        self._count("severity", int((~noisy & (sev != 0)).sum()),
+                    "clean camera-frame(s) with severity != 0")
+        self._count("corruption", int((~noisy & (kind != 0)).sum()),
+                    "clean camera-frame(s) with a corruption index != 0 (\"none\")")
+        if "available" in f:
+            available = self._read(f, "available")
+            if available is not None and available.shape == noisy.shape:
+                self._count("available", int((~available & ~noisy).sum()),
+                            "unavailable camera-frame(s) not flagged noisy (a dropout is a "
+                            "corruption: noisy True, corruption \"dropout\")")
+                dropout = names.index("dropout") if isinstance(names, list) \
+                    and "dropout" in names else None
+                if dropout is not None:
+                    self._count("available", int((~available & (kind != dropout)).sum()),
+                                "unavailable camera-frame(s) whose corruption is not dropout")
+                    self._count("available", int((available & (kind == dropout)).sum()),
+                                "dropout camera-frame(s) flagged available")
+        for k, count in zip(*np.unique(kind[noisy], return_counts=True), strict=True):
+            self.corruption_counts[int(k)] = self.corruption_counts.get(int(k), 0) + int(count)
+        for s, count in zip(*np.unique(sev[noisy], return_counts=True), strict=True):
+            self.severity_counts[int(s)] = self.severity_counts.get(int(s), 0) + int(count)
+
+
+# ---------------------------------------------------------------------------------------------
+# A dataset
+
+
+def _dataset_json(directory: Path, report: Report) -> dict | None:
+    """dataset.json's contents, or None (with a problem) when it is unusable.
+
+    Raises:
+        DatasetError: when ``directory`` has no dataset.json at all (not a dataset).
+    """
+    path = directory / DATASET_JSON
+    if not path.is_file():
+        read_dataset_json(directory)  # raises with the standard message and hint
+    name = str(path)
+    try:
+        meta = load_manifest_text(path)
+    except OSError as e:
+        raise DatasetError(f"{path}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        report.problems.append(Problem(name, "file", str(e)))
+        return None
+    problems = manifest_problems(directory, meta)
+    report.problems += [Problem(name, key, what) for key, what in problems]
+    if not isinstance(meta, dict):
+        return None
+    bad = {key for key, _ in problems}
+    if "shards" in bad or "shards" not in meta or any(k.startswith("shards[") for k in bad):
+        return None  # the shards are not named safely: none is opened
+    return meta
+
+
+def inspect(path: str | os.PathLike) -> Report:
+    """Summarise and validate a dataset directory or one shard.
+
+    Args:
+        path: a dataset directory (with dataset.json) or a ``shard-*.h5`` file.
+
+    Returns:
+        The :class:`Report`; ``report.valid`` tells whether the schema holds.
+
+    Raises:
+        DatasetError: ``path`` is not a dataset or shard at all.
+    """
+    path = Path(path)
+    report = Report(path)
+    if path.is_file():
+        if not h5py.is_hdf5(path):
+            raise DatasetError(f"{path}: not an HDF5 shard (expected a shard-*.h5 file or a "
+                               "dataset directory)")
+        meta, entries = None, [{"file": path.name}]
+        directory = path.parent
+        report.summary["kind"] = "simgen shard"
+    elif path.is_dir():
+        meta = _dataset_json(path, report)
+        directory = path
+        if meta is None:  # unusable dataset.json: check whatever shards are there
+            entries = [{"file": p.name} for p in sorted(path.glob(SHARD_GLOB))
+                       if entry_problem(path, p.name) is None]
+        else:
+            entries = meta["shards"]
+        report.summary["kind"] = "simgen dataset"
+    else:
+        raise DatasetError(f"{path}: no such dataset directory or shard file")
+
+    checkers: list[_ShardChecker] = []
+    first_frame = 0
+    for index, entry in enumerate(entries):
+        shard = directory / entry["file"]
+        expect: dict[str, Any] = {}
+        if meta is not None:
+            expect = {k: meta[k] for k in SHARED_KEYS if k in meta}
+            expect.update(frames=int(entry["frames"]), sha256=entry["sha256"],
+                          shard_index=index, first_frame=first_frame)
+            first_frame += int(entry["frames"])
+        if not shard.is_file():
+            report.problems.append(Problem(str(shard), "file", "listed in dataset.json but "
+                                                               "missing"))
+            continue
+        checker = _ShardChecker(shard, report, expect)
+        checker.run()
+        checkers.append(checker)
+    if meta is not None:
+        listed = {e["file"] for e in entries}
+        extra = sorted(p.name for p in directory.glob(SHARD_GLOB) if p.name not in listed)
+        if extra:
+            report.summary["notes"] = [f"shard(s) not listed in dataset.json, ignored by "
+                                       f"readers: {', '.join(extra)}"]
+    _summarise(report, meta, checkers, [directory / e["file"] for e in entries])
+    return report
+
+
+def _summarise(report: Report, meta: dict | None, checkers: list[_ShardChecker],
+               files: list[Path]) -> None:
+    """Fill ``report.summary`` from dataset.json (if any) and the shards' attrs and counts."""
+    attrs = next((c.attrs for c in checkers if c.attrs), {})
+    source = meta if meta is not None else attrs
+    s = report.summary
+    for key in ("schema_version", "formation", "seed", "num_cameras", "height", "width"):
+        s[key] = source.get(key, attrs.get(key))
+    s["fovy_deg"] = attrs.get("fovy_deg")
+    s["shards"] = len(files)
+    s["frames_per_shard"] = [c.frames for c in checkers]
+    s["frames"] = (meta.get("frames") if meta is not None
+                   else sum(c.frames or 0 for c in checkers))
+    s["bytes"] = sum(p.stat().st_size for p in files if p.is_file())
+    counts = sum((c.class_counts for c in checkers), np.zeros(256, dtype=np.int64))
+    names = list(attrs.get("class_names") or CLASS_NAMES)
+    total = counts.sum()
+    if total:
+        s["class_shares"] = {(names[k] if k < len(names) else f"class {k}"):
+                             float(counts[k] / total) for k in np.flatnonzero(counts)}
+    if any(c.instances for c in checkers):
+        classes: dict[str, bool] = {}
+        for c in checkers:
+            classes.update(c.instance_classes)
+        s["instances"] = {"objects": sum(c.objects for c in checkers),
+                          "boxes": sum(c.boxes for c in checkers), "classes": sorted(classes)}
+    if "noisy_cameras" in source or "corruption_names" in attrs:
+        corruption_names = attrs.get("corruption_names") or []
+        per_kind: dict[str, int] = {}
+        per_severity: dict[int, int] = {}
+        for c in checkers:
+            for k, count in c.corruption_counts.items():
+                name = corruption_names[k] if k < len(corruption_names) else f"corruption {k}"
+                per_kind[name] = per_kind.get(name, 0) + count
+            for sev, count in c.severity_counts.items():
+                per_severity[sev] = per_severity.get(sev, 0) + count
+        s["corruption"] = {
+            "noisy_cameras": source.get("noisy_cameras", attrs.get("noisy_cameras")),
+            "corruption_mode": source.get("corruption_mode", attrs.get("corruption_mode")),
+            "source": source.get("source", attrs.get("source")),
+            "camera_frames": dict(sorted(per_kind.items())),
+            "severity": dict(sorted(per_severity.items())),
+        }
