@@ -46,7 +46,7 @@ PIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${PIP[@]}" install -c constraints.txt "torch==2.13.0"
 # constraints.txt pins what the data depends on (mujoco above all), so a fresh install renders
 # the look the tests and the committed figures were measured with.
-"${PIP[@]}" install -c constraints.txt -e ".[train,test,view,hf]"
+"${PIP[@]}" install -c constraints.txt -e ".[train,test,view,hf,docs]"
 # imagecorruptions declares the GUI build opencv-python, which clashes with the headless cv2
 # simgen depends on; its real needs (numpy, Pillow, scipy, scikit-image, cv2) are ours.
 "${PIP[@]}" install -c constraints.txt --no-deps "imagecorruptions==1.1.2"
