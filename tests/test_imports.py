@@ -8,6 +8,10 @@ is an edge to ``simgen.corrupt.settings`` when that is a module, else to ``simge
 Importing a module of another package runs that package's ``__init__`` first, so such an edge
 brings edges to those packages too (``simgen.core.checks.gate -> simgen.corrupt.settings``
 also runs ``simgen/corrupt/__init__.py`` and whatever it imports).
+
+Imports under ``if TYPE_CHECKING:`` load nothing at run time, so the layer test ignores them;
+the circle tests count them (:data:`TYPED_GRAPH`): a circle of annotations is still two
+modules a reader must understand together.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ PACKAGES = ("simgen", "train", "lab")
 #: The layers: a package may import only those at or below its own.
 LAYER = {"simgen": 0, "train": 1, "lab": 2}
 #: Modules that are command lines (``simgen.cli`` dispatches to them).
-CLI_MODULES = {"simgen.cli", "simgen.__main__", "simgen.render.cli", "simgen.corrupt.cli",
-               "simgen.harbour.cli", "train.cli", "train.__main__"}
+CLI_MODULES = {"simgen.cli", "simgen.__main__", "simgen.cli_reference", "simgen.render.cli",
+               "simgen.corrupt.cli", "simgen.harbour.cli", "train.cli", "train.__main__"}
 
 
 def _modules() -> dict[str, Path]:
@@ -45,16 +49,18 @@ def _resolve(name: str) -> str | None:
     return name or None
 
 
-def imports_of(module: str) -> set[str]:
-    """The tree's modules that ``module`` imports, anywhere in its source."""
+def imports_of(module: str, type_only: bool = False) -> set[str]:
+    """The tree's modules that ``module`` imports, anywhere in its source; with
+    ``type_only``, the imports under ``if TYPE_CHECKING:`` too."""
     path = MODULES[module]
     tree = ast.parse(path.read_text(), str(path))
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = set()
     # Imports under ``if TYPE_CHECKING:`` are for annotations only: nothing loads them.
-    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
-                   and ast.unparse(block.test).endswith("TYPE_CHECKING")
-                   for stmt in block.body for n in ast.walk(stmt)}
+    typing_only = set() if type_only else {
+        id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+        and ast.unparse(block.test).endswith("TYPE_CHECKING")
+        for stmt in block.body for n in ast.walk(stmt)}
     for node in ast.walk(tree):
         if id(node) in typing_only:
             continue
@@ -85,7 +91,10 @@ def _packages_run(module: str, target: str) -> set[str]:
             and not (module == p or module.startswith(p + "."))}
 
 
+#: What each module loads at run time.
 GRAPH = {module: imports_of(module) for module in MODULES}
+#: What each module names, its type-only imports included.
+TYPED_GRAPH = {module: imports_of(module, type_only=True) for module in MODULES}
 
 
 def test_the_graph_sees_known_edges():
@@ -95,6 +104,13 @@ def test_the_graph_sees_known_edges():
     assert "simgen.render.shard" in GRAPH["simgen.export_hf"]  # a lazy import counts
     assert "train.config" in GRAPH["lab.scale"] or "train.config" in set().union(
         *(GRAPH[m] for m in MODULES if m.startswith("lab.")))
+
+
+def test_the_typed_graph_sees_type_only_imports():
+    # lab.tables annotates with RunResult, imported under ``if TYPE_CHECKING:`` only.
+    assert "lab.result" in TYPED_GRAPH["lab.tables"]
+    assert "lab.result" not in GRAPH["lab.tables"]
+    assert all(GRAPH[m] <= TYPED_GRAPH[m] for m in MODULES)
 
 
 def test_no_import_runs_up():
@@ -161,14 +177,14 @@ def test_core_imports_nothing_outside_core():
 
 def test_no_circle_inside_simgen():
     simgen = {m: {t for t in targets if t.startswith("simgen")}
-              for m, targets in GRAPH.items() if m.startswith("simgen")}
+              for m, targets in TYPED_GRAPH.items() if m.startswith("simgen")}
     assert _cycles(simgen) == []
 
 
 def test_no_circle_inside_train_or_lab():
     for package in ("train", "lab"):
         graph = {m: {t for t in targets if t.startswith(package)}
-                 for m, targets in GRAPH.items() if m.startswith(package)}
+                 for m, targets in TYPED_GRAPH.items() if m.startswith(package)}
         assert _cycles(graph) == [], package
 
 
