@@ -37,7 +37,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 from lab.runs import run_all  # noqa: E402
 from lab.scale import Flights, RunSpec, Scale  # noqa: E402
-from lab.session import Stages  # noqa: E402
+from lab.stages import Stages  # noqa: E402
 from lab.workspace import Workspace, check_split, prepare_datasets  # noqa: E402
 from simgen.render.backend import select_gl_backend  # noqa: E402
 

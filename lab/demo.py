@@ -24,16 +24,17 @@ from pathlib import Path
 
 from lab.failures import ensure_failure_dataset, failure_dataset, failure_metrics, failure_tables
 from lab.figures import new_figure, plot_metrics, qualitative_rows, save_figure
-from lab.runs import RunResult, run_all
+from lab.result import RunResult
+from lab.runs import run_all
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, TINY, RunSpec, Scale
 from lab.session import (
-    Stages,
     add_common_arguments,
     job_threads,
     report_header,
     results_document,
     setup,
 )
+from lab.stages import Stages
 from lab.tables import markdown_table, results_value
 from lab.workspace import Workspace, check_split, prepare_datasets
 from simgen.core.files import write_json_atomic, write_text_atomic

@@ -56,7 +56,6 @@ from lab.scale import (
     missing_settings,
 )
 from lab.session import (
-    Stages,
     add_common_arguments,
     job_threads,
     report_header,
@@ -70,6 +69,7 @@ from lab.spread import (
     columns_of,
     spread_table,
 )
+from lab.stages import Stages
 from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
 from simgen.core.files import write_json_atomic, write_text_atomic

@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from lab.runs import RunResult
+from lab.result import RunResult
 from lab.scale import DATASET_LABELS, RunSpec
 from lab.tables import markdown_table
 from lab.workspace import Workspace, ensure_copy

@@ -10,7 +10,7 @@ from simgen.core.files import atomic_path
 from train.predict import Prediction
 
 if TYPE_CHECKING:
-    from lab.runs import RunResult
+    from lab.result import RunResult
     from lab.scale import RunSpec
 
 import json

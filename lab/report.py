@@ -9,7 +9,7 @@ from collections.abc import Callable, Mapping, Sequence
 from lab.claims import claims, verdicts
 from lab.overlap_figures import overlap_table
 from lab.paper import PAPER_OVERLAP_RATIO, TABLE_I, TABLE_II, paper_value, table_rows
-from lab.runs import RunResult
+from lab.result import RunResult
 from lab.scale import RunSpec
 from lab.tables import markdown_table, results_value
 

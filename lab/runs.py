@@ -7,15 +7,14 @@ marker; an interrupted run with the same config continues from its ``last.pt``.
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
-from lab.session import Stages
+from lab.result import RunResult, unseen_key
+from lab.scale import NOISE_LEVELS, RunSpec
+from lab.stages import Stages
 from lab.tables import fmt
 from lab.workspace import RESULT_JSON, Workspace
 from simgen.core.errors import UsageError
@@ -40,11 +39,6 @@ def run_key(config: Mapping[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(key))
 
 
-def unseen_key(noisy: int) -> str:
-    """The metrics key of the unseen harbour's flights at ``noisy`` cameras."""
-    return "unseen" if noisy == 0 else f"unseen{noisy}"
-
-
 def resumable(out: Path, key: Mapping[str, Any]) -> bool:
     """Whether the run folder ``out`` holds an interrupted run of :func:`run_key` ``key``
     (its ``last.pt`` continues it)."""
@@ -56,40 +50,6 @@ def _stored_key(config_path: Path) -> dict[str, Any] | None:
     if not config_path.is_file():
         return None
     return run_key(json.loads(config_path.read_text()))
-
-
-@dataclass
-class RunResult:
-    """A finished run: its spec, config and the test metrics of every noise level (keys 0, 1,
-    2) and of the unseen harbour (:func:`unseen_key`)."""
-
-    spec: RunSpec
-    directory: Path
-    config: dict[str, Any]
-    metrics: dict[int | str, dict[str, Any]]
-    seconds: dict[str, float] = field(default_factory=dict)
-
-    def value(self, noisy: int | str, key: str) -> float | None:
-        v = self.metrics.get(noisy, {}).get(key)
-        return None if v is None or not math.isfinite(v) else float(v)
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "formation": self.spec.formation, "model": self.spec.model,
-            "seed_offset": self.spec.seed, "decoder_override": self.spec.decoder,
-            "dataset": DATASET_LABELS.get(self.spec.formation, self.spec.formation),
-            "trained_on_noise_levels": list(self.spec.train_levels),
-            "directory": str(self.directory), "config": self.config,
-            "metrics": {str(k): v for k, v in self.metrics.items()}, "seconds": self.seconds,
-        }
-
-    @classmethod
-    def from_json(cls, obj: Mapping[str, Any]) -> RunResult:
-        spec = RunSpec(obj["formation"], obj["model"], obj.get("seed_offset", 0),
-                       obj.get("decoder_override"))
-        return cls(spec, Path(obj["directory"]), obj["config"],
-                   {int(k) if k.isdigit() else k: v for k, v in obj["metrics"].items()},
-                   obj.get("seconds", {}))
 
 
 def ensure_run(ws: Workspace, spec: RunSpec, device: str, progress: bool,

@@ -1,60 +1,29 @@
 """What one invocation of ``simgen demo`` or ``simgen experiment`` shares: the common
-options, process-wide setup, numbered stage lines, and where and when the numbers were made
-(the report header and ``results.json``).
+options, process-wide setup, and where and when the numbers were made (the report header and
+``results.json``). Its numbered stage lines are :class:`lab.stages.Stages`.
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
-
-from lab.scale import NOISE_LEVELS
-from lab.tables import METRICS
-
-if TYPE_CHECKING:
-    from lab.runs import RunResult
-    from lab.scale import RunSpec, Scale
-    from lab.workspace import Workspace
 
 import argparse
 import os
 import platform
 import sys
-import time
 from collections.abc import Mapping
 from datetime import datetime, timezone
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from lab.scale import NOISE_LEVELS
+from lab.tables import METRICS
 from simgen import __version__
 from simgen.core.errors import UsageError
 from simgen.core.flags import add_shared_argument
 from train.config import DEVICES
 
-
-class Stages:
-    """Numbered, timed stage lines on stdout (``[3/17 0:42] train ...``); the libraries'
-    progress bars go to stderr."""
-
-    def __init__(self, total: int, quiet: bool = False) -> None:
-        self.total, self.done, self.quiet = total, 0, quiet
-        self.t0 = time.perf_counter()
-
-    def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def clock(self) -> str:
-        s = int(self.elapsed())
-        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else \
-            f"{s // 60}:{s % 60:02d}"
-
-    def begin(self, text: str) -> None:
-        self.done += 1
-        self.say(f"[{self.done}/{self.total} {self.clock()}] {text}")
-
-    def say(self, text: str) -> None:
-        if not self.quiet:
-            print(text, flush=True)
-
-
+if TYPE_CHECKING:
+    from lab.result import RunResult
+    from lab.scale import RunSpec, Scale
+    from lab.workspace import Workspace
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,7 +7,7 @@ import math
 import statistics
 from collections.abc import Mapping, Sequence
 
-from lab.runs import RunResult, unseen_key
+from lab.result import RunResult, unseen_key
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
 from lab.tables import markdown_table
 

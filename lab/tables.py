@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 from lab.scale import DATASET_LABELS, NOISE_LEVELS
 
 if TYPE_CHECKING:
-    from lab.runs import RunResult
+    from lab.result import RunResult
     from lab.scale import RunSpec
 
 from collections.abc import Callable, Mapping, Sequence

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from lab.runs import resumable, run_key
-from lab.session import Stages
+from lab.stages import Stages
 from lab.tables import fmt
 from lab.workspace import Workspace
 from simgen.core.errors import UsageError

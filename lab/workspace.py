@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from lab.scale import NOISE_LEVELS, Flight, RunSpec, Scale
-from lab.session import Stages
+from lab.stages import Stages
 from simgen.core.errors import UsageError
 from simgen.core.files import write_json_atomic
 

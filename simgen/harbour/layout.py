@@ -38,7 +38,7 @@ from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: pa
     Rect,
     Stacker,
     YardBlock,
-    _colour_strip,
+    colour_strip,
     fleet_shares,
     plan_yard,
     reefer_colour,
@@ -191,10 +191,10 @@ def plan_layout(config: SceneConfig) -> Layout:
     yard_end = yard_start + config.block_rows * band
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
-                 strip=_colour_strip(stream(config, "strip")))
-    stacker = Stacker(lay, stream(config, "paint"))
+                 strip=colour_strip(stream(config, "strip")))
+    stacker = Stacker(lay.strip, lay.containers, stream(config, "paint"))
     _plan_ground(config, lay)
-    plan_yard(config, lay, stream(config, "yard"), stacker)
+    lay.yard, lay.racks = plan_yard(config, lay.blocks, stream(config, "yard"), stacker)
     _plan_cranes(config, lay, stream(config, "cranes"))
     _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
