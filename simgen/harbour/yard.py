@@ -1,16 +1,18 @@
 """The container yard of the harbour: boxes, block plans, paints and stacks (pure numpy).
 
-:func:`plan_yard` plans every block of a :class:`~simgen.harbour.layout.Layout` as an RTG
-block of a real terminal (/work/shared/TERMINAL-FACTS.md): bays of one length across six
-rows, a target height per block, empty bays at the working face, reefer racks. A
-:class:`Stacker` adds every stack of the scene (yard, ship decks, trailers), its colours
-allocated by fleet share (:class:`_Paints`) and its high cubes by count.
+:func:`plan_yard` plans every block of the layout's yard as an RTG block of a real terminal
+(an RTG spans six rows and a truck lane; a bay holds 20 ft or 40 ft boxes; stacks are 4-5
+high in export blocks, lower in import blocks and at the working face): bays of one length
+across six rows, a target height per block, empty bays at the working face, reefer racks. A
+:class:`Stacker` adds every stack of the scene (yard, ship decks, trailers) to the layout's
+containers, its colours allocated by fleet share (:class:`_Paints`) and its high cubes by
+count. The module knows the layout only through what it is handed (blocks, the colour strip,
+the container list), so :mod:`simgen.harbour.layout` imports it and not the other way.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,9 +32,6 @@ from simgen.harbour.config import (
     TRUCK_LANE,
     SceneConfig,
 )
-
-if TYPE_CHECKING:
-    from simgen.harbour.layout import Layout
 
 Rect = tuple[float, float, float, float]  # (x0, y0, x1, y1), metres
 
@@ -102,7 +101,7 @@ def reefer_colour() -> int:
     return [name for name, *_ in CONTAINER_PAINTS].index("white")
 
 
-def _colour_strip(rng: np.random.Generator) -> np.ndarray:
+def colour_strip(rng: np.random.Generator) -> np.ndarray:
     """(STRIP_LEN,) int palette indices: the strip's colour order, then the same again for the
     high-cube copies of the tiles.
 
@@ -173,9 +172,13 @@ def _white_window(strip: np.ndarray, tiers: int) -> int:
     raise AssertionError("the strip holds no white run of that length")
 
 
-def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
-              stacker: Stacker) -> None:
-    """Every block planned as an RTG block of a terminal.
+#: A reefer rack frame across a block at a bay gap: x, y0, y1, height (metres).
+Rack = tuple[float, float, float, float]
+
+
+def plan_yard(config: SceneConfig, blocks: list[Rect], rng: np.random.Generator,
+              stacker: Stacker) -> tuple[list[YardBlock], list[Rack]]:
+    """Every block planned as an RTG block of a terminal; the stacks go to ``stacker``.
 
     A block is a row of bays across its six rows, each bay one length (20 ft in one slot,
     40 ft in two), in runs of several bays of one length. ``fill`` of the bays are used,
@@ -184,11 +187,16 @@ def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
     that most stacks reach, give or take one or two tiers, and the stacks step down
     at the working face. Reefer blocks hold 40 ft high cubes, white, in racks at most
     REEFER_TIERS high.
+
+    Returns:
+        (the plan of every block, the reefer racks' frames).
     """
-    n_blocks = len(lay.blocks)
+    yard: list[YardBlock] = []
+    racks: list[Rack] = []
+    n_blocks = len(blocks)
     reefer = set(rng.choice(n_blocks, config.reefer_blocks, replace=False).tolist()) if (
         config.reefer_blocks) else set()
-    for b, (bx0, by0, bx1, by1) in enumerate(lay.blocks):
+    for b, (bx0, by0, bx1, by1) in enumerate(blocks):
         n_slots = int((bx1 - bx0) // SLOT_PITCH)
         sx0 = bx0 + ((bx1 - bx0) - n_slots * SLOT_PITCH) / 2
         is_reefer = b in reefer
@@ -204,7 +212,7 @@ def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
         slots = np.cumsum([bays[k][1] for k in order])  # slots of the first k + 1 bays
         used = int(np.searchsorted(slots, fill * n_slots - 0.5)) + 1 if fill > 0 else 0
         in_use = order[:used]  # from the far end up to the working face (fill of the length)
-        lay.yard.append(YardBlock((bx0, by0, bx1, by1), target, is_reefer, face,
+        yard.append(YardBlock((bx0, by0, bx1, by1), target, is_reefer, face,
                                   tuple((sx0 + (s + w / 2) * SLOT_PITCH, w == 2)
                                         for s, w in bays), frozenset(in_use)))
         for d, k in enumerate(in_use[::-1]):  # d: bays from the working face
@@ -218,7 +226,7 @@ def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
                 y = by0 + LEG_LANE + TRUCK_LANE + 0.25 + (row + 0.5) * ROW_PITCH
                 tiers = _stack_height(rng, target, config.max_tier, cap)
                 if is_reefer:
-                    stacker.stack(x, y, 0.0, True, tiers, _white_window(lay.strip, tiers),
+                    stacker.stack(x, y, 0.0, True, tiers, _white_window(stacker.strip, tiers),
                                   high=True)
                 else:
                     stacker.stack(x, y, 0.0, forty, tiers)
@@ -228,7 +236,8 @@ def plan_yard(config: SceneConfig, lay: Layout, rng: np.random.Generator,
                            for s in (bays[k][0], bays[k][0] + bays[k][1])})
             y0 = by0 + LEG_LANE + TRUCK_LANE + 0.25
             for gx in gaps:
-                lay.racks.append((gx, y0, y0 + ROWS_PER_BLOCK * ROW_PITCH, height))
+                racks.append((gx, y0, y0 + ROWS_PER_BLOCK * ROW_PITCH, height))
+    return yard, racks
 
 
 def _bays(rng: np.random.Generator, n_slots: int, reefer: bool) -> list[tuple[int, int]]:
@@ -260,12 +269,14 @@ def _stack_height(rng: np.random.Generator, target: int, max_tier: int, cap: int
 
 
 class Stacker:
-    """Adds stacks to a layout: colours by fleet share (:class:`_Paints`), high cubes by
-    count (HIGH_CUBE_SHARE of the 40 ft boxes), tiers exactly one on another."""
+    """Adds stacks to ``containers`` (a layout's list): colours by fleet share
+    (:class:`_Paints`) on the colour ``strip`` (:func:`colour_strip`), high cubes by count
+    (HIGH_CUBE_SHARE of the 40 ft boxes), tiers exactly one on another."""
 
-    def __init__(self, lay: Layout, rng: np.random.Generator) -> None:
-        self.lay, self.rng = lay, rng
-        self.paints = _Paints(lay.strip, rng)
+    def __init__(self, strip: np.ndarray, containers: list[Container],
+                 rng: np.random.Generator) -> None:
+        self.strip, self.containers, self.rng = strip, containers, rng
+        self.paints = _Paints(strip, rng)
         self.forty = self.high = 0
 
     def _is_high(self, forty: bool, tiers: int) -> bool:
@@ -296,6 +307,5 @@ class Stacker:
         offset = STRIP_COLOURS if high else 0
         for t in range(tiers):
             tile = start + tiers - 1 - t
-            self.lay.containers.append(Container(x, y, z + t * height, along_x, forty,
-                                                 int(self.lay.strip[tile]), tile + offset,
-                                                 high))
+            self.containers.append(Container(x, y, z + t * height, along_x, forty,
+                                             int(self.strip[tile]), tile + offset, high))
