@@ -212,8 +212,9 @@ class SceneConfig:
 
 #: Container paints (sRGB, slightly weathered) and their share of the boxes: the liners'
 #: colours weighted by fleet share and the lessors' (about half the fleet: maroon, brown,
-#: beige, grey); white is one-way boxes and, in reefer blocks, reefers
-#: (/work/shared/TERMINAL-FACTS.md). Weighted CIELAB chroma 26.7; 8 % above chroma 50.
+#: beige, grey); white is one-way boxes and, in reefer blocks, reefers (the lines' fleet
+#: shares and the lessors' colours as published by the lines, Triton, Textainer and Florens).
+#: Weighted CIELAB chroma 26.7; 8 % above chroma 50.
 CONTAINER_PAINTS: tuple[tuple[str, tuple[int, int, int], float], ...] = (
     ("lessor maroon", (118, 44, 40), 0.17),
     ("lessor brown", (104, 72, 54), 0.07),

@@ -4,7 +4,8 @@
 normal map and an ORM map of the same size and texel layout, so atlas tiles line up.
 
 Conventions, measured with MuJoCo 4.0.1's Filament renderer (mjrf, lavapipe) on lit test
-planes (/work/proto/pbr/fil_probe.py, tangent_probe.py):
+planes (probe scenes, not kept in the repository: normal-mapped planes facing each way, their
+uv swapped, rotated and mirrored):
 
 * **Tangent frame: from the vertex normal only, not from the texcoords.** Swapping, rotating
   or mirroring a plane's uv does not change which way a normal map tilts, so neither the

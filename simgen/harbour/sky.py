@@ -1,7 +1,7 @@
 """Procedural sky: one cube image for MuJoCo's skybox and the image-based light (IBL).
 
-Layout (measured with the classic and the Filament renderer, /work/proto/pbr/sky_probe.py,
-fil_probe.py; both agree): a single PNG in a 3 x 4 grid of square faces, loaded with
+Layout (measured with the classic and the Filament renderer on probe skies, scenes not kept
+in the repository; both agree): a single PNG in a 3 x 4 grid of square faces, loaded with
 ``gridsize="3 4" gridlayout=".U..LFRB.D.."``. With s = 2u - 1 (u: column in the face, 0..1)
 and t = 2v - 1 (v: row, 0 = top), each face texel looks along the world direction
 
