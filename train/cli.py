@@ -1,84 +1,42 @@
 """``simgen train`` and ``simgen evaluate`` (also ``python -m train``): flags -> train.api.
 
-The flags of ``simgen train`` are derived from :class:`~train.config.TrainConfig` (a field
-``batch_size`` is ``--batch-size``; its metadata gives help, metavar, choices and group; its
-type gives the flag's type), so each is written once. No torch at import time: ``simgen``'s
-CLI imports this module to build its parser; torch loads inside :func:`train_main` and
-:func:`evaluate_main`.
+The flags of ``simgen train`` are derived from :class:`~train.config.TrainConfig` by
+:mod:`simgen.core.flags`, as the generator's are (a field ``batch_size`` is ``--batch-size``;
+its metadata gives help, metavar, choices, group and bounds; its type gives the flag's type),
+so each is written once. No torch at import time: ``simgen``'s CLI imports this module to
+build its parser; torch loads inside :func:`train_main` and :func:`evaluate_main`.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
-import types
-import typing
 from pathlib import Path
 from typing import Any
 
 from simgen.core.errors import UsageError
 from simgen.core.files import check_output, dataset_files, output_file
-from train.config import BOUNDS, DEVICES, ConfigError, TrainConfig
-
-_HINTS = typing.get_type_hints(TrainConfig)
-_FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
-
-
-def _ints(text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(c) for c in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: give comma-separated integers") from None
-
-
-def _unwrap_optional(hint: Any) -> Any:
-    """``int | None`` -> ``int``."""
-    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
-        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
-    return hint
+from simgen.core.flags import (
+    add_setting_argument,
+    add_setting_arguments,
+    bound_reason,
+    flag_of,
+    setting_argument,
+    settings_field,
+    values_from_args,
+)
+from train.config import DEVICES, ConfigError, TrainConfig
 
 
 def flag_name(name: str) -> str:
     """The flag of a :class:`TrainConfig` field: ``batch_size`` -> ``--batch-size``."""
-    return _FIELDS[name].metadata.get("flag") or "--" + name.replace("_", "-")
-
-
-def _argument(f: dataclasses.Field, **overrides: Any) -> tuple[str, dict[str, Any]]:
-    """The ``add_argument`` call of one field: its flag and keyword arguments."""
-    meta = f.metadata
-    hint = _unwrap_optional(_HINTS[f.name])
-    default = None if f.default is dataclasses.MISSING else f.default
-    kw: dict[str, Any] = {"dest": f.name, "help": meta.get("help"), "default": default}
-    if meta.get("metavar") or meta.get("choices"):
-        kw["metavar"] = meta.get("metavar") or "|".join(meta["choices"])
-    args = typing.get_args(hint)
-    if hint is bool:
-        kw["action"] = "store_false" if default else "store_true"
-    elif typing.get_origin(hint) is tuple and args[-1] is Ellipsis and args[0] is str:
-        kw.update(action="append", required=f.default is dataclasses.MISSING, default=None)
-    elif typing.get_origin(hint) is tuple and args[-1] is Ellipsis:
-        kw.update(type=_ints, default=",".join(map(str, default)) if default else None)
-    elif typing.get_origin(hint) is tuple:
-        kw.update(type=args[0], nargs=len(args))
-    elif hint is not str:
-        kw["type"] = hint
-    kw.update(overrides)
-    return flag_name(f.name), kw
+    return flag_of(settings_field(TrainConfig, name))
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """One flag per :class:`TrainConfig` field (but those the data fills in)."""
-    groups: dict[str | None, Any] = {None: parser}
-    for f in dataclasses.fields(TrainConfig):
-        if not f.metadata.get("cli", True):
-            continue
-        group = f.metadata.get("group")
-        if group not in groups:
-            groups[group] = parser.add_argument_group(group)
-        flag, kw = _argument(f)
-        groups[group].add_argument(flag, **kw)
+    add_setting_arguments(parser, TrainConfig)
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -90,8 +48,8 @@ def flag_error(error: ConfigError) -> UsageError:
     """A :class:`ConfigError` in the CLI's words: ``--lr -1: must be > 0``."""
     def shown(name: str, value: Any) -> str:
         if isinstance(value, (tuple, list)):  # as typed: "8,8" (comma-separated) or "4 4"
-            args = typing.get_args(_unwrap_optional(_HINTS[name]))
-            sep = "," if args and args[-1] is Ellipsis else " "
+            _, kw = setting_argument(TrainConfig, settings_field(TrainConfig, name))
+            sep = " " if "nargs" in kw else ","
             return sep.join(shown(name, v) for v in value)
         return f"{value:g}" if isinstance(value, float) else str(value)
 
@@ -106,7 +64,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     Raises:
         UsageError: a setting out of range, worded with its flag.
     """
-    values = {name: getattr(args, name) for name in _FIELDS if hasattr(args, name)}
+    values = values_from_args(TrainConfig, args)
     if values.get("max_depth") == 0:  # --max-depth 0: no cap
         values["max_depth"] = None
     try:
@@ -129,34 +87,31 @@ def train_main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_field(parser: argparse.ArgumentParser, name: str, **overrides: Any) -> None:
-    flag, kw = _argument(_FIELDS[name], **overrides)
-    parser.add_argument(flag, **kw)
-
-
 def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``simgen evaluate`` (those it shares with training come from TrainConfig)."""
     parser.add_argument("--checkpoint", required=True, help="best.pt or last.pt of a run")
-    _add_field(parser, "data", help="dataset directory; repeat to pool several")
+    add_setting_argument(parser, TrainConfig, "data",
+                         help="dataset directory; repeat to pool several")
     parser.add_argument("--split", default="all", choices=("all", "train", "val", "test"),
                         help="'all' for a dataset the model never saw; val/test for the "
                              "held-out shards of a training dataset")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
-    _add_field(parser, "device")
-    _add_field(parser, "batch_size", default=None, help="default: the checkpoint's")
-    _add_field(parser, "workers", help=None)
-    _add_field(parser, "progress")
+    add_setting_argument(parser, TrainConfig, "device")
+    add_setting_argument(parser, TrainConfig, "batch_size", default=None,
+                         help="default: the checkpoint's")
+    add_setting_argument(parser, TrainConfig, "workers", help=None)
+    add_setting_argument(parser, TrainConfig, "progress")
 
 
 def evaluate_main(args: argparse.Namespace) -> int:
     """Run ``simgen evaluate``: metrics JSON on stdout (and in ``--json``)."""
     if args.device not in DEVICES:
         raise UsageError(f"--device {args.device}: must be one of: {', '.join(DEVICES)}")
-    for flag, value, lo in (("--batch-size", args.batch_size, 1), ("--workers", args.workers, 0)):
-        hi = BOUNDS[flag[2:].replace("-", "_")][1]
-        if value is not None and not lo <= value <= hi:
-            raise UsageError(f"{flag} {value}: must be in {lo}..{hi:g}")
+    for name in ("batch_size", "workers"):  # the bounds of TrainConfig's fields
+        f = settings_field(TrainConfig, name)
+        if (reason := bound_reason(TrainConfig, f, getattr(args, name))) is not None:
+            raise UsageError(f"{flag_of(f)} {getattr(args, name)}: {reason}")
     if not Path(args.checkpoint).is_file():
         raise UsageError(f"--checkpoint {args.checkpoint}: no such file (best.pt or last.pt of "
                          "a run folder)")

@@ -2,7 +2,8 @@
 
 :class:`TrainConfig` is what ``simgen train`` builds from its flags, what ``train.api.train``
 takes, what ``config.json`` of a run folder holds and what every checkpoint carries, so each
-output says how it was made. Each field's metadata (help, metavar, choices, CLI group) is all
+output says how it was made. Each field is a :func:`simgen.core.flags.setting`, as the
+generator's settings are: its help, metavar, choices, CLI group and bounds are all
 :mod:`train.cli` needs to derive the field's flag, so no flag is written twice. This module
 imports no torch: ``simgen``'s CLI builds its parser from it.
 
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from simgen.core.errors import UsageError
+from simgen.core.flags import bound_reason, bounded_fields, setting
 
 MODELS: tuple[str, ...] = ("baseline", "baseline-mp", "mp", "mp-pose", "mp-att")
 TASKS: tuple[str, ...] = ("depth", "seg", "both")
@@ -64,33 +66,6 @@ ARCHITECTURE_FIELDS: tuple[str, ...] = (
 )
 
 
-#: Field -> (lowest, highest, integer): every numeric setting is finite and bounded before work
-#: starts (ranges far past any real run; the per-field checks below say what is sensible).
-BOUNDS: dict[str, tuple[float, float, bool]] = {
-    "epochs": (0, 1e6, True),
-    "batch_size": (0, 4096, True),
-    "lr": (0, 10.0, False),
-    "weight_decay": (0, 10.0, False),
-    "seed": (0, 2**63 - 1, True),
-    "workers": (0, 256, True),
-    "width_mult": (0, 8.0, False),
-    "feature_channels": (1, 4096, True),
-    "levels": (1, 8, True),
-    "heads": (1, 64, True),
-    "film_hidden": (1, 4096, True),
-    "comm_range": (0, 1e6, False),
-    "decoder_channels": (1, 4096, True),
-    "depth_scale": (0, 1e5, False),
-    "smooth_weight": (0, 1e3, False),
-    "max_depth": (0, 1e5, False),
-    "resize": (8, 4096, True),
-    "val_fraction": (0, 1, False),
-    "test_fraction": (0, 1, False),
-    "steps_per_epoch": (1, 1e9, True),
-    "warmup_steps": (0, 1e9, True),
-}
-
-
 class ConfigError(UsageError, ValueError):
     """A setting out of range. ``str()`` is the library's wording; :attr:`fields` and
     :attr:`values` let the CLI name its flags instead.
@@ -110,27 +85,6 @@ class ConfigError(UsageError, ValueError):
         super().__init__(f"{names} {reason}, got {got}")
 
 
-def setting(default: Any = dataclasses.MISSING, help: str | None = None, *,
-            group: str | None = None, metavar: str | tuple[str, ...] | None = None,
-            choices: tuple[str, ...] | None = None, flag: str | None = None,
-            cli: bool = True) -> Any:
-    """A dataclass field with what its CLI flag needs (see :func:`train.cli.add_config_arguments`).
-
-    Args:
-        default: the field's default (none: required, as ``--data`` is).
-        help: the flag's help text.
-        group: argparse group title (None = the command's own options).
-        metavar: shown in help; defaults to ``a|b|c`` for choices.
-        choices: the valid values (checked in :meth:`TrainConfig.__post_init__`, so Python
-            callers get the same check).
-        flag: the flag's name when not ``--field-name`` (``--no-progress``).
-        cli: False for fields the trainer fills in from the data.
-    """
-    meta = {"help": help, "group": group, "metavar": metavar, "choices": choices,
-            "flag": flag, "cli": cli}
-    return dataclasses.field(default=default, metadata=meta)
-
-
 _MODEL = "model"
 _DATA = "loss and data"
 _SPEED = "speed and schedule"
@@ -139,6 +93,9 @@ _SPEED = "speed and schedule"
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything that defines a training run.
+
+    Every number carries its bounds (the field's ``low``/``high``: ranges far past any real run,
+    checked before work starts); the checks of :meth:`_validate` say what is sensible.
 
     Attributes:
         data: dataset directories, trained on together (e.g. 0, 1 and 2 noisy cameras).
@@ -221,30 +178,34 @@ class TrainConfig:
     task: str = setting("both", "depth, segmentation, or both heads on one decoder",
                         choices=TASKS)
     out: str | None = setting(None, "run folder (default runs/MODEL-TASK)")
-    epochs: int = setting(20)
-    batch_size: int = setting(4, "frames (each with all N robots) per step, per process")
-    lr: float = setting(2e-4, "Adam learning rate (peak of --schedule)")
-    weight_decay: float = setting(0.0)
-    seed: int = setting(0)
-    workers: int = setting(0, "DataLoader worker processes")
+    epochs: int = setting(20, low=1, high=1e6)
+    batch_size: int = setting(4, "frames (each with all N robots) per step, per process",
+                              low=1, high=4096)
+    lr: float = setting(2e-4, "Adam learning rate (peak of --schedule)", low=0, high=10.0)
+    weight_decay: float = setting(0.0, low=0, high=10.0)
+    seed: int = setting(0, low=0, high=2**63 - 1)
+    workers: int = setting(0, "DataLoader worker processes", low=0, high=256)
     device: str = setting("auto", choices=DEVICES)
     resume: bool = setting(False, "continue from OUT/last.pt")
     force: bool = setting(False, "overwrite an existing run folder")
     width_mult: float = setting(1.0, "MobileNetV2 width multiplier (1.0 = ImageNet model)",
-                                group=_MODEL)
+                                group=_MODEL, low=0, high=8.0)
     feature_channels: int | None = setting(
-        None, "node feature channels C (default 1280 * max(1, width-mult))", group=_MODEL)
+        None, "node feature channels C (default 1280 * max(1, width-mult))", group=_MODEL,
+        low=1, high=4096)
     encoder_weights: str | None = setting(
         None, "torchvision mobilenet_v2 state dict to start the encoder from", group=_MODEL,
         metavar="FILE")
-    levels: int = setting(1, "message-passing levels L", group=_MODEL)
-    heads: int = setting(2, "attention heads D (mp-att)", group=_MODEL)
-    film_hidden: int = setting(128, "hidden width of the FiLM network (mp-pose)", group=_MODEL)
+    levels: int = setting(1, "message-passing levels L", group=_MODEL, low=1, high=8)
+    heads: int = setting(2, "attention heads D (mp-att)", group=_MODEL, low=1, high=64)
+    film_hidden: int = setting(128, "hidden width of the FiLM network (mp-pose)", group=_MODEL,
+                               low=1, high=4096)
     comm_range: float | None = setting(
         None, "keep only edges between robots closer than this (default: all)", group=_MODEL,
-        metavar="METRES")
+        metavar="METRES", low=0, high=1e6)
     decoder_channels: tuple[int, ...] = setting(
-        DEFAULT_DECODER_CHANNELS, "widths of the 5 transposed-conv stages", group=_MODEL)
+        DEFAULT_DECODER_CHANNELS, "widths of the 5 transposed-conv stages", group=_MODEL, low=1,
+        high=4096)
     decoder: str = setting("skip", "paper: transposed convs from stride 32 (the paper's); "
                            "skip: adds the encoder's stride-16/8/4 features", group=_MODEL,
                            choices=DECODERS)
@@ -256,20 +217,25 @@ class TrainConfig:
                               "the decoder with its heads (same decoder layout)", group=_MODEL,
                               choices=INIT_PARTS)
     depth_scale: float = setting(
-        10.0, "metres; depth head outputs depth-scale * softplus(x)", group=_MODEL)
+        10.0, "metres; depth head outputs depth-scale * softplus(x)", group=_MODEL, low=0,
+        high=1e5)
     smooth_weight: float = setting(1e-3, "alpha of the edge-aware smoothness term",
-                                   group=_DATA)
+                                   group=_DATA, low=0, high=1e3)
     class_weights: str = setting("none", "cross entropy weights by class: none, or "
                                  "1/sqrt(pixel share) in the training split", group=_DATA,
                                  choices=CLASS_WEIGHTS)
     max_depth: float | None = setting(
         DEFAULT_MAX_DEPTH, "metres; ground truth beyond it is left out of the depth loss and "
         "metrics (evaluate also reports the uncapped figures); 0: no cap", group=_DATA,
-        metavar="METRES")
-    resize: tuple[int, int] | None = setting(None, group=_DATA, metavar=("H", "W"))
-    val_fraction: float = setting(0.2, "share of shards held out for validation", group=_DATA)
-    test_fraction: float = setting(0.2, "share of shards held out for testing", group=_DATA)
-    steps_per_epoch: int | None = setting(None, "cap on training steps per epoch", group=_DATA)
+        metavar="METRES", low=0, high=1e5)
+    resize: tuple[int, int] | None = setting(None, group=_DATA, metavar=("H", "W"), low=8,
+                                              high=4096)
+    val_fraction: float = setting(0.2, "share of shards held out for validation", group=_DATA,
+                                 low=0, high=1)
+    test_fraction: float = setting(0.2, "share of shards held out for testing", group=_DATA,
+                                  low=0, high=1)
+    steps_per_epoch: int | None = setting(None, "cap on training steps per epoch", group=_DATA,
+                                          low=1, high=1e9)
     verify: bool = setting(False, "check every shard's sha256 against dataset.json first",
                            group=_DATA)
     progress: bool = setting(True, "no progress bar (by default one is shown)", group=_DATA,
@@ -283,7 +249,7 @@ class TrainConfig:
                             choices=SCHEDULES)
     warmup_steps: int = setting(
         0, "steps of linear lr warm-up (onecycle: its rising part; 0 = 30%% of the run)",
-        group=_SPEED)
+        group=_SPEED, low=0, high=1e9)
     select: str | None = setting(
         None, "validation figure that picks best.pt (default by task: depth val_abs_rel, "
         "seg val_miou, both val_loss)", group=_SPEED, choices=SELECTS)
@@ -318,12 +284,12 @@ class TrainConfig:
                 raise ConfigError(name, getattr(self, name), reason)
 
         check(bool(self.data), "data", "must name at least one dataset directory")
-        for name in BOUNDS:  # finite numbers first: the checks below compare them
-            value = getattr(self, name)
+        for f in bounded_fields(TrainConfig):  # finite numbers first: the checks below compare
+            value = getattr(self, f.name)
             values = value if isinstance(value, tuple) else (value,)
             check(value is None or all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                        and math.isfinite(v) for v in values),
-                  name, "must be a finite number")
+                  f.name, "must be a finite number")
         for name in ("val_data", "test_data"):
             shared = set(getattr(self, name)) & set(self.data)
             check(not shared, name, f"must not repeat a training dataset "
@@ -362,12 +328,9 @@ class TrainConfig:
         check(self.steps_per_epoch is None or self.steps_per_epoch >= 1, "steps_per_epoch",
               "must be a positive integer")
         check(self.warmup_steps >= 0, "warmup_steps", "must be 0 or more")
-        for name, (lo, hi, integer) in BOUNDS.items():  # and bounded, before any work
-            value = getattr(self, name)
-            values = () if value is None else value if isinstance(value, tuple) else (value,)
-            kind = "an integer" if integer else "a number"
-            check(all(lo <= v <= hi and (not integer or int(v) == v) for v in values),
-                  name, f"must be {kind} in {lo:g}..{hi:g}")
+        for f in bounded_fields(TrainConfig):  # and bounded (the field's low/high), before work
+            reason = bound_reason(TrainConfig, f, getattr(self, f.name))
+            check(reason is None, f.name, reason or "")
         if self.seg_head == "separate":
             check(self.task == "both", "seg_head", f"needs two heads (task is {self.task!r}); "
                   "use --task both or --seg-head shared")
