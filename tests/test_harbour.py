@@ -139,11 +139,13 @@ def test_sun_position_centres_the_shadow_box() -> None:
 
 
 @pytest.mark.parametrize("kwargs, pattern", [
-    ({"block_rows": 0}, r"block_rows=0 .*1 to 8"),
-    ({"fill": 1.5}, r"fill=1.5 .*0 to 1"),
-    ({"seed": -1}, r"seed=-1"),
-    ({"shadow_size": 1000}, r"shadow_size=1000 .*1024"),
-    ({"block_columns": 12}, r"block_columns=12 .*at most"),
+    ({"block_rows": 0}, r"^--block-rows 0: must be an integer in 1\.\.8$"),
+    ({"block_rows": 2.0}, r"^--block-rows 2\.0: must be an integer in 1\.\.8$"),
+    ({"fill": 1.5}, r"^--fill 1\.5: must be a finite number in 0\.\.1$"),
+    ({"seed": -1}, r"^--seed -1: must be an integer in 0\.\.4294967295$"),
+    ({"shadow_size": 1000}, r"^--shadow-size 1000: must be 512, 1024, 2048 or 4096$"),
+    ({"block_columns": 12}, r"^--block-columns 12: must be at most \d+ for --yard-length 360"),
+    ({"ships": 3}, r"^--ships 3: must be in 0\.\.2 \(160 m of quay per ship\)$"),
 ])
 def test_config_rejects_bad_values(kwargs: dict, pattern: str) -> None:
     with pytest.raises(SceneConfigError, match=pattern):

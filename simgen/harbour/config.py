@@ -24,10 +24,8 @@ import json
 from dataclasses import dataclass
 from importlib import resources
 
-import numpy as np
-
 from simgen.core.errors import UsageError
-from simgen.core.flags import setting
+from simgen.core.flags import check_bounds, flag_of, setting, settings_field
 
 # ---------------------------------------------------------------------------------------------
 # Dimensions (metres) and fixed parts of the layout
@@ -107,8 +105,9 @@ class SceneConfigError(UsageError, ValueError):
 class SceneConfig:
     """Layout parameters of the harbour; everything random is drawn from ``seed``.
 
-    Each field carries its flag (:func:`simgen.core.flags.setting`; the seed's is the formation's
-    ``--seed``); the ranges, some of which depend on other fields, are checked below.
+    Each field carries its flag and bounds (:func:`simgen.core.flags.setting`; the seed's flag
+    is the formation's ``--seed``); the ranges that depend on other fields are checked in
+    ``__post_init__``.
 
     Attributes:
         seed: root of every random choice (layout and textures).
@@ -134,56 +133,47 @@ class SceneConfig:
     """
 
     seed: int = setting(0, "layout seed", low=0, high=2**32 - 1, cli=False)
-    yard_length: float = setting(360.0, "terminal length along the quay, metres")
-    block_rows: int = setting(4, "container blocks across the yard")
-    block_columns: int = setting(2, "container blocks along the quay")
-    max_tier: int = setting(5, "highest container stack")
+    yard_length: float = setting(360.0, "terminal length along the quay, metres", low=200.0,
+                                  high=800.0)
+    block_rows: int = setting(4, "container blocks across the yard", low=1, high=8)
+    block_columns: int = setting(2, "container blocks along the quay", low=1, high=12)
+    max_tier: int = setting(5, "highest container stack", low=1, high=6)
     fill: float = setting(0.7, "share of the yard's bays in use (the empty ones gather at "
-                          "each block's working face)")
-    sts_cranes: int = setting(4, "ship-to-shore cranes on the quay")
-    rtg_cranes: int = setting(6, "yard gantry cranes over the blocks")
-    ships: int = setting(2, "moored container ships")
-    trucks: int = setting(16, "trucks on the roads")
-    reefer_blocks: int = setting(1, "racked reefer blocks (white high cubes, at most 3 high)")
-    reach_stackers: int = setting(3, "reach stackers at the blocks' working faces")
-    sun_elevation_deg: float = setting(50.0, "sun elevation, degrees", flag="--sun-elevation")
+                          "each block's working face)", low=0.0, high=1.0)
+    sts_cranes: int = setting(4, "ship-to-shore cranes on the quay", low=0)
+    rtg_cranes: int = setting(6, "yard gantry cranes over the blocks", low=0)
+    ships: int = setting(2, "moored container ships", low=0)
+    trucks: int = setting(16, "trucks on the roads", low=0, high=64)
+    reefer_blocks: int = setting(1, "racked reefer blocks (white high cubes, at most 3 high)",
+                                 low=0)
+    reach_stackers: int = setting(3, "reach stackers at the blocks' working faces", low=0,
+                                  high=8)
+    sun_elevation_deg: float = setting(50.0, "sun elevation, degrees", flag="--sun-elevation",
+                                       low=10.0, high=90.0)
     sun_azimuth_deg: float = setting(225.0, "direction to the sun, degrees from +x",
-                                     flag="--sun-azimuth")
-    shadow_size: int = setting(1024, "shadow map size, pixels")
+                                     flag="--sun-azimuth", low=-360.0, high=360.0)
+    shadow_size: int = setting(1024, "shadow map size, pixels (512, 1024, 2048 or 4096)",
+                               low=512, high=4096)
 
     def __post_init__(self) -> None:
-        def check(name: str, ok: bool, valid: str) -> None:
-            if not ok:
-                raise SceneConfigError(
-                    f"scene {name}={getattr(self, name)!r} is out of range; valid: {valid}")
+        check_bounds(self, error=SceneConfigError)
 
-        for name in ("seed", "block_rows", "block_columns", "max_tier", "sts_cranes",
-                     "rtg_cranes", "ships", "trucks", "reefer_blocks", "reach_stackers",
-                     "shadow_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise SceneConfigError(f"scene {name}={value!r} must be an integer")
-        check("seed", 0 <= self.seed <= 2**32 - 1, "an integer in 0..4294967295")
-        check("yard_length", 200.0 <= self.yard_length <= 800.0, "200 to 800 metres")
-        check("block_rows", 1 <= self.block_rows <= 8, "1 to 8")
-        check("block_columns", 1 <= self.block_columns <= 12, "1 to 12")
+        def check(name: str, ok: bool, valid: str) -> None:  # the ranges other fields set
+            if not ok:
+                field = settings_field(SceneConfig, name)
+                raise SceneConfigError(f"{flag_of(field)} {getattr(self, name)!r}: must be {valid}")
+
         check("block_columns", self.block_length >= 4 * SLOT_PITCH,
-              f"at most {self._max_columns()} for yard_length={self.yard_length:g} "
+              f"at most {self._max_columns()} for --yard-length {self.yard_length:g} "
               "(blocks need 26 m)")
-        check("max_tier", 1 <= self.max_tier <= 6, "1 to 6")
-        check("fill", 0.0 <= self.fill <= 1.0, "0 to 1")
-        check("sts_cranes", 0 <= self.sts_cranes <= int(self.yard_length // 34),
-              f"0 to {int(self.yard_length // 34)} (34 m per crane along the quay)")
-        check("rtg_cranes", 0 <= self.rtg_cranes <= 2 * self.block_rows * self.block_columns,
-              f"0 to {2 * self.block_rows * self.block_columns} (two per block)")
-        check("ships", 0 <= self.ships <= int(self.yard_length // 160),
-              f"0 to {int(self.yard_length // 160)} (160 m of quay per ship)")
-        check("trucks", 0 <= self.trucks <= 64, "0 to 64")
-        check("reefer_blocks", 0 <= self.reefer_blocks <= self.block_rows * self.block_columns,
-              f"0 to {self.block_rows * self.block_columns} (the number of blocks)")
-        check("reach_stackers", 0 <= self.reach_stackers <= 8, "0 to 8")
-        check("sun_elevation_deg", 10.0 <= self.sun_elevation_deg <= 90.0, "10 to 90 degrees")
-        check("sun_azimuth_deg", -360.0 <= self.sun_azimuth_deg <= 360.0, "-360 to 360 degrees")
+        check("sts_cranes", self.sts_cranes <= int(self.yard_length // 34),
+              f"in 0..{int(self.yard_length // 34)} (34 m per crane along the quay)")
+        check("rtg_cranes", self.rtg_cranes <= 2 * self.block_rows * self.block_columns,
+              f"in 0..{2 * self.block_rows * self.block_columns} (two per block)")
+        check("ships", self.ships <= int(self.yard_length // 160),
+              f"in 0..{int(self.yard_length // 160)} (160 m of quay per ship)")
+        check("reefer_blocks", self.reefer_blocks <= self.block_rows * self.block_columns,
+              f"in 0..{self.block_rows * self.block_columns} (the number of blocks)")
         check("shadow_size", self.shadow_size in (512, 1024, 2048, 4096),
               "512, 1024, 2048 or 4096")
 
