@@ -129,7 +129,7 @@ def main(args: argparse.Namespace) -> int:
                       + failures_md)
     doc = results_document(ws, results, seconds)
     doc["failures"] = {m: {str(k): v for k, v in by.items()} for m, by in failed.items()}
-    write_json_atomic(args.out / "results.json", doc)
+    write_json_atomic(args.out / "results.json", ws.relative(doc))
     print(table)
     print(f"with {FAILED_CAMERAS} failed camera:\n" + failures_md)
     print(f"wrote {args.out / 'report.png'}, {args.out / 'table.md'}, "

@@ -247,7 +247,7 @@ def main(args: argparse.Namespace) -> int:
     doc["provenance"]["training"] = {
         "jobs": args.jobs,
         "torch_threads_per_job": job_threads(args) if args.jobs > 1 else torch.get_num_threads()}
-    write_json_atomic(out / "results.json", doc)
+    write_json_atomic(out / "results.json", ws.relative(doc))
     chart(tables, FORMATIONS, out / "chart.png")
     learning_curves(tables, FORMATIONS, out / "curves.png")
     print(text)

@@ -140,6 +140,34 @@ class Workspace:
     def run_dir(self, spec: RunSpec) -> Path:
         return self.root / "runs" / spec.name
 
+    def relative(self, doc: Any) -> Any:
+        """A copy of the JSON document ``doc`` in which every path inside the workspace is
+        relative to it (``runs/pose-mp/best.pt``), so that ``results.json`` names no
+        machine's folders and still reads the same when the workspace is moved.
+
+        A path is recognised by its prefix: the root as given (``--out``), absolute or
+        resolved; the workspace itself becomes ``.``.
+        """
+        prefixes = sorted({str(self.root), os.path.abspath(self.root),
+                           os.path.realpath(self.root)}, key=len, reverse=True)
+
+        def rewrite(value: Any) -> Any:
+            if isinstance(value, Mapping):
+                return {k: rewrite(v) for k, v in value.items()}
+            if isinstance(value, (list, tuple)):
+                return [rewrite(v) for v in value]
+            if isinstance(value, (str, os.PathLike)):
+                text = os.fspath(value)
+                for prefix in prefixes:
+                    if text == prefix:
+                        return "."
+                    if prefix != "." and text.startswith(prefix.rstrip(os.sep) + os.sep):
+                        return Path(text[len(prefix.rstrip(os.sep)) + 1:]).as_posix()
+                return text if isinstance(value, os.PathLike) else value
+            return value
+
+        return rewrite(doc)
+
 
 def _settings_key(settings: Mapping[str, Any]) -> dict[str, Any]:
     """What must match to resume a workspace: its settings without the scale's ``budget``

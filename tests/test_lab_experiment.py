@@ -238,19 +238,45 @@ def test_no_trajectory_lies_in_two_splits(experiment: dict) -> None:
     trained_harbours = set()
     for run in runs:
         config = run["config"]
-        train = {_trajectory(Path(d)) for d in config["data"]}
-        val = {_trajectory(Path(d)) for d in config["val_data"]}
-        scored = {_trajectory(Path(d)) for m in run["metrics"].values() for d in m["data"]}
+        train = {_trajectory(out / d) for d in config["data"]}
+        val = {_trajectory(out / d) for d in config["val_data"]}
+        scored = {_trajectory(out / d) for m in run["metrics"].values() for d in m["data"]}
         assert train and scored
         assert not train & val and not train & scored and not val & scored, run["directory"]
         assert all(m["split"] == "all" for m in run["metrics"].values())  # whole flights
-        seen = set().union(*(_poses(Path(d)) for d in config["data"]))
+        seen = set().union(*(_poses(out / d) for d in config["data"]))
         for m in run["metrics"].values():
             for d in m["data"]:
-                assert not seen & _poses(Path(d)), (run["directory"], d)
+                assert not seen & _poses(out / d), (run["directory"], d)
         trained_harbours |= {(f, h) for f, h, _ in train}
-        unseen = {_trajectory(Path(d)) for d in run["metrics"]["unseen"]["data"]}
+        unseen = {_trajectory(out / d) for d in run["metrics"]["unseen"]["data"]}
         assert {(f, h) for f, h, _ in unseen}.isdisjoint(trained_harbours)
+
+
+def test_results_name_paths_inside_the_workspace_only(experiment: dict) -> None:
+    """``results.json`` records every dataset, run and checkpoint relative to the workspace:
+    no machine's folders, and it reads the same when the workspace is moved."""
+    out = experiment["out"]
+    text = (out / "results.json").read_text()
+    assert str(out) not in text and str(out.resolve()) not in text
+    run = json.loads(text)["runs"][0]
+    assert run["directory"] == f"runs/{run['config']['out'].rpartition('/')[2]}"
+    assert all((out / d / "dataset.json").is_file() for d in run["config"]["data"])
+    assert (out / run["metrics"]["0"]["checkpoint"]).is_file()
+
+
+def test_workspace_relative_rewrites_paths_under_its_root_only(tmp_path: Path) -> None:
+    from lab.workspace import Workspace
+
+    ws = Workspace(tmp_path / "ws", "experiment", SCALES["tiny"], seed=0, force=False,
+                   outputs=())
+    root = tmp_path / "ws"
+    doc = {"runs": [{"directory": str(root / "runs" / "a"), "data": [root / "data" / "x"],
+                     "name": "baseline", "steps": 3, "other": str(tmp_path / "wsx" / "y")}],
+           "here": str(root)}
+    assert ws.relative(doc) == {
+        "runs": [{"directory": "runs/a", "data": ["data/x"], "name": "baseline", "steps": 3,
+                  "other": str(tmp_path / "wsx" / "y")}], "here": "."}
 
 
 def test_markdown_table_bold_best_underline_second() -> None:
