@@ -47,12 +47,14 @@ from simgen.harbour.textures import (
 #: Base (roughness, metallic) of each material family; the maps modulate around these.
 #: Concrete and asphalt are rough dielectrics (0.85-0.95); marine and industrial paint is
 #: semi-gloss (0.4-0.55), slightly metallic here to stand for metal flake and thin coats;
-#: rust is rough (0.9); glass is smooth (0.05); calm sea water 0.06.
+#: rust is rough (0.9); glass is smooth (0.05); calm sea water 0.06. Container paint is a
+#: weathered dielectric coat (0.62, not metallic: paint is no metal).
 ROUGH_METAL = {
     "water": (0.06, 0.0), "concrete": (0.88, 0.0), "asphalt": (0.92, 0.0),
     "road_paint": (0.6, 0.0), "gravel": (0.95, 0.0), "paint": (0.48, 0.15),
     "rust": (0.9, 0.0), "glass": (0.05, 0.2), "galvanised": (0.45, 0.8),
     "rubber": (0.85, 0.0), "wood": (0.8, 0.0), "plastic": (0.5, 0.0),
+    "container_paint": (0.62, 0.0),
 }
 #: Height-to-slope gain: the normal is normalize(-strength * grad h, 1) with h in [0, ~1]
 #: over one pixel, so strength ~ 1 tilts a one-pixel step by 45 degrees.
@@ -295,19 +297,19 @@ def _tile_maps(kind: str, f: _Fields):
         ribs = _ribs(xx, w / (30 if kind == "side20" else 60))
         rails = ((yy < 7) | (yy > h - 9)) * 1.5
         posts = ((xx < 6) | (xx > w - 7)) * 2.0
-        return _painted(f, 1.2 * ribs + rails + posts, dents=0.3)
+        return _painted(f, 1.2 * ribs + rails + posts, rm["container_paint"], dents=0.3)
     if kind == "door":
         ribs = np.sin(2 * np.pi * yy * 5 / h)
         bars = np.zeros_like(zero)
         for bx in (18, 44, 84, 110):
             bars = np.maximum(bars, np.clip(1.6 - np.abs(xx - bx), 0, 1))
         frame = ((xx < 7) | (xx > w - 8) | (yy < 8) | (yy > h - 9)) * 1.5
-        n, r, m, ao = _painted(f, 0.8 * ribs + 2.0 * bars + frame)
+        n, r, m, ao = _painted(f, 0.8 * ribs + 2.0 * bars + frame, rm["container_paint"])
         bar_px = bars > 0.5
         r[bar_px], m[bar_px] = 0.45, 0.6  # galvanised locking bars
         return n, r, m, ao
     if kind == "roof":
-        return _painted(f, 0.6 * np.sin(2 * np.pi * xx * 12 / w), dents=1.2)
+        return _painted(f, 0.6 * _ribs(xx, w / 12), rm["container_paint"], dents=1.2)
     if kind == "cladding":
         return _painted(f, 1.2 * _ribs(xx, w / 16, 0.3), rm["paint"])
     if kind == "roller":

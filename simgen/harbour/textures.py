@@ -180,6 +180,8 @@ def steel_paint(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
     return u8(_shade(rgb, f))
 
 
+#: The grime that settles on container roofs (dust, soot, rain tracks), sRGB.
+_GRIME = (96, 90, 82)
 #: Rust brown of Corten steel where the paint has gone.
 _RUST = (112, 62, 36)
 
@@ -286,13 +288,22 @@ def container_door(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray
 
 
 def container_roof(rng: np.random.Generator, rgb: Sequence[float]) -> np.ndarray:
-    """Roof (and blank front end) of a container: chalked paler and less saturated than the
-    sides, shallow ribs, dents holding puddle stains, rust patches."""
+    """Roof (and blank front end) of a container: its own paint chalked by the sun (less
+    saturated, towards the paint's own grey, not towards a common pale grey), shallow
+    trapezoid corrugation, broad dents that catch the light, puddle stains and rust
+    patches: steel, not planks (no streaky grain)."""
     h = w = TEXTURE_CELL
-    chalk = np.asarray(rgb, np.float32) * 0.72 + 0.28 * np.float32(188)
+    paint = np.asarray(rgb, np.float32)
+    grey = float(paint @ np.array([0.2126, 0.7152, 0.0722], np.float32))
+    chalk = paint * 0.84 + 0.16 * grey
+    # dust, soot and rain tracks: a dirty mid tone that pale paints show most
+    chalk = 0.92 * (chalk * 0.8 + 0.2 * np.asarray(_GRIME, np.float32))
     xx = np.arange(w, dtype=np.float32)[None, :].repeat(h, 0)
-    f = 1.0 + 0.06 * np.sin(2 * np.pi * xx * 12 / w) + 0.06 * _noise(rng, h, w, beta=1.5)
-    f = f * (1 - 0.12 * _smooth01(_noise(rng, h, w, beta=2.5), 0.5, 2.0))
+    ribs = np.sin(2 * np.pi * xx * 12 / w)
+    ribs = np.sign(ribs) * np.abs(ribs) ** 0.5  # trapezoid ribs
+    f = 1.0 + 0.035 * ribs + 0.02 * _noise(rng, h, w, beta=1.0)  # ribs, worn speckle
+    f = f + 0.05 * _noise(rng, h, w, beta=3.6)  # dents: broad and soft
+    f = f * (1 - 0.16 * _smooth01(_noise(rng, h, w, beta=2.6), 0.7, 1.9))  # puddle stains
     img = _shade(chalk, f)
     rust = _smooth01(_noise(rng, h, w, beta=2.2), 1.2, 2.3)
     return u8(_mix(img, (105, 60, 36), 0.8 * rust))
