@@ -48,6 +48,7 @@ nav:
   - Install: install.md
   - Data:
       - Generate: generate.md
+      - Scale out: scale.md
       - Look and weather: look.md
       - Instances and COCO: instances.md
       - Corrupt: corrupt.md

@@ -4,6 +4,7 @@ lead somewhere."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -36,8 +37,9 @@ def test_docs_site_builds_strict(tmp_path):
         pytest.skip("mkdocs-material is not installed (pip install -e '.[docs]', which "
                     "scripts/setup.sh does)")
     site = tmp_path / "site"
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # material's banner about MkDocs 2
     done = subprocess.run([*mkdocs, "build", "--strict", "--site-dir", str(site)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+                          env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert (site / "index.html").is_file()
     assert (site / "schema" / "index.html").is_file()
