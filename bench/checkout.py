@@ -16,7 +16,7 @@ def checkout_problem(tree: Path, flag: str) -> str | None:
     tree = Path(tree)
     if not (tree / "simgen" / "__init__.py").exists():
         return f"{flag} {tree}: no simgen/ there; pass a checkout, e.g. git worktree add " \
-               "/tmp/main main"
+               "../simgen-main main"
     if not (tree / "simgen" / "scenes").is_dir():
         return (f"{flag} {tree}: its harbour data is in scenes/, not simgen/scenes/ (a "
                 f"checkout older than the move); copy it there first: cp -r {tree / 'scenes'} "

@@ -43,12 +43,12 @@ With ``--instances`` (or ``--instances-only``, which skips the rest), per render
 2-D boxes), alternated with the plain pipeline in the same rounds, and ``instances_cost``:
 its extra time per frame over the plain pipeline's (target <= 0.30).
 
-With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add /tmp/main
-main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare renderer of
-that tree against this one's, each in a fresh process (model build excluded), alternated
-over ROUNDS rounds; ``look_cost`` is this tree's extra CPU time per frame (every thread of
-the renderer's process; robust on a loaded machine), ``look_cost_wall`` the same from wall
-time (target <= 0.15 for a change of the look). ``--baseline-only`` skips the rest.
+With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add
+../simgen-main main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare
+renderer of that tree against this one's, each in a fresh process (model build excluded),
+alternated over ROUNDS rounds; ``look_cost`` is this tree's extra CPU time per frame (every
+thread of the renderer's process; robust on a loaded machine), ``look_cost_wall`` the same
+from wall time (target <= 0.15 for a change of the look). ``--baseline-only`` skips the rest.
 
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
 [--renderers filament,classic] [--instances | --instances-only]

@@ -1,12 +1,12 @@
 """docs/realism.png: the look before and after, side by side on the same frames.
 
 One row per view (the three formations with Filament, then the classic renderer); columns:
-``before`` (the simgen checked out at ``--before TREE``, e.g. ``git worktree add /tmp/main
-main``; rendered by this script in a subprocess with that tree first on the path), ``after``
-(this tree), and a variant of this tree (another weather, the drone camera, a time of day).
-Prints each panel's luminance statistics as one JSON object on its last line (mean and
-5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels), so a look
-can be judged neither washed out nor crushed.
+``before`` (the simgen checked out at ``--before TREE``, e.g. ``git worktree add
+../simgen-main main``; rendered by this script in a subprocess with that tree first on the
+path), ``after`` (this tree), and a variant of this tree (another weather, the drone camera, a
+time of day). Prints each panel's luminance statistics as one JSON object on its last line
+(mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels),
+so a look can be judged neither washed out nor crushed.
 
 Usage: ``python scripts/realism.py [--before TREE] [--frame 40] [--height 480 --width 640]
 [--out docs/realism.png]`` (without ``--before`` the before column is left out).
