@@ -44,6 +44,12 @@ from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: pa
     reefer_colour,
 )
 
+#: Car paints by world share (index into palettes.json "vehicle": red, blue, white, yellow,
+#: green, dark grey, black, silver, grey; the paint makers' popularity reports, see
+#: TERMINAL-FACTS): white 35 %, black 19 %, grey 16 %, silver 9 %, blue 8 %, red 6 %, the
+#: rest 7 %; four cars in five are white, black, grey or silver.
+CAR_PAINTS = np.array([0.06, 0.08, 0.35, 0.03, 0.04, 0.08, 0.19, 0.09, 0.08])
+CAR_PAINTS = CAR_PAINTS / CAR_PAINTS.sum()
 #: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
 TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
 TRAILER_DECK = 1.45  # trailer deck height: a container's floor
@@ -192,7 +198,8 @@ def plan_layout(config: SceneConfig) -> Layout:
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
                  strip=colour_strip(stream(config, "strip")))
-    stacker = Stacker(lay.strip, lay.containers, stream(config, "paint"))
+    stacker = Stacker(lay.strip, lay.containers, stream(config, "paint"),
+                      fleet=stream(config, "trailers"))
     _plan_ground(config, lay)
     lay.yard, lay.racks = plan_yard(config, lay.blocks, stream(config, "yard"), stacker)
     _plan_cranes(config, lay, stream(config, "cranes"))
@@ -352,6 +359,7 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
     kinds = {"warehouse": ((50, 90), (30, 42), (10, 14)), "office": ((22, 36), (14, 20), (0, 0)),
              "workshop": ((24, 40), (20, 28), (7, 10)), "parking": ((30, 50), (26, 34), (0, 0))}
     cursor = x0 + 10.0
+    paints = stream(config, "cars")  # the car paints, apart from the buildings' draws
     while True:
         kind = str(rng.choice(list(kinds), p=[0.4, 0.25, 0.2, 0.15]))
         (lw, hw), (ld, hd), (lh, hh) = kinds[kind]
@@ -365,8 +373,8 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
             for gx in np.arange(rect[0] + 2.5, rect[2] - 2.0, 2.7):
                 for gy in (rect[1] + 3.0, rect[1] + 9.0, rect[3] - 9.0, rect[3] - 3.0):
                     if rng.random() < 0.7:
-                        lay.cars.append((float(gx), float(gy), np.pi / 2,
-                                         int(rng.integers(6))))
+                        lay.cars.append((float(gx), float(gy), np.pi / 2, int(paints.choice(
+                            len(CAR_PAINTS), p=CAR_PAINTS))))
         else:
             height = (3.6 * int(rng.integers(3, 8))) if kind == "office" else float(
                 rng.uniform(lh, hh))
@@ -505,7 +513,7 @@ def _add_vehicle(lay: Layout, stacker: Stacker, truck: Truck, loaded: bool,
         deck = np.array([-truck.front / 2, 0.0, 0.0])  # the deck's centre, behind the cab
         p = np.array([truck.x, truck.y, 0.0]) + rot_z(truck.yaw) @ deck
         stacker.stack(float(p[0]), float(p[1]), TRAILER_DECK, truck.trailer == "40", 1,
-                      along_x=along_x)
+                      stacker.fleet_tile(), along_x=along_x)
 
 
 def _plan_reach_stackers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:

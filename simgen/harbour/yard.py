@@ -274,10 +274,21 @@ class Stacker:
     (HIGH_CUBE_SHARE of the 40 ft boxes), tiers exactly one on another."""
 
     def __init__(self, strip: np.ndarray, containers: list[Container],
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, fleet: np.random.Generator | None = None) -> None:
         self.strip, self.containers, self.rng = strip, containers, rng
         self.paints = _Paints(strip, rng)
         self.forty = self.high = 0
+        #: Draws the boxes that trucks carry (:meth:`fleet_tile`), apart from the yard's.
+        self.fleet = fleet if fleet is not None else np.random.default_rng(0)
+
+    def fleet_tile(self) -> int:
+        """A strip tile of a paint drawn by fleet share, independently of the yard's
+        allocator: trucks bring boxes of the whole fleet mix, whatever block they go to
+        (the allocator, nearly balanced by then, handed trailers runs of one or two
+        paints)."""
+        colour = int(self.fleet.choice(len(self.paints.shares), p=self.paints.shares))
+        tiles = np.flatnonzero(self.strip[:STRIP_COLOURS] == colour)
+        return int(self.fleet.choice(tiles))
 
     def _is_high(self, forty: bool, tiers: int) -> bool:
         if not forty:
