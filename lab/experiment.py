@@ -27,7 +27,6 @@ Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md``, ``r
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -53,7 +52,6 @@ from lab.scale import (
     RunSpec,
     Scale,
     estimate_seconds,
-    missing_settings,
 )
 from lab.session import (
     add_common_arguments,
@@ -126,12 +124,12 @@ def other_decoder(scale: Scale) -> str:
 
 
 def experiment_runs(scale: Scale) -> tuple[RunSpec, ...]:
-    """Every run: the tables' rows, then the spread's extra seeds, then the decoder ablation
-    (left out when this trainer has no ``decoder`` setting)."""
+    """Every run: the tables' rows, then the spread's extra seeds, then the decoder
+    ablation."""
     seeds = tuple(RunSpec(SPREAD_FORMATION, m, seed=s) for s in range(1, scale.seeds)
                   for m in SPREAD_MODELS)
-    ablation = () if missing_settings(decoder=other_decoder(scale)) else tuple(
-        RunSpec(SPREAD_FORMATION, m, decoder=other_decoder(scale)) for m in SPREAD_MODELS)
+    ablation = tuple(RunSpec(SPREAD_FORMATION, m, decoder=other_decoder(scale))
+                     for m in SPREAD_MODELS)
     return RUNS + seeds + ablation
 
 
@@ -176,10 +174,6 @@ def main(args: argparse.Namespace) -> int:
     ws.open()
     progress = not args.no_progress
     runs = experiment_runs(scale)
-    missing = missing_settings(decoder=scale.decoder)
-    if missing:
-        print(f"simgen: notice: this trainer has no {', '.join(missing)} setting: every run "
-              "trains its one decoder and the decoder ablation is left out", file=sys.stderr)
     estimate = estimate_seconds(scale, runs, len(FORMATIONS), args.jobs,
                                 len(FAILURE_MODELS) * len(FAILURE_LEVELS))
     stages = Stages(dataset_stages(ws, FORMATIONS) + len(FAILURE_LEVELS) + len(runs) + 2
@@ -236,10 +230,9 @@ def main(args: argparse.Namespace) -> int:
     doc = results_document(ws, results, seconds)
     doc.update(overlap=overlap, paper=paper_json(),
                failures={m: {str(k): v for k, v in by.items()} for m, by in failed.items()},
-               oracle={f: None if c is None else {str(k): v for k, v in c.items()}
-                       for f, c in oracle.items()},
+               oracle={f: {str(k): v for k, v in c.items()} for f, c in oracle.items()},
                estimate_seconds={k: round(v) for k, v in estimate.items()},
-               decoder={"scale": scale.decoder, "missing_in_trainer": missing},
+               decoder={"scale": scale.decoder},
                warm_start=warm_start_summary(ws, FORMATIONS),
                provenance=provenance(sorted(p for p in (out / "data").iterdir() if p.is_dir()),
                                      ws.renderer))

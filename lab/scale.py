@@ -7,7 +7,6 @@ the clean dataset, every other model on all noise levels together (Sec. V-B).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -209,7 +208,9 @@ class Scale:
         epochs, per_epoch = self.schedule(len(data), steps)
         same_decoder = (decoder or self.decoder) == self.decoder
         parts = self.warm_start_parts if init is not None and same_decoder else None
-        extra = trainer_settings(decoder=decoder or self.decoder, init_parts=parts)
+        # None: the trainer's default (its decoder; the encoder only of the warm start)
+        extra = {k: v for k, v in {"decoder": decoder or self.decoder, "init_parts": parts}.items()
+                 if v is not None}
         return TrainConfig(
             data=tuple(str(d) for d in data), model=model, task="both", out=str(out),
             epochs=epochs, batch_size=self.batch_size, lr=self.lr, seed=seed,
@@ -236,24 +237,6 @@ TINY = Scale(
     steps=1, steps_per_epoch=1, batch_size=1, lr=1e-3, val_fraction=0.0, test_fraction=0.5,
     budget="seconds",
 )
-
-
-def trainer_settings(**wanted: object) -> dict[str, object]:
-    """The settings of ``wanted`` (not None) that this trainer's :class:`TrainConfig` has.
-
-    The lab names settings that a newer trainer adds (``decoder``) as plain fields; where
-    the trainer lacks one, it is left out here and :func:`missing_settings` says so.
-    """
-    from train.config import TrainConfig
-
-    names = {f.name for f in dataclasses.fields(TrainConfig)}
-    return {k: v for k, v in wanted.items() if v is not None and k in names}
-
-
-def missing_settings(**wanted: object) -> list[str]:
-    """The settings of ``wanted`` (not None) that this trainer lacks."""
-    have = trainer_settings(**wanted)
-    return [k for k, v in wanted.items() if v is not None and k not in have]
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ class Interrupted(RuntimeError):
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 #: Every run of the tiny experiment: the tables' rows, the spread's second seed, and the
-#: decoder ablation where the trainer has a decoder setting.
+#: decoder ablation.
 RUNS = experiment_runs(SCALES["tiny"])
 
 

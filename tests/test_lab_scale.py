@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from lab.experiment import DECODERS, RUNS, SCALES, experiment_runs
+from lab.experiment import RUNS, SCALES, experiment_runs
 from lab.failures import FAILURE_LEVELS, FAILURE_MODELS
 from lab.scale import RunSpec, estimate_seconds
 
@@ -14,16 +14,9 @@ REPO = Path(__file__).resolve().parents[1]
 FAILURES = len(FAILURE_MODELS) * len(FAILURE_LEVELS)
 
 
-def _all_runs(scale) -> tuple[RunSpec, ...]:
-    """Every run, the decoder ablation included whether or not this trainer has it."""
-    runs = experiment_runs(scale)
-    ablation = tuple(RunSpec("pose", m, decoder=DECODERS[1]) for m in ("baseline", "mp-pose"))
-    return runs if any(s.decoder for s in runs) else runs + ablation
-
-
 def test_default_scale_fits_two_hours_on_two_cores() -> None:
     scale = SCALES["cpu"]
-    runs = _all_runs(scale)
+    runs = experiment_runs(scale)
     assert len(runs) == 13 + 2 * (scale.seeds - 1) + 2
     estimate = estimate_seconds(scale, runs, formations=3, jobs=2, failure_evaluations=FAILURES)
     assert estimate["total"] <= 2 * 3600, estimate
