@@ -31,6 +31,7 @@ from simgen.core.flags import (
     setting,
     values_from_args,
 )
+from simgen.core.limits import MAX_CAMERAS, MAX_FRAMES, MAX_IMAGE_SIDE, MAX_SEED
 
 FORMATIONS = ("circle", "rotation", "pose")
 
@@ -55,14 +56,6 @@ GIMBAL_DROP = 0.35  # m
 _PATH_STREAM, _POSE_STREAM = 101, 102
 
 
-#: Bounds of the formation's numbers (``simgen render`` refuses anything outside before any
-#: work): a million frames is 55 hours of flight at 5 fps (about 1.5 TB at 240x320); the
-#: offscreen framebuffer of llvmpipe (and most GPUs) is at most 8192 pixels a side; seeds
-#: are 32-bit words of numpy's SeedSequence.
-MAX_FRAMES = 1_000_000
-MAX_CAMERAS = 64
-MAX_IMAGE_SIDE = 8192
-MAX_SEED = 2**32 - 1
 _GROUP = "formation and cameras"
 
 

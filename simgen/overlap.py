@@ -54,6 +54,7 @@ from shapely.ops import unary_union
 from simgen.core.checks.gate import check_dataset, reading
 from simgen.core.errors import UsageError
 from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.limits import MAX_RANGE_LIMIT
 from simgen.core.shards import read_attrs
 from simgen.harbour import SceneConfig, flight_area
 
@@ -63,9 +64,6 @@ from simgen.harbour import SceneConfig, flight_area
 #: horizon (the default 50 deg pitch with fovy 90 puts the top row 5 deg below it): pass
 #: --max-range.
 DEFAULT_MAX_RANGE = 1000.0
-#: The largest --max-range: 100 km, far past any harbour (the footprint disk's polygon is
-#: built at this radius, so an unbounded one only loses precision).
-MAX_RANGE_LIMIT = 1e5
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64
 #: ``--method depth``: relative depth tolerance of the visibility test: a point is seen by j

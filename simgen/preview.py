@@ -42,13 +42,12 @@ from simgen.core.checks.rules import entry_problem, source_problem
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.limits import MAX_FPS
 from simgen.core.palette import PALETTE, class_colour, colorize_seg, instance_colours
 from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
 
 #: Tag written into every preview, so a rerun may replace its own earlier output.
 SOFTWARE_TAG = "simgen preview"
-#: GIF frame times are whole hundredths of a second: 100 fps is the fastest it holds.
-MAX_FPS = 100.0
 #: Layout, in pixels at :data:`DPI`: one image panel is PANEL_WIDTH wide.
 DPI = 100
 PANEL_WIDTH = 256

@@ -23,6 +23,7 @@ from simgen.core.checks.gate import check_dataset, remake_command
 from simgen.core.errors import DatasetError, UsageError, WorkerError
 from simgen.core.files import PartialFile
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
+from simgen.core.limits import check_workers
 from simgen.core.parallel import death_of, process_pool
 from simgen.core.schema import ADDED_DATASETS, REMAKE_OUT
 from simgen.core.shards import (
@@ -70,8 +71,6 @@ class _FrameResult(NamedTuple):
 #: 16 measured best at 240x320, see bench/corrupt.py); small runs get smaller batches so that
 #: each worker still gets several.
 IMAP_CHUNK = 16
-#: Most worker processes ``--workers`` takes.
-MAX_WORKERS = 256
 #: Clean shards opened read-only by this process, by path.
 _INPUTS: dict[str, h5py.File] = {}
 
@@ -408,8 +407,7 @@ def corrupt_dataset(
     """
     source = Path(source)
     out = default_output(source, settings) if out is None else Path(out)
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
-        raise UsageError(f"--workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
+    check_workers(workers)
     if resume and force:
         raise UsageError("--resume and --force contradict each other; pick one")
     if resume and (done := corrupted(source, out, settings)) is not None:

@@ -10,6 +10,7 @@ from simgen import __version__
 from simgen import _imagecorruptions_compat as compat
 from simgen.core.errors import UsageError
 from simgen.core.flags import check_bounds, command_flags, setting
+from simgen.core.limits import MAX_CAMERAS
 from simgen.core.schema import (  # the code table lives with the schema; re-exported here
     AIRSIM_CORRUPTION,
     CORRUPTION_CODE,
@@ -41,8 +42,6 @@ FAMILIES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("camera failures", FAILURES),
 )
 MODES: tuple[str, ...] = ("first-n", "airsim-map")
-#: Most cameras ``--noisy`` can name (a dataset's own count is checked against it later).
-MAX_CAMERAS = 64
 SEVERITIES = range(1, 6)
 #: imagecorruptions refuses images smaller than this on either side.
 MIN_IMAGE_SIDE = 32

@@ -15,7 +15,7 @@ One concept a module:
 Nothing here imports MuJoCo at import time, so the backend can still be chosen.
 """
 
-from simgen.formations import MAX_IMAGE_SIDE
+from simgen.core.limits import MAX_IMAGE_SIDE
 from simgen.render.backend import RenderError, select_gl_backend
 from simgen.render.classic import MultiCameraRenderer
 from simgen.render.dataset import render_dataset

@@ -10,16 +10,14 @@ import time
 from concurrent.futures.process import BrokenProcessPool
 
 from simgen.core.conventions import CLASS_NAMES
-from simgen.core.errors import UsageError, WorkerError
+from simgen.core.errors import WorkerError
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
+from simgen.core.limits import check_workers
 from simgen.core.parallel import death_of, process_pool, spawn_context
 from simgen.core.schema import REMAKE_OUT
 from simgen.core.shards import shard_name
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem, render_driver
 from simgen.render.shard import FrameSource, RenderPlan, render_command, render_shard
-
-#: Most render processes: each holds a GL context and a compiled harbour (~1 GB).
-MAX_WORKERS = 256
 
 # Worker processes: one FrameSource (model + GL context) each, made once by the initializer.
 _WORKER: dict = {}
@@ -89,8 +87,7 @@ def render_dataset(
     """
     from tqdm import tqdm
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
-        raise UsageError(f"--workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
+    check_workers(workers)
     if plan.renderer == "filament" and (problem := filament_problem()) is not None:
         # Checked here: a Vulkan that fails inside this process aborts it.
         raise RenderError(f"the Filament renderer cannot start ({problem}); install Vulkan "

@@ -14,10 +14,10 @@ import numpy as np
 from simgen import __version__
 from simgen.core.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
 from simgen.core.errors import UsageError
+from simgen.core.limits import MAX_FRAMES, MAX_SHARDS
 from simgen.core.schema import REMAKE_OUT
 from simgen.core.shards import ShardWriter, shard_name
 from simgen.formations import (
-    MAX_FRAMES,
     FormationConfig,
     drone_bodies,
     drone_mocap_poses,
@@ -38,8 +38,6 @@ from simgen.render.classic import MultiCameraRenderer
 if TYPE_CHECKING:
     from simgen.render.filament import ThreadedRenderer
 
-#: Most shards a dataset has: shard names have five digits (``shard-00000.h5``).
-MAX_SHARDS = 100_000
 #: Stream of the per-shard randomisation, apart from every other use of the seed.
 RANDOMIZE_STREAM = 0x5EED
 

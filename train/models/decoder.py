@@ -16,8 +16,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-#: Decoders of ``--decoder``.
-DECODERS: tuple[str, ...] = ("paper", "skip")
 #: Stride of the map after each of the 5 stages (the input is at stride 32).
 STAGE_STRIDES: tuple[int, ...] = (16, 8, 4, 2, 1)
 

@@ -36,33 +36,26 @@ from typing import Any
 import h5py
 import numpy as np
 
+from simgen.core.limits import (
+    EXPANSION_SLACK,
+    MAX_ATTR_BYTES,
+    MAX_CAMERAS,
+    MAX_CHUNK_BYTES,
+    MAX_CLASSES,
+    MAX_EXPANSION,
+    MAX_FRAME_PIXELS,
+    MAX_MANIFEST_BYTES,
+    MAX_OBJECTS,
+    MAX_SHARDS,
+    MAX_TABLE_BYTES,
+)
+from simgen.core.limits import MAX_DECLARED_FRAMES as MAX_FRAMES
+from simgen.core.limits import MAX_IMAGE_SIDE as MAX_SIDE
 from simgen.core.schema import CORRUPTED_JSON_KEYS, DATASET_JSON_KEYS, FIELD, READABLE_VERSIONS
 
-#: A ``dataset.json`` larger than this is not one simgen wrote (100 000 shards take ~12 MB).
-MAX_MANIFEST_BYTES = 16 << 20
-#: Bounds of the sizes a dataset may declare (far beyond any render, small enough to hold).
-MAX_CAMERAS = 64
-MAX_SIDE = 8192
-MAX_CLASSES = 256
-MAX_SHARDS = 100_000
-MAX_FRAMES = 10**9
-#: Pixels of one frame of all cameras (N x H x W): a reader holds a frame's rgb, depth, seg and
-#: instance at once, 10 bytes a pixel, so 2**25 pixels keep that under ~340 MB.
-MAX_FRAME_PIXELS = 1 << 25
-#: A dataset that is read whole (pose, the object and box tables) may declare at most this.
-MAX_TABLE_BYTES = 256 << 20
-#: A chunk is decompressed whole; no chunk may declare more than this.
-MAX_CHUNK_BYTES = 256 << 20
-#: Deflate expands at most ~1032:1; with room for small chunks and HDF5's own headers.
-MAX_EXPANSION = 1100
-EXPANSION_SLACK = 1 << 16
 #: HDF5 filters a simgen shard may use: deflate, shuffle, fletcher32 (h5py's ids).
 ALLOWED_FILTERS = {h5py.h5z.FILTER_DEFLATE: "deflate", h5py.h5z.FILTER_SHUFFLE: "shuffle",
                    h5py.h5z.FILTER_FLETCHER32: "fletcher32"}
-#: A root attribute (JSON settings, class names) larger than this is not simgen's.
-MAX_ATTR_BYTES = 4 << 20
-#: Objects (datasets, groups, links) in a shard: simgen writes about 25.
-MAX_OBJECTS = 256
 #: |R^T R - I| and |det R - 1| above this are not rotations (as in ``simgen info``).
 ROTATION_TOL = 1e-6
 _SHA256 = re.compile(r"[0-9a-f]{64}")
