@@ -32,6 +32,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from simgen.core.errors import DatasetError, UsageError
+from simgen.core.files import write_json_atomic
 from train.checkpoint import (
     check_init,
     clear_out,
@@ -477,7 +478,7 @@ def build_parts(config: TrainConfig, data: RunData, out: Path, world: int,
 def write_run_info(config: TrainConfig, data: RunData, parts: RunParts, out: Path, world: int,
                    device: torch.device) -> None:
     """``config.json`` and ``run.json`` of the run folder, and the one line that opens a run."""
-    (out / "config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    write_json_atomic(out / "config.json", config.to_json())
     weights = data.class_weights
     run_info = {
         "splits": {"train": data.train_set.shards,
@@ -491,7 +492,7 @@ def write_run_info(config: TrainConfig, data: RunData, parts: RunParts, out: Pat
         "memory_format": config.memory_format, "max_depth": config.max_depth,
         "world_size": world, "device": str(device), "torch_version": str(torch.__version__),
     }
-    (out / "run.json").write_text(json.dumps(json_safe(run_info), indent=2) + "\n")
+    write_json_atomic(out / "run.json", json_safe(run_info))
     bw = run_info["bandwidth"]
     print(f"simgen train: {config.model} / {config.task} ({config.decoder} decoder) on "
           f"{len(data.train_set)} train and {run_info['frames']['val']} val frames, "
