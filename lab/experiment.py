@@ -71,6 +71,7 @@ from lab.stages import Stages
 from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
 from simgen.core.files import write_json_atomic, write_text_atomic
+from train.config import TrainConfig
 
 EXPERIMENTS: tuple[str, ...] = ("paper",)
 FORMATIONS: tuple[str, ...] = ("pose", "circle", "rotation")
@@ -120,7 +121,7 @@ OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png", "curves.pn
 
 def other_decoder(scale: Scale) -> str:
     """The ablation's decoder: the one the scale does not use."""
-    return next(d for d in DECODERS if d != (scale.decoder or "paper"))
+    return next(d for d in DECODERS if d != (scale.decoder or TrainConfig.decoder))
 
 
 def experiment_runs(scale: Scale) -> tuple[RunSpec, ...]:

@@ -20,8 +20,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from train.config import TrainConfig
-from train.models.decoder import DECODERS, Decoder
+from train.config import DECODERS, TrainConfig
+from train.models.decoder import Decoder
 from train.models.encoder import MobileNetV2Encoder, feature_size
 from train.models.message import AttentionMessage, ConcatMixer, PlainMessage, PoseMessage
 
@@ -44,6 +44,8 @@ class CollaborativeNet(nn.Module):
         decoder: ``paper`` or ``skip`` (:mod:`train.models.decoder`).
         seg_head: ``shared`` or ``separate`` (a second decoder for segmentation; two tasks).
 
+    Each default is :class:`~train.config.TrainConfig`'s (what ``simgen train`` runs).
+
     Shapes:
         image (B, N, 3, H, W), p_ij (B, N, N, 9), adjacency (B, N, N) bool ->
         {"depth": (B, N, H, W) metres, "seg": (B, N, K, H, W) logits}.
@@ -56,15 +58,15 @@ class CollaborativeNet(nn.Module):
         num_cameras: int,
         num_classes: int,
         image_size: tuple[int, int],
-        width_mult: float = 1.0,
-        feature_channels: int | None = None,
-        levels: int = 1,
-        heads: int = 2,
-        film_hidden: int = 128,
-        decoder_channels: tuple[int, ...] = (256, 128, 64, 32, 16),
-        depth_scale: float = 10.0,
-        decoder: str = "paper",
-        seg_head: str = "shared",
+        width_mult: float = TrainConfig.width_mult,
+        feature_channels: int | None = TrainConfig.feature_channels,
+        levels: int = TrainConfig.levels,
+        heads: int = TrainConfig.heads,
+        film_hidden: int = TrainConfig.film_hidden,
+        decoder_channels: tuple[int, ...] = TrainConfig.decoder_channels,
+        depth_scale: float = TrainConfig.depth_scale,
+        decoder: str = TrainConfig.decoder,
+        seg_head: str = TrainConfig.seg_head,
     ) -> None:
         super().__init__()
         if decoder not in DECODERS:
