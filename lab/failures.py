@@ -29,6 +29,7 @@ def failure_dataset(ws: Workspace, formation: str, failed: int) -> Path:
     first k cameras failed."""
     return ws.root / "data" / f"{formation}-failed{failed}"
 
+
 def ensure_failure_dataset(ws: Workspace, formation: str, failed: int,
                            progress: bool) -> tuple[Path, bool]:
     """The clean dataset with its first ``failed`` cameras failed in every frame (one of
@@ -80,6 +81,7 @@ def failure_metrics(ws: Workspace, results: Mapping[RunSpec, RunResult], formati
         write_json_atomic(cache, {"key": key, "metrics": {str(k): v for k, v in metrics.items()}})
         out[model] = metrics
     return out
+
 
 def failure_tables(metrics: Mapping[str, Mapping[int, Mapping[str, Any]]],
                    formation: str, levels: Sequence[int] = FAILURE_LEVELS) -> str:

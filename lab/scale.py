@@ -274,7 +274,6 @@ class RunSpec:
         return (0,) if self.model == "baseline" else NOISE_LEVELS
 
 
-
 # ---------------------------------------------------------------------------------------------
 # What a workspace costs
 

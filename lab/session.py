@@ -87,7 +87,6 @@ def job_threads(args: argparse.Namespace) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, getattr(args, "jobs", 1)))
 
 
-
 def machine_description() -> dict[str, Any]:
     """Where the numbers were made: host, CPU count, Python, and the GPU when there is one."""
     info: dict[str, Any] = {

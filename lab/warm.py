@@ -93,7 +93,6 @@ def ensure_warm_start(ws: Workspace, formations: Sequence[str], stages: Stages, 
     return best
 
 
-
 def warm_start_summary(ws: Workspace, formations: Sequence[str]) -> dict | None:
     """``results.json``'s record of the warm start: its steps, data, and the validation
     figures of the epoch whose ``best.pt`` started the runs (None without one)."""

@@ -176,7 +176,6 @@ def _settings_key(settings: Mapping[str, Any]) -> dict[str, Any]:
     return {**settings, "scale": scale}
 
 
-
 def check_split(scale: Scale) -> None:
     """Raise if the scale's shards leave no test shard (a programming error in a scale)."""
     from train.data import split_shards

@@ -94,6 +94,7 @@ def test_slot_markings_lie_on_the_layouts_slot_boundaries(layout, pavement):
     luma = _luma(pavement)
     boundaries = slot_origin(block) + SLOT_PITCH * np.arange(1, 6)
     mids = boundaries + SLOT_PITCH / 2
+
     def sample(xs):
         uv = np.c_[xs, np.full(len(xs), y), np.ones(len(xs))] @ m
         cols = np.floor((uv[:, 0] % 1.0) * w).astype(int)

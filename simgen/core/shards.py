@@ -51,6 +51,7 @@ COMPRESS_THREADS = 2
 #: No modification times in the file, so a shard's bytes depend only on its content.
 NO_TIMES = {"track_times": False}
 
+
 def shard_name(index: int) -> str:
     """File name of shard ``index``: ``shard-00000.h5``."""
     return f"shard-{index:05d}.h5"

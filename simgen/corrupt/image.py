@@ -54,7 +54,6 @@ def legacy_state(words: np.ndarray) -> np.random.RandomState:
     return state
 
 
-
 def corrupt_image(
     image: np.ndarray,
     name: str,

@@ -161,8 +161,6 @@ class CorruptSettings:
                 "simgen_version": __version__}
 
 
-
-
 def corrupt_command(settings: dict, source: str | Path, out: str | Path) -> str:
     """The ``simgen corrupt`` command that remakes a corrupted dataset from its recorded
     settings (:meth:`CorruptSettings.to_json`: ``dataset.json``'s ``corruption``), with

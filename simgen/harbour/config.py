@@ -199,7 +199,6 @@ class SceneConfig:
 # ---------------------------------------------------------------------------------------------
 
 
-
 #: Container paints (sRGB, slightly weathered) and their share of the boxes: the liners'
 #: colours weighted by fleet share and the lessors' (about half the fleet: maroon, brown,
 #: beige, grey); white is one-way boxes and, in reefer blocks, reefers (the lines' fleet

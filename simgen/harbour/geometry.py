@@ -63,6 +63,7 @@ def _covered(lo: float, hi: float, intervals: list[tuple[float, float]]) -> bool
         reach = max(reach, b)
     return reach >= hi - 1e-6
 
+
 def add_stacks(mb: MeshBuilder, containers: list[Container]) -> None:
     """Every container stack as one box whose faces are single quads over a strip run.
 

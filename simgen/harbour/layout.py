@@ -63,7 +63,6 @@ SHIP_BAY = 13.6  # one 40 ft bay plus the gap between hatch covers
 SHIP_ROW = 2.55
 
 
-
 def stream(config: SceneConfig, name: str) -> np.random.Generator:
     """An independent generator per part of the scene, derived from the seed and the part's
     name, so that changing how one part draws never reshuffles another."""
@@ -220,8 +219,6 @@ def _bands(config: SceneConfig) -> list[tuple[float, float]]:
     y0 = APRON_WIDTH + ROAD_WIDTH
     band = BLOCK_DEPTH + ROAD_WIDTH
     return [(y0 + k * band, y0 + k * band + BLOCK_DEPTH) for k in range(config.block_rows)]
-
-
 
 
 def _plan_ground(config: SceneConfig, lay: Layout) -> None:

@@ -80,7 +80,6 @@ class Atlas:
         return atlas
 
 
-
 def class_atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     """The tile atlases of the atlas-textured classes (one texture per merged mesh)."""
     pal = palettes()
@@ -128,8 +127,6 @@ def class_atlases(rng: np.random.Generator) -> dict[str, Atlas]:
     a.add("wrap", paint(rng, (210, 214, 216), edge=0.3))
     a.add("hazard", hazard(rng))
     return out
-
-
 
 
 #: Container strip atlas: columns (20 ft side, 40 ft side, door end, blank end / roof) of

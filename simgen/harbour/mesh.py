@@ -40,7 +40,6 @@ class Tile:
         return dataclasses.replace(self, w_m=w_m, h_m=h_m)
 
 
-
 #: Box faces: name -> (outward normal, right, up) axes in the box frame; right x up = normal,
 #: and "up" of vertical faces is +z so a tile's top row lands at the top of the face.
 BOX_FACES = {
@@ -51,6 +50,8 @@ BOX_FACES = {
     "+z": ((0, 0, 1), (1, 0, 0), (0, 1, 0)),
     "-z": ((0, 0, -1), (1, 0, 0), (0, -1, 0)),
 }
+
+
 def rot_z(yaw: float) -> np.ndarray:
     """(3, 3) rotation about z by ``yaw`` radians."""
     c, s = math.cos(yaw), math.sin(yaw)

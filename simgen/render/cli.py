@@ -93,7 +93,6 @@ def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, di
     return renderer, look, scene
 
 
-
 def main(args: argparse.Namespace) -> int:
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
