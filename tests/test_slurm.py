@@ -154,3 +154,46 @@ def test_a_task_cancelled_mid_shard_is_finished_by_resubmitting_with_resume(
 def test_an_unknown_verb_gets_the_usage():
     done = subprocess.run(["bash", str(SCRIPT), "bogus"], capture_output=True, text=True)
     assert done.returncode == 2 and "usage:" in done.stderr
+
+
+#: A tiny training run: two processes of batch 2 over 4 training frames, one epoch.
+TRAIN = ("-m train --data {data} --model mp --out {out} --epochs 1 --device cpu --seed 0 "
+         "--width-mult 0.25 --feature-channels 16 --decoder-channels 8,8,8,8,8 "
+         "--batch-size 2 --no-progress --lr 1e-3")
+
+
+def _weights(checkpoint: Path) -> dict:
+    import torch
+
+    return torch.load(checkpoint, map_location="cpu", weights_only=True)["model"]
+
+
+def test_srun_torchrun_trains_as_torchrun_does(slurm, synthetic_dataset, tmp_path):
+    """The docs' multi-node launch: srun starts one torchrun per node, whose rendezvous comes
+    from SLURM's variables; on one node of two CPU processes (gloo) its checkpoint holds the
+    weights of the same run launched by torchrun directly."""
+    torchrun = Path(sys.executable).with_name("torchrun")
+    if not torchrun.exists():
+        pytest.skip("torchrun is not installed beside this python")
+    data = synthetic_dataset("clean", frames=8, frames_per_shard=2, height=32, width=32)
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    direct = subprocess.run([str(torchrun), "--standalone", "--nproc_per_node", "2",
+                             *TRAIN.format(data=data, out=tmp_path / "direct").split()],
+                            env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert direct.returncode == 0, direct.stderr[-2000:]
+    port = _free_port()
+    launch = (f"head=$(scontrol show hostnames $SLURM_JOB_NODELIST | head -n 1); "
+              f"srun {torchrun} --nnodes $SLURM_JOB_NUM_NODES --nproc_per_node 2 "
+              f"--rdzv_id $SLURM_JOB_ID --rdzv_backend c10d --rdzv_endpoint $head:{port} "
+              + TRAIN.format(data=data, out=tmp_path / "slurm"))
+    job = subprocess.run(["sbatch", "--parsable", "--wait", "--nodes", "1", "--ntasks-per-node",
+                          "1", "--cpus-per-task", "2", "-o", "train.log", "--wrap", launch],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                         env={**env, "SLURM_CONF": slurm})
+    log = (tmp_path / "train.log").read_text() if (tmp_path / "train.log").exists() else ""
+    assert job.returncode == 0, job.stderr + log[-2000:]
+    assert json.loads((tmp_path / "slurm" / "run.json").read_text())["world_size"] == 2
+    a, b = _weights(tmp_path / "direct" / "best.pt"), _weights(tmp_path / "slurm" / "best.pt")
+    assert a.keys() == b.keys()
+    assert all((a[k] == b[k]).all() for k in a), "the two launches trained other weights"
