@@ -45,6 +45,7 @@ def write_dataset(out: Path, frames: int, rng: np.random.Generator,
                 depth = np.ascontiguousarray(depth, dtype=np.float32)
                 seg = np.broadcast_to((v // 12 % len(CLASS_NAMES)).astype(np.uint8),
                                       (CAMERAS, height, width)).copy()
+                depth = np.where(seg == 0, np.float32(0), depth)  # sky: 0 = invalid, as rendered
                 pose = np.tile(np.eye(4), (CAMERAS, 1, 1))
                 pose[:, :3, 3] = rng.normal(scale=5.0, size=(CAMERAS, 3))
                 g = s * frames_per_shard + f

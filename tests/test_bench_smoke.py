@@ -60,9 +60,11 @@ PROGRAMS: dict[str, list[str]] = {
     "bench/export_hf.py": ["--frames", "8", "--frames-per-shard", "4", "--height", "24",
                            "--width", "32"],
     "bench/rerun.py": ["--steps", "1"],
+    "bench/metadata.py": ["--tiny"],
 }
 #: smoke-run by their own module's tests
-ELSEWHERE = {"bench/soak.py"}  # tests/test_render_memory.py
+#: (tests/test_render_memory.py; tests/test_docs.py builds the docs with the mkdocs hook)
+ELSEWHERE = {"bench/soak.py", "scripts/docs_hooks.py"}
 
 
 def test_every_program_is_covered():
