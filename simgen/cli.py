@@ -13,7 +13,8 @@ Errors: :class:`simgen.core.errors.UsageError` is printed as one line,
 ``simgen <command>: error: <message>``, with exit status 2 (argparse does the same for bad
 flags); a :class:`simgen.core.errors.ResourceError` (no GL backend, a full disk, a dead worker,
 another process writing the output) the same way with exit status 1. Ctrl-C exits with
-130 after the command has removed its partial files.
+130 after the command has removed its partial files; SIGTERM and SIGHUP (what ``kill``,
+SLURM, systemd and docker send) are handled as Ctrl-C, with exit status 143 and 129.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ import argparse
 import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
@@ -143,10 +146,47 @@ def _quiet(args: argparse.Namespace) -> Iterator[None]:
         yield
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised wherever the process is, as Ctrl-C raises KeyboardInterrupt:
+    the same clean-up runs (partial files, locks, worker pools)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: The signals a command treats as Ctrl-C.
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+@contextlib.contextmanager
+def signals_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` (in the main thread
+    only; elsewhere nothing changes). A second signal during the clean-up is ignored, so the
+    clean-up finishes; the handlers before the block come back after it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        raise Terminated(signum)
+
+    before = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+
+
 def exit_status(prog: str, command, *args: object) -> int:
     """Run ``command(*args)`` and answer its failures the command line's way: one line
     ``<prog>: error: <message>`` on stderr, exit status 2 for :class:`UsageError`, 1 for
-    :class:`ResourceError` and OS errors (read-only file system, permission denied, ...).
+    :class:`ResourceError` and OS errors (read-only file system, permission denied, ...),
+    130 for Ctrl-C and 128 + the signal's number for SIGTERM (143) and SIGHUP (129), each
+    after the command has removed its partial files.
 
     The one mapping of ``simgen <command>`` and ``python -m train``.
 
@@ -154,7 +194,15 @@ def exit_status(prog: str, command, *args: object) -> int:
         the command's own status (None = 0), or the error's.
     """
     try:
-        return int(command(*args) or 0)
+        with signals_as_interrupt():
+            return int(command(*args) or 0)
+    except Terminated as e:
+        print(f"{prog}: stopped by {signal.Signals(e.signum).name}; partial files were "
+              "removed (where the command takes --resume, it finishes the rest)", file=sys.stderr)
+        return 128 + e.signum
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; partial files were removed", file=sys.stderr)
+        return 130
     except UsageError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

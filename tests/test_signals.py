@@ -1,0 +1,86 @@
+"""SIGTERM and SIGHUP (what ``kill``, SLURM's ``scancel``, systemd and docker send) stop a
+command as Ctrl-C does: one line, exit status 128 + the signal, no partial file or lock left,
+and ``--resume`` finishes the dataset."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from simgen.cli import Terminated, signals_as_interrupt
+
+REPO = Path(__file__).resolve().parents[1]
+SIMGEN = [sys.executable, "-m", "simgen"]
+RENDER = ["render", "--formation", "circle", "--frames", "12", "--frames-per-shard", "3",
+          "--height", "48", "--width", "64", "--renderer", "classic", "--no-progress"]
+
+
+def _stop_when_writing(argv: list[str], out: Path, signum: int, cwd: Path
+                       ) -> subprocess.CompletedProcess:
+    """Run ``argv``; send ``signum`` once a partial shard appears in ``out``."""
+    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.is_dir() and list(out.glob(".*.partial")):
+            proc.send_signal(signum)
+            break
+        time.sleep(0.01)
+    stdout, stderr = proc.communicate(timeout=300)
+    return subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_render_stopped_by_a_signal_cleans_up_and_resumes(signum, tmp_path):
+    out = tmp_path / "data"
+    done = _stop_when_writing([*SIMGEN, *RENDER, "--out", str(out)], out, signum, tmp_path)
+    if done.returncode == 0:
+        pytest.skip("the render finished before the signal landed")
+    name = signal.Signals(signum).name
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 128 + signum, done.stderr
+    assert lines == [f"simgen render: stopped by {name}; partial files were removed (where "
+                     "the command takes --resume, it finishes the rest)"]
+    assert not list(out.glob(".*.partial")) and not list(out.glob(".simgen*.lock"))
+    assert not (out / "dataset.json").exists()
+    again = subprocess.run([*SIMGEN, *RENDER, "--out", str(out), "--resume"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "dataset.json").read_text())["frames"] == 12
+
+
+def test_training_stopped_by_sigterm_says_so(synthetic_dataset, tmp_path):
+    pytest.importorskip("torch")
+    data = synthetic_dataset("clean", frames=8, frames_per_shard=2, height=32, width=32)
+    run = tmp_path / "run"
+    argv = [*SIMGEN, "train", "--data", str(data), "--out", str(run), "--model", "baseline",
+            "--epochs", "50", "--width-mult", "0.25", "--feature-channels", "16",
+            "--decoder-channels", "8,8,8,8,8", "--batch-size", "2", "--no-progress"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(argv, cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None \
+            and not (run / "metrics.jsonl").exists():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 143, stderr
+    assert stderr.strip().splitlines()[-1].startswith("simgen train: stopped by SIGTERM")
+    assert not list(run.glob("*.tmp*")) and not list(run.glob(".*partial*"))
+
+
+def test_the_handlers_come_back_after_the_block():
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Terminated) as caught, signals_as_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1)  # the handler raises here, in the main thread
+    assert caught.value.signum == signal.SIGTERM
+    assert isinstance(caught.value, KeyboardInterrupt)
+    assert signal.getsignal(signal.SIGTERM) == before
