@@ -294,7 +294,7 @@ DATASET_JOBS_SPEEDUP = 1.32
 #: ... and seconds per frame evaluated (224 s for 13 runs x 3 noise levels x 40 frames).
 EVALUATE_SECONDS_PER_FRAME = 0.14
 #: ``--jobs 2`` on 2 cores finishes 1.22x sooner than one run at a time with two threads
-#: (bench/jobs.py, README "Reproducing the paper").
+#: (bench/jobs.py, docs/paper.md "The cost model").
 JOBS_SPEEDUP = 1.22
 
 

@@ -250,8 +250,9 @@ def _prefetch_threads(compute_threads: int) -> None:
     """The prefetch thread's own torch work (arrays into tensors, the resize, the collation's
     copies) runs on one intra-op thread when the compute threads hold every core: with torch's
     default it starts an OpenMP team of its own, whose threads spin against them. Measured on
-    2 cores (README, *Training*): trainer / bare 0.87-0.95 against 0.68-0.87 with two threads
-    of compute; with one (``--jobs 2``) the default was the faster, so it stays there."""
+    2 cores (docs/performance.md, *Training*): trainer / bare 0.87-0.95 against 0.68-0.87 with
+    two threads of compute; with one (``--jobs 2``) the default was the faster, so it stays
+    there."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # no affinity API (macOS, Windows)

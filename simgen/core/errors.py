@@ -1,4 +1,6 @@
-"""Errors that the command line answers with one line and exit status 2."""
+"""Errors that the command line answers with one line: exit status 2 for the user's input
+(:class:`UsageError`, :class:`DatasetError`), 1 for what the machine ran out of
+(:class:`ResourceError` and its kinds); see :func:`simgen.cli.exit_status`."""
 
 
 class UsageError(Exception):
