@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simgen.core.flags import setting
-from simgen.harbour.config import SceneConfig, SceneConfigError
+from simgen.harbour.config import SUN_DIFFUSE, SceneConfig, SceneConfigError
 from simgen.harbour.layout import sun_direction
 from simgen.harbour.materials import ATLAS_MATERIALS, GROUND_MATERIALS
 from simgen.harbour.textures import texture_image
@@ -46,8 +46,10 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: What a Filament shard's RGB bytes depend on beyond its settings (attr ``render``, compared on
 #: ``--resume``): 1 up to simgen 0.1.0 (recorded as absent); 2 since 0.2.0, the flat land and
 #: sea out of the shadow maps (the same depth and ids; 0.01 % of the RGB values move by more
-#: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes.
-LOOK_REVISION = 2
+#: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes; 3: issue 33's
+#: light with a colour (sun and sky from the sun's elevation, metered exposure, overcast
+#: without fog) and dielectric container paint.
+LOOK_REVISION = 3
 #: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
 #: quarter-resolution blur) and its passes.
 BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3
@@ -71,10 +73,12 @@ WEATHER_DEFAULTS: dict[str, dict] = {
                  clouds=0.35, exposure=0.4, zenith=(0.58, 0.66, 0.76),
                  horizon=(0.86, 0.85, 0.82), temperature=0.03, contrast=0.96,
                  saturation=0.88, vignette=VIGNETTE_MIDPOINT, bloom=0.08),
-    "overcast": dict(sun_lux=12000.0, sky_lux=26000.0, fog=0.0025, fog_rgb=(0.74, 0.76, 0.79),
+    # overcast: flat diffuse light under a high deck with far visibility (not fog: haze is
+    # its own weather), so less extinction than a clear day's and colours that hold
+    "overcast": dict(sun_lux=12000.0, sky_lux=26000.0, fog=0.0006, fog_rgb=(0.74, 0.76, 0.79),
                      clouds=1.0, exposure=0.0, zenith=(0.62, 0.65, 0.70),
-                     horizon=(0.82, 0.83, 0.85), temperature=-0.06, contrast=1.0,
-                     saturation=0.85, vignette=VIGNETTE_MIDPOINT, bloom=0.03),
+                     horizon=(0.82, 0.83, 0.85), temperature=-0.03, contrast=1.04,
+                     saturation=0.98, vignette=VIGNETTE_MIDPOINT, bloom=0.03),
 }
 #: Where the harbour lies, for :func:`sun_from_hour`: a North Sea port at midsummer.
 LATITUDE_DEG = 51.9
@@ -200,6 +204,56 @@ def sun_from_hour(hour: float, latitude_deg: float = LATITUDE_DEG,
     return elevation, azimuth
 
 
+#: Optical depth per unit air mass at the wavelengths that stand for R, G, B (610, 550, 465
+#: nm): Rayleigh scattering 0.008735 lambda^-4.08 (lambda in um) plus aerosol (Angstrom
+#: turbidity 0.13, a port's summer air, exponent 1.3), for :func:`sun_tint`.
+_SUN_LAMBDA_UM = np.array([0.610, 0.550, 0.465])
+_SUN_TAU = 0.008735 * _SUN_LAMBDA_UM ** -4.08 + 0.13 * _SUN_LAMBDA_UM ** -1.3
+#: The elevation whose sunlight the look was tuned with (noon at the harbour, ~62 deg).
+SUN_REFERENCE_ELEVATION = 60.0
+
+
+def air_mass(elevation_deg: float) -> float:
+    """Relative optical air mass towards a sun ``elevation_deg`` high (Kasten and Young,
+    1989: 1 at the zenith, ~2 at 30 deg, ~4 at 14 deg)."""
+    el = max(float(elevation_deg), 0.0)
+    return 1.0 / (math.sin(math.radians(el)) + 0.50572 * (el + 6.07995) ** -1.6364)
+
+
+def sun_tint(elevation_deg: float) -> np.ndarray:
+    """(3,) linear RGB factor of direct sunlight at ``elevation_deg`` relative to the sun at
+    SUN_REFERENCE_ELEVATION: the solar beam attenuated along the air mass (Beer-Lambert,
+    :data:`_SUN_TAU`), scaled to unit Rec. 709 luminance, so a low sun is warm (at 14 deg
+    R/B is ~1.9x noon's, about 4,000 K) and the exposure stays the look's."""
+    dm = air_mass(elevation_deg) - air_mass(SUN_REFERENCE_ELEVATION)
+    t = np.exp(-_SUN_TAU * dm)
+    return t / float(t @ np.array([0.2126, 0.7152, 0.0722]))
+
+
+def sky_light_scale(elevation_deg: float, weather: str) -> float:
+    """The clear sky's light relative to its level at SUN_REFERENCE_ELEVATION: the diffuse
+    irradiance of a cloudless sky falls with the sun, about as sqrt(sin(elevation)) (half of
+    noon's at 14 deg); an overcast sky's light comes through the deck whatever the sun."""
+    if weather == "overcast":
+        return 1.0
+    ref = math.sin(math.radians(SUN_REFERENCE_ELEVATION))
+    return math.sqrt(max(math.sin(math.radians(elevation_deg)), 0.0) / ref)
+
+
+#: How much of the fall in light a low sun brings the camera's metering makes up (an
+#: evening photo is darker than a noon one, but by less than the light).
+METERING = 0.5
+
+
+def metered_ev(resolved: dict, elevation_deg: float, weather: str) -> float:
+    """Exposure (EV) the camera's metering adds for a sun ``elevation_deg`` high: METERING
+    of log2 of the fall in horizontal illuminance (sun and sky) from the reference sun."""
+    def lux(el: float) -> float:
+        sun = resolved["sun_lux"] * max(math.sin(math.radians(el)), 0.0)
+        return sun + resolved["sky_lux"] * sky_light_scale(el, weather)
+    return METERING * math.log2(lux(SUN_REFERENCE_ELEVATION) / max(lux(elevation_deg), 1.0))
+
+
 def _elevation(hour: float, lat: float, decl: float) -> float:
     h = math.radians(15.0 * (hour - 12.0))
     s = math.sin(lat) * math.sin(decl) + math.cos(lat) * math.cos(decl) * math.cos(h)
@@ -284,22 +338,29 @@ def apply_lighting(spec, look: LookConfig, config: SceneConfig) -> None:
     from simgen.harbour import sky
 
     d = look.resolved()
+    # The sun's colour from its elevation (air-mass attenuation): warm when low, as tuned at
+    # noon. Under cloud the beam is diffuse light through the deck: no reddening.
+    tint = sun_tint(config.sun_elevation_deg) if look.weather != "overcast" else np.ones(3)
     # The sky: a procedural cube with sun glow and clouds, the skybox and the sky light.
     sky_image = sky.sky_texture(look.weather, sun_direction(config), d["clouds"],
-                                np.random.default_rng([config.seed, SKY_STREAM]))
+                                np.random.default_rng([config.seed, SKY_STREAM]),
+                                sun_tint=tint)
     sky.attach(spec, sky_image)
     sun = spec.light("sun")
     sun.intensity = d["sun_lux"]
+    sun.diffuse = (np.asarray(SUN_DIFFUSE) * tint).tolist()
     sun.bulbradius = 0.0
     # The classic renderer's shadowless fill light stands in for the sky; here the sky is a
     # light of its own (image-based, from the sky texture).
     spec.light("sky").active = False
-    intensity = sky.ibl_intensity(sky_image, reference_intensity=d["sky_lux"])
+    intensity = sky.ibl_intensity(sky_image, reference_intensity=d["sky_lux"]
+                                  * sky_light_scale(config.sun_elevation_deg, look.weather))
     spec.worldbody.add_light(name="sky_ibl", type=mujoco.mjtLightType.mjLIGHT_IMAGE,
                              texture="sky", castshadow=False, intensity=intensity)
     for name, value in FIXED_FLAGS.items():
         _flag(spec, name, value)
-    _flag(spec, "filament.cg.exposure", d["exposure"])
+    _flag(spec, "filament.cg.exposure", d["exposure"] + metered_ev(d, config.sun_elevation_deg,
+                                                                    look.weather))
     _flag(spec, "filament.fog.density", d["fog"])
     _flag(spec, "filament.fog.color", d["fog_rgb"])
     # the camera chain: white balance, contrast, saturation, lens vignette, bloom

@@ -95,9 +95,12 @@ def _bilinear(img: np.ndarray, y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def _radiance(d: np.ndarray, sun: np.ndarray, weather: str, cover: float,
-              clouds: np.ndarray) -> np.ndarray:
-    """(…, 3) linear radiance of directions d (…, 3)."""
+              clouds: np.ndarray, tint: np.ndarray | None = None) -> np.ndarray:
+    """(…, 3) linear radiance of directions d (…, 3); ``tint``: the sunlight's colour
+    (:func:`simgen.harbour.look.sun_tint`), which the glow, the haze near the sun, the
+    horizon on the sun's side and the sunlit ground take on."""
     p = _SKY[weather]
+    tint = np.ones(3, np.float32) if tint is None else np.asarray(tint, np.float32)
     el = np.arcsin(np.clip(d[..., 2], -1.0, 1.0))
     up = np.clip(np.sin(el), 0.0, 1.0)[..., None]
     zen, hor = np.asarray(p["zenith"], np.float32), np.asarray(p["horizon"], np.float32)
@@ -107,8 +110,11 @@ def _radiance(d: np.ndarray, sun: np.ndarray, weather: str, cover: float,
         sky = hor + (zen - hor) * (1.0 - np.exp(-3.0 * up))  # quick fall-off of the haze band
     cos_g = np.clip(d @ sun, -1.0, 1.0)
     gamma = np.arccos(cos_g)[..., None]
-    sky = sky + p["glow"] * np.exp(-gamma / 0.08) * np.asarray((1.0, 0.92, 0.8), np.float32)
-    sky = sky + p["halo"] * np.exp(-gamma / 0.5) * np.asarray((1.0, 0.95, 0.88), np.float32)
+    # a low sun reddens the haze band on its side of the sky; the zenith stays blue
+    near = np.exp(-gamma / 1.2) * (1.0 - up) ** 1.5
+    sky = sky * (1.0 + (tint - 1.0) * near)
+    sky = sky + p["glow"] * np.exp(-gamma / 0.08) * np.asarray((1.0, 0.92, 0.8), np.float32) * tint
+    sky = sky + p["halo"] * np.exp(-gamma / 0.5) * np.asarray((1.0, 0.95, 0.88), np.float32) * tint
     # clouds on a plane 2 km up, sampled from a tileable noise map of 8 km per side
     size = clouds.shape[0]
     k = size * 2000.0 / 8000.0
@@ -128,7 +134,7 @@ def _radiance(d: np.ndarray, sun: np.ndarray, weather: str, cover: float,
     if weather != "overcast":
         disk = _smooth01(-gamma[..., 0], -SUN_DISK, -SUN_DISK * 0.5) * (1.0 - dens)
         sky = sky + 20.0 * disk[..., None]
-    ground = np.asarray(_GROUND, np.float32)
+    ground = np.asarray(_GROUND, np.float32) * tint  # the ground bounces sunlight
     below = _smooth01(-d[..., 2], 0.0, 0.08)[..., None]
     return sky + (ground - sky) * below
 
@@ -139,7 +145,8 @@ def _srgb(lin: np.ndarray) -> np.ndarray:
 
 
 def sky_texture(weather: str, sun_direction: np.ndarray, cloud_cover: float,
-                rng: np.random.Generator, size: int = 256) -> Sky:
+                rng: np.random.Generator, size: int = 256,
+                sun_tint: np.ndarray | None = None) -> Sky:
     """A procedural sky cube for the skybox and the image light.
 
     Args:
@@ -149,6 +156,7 @@ def sky_texture(weather: str, sun_direction: np.ndarray, cloud_cover: float,
         cloud_cover: fraction of the sky under cloud, 0..1.
         rng: source of the cloud field.
         size: pixels per face side.
+        sun_tint: (3,) colour of the sunlight relative to a high sun (default neutral).
 
     Returns:
         :class:`Sky`; load ``sky.image`` with :func:`attach`.
@@ -173,7 +181,7 @@ def sky_texture(weather: str, sun_direction: np.ndarray, cloud_cover: float,
         if ch == ".":
             continue
         d = dirs[ch]
-        lin = _radiance(d, sun, weather, cover, clouds)
+        lin = _radiance(d, sun, weather, cover, clouds, sun_tint)
         r, c = divmod(k, GRIDSIZE[1])
         image[r * size:(r + 1) * size, c * size:(c + 1) * size] = np.round(
             _srgb(lin) * 255.0).astype(np.uint8)
