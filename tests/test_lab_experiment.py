@@ -108,7 +108,7 @@ def test_every_run_starts_from_the_warm_start_trained_on_training_flights_only(
     assert all("-val" in name for name in warm["val_data"])
     assert (out / warm["checkpoint"]).is_file()
     for run in results["runs"]:
-        assert Path(run["config"]["init"]) == out / "runs" / WARM_START / "best.pt"
+        assert out / run["config"]["init"] == out / "runs" / WARM_START / "best.pt"
         # its decoder too, but for the ablation's other decoder, which takes the encoder only
         ablation = run["decoder_override"] not in (None, SCALES["tiny"].decoder)
         assert run["config"]["init_parts"] == ("encoder" if ablation else "encoder+decoder")

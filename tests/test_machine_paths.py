@@ -2,13 +2,14 @@
 a run's scratch folder, a Windows drive. Results record workspace-relative paths, comments
 cite files of the repository, examples use relative paths (``--out runs/paper``).
 
-Every ``git ls-files`` file is read but binary ones (a NUL byte in the first 8 KiB). A hit
-is an absolute path whose first folder is one of :data:`FILESYSTEM_ROOTS` followed by one
-more name, unless it starts with one of :data:`SYSTEM_PATHS`: the fixed paths that a program
-uses on every machine alike (``/dev/null``, ``/proc/self/status``, ``/usr/bin/env``,
-``/etc/os-release``, ``/usr/share/vulkan/icd.d``). A path whose first folder is none of the
-roots is not a real file system's (HDF5's ``/image/rgb``, a URL's ``/blob/main/``, a
-``.gitignore`` anchor, a test's made-up ``/no/such/dir``) and passes.
+Every ``git ls-files`` file is read but binary ones (a NUL byte in the first 8 KiB) and this
+file, whose examples below are machine paths on purpose. A hit is an absolute path whose first
+folder is one of :data:`FILESYSTEM_ROOTS` followed by one more name, unless it starts with one
+of :data:`SYSTEM_PATHS`: the fixed paths that a program uses on every machine alike
+(``/dev/null``, ``/proc/self/status``, ``/usr/bin/env``, ``/etc/os-release``,
+``/usr/share/vulkan/icd.d``). A path whose first folder is none of the roots is not a real file
+system's (HDF5's ``/image/rgb``, a URL's ``/blob/main/``, a ``.gitignore`` anchor, a test's
+made-up ``/no/such/dir``) and passes.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def _committed_text_files() -> list[Path]:
     out = []
     for name in filter(None, names):
         path = ROOT / name
-        if not path.is_file():  # deleted in the work tree, not yet committed
+        if not path.is_file() or path == Path(__file__).resolve():  # deleted; this file
             continue
         with open(path, "rb") as f:
             if b"\0" in f.read(8192):
