@@ -25,10 +25,13 @@ from simgen.render.vulkan import mesa_version
 #: The reference view: camera 0 of frame 40 of the default circle, seed 0, 120 x 160.
 FRAME, H, W = 40, 120, 160
 #: Measured with the pins of constraints.txt (mujoco 4.0.1, lavapipe / llvmpipe) on the
-#: terminal of issue 20 (liner paints, high cubes, used ground), 2026-12-17.
+#: terminal of issue 20 (liner paints, high cubes, used ground), 2026-12-17; re-measured for
+#: issue 33 (LOOK_REVISION 3: roofs in their own paint, not pale grey, which lowers p95 with
+#: both renderers; dielectric paint; the sun's colour from its elevation). Before:
+#: filament 0.441 / 0.139 / 0.779, classic 0.460 / 0.133 / 0.888.
 REFERENCE = {
-    "filament": {"mean": 0.441, "p5": 0.139, "p95": 0.779},
-    "classic": {"mean": 0.460, "p5": 0.133, "p95": 0.888},
+    "filament": {"mean": 0.416, "p5": 0.139, "p95": 0.697},
+    "classic": {"mean": 0.418, "p5": 0.136, "p95": 0.748},
 }
 #: Half-widths of the bands. 0.7 EV darker moves the mean by ~0.15 and p95 by ~0.2.
 BAND = {"mean": 0.03, "p5": 0.03, "p95": 0.03}
