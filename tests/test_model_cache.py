@@ -39,7 +39,7 @@ def cache(tmp_path, monkeypatch) -> Path:
 def test_a_stored_model_reads_back_the_same(cache):
     model = tiny_model()
     assert model_cache.store("k", model)
-    assert sorted(p.name for p in cache.iterdir()) == ["k.mjb", "k.sha256"]
+    assert sorted(p.name for p in cache.iterdir()) == ["k.json", "k.mjb"]
     assert mjb(model_cache.load("k")) == mjb(model)
     assert model_cache.load("other") is None
 
@@ -50,9 +50,32 @@ def test_a_damaged_entry_is_deleted_and_not_read(cache):
     data[len(data) // 2] ^= 0xFF
     (cache / "k.mjb").write_bytes(bytes(data))
     assert model_cache.load("k") is None
-    assert not (cache / "k.mjb").exists() and not (cache / "k.sha256").exists()
+    assert not (cache / "k.mjb").exists() and not (cache / "k.json").exists()
     model_cache.store("k", tiny_model())
-    (cache / "k.sha256").unlink()  # an .mjb without its checksum is never read
+    (cache / "k.json").unlink()  # an .mjb without its record is never read
+    assert model_cache.load("k") is None
+
+
+def test_a_record_of_another_key_or_size_is_not_trusted(cache):
+    # A forged entry: another model under k's name, with a record whose checksum matches it
+    # but that was written for another key.
+    model_cache.store("other", tiny_model())
+    (cache / "other.mjb").rename(cache / "k.mjb")
+    (cache / "other.json").rename(cache / "k.json")
+    assert model_cache.load("k") is None
+    assert not (cache / "k.mjb").exists()  # deleted: the next render rebuilds it
+    # A record that is no record: a stream without end is read only up to the bound.
+    model_cache.store("k", tiny_model())
+    (cache / "k.json").write_bytes(b" " * (model_cache.MAX_RECORD_BYTES + 10) + b"{}")
+    assert model_cache.load("k") is None
+    model_cache.store("k", tiny_model())
+    (cache / "k.json").unlink()
+    (cache / "k.json").symlink_to("/dev/zero")
+    assert model_cache.load("k") is None
+    # The right record for a file of another size.
+    model_cache.store("k", tiny_model())
+    with open(cache / "k.mjb", "ab") as f:
+        f.write(b"\0")
     assert model_cache.load("k") is None
 
 
@@ -63,7 +86,7 @@ def test_the_cache_keeps_its_newest_entries(cache):
     model_cache._evict(cache)
     kept = sorted(int(p.stem[1:]) for p in cache.glob("*.mjb"))
     assert kept == list(range(3, model_cache.MAX_ENTRIES + 3))
-    assert len(list(cache.glob("*.sha256"))) == model_cache.MAX_ENTRIES
+    assert len(list(cache.glob("*.json"))) == model_cache.MAX_ENTRIES
 
 
 def test_off_and_unwritable_caches_are_skipped(tmp_path, monkeypatch):

@@ -11,10 +11,14 @@ for both renderers).
 An entry is found by the sha256 of what the build depends on: the scene, the look, of the
 formation only what the model holds (drones, fovy, image size), the versions of simgen,
 MuJoCo and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an
-edited texture or a new release never reads an old harbour. Each entry carries the sha256
-of its bytes, checked on reading; an entry that fails it, or that MuJoCo cannot read, is
-deleted and the harbour rebuilt. Entries are written under a temporary name and renamed, so
-two processes building the same harbour at once leave one whole file. The cache keeps its
+edited texture or a new release never reads an old harbour. Each entry ``KEY.mjb`` has a
+record ``KEY.json`` beside it that binds it to what the build read: the key itself, the
+entry's size and its sha256. The record is read with a size bound and must name the key it
+is read for; the entry's size and sha256 must be the record's. An entry that fails any of
+these, or that MuJoCo cannot read, is deleted and the harbour rebuilt, so a file dropped into a
+shared ``$SIMGEN_CACHE`` under another entry's name is never loaded. Entries are written
+under a temporary name and renamed, so two processes building the same harbour at once leave
+one whole file. The cache keeps its
 :data:`MAX_ENTRIES` newest entries.
 
 Where: ``$SIMGEN_CACHE/models``, else ``$XDG_CACHE_HOME/simgen/models``, else
@@ -39,6 +43,8 @@ from simgen.core.files import sha256_file
 CACHE_ENV = "SIMGEN_CACHE"
 #: Entries kept (the newest by last use); one harbour is about as large as its textures.
 MAX_ENTRIES = 8
+#: A record is a few hundred bytes; more is not a record this module wrote.
+MAX_RECORD_BYTES = 4096
 #: Source the build depends on, relative to the simgen package: its hash is part of the key.
 BUILD_SOURCES = ("harbour", "scenes", "formations.py", "core/conventions.py", "core/flags.py",
                  "render/model_cache.py")
@@ -89,12 +95,15 @@ def load(key: str):
     if root is None:
         return None
     path = root / f"{key}.mjb"
+    record = _record(root, key)
+    if record is None:
+        return None
     try:
-        want = (root / f"{key}.sha256").read_text().strip()
-        have = sha256_file(path)
+        trusted = (record.get("key") == key and path.stat().st_size == record.get("bytes")
+                   and sha256_file(path) == record.get("sha256"))
     except OSError:
         return None
-    if have != want:
+    if not trusted:
         _forget(root, key)
         return None
     try:
@@ -125,11 +134,12 @@ def store(key: str, model) -> bool:
         buffer = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
         mujoco.mj_saveModel(model, None, buffer)
         data = buffer.tobytes()
-        digest = hashlib.sha256(data).hexdigest().encode() + b"\n"
-        # The checksum first: an .mjb beside no checksum (or a stale one) is never read.
+        record = json.dumps({"key": key, "bytes": len(data),
+                             "sha256": hashlib.sha256(data).hexdigest()}).encode()
+        # The record first: an .mjb beside no record (or a stale one) is never read.
         # A temporary name of its own per writer (not simgen.core.files.atomic_path's one fixed
         # name): two processes may write the same entry at once.
-        for name, content in ((f"{key}.sha256", digest),
+        for name, content in ((f"{key}.json", record),
                               (f"{key}.mjb", data)):
             fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{name}.")
             try:
@@ -145,8 +155,19 @@ def store(key: str, model) -> bool:
         return False
 
 
+def _record(root: Path, key: str) -> dict | None:
+    """``KEY.json``, read with a size bound (None: absent, too large, or not a record)."""
+    try:
+        with open(root / f"{key}.json", "rb") as f:
+            text = f.read(MAX_RECORD_BYTES + 1)
+        record = json.loads(text) if len(text) <= MAX_RECORD_BYTES else None
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
 def _forget(root: Path, key: str) -> None:
-    for suffix in (".mjb", ".sha256"):
+    for suffix in (".mjb", ".json", ".sha256"):
         (root / f"{key}{suffix}").unlink(missing_ok=True)
 
 
