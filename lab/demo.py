@@ -38,6 +38,7 @@ from lab.stages import Stages
 from lab.tables import markdown_table, results_value
 from lab.workspace import Workspace, check_split, prepare_datasets
 from simgen.core.files import write_json_atomic, write_text_atomic
+from simgen.core.flags import add_shared_argument
 from train.predict import Prediction, predict
 
 FORMATION = "circle"
@@ -81,7 +82,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tiny", action="store_true",
                         help="two frames, tiny images, one training step: seconds (tests)")
     parser.add_argument("--out", type=Path, default=Path("demo"), help="workspace")
-    parser.add_argument("--force", action="store_true",
+    add_shared_argument(parser, "force",
                         help="start over; without it, what an earlier demo finished is reused")
     add_common_arguments(parser)
 

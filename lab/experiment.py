@@ -71,6 +71,7 @@ from lab.stages import Stages
 from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
 from simgen.core.files import write_json_atomic, write_text_atomic
+from simgen.core.flags import add_shared_argument
 from train.config import TrainConfig
 
 EXPERIMENTS: tuple[str, ...] = ("paper",)
@@ -155,7 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       f"without a size flag: {SCALES['cpu'].budget}")
     parser.add_argument("--out", type=Path, default=argparse.SUPPRESS,
                         help="workspace; without it experiments/paper-<scale>")
-    parser.add_argument("--force", action="store_true",
+    add_shared_argument(parser, "force",
                         help="start the workspace over; without it, what is finished is kept")
     parser.add_argument("--encoder-weights", default=argparse.SUPPRESS,
                         help="torchvision MobileNetV2 state dict to start every encoder from")

@@ -444,10 +444,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="also write every RGB image as IMAGES_DIR/shard-00003/f0004_c2.png "
                       "(file_name relative to it); without: file_name is "
                       "shard-00003.h5#frame=4&camera=2")
-    coco.add_argument("--force", action="store_true",
-                      help="replace an existing --out and existing PNGs")
-    coco.add_argument("--verify", action="store_true",
-                      help="check every shard's sha256 against dataset.json first")
+    add_shared_argument(coco, "force", help="replace an existing --out and existing PNGs")
+    add_shared_argument(coco, "verify")
     add_shared_argument(coco, "no_progress")
     add_output_flags(coco)
     from simgen import export_hf

@@ -471,11 +471,10 @@ def add_parser(formats: argparse._SubParsersAction, formatter_class) -> None:
     hf.add_argument("--split", default="lab", metavar="lab|NAME",
                     help="lab: train/validation/test by shard, as the trainer splits; NAME: "
                     "every frame in split NAME")
-    hf.add_argument("--frames", default=None, metavar="A:B",
-                    help="frames to export (over the dataset, B excluded); default all")
-    hf.add_argument("--force", action="store_true", help="replace an earlier export at --out")
-    hf.add_argument("--verify", action="store_true",
-                    help="check every shard's sha256 against dataset.json first")
+    add_shared_argument(hf, "frames",
+                        help="frames to export (over the dataset, B excluded); default all")
+    add_shared_argument(hf, "force", help="replace an earlier export at --out")
+    add_shared_argument(hf, "verify")
     add_shared_argument(hf, "no_progress")
     add_output_flags(hf)
 

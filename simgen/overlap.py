@@ -54,6 +54,7 @@ from shapely.ops import unary_union
 from simgen.core.checks.gate import check_dataset, reading
 from simgen.core.errors import UsageError
 from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.flags import add_shared_argument
 from simgen.core.limits import MAX_RANGE_LIMIT
 from simgen.core.shards import read_attrs
 from simgen.harbour import SceneConfig, flight_area
@@ -578,12 +579,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-tolerance", type=float, default=DEFAULT_DEPTH_TOLERANCE,
                         help="--method depth: relative depth tolerance of the visibility test")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--verify", action="store_true",
-                        help="check every shard's sha256 against dataset.json first")
+    add_shared_argument(parser, "verify")
     parser.add_argument("--plot", metavar="OUT.png", default=None,
                         help="draw the footprints of one frame on the ground plane")
     parser.add_argument("--plot-frame", type=int, default=0, help="the frame --plot draws")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
+    add_shared_argument(parser, "force", help="overwrite an existing --plot file")
 
 
 def main(args: argparse.Namespace) -> int:

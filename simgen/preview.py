@@ -42,6 +42,7 @@ from simgen.core.checks.rules import entry_problem, source_problem
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.files import check_output, dataset_files, output_file
+from simgen.core.flags import add_shared_argument
 from simgen.core.limits import MAX_FPS
 from simgen.core.palette import PALETTE, class_colour, colorize_seg, instance_colours
 from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
@@ -575,10 +576,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gif", action="store_true",
                         help="write every frame of the shard as an animated GIF")
     parser.add_argument("--fps", type=float, default=5.0, help="frames per second of the GIF")
-    parser.add_argument("--force", action="store_true",
-                        help="replace --out even if it is not an earlier preview")
-    parser.add_argument("--verify", action="store_true",
-                        help="check every shard's sha256 against dataset.json first")
+    add_shared_argument(parser, "force", help="replace --out even if it is not an earlier preview")
+    add_shared_argument(parser, "verify")
     parser.add_argument("--no-boxes", dest="boxes", action="store_false",
                         help="for a dataset rendered with --instances: leave the 2-D boxes off "
                         "the RGB panels (the instance panel stays)")

@@ -397,9 +397,8 @@ def default_out(path: str | os.PathLike) -> Path:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``simgen view``."""
     parser.add_argument("path", metavar="DIR|SHARD", help="a dataset directory or one shard")
-    parser.add_argument("--frames", default=None, metavar="A:B",
-                        help="frames to log, B excluded (over the dataset for a DIR, within the "
-                        "shard for a SHARD); default all")
+    add_shared_argument(parser, "frames", help="frames to log, B excluded (over the dataset for "
+                        "a DIR, within the shard for a SHARD); default all")
     parser.add_argument("--cameras", default=None, metavar="I,J,...",
                         help="cameras to log, e.g. 0,2; default all")
     parser.add_argument("--out", default=None, metavar="FILE.rrd",
@@ -409,9 +408,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "dataset's clean source, or the other way round")
     parser.add_argument("--spawn", action="store_true",
                         help="also open the recording in the Rerun viewer (needs a display)")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out")
-    parser.add_argument("--verify", action="store_true",
-                        help="check every shard's sha256 against dataset.json first")
+    add_shared_argument(parser, "force", help="replace an existing --out")
+    add_shared_argument(parser, "verify")
     add_shared_argument(parser, "no_progress")
     add_output_flags(parser)
 

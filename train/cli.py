@@ -20,6 +20,7 @@ from simgen.core.files import check_output, dataset_files, output_file
 from simgen.core.flags import (
     add_setting_argument,
     add_setting_arguments,
+    add_shared_argument,
     bound_reason,
     flag_of,
     setting_argument,
@@ -96,7 +97,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'all' for a dataset the model never saw; val/test for the "
                              "held-out shards of a training dataset")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the metrics here")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
+    add_shared_argument(parser, "force", help="overwrite an existing --json file")
     add_setting_argument(parser, TrainConfig, "device")
     add_setting_argument(parser, TrainConfig, "batch_size", default=None,
                          help="default: the checkpoint's")

@@ -271,6 +271,16 @@ SHARED_FLAGS: dict[str, tuple[str, dict[str, Any]]] = {
     "seed": ("--seed", {"type": int, "default": 0, "help": "seed"}),
     "no_progress": ("--no-progress", {"action": "store_true", "help": "no progress bar"}),
     "workers": ("--workers", {"type": int, "default": 1, "help": "worker processes"}),
+    "force": ("--force", {"action": "store_true", "help": "overwrite an existing output"}),
+    "resume": ("--resume", {
+        "action": "store_true",
+        "help": "keep the shards an interrupted run of the same settings finished; an output "
+                "already complete with these settings is left as it is"}),
+    "verify": ("--verify", {"action": "store_true",
+                            "help": "check every shard's sha256 against dataset.json first"}),
+    # a range of a dataset's frames (the formation's --frames is a count, FormationConfig's)
+    "frames": ("--frames", {"default": None, "metavar": "A:B",
+                            "help": "frames to read, B excluded; default all"}),
 }
 
 

@@ -44,10 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
                         "(first-n) or DIR-airsim-map")
     add_shared_argument(parser, "workers", metavar="K", help="processes that corrupt frames")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing output")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the shards an interrupted run of the same settings finished; "
-                        "an output already complete with these settings is left as it is")
+    add_shared_argument(parser, "force")
+    add_shared_argument(parser, "resume")
     parser.add_argument("--list", action="store_true",
                         help="list the corruptions and exit")
     add_shared_argument(parser, "no_progress",

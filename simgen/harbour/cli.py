@@ -12,7 +12,7 @@ from pathlib import Path
 
 from simgen.core.errors import ResourceError, UsageError
 from simgen.core.files import check_output, os_error_message, partial_path
-from simgen.core.flags import add_setting_arguments, values_from_args
+from simgen.core.flags import add_setting_arguments, add_shared_argument, values_from_args
 from simgen.harbour.config import SceneConfig
 
 
@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=defaults.seed, help="layout seed")
     parser.add_argument("--out", default="harbour.xml",
                         help="MJCF file to write; textures go to <stem>_textures/ beside it")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    add_shared_argument(parser, "force", help="overwrite an existing --out")
     add_layout_arguments(parser)
 
 

@@ -7,14 +7,18 @@ import sys
 import time
 from pathlib import Path
 
-from simgen.core.conventions import CAMERAS
 from simgen.core.errors import UsageError
-from simgen.core.flags import add_setting_arguments, add_shared_argument, values_from_args
+from simgen.core.flags import (
+    add_setting_argument,
+    add_setting_arguments,
+    add_shared_argument,
+    values_from_args,
+)
 from simgen.formations import add_formation_arguments, formation_config_from_args, wrap_warning
 from simgen.harbour.look import LOOK_GROUP, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import choose_renderer
 from simgen.render.dataset import render_dataset
-from simgen.render.shard import RenderPlan
+from simgen.render.shard import OUTPUT_GROUP, RenderPlan
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,8 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_formation_arguments(parser)
     add_layout_arguments(parser.add_argument_group("harbour layout (seeded by --seed)"))
     add_look_arguments(parser)
-    g = parser.add_argument_group("output and scale")
-    g.add_argument("--frames-per-shard", type=int, default=50, help="frames per shard file")
+    groups: dict = {}
+    g = groups[OUTPUT_GROUP] = parser.add_argument_group(OUTPUT_GROUP)
+    add_setting_argument(g, RenderPlan, "frames_per_shard")
     g.add_argument("--out", type=Path, default=None, help="dataset directory (default: "
                    "data/<formation>)")
     add_shared_argument(g, "workers", help="render processes, each with its own GL context")
@@ -32,21 +37,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="render only shards i with i %% num-shards == shard-index")
     g.add_argument("--num-shards", type=int, default=1,
                    help="number of slices the shards are split into (batch schedulers)")
-    g.add_argument("--resume", action="store_true",
-                   help="keep complete shards of the same settings, redo the rest; a dataset "
-                   "already complete with these settings is left as it is")
-    g.add_argument("--force", action="store_true", help="overwrite an existing dataset")
+    add_shared_argument(g, "resume", help="keep complete shards of the same settings, redo the "
+                        "rest; a dataset already complete with these settings is left as it is")
+    add_shared_argument(g, "force", help="overwrite an existing dataset")
     add_shared_argument(g, "no_progress")
-    g = parser.add_argument_group("camera")
-    g.add_argument("--camera", default="paper", metavar="|".join(CAMERAS),
-                   help="paper: the formation's --fovy (90, as the paper); drone: a mapping "
-                   "drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in K and the "
-                   "shard (default: paper)")
-    g = parser.add_argument_group("annotations")
-    g.add_argument("--instances", action="store_true",
-                   help="also label every container, vehicle, ship, crane, building and drone: "
-                        "instance maps, 3-D boxes and 2-D boxes (docs/schema.md; "
-                        "export them with simgen export coco)")
+    # --camera and --instances; --renderer and --randomize are the look's (add_look_arguments)
+    groups["camera"] = parser.add_argument_group("camera")
+    add_setting_arguments(parser, RenderPlan, skip=("frames_per_shard", "renderer", "randomize"),
+                          groups=groups)
 
 
 def add_look_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,9 +56,7 @@ def add_look_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--time-of-day", type=float, default=None, metavar="HOURS",
                    help="local solar time; sets the sun's elevation and azimuth (a North Sea "
                    "port at midsummer), instead of --sun-elevation/--sun-azimuth")
-    g.add_argument("--randomize", action="store_true",
-                   help="domain randomisation: each shard draws its sun, weather, haze, "
-                   "exposure and container palette from --seed and its index")
+    add_setting_argument(g, RenderPlan, "randomize")
 
 
 def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, dict]:
@@ -102,9 +98,8 @@ def main(args: argparse.Namespace) -> int:
     renderer, look, sun = look_from_args(args)
     scene_params = {**layout_from_args(args), **sun}
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
-    plan = RenderPlan(formation=formation, frames_per_shard=args.frames_per_shard, out=out,
-                      scene_params=scene_params, renderer=renderer, look=look,
-                      randomize=args.randomize, instances=args.instances, camera=args.camera)
+    plan = RenderPlan(**{**values_from_args(RenderPlan, args), "renderer": renderer},
+                      formation=formation, out=out, scene_params=scene_params, look=look)
     if warning := wrap_warning(formation, flight_area(plan.scene_config())):
         print(f"simgen render: warning: {warning}", file=sys.stderr)
     t0 = time.perf_counter()

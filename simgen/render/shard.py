@@ -14,6 +14,7 @@ import numpy as np
 from simgen import __version__
 from simgen.core.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
 from simgen.core.errors import UsageError
+from simgen.core.flags import check_bounds, command_flags, setting, settings_field
 from simgen.core.limits import MAX_FRAMES, MAX_SHARDS
 from simgen.core.schema import REMAKE_OUT
 from simgen.core.shards import ShardWriter, shard_name
@@ -24,7 +25,7 @@ from simgen.formations import (
     trajectory,
 )
 from simgen.harbour.config import SceneConfig
-from simgen.harbour.look import LOOK_REVISION, LookConfig, randomized
+from simgen.harbour.look import LOOK_GROUP, LOOK_REVISION, LookConfig, randomized
 from simgen.harbour.objects import THING_CLASSES
 from simgen.render.backend import (
     RENDERERS,
@@ -40,6 +41,8 @@ if TYPE_CHECKING:
 
 #: Stream of the per-shard randomisation, apart from every other use of the seed.
 RANDOMIZE_STREAM = 0x5EED
+#: The argparse group of ``simgen render``'s output flags.
+OUTPUT_GROUP = "output and scale"
 
 
 @dataclass(frozen=True)
@@ -63,14 +66,23 @@ class RenderPlan:
     """
 
     formation: FormationConfig
-    frames_per_shard: int = 50
-    out: Path = Path("data/circle")
+    frames_per_shard: int = setting(50, "frames per shard file", group=OUTPUT_GROUP, low=1,
+                                    high=MAX_FRAMES)
+    out: Path = Path("data/circle")  # --out's own default is data/<formation>
     scene_params: dict = field(default_factory=dict)
-    renderer: str = "filament"
+    #: Its flag is the shared ``--renderer``, whose default (None) picks Filament where it starts.
+    renderer: str = setting("filament", choices=RENDERERS)
     look: LookConfig | None = None
-    randomize: bool = False
-    instances: bool = False
-    camera: str = "paper"
+    randomize: bool = setting(False, "domain randomisation: each shard draws its sun, weather, "
+                              "haze, exposure and container palette from --seed and its index",
+                              group=LOOK_GROUP)
+    instances: bool = setting(False, "also label every container, vehicle, ship, crane, "
+                              "building and drone: instance maps, 3-D boxes and 2-D boxes "
+                              "(docs/schema.md; export them with simgen export coco)",
+                              group="annotations")
+    camera: str = setting("paper", "paper: the formation's --fovy (90, as the paper); drone: a "
+                          "mapping drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in "
+                          "K and the shard (default: paper)", group="camera", choices=CAMERAS)
 
     def __post_init__(self) -> None:
         import dataclasses
@@ -85,9 +97,8 @@ class RenderPlan:
                                  f"deg at {f.height}x{f.width}); drop --fovy {f.fovy_deg:g}")
             object.__setattr__(self, "formation", dataclasses.replace(f, fovy_deg=fovy))
             f = self.formation
+        check_bounds(self)
         fps = self.frames_per_shard
-        if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= MAX_FRAMES:
-            raise UsageError(f"--frames-per-shard {fps!r}: must be an integer in 1..{MAX_FRAMES}")
         if self.num_shards > MAX_SHARDS:
             raise UsageError(
                 f"--frames {self.formation.frames} in shards of --frames-per-shard {fps} makes "
@@ -483,21 +494,17 @@ def instance_tables(labeler, labels: list) -> dict[str, np.ndarray]:
 def render_command(settings: dict, out: str | Path) -> str:
     """The ``simgen render`` command that remakes a dataset from its recorded settings
     (:meth:`RenderPlan.to_json`: a shard's ``render`` attr or ``dataset.json``'s): every
-    formation flag, the layout flags that differ from the defaults, ``--out`` and ``--resume``
-    (complete shards are kept). The flags come from the settings' own fields."""
-    from simgen.core.flags import command_flags
+    formation flag, ``--frames-per-shard`` and ``--renderer`` (the field's default where the
+    settings lack it), the look, plan and layout flags that differ from the defaults, ``--out``
+    and ``--resume`` (complete shards are kept). The flags come from the settings' own fields."""
     from simgen.formations import formation_flags
 
+    always = ("frames_per_shard", "renderer")
+    shown = {name: settings.get(name, settings_field(RenderPlan, name).default) for name in always}
     parts = ["simgen render", *formation_flags(settings.get("formation", {}))]
-    parts.append(f"--frames-per-shard {settings.get('frames_per_shard', 50)}")
-    parts.append(f"--renderer {settings.get('renderer', 'classic')}")
+    parts += command_flags(RenderPlan, shown)
     parts += command_flags(LookConfig, settings.get("look") or {}, changed_only=True)
-    if settings.get("randomize"):
-        parts.append("--randomize")
-    if settings.get("instances"):
-        parts.append("--instances")
-    if settings.get("camera"):  # recorded only when not the paper's
-        parts.append(f"--camera {settings['camera']}")
+    parts += command_flags(RenderPlan, settings, skip=always, changed_only=True)
     parts += command_flags(SceneConfig, settings.get("scene", {}), changed_only=True)
     parts += [f"--out {out}", "--resume"]
     return " ".join(parts)
