@@ -664,3 +664,51 @@ def test_the_trainer_reads_corruption_names_from_the_schema_alone():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints are data too
+
+
+def _forged(ckpt: Path, folder: Path, change: Callable[[dict], None]) -> Path:
+    import torch
+
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    change(state)
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save(state, folder / "last.pt")
+    return folder / "last.pt"
+
+
+def _nan_weight(state: dict) -> None:
+    name = next(k for k, v in state["model"].items() if v.is_floating_point())
+    state["model"][name] = state["model"][name].clone().fill_(float("nan"))
+
+
+CHECKPOINT_CASES: dict[str, tuple[Callable[[dict], None], str]] = {
+    "no config": (lambda s: s.pop("config"), "no 'config' in the checkpoint"),
+    "no model": (lambda s: s.pop("model"), "no 'model' in the checkpoint"),
+    "string config": (lambda s: s.update(config="lr=1"), "its 'config' is a str, not a dict"),
+    "config of another shape": (lambda s: s.update(config={"model": 3}), "its config does not"),
+    "a weight that is no tensor": (lambda s: s["model"].update(bogus=[1, 2]), "not a tensor"),
+    "NaN weights": (_nan_weight, "holds NaN or infinity: the run diverged"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CHECKPOINT_CASES))
+@pytest.mark.parametrize("command", ["evaluate", "resume"])
+def test_a_damaged_checkpoint_is_refused_in_one_line(data, tmp_path, checkpoint, capsys, case,
+                                                     command):
+    change, needle = CHECKPOINT_CASES[case]
+    forged = _forged(checkpoint, tmp_path / "forged", change)
+    if command == "evaluate":
+        argv = ["evaluate", "--checkpoint", str(forged), "--data", str(data), "--json",
+                str(tmp_path / "out" / "metrics.json"), "--no-progress"]
+    else:
+        argv = ["train", "--data", str(data), *TRAIN, "--out", str(forged.parent), "--resume"]
+    before = tree_hash(tmp_path, checkpoint)
+    status, out, err = run(capsys, argv)
+    assert status == 2, (status, out, err)
+    assert err.count("\n") == 1 and needle in err and str(forged) in err, err
+    assert "Traceback" not in out + err
+    assert tree_hash(tmp_path, checkpoint) == before

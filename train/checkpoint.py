@@ -134,8 +134,45 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         raise UsageError(f"{path}: not a simgen-train checkpoint ({type(e).__name__})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise UsageError(f"{path}: not a simgen-train checkpoint (format {CHECKPOINT_FORMAT})")
-    ckpt["config"] = TrainConfig.from_json(ckpt["config"])
+    if (problem := checkpoint_problem(ckpt)) is not None:
+        raise UsageError(f"{path}: {problem}")
+    try:
+        ckpt["config"] = TrainConfig.from_json(ckpt["config"])
+    except UsageError as e:
+        raise UsageError(f"{path}: its config does not load ({e})") from None
+    except (TypeError, ValueError, KeyError, AttributeError) as e:
+        raise UsageError(f"{path}: its config does not load ({type(e).__name__}: {e}); "
+                         "train again, or use another checkpoint of the run") from None
     return ckpt
+
+
+#: What a checkpoint holds -> the type each entry must have (the optimizer's and the scaler's
+#: state only matter to ``--resume``, which reads them through the same check).
+CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
+    "config": dict, "model": dict, "optimizer": dict, "scaler": dict, "epoch": int,
+    "class_names": list, "normalization": dict,
+}
+
+
+def checkpoint_problem(ckpt: dict[str, Any]) -> str | None:
+    """What is wrong with a loaded checkpoint's contents (None: nothing): a missing entry or
+    one of another type, weights that are not tensors, non-finite weights."""
+    for key, kind in CHECKPOINT_KEYS.items():
+        if key not in ckpt:
+            return f"no {key!r} in the checkpoint; use best.pt or last.pt of a run"
+        if not isinstance(ckpt[key], kind) or isinstance(ckpt[key], bool):
+            return (f"its {key!r} is a {type(ckpt[key]).__name__}, not a "
+                    f"{kind.__name__ if isinstance(kind, type) else kind}")
+    if not all(isinstance(c, str) for c in ckpt["class_names"]):
+        return "its 'class_names' are not all strings"
+    for name, tensor in ckpt["model"].items():
+        if not isinstance(name, str) or not isinstance(tensor, torch.Tensor):
+            return f"its weights hold a {type(tensor).__name__} under {name!r}, not a tensor"
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            return (f"weight {name} holds NaN or infinity: the run diverged before this "
+                    "checkpoint; use an earlier one (best.pt), or train again with a smaller "
+                    "--lr")
+    return None
 
 
 def load_weights(model: torch.nn.Module, state: dict, path: Path | str) -> None:
