@@ -180,6 +180,7 @@ def _mjb(model: mujoco.MjModel) -> bytes:
     return buffer.tobytes()
 
 
+@pytest.mark.slow
 def test_a_harbour_lit_from_the_kept_unlit_one_is_the_harbour_built_whole() -> None:
     """--randomize builds each shard's sun and look on the unlit harbour the last shard kept:
     the model must be the one a whole build gives, to the byte, and a shard must leave

@@ -366,6 +366,7 @@ def test_unknown_experiment_is_rejected(capsys) -> None:
     assert "invalid choice: 'table3'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_jobs_give_the_same_data_and_numbers_as_one_step_at_a_time(experiment: dict, tmp_path,
                                                                    capsys) -> None:
     """``--jobs 2`` renders and corrupts two datasets at once and trains two runs at once:
