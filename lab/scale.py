@@ -114,8 +114,8 @@ class Scale:
         flights: the trajectories of each formation and their split (``frames`` each);
             None = one trajectory split by shard (the demo).
         seeds: training seeds of the seed-spread runs (workspace seed + 0, 1, ...).
-        decoder: the trainer's ``decoder`` setting of every run (None = the trainer's default);
-            passed through when the trainer has that setting (see :func:`trainer_settings`).
+        decoder: the trainer's ``decoder`` setting of every run (None = the trainer's
+            default).
         warm_start: optimiser steps of the shared warm start (:mod:`lab.warm`), a
             ``baseline`` on every formation's clean training flights that every run starts
             from; 0 = none (every run starts from random weights).
