@@ -2,7 +2,7 @@
 # Install simgen with the trainer, the test tools, the viewer (rerun-sdk) and the Hugging Face
 # export (datasets) into ./.venv (created if missing).
 # torch is pinned first to the CPU build 2.13.0: a bare `torch` requirement with no torch
-# installed would pull a multi-GB CUDA build. The project then asks for torch>=2.1,<3,
+# installed would pull a multi-GB CUDA build. The project then asks for torch>=2.11,<3,
 # which 2.13.0 satisfies, so nothing more is fetched.
 set -euo pipefail
 cd "$(dirname "$0")/.."
