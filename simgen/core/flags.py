@@ -279,6 +279,13 @@ SHARED_FLAGS: dict[str, tuple[str, dict[str, Any]]] = {
     "verify": ("--verify", {"action": "store_true",
                             "help": "check every shard's sha256 against dataset.json first"}),
     # a range of a dataset's frames (the formation's --frames is a count, FormationConfig's)
+    "shard_index": ("--shard-index", {
+        "type": int, "default": 0, "metavar": "I",
+        "help": "work on the shards i with i %% num-shards == I only (a batch scheduler's task "
+                "index); whichever slice finishes last writes dataset.json"}),
+    "num_shards": ("--num-shards", {
+        "type": int, "default": 1, "metavar": "S",
+        "help": "the number of slices the shards are split into"}),
     "frames": ("--frames", {"default": None, "metavar": "A:B",
                             "help": "frames to read, B excluded; default all"}),
 }

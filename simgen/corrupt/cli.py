@@ -44,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR2", help="output dataset; None: DIR-noisyN "
                         "(first-n) or DIR-airsim-map")
     add_shared_argument(parser, "workers", metavar="K", help="processes that corrupt frames")
+    add_shared_argument(parser, "shard_index")
+    add_shared_argument(parser, "num_shards")
     add_shared_argument(parser, "force")
     add_shared_argument(parser, "resume")
     parser.add_argument("--list", action="store_true",
@@ -108,9 +110,14 @@ def main(args: argparse.Namespace) -> int:
     else:
         source = Path(args.dir)
     obj = corrupt_dataset(source, args.out, settings, workers=args.workers, force=args.force,
-                          resume=args.resume,
+                          resume=args.resume, shard_index=args.shard_index,
+                          num_shards=args.num_shards,
                           progress=False if args.no_progress else None)
     out = default_output(source, settings) if args.out is None else Path(args.out)
+    if obj is None:  # a slice, others still to come
+        print(f"simgen corrupt: wrote slice {args.shard_index} of {args.num_shards} into {out}; "
+              "the last slice to finish writes dataset.json")
+        return 0
     n = obj["noisy_cameras"]
     what = (f"cameras 0..{n - 1} perturbed in every frame" if settings.mode == "first-n" and n
             else "no camera perturbed" if settings.mode == "first-n"

@@ -380,9 +380,12 @@ def corrupt_dataset(
     workers: int = 1,
     force: bool = False,
     resume: bool = False,
+    shard_index: int = 0,
+    num_shards: int = 1,
     progress: bool | None = False,
-) -> dict:
-    """Write the corrupted copy of a clean dataset.
+) -> dict | None:
+    """Write the corrupted copy of a clean dataset (or the slice ``shard_index`` of
+    ``num_shards``: the shards i with ``i % num_shards == shard_index``).
 
     All input is checked before anything is written. Shards are written under partial names
     and renamed when complete, ``dataset.json`` last; on any error or Ctrl-C the partial files
@@ -397,10 +400,13 @@ def corrupt_dataset(
         force: replace an existing output dataset.
         resume: keep the output shards an interrupted run of the same settings finished (same
             clean shard, by sha256) and write the rest.
+        shard_index, num_shards: the slice of shards for this process (batch schedulers);
+            each clean shard's corrupted copy is the same bytes in any slicing.
         progress: show a progress bar (None: only on a terminal).
 
     Returns:
-        The written ``dataset.json`` object.
+        The written ``dataset.json`` object; None for a slice that finished while other
+        slices' shards are still missing (the last slice to finish writes it).
 
     Raises:
         UsageError: bad settings for this dataset, not a dataset, output exists or is the input.
@@ -438,7 +444,8 @@ def corrupt_dataset(
         corruption=settings.to_json(),
         remake=shard_attrs["remake"],
     )
-    with DatasetJob(out, planned, force=force, resume=resume, inputs=[source]) as job:
+    with DatasetJob(out, planned, force=force, resume=resume, inputs=[source],
+                    part=(shard_index, num_shards)) as job:
         names = {shard.name for shard in job.todo}
         todo = [info for info in infos if info.path.name in names]
         scale = 2 if settings.keep_clean else 1

@@ -33,10 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--out", type=Path, default=None, help="dataset directory (default: "
                    "data/<formation>)")
     add_shared_argument(g, "workers", help="render processes, each with its own GL context")
-    g.add_argument("--shard-index", type=int, default=0,
-                   help="render only shards i with i %% num-shards == shard-index")
-    g.add_argument("--num-shards", type=int, default=1,
-                   help="number of slices the shards are split into (batch schedulers)")
+    add_shared_argument(g, "shard_index")
+    add_shared_argument(g, "num_shards")
     add_shared_argument(g, "resume", help="keep complete shards of the same settings, redo the "
                         "rest; a dataset already complete with these settings is left as it is")
     add_shared_argument(g, "force", help="overwrite an existing dataset")
