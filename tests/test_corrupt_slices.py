@@ -90,4 +90,7 @@ def test_a_slice_out_of_range_is_one_line(clean, tmp_path, capsys, flags, needle
 
 def test_the_manifest_names_the_remake_command(clean, whole, tmp_path):
     meta = json.loads(whole["dataset.json"])
-    assert meta["remake"].startswith(f"simgen corrupt {clean} ") and "{out}" in meta["remake"]
+    assert meta["remake"].startswith("simgen corrupt {source} ") and "{out}" in meta["remake"]
+    from simgen.core.checks.gate import remake_command
+
+    assert remake_command(tmp_path / "x", meta).startswith(f"simgen corrupt {clean} --noisy 2")

@@ -148,12 +148,16 @@ REQUIRED_ATTRS: Mapping[str, str] = {
     "simgen_version": "the simgen that wrote it",
     "mujoco_version": "the MuJoCo that rendered it",
 }
-#: Where a recorded ``remake`` command names the dataset's own folder (the folder may move).
+#: Where a recorded ``remake`` command names the dataset's own folder, and a corrupted one its
+#: clean source (``dataset.json``'s ``source``): folders may move, and a shard's bytes must not
+#: depend on where it was written or read from.
 REMAKE_OUT = "{out}"
+REMAKE_SOURCE = "{source}"
 #: Root attributes (and ``dataset.json`` keys) a writer records beside the required ones ->
 #: meaning; absent from data of simgen 0.2.0 and older, whose readers name a generic remedy.
 RECORDED_ATTRS: Mapping[str, str] = {
-    "remake": "the command that makes this data again, with ``{out}`` for its folder",
+    "remake": "the command that makes this data again, with ``{out}`` for its folder (and "
+              "``{source}`` for a corrupted one's clean dataset)",
 }
 #: Root attributes of a shard rendered with ``--instances`` -> meaning.
 INSTANCE_ATTRS: Mapping[str, str] = {
@@ -200,6 +204,15 @@ CORRUPTION_CODE: dict[str, int] = {name: i for i, name in enumerate(CORRUPTION_N
 DATASET_JSON_KEYS: tuple[str, ...] = ("schema_version", "formation", "seed", "num_cameras",
                                       "height", "width", "class_names", "frames", "shards")
 CORRUPTED_JSON_KEYS: tuple[str, ...] = ("noisy_cameras", "corruption_mode", "source")
+#: Keys of each entry of ``dataset.json``'s ``shards`` -> meaning (``arrays`` is absent from
+#: datasets written before it; :func:`simgen.core.shards.shard_array_sha256s` computes it).
+SHARD_ENTRY_KEYS: Mapping[str, str] = {
+    "file": "the shard's file name in the dataset folder",
+    "frames": "the frames it holds",
+    "sha256": "sha256 of the file",
+    "arrays": "dataset name -> sha256 of that dataset's uncompressed bytes in C order "
+              "(compression and chunking do not change it; `simgen info --compare` reads it)",
+}
 #: ``dataset.json`` keys that must equal the same-named attribute of every shard.
 SHARED_KEYS: tuple[str, ...] = ("formation", "seed", "num_cameras", "height", "width",
                                 "class_names")

@@ -25,7 +25,7 @@ from simgen.core.files import PartialFile
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
 from simgen.core.limits import check_workers
 from simgen.core.parallel import death_of, process_pool
-from simgen.core.schema import ADDED_DATASETS, REMAKE_OUT
+from simgen.core.schema import ADDED_DATASETS, REMAKE_OUT, REMAKE_SOURCE
 from simgen.core.shards import (
     DATASET_JSON,
     encode_chunk,
@@ -433,7 +433,7 @@ def corrupt_dataset(
         "noisy_cameras": noisy_cameras,
         "corruption_mode": settings.mode,
         "corruption_settings": settings.to_json(),
-        "remake": corrupt_command(settings.to_json(), source, REMAKE_OUT),
+        "remake": corrupt_command(settings.to_json(), REMAKE_SOURCE, REMAKE_OUT),
     }
     out_meta = {k: v for k, v in meta.items() if k not in ("schema_version", "frames", "shards")}
     out_meta.update(

@@ -25,7 +25,13 @@ import h5py
 
 from simgen.core.checks import rules
 from simgen.core.errors import DatasetError
-from simgen.core.schema import CORRUPTION_DATASETS, REMAKE_OUT, SHARED_KEYS, expected_shapes
+from simgen.core.schema import (
+    CORRUPTION_DATASETS,
+    REMAKE_OUT,
+    REMAKE_SOURCE,
+    SHARED_KEYS,
+    expected_shapes,
+)
 from simgen.core.shards import DATASET_JSON, read_attrs, read_dataset_json, sha256_file
 
 
@@ -33,11 +39,14 @@ def remake_command(directory: Path, meta: Mapping[str, Any] | None,
                    attrs: Mapping[str, Any] | None = None) -> str:
     """The command that makes ``directory``'s data again, as its writer recorded it
     (``dataset.json``'s ``remake``, else the shard's attribute), with ``directory`` for
-    :data:`~simgen.core.schema.REMAKE_OUT`; the generic form for data that records none."""
+    :data:`~simgen.core.schema.REMAKE_OUT` and ``dataset.json``'s ``source`` for
+    :data:`~simgen.core.schema.REMAKE_SOURCE`; the generic form for data that records none."""
+    source = (meta or {}).get("source")
+    source = source if isinstance(source, str) and "\n" not in source else "CLEAN_DIR"
     for record in (meta, attrs):
         command = (record or {}).get("remake")
         if isinstance(command, str) and command.startswith("simgen ") and "\n" not in command:
-            return command.replace(REMAKE_OUT, str(directory))
+            return command.replace(REMAKE_OUT, str(directory)).replace(REMAKE_SOURCE, source)
     return f"simgen render ... --out {directory} --resume (with the flags that made it)"
 
 
