@@ -35,11 +35,18 @@ Writing streams: one frame is read from its shard at a time and a row group hold
 :data:`ROWS_PER_GROUP` frames, so memory stays flat however large the dataset. Everything is
 written under a hidden ``.DIR2.partial`` folder renamed onto DIR2 when complete; a failure
 or Ctrl-C leaves nothing.
+
+Slices (``--shard-index I --num-shards S``, for a batch scheduler): a slice writes the Parquet
+files of the simgen shards ``i % S == I`` into the shared ``.DIR2.partial`` folder, each with
+its row and byte counts beside it; the slice that finds every file there writes the card and
+renames the folder onto DIR2. Each file comes from one simgen shard alone, so any slicing
+gives the bytes of one whole export. A whole export beside unfinished slices is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import shutil
@@ -54,8 +61,10 @@ from simgen import __version__
 from simgen.core.checks.gate import check_dataset, reading, remake_command
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
-from simgen.core.files import partial_path, refuse_existing, write_text_atomic
+from simgen.core.files import partial_path, refuse_existing, write_json_atomic, write_text_atomic
 from simgen.core.flags import add_shared_argument
+from simgen.core.job import FolderLock
+from simgen.core.limits import MAX_SHARDS
 from simgen.core.output import add_output_flags, report
 from simgen.core.selection import ShardFrames, parse_frames, plan_frames, split_shards
 from simgen.core.shards import BoxTable, read_attrs
@@ -331,8 +340,9 @@ def _render_command(render: Mapping[str, Any], out: str | Path) -> str:
 def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = "rows",
               split: str = "lab", frames: slice = slice(None), force: bool = False,
               verify: bool = False, progress: bool = False,
-              val_fraction: float = VAL_FRACTION, test_fraction: float = TEST_FRACTION) -> dict:
-    """Write a dataset (directory) as a Hugging Face dataset folder.
+              val_fraction: float = VAL_FRACTION, test_fraction: float = TEST_FRACTION,
+              shard_index: int = 0, num_shards: int = 1) -> dict | None:
+    """Write a dataset (directory) as a Hugging Face dataset folder (or one slice of it).
 
     Args:
         path: the simgen dataset directory.
@@ -346,9 +356,12 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
         progress: show a progress bar (stderr), one tick per frame.
         val_fraction: share of shards for validation with ``split="lab"``.
         test_fraction: share of shards for test with ``split="lab"``.
+        shard_index, num_shards: write only the files of the simgen shards
+            ``i % num_shards == shard_index``; the last slice to finish writes the card.
 
     Returns:
-        ``{"out", "rows", "frames", "splits": {name: rows}, "files", "frames_as"}``.
+        ``{"out", "rows", "frames", "splits": {name: rows}, "files", "frames_as"}``; None for
+        a slice that finished while others' files are still missing.
 
     Raises:
         UsageError: datasets missing, a bad flag, ``out`` in the way, or a dataset the
@@ -364,6 +377,10 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     if split != "lab" and not re.fullmatch(r"\w+(\.\w+)*", split):
         raise UsageError(f"--split {split!r}: a split name is letters, digits and _ (e.g. "
                          "train or test), or lab for the trainer's train/validation/test")
+    for value, flag, low, high in ((num_shards, "--num-shards", 1, MAX_SHARDS),
+                                   (shard_index, "--shard-index", 0, num_shards - 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise UsageError(f"{flag} {value!r} must lie in {low}..{high}")
     directory, out = Path(path), Path(out)
     if not directory.is_dir():
         raise UsageError(f"{directory}: not a dataset directory (export reads a directory of "
@@ -386,8 +403,27 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     feats = features(content, class_names, list(attrs.get("corruption_names", [])),
                      int(meta["num_cameras"]), int(meta["height"]), int(meta["width"]), frames_as)
     per_frame = int(meta["num_cameras"]) if frames_as == "cameras" else 1
+    # (file, the planned frames of one simgen shard) of every Parquet file, in order
+    planned = [(f"data/{name}-{k:05d}-of-{len(parts):05d}.parquet", part)
+               for name, parts in splits.items() for k, part in enumerate(parts)]
     tmp = partial_path(out)
+    recipe = {"source": str(directory), "frames_as": frames_as, "split": split,
+              "frames": [frames.start, frames.stop], "num_shards": num_shards,
+              "files": [file for file, _ in planned]}
+    if num_shards > 1:
+        mine = [(file, part) for file, part in planned if index[part.shard] % num_shards
+                == shard_index]
+        return _export_slice(tmp, out, recipe, mine, planned, (shard_index, num_shards), force,
+                             lambda file, part, tick: _write_part(
+                                 ParquetWriter, feats, file, part, content, frames_as,
+                                 per_frame, tick),
+                             lambda counts: card(directory, out, meta, attrs, feats, counts,
+                                                 frames_as),
+                             progress, directory)
     if tmp.exists():
+        if (tmp / SLICES_RECIPE).exists() and not force:
+            raise UsageError(f"--out {out}: slices of an export are unfinished in {tmp}; run "
+                             "the remaining --shard-index slices, or --force to start over")
         shutil.rmtree(tmp)  # what an interrupted export left
     (tmp / "data").mkdir(parents=True)
     counts: dict[str, list[int]] = {}  # split -> [rows, bytes of Arrow data]
@@ -396,15 +432,13 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     try:
         with tqdm(total=total, unit="frame", desc=f"export {directory}", disable=not progress,
                   dynamic_ncols=True) as bar:
-            for name, parts in splits.items():
-                counts[name] = [0, 0]
-                for k, part in enumerate(parts):
-                    file = f"data/{name}-{k:05d}-of-{len(parts):05d}.parquet"
-                    rows, size = _write_part(ParquetWriter, feats, tmp / file, part, content,
-                                             frames_as, per_frame, bar.update)
-                    counts[name][0] += rows
-                    counts[name][1] += size
-                    files.append(file)
+            for file, part in planned:
+                rows, size = _write_part(ParquetWriter, feats, tmp / file, part, content,
+                                         frames_as, per_frame, bar.update)
+                split_counts = counts.setdefault(_split_of(file), [0, 0])
+                split_counts[0] += rows
+                split_counts[1] += size
+                files.append(file)
         write_text_atomic(tmp / "README.md", card(directory, out, meta, attrs, feats, counts,
                                                   frames_as))
         if out.exists():
@@ -416,6 +450,90 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     rows = {name: n for name, (n, _) in counts.items()}
     return {"out": str(out), "rows": sum(rows.values()), "frames": total, "splits": rows,
             "files": files, "frames_as": frames_as}
+
+
+#: In ``.DIR2.partial``, what the slices of one export agree on (a slice of other settings is
+#: refused); each Parquet file's counts are beside it as ``FILE.counts.json``.
+SLICES_RECIPE = ".slices.json"
+FINISH_LOCK = ".finish.lock"
+
+
+def _split_of(file: str) -> str:
+    """``data/train-00003-of-00010.parquet`` -> ``train``."""
+    return file.removeprefix("data/").rsplit("-", 4)[0]
+
+
+def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
+                  part: tuple[int, int], force: bool, write, make_card, progress: bool,
+                  directory: Path) -> dict | None:
+    """One slice's files into ``tmp``; the card and the rename when every file is there."""
+    import fcntl
+
+    from tqdm import tqdm
+
+    (tmp / "data").mkdir(parents=True, exist_ok=True)
+    lock = FolderLock(tmp, part)
+    lock.acquire()
+    try:
+        recorded = tmp / SLICES_RECIPE
+        if recorded.exists():
+            try:
+                theirs = json.loads(recorded.read_text())
+            except (OSError, ValueError):
+                theirs = None
+            if theirs != recipe:
+                raise UsageError(f"--out {out}: {tmp} holds slices of another export (other "
+                                 "flags or slicing); finish those, or delete the folder")
+        else:
+            write_json_atomic(recorded, recipe)
+        total = sum(len(p.local) for _, p in mine)
+        with tqdm(total=total, unit="frame", desc=f"export {directory} slice {part[0]}",
+                  disable=not progress, dynamic_ncols=True) as bar:
+            for file, shard in mine:
+                target = tmp / file
+                work = target.with_name(f".{target.name}.partial")
+                try:
+                    rows, size = write(work, shard, bar.update)
+                    os.replace(work, target)
+                finally:
+                    work.unlink(missing_ok=True)
+                write_json_atomic(tmp / f"{file}.counts.json", {"rows": rows, "bytes": size})
+    finally:
+        lock.release()
+    if not all((tmp / f"{file}.counts.json").exists() for file, _ in planned):
+        return None
+    fd = os.open(tmp / FINISH_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return None  # another slice is finishing
+        if not tmp.exists() or not (tmp / SLICES_RECIPE).exists():
+            return None  # finished by another slice meanwhile
+        counts: dict[str, list[int]] = {}
+        for file, _ in planned:
+            done = json.loads((tmp / f"{file}.counts.json").read_text())
+            split_counts = counts.setdefault(_split_of(file), [0, 0])
+            split_counts[0] += done["rows"]
+            split_counts[1] += done["bytes"]
+        write_text_atomic(tmp / "README.md", make_card(counts))
+        for file, _ in planned:
+            (tmp / f"{file}.counts.json").unlink()
+        (tmp / SLICES_RECIPE).unlink()
+        for stale in tmp.glob(".simgen*.lock"):
+            stale.unlink(missing_ok=True)
+        (tmp / FINISH_LOCK).unlink()
+        if out.exists():
+            if not force:
+                raise UsageError(f"--out {out} was written meanwhile; --force replaces it")
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    finally:
+        os.close(fd)
+    rows = {name: n for name, (n, _) in counts.items()}
+    return {"out": str(out), "rows": sum(rows.values()),
+            "frames": sum(len(p.local) for _, p in planned), "splits": rows,
+            "files": [file for file, _ in planned], "frames_as": recipe["frames_as"]}
 
 
 def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Mapping[str, bool],
@@ -473,6 +591,8 @@ def add_parser(formats: argparse._SubParsersAction, formatter_class) -> None:
                     "every frame in split NAME")
     add_shared_argument(hf, "frames",
                         help="frames to export (over the dataset, B excluded); default all")
+    add_shared_argument(hf, "shard_index")
+    add_shared_argument(hf, "num_shards")
     add_shared_argument(hf, "force", help="replace an earlier export at --out")
     add_shared_argument(hf, "verify")
     add_shared_argument(hf, "no_progress")
@@ -483,7 +603,13 @@ def main(args: argparse.Namespace) -> int:
     """Run ``simgen export hf``; returns the exit status."""
     result = export_hf(args.dir, args.out, frames_as=args.frames_as, split=args.split,
                        frames=parse_frames(args.frames), force=args.force, verify=args.verify,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress, shard_index=args.shard_index,
+                       num_shards=args.num_shards)
+    if result is None:
+        report(args, f"wrote slice {args.shard_index} of {args.num_shards} into {args.out}; the "
+               "last slice to finish writes the card", {"out": str(args.out), "slice":
+                                                         args.shard_index, "complete": False})
+        return 0
     splits = ", ".join(f"{k} {v}" for k, v in result["splits"].items())
     report(args, f"wrote {args.out}: {result['rows']} rows ({splits}) in "
            f"{len(result['files'])} Parquet files; load it with: "

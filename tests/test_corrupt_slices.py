@@ -43,7 +43,7 @@ def test_slices_compose_to_the_bytes_of_one_run(clean, whole, tmp_path, capsys, 
         printed = capsys.readouterr().out
         last = k == len(order) - 1
         assert (out / "dataset.json").exists() == last
-        assert ("wrote slice" in printed) != last, printed
+        assert ("the last slice to finish" in printed) != last, printed
         mine = {p.name for p in out.glob("shard-*.h5")}
         assert {f"shard-{i:05d}.h5" for i in range(5) if i % slices == index} <= mine
     assert _fingerprint(out) == whole
