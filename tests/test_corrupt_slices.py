@@ -94,3 +94,14 @@ def test_the_manifest_names_the_remake_command(clean, whole, tmp_path):
     from simgen.core.checks.gate import remake_command
 
     assert remake_command(tmp_path / "x", meta).startswith(f"simgen corrupt {clean} --noisy 2")
+
+
+@pytest.mark.parametrize("command", ["render", "corrupt"])
+def test_a_slice_without_the_shared_folder_is_one_line(clean, tmp_path, capsys, command):
+    out = tmp_path / "not-mounted" / "ds"
+    argv = (["render", "--renderer", "classic", "--frames", "2", "--height", "24", "--width",
+             "32"] if command == "render" else ["corrupt", str(clean), *CORRUPT])
+    assert cli.main([*argv, "--out", str(out), "--shard-index", "1", "--num-shards", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"the folder {out.parent} does not exist here" in err, err
+    assert not out.parent.exists()

@@ -109,6 +109,7 @@ def _array_render(num_shards: int, extra: str = "") -> str:
 
 
 def test_an_array_render_and_its_corrupt_step_match_one_process(slurm, reference, tmp_path):
+    (tmp_path / "data").mkdir()  # the shared folder the slices write into
     render = _sbatch(slurm, tmp_path, "--array=0-1", "-o", "render-%a.log",
                      "--wrap", _array_render(2))
     corrupt = _sbatch(slurm, tmp_path, f"--dependency=afterok:{render}", "-o", "corrupt.log",
@@ -125,6 +126,7 @@ def test_an_array_render_and_its_corrupt_step_match_one_process(slurm, reference
 
 def test_a_task_cancelled_mid_shard_is_finished_by_resubmitting_with_resume(
         slurm, reference, tmp_path):
+    (tmp_path / "data").mkdir()
     # One task per shard; task 3 starts after a pause and is cancelled while it writes.
     first = _sbatch(slurm, tmp_path, "--array=0-3", "-o", "render-%a.log", "--wrap",
                     "if [ $SLURM_ARRAY_TASK_ID = 3 ]; then sleep 2; fi; " + _array_render(4))

@@ -38,7 +38,13 @@ from simgen.core.files import (
     require_space,
     sha256_file,
 )
-from simgen.core.shards import DATASET_JSON, SHARD_GLOB, read_attrs, write_dataset_json
+from simgen.core.shards import (
+    DATASET_JSON,
+    SHARD_GLOB,
+    read_attrs,
+    shard_array_sha256s,
+    write_dataset_json,
+)
 
 #: The lock of a whole output folder, and of one slice (``--shard-index I --num-shards S``).
 LOCK_NAME = ".simgen.lock"
@@ -295,6 +301,7 @@ class DatasetJob:
         self.todo: list[PlannedShard] = []
         self.meta: dict | None = None  # dataset.json of a complete dataset left as it was
         self._hashes: dict[str, str] = {}
+        self._arrays: dict[str, dict[str, str]] = {}
         self._lock: FolderLock | None = None
         self._created: Path | None = None
 
@@ -326,6 +333,13 @@ class DatasetJob:
                                  "dataset (choose another --out)")
         if out.exists() and not out.is_dir():
             raise UsageError(f"--out {out} exists and is not a directory; choose another --out")
+        if self.part != (0, 1) and not out.absolute().parent.is_dir():
+            # Slices write one dataset from many nodes: its folder's parent must be one they
+            # all see. A slice creating it would write a dataset of its own on its node.
+            raise UsageError(f"--out {out}: the folder {out.absolute().parent} does not exist "
+                             "here; slices (--num-shards > 1) write into a folder every task "
+                             "sees: create it on the shared file system, or mount it on this "
+                             "node")
         parent = out
         while not parent.exists():
             parent = parent.parent
@@ -385,9 +399,12 @@ class DatasetJob:
 
     # -- writing ------------------------------------------------------------------------
 
-    def finished(self, name: str, sha256: str) -> None:
-        """Record that shard ``name`` is finished under its final name, with this sha256."""
+    def finished(self, name: str, sha256: str, arrays: Mapping[str, str] | None = None) -> None:
+        """Record that shard ``name`` is finished under its final name, with this sha256 (and
+        its datasets' sha256s, :attr:`simgen.core.shards.ShardWriter.arrays`, if known)."""
         self._hashes[name] = sha256
+        if arrays:
+            self._arrays[name] = dict(arrays)
 
     def finish(self, manifest: Mapping[str, Any]) -> dict | None:
         """Write ``dataset.json`` if every shard is there; return it (None: other slices'
@@ -398,7 +415,8 @@ class DatasetJob:
                 :func:`simgen.core.shards.write_dataset_json`).
 
         Only the shards this job did not write itself (kept by ``--resume``, or written by
-        other slices) are read again to hash them.
+        other slices) are read again to hash them; so are the datasets of a shard whose writer
+        did not hash them (each entry's ``arrays``: name -> sha256 of its C-order bytes).
         """
         if self.meta is not None:
             return self.meta
@@ -408,7 +426,9 @@ class DatasetJob:
             if not path.exists():
                 return None
             entries.append({"file": shard.name, "frames": shard.frames,
-                            "sha256": self._hashes.get(shard.name) or sha256_file(path)})
+                            "sha256": self._hashes.get(shard.name) or sha256_file(path),
+                            "arrays": (self._arrays.get(shard.name)
+                                       or shard_array_sha256s(path))})
         self.meta = write_dataset_json(self.out, manifest, entries)
         return self.meta
 
