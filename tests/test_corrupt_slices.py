@@ -105,3 +105,21 @@ def test_a_slice_without_the_shared_folder_is_one_line(clean, tmp_path, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"the folder {out.parent} does not exist here" in err, err
     assert not out.parent.exists()
+
+
+def test_two_slices_ending_together_leave_one_valid_manifest(clean, whole, tmp_path):
+    import subprocess
+    import sys
+
+    for attempt in range(3):
+        out = tmp_path / f"together-{attempt}"
+        argv = [sys.executable, "-m", "simgen", "corrupt", str(clean), *CORRUPT, "--out",
+                str(out), "--num-shards", "2", "--shard-index"]
+        procs = [subprocess.Popen([*argv, str(i)], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+        for proc in procs:
+            _, err = proc.communicate(timeout=300)
+            assert proc.returncode == 0, err
+        assert _fingerprint(out) == whole
+        assert sorted(p.name for p in out.iterdir()) == sorted(
+            [*(f"shard-{i:05d}.h5" for i in range(5)), "dataset.json"])
