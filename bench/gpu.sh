@@ -1,125 +1,187 @@
 #!/usr/bin/env bash
-# The CUDA path and the recipe questions in one run that fits in 9 minutes on one H100:
-#   1. the classic renderer on the GPU's EGL and Filament on its Vulkan (bench/render.py);
-#   2. a paper-scale training smoke: 256 x 256, width 1.0, C = 1280, bf16, samples/s beside
-#      the bare loop (bench/train.py);
-#   3. a 1-GPU torchrun with nccl (DDP on CUDA);
-#   4. the lever ablation (bench/levers.py): ref (paper decoder), +skip, +class weights,
-#      +5x frames (four more harbour seeds), 3 seeds each, baseline at the default scale's
-#      size and network (128 x 160, width 0.5, C = 256) and batch 4, 300 steps a run;
-#   5. one --paper-scale pair: baseline and mp-pose, each with the paper's decoder and with
-#      skips (256 x 256, width 1.0, C = 1280, bf16, batch 4), on a 1000-frame pose render.
-# Data is rendered on the machine (classic on EGL), never carried. Every stage has its own
-# timeout, so a slow stage costs its share and no more: the timeouts add up to 500 s, and the
-# wheels install and nvidia-smi take ~20 s before them.
+# Every GPU question in one device call of <= 9 minutes on the lent machine as it is (device
+# notes: /opt/torch/.venv's Python 3.12.3 with torch 2.11.0+cu130 and numpy 2.5.2, no MuJoCo,
+# no EGL or Vulkan loader, no network, a venv that may be read-only; bench/gpu/device-packages.txt
+# is its package list, with the date). Three modes:
 #
-# Budget (per-step costs on an H100 are estimates, not measured: no GPU has been lent yet).
-# How: a step's work counted by hand (a 256 x 256 step at width 1.0 is ~200 GFLOP, 3/4 of it
-# the decoder's transposed convolutions; a 128 x 160 step at width 0.5 ~15 GFLOP), against
-# ~1,200 kernel launches a step (forward, backward, foreach Adam) at 5-10 us each, and the
-# loader's CPU cost measured here (a 128 x 160 frame of 5 cameras reads in ~10 ms):
-# a 128 x 160 step of 4 frames x 5 robots at width 0.5 is launch-bound, about 25 ms with the
-# loader's 4 workers keeping up (a frame reads in ~10 ms of CPU), so 12 runs x 300 steps are
-# ~90 s plus ~3 s start and test per run: ~130 s (timeout 160). A 256 x 256 step at width
-# 1.0 in bf16 is ~45 ms: 4 runs x 600 steps ~110 s plus start and test (timeout 150).
-# Rendering 5 x 200 frames at 128 x 160 and 1000 at 256 x 256 with 8 workers is bounded by
-# gzip (~5 ms a camera): ~40 s (timeout 60).
+#   bash bench/gpu.sh --prepare    here, with the network: the cp312 wheels the machine lacks
+#                                  (bench/gpu/wheels/, --no-deps each) and the Debian loaders
+#                                  (bench/gpu/debs/), both git-ignored; prints the device call
+#   bash bench/gpu.sh              there (the printed call): unpacks the loaders, installs the
+#                                  wheels with --target + PYTHONPATH, points Vulkan and EGL at
+#                                  the NVIDIA files, runs the stages below under `timeout`; all
+#                                  output to $OUT/gpu.log, one JSON line a stage to $OUT/gpu.jsonl
+#   bash bench/gpu.sh --rehearse   CI (tests/test_bench_smoke.py): proves the carried set
+#                                  complete (a --no-index --no-deps --target install under
+#                                  Python 3.12, every requirement met there or by the device
+#                                  list, < 64 MiB carried), checks every torch name the code uses
+#                                  against torch 2.11 (bench/gpu/torch_api.py: statically; no
+#                                  2.11 CPU build is on PyPI) and runs every stage tiny on the CPU
 #
-# The GPU machine has PyTorch but not MuJoCo: prepare the wheels here first with
-#   bash bench/gpu.sh --wheels        (downloads them into bench/wheels/, git-ignored)
-# and carry bench/wheels to the machine. Usage there: bash bench/gpu.sh
-# CPU rehearsal of every stage end to end, tiny (what CI runs): bash bench/gpu.sh --rehearse
-set -euo pipefail
+# Stages and their budgets on the GPU (seconds; 520 in all, ~20 s of setup before them; each
+# under `timeout`, a cut stage keeps what it printed and the next one runs). The budgets are
+# estimates (no GPU has been lent yet): counted from this CPU's figures and the H100's rates.
+#   preflight  60  versions, nvidia-smi, the Vulkan and EGL drivers (fails the run if either
+#                  renderer would draw on lavapipe/llvmpipe), a classic and a Filament frame, a
+#                  CUDA training step (bench/gpu/preflight.py)
+#   render    100  classic on EGL, Filament on Vulkan; 240 x 320 and 480 x 640, 5 cameras,
+#                  1 and 8 workers (bench/gpu/render_fps.py); this CPU's figure: docs/performance.md
+#   data       50  pose, 200 frames at 128 x 160 (classic), its noisy twin (simgen corrupt
+#                  --noisy 2), 48 frames at 256 x 256: the real gzip HDF5 shards used below
+#   train     130  mp-pose at the default scale (fp32, 4 workers) and at paper scale (256 x 256,
+#                  width 1.0, C = 1280, bf16, channels-last), each beside the bare loop, and the
+#                  loader's frames/s from those shards with 0-8 workers (bench/train.py)
+#   torchrun   30  a 1-GPU torchrun of simgen train with nccl
+#   control   150  the 2 x 2 control: baseline and mp-pose trained on clean or on clean plus
+#                  noisy frames (bench/levers.py --arms skip noisy), seeds 0 1 2, 150 steps,
+#                  tested on the clean test split (the science issue's held-out split: not yet)
+set -uo pipefail
 cd "$(dirname "$0")/.."
-PY=${PYTHON:-python3}
 MODE=${1:-gpu}
-if [ "$MODE" = "--wheels" ]; then
-  pip download --only-binary=:all: --python-version 3.12 --platform manylinux2014_x86_64 \
-    --platform manylinux_2_28_x86_64 -d bench/wheels mujoco==4.0.1 shapely h5py tqdm
+G=bench/gpu
+
+if [ "$MODE" = "--prepare" ]; then
+  set -e
+  PYHERE=${PYTHON:-$( [ -x .venv/bin/python ] && echo .venv/bin/python || echo python3)}
+  "$PYHERE" $G/carried.py prepare
+  mkdir -p $G/debs /tmp/simgen-apt-amd64/partial
+  o=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64
+     -oDir::State::Lists=/tmp/simgen-apt-amd64)
+  apt-get "${o[@]}" update -qq
+  (cd $G/debs && apt-get "${o[@]}" download -qq libvulkan1 libegl1 libglvnd0 libopengl0 \
+    libgl1 libglx0 libgles2 2>&1 | grep -v "unsandboxed" || true)
+  mib=$("$PYHERE" $G/carried.py size | awk '{printf "%.1f", $1 / 1048576}')
+  cmd='bash bench/gpu.sh'
+  echo "carried: $mib MiB of 64 (working tree + $G/wheels + $G/debs)"
+  echo "device call (run): carry=[\"$G/wheels\", \"$G/debs\"] timeout_s=600 command=\"$cmd\""
+  echo "(command: ${#cmd} characters of 2,000; the log and JSON lines come back in \$OUT)"
   exit 0
 fi
-export PYTHONPATH=$PWD MUJOCO_GL=egl
+
+if [ "$MODE" = "--rehearse" ]; then
+  PY=${PYTHON:-python3}
+  OUT=${OUT:-$(mktemp -d)}
+  mkdir -p "$OUT"
+  export OUT
+  [ -n "$(ls $G/wheels/*.whl 2>/dev/null)" ] && [ -n "$(ls $G/debs/*.deb 2>/dev/null)" ] \
+    || bash bench/gpu.sh --prepare >/dev/null || { echo "--prepare failed"; exit 1; }
+else
+  PY=python3
+  mkdir -p "${OUT:=/tmp/gpu-out}"
+  export OUT
+  exec > >(tee -a "$OUT/gpu.log") 2>&1
+  # The loaders, as the device notes say (dpkg -x into /, then ldconfig); a read-only / falls
+  # back to a folder of their own on LD_LIBRARY_PATH.
+  for f in $G/debs/*.deb; do dpkg-deb -x "$f" / 2>/dev/null || dpkg-deb -x "$f" /tmp/gl; done
+  [ -d /tmp/gl ] && export LD_LIBRARY_PATH=/tmp/gl/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
+  ldconfig 2>/dev/null
+  nv=/usr/local/nvidia/share
+  icd=$(ls $nv/vulkan/icd.d/nvidia_icd*.json /usr/share/vulkan/icd.d/nvidia_icd*.json \
+        /etc/vulkan/icd.d/nvidia_icd*.json 2>/dev/null | head -1)
+  egl=$(ls $nv/glvnd/egl_vendor.d/*nvidia*.json /usr/share/glvnd/egl_vendor.d/*nvidia*.json \
+        2>/dev/null | head -1)
+  # Only NVIDIA's: a visible lavapipe could be the device Filament picks.
+  export VK_ICD_FILENAMES=$icd VK_DRIVER_FILES=$icd __EGL_VENDOR_LIBRARY_FILENAMES=$egl
+  $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+    --target /tmp/site $G/wheels/*.whl 2>&1 | grep -v -i "warning" | tail -3
+  export PYTHONPATH=$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH}
+fi
+export PYTHONUNBUFFERED=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl PY
+export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
+export tmp
+
 if [ "$MODE" = "--rehearse" ]; then
-  DEV=cpu; WORKERS=0; RWORKERS=1
-  RENDER=(--frames 2 --height 48 --width 64 --renderers classic)
-  SMOKE=(--tiny)
-  FRAMES=12; SIZE=(--height 32 --width 40); PFRAMES=12; PSIZE=(--height 32 --width 40)
-  SEEDS=(0 1); STEPS=2; PSTEPS=2
-  NET=(--width-mult 0.25 --feature-channels 16 --decoder-channels 8 8 8 8 8)
-  PNET=("${NET[@]}")
-  RUN=(--epochs 1 --steps-per-epoch 1 --width-mult 0.25 --feature-channels 16
-       --decoder-channels 8,8,8,8,8)
-  BF16=()
-  echo "== rehearsal on the CPU: every stage, tiny"
+  echo "== rehearsal on the CPU: the carried set, torch 2.11's names, every stage tiny"
+  export DEV=cpu WORKERS=0 RWORKERS=1 PREFLIGHT=""
+  RENDER="--renderers classic --sizes 32x40 --workers 1 2 --frames-per-worker 1 --shard 1"
+  DATA_FRAMES=10 DATA_SIZE="--height 32 --width 40" PAPER_FRAMES=4 PAPER_SIZE="--height 32 --width 40"
+  TRAIN="--tiny --loader-workers 0 1 --loader-frames 8"
+  PAPER="--tiny --precision bf16"
+  RUN="--epochs 1 --steps-per-epoch 1 --width-mult 0.25 --feature-channels 16 --decoder-channels 8,8,8,8,8"
+  CONTROL="--seeds 0 --steps 2 --epoch-steps 1 --width-mult 0.25 --feature-channels 16 --decoder-channels 8 8 8 8 8"
+  export RENDER DATA_FRAMES DATA_SIZE PAPER_FRAMES PAPER_SIZE TRAIN PAPER RUN CONTROL
 else
-  DEV=cuda; WORKERS=4; RWORKERS=8
-  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  $PY -m pip install -q --no-index --find-links bench/wheels mujoco==4.0.1 shapely 2>&1 | tail -2
-  $PY -m pip install -q --no-deps --no-build-isolation -e . 2>&1 | tail -2
-  RENDER=(--frames 20)
-  SMOKE=(--device cuda --size 256 256 --width-mult 1.0 --feature-channels 1280
-         --precision bf16 --steps 100 --no-memory)
-  FRAMES=200; SIZE=(--height 128 --width 160); PFRAMES=1000; PSIZE=(--height 256 --width 256)
-  SEEDS=(0 1 2); STEPS=300; PSTEPS=600
-  NET=(--width-mult 0.5 --feature-channels 256 --decoder-channels 128 64 32 16 16)
-  PNET=(--width-mult 1.0 --feature-channels 1280 --decoder-channels 256 128 64 32 16)
-  RUN=(--epochs 1)
-  BF16=(--precision bf16)
+  echo "== GPU run: $(date -u +%FT%TZ)"
+  export DEV=cuda WORKERS=4 RWORKERS=8 PREFLIGHT=--gpu
+  RENDER="--renderers classic,filament --sizes 240x320 480x640 --workers 1 8"
+  DATA_FRAMES=200 DATA_SIZE="--height 128 --width 160" PAPER_FRAMES=48 PAPER_SIZE="--height 256 --width 256"
+  TRAIN="--device cuda --steps 30 --frames 8 --no-memory --workers 4 --loader-workers 0 2 4 8 --loader-frames 96"
+  PAPER="--device cuda --steps 20 --frames 8 --no-memory --workers 4 --size 256 256 --width-mult 1.0 --feature-channels 1280 --decoder-channels 256 128 64 32 16 --precision bf16 --memory-format channels_last --loader-workers 0 4 8 --loader-frames 48"
+  RUN="--epochs 1 --steps-per-epoch 20"
+  CONTROL="--seeds 0 1 2 --steps 150 --epoch-steps 50 --batch-size 4 --width-mult 0.5 --feature-channels 256 --decoder-channels 128 64 32 16 16"
+  export RENDER DATA_FRAMES DATA_SIZE PAPER_FRAMES PAPER_SIZE TRAIN PAPER RUN CONTROL
 fi
 
-# stage SECONDS NAME COMMAND...: on the GPU a stage that fails or runs out of its time is
-# reported and the next one runs; in the rehearsal every stage must pass (CI fails otherwise).
-# Commands inside a stage run through `t`, which gives each what is left of the stage's time.
+# stage BUDGET NAME FUNCTION: runs FUNCTION under `timeout BUDGET` (output shown as it comes and
+# kept in $tmp/NAME.log), then appends one JSON line to $OUT/gpu.jsonl: budget, seconds, exit
+# status, the stage's last JSON line (its figures) and its last lines. In the rehearsal a stage
+# that fails fails the run (CI); on the GPU the next stage runs.
+FAILED=0
 stage() {
-  local limit=$1 name=$2; shift 2
-  echo "== $name"
-  DEADLINE=$((SECONDS + limit))
-  if [ "$MODE" = "--rehearse" ]; then
-    "$@"
-  else
-    "$@" || echo "$name: failed or timed out (limit $limit s)"
+  local budget=$1 name=$2 fn=$3 t0=$SECONDS rc
+  echo "== $name (budget ${budget} s)"
+  timeout -k 5 "$budget" bash -c "$fn" 2>&1 | tee "$tmp/$name.log"
+  rc=${PIPESTATUS[0]}
+  $PY - "$name" "$budget" "$((SECONDS - t0))" "$rc" "$tmp/$name.log" >>"$OUT/gpu.jsonl" <<'EOF'
+import json, sys
+name, budget, seconds, rc, log = sys.argv[1:]
+lines = open(log, errors="replace").read().splitlines()
+result = None
+for line in reversed(lines):
+    try:
+        result = json.loads(line)
+        break
+    except ValueError:
+        pass
+status = "ok" if rc == "0" else "timeout" if rc in ("124", "137") else "failed"
+print(json.dumps({"stage": name, "status": status, "rc": int(rc), "budget_s": int(budget),
+                  "seconds": int(seconds), "result": result, "tail": lines[-6:]}))
+EOF
+  if [ "$rc" != 0 ]; then
+    echo "$name: failed or timed out (exit $rc, budget $budget s)"
+    FAILED=1
+    [ "$MODE" = "--rehearse" ] && exit 1
   fi
 }
-t() {
-  if [ "$MODE" = "--rehearse" ]; then "$@"; return; fi
-  local left=$((DEADLINE - SECONDS))
-  [ "$left" -gt 0 ] || return 124
-  timeout "$left" "$@"
-}
-render() {  # DIR SEED FRAMES SIZE...: a pose render, classic on EGL
+carried() { $PY $G/carried.py check && $PY $G/torch_api.py; }
+preflight() { $PY $G/preflight.py $PREFLIGHT; }
+render_bench() { $PY $G/render_fps.py $RENDER; }
+render_pose() {  # DIR SEED FRAMES SIZE...: a pose render, classic on EGL
   local dir=$1 seed=$2 frames=$3; shift 3
-  t $PY -m simgen render --formation pose --renderer classic --seed "$seed" --frames "$frames" \
-    --frames-per-shard $((frames / 10)) "$@" --out "$dir" --no-progress --workers "$RWORKERS" \
-    >/dev/null
+  $PY -m simgen render --formation pose --renderer classic --seed "$seed" --frames "$frames" \
+    --frames-per-shard $(( frames / 10 > 0 ? frames / 10 : 1 )) "$@" --out "$dir" \
+    --no-progress --workers "$RWORKERS" >/dev/null
 }
-lever_data() {
-  for s in 0 1 2 3 4; do render "$tmp/pose-$s" "$s" "$FRAMES" "${SIZE[@]}" || return; done
-  render "$tmp/paper" 0 "$PFRAMES" "${PSIZE[@]}"
+data() {
+  render_pose "$tmp/clean" 0 "$DATA_FRAMES" $DATA_SIZE &&
+  $PY -m simgen corrupt "$tmp/clean" --noisy 2 --out "$tmp/noisy" --workers "$RWORKERS" \
+    --no-progress --quiet &&
+  render_pose "$tmp/paper" 1 "$PAPER_FRAMES" $PAPER_SIZE &&
+  du -sh "$tmp/clean" "$tmp/noisy" "$tmp/paper"
 }
-render_bench() { t $PY bench/render.py "${RENDER[@]}" | tail -1; }
-train_bench() { t $PY bench/train.py "${SMOKE[@]}" | tail -1; }
+train_bench() {
+  $PY bench/train.py --data "$tmp/clean" $TRAIN | tail -1 &&
+  $PY bench/train.py --data "$tmp/paper" $PAPER | tail -1
+}
 torchrun_smoke() {
-  t $PY -m simgen render --renderer classic --frames 8 --frames-per-shard 2 --height 32 \
-    --width 40 --out "$tmp/d" --no-progress --workers 1 >/dev/null || return
-  t $PY -m torch.distributed.run --nproc_per_node 1 -m train --data "$tmp/d" --model mp \
-    --task both --device "$DEV" "${RUN[@]}" --out "$tmp/run" --no-progress | tail -2
+  $PY -m torch.distributed.run --nproc_per_node 1 -m train --data "$tmp/clean" --model mp \
+    --task both --device "$DEV" $RUN --out "$tmp/run" --no-progress | tail -2
 }
-MORE=()
-for s in 1 2 3 4; do MORE+=(--more "$tmp/pose-$s"); done
+control() {
+  $PY bench/levers.py --data "$tmp/clean" --more "$tmp/noisy" --arms skip noisy \
+    --models baseline mp-pose --device "$DEV" --workers "$WORKERS" $CONTROL
+}
+export G MODE
+export -f render_pose carried preflight render_bench data train_bench torchrun_smoke control
 
-stage 45 "render (classic on EGL, filament on Vulkan): bench/render.py ${RENDER[*]}" render_bench
-stage 50 "training smoke beside the bare loop: bench/train.py ${SMOKE[*]}" train_bench
-stage 35 "torchrun, 1 process (nccl on CUDA, gloo in the rehearsal)" torchrun_smoke
-stage 60 "lever data: pose x 5 harbour seeds ($FRAMES frames), pose at paper size ($PFRAMES)" \
-  lever_data
-stage 160 "lever ablation: ref, +skip, +class weights, +5x frames; seeds ${SEEDS[*]}" \
-  t $PY bench/levers.py --data "$tmp/pose-0" "${MORE[@]}" --device "$DEV" \
-  --arms ref skip class-weights 5x-frames --seeds "${SEEDS[@]}" --steps "$STEPS" \
-  --batch-size 4 --workers "$WORKERS" "${NET[@]}"
-stage 150 "paper-scale pair: baseline and mp-pose, paper decoder and skip; $PSTEPS steps" \
-  t $PY bench/levers.py --data "$tmp/paper" --device "$DEV" --arms ref skip \
-  --models baseline mp-pose --seeds 0 --steps "$PSTEPS" --batch-size 4 --lr 2e-4 \
-  --workers "$WORKERS" "${BF16[@]}" "${PNET[@]}"
-echo "== done"
+[ "$MODE" = "--rehearse" ] && stage 120 carried carried
+stage 60 preflight preflight
+[ "$FAILED" = 1 ] && echo "preflight failed: the figures after it would not be the GPU's"
+stage 100 render render_bench
+stage 50 data data
+stage 130 train train_bench
+stage 30 torchrun torchrun_smoke
+stage 150 control control
+echo "== done ($SECONDS s; JSON lines: $OUT/gpu.jsonl)"

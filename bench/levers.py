@@ -19,6 +19,9 @@ class-weights   ``skip`` + ``--class-weights sqrt-inv``
 seg-head        ``skip`` + ``--seg-head separate``
 init            ``skip`` + ``--init`` the checkpoint of the ``skip`` run of the same seed on
                 ``--init-data`` (another render), trained as long
+noisy           ``skip`` + the ``--more`` datasets (e.g. the same frames with noisy cameras):
+                with ``skip`` and ``--models baseline mp-pose``, the 2 x 2 control (clean
+                or clean plus noisy training, each model; tested on the clean test split)
 ==============  ==========================================================================
 
 Usage: ``python bench/levers.py --data D [--more D2 ...] [--arms ref skip] [--seeds 0 1 2]
@@ -51,10 +54,11 @@ ARMS: dict[str, dict] = {
     "5x-frames": {"decoder": "skip", "class_weights": "sqrt-inv", "more": True},
     "seg-head": {"decoder": "skip", "seg_head": "separate"},
     "init": {"decoder": "skip", "init": True},
+    "noisy": {"decoder": "skip", "more": True},
 }
 #: Which arm each is measured against.
 AGAINST: dict[str, str] = {"skip": "ref", "class-weights": "skip", "5x-frames": "class-weights",
-                           "seg-head": "skip", "init": "skip"}
+                           "seg-head": "skip", "init": "skip", "noisy": "skip"}
 
 
 def schedule(data: list[str], args: argparse.Namespace) -> tuple[int, int]:

@@ -21,6 +21,12 @@ experiment scale (width 0.5, C = 256, batch 4):
   (``--workers 0``, the trainer's default, by default here: on a 2-core CPU two worker
   processes oversubscribe the cores that torch's two threads compute on, 2.8 against 10.6
   samples/s);
+- ``loader_samples_per_s``: with ``--loader-workers`` (e.g. ``0 1 2 4 8``), frames per second
+  the trainer's DataLoader (:func:`train.loop.make_loader`: the same dataset, resize and
+  batches, pinned memory on CUDA) delivers from the dataset's gzip HDF5 shards with that many
+  worker processes, nothing else running (every frame once after one warm batch), beside
+  ``bare_samples_per_s``, the step rate it must feed: ``loader_to_step`` below 1 means the
+  loader bounds training;
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
   a dataset and for one 4x larger, same number of steps (target: within 10%).
 
@@ -143,6 +149,32 @@ def bare_eval(checkpoint: Path, data: Path, batch_size: int, device: str, frames
     return steps * batch_size / (time.perf_counter() - t0)
 
 
+def loader_rate(config, workers: int, frames: int) -> float:
+    """Frames/s the trainer's DataLoader delivers with ``workers`` processes (after one warm
+    batch: the workers' start and the first shard's open stay out of it)."""
+    import torch
+
+    from train.data import FrameDataset
+    from train.loop import complete_config, make_loader
+
+    config, specs = complete_config(config)
+    data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
+                        size=config.image_size)
+    device = torch.device(config.device if config.device != "auto" else "cpu")
+    loader = make_loader(data, config.batch_size, workers, device)
+    n, t0 = 0, None
+    for _ in range(max(1, -(-frames // len(data)))):  # whole passes, at least `frames` frames
+        for batch in loader:
+            if t0 is None:  # the warm batch
+                t0 = time.perf_counter()
+                continue
+            n += len(batch["image"])
+    seconds = time.perf_counter() - t0
+    del loader
+    data.close()
+    return n / seconds
+
+
 def child(args: argparse.Namespace) -> None:
     """One training run in this process, between two bare loops of the same work; prints
     their figures and peak memory as JSON."""
@@ -160,6 +192,7 @@ def child(args: argparse.Namespace) -> None:
     for m in layouts:
         bare[m].append(bare_loop(config.replace(memory_format=m), args.steps))
     best = max(layouts, key=lambda m: max(bare[m]))
+    loader = {str(w): loader_rate(config, w, args.loader_frames) for w in args.loader_workers}
     last = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
     print(json.dumps({
         "train_samples_per_s": last["train_samples_per_s"],
@@ -168,6 +201,7 @@ def child(args: argparse.Namespace) -> None:
         "bare_by_layout": {m: max(v) for m, v in bare.items()},
         "bare_spread": abs(bare[best][0] - bare[best][1]) / max(bare[best]),
         "bare_loss_samples_per_s": bare_loss,
+        "loader_samples_per_s": loader,
         "data_wait_share": last["data_wait_share"],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "worker_peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
@@ -185,6 +219,9 @@ def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
            "--size", str(args.size[0]), str(args.size[1])]
     if args.feature_channels:
         cmd += ["--feature-channels", str(args.feature_channels)]
+    if args.loader_workers:
+        cmd += ["--loader-frames", str(args.loader_frames), "--loader-workers",
+                *map(str, args.loader_workers)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if done.returncode:
@@ -214,6 +251,10 @@ def main() -> None:
     parser.add_argument("--decoder", default="skip", choices=("paper", "skip"))
     parser.add_argument("--decoder-channels", type=int, nargs=5, default=[128, 64, 32, 16, 16],
                         help="widths of the 5 decoder stages (the default scale's)")
+    parser.add_argument("--loader-workers", type=int, nargs="*", default=[],
+                        help="also the DataLoader's frames/s alone with these worker counts")
+    parser.add_argument("--loader-frames", type=int, default=64,
+                        help="frames each loader measurement reads (whole passes)")
     parser.add_argument("--tiny", action="store_true",
                         help="8 frames at 32 x 40, a tiny network, 2 steps: seconds (CI)")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
@@ -274,6 +315,9 @@ def main() -> None:
         "bare_eval_samples_per_s": round(bare_eval_rate, 3),
         "eval_to_bare": round(eval_rate / bare_eval_rate, 3),
         "data_wait_share": round(fig["data_wait_share"], 4),
+        "loader_samples_per_s": {k: round(v, 2) for k, v in fig["loader_samples_per_s"].items()},
+        "loader_to_step": {k: round(v / fig["bare_samples_per_s"], 2)
+                           for k, v in fig["loader_samples_per_s"].items()},
         "peak_rss_mb": {"1x": round(fig["peak_rss_mb"], 1),
                         f"{SCALE}x": round(big["peak_rss_mb"], 1)},
         "worker_peak_rss_mb": {"1x": round(fig["worker_peak_rss_mb"], 1),

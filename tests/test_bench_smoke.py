@@ -94,12 +94,31 @@ def test_steps_probe_and_stride_oracle_on_real_runs(synthetic_dataset, tmp_path)
 
 
 def test_gpu_script_rehearses_every_stage_on_the_cpu(tmp_path):
+    """bench/gpu.sh --rehearse: the carried wheels install with --no-index into --target under
+    Python 3.12 and meet every requirement beside the device's package list, under 64 MiB;
+    every torch name the code uses is in torch 2.11; every stage runs tiny, one JSON line
+    each (--prepare runs first where bench/gpu/wheels or bench/gpu/debs is empty)."""
+    out = tmp_path / "out"
     done = run(["bash", "bench/gpu.sh", "--rehearse"], tmp_path, timeout=900,
-               env={"PYTHON": sys.executable})
+               env={"PYTHON": sys.executable, "OUT": str(out)})
     stages = [line for line in done.stdout.splitlines() if line.startswith("== ")]
-    assert stages[0] == "== rehearsal on the CPU: every stage, tiny"
-    assert stages[-1] == "== done" and len(stages) == 8
+    assert stages[0].startswith("== rehearsal on the CPU")
+    assert stages[-1].startswith("== done") and len(stages) == 9
     assert "failed" not in done.stdout
+    lines = [json.loads(line) for line in (out / "gpu.jsonl").read_text().splitlines()]
+    assert [s["stage"] for s in lines] == ["carried", "preflight", "render", "data", "train",
+                                           "torchrun", "control"]
+    assert all(s["status"] == "ok" for s in lines)
+    assert lines[0]["result"]["stage"] == "torch_api" and lines[0]["result"]["ok"]
+    assert "loader_samples_per_s" in lines[4]["result"]
+
+
+def test_gpu_prepare_prints_a_call_that_fits():
+    """The device call --prepare prints names the carried folders and fits 2,000 characters
+    (read from the script, no download: --prepare itself runs in the rehearsal)."""
+    script = (REPO / "bench" / "gpu.sh").read_text()
+    cmd = script.split("cmd='")[1].split("'")[0]
+    assert len(cmd) <= 2000 and 'carry=[\\"$G/wheels\\", \\"$G/debs\\"]' in script
 
 
 def test_a_checkout_older_than_the_scenes_move_is_refused_with_the_copy(tmp_path):
