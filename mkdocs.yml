@@ -62,6 +62,7 @@ nav:
       - Command line: cli.md
       - Performance: performance.md
       - Architecture: architecture.md
+      - Determinism: determinism.md
   - Notes:
       - The Mesa shader leak: notes/mesa-leak.md
       - The Filament renderer race: notes/renderer-race.md

@@ -15,6 +15,7 @@ through a temporary name.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zlib
@@ -50,6 +51,31 @@ COMPRESSION = {"compression": "gzip", "compression_opts": GZIP_LEVEL, "shuffle":
 COMPRESS_THREADS = 2
 #: No modification times in the file, so a shard's bytes depend only on its content.
 NO_TIMES = {"track_times": False}
+
+
+def array_sha256(array: np.ndarray) -> str:
+    """sha256 of an array's bytes in C order (what ``dataset.json``'s shard ``arrays`` hold):
+    the uncompressed values, so chunking and compression settings do not change it."""
+    return hashlib.sha256(np.ascontiguousarray(array).tobytes()).hexdigest()
+
+
+def shard_array_sha256s(path: str | os.PathLike) -> dict[str, str]:
+    """name -> sha256 (:func:`array_sha256`) of every dataset of one shard, read one frame
+    (first index) at a time, in name order."""
+    out: dict[str, str] = {}
+    with h5py.File(path, "r") as f:
+        for name in sorted(f):
+            dset = f[name]
+            if not isinstance(dset, h5py.Dataset):
+                continue
+            digest = hashlib.sha256()
+            if dset.ndim == 0 or dset.size == 0:
+                digest.update(np.ascontiguousarray(dset[()]).tobytes())
+            else:
+                for i in range(dset.shape[0]):
+                    digest.update(np.ascontiguousarray(dset[i]).tobytes())
+            out[name] = digest.hexdigest()
+    return out
 
 
 def shard_name(index: int) -> str:
@@ -138,7 +164,9 @@ class ShardWriter(PartialFile):
             w.finalize()
 
     Leaving the block without :meth:`finalize` (an exception, Ctrl-C) deletes the temporary
-    file; the final name only ever holds a complete shard.
+    file; the final name only ever holds a complete shard. After :meth:`finalize`,
+    :attr:`arrays` holds the sha256 of every dataset's bytes in C order (hashed as the frames
+    come in, the same as :func:`shard_array_sha256s` of the file).
 
     Args:
         path: final shard path (``.../shard-00003.h5``).
@@ -168,6 +196,9 @@ class ShardWriter(PartialFile):
         self.num_cameras, self.height, self.width = n, int(height), int(width)
         self._pool: ThreadPoolExecutor | None = None
         self._pending: list[tuple[h5py.Dataset, tuple[int, ...], Future]] = []
+        self._digests: dict[str, Any] = {}
+        #: name -> sha256 of each dataset's C-order bytes, filled by :meth:`finalize`.
+        self.arrays: dict[str, str] = {}
         super().__init__(path)
         self._file = h5py.File(self.guard, "w")
         f = self._file
@@ -181,6 +212,10 @@ class ShardWriter(PartialFile):
             for name in ("pose", "time", "frame"))
         f.create_dataset("K", data=K.astype(FIELD["K"].dtype), **NO_TIMES)
         write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
+        self._digests = {name: hashlib.sha256() for name in (*self._images, "pose", "time",
+                                                              "frame")}
+        self._digests["K"] = hashlib.sha256(np.ascontiguousarray(
+            K.astype(FIELD["K"].dtype)).tobytes())
 
     def add_frame(
         self,
@@ -236,6 +271,11 @@ class ShardWriter(PartialFile):
         self._pose[i] = pose
         self._time[i] = time
         self._frame[i] = frame
+        for name, array in images:
+            self._digests[name].update(np.ascontiguousarray(array).tobytes())
+        for name, value in (("pose", pose), ("time", time), ("frame", frame)):
+            stored = np.asarray(value, dtype=FIELD[name].dtype)
+            self._digests[name].update(np.ascontiguousarray(stored).tobytes())
         self.count += 1
 
     def add_tables(self, tables: Mapping[str, np.ndarray]) -> None:
@@ -252,6 +292,7 @@ class ShardWriter(PartialFile):
             kw = dict(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True) \
                 if array.size else {}
             self._file.create_dataset(name, data=array, **kw, **NO_TIMES)
+            self._digests[name] = hashlib.sha256(np.ascontiguousarray(array).tobytes())
 
     def _complete(self) -> None:
         if self._file is None:
@@ -264,6 +305,7 @@ class ShardWriter(PartialFile):
         self._stop_pool()
         self._file.close()
         self._file = None
+        self.arrays = {name: d.hexdigest() for name, d in sorted(self._digests.items())}
 
     def _flush_chunks(self) -> None:
         """Write every compressed chunk still pending, in submission order."""
@@ -344,7 +386,8 @@ def write_dataset_json(directory: Path, meta: Mapping[str, Any], shards: list[di
         directory: the dataset directory.
         meta: ``formation``, ``seed``, ``num_cameras``, ``height``, ``width``, ``class_names``
             and, for corrupted datasets, ``noisy_cameras``, ``corruption_mode``, ``source``.
-        shards: ``[{"file", "frames", "sha256"}, ...]`` in shard order.
+        shards: ``[{"file", "frames", "sha256", "arrays"}, ...]`` in shard order (``arrays``:
+            name -> :func:`array_sha256` of each of the shard's datasets).
 
     Returns:
         The written object.

@@ -109,9 +109,9 @@ def render_dataset(
             if len(todo) <= 1 or (workers == 1 and len(todo) <= _shards_per_process(plan)):
                 _render_here(plan, todo, job, bar)
             else:
-                for i, sha in _render_in_workers(plan, todo, min(workers, len(todo)), bar,
-                                                 one_thread=workers > 1).items():
-                    job.finished(shard_name(i), sha)
+                for i, entry in _render_in_workers(plan, todo, min(workers, len(todo)), bar,
+                                                   one_thread=workers > 1).items():
+                    job.finished(shard_name(i), entry["sha256"], entry.get("arrays"))
         finally:
             bar.close()
         return job.finish(_manifest(plan))
@@ -125,7 +125,8 @@ def _render_here(plan: RenderPlan, todo: list[int], job: DatasetJob, bar) -> Non
     try:
         for k, i in enumerate(todo):
             then = todo[k + 1] if k + 1 < len(todo) else None
-            job.finished(shard_name(i), render_shard(source, i, bar.update, then)["sha256"])
+            entry = render_shard(source, i, bar.update, then)
+            job.finished(shard_name(i), entry["sha256"], entry.get("arrays"))
             if k == 0 and len(todo) > 1:  # the first shard tells the real size
                 rest = sum(len(plan.shard_frames(j)) for j in todo[1:])
                 per_frame = (plan.out / shard_name(i)).stat().st_size / len(plan.shard_frames(i))
@@ -146,15 +147,16 @@ def _shards_per_process(plan: RenderPlan) -> int | float:
 
 
 def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,
-                       one_thread: bool = True) -> dict[int, str]:
-    """Render shards ``todo`` in ``workers`` spawned processes; return their sha256 by index.
+                       one_thread: bool = True) -> dict[int, dict]:
+    """Render shards ``todo`` in ``workers`` spawned processes; return their entries
+    (``{"file", "frames", "sha256", "arrays"}``) by index.
 
     The shards go in batches of ``workers x`` :func:`_shards_per_process`, each batch to a
     fresh pool: a process renders about that many shards, then exits (freeing what it leaked).
     """
     queue = spawn_context().Queue()
     per_pool = min(len(todo), workers * _shards_per_process(plan))
-    hashes: dict[int, str] = {}
+    hashes: dict[int, dict] = {}
     for start in range(0, len(todo), per_pool):
         batch = todo[start:start + per_pool]
         hashes.update(_render_pool(plan, batch, min(workers, len(batch)), bar, queue,
@@ -163,19 +165,19 @@ def _render_in_workers(plan: RenderPlan, todo: list[int], workers: int, bar,
 
 
 def _render_pool(plan: RenderPlan, todo: list[int], workers: int, bar, queue,
-                 one_thread: bool) -> dict[int, str]:
+                 one_thread: bool) -> dict[int, dict]:
     """One pool of ``workers`` processes renders shards ``todo``."""
     with process_pool(workers, _init_worker, (plan, queue, one_thread)) as pool:
         futures = {pool.submit(_worker_render, i): i for i in todo}
         pending = set(futures)
-        hashes: dict[int, str] = {}
+        hashes: dict[int, dict] = {}
         try:
             while pending:
                 while not queue.empty():
                     bar.update(queue.get())
                 done = {f for f in pending if f.done()}
                 for f in done:
-                    hashes[futures[f]] = f.result()["sha256"]  # re-raises a worker's error
+                    hashes[futures[f]] = f.result()  # re-raises a worker's error
                 pending -= done
                 time.sleep(0.05)
             while not queue.empty():

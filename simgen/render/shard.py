@@ -436,7 +436,8 @@ def render_shard(
             meanwhile: :class:`FrameSource`).
 
     Returns:
-        ``{"file", "frames", "sha256"}`` of the finished shard.
+        ``{"file", "frames", "sha256", "arrays"}`` of the finished shard (``arrays``: the
+        sha256 of each dataset's bytes, :attr:`simgen.core.shards.ShardWriter.arrays`).
     """
     plan = source.plan
     source.start_shard(index, then)
@@ -460,7 +461,7 @@ def render_shard(
         if labels is not None:
             writer.add_tables(instance_tables(source.labeler, labels))
         sha = writer.finalize()
-    return {"file": path.name, "frames": len(frames), "sha256": sha}
+    return {"file": path.name, "frames": len(frames), "sha256": sha, "arrays": writer.arrays}
 
 
 def instance_tables(labeler, labels: list) -> dict[str, np.ndarray]:

@@ -58,6 +58,8 @@ from simgen.core.shards import (
     read_attrs,
     read_dataset_json,
     sha256_file,
+    shard_array_sha256s,
+    shard_paths,
 )
 
 #: |R^T R - I| and |det R - 1| above this are not rotations (float64 poses from MuJoCo's
@@ -626,3 +628,183 @@ def _summarise(report: Report, meta: dict | None, checkers: list[_ShardChecker],
             "camera_frames": dict(sorted(per_kind.items())),
             "severity": dict(sorted(per_severity.items())),
         }
+
+
+# ---------------------------------------------------------------------------------------------
+# Two datasets array by array (``simgen info --compare A B``)
+
+#: Datasets whose PSNR (peak 255) a comparison reports.
+PSNR_ARRAYS: tuple[str, ...] = ("rgb", "rgb_clean")
+
+
+@dataclass
+class ArrayDifference:
+    """How one dataset name differs between two datasets, over the shards both hold.
+
+    Attributes:
+        name: the dataset (``rgb``, ``depth``, ...).
+        shards: shards compared that hold it on both sides.
+        differing_shards: of those, shards whose bytes differ (sha256 of the C-order bytes).
+        values: values compared (only shards whose hashes differ are read).
+        differing: values that differ (NaN equals NaN).
+        max_abs: the largest absolute difference (None: not numeric, or nothing differs).
+        squared: sum of squared differences (for the PSNR).
+        total_values: values of the shards compared, read or not (the share's denominator).
+        note: why values could not be compared (only on one side, another shape).
+    """
+
+    name: str
+    shards: int = 0
+    differing_shards: int = 0
+    values: int = 0
+    differing: int = 0
+    max_abs: float | None = None
+    squared: float = 0.0
+    total_values: int = 0
+    note: str | None = None
+
+    @property
+    def same(self) -> bool:
+        return self.differing_shards == 0 and self.note is None
+
+    @property
+    def share(self) -> float:
+        """Share of all the compared values that differ."""
+        return self.differing / self.total_values if self.total_values else 0.0
+
+    @property
+    def psnr(self) -> float | None:
+        """PSNR in dB with peak 255 over every compared value (``rgb`` only; inf: same)."""
+        if self.name not in PSNR_ARRAYS or not self.total_values:
+            return None
+        mse = self.squared / self.total_values
+        return float("inf") if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))
+
+    def to_json(self) -> dict[str, Any]:
+        psnr = self.psnr
+        return {"same": self.same, "shards": self.shards,
+                "differing_shards": self.differing_shards, "differing_values": self.differing,
+                "share": self.share, "max_abs_difference": self.max_abs,
+                "psnr_db": None if psnr is None or psnr == float("inf") else psnr,
+                "note": self.note}
+
+
+@dataclass
+class Comparison:
+    """What :func:`compare` found: per dataset name, how ``a`` and ``b`` differ."""
+
+    a: Path
+    b: Path
+    arrays: dict[str, ArrayDifference] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def same(self) -> bool:
+        """True when every array of every shard both hold has the same bytes."""
+        return all(d.same for d in self.arrays.values()) and not self.notes
+
+    def to_json(self) -> dict[str, Any]:
+        return {"a": str(self.a), "b": str(self.b), "same": self.same,
+                "arrays": {k: d.to_json() for k, d in self.arrays.items()},
+                "notes": self.notes}
+
+    def format(self) -> str:
+        lines = [f"A {self.a}", f"B {self.b}",
+                 f"  {'array':<15}{'shards':>9}  {'differing values':>22}  {'max |A-B|':>10}"
+                 f"  {'PSNR':>8}"]
+        for d in self.arrays.values():
+            if d.note is not None:
+                lines.append(f"  {d.name:<15}{'':>9}  {d.note}")
+                continue
+            shards = f"{d.differing_shards}/{d.shards}"
+            if d.same:
+                lines.append(f"  {d.name:<15}{shards:>9}  {'same bytes':>22}")
+                continue
+            values = f"{d.differing} ({100 * d.share:.4g}%)"
+            big = "-" if d.max_abs is None else f"{d.max_abs:.4g}"
+            psnr = d.psnr
+            db = "" if psnr is None else f"{psnr:.2f} dB"
+            lines.append(f"  {d.name:<15}{shards:>9}  {values:>22}  {big:>10}  {db:>8}")
+        lines += [f"  note: {n}" for n in self.notes]
+        differ = [d.name for d in self.arrays.values() if not d.same]
+        lines.append("same: every array has the same bytes" if self.same else
+                     f"DIFFERENT: {', '.join(differ) or 'see the notes'}")
+        return "\n".join(lines)
+
+
+def _shards_of(path: Path) -> tuple[list[Path], dict[str, dict[str, str]]]:
+    """A dataset's (or one shard's) shard files, and the ``arrays`` its dataset.json records."""
+    if path.is_file():
+        return [path], {}
+    meta = read_dataset_json(path)
+    paths = shard_paths(path)
+    return paths, {e["file"]: e["arrays"] for e in meta["shards"]
+                   if isinstance(e.get("arrays"), dict)}
+
+
+def _accumulate(d: ArrayDifference, x: np.ndarray, y: np.ndarray) -> None:
+    if x.dtype.kind in "biuf" and y.dtype.kind in "biuf":
+        xf, yf = x.astype(np.float64), y.astype(np.float64)
+        both_nan = np.isnan(xf) & np.isnan(yf)
+        diff = np.where(both_nan, 0.0, np.abs(xf - yf))
+        diff = np.where(np.isnan(diff), np.inf, diff)
+        n = int(np.count_nonzero(diff))
+        if n:
+            d.max_abs = max(d.max_abs or 0.0, float(diff.max()))
+        d.differing += n
+        d.squared += float(np.square(diff[np.isfinite(diff)]).sum())
+    else:
+        d.differing += int(np.count_nonzero(x != y))
+
+
+def compare(a: str | os.PathLike, b: str | os.PathLike) -> Comparison:
+    """Compare two datasets (or two shards) array by array.
+
+    Shards are paired by file name. Each shard's datasets are compared by the sha256 of their
+    C-order bytes (``dataset.json``'s ``arrays``, computed from the file where it is absent);
+    only the datasets whose hashes differ are read, a frame at a time, to count the differing
+    values, the largest absolute difference and (``rgb``) the PSNR.
+
+    Raises:
+        DatasetError: ``a`` or ``b`` is not a dataset or shard.
+    """
+    out = Comparison(Path(a), Path(b))
+    (pa, ha), (pb, hb) = _shards_of(out.a), _shards_of(out.b)
+    if out.a.is_file() and out.b.is_file():
+        pairs = [(pa[0], pb[0])]
+    else:
+        by_name = {p.name: p for p in pb}
+        pairs = [(p, by_name[p.name]) for p in pa if p.name in by_name]
+        only_a = [p.name for p in pa if p.name not in by_name]
+        only_b = sorted(set(by_name) - {p.name for p in pa})
+        if only_a:
+            out.notes.append(f"shard(s) only in A: {', '.join(only_a)}")
+        if only_b:
+            out.notes.append(f"shard(s) only in B: {', '.join(only_b)}")
+    for sa, sb in pairs:
+        hash_a = ha.get(sa.name) or shard_array_sha256s(sa)
+        hash_b = hb.get(sb.name) or shard_array_sha256s(sb)
+        with h5py.File(sa, "r") as fa, h5py.File(sb, "r") as fb:
+            for name in sorted(set(hash_a) | set(hash_b)):
+                d = out.arrays.setdefault(name, ArrayDifference(name))
+                if name not in hash_a or name not in hash_b:
+                    d.note = f"only in {'A' if name in hash_a else 'B'} ({sa.name})"
+                    continue
+                xa, xb = fa[name], fb[name]
+                if xa.shape != xb.shape:
+                    d.note = f"shape {xa.shape} in A, {xb.shape} in B ({sa.name})"
+                    continue
+                d.shards += 1
+                d.total_values += int(np.prod(xa.shape))
+                if hash_a[name] == hash_b[name]:
+                    continue
+                d.differing_shards += 1
+                d.values += int(np.prod(xa.shape))
+                if xa.ndim == 0 or xa.size == 0:
+                    _accumulate(d, np.asarray(xa[()]), np.asarray(xb[()]))
+                else:
+                    for i in range(xa.shape[0]):
+                        _accumulate(d, xa[i], xb[i])
+    order = {f: i for i, f in enumerate(FIELD)}
+    out.arrays = dict(sorted(out.arrays.items(), key=lambda kv: order.get(kv[0], len(order))))
+    return out

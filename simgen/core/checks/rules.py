@@ -214,6 +214,12 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
         sha = entry.get("sha256")
         if not (isinstance(sha, str) and _SHA256.fullmatch(sha)):
             problems.append((where, f"sha256 {shown(sha)}: expected 64 hex digits"))
+        arrays = entry.get("arrays")
+        if arrays is not None and not (isinstance(arrays, dict) and all(
+                isinstance(k, str) and isinstance(v, str) and _SHA256.fullmatch(v)
+                for k, v in arrays.items())):
+            problems.append((where, f"arrays {shown(arrays)}: expected an object of dataset "
+                                    "name -> 64 hex digits"))
     if not problems and _is_int(meta.get("frames")) and meta["frames"] != total:
         problems.append(("frames", f"says {meta['frames']} frames but its shards hold "
                                    f"{total}; it was edited by hand"))
