@@ -50,6 +50,7 @@ from simgen.core.errors import DatasetError, DiskFullError, ResourceError, Usage
 from simgen.core.files import (
     atomic_path,
     check_output,
+    check_outside,
     dataset_files,
     free_bytes,
     megabytes,
@@ -324,6 +325,7 @@ def _png_writer(images_dir: str | os.PathLike | None, shards: list[Path],
     root = Path(images_dir)
     if root.exists() and not root.is_dir():
         raise UsageError(f"--images {root} exists and is not a directory")
+    check_outside(root, "--images", shards)
     if not root.parent.is_dir():
         raise UsageError(f"--images {root}: there is no folder {root.parent}; create it or "
                          "choose another --images")

@@ -28,10 +28,11 @@ The file is written through a hidden temporary name and renamed when complete
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -41,8 +42,16 @@ import numpy as np
 
 from simgen.core.checks.gate import check_dataset, reading
 from simgen.core.conventions import CLASS_NAMES
-from simgen.core.errors import UsageError
-from simgen.core.files import atomic_path, refuse_existing
+from simgen.core.errors import DiskFullError, ResourceError, UsageError
+from simgen.core.files import (
+    atomic_path,
+    check_output,
+    dataset_files,
+    free_bytes,
+    megabytes,
+    os_error_message,
+    require_space,
+)
 from simgen.core.flags import add_shared_argument
 from simgen.core.output import add_output_flags, report
 from simgen.core.selection import ShardFrames, parse_cameras, parse_frames, plan_frames
@@ -73,12 +82,24 @@ def status_path(camera: int) -> str:
     return f"status/cam{camera}"
 
 
+#: Bytes a frame's images take per pixel and camera in a recording: RGB 3, depth 4, seg 1
+#: (instances add 2, ``--compare`` 3); Rerun stores them raw, LZ4 adds ~10 % of framing
+#: (:data:`RECORDING_OVERHEAD`), and the blueprint and static entities fit in
+#: :data:`STATIC_BYTES`. Measured: 6 frames x 3 cameras of 32 x 40, 184 KB of pixels, 212 KB.
+BYTES_PER_PIXEL = 3 + 4 + 1
+RECORDING_OVERHEAD = 1.1
+STATIC_BYTES = 1 << 20
+
+
 def require_rerun() -> ModuleType:
     """The ``rerun`` module.
 
     Raises:
         UsageError: rerun-sdk is not installed (the message says how to install it).
     """
+    # Rerun's own log lines (its file sink's errors among them) would break the one-line
+    # message of a failure this module reports itself; RUST_LOG set by the user wins.
+    os.environ.setdefault("RUST_LOG", "off")
     try:
         import rerun
     except ModuleNotFoundError:
@@ -293,14 +314,8 @@ def record(path: str | os.PathLike, out: str | os.PathLike, frames: slice = slic
     rr = require_rerun()
     from tqdm import tqdm
 
-    out = Path(out)
-    if out.is_dir():
-        raise UsageError(f"--out {out} is a directory; name the .rrd file to write")
-    if out.exists() and not force:
-        refuse_existing(out, "a file")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {out}: there is no folder {out.parent}; create it or choose "
-                         "another --out")
+    out = check_output(out, "--out", force=force, what="a file",
+                       inputs=[*dataset_files(path), *(dataset_files(compare) if compare else [])])
     plan, meta, attrs = _open(path, verify, frames)
     chosen = parse_cameras(cameras, int(attrs["num_cameras"]))
     total = sum(len(p.local) for p in plan)
@@ -317,7 +332,13 @@ def record(path: str | os.PathLike, out: str | os.PathLike, frames: slice = slic
     with h5py.File(plan[0].shard, "r") as f:
         first_pose = f["pose"][plan[0].local[0]][chosen]  # (n, 4, 4)
     bp = blueprint(chosen, instances, compare is not None, eye(first_pose))
-    with atomic_path(out, suffix=".rrd") as tmp:
+    # Rerun's file sink blocks for good when a write fails (a full disk), so the space is
+    # checked here, before a byte is written, and again before every frame.
+    frame_bytes = len(chosen) * int(attrs["height"]) * int(attrs["width"]) * (
+        BYTES_PER_PIXEL + 2 * instances + 3 * (compare is not None))
+    require_space(out.parent, int(RECORDING_OVERHEAD * frame_bytes * total) + STATIC_BYTES,
+                  f"the recording of {total} frames")
+    with _recording_file(out) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"simgen-view-{Path(path).name}")
         rec.save(tmp, default_blueprint=bp)
         try:
@@ -335,6 +356,8 @@ def record(path: str | os.PathLike, out: str | os.PathLike, frames: slice = slic
                         boxes = BoxTable.read(f) if has_boxes else None
                         global_frames, times = f["frame"][()], f["time"][()]
                         for local in part.local:
+                            require_space(out.parent, 2 * frame_bytes + STATIC_BYTES,
+                                          "the rest of the recording")
                             rec.set_time("frame", sequence=int(global_frames[local]))
                             rec.set_time("time", duration=float(times[local]))
                             with reading(part.shard, f"frame {local}"):
@@ -349,6 +372,29 @@ def record(path: str | os.PathLike, out: str | os.PathLike, frames: slice = slic
             rec.disconnect()
     return {"out": str(out), "frames": total, "cameras": chosen, "instances": instances,
             "compare": None if compare is None else str(compare), "bytes": out.stat().st_size}
+
+
+@contextlib.contextmanager
+def _recording_file(out: Path) -> Iterator[Path]:
+    """The recording's temporary file, renamed onto ``out`` when complete. Rerun's file sink
+    writes in a thread of its own and reports a full disk only as its flush failing
+    (RuntimeError "File-writer thread shut down prematurely"): that, and any OS error,
+    become one line and leave nothing under either name.
+
+    Raises:
+        DiskFullError: no space left (the free space named); ResourceError: another OS error.
+    """
+    try:
+        with atomic_path(out, suffix=".rrd") as tmp:
+            yield tmp
+    except RuntimeError as e:
+        if "File-writer" not in str(e) and "No space" not in str(e):
+            raise
+        raise DiskFullError(f"--out {out}: the recording could not be written (no space left: "
+                            f"{megabytes(free_bytes(out.parent))} free in {out.parent}); free "
+                            "space or choose another --out, then run the same command") from None
+    except OSError as e:
+        raise ResourceError(os_error_message(e, out)) from None
 
 
 def _compare_frames(plan: list[ShardFrames]):

@@ -254,6 +254,18 @@ def _twice(d: Path, outside: Path) -> None:
     _write_meta(d, meta)
 
 
+def _copy_under_two_names(d: Path, outside: Path) -> None:
+    """Shard 1 replaced by a copy of shard 0 (dataset.json lists the copy's true sha256)."""
+    shutil.copy(d / "shard-00000.h5", d / "shard-00001.h5")
+    _entry(1, sha256=_meta(d)["shards"][0]["sha256"])(d, outside)
+
+
+def _hard_link(d: Path, outside: Path) -> None:
+    """Shard 1 a hard link to shard 0, with dataset.json's entries untouched."""
+    (d / "shard-00001.h5").unlink()
+    os.link(d / "shard-00000.h5", d / "shard-00001.h5")
+
+
 def _symlink_out(d: Path, outside: Path) -> None:
     target = outside / "shard-00000.h5"
     shutil.move(d / "shard-00000.h5", target)
@@ -405,6 +417,8 @@ CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str,
     "absolute": (_absolute, ALL, ("absolute",)),
     "subfolder": (_subfolder, ALL, ("a/shard-00000.h5",)),
     "listed-twice": (_twice, ALL, ("listed twice",)),
+    "copy-under-two-names": (_copy_under_two_names, ALL, ("one shard listed twice",)),
+    "hard-link": (_hard_link, tuple(r for r in ALL if r != "info"), ("one shard listed twice",)),
     "symlink-out": (_symlink_out, ALL, ("symlink out of the dataset folder",)),
     # HDF5 features that reach outside the shard
     "external-storage": (_shard(_external_rgb), ALL, ("external file",)),
@@ -515,6 +529,32 @@ def _output_cases(d: Path, out: Path, ckpt: Path) -> dict[str, tuple[list[str], 
         "scene-out-existing": (["scene", "--out", str(out.parent / "existing.xml")], "--force"),
         "scene-out-directory": (["scene", "--out", str(out.parent / "folder.xml")],
                                 "is a directory"),
+        "view-out-is-manifest": (["view", str(d), "--force", "--out", str(d / "dataset.json")],
+                                 "which this command reads"),
+        "view-out-is-shard": (["view", str(d), "--force", "--out", str(d / "shard-00000.h5")],
+                              "which this command reads"),
+        "view-out-inside-dataset": (["view", str(d), "--out", str(d / "v.rrd")],
+                                    "is inside the dataset folder"),
+        "preview-out-inside-dataset": (["preview", str(d), "--out", str(d / "p.png")],
+                                       "is inside the dataset folder"),
+        "export-images-inside-dataset": (["export", "coco", str(d), "--out", str(out / "c.json"),
+                                          "--images", str(d / "images")],
+                                         "is inside the dataset folder"),
+        "export-images-is-dataset": (["export", "coco", str(d), "--out", str(out / "c.json"),
+                                      "--images", str(d), "--force"], "is the dataset folder"),
+        "export-hf-out-inside-dataset": (["export", "hf", str(d), "--out", str(d / "hf")],
+                                         "overlaps the dataset"),
+        "train-out-is-dataset": (["train", "--data", str(d), *TRAIN, "--out", str(d)],
+                                 "is the dataset folder"),
+        "train-out-inside-dataset": (["train", "--data", str(d), *TRAIN, "--out",
+                                      str(d / "run")], "is inside the dataset folder"),
+        "corrupt-out-inside-dataset": (["corrupt", str(d), "--noisy", "1", "--out",
+                                        str(d / "noisy")], "is inside the dataset folder"),
+        "overlap-plot-inside-dataset": (["overlap", str(d), "--plot", str(d / "p.png")],
+                                        "is inside the dataset folder"),
+        "evaluate-json-inside-dataset": (["evaluate", "--checkpoint", str(ckpt), "--data",
+                                          str(d), "--json", str(d / "m.json")],
+                                         "is inside the dataset folder"),
     }
 
 
@@ -712,3 +752,29 @@ def test_a_damaged_checkpoint_is_refused_in_one_line(data, tmp_path, checkpoint,
     assert err.count("\n") == 1 and needle in err and str(forged) in err, err
     assert "Traceback" not in out + err
     assert tree_hash(tmp_path, checkpoint) == before
+
+
+# ---------------------------------------------------------------------------------------------
+# The same data twice
+
+
+def _same_data_cases(d: Path, tmp: Path) -> dict[str, tuple[list[str], str]]:
+    return {
+        "same-folder-twice": ([str(d), str(d)], "again (the same folder)"),
+        "folder-and-its-symlink": ([str(d), str(tmp / "link")], "again (the same folder)"),
+        "folder-and-a-copy": ([str(d), str(tmp / "copy")], "the same data twice"),
+        "spelled-two-ways": ([str(d), str(d) + "/."], "again (the same folder)"),
+    }
+
+
+@pytest.mark.parametrize("case", sorted(_same_data_cases(Path("d"), Path("t"))))
+def test_the_same_data_twice_is_refused(data, tmp_path, checkpoint, capsys, case):
+    (tmp_path / "link").symlink_to(data)
+    shutil.copytree(data, tmp_path / "copy")
+    dirs, needle = _same_data_cases(data, tmp_path)[case]
+    argv = ["train", *[a for d in dirs for a in ("--data", d)], *TRAIN,
+            "--out", str(tmp_path / "out" / "run")]
+    assert_refused(capsys, tmp_path, checkpoint, argv, needle)
+    evaluate = ["evaluate", "--checkpoint", str(checkpoint),
+                *[a for d in dirs for a in ("--data", d)], "--no-progress"]
+    assert_refused(capsys, tmp_path, checkpoint, evaluate, needle)

@@ -21,7 +21,13 @@ from typing import Any
 import torch
 
 from simgen.core.errors import DiskFullError, UsageError
-from simgen.core.files import atomic_path, free_bytes, megabytes, refuse_existing
+from simgen.core.files import (
+    atomic_path,
+    check_outside,
+    free_bytes,
+    megabytes,
+    refuse_existing,
+)
 from train.config import TrainConfig
 from train.data import IMAGENET_MEAN, IMAGENET_STD, FrameDataset, open_datasets
 from train.device import memory_format, resolve_device
@@ -49,6 +55,7 @@ def json_safe(obj: Any) -> Any:
 def prepare_out(config: TrainConfig) -> Path:
     """Check the run folder against --resume / --force (raises before anything is written)."""
     out = Path(config.out)
+    check_outside(out, "--out", [*config.data, *config.val_data, *config.test_data])
     existing = [n for n in RUN_FILES if (out / n).exists()]
     if not any(name.endswith(".pt") for name in existing):
         existing = []  # a run that stopped before its first checkpoint: nothing to keep

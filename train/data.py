@@ -201,8 +201,22 @@ def open_datasets(directories: list[str] | tuple[str, ...],
             rendered without ``--instances``.
     """
     specs = []
+    seen: dict[Path, str] = {}  # resolved folder -> as given
+    shard_of: dict[str, tuple[str, str]] = {}  # sha256 -> (dataset, shard)
     for d in directories:
+        where = Path(d).resolve()
+        if where in seen:
+            raise UsageError(f"--data {d} is the dataset {seen[where]} again (the same folder); "
+                             "give each dataset once")
+        seen[where] = str(d)
         paths, meta = check_dataset(d, verify)
+        for entry in meta["shards"] if meta else ():
+            if entry["sha256"] in shard_of and shard_of[entry["sha256"]][0] != str(d):
+                other, name = shard_of[entry["sha256"]]
+                raise UsageError(f"--data {d}: its {entry['file']} is {other}'s {name} (the "
+                                 "same sha256): the same data twice would be counted twice; "
+                                 "give each dataset once")
+            shard_of[entry["sha256"]] = (str(d), entry["file"])
         if not paths:
             raise DatasetError(f"{d}: dataset.json lists no shards")
         if instances:

@@ -88,7 +88,8 @@ def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = 
     Refused, each with one line naming the flag and the path: a directory; a missing parent
     folder; a folder that cannot be written (read-only, no permission); one of the command's
     ``inputs`` (the same file under any name: a checkpoint, a dataset's ``dataset.json`` or
-    shard), even with ``--force``; an existing file without ``force`` (unless
+    shard), even with ``--force``; a file inside an input dataset's folder
+    (:func:`check_outside`); an existing file without ``force`` (unless
     ``replaceable``: a file the command itself wrote before).
 
     Args:
@@ -117,14 +118,46 @@ def check_output(path: str | os.PathLike, flag: str = "--out", *, force: bool = 
         reason = "read-only file system" if read_only else "permission denied"
         raise ResourceError(f"{flag} {path}: cannot write in {path.parent} ({reason}); "
                             f"choose another {flag}")
+    inputs = list(inputs)
     for source in inputs:
         if _same_file(path, Path(source)):
             raise UsageError(f"{flag} {path} is {Path(source)}, which this command reads; "
                              f"choose another {flag}")
+    check_outside(path, flag, inputs)
     if path.exists() and not (force or replaceable):
         raise UsageError(f"{flag} {path} already holds {what}; add --force to overwrite it, "
                          f"or choose another {flag}")
     return path
+
+
+def dataset_folders(inputs: Iterable[str | os.PathLike]) -> list[Path]:
+    """The dataset folders among a command's inputs: folders holding a ``dataset.json``, and
+    the folders of the ``dataset.json`` files and shards given (resolved)."""
+    folders = []
+    for source in map(Path, inputs):
+        if source.is_dir() and (source / "dataset.json").is_file():
+            folders.append(source.resolve())
+        elif source.name == "dataset.json" or (source.suffix == ".h5" and (
+                source.parent / "dataset.json").is_file()):
+            folders.append(source.resolve().parent)
+    return list(dict.fromkeys(folders))
+
+
+def check_outside(path: str | os.PathLike, flag: str,
+                  inputs: Iterable[str | os.PathLike]) -> None:
+    """Refuse an output (file or folder) that is an input dataset's folder or lies inside one:
+    a command never writes among the data it reads (a dataset folder holds only what its
+    writer put there, which every reader checks).
+
+    Raises:
+        UsageError: naming the flag, the output and the dataset.
+    """
+    out = Path(path).absolute().resolve()
+    for folder in dataset_folders(inputs):
+        if out == folder or folder in out.parents:
+            where = "is" if out == folder else "is inside"
+            raise UsageError(f"{flag} {path} {where} the dataset folder {folder}, which this "
+                             f"command reads; choose a {flag} outside it")
 
 
 def dataset_files(path: str | os.PathLike) -> list[Path]:

@@ -33,6 +33,7 @@ from typing import Any
 from simgen.core.errors import BusyError, ResourceError, UsageError
 from simgen.core.files import (
     PARTIAL_SUFFIX,
+    check_outside,
     partial_path,
     refuse_existing,
     require_space,
@@ -333,6 +334,7 @@ class DatasetJob:
                                  "dataset (choose another --out)")
         if out.exists() and not out.is_dir():
             raise UsageError(f"--out {out} exists and is not a directory; choose another --out")
+        check_outside(out, "--out", self.inputs)
         if self.part != (0, 1) and not out.absolute().parent.is_dir():
             # Slices write one dataset from many nodes: its folder's parent must be one they
             # all see. A slice creating it would write a dataset of its own on its node.

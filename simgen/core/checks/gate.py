@@ -174,8 +174,19 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
         return [path], None
     meta = check_manifest(path)
     paths = []
+    inodes: dict[tuple[int, int], Path] = {}
     for entry in meta["shards"]:
         shard = path / entry["file"]
+        try:
+            st = shard.stat()
+        except OSError:
+            st = None
+        if st is not None and (st.st_dev, st.st_ino) in inodes:
+            raise DatasetError(f"{shard}: the same file as {inodes[st.st_dev, st.st_ino].name} "
+                               "(a hard link or symlink): one shard listed twice; remake the "
+                               f"dataset with: {_remake(path, meta)}")
+        if st is not None:
+            inodes[st.st_dev, st.st_ino] = shard
         problem = _shard_problem(shard, entry, meta, verify)
         if problem is not None:
             what, _ = problem

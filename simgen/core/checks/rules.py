@@ -191,6 +191,7 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
                                    '{"file", "frames", "sha256"}'))
         return problems
     seen: set[str] = set()
+    hashes: dict[str, str] = {}  # sha256 -> the first entry's file
     total = 0
     for i, entry in enumerate(shards):
         where = f"shards[{i}]"
@@ -214,6 +215,13 @@ def manifest_problems(directory: Path, meta: Any) -> list[tuple[str, str]]:
         sha = entry.get("sha256")
         if not (isinstance(sha, str) and _SHA256.fullmatch(sha)):
             problems.append((where, f"sha256 {shown(sha)}: expected 64 hex digits"))
+        elif sha in hashes:
+            # Two shards of one dataset differ at least in shard_index and frame numbers.
+            problems.append((where, f"file {shown(name)} has the sha256 of "
+                                    f"{shown(hashes[sha])}: one shard listed twice under two "
+                                    "names (a copy or a link)"))
+        else:
+            hashes[sha] = name
         arrays = entry.get("arrays")
         if arrays is not None and not (isinstance(arrays, dict) and all(
                 isinstance(k, str) and isinstance(v, str) and _SHA256.fullmatch(v)
