@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every GPU question in one device call of <= 9 minutes on the lent machine as it is (device
-# notes: /opt/torch/.venv's Python 3.12.3 with torch 2.11.0+cu130 and numpy 2.5.2, no MuJoCo,
+# notes: its venv's Python 3.12.3 with torch 2.11.0+cu130 and numpy 2.5.2, no MuJoCo,
 # no EGL or Vulkan loader, no network, a venv that may be read-only; bench/gpu/device-packages.txt
 # is its package list, with the date). Three modes:
 #
@@ -44,9 +44,10 @@ if [ "$MODE" = "--prepare" ]; then
   set -e
   PYHERE=${PYTHON:-$( [ -x .venv/bin/python ] && echo .venv/bin/python || echo python3)}
   "$PYHERE" $G/carried.py prepare
-  mkdir -p $G/debs /tmp/simgen-apt-amd64/partial
+  lists=$(mktemp -d)  # apt's lists of amd64, apart from the machine's own
+  mkdir -p $G/debs "$lists/partial"
   o=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64
-     -oDir::State::Lists=/tmp/simgen-apt-amd64)
+     -oDir::State::Lists="$lists")
   apt-get "${o[@]}" update -qq
   (cd $G/debs && apt-get "${o[@]}" download -qq libvulkan1 libegl1 libglvnd0 libopengl0 \
     libgl1 libglx0 libgles2 2>&1 | grep -v "unsandboxed" || true)
@@ -67,13 +68,15 @@ if [ "$MODE" = "--rehearse" ]; then
     || bash bench/gpu.sh --prepare >/dev/null || { echo "--prepare failed"; exit 1; }
 else
   PY=python3
-  mkdir -p "${OUT:=/tmp/gpu-out}"
+  OUT=${OUT:-$(mktemp -d)}  # the device tool sets $OUT
+  mkdir -p "$OUT"
   export OUT
   exec > >(tee -a "$OUT/gpu.log") 2>&1
   # The loaders, as the device notes say (dpkg -x into /, then ldconfig); a read-only / falls
   # back to a folder of their own on LD_LIBRARY_PATH.
-  for f in $G/debs/*.deb; do dpkg-deb -x "$f" / 2>/dev/null || dpkg-deb -x "$f" /tmp/gl; done
-  [ -d /tmp/gl ] && export LD_LIBRARY_PATH=/tmp/gl/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
+  gl=$(mktemp -d)
+  for f in $G/debs/*.deb; do dpkg-deb -x "$f" / 2>/dev/null || dpkg-deb -x "$f" "$gl"; done
+  [ -d "$gl/usr" ] && export LD_LIBRARY_PATH=$gl/usr/lib/x86_64-linux-gnu:${LD_LIBRARY_PATH:-}
   ldconfig 2>/dev/null
   nv=/usr/local/nvidia/share
   icd=$(ls $nv/vulkan/icd.d/nvidia_icd*.json /usr/share/vulkan/icd.d/nvidia_icd*.json \
@@ -82,9 +85,10 @@ else
         2>/dev/null | head -1)
   # Only NVIDIA's: a visible lavapipe could be the device Filament picks.
   export VK_ICD_FILENAMES=$icd VK_DRIVER_FILES=$icd __EGL_VENDOR_LIBRARY_FILENAMES=$egl
+  site=$(mktemp -d)  # the carried wheels, beside the machine's (maybe read-only) venv
   $PY -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-    --target /tmp/site $G/wheels/*.whl 2>&1 | grep -v -i "warning" | tail -3
-  export PYTHONPATH=$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH}
+    --target "$site" $G/wheels/*.whl 2>&1 | grep -v -i "warning" | tail -3
+  export PYTHONPATH=$PWD:$site${PYTHONPATH:+:$PYTHONPATH}
 fi
 export PYTHONUNBUFFERED=1 MUJOCO_GL=egl PYOPENGL_PLATFORM=egl PY
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}

@@ -131,7 +131,7 @@ def test_bad_datasets(synthetic_dataset, tmp_path):
     small = synthetic_dataset("small", height=16, width=16)
     with pytest.raises(UsageError, match="--resize"):
         FrameDataset(open_datasets([str(a), str(small)]), "all")
-    other = synthetic_dataset("other")  # a consistent dataset of another class table
+    other = synthetic_dataset("other", seed=1)  # a consistent dataset of another class table
     meta = (other / "dataset.json").read_text().replace('"clutter"', '"tree"')
     (other / "dataset.json").write_text(meta)
     for shard in other.glob("shard-*.h5"):
