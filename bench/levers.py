@@ -129,12 +129,12 @@ def summary(runs: list[dict], model: str, arm: str) -> dict:
     return out
 
 
-def tiny_dataset(root: Path) -> Path:
+def tiny_dataset(root: Path, seed: int = 0) -> Path:
     """A synthetic dataset of 10 frames at 32 x 40 in 5 shards (the CI smoke run)."""
     import numpy as np
     from synthetic import write_dataset
 
-    return write_dataset(root, 10, np.random.default_rng(0), (32, 40), frames_per_shard=2)
+    return write_dataset(root, 10, np.random.default_rng(seed), (32, 40), frames_per_shard=2)
 
 
 def main() -> None:
@@ -181,7 +181,7 @@ def main() -> None:
         work = args.out or Path(tmp)
         if args.tiny:
             args.data = [tiny_dataset(Path(tmp) / "data")]
-            args.more = args.more or [args.data[0]]
+            args.more = args.more or [tiny_dataset(Path(tmp) / "more", seed=1)]
             args.init_data = args.init_data or args.data[0]
         runs = []
         for model, arm, seed in itertools.product(args.models, args.arms, args.seeds):
