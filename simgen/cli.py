@@ -233,13 +233,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _no_torch(name)
         raise
     args = parser.parse_args(rest)
-    try:
-        if name in GL_COMMANDS:  # the one place a command's OpenGL backend is chosen
+    command = getattr(module, main_name)
+    if name in GL_COMMANDS:  # the one place a command's OpenGL backend is chosen
+        def command(args, run=command):
             from simgen.render.backend import select_gl_backend
 
-            select_gl_backend()
+            select_gl_backend()  # a bad MUJOCO_GL is one line, as any other error
+            return run(args)
+    try:
         with _quiet(args):
-            return exit_status(f"simgen {name}", getattr(module, main_name), args)
+            return exit_status(f"simgen {name}", command, args)
     except ModuleNotFoundError as e:
         if e.name != "torch":
             raise

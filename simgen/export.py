@@ -45,7 +45,7 @@ from PIL import Image
 from pycocotools import mask as mask_utils
 
 from simgen import __version__
-from simgen.core.checks.gate import check_dataset, reading
+from simgen.core.checks.gate import check_dataset, check_frame, reading
 from simgen.core.errors import DatasetError, DiskFullError, ResourceError, UsageError
 from simgen.core.files import (
     atomic_path,
@@ -282,6 +282,8 @@ def _export_shard(shard: Path, first_image: int, first_annotation: int,
             with reading(shard, f"frame {frame}"):
                 instance = f["instance"][frame]  # (N, H, W)
                 rgb = f["rgb"][frame] if writer is not None else None  # (N, H, W, 3)
+                seg, depth = f["seg"][frame], f["depth"][frame]
+            check_frame(shard, f, frame, seg=seg, depth=depth, instance=instance)
             for camera in range(cameras):
                 image_id = first_image + len(images)
                 name = (sample_name(shard.name, frame, camera) if writer is None

@@ -58,7 +58,7 @@ import h5py
 import numpy as np
 
 from simgen import __version__
-from simgen.core.checks.gate import check_dataset, reading, remake_command
+from simgen.core.checks.gate import check_dataset, check_frame, reading, remake_command
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.files import partial_path, refuse_existing, write_json_atomic, write_text_atomic
@@ -194,6 +194,8 @@ def _frame_examples(f: h5py.File, part: ShardFrames, local: int, content: Mappin
         arrays["rgb_clean"] = f["rgb_clean"][local]
     if content["instances"]:
         arrays["instance"] = f["instance"][local]
+    check_frame(part.shard, f, local, seg=arrays["seg"], depth=arrays["depth"],
+                instance=arrays.get("instance"))
     head = {"frame": int(f["frame"][local]), "time": float(f["time"][local]),
             "shard": part.shard.name, "index": int(local)}
     n = arrays["rgb"].shape[0]

@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 from PIL import Image
 
-from simgen.core.checks.gate import check_dataset, check_shard, reading
+from simgen.core.checks.gate import check_dataset, check_frame, check_shard, reading
 from simgen.core.checks.rules import entry_problem, source_problem
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
@@ -230,6 +230,8 @@ def read_frame(f: h5py.File, shard: Path, frame: int, clean_file: h5py.File | No
     view = FrameView(rgb, clean, f["depth"][frame], f["seg"][frame], _labels(f, frame, n), title)
     if has_instances(f):
         view.instance = f["instance"][frame]
+    check_frame(shard, f, frame, seg=view.seg, depth=view.depth, instance=view.instance)
+    if has_instances(f):
         view.boxes = read_boxes(f, frame, n)
         view.class_names = tuple(attrs.get("class_names", CLASS_NAMES))
     return view

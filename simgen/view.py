@@ -40,7 +40,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from simgen.core.checks.gate import check_dataset, reading
+from simgen.core.checks.gate import check_dataset, check_frame, reading
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DiskFullError, ResourceError, UsageError
 from simgen.core.files import (
@@ -216,6 +216,7 @@ class _Logger:
         rgb, depth, seg = f["rgb"][local], f["depth"][local], f["seg"][local]  # (N, H, W[, 3])
         pose = f["pose"][local]  # (N, 4, 4) camera-to-world
         instance = f["instance"][local] if boxes is not None else None  # (N, H, W) uint16
+        check_frame(f.filename, f, local, seg=seg, depth=depth, instance=instance)
         for c in self.cameras:
             rec.log(camera_path(c), rr.Transform3D(translation=pose[c, :3, 3],
                                                     mat3x3=pose[c, :3, :3]))

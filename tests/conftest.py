@@ -9,6 +9,7 @@ it when they need schema-correct shards fast; tests that need real renders use `
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -126,6 +127,7 @@ def _mark_noisy(path: Path, frames: int, cameras: int, noisy_cameras: int) -> No
         f.attrs["corruption_names"] = '["none", "gaussian_noise"]'
         f.attrs["noisy_cameras"] = noisy_cameras
         f.attrs["corruption_mode"] = "first-n"
+        f.attrs["source"] = json.dumps({"file": path.name})  # every corrupted shard names it
 
 
 @pytest.fixture(scope="session", autouse=True)

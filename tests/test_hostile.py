@@ -10,13 +10,15 @@ shown to succeed on the pristine dataset, so a refusal is the gate's and not an 
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import h5py
@@ -143,10 +145,14 @@ def _commands(out: Path, ckpt: Path) -> dict[str, Callable[[Path], list[str]]]:
         "train": lambda d: ["train", "--data", str(d), *TRAIN, "--out", str(out / "run")],
         "evaluate": lambda d: ["evaluate", "--checkpoint", str(ckpt), "--data", str(d),
                                "--json", str(out / "metrics.json"), "--no-progress"],
+        "view": lambda d: ["view", str(d), "--out", str(out / "v.rrd"), "--no-progress"],
+        "export-hf": lambda d: ["export", "hf", str(d), "--out", str(out / "hf"),
+                                "--no-progress", "--quiet"],
     }
 
 
-READERS = ("info", "corrupt", "overlap", "preview", "export", "train", "evaluate")
+READERS = ("info", "corrupt", "overlap", "preview", "export", "train", "evaluate", "view",
+           "export-hf")
 
 
 def run(capsys, argv: list[str]) -> tuple[int, str, str]:
@@ -390,9 +396,48 @@ def _corner(value):
 
 _seg_class_200 = _every_image("seg", _corner(200))
 _nan_depth = _every_image("depth", _corner(np.nan))
+_negative_depth = _every_image("depth", _corner(-3.0))
+_unknown_instance = _every_image("instance", _corner(99))
+
+
+def _sky_depth(d: Path, outside: Path) -> None:
+    """Depth 5 m on every sky pixel (sky is 0 = invalid)."""
+    for shard in sorted(d.glob("shard-*.h5")):
+        with h5py.File(shard, "r+") as f:
+            depth, seg = f["depth"][()], f["seg"][()]
+            depth[seg == CLASS_INDEX["sky"]] = 5.0
+            seg[:, :, :2, :2] = CLASS_INDEX["sky"]
+            depth[:, :, :2, :2] = 5.0
+            for name, array in (("depth", depth), ("seg", seg)):
+                del f[name]
+                f.create_dataset(name, data=array, chunks=(1, 1, *array.shape[2:]),
+                                 **COMPRESSION)
+    restamp(d)
+
+
+def _frames_shifted(f: h5py.File, outside: Path) -> None:
+    f["frame"][...] = f["frame"][()] + 10
+
+
+def _unlabelled(f: h5py.File, outside: Path) -> None:
+    """Shard 1 without its instance labels: the dataset mixes labelled and unlabelled."""
+    for name in [n for n in f if FIELD[n].writer == "instances"]:
+        del f[name]
+    del f.attrs["instances"]
+    del f.attrs["thing_classes"]
+
+
+def _pose_last_row(f: h5py.File, outside: Path) -> None:
+    pose = f["pose"][()]
+    pose[0, 0, 3] = (0.0, 0.0, 1.0, 1.0)
+    f["pose"][...] = pose
 
 
 ALL = READERS
+#: The readers of the images: each checks the pixels of every frame as it reads them
+#: (corrupt and overlap read no labels; they copy or ignore them).
+PIXEL_READERS = ("info", "train", "evaluate", "preview", "export", "view", "export-hf")
+INSTANCE_READERS = ("info", "preview", "export", "view", "export-hf")
 #: case -> (mutation, the readers that must refuse it, words the refusal names)
 CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str, ...]]] = {
     # dataset.json: types and ranges
@@ -438,8 +483,41 @@ CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str,
     "attr-deep-json": (_shard(_deep_attr), ALL, ("class_names",)),
     "attr-not-utf8": (_shard(lambda f, o: f.attrs.__setitem__("formation", np.bytes_(b"\xff"))),
                       ALL, ("formation",)),
-    "seg-class-200": (_seg_class_200, ("info", "train", "evaluate"), ("200",)),
-    "nan-depth": (_nan_depth, ("info", "train", "evaluate"), ("NaN",)),
+    # the 2-D boxes and the object table (export coco would drop or misplace a box)
+    "box-inverted": (_shard(_set("box_xyxy", 0, (30, 20, 10, 5))), ALL, ("empty box",)),
+    "box-empty": (_shard(_set("box_xyxy", 0, (3, 3, 3, 9))), ALL, ("empty box",)),
+    "box-outside-image": (_shard(_set("box_xyxy", 0, (0, 0, 400, 9))), ALL, ("outside the",)),
+    "box-negative": (_shard(_set("box_xyxy", 0, (-5, 0, 4, 9))), ALL, ("outside the",)),
+    "box-pixels-zero": (_shard(_set("box_pixels", 0, 0)), ALL, ("box_pixels",)),
+    "box-pixels-negative": (_shard(_set("box_pixels", 0, -4)), ALL, ("box_pixels",)),
+    "visibility-above-1": (_shard(_set("box_visibility", 0, 1.5)), ALL, ("box_visibility",)),
+    "visibility-negative": (_shard(_set("box_visibility", 0, -0.1)), ALL, ("box_visibility",)),
+    "visibility-nan": (_shard(_set("box_visibility", 0, np.nan)), ALL, ("box_visibility",)),
+    "truncation-inf": (_shard(_set("box_truncation", 0, np.inf)), ALL, ("box_truncation",)),
+    "box-camera-out-of-range": (_shard(_set("box_camera", 0, 9)), ALL, ("box_camera",)),
+    "box-frame-out-of-range": (_shard(_set("box_frame", 0, 40)), ALL, ("box_frame",)),
+    "object-id-zero": (_shard(_set("object_id", 0, 0)), ALL, ("object_id", "box_id")),
+    "object-box-size-zero": (_shard(_set("object_box", (0, 0, 3), 0.0)), ALL, ("object_box",)),
+    "object-class-not-a-thing": (_shard(_set("object_class", 0, CLASS_INDEX["ground"])), ALL,
+                                 ("thing_classes", "differs from seg")),
+    # poses, intrinsics, times and frame indices
+    "pose-last-row": (_shard(_pose_last_row), ALL, ("last row",)),
+    "K-not-the-pinhole": (_shard(_set("K", (1, 0, 2), 3.0)), ALL, ("pinhole",)),
+    "time-decreasing": (_shard(_set("time", 1, -5.0)), ALL, ("time",)),
+    "time-nan": (_shard(_set("time", 0, np.nan)), ALL, ("time",)),
+    "frames-not-consecutive": (_shard(_frames_shifted, 1), ALL, ("consecutive",)),
+    "shard-index-wrong": (_shard(lambda f, o: f.attrs.__setitem__("shard_index", 2), 1), ALL,
+                          ("shard_index",)),
+    "attr-fovy-missing": (_shard(lambda f, o: f.attrs.__delitem__("fovy_deg")), ALL,
+                          ("fovy_deg",)),
+    "mixed-labelled-and-unlabelled": (_shard(_unlabelled, 1), ALL, ("mixes labelled",)),
+    # pixels: each reader checks every frame it reads
+    "seg-class-200": (_seg_class_200, PIXEL_READERS, ("200",)),
+    "nan-depth": (_nan_depth, PIXEL_READERS, ("NaN",)),
+    "negative-depth": (_negative_depth, PIXEL_READERS, ("negative",)),
+    "sky-with-depth": (_sky_depth, PIXEL_READERS, ("sky",)),
+    # (the trainer reads instance images only to learn from them: --instances runs)
+    "instance-id-unknown": (_unknown_instance, INSTANCE_READERS, ("not in object_id",)),
 }
 
 
@@ -453,7 +531,7 @@ def test_hostile_dataset_is_refused(data, tmp_path, checkpoint, capsys, case, co
     argv = _commands(tmp_path / "out", checkpoint)[command](data)
     text = assert_refused(capsys, tmp_path, checkpoint, argv, info=command == "info")
     assert any(n in text for n in needles), text
-    if command != "info" and case not in ("seg-class-200", "nan-depth"):
+    if command != "info" and readers not in (PIXEL_READERS, INSTANCE_READERS):
         assert "lower --lr" not in text
 
 
@@ -599,6 +677,8 @@ def _writers(d: Path, fs: Path, ckpt: Path) -> dict[str, list[str]]:
         "scene": ["scene", "--out", str(fs / "h.xml")],
         "corrupt": ["corrupt", str(d), "--noisy", "1", "--corruptions", "gaussian_noise",
                     "--out", str(fs / "noisy")],
+        "view": ["view", str(d), "--out", str(fs / "v.rrd"), "--no-progress"],
+        "train": ["train", "--data", str(d), *TRAIN, "--out", str(fs / "run")],
     }
 
 
@@ -616,17 +696,27 @@ def test_read_only_file_system_is_one_line(data, tmp_path, checkpoint, capsys, s
     assert not list(fs.iterdir())
 
 
-@pytest.mark.parametrize("command", ["scene", "export"])
+@pytest.mark.parametrize("command", ["scene", "export", "view", "train"])
+@pytest.mark.parametrize("free", [8192, 64 << 10])
 def test_full_disk_leaves_nothing_under_a_final_name(data, tmp_path, checkpoint, capsys,
-                                                     small_fs, command):
+                                                     small_fs, command, free):
+    """A real full tmpfs: one line, exit 1, no partial file and no file that looks finished
+    (a run folder keeps at most its config.json and run.json, for --resume)."""
     fs, _ = small_fs
     filler = fs / "filler"
-    with open(filler, "wb") as f:  # leave 8 KB: room to start, not to finish
-        f.write(b"\0" * (shutil.disk_usage(fs).free - 8192))
+    with open(filler, "wb") as f:  # leave a little: room to start, not to finish
+        f.write(b"\0" * (shutil.disk_usage(fs).free - free))
+    before = tree_hash(data, checkpoint)
     status, out, err = run(capsys, _writers(data, fs, checkpoint)[command])
     assert status == 1, err
-    assert err.count("\n") == 1 and "space" in err, err
-    assert [p.name for p in fs.iterdir()] == ["filler"]
+    assert err.count("\n") == 1 and ("space" in err or "No space" in err), err
+    assert "Traceback" not in out + err
+    left = sorted(str(p.relative_to(fs)) for p in fs.rglob("*"))
+    if command == "train" and "run" in left:
+        assert set(left) <= {"filler", "run", "run/config.json", "run/run.json"}, left
+    else:
+        assert left == ["filler"], left
+    assert tree_hash(data, checkpoint) == before
 
 
 # ---------------------------------------------------------------------------------------------
@@ -778,3 +868,156 @@ def test_the_same_data_twice_is_refused(data, tmp_path, checkpoint, capsys, case
     evaluate = ["evaluate", "--checkpoint", str(checkpoint),
                 *[a for d in dirs for a in ("--data", d)], "--no-progress"]
     assert_refused(capsys, tmp_path, checkpoint, evaluate, needle)
+
+
+# ---------------------------------------------------------------------------------------------
+# Every output flag of every command is checked against the command's inputs
+
+#: An output flag: an option that takes a value and whose dest is one of these, or whose help
+#: says it names what the command writes ("file to write", "writes a ...").
+OUTPUT_DESTS = ("out", "json", "plot", "images")
+_WRITES = re.compile(r"\bto write\b|\bwrites? (a|the|every)\b", re.IGNORECASE)
+
+#: (command, flag) -> why it is not pointed at an input: the command reads no dataset.
+OUTPUT_EXCEPTIONS = {
+    ("render", "--out"): "reads no dataset (its inputs are its flags); an existing dataset "
+                         "there is replaced only with --force or finished with --resume",
+    ("scene", "--out"): "reads no dataset: it writes the harbour of its flags",
+    ("demo", "--out"): "the lab's workspace: the command makes its own datasets inside it",
+    ("experiment", "--out"): "the lab's workspace: the command makes its own datasets inside it",
+}
+
+#: (command, flag) -> (the rest of the argv around the flag, "file" or "folder").
+OUTPUT_FLAGS: dict[tuple[str, str], tuple[Callable[[Path, Path, Path], list[str]], str]] = {
+    ("corrupt", "--out"): (lambda d, o, c: ["corrupt", str(d), "--noisy", "1"], "folder"),
+    ("overlap", "--plot"): (lambda d, o, c: ["overlap", str(d)], "file"),
+    ("preview", "--out"): (lambda d, o, c: ["preview", str(d)], "file"),
+    ("export coco", "--out"): (lambda d, o, c: ["export", "coco", str(d), "--no-progress"],
+                               "file"),
+    ("export coco", "--images"): (lambda d, o, c: ["export", "coco", str(d), "--out",
+                                                   str(o / "c.json"), "--no-progress"],
+                                  "folder"),
+    ("export hf", "--out"): (lambda d, o, c: ["export", "hf", str(d), "--no-progress"],
+                             "folder"),
+    ("view", "--out"): (lambda d, o, c: ["view", str(d), "--no-progress"], "file"),
+    ("train", "--out"): (lambda d, o, c: ["train", "--data", str(d), *TRAIN], "folder"),
+    ("evaluate", "--json"): (lambda d, o, c: ["evaluate", "--checkpoint", str(c), "--data",
+                                              str(d), "--no-progress"], "file"),
+}
+
+
+def _parsers() -> Iterator[tuple[str, argparse.ArgumentParser]]:
+    """Every command's parser, and each subcommand's (``export coco``, ``export hf``)."""
+    def walk(name: str, parser: argparse.ArgumentParser):
+        yield name, parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub, p in action.choices.items():
+                    yield from walk(f"{name} {sub}", p)
+    for name in cli.COMMANDS:
+        yield from walk(name, cli.command_parser(name)[0])
+
+
+def _output_flags() -> dict[tuple[str, str], bool]:
+    """(command, flag) -> whether the command takes --force, for every output flag."""
+    found = {}
+    for name, parser in _parsers():
+        force = "--force" in parser._option_string_actions
+        for action in parser._actions:
+            if not action.option_strings or action.nargs == 0:
+                continue
+            if action.dest in OUTPUT_DESTS or _WRITES.search(action.help or ""):
+                found[name, max(action.option_strings, key=len)] = force
+    return found
+
+
+def test_every_output_flag_is_covered():
+    """A new command or output flag fails here until it is in OUTPUT_FLAGS (and checked
+    against its inputs) or in OUTPUT_EXCEPTIONS with a reason."""
+    found = set(_output_flags())
+    assert found, "no output flag found: the walk of the parsers is broken"
+    assert found - set(OUTPUT_FLAGS) - set(OUTPUT_EXCEPTIONS) == set(), "not covered"
+    assert set(OUTPUT_FLAGS) <= found, "covered flags that no longer exist"
+    assert set(OUTPUT_EXCEPTIONS) <= found, "exceptions that no longer exist"
+
+
+@pytest.mark.parametrize("command, flag", sorted(OUTPUT_FLAGS))
+def test_every_output_flag_refuses_its_input(data, tmp_path, checkpoint, capsys, command,
+                                             flag):
+    """Pointed at the input dataset's dataset.json (a file output) or at the dataset folder
+    itself (a folder output), with --force: one line, nothing changed."""
+    build, kind = OUTPUT_FLAGS[command, flag]
+    target = data / "dataset.json" if kind == "file" else data
+    force = ["--force"] if _output_flags()[command, flag] else []
+    argv = [*build(data, tmp_path / "out", checkpoint), flag, str(target), *force]
+    assert_refused(capsys, tmp_path, checkpoint, argv)
+    if kind == "file":  # and a shard, through another spelling of the folder
+        argv = [*build(data, tmp_path / "out", checkpoint), flag,
+                str(data / ".." / data.name / "shard-00001.h5"), *force]
+        assert_refused(capsys, tmp_path, checkpoint, argv)
+
+
+# ---------------------------------------------------------------------------------------------
+# Output names up to NAME_MAX: the temporary name beside them fits too
+
+LONG = "x" * 245  # + ".png" / ".rrd" / ".json": 249 or 250 bytes, a legal file name
+
+
+def _long_name_cases(d: Path, out: Path, ckpt: Path) -> dict[str, tuple[list[str], Path]]:
+    return {
+        "preview": (["preview", str(d), "--out", str(out / f"{LONG}.png")], out / f"{LONG}.png"),
+        "export": (["export", "coco", str(d), "--no-progress", "--out",
+                    str(out / f"{LONG}.json")], out / f"{LONG}.json"),
+        "view": (["view", str(d), "--no-progress", "--out", str(out / f"{LONG}.rrd")],
+                 out / f"{LONG}.rrd"),
+        "evaluate": (["evaluate", "--checkpoint", str(ckpt), "--data", str(d), "--no-progress",
+                      "--json", str(out / f"{LONG}.json")], out / f"{LONG}.json"),
+    }
+
+
+@pytest.mark.parametrize("command", ["preview", "export", "view", "evaluate"])
+def test_a_250_byte_output_name_is_written(data, tmp_path, checkpoint, capsys, command):
+    argv, path = _long_name_cases(data, tmp_path / "out", checkpoint)[command]
+    assert len(path.name.encode()) >= 249
+    status, out, err = run(capsys, argv)
+    assert status == 0, err
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [path.name]
+
+
+def test_temporary_names_fit_name_max():
+    from simgen.core.files import NAME_MAX, partial_path
+
+    for name in ("a", "x" * 240, "x" * 250, "x" * 255, "é" * 127):
+        for suffix in ("", ".png"):
+            tmp = partial_path(Path("/d") / name, suffix)
+            assert len(tmp.name.encode()) <= NAME_MAX and tmp.name.startswith("."), tmp.name
+            assert tmp.name.endswith(".partial" + suffix)
+    assert partial_path(Path("x" * 250)) != partial_path(Path("x" * 249 + "y"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Sizes bounded by their product, and the environment
+
+
+def test_render_sizes_are_bounded_by_their_product(tmp_path, capsys):
+    before = tree_hash(tmp_path)
+    status, out, err = run(capsys, ["render", "--height", "8192", "--width", "8192",
+                                    "--cameras", "64", "--frames", "1",
+                                    "--out", str(tmp_path / "r")])
+    assert status == 2 and err.count("\n") == 1, err
+    assert "--cameras 64 x --height 8192 x --width 8192" in err and "33554432" in err, err
+    assert tree_hash(tmp_path) == before and not (tmp_path / "r").exists()
+
+
+def test_train_batch_is_bounded_by_its_product(data, tmp_path, checkpoint, capsys):
+    argv = ["train", "--data", str(data), *TRAIN, "--out", str(tmp_path / "out" / "run"),
+            "--batch-size", "4096", "--resize", "4096", "4096"]
+    assert_refused(capsys, tmp_path, checkpoint, argv, "--batch-size 4096", "pixels a batch")
+
+
+def test_a_bogus_mujoco_gl_is_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    status, out, err = run(capsys, ["render", "--frames", "1", "--out", str(tmp_path / "r")])
+    assert status == 2 and err.count("\n") == 1, err
+    assert "MUJOCO_GL='bogus'" in err and "egl" in err and "osmesa" in err, err
+    assert not (tmp_path / "r").exists()

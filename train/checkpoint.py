@@ -80,6 +80,17 @@ def clear_out(config: TrainConfig) -> None:
 # checkpoints
 
 
+def _state_bytes(obj: Any) -> int:
+    """The bytes of every tensor in a checkpoint (nested dicts, lists and tuples)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.numel() * obj.element_size()
+    if isinstance(obj, dict):
+        return sum(_state_bytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(_state_bytes(v) for v in obj)
+    return 0
+
+
 def save_atomic(obj: dict, path: Path) -> None:
     """``torch.save`` to a temporary name, then rename: a reader never sees half a file.
 
@@ -90,8 +101,12 @@ def save_atomic(obj: dict, path: Path) -> None:
         with atomic_path(path) as tmp:
             torch.save(obj, tmp)
     except (OSError, RuntimeError) as e:
+        # torch.save's C++ writer words a full disk many ways ("basic_ios::clear: iostream
+        # error", "unexpected pos 64 vs 0"): a failed write with less free than the
+        # checkpoint needs is a full disk.
         full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or \
-            "No space left" in str(e) or "failed writing" in str(e)
+            "No space left" in str(e) or "failed writing" in str(e) or \
+            free_bytes(path) < _state_bytes(obj) + (1 << 20)
         if not full:
             raise
         raise DiskFullError(f"no space left writing {path}: {megabytes(free_bytes(path))} free; "

@@ -60,7 +60,7 @@ from torch.utils.data import Dataset
 
 from simgen.core import selection
 from simgen.core.checks.gate import check_dataset, damaged, remake_command
-from simgen.core.checks.rules import check_labels
+from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.schema import INSTANCE_DATASETS
 from simgen.core.shards import BoxTable, read_attrs, read_dataset_json
@@ -450,7 +450,9 @@ class FrameDataset(Dataset):
             arrays = {name: handles[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
-        problem = check_labels(arrays["seg"], arrays["depth"], len(self.class_names))
+        instance = arrays.get("instance")
+        problem = check_labels(arrays["seg"], arrays["depth"], len(self.class_names), instance,
+                               None if instance is None else object_classes(f))
         if problem is not None:
             raise bad_labels(path, f, i, problem)
         rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8

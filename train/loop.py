@@ -33,6 +33,7 @@ from torch.utils.data import DataLoader, DistributedSampler, Subset
 
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.files import write_json_atomic
+from simgen.core.limits import check_frame_pixels
 from train.checkpoint import (
     check_init,
     clear_out,
@@ -90,6 +91,9 @@ def complete_config(config: TrainConfig) -> tuple[TrainConfig, list]:
     """Fill in what the data decides (image size, classes, cameras) and the default ``out``."""
     specs = open_datasets(config.data, config.verify)
     size = config.resize or _native_size(specs)
+    check_frame_pixels(specs[0].num_cameras, *size, batch=config.batch_size,
+                       flags="--batch-size {batch} x {cameras} cameras x "
+                       + ("--resize" if config.resize else "images of") + " {height} {width}")
     out = config.out or str(Path("runs") / f"{config.model}-{config.task}")
     done = config.replace(image_size=size, num_classes=len(specs[0].class_names),
                           num_cameras=specs[0].num_cameras, out=out)

@@ -24,10 +24,30 @@ from simgen.core.errors import DiskFullError, ResourceError, UsageError
 PARTIAL_SUFFIX = ".partial"
 
 
-def partial_path(path: str | os.PathLike) -> Path:
-    """The hidden temporary name ``path`` is written under: ``dir/.name.partial``."""
+#: Bytes a file name may hold (POSIX NAME_MAX on Linux, macOS and Windows' NTFS).
+NAME_MAX = 255
+
+
+def temporary_name(name: str, suffix: str) -> str:
+    """``"." + name + suffix``, within :data:`NAME_MAX` bytes: a name too long for that keeps
+    its first bytes and adds 12 hex digits of its sha256, so every legal output name has a
+    temporary name (distinct for distinct names) beside it."""
+    full = "." + name + suffix
+    if len(os.fsencode(full)) <= NAME_MAX:
+        return full
+    tag = "~" + hashlib.sha256(os.fsencode(name)).hexdigest()[:12]
+    room = NAME_MAX - len(os.fsencode("." + tag + suffix))
+    head = os.fsencode(name)[:room].decode("utf-8", "ignore")
+    while len(os.fsencode("." + head + tag + suffix)) > NAME_MAX:  # surrogate escapes
+        head = head[:-1]
+    return "." + head + tag + suffix
+
+
+def partial_path(path: str | os.PathLike, suffix: str = "") -> Path:
+    """The hidden temporary name ``path`` is written under: ``dir/.name.partial`` (then
+    ``suffix``), shortened to fit :data:`NAME_MAX` bytes (:func:`temporary_name`)."""
     path = Path(path)
-    return path.with_name("." + path.name + PARTIAL_SUFFIX)
+    return path.with_name(temporary_name(path.name, PARTIAL_SUFFIX + suffix))
 
 
 @contextmanager
@@ -41,9 +61,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
             extension (``".png"`` for matplotlib).
     """
     path = Path(path)
-    tmp = partial_path(path)
-    if suffix:
-        tmp = tmp.with_name(tmp.name + suffix)
+    tmp = partial_path(path, suffix)
     try:
         yield tmp
         os.replace(tmp, path)

@@ -43,6 +43,10 @@ MAX_CLASSES = 256
 #: Pixels of one frame of all cameras (N x H x W): a reader holds a frame's rgb, depth, seg and
 #: instance at once, 10 bytes a pixel, so 2**25 pixels keep that under ~340 MB.
 MAX_FRAME_PIXELS = 1 << 25
+#: Pixels of one training batch (B x N x H x W after --resize): its rgb, depth and seg alone
+#: take 10 bytes a pixel on the host and more as float tensors; 2**27 (64 frames of 5 cameras
+#: at 640 x 640) keeps them near a GB, before the network's activations.
+MAX_BATCH_PIXELS = 1 << 27
 #: A dataset that is read whole (pose, the object and box tables) may declare at most this.
 MAX_TABLE_BYTES = 256 << 20
 #: A chunk is decompressed whole; no chunk may declare more than this.
@@ -64,3 +68,30 @@ def check_workers(workers: object) -> None:
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
         raise UsageError(f"--workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
+
+
+def check_frame_pixels(cameras: int, height: int, width: int, *, batch: int | None = None,
+                       flags: str = "--cameras {cameras} x --height {height} x --width {width}",
+                       ) -> None:
+    """Refuse sizes whose product nothing holds, before any work (each flag is bounded alone).
+
+    A frame of ``cameras`` images of ``height x width`` may hold :data:`MAX_FRAME_PIXELS`
+    pixels (what a render allocates a frame, and what the gate lets a reader hold); a training
+    batch of ``batch`` such frames :data:`MAX_BATCH_PIXELS`.
+
+    Args:
+        cameras, height, width: the sizes.
+        batch: frames of one training step, None for a single frame.
+        flags: the flags as the message names them (``str.format`` of the sizes).
+
+    Raises:
+        UsageError: ``--cameras 64 x --height 8192 x --width 8192 is 4294967296 pixels a
+            frame, more than 33554432 ...``.
+    """
+    pixels = cameras * height * width * (batch or 1)
+    limit, what = (MAX_FRAME_PIXELS, "a frame") if batch is None else (MAX_BATCH_PIXELS,
+                                                                        "a batch")
+    if pixels > limit:
+        named = flags.format(cameras=cameras, height=height, width=width, batch=batch)
+        raise UsageError(f"{named} is {pixels} pixels {what}, more than the {limit} "
+                         f"simgen holds ({limit * 10 >> 20} MB at 10 bytes a pixel); lower them")

@@ -32,6 +32,14 @@ def _probe_backend(name: str) -> str | None:
     return lines[-1] if lines else f"exit status {proc.returncode}"
 
 
+#: Offscreen backends simgen renders with (``MUJOCO_GL``), the first that works when unset.
+OFFSCREEN_BACKENDS = ("egl", "osmesa", "glx", "glfw")
+#: Every value MuJoCo accepts for ``MUJOCO_GL`` on Linux (mujoco/rendering/classic/gl_context.py);
+#: any other stops its import with a traceback.
+USER_BACKENDS = OFFSCREEN_BACKENDS + ("enable", "enabled", "on", "true", "1", "disable",
+                                      "disabled", "off", "false", "0")
+
+
 def select_gl_backend() -> str:
     """Choose MuJoCo's offscreen backend before ``mujoco`` is imported.
 
@@ -43,10 +51,17 @@ def select_gl_backend() -> str:
         The backend name.
 
     Raises:
+        UsageError: ``MUJOCO_GL`` is set to a value MuJoCo does not know.
         RenderError: naming both backends and their errors when neither works.
     """
     if os.environ.get("MUJOCO_GL"):
-        return os.environ["MUJOCO_GL"]
+        chosen = os.environ["MUJOCO_GL"]
+        if chosen.lower().strip() not in USER_BACKENDS:
+            raise UsageError(f"MUJOCO_GL={chosen!r} is not an OpenGL backend MuJoCo knows; "
+                             f"set it to one of {', '.join(OFFSCREEN_BACKENDS)} (or "
+                             f"{', '.join(b for b in USER_BACKENDS if b not in OFFSCREEN_BACKENDS)}"
+                             "), or unset it to let simgen choose")
+        return chosen
     if "mujoco" in sys.modules:
         # Already imported by the caller: it bound whatever backend its environment named.
         return "default"

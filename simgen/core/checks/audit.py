@@ -33,24 +33,26 @@ import h5py
 import numpy as np
 
 from simgen.core.checks.rules import (
+    ShardView,
     entry_problem,
+    labels_problem,
     load_manifest_text,
     manifest_problems,
+    object_classes,
+    pixel_counts,
+    shape_problems,
     structure_problems,
     value_problems,
 )
-from simgen.core.conventions import CLASS_NAMES, SKY, intrinsics
+from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError
 from simgen.core.schema import (
-    CORRUPTION_ATTRS,
     CORRUPTION_DATASETS,
     FIELD,
     INSTANCE_DATASETS,
     READABLE_VERSIONS,
-    REQUIRED_ATTRS,
     SCHEMA_VERSION,
     SHARED_KEYS,
-    expected_shapes,
 )
 from simgen.core.shards import (
     DATASET_JSON,
@@ -218,46 +220,22 @@ class _ShardChecker:
             if dims is not None:
                 self.check_contents(f, *dims)
 
-    # -- attributes ---------------------------------------------------------------------------
+    # -- attributes, datasets, values: the rules every reader's gate runs -----------------------
 
     def check_attrs(self, f: h5py.File) -> None:
         try:
             self.attrs = attrs = read_attrs(f)
-        except (OSError, RuntimeError) as e:
+        except (OSError, RuntimeError, UnicodeDecodeError) as e:
             self.problem("attrs", f"cannot be read ({e})")
             return
-        for key in REQUIRED_ATTRS:
-            if key not in attrs:
-                self.problem(f"attr {key}", "missing")
-        if "schema_version" in attrs and attrs["schema_version"] not in READABLE_VERSIONS:
-            self.problem("attr schema_version",
-                         f"{attrs['schema_version']}, this simgen reads {_versions()}")
-        if attrs.get("instances") and attrs.get("schema_version", SCHEMA_VERSION) < 2:
-            self.problem("attr instances", "instance labels need schema_version 2")
-        if "class_names" in attrs and not (isinstance(attrs["class_names"], list)
-                                           and all(isinstance(c, str)
-                                                   for c in attrs["class_names"])):
-            self.problem("attr class_names", "not a JSON list of names")
-        for key in ("num_cameras", "height", "width"):
-            if key in attrs and not (isinstance(attrs[key], int) and attrs[key] > 0):
-                self.problem(f"attr {key}", f"{attrs[key]!r}, expected a positive integer")
         for key in SHARED_KEYS:
             if key in self.expect and key in attrs and attrs[key] != self.expect[key]:
                 self.problem(f"attr {key}",
                              f"{attrs[key]!r} but dataset.json says {self.expect[key]!r}")
-        if "shard_index" in self.expect and attrs.get("shard_index") != self.expect["shard_index"]:
-            self.problem("attr shard_index", f"{attrs.get('shard_index')!r}, expected "
-                                             f"{self.expect['shard_index']} (its place in "
-                                             "dataset.json)")
-        if any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs:
-            for key in CORRUPTION_ATTRS:
-                if key not in attrs:
-                    self.problem(f"attr {key}", "missing (required in a corrupted shard)")
-
-    # -- datasets -----------------------------------------------------------------------------
 
     def check_datasets(self, f: h5py.File) -> tuple[int, int, int, int] | None:
-        """Dtypes and shapes; returns (F, N, H, W) when the contents can be checked."""
+        """Dtypes and shapes (:func:`~simgen.core.checks.rules.shape_problems`); returns
+        (F, N, H, W) when the contents can be checked."""
         a = self.attrs
         n, h, w = a.get("num_cameras"), a.get("height"), a.get("width")
         frames = None
@@ -271,39 +249,14 @@ class _ShardChecker:
         self.frames = frames
         if "frames" in self.expect and frames != self.expect["frames"]:
             self.problem("frames", f"{frames} but dataset.json says {self.expect['frames']}")
-        corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in a
         self.instances = bool(a.get("instances")) or any(k in f for k in INSTANCE_DATASETS)
-        objects, boxes = (f[k].shape[0] if k in f and isinstance(f[k], h5py.Dataset)
-                          and f[k].ndim else None for k in ("object_id", "box_id"))
-        spec = expected_shapes(frames, n, h, w, corrupted, self.instances, objects, boxes)
-        for optional in ("rgb_clean", "available"):
-            if optional in f:
-                spec[optional] = (FIELD[optional].dtype,
-                                  FIELD[optional].shape(frames, n, h, w))
-        ok = True
-        for name, (dtype, shape) in spec.items():
-            if name not in f:
-                self.problem(name, "missing dataset" + (" (required in a corrupted shard)"
-                                                        if name in CORRUPTION_DATASETS else ""))
-                ok = False
-                continue
-            dset = f[name]
-            if not isinstance(dset, h5py.Dataset):
-                self.problem(name, "is a group, expected a dataset")
-                ok = False
-                continue
-            if dset.dtype != np.dtype(dtype) or len(dset.shape) != len(shape):
-                self.problem(name, f"dtype {dset.dtype}, expected {np.dtype(dtype)}")
-                ok = False
-            if None not in shape and dset.shape != shape:
-                self.problem(name, f"shape {dset.shape}, expected {shape} (F, N, H, W from "
-                                   "the attrs, K rows of object_id, M of box_id)")
-                ok = False
-        if not ok or None in (n, h, w):
+        if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0
+                   for v in (n, h, w)):
             return None
-        return frames, n, h, w
-
-    # -- contents -----------------------------------------------------------------------------
+        problems = shape_problems(f, frames, n, h, w, a)
+        for name, what in problems:
+            self.problem(name, what)
+        return None if problems else (frames, n, h, w)
 
     def _read(self, f: h5py.File, name: str, index: Any = ()) -> np.ndarray | None:
         try:
@@ -314,180 +267,53 @@ class _ShardChecker:
             return None
 
     def check_contents(self, f: h5py.File, frames: int, n: int, h: int, w: int) -> None:
-        self.check_pose(f)
-        self.check_intrinsics(f, h, w)
-        self.check_time(f)
+        view = ShardView(f, self.attrs, frames, n, h, w, self.expect)
+        for name, what in value_problems(view):
+            self.problem(name, what)
         self.check_images(f, frames)
         if "noisy" in f:
-            self.check_corruption(f)
-        if self.instances:
-            self.check_instances(f, frames, n, h, w)
-
-    def check_pose(self, f: h5py.File) -> None:
-        pose = self._read(f, "pose")
-        if pose is None:
-            return
-        if not np.isfinite(pose).all():
-            self.problem("pose", f"{int((~np.isfinite(pose)).sum())} NaN/inf value(s)")
-            return
-        R = pose[..., :3, :3]  # (F, N, 3, 3)
-        gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))  # (F, N)
-        det = np.abs(np.linalg.det(R) - 1.0)  # (F, N)
-        bad = (gram > ROTATION_TOL) | (det > ROTATION_TOL)
-        if bad.any():
-            fr, cam = np.argwhere(bad)[0]
-            self.problem("pose", f"{int(bad.sum())} of {bad.size} rotation(s) not orthonormal "
-                                 f"with det +1 (first: frame {fr}, camera {cam}, "
-                                 f"|R^T R - I| = {gram[fr, cam]:.2g}, det = "
-                                 f"{np.linalg.det(R[fr, cam]):.6g})")
-        if not np.array_equal(pose[..., 3, :], np.broadcast_to([0.0, 0, 0, 1], pose.shape[:-2]
-                                                               + (4,))):
-            self.problem("pose", "last row is not (0, 0, 0, 1)")
-
-    def check_intrinsics(self, f: h5py.File, h: int, w: int) -> None:
-        K = self._read(f, "K")
-        if K is None:
-            return
-        if not np.isfinite(K).all():
-            self.problem("K", "NaN/inf value(s)")
-            return
-        if K.ndim == 3 and K.shape[1:] == (3, 3) and not ((K[:, 0, 0] > 0)
-                                                         & (K[:, 1, 1] > 0)).all():
-            self.problem("K", "a focal length fx or fy <= 0")
-        fovy = self.attrs.get("fovy_deg")
-        if isinstance(fovy, (int, float)):
-            expected = intrinsics(float(fovy), h, w)
-            off = [i for i in range(len(K)) if not np.allclose(K[i], expected,
-                                                               rtol=INTRINSICS_RTOL, atol=1e-9)]
-            if off:
-                self.problem("K", f"camera(s) {off} differ from the pinhole of fovy_deg {fovy} "
-                                  f"at {h} x {w} (fx = fy = {expected[0, 0]:.4f}, "
-                                  f"cx = {expected[0, 2]}, cy = {expected[1, 2]})")
-
-    def check_time(self, f: h5py.File) -> None:
-        time, frame = self._read(f, "time"), self._read(f, "frame")
-        if time is not None:
-            if not np.isfinite(time).all():
-                self.problem("time", "NaN/inf value(s)")
-            elif (np.diff(time) < 0).any():
-                self.problem("time", "decreases between frames")
-        if frame is not None and len(frame):
-            first = self.expect.get("first_frame", int(frame[0]))
-            expected = np.arange(first, first + len(frame))
-            if not np.array_equal(frame, expected):
-                self.problem("frame", f"{frame[:4].tolist()}..., expected consecutive global "
-                                      f"indices from {first}")
+            self.count_corruption(f)
+        if self.instances and "object_id" in f and "box_id" in f:
+            self.objects, self.boxes = int(f["object_id"].shape[0]), int(f["box_id"].shape[0])
 
     def check_images(self, f: h5py.File, frames: int) -> None:
-        num_classes = len(self.attrs.get("class_names") or CLASS_NAMES)
-        nan = negative = sky_depth = bad_class = 0
-        readable = {name: True for name in ("rgb", "rgb_clean", "depth", "seg") if name in f}
+        """The pixels tier (:func:`~simgen.core.checks.rules.pixel_counts`) on every frame,
+        counted over the shard, and every image chunk read."""
+        names = list(self.attrs.get("class_names") or CLASS_NAMES)
+        lut = object_classes(f) if self.instances else None
+        counts: dict[tuple[str, str], int] = {}
+        readable = {name: True for name in ("rgb", "rgb_clean", "depth", "seg", "instance")
+                    if name in f}
         for k in range(frames):
             for name in ("rgb", "rgb_clean"):
                 if readable.get(name) and self._read(f, name, k) is None:
                     readable[name] = False
-            depth = self._read(f, "depth", k) if readable["depth"] else None
-            seg = self._read(f, "seg", k) if readable["seg"] else None
-            readable["depth"] &= depth is not None
-            readable["seg"] &= seg is not None
-            if depth is not None:
-                finite = np.isfinite(depth)
-                nan += int((~finite).sum())
-                negative += int((depth[finite] < 0).sum())
+            got = {}
+            for name in ("depth", "seg", "instance"):
+                got[name] = self._read(f, name, k) if readable.get(name) else None
+                readable[name] = readable.get(name, False) and got[name] is not None
+            seg, inst = got["seg"], got["instance"]
             if seg is not None:
                 self.class_counts += np.bincount(seg.ravel(), minlength=256)
-                bad_class += int((seg >= num_classes).sum())
-            if depth is not None and seg is not None:
-                sky_depth += int(((seg == SKY) & (depth != 0)).sum())
-        self._count("depth", nan, "NaN/inf pixel(s)")
-        self._count("depth", negative, "negative pixel(s)")
-        self._count("depth", sky_depth, "sky pixel(s) with depth != 0 (sky must be 0 = invalid)")
-        self._count("seg", bad_class, f"pixel(s) with a class index >= {num_classes} "
-                                      "(the number of class_names)")
-
-    def check_instances(self, f: h5py.File, frames: int, n: int, h: int, w: int) -> None:
-        """Ids in the object table, classes as in ``seg``, boxes inside the image."""
-        table = {k: self._read(f, k) for k in INSTANCE_DATASETS if k != "instance"}
-        if any(v is None for v in table.values()):
-            return
-        ids, classes = table["object_id"].astype(np.int64), table["object_class"]
-        self.objects, self.boxes = len(ids), len(table["box_id"])
-        self._count("object_id", len(ids) - len(np.unique(ids)), "repeated id(s)")
-        self._count("object_id", int((ids == 0).sum()), "id(s) 0 (0 means no object)")
-        lut = np.full(65536, -1, np.int64)
-        lut[ids] = classes
-        thing = self.attrs.get("thing_classes") or []
-        names = list(self.attrs.get("class_names") or CLASS_NAMES)
-        thing_idx = [names.index(c) for c in thing if c in names]
-        unknown = wrong_class = 0
-        for k in range(frames):
-            inst, seg = self._read(f, "instance", k), self._read(f, "seg", k)
-            if inst is None or seg is None:
-                return
-            labelled = inst > 0
-            cls = lut[inst[labelled]]
-            unknown += int((cls < 0).sum())
-            wrong_class += int(((cls >= 0) & (cls != seg[labelled])).sum())
-            for c in np.unique(cls[cls >= 0]).tolist():
-                self.instance_classes[names[c] if c < len(names) else str(c)] = True
-        self._count("instance", unknown, "pixel(s) whose id is not in object_id")
-        self._count("instance", wrong_class, "pixel(s) whose object's class differs from seg")
-        if thing_idx:
-            self._count("object_class", int((~np.isin(classes, thing_idx)).sum()),
-                        "object(s) of a class not in attr thing_classes")
-        for name, what in value_problems(f, len(names)):
-            if name in ("object_name", "box_xyxy"):  # the rest is counted here, in detail
-                self.problem(name, what)
-        box = table["object_box"]
-        self._count("object_box", int((~np.isfinite(box)).sum()), "NaN/inf value(s)")
-        self._count("object_box", int((box[..., 3:6] <= 0).sum()), "size(s) <= 0")
-        x0, y0, x1, y1 = table["box_xyxy"].T
-        self._count("box_frame", int((table["box_frame"] >= frames).sum()),
-                    f"frame(s) >= {frames} (the shard's frames)")
-        self._count("box_camera", int((table["box_camera"] >= n).sum()), f"camera(s) >= {n}")
-        self._count("box_id", int((lut[table["box_id"].astype(np.int64)] < 0).sum()),
-                    "id(s) not in object_id")
-        self._count("box_xyxy", int(((x0 < 0) | (y0 < 0) | (x1 > w) | (y1 > h)).sum()),
-                    f"box(es) outside the {w} x {h} image")
-        self._count("box_xyxy", int(((x1 <= x0) | (y1 <= y0)).sum()), "empty box(es)")
-        self._count("box_pixels", int((table["box_pixels"] <= 0).sum()), "box(es) of no pixel")
-        for name in ("box_truncation", "box_visibility"):
-            v = table[name]
-            self._count(name, int(((v < 0) | (v > 1) | ~np.isfinite(v)).sum()),
-                        "value(s) outside [0, 1]")
+            if inst is not None and lut is not None:
+                cls = lut[inst[inst > 0]]
+                for c in np.unique(cls[cls >= 0]).tolist():
+                    self.instance_classes[names[c] if c < len(names) else str(c)] = True
+            for name, count, what in pixel_counts(seg, got["depth"], len(names), inst, lut):
+                counts[name, what] = counts.get((name, what), 0) + count
+        for (name, what), count in counts.items():
+            self._count(name, count, what)
 
     def _count(self, name: str, count: int, what: str) -> None:
         if count:
             self.problem(name, f"{count} {what}")
 
-    def check_corruption(self, f: h5py.File) -> None:
+    def count_corruption(self, f: h5py.File) -> None:
+        """The summary's perturbed camera-frames per corruption and severity (their checks
+        are the values rules')."""
         noisy, kind, sev = (self._read(f, k) for k in CORRUPTION_DATASETS)
         if noisy is None or kind is None or sev is None:
             return
-        names = self.attrs.get("corruption_names")
-        if isinstance(names, list):
-            self._count("corruption", int((kind >= len(names)).sum()),
-                        f"index(es) >= {len(names)} (the number of corruption_names)")
-        self._count("severity", int((sev > MAX_SEVERITY).sum()), f"value(s) > {MAX_SEVERITY}")
-        self._count("severity", int((noisy & (sev == 0)).sum()),
-                    "noisy camera-frame(s) with severity 0 (expected 1..5)")
-        self._count("severity", int((~noisy & (sev != 0)).sum()),
-                    "clean camera-frame(s) with severity != 0")
-        self._count("corruption", int((~noisy & (kind != 0)).sum()),
-                    "clean camera-frame(s) with a corruption index != 0 (\"none\")")
-        if "available" in f:
-            available = self._read(f, "available")
-            if available is not None and available.shape == noisy.shape:
-                self._count("available", int((~available & ~noisy).sum()),
-                            "unavailable camera-frame(s) not flagged noisy (a dropout is a "
-                            "corruption: noisy True, corruption \"dropout\")")
-                dropout = names.index("dropout") if isinstance(names, list) \
-                    and "dropout" in names else None
-                if dropout is not None:
-                    self._count("available", int((~available & (kind != dropout)).sum()),
-                                "unavailable camera-frame(s) whose corruption is not dropout")
-                    self._count("available", int((available & (kind == dropout)).sum()),
-                                "dropout camera-frame(s) flagged available")
         for k, count in zip(*np.unique(kind[noisy], return_counts=True), strict=True):
             self.corruption_counts[int(k)] = self.corruption_counts.get(int(k), 0) + int(count)
         for s, count in zip(*np.unique(sev[noisy], return_counts=True), strict=True):
@@ -575,6 +401,12 @@ def inspect(path: str | os.PathLike) -> Report:
         checker = _ShardChecker(shard, report, expect)
         checker.run()
         checkers.append(checker)
+        if checker.frames is not None:  # a dataset is labelled throughout or not at all
+            first = next(c for c in checkers if c.frames is not None)
+            why = labels_problem((first.path.name, first.instances), shard.name,
+                                 checker.instances)
+            if why is not None:
+                checker.problem("instances", why)
     if meta is not None:
         listed = {e["file"] for e in entries}
         extra = sorted(p.name for p in directory.glob(SHARD_GLOB) if p.name not in listed)

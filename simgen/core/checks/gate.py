@@ -25,13 +25,7 @@ import h5py
 
 from simgen.core.checks import rules
 from simgen.core.errors import DatasetError
-from simgen.core.schema import (
-    CORRUPTION_DATASETS,
-    REMAKE_OUT,
-    REMAKE_SOURCE,
-    SHARED_KEYS,
-    expected_shapes,
-)
+from simgen.core.schema import CORRUPTION_DATASETS, REMAKE_OUT, REMAKE_SOURCE, SHARED_KEYS
 from simgen.core.shards import DATASET_JSON, read_attrs, read_dataset_json, sha256_file
 
 
@@ -56,12 +50,16 @@ def _first_line(error: BaseException) -> str:
 
 
 def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[str, Any] | None,
-                   verify: bool) -> tuple[str, dict | None] | None:
+                   verify: bool, expect: Mapping[str, Any] | None = None,
+                   found: dict[str, Any] | None = None) -> tuple[str, dict | None] | None:
     """What is wrong with one shard (None: nothing), and its attributes where readable.
 
-    The quick gate of :mod:`simgen.core.checks.rules`: the file, its HDF5 structure (nothing
-    outside the shard, sizes the file backs), the schema's datasets, the dataset's settings,
-    the values readers rely on; with ``verify`` its sha256.
+    The quick gate: the tiers :data:`~simgen.core.checks.rules.GATE_TIERS` of
+    :mod:`simgen.core.checks.rules` (the file, its HDF5 structure: nothing outside the shard,
+    sizes the file backs; the schema's datasets and shapes; the dataset's settings; every
+    values rule), the same definitions ``simgen info`` runs; with ``verify`` its sha256.
+    ``expect``: its place in the dataset (``shard_index``, ``first_frame``); ``found`` gets
+    ``instances``: whether it holds instance labels.
     """
     if not path.is_file():
         return "missing (dataset.json lists it)", None
@@ -101,22 +99,18 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
                 and f["frame"].ndim == 1 else None
         if None in (frames, n, h, w):
             return "not a simgen shard (no frame count or image size)", attrs
-        corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs \
-            or bool(meta and "noisy_cameras" in meta)
-        instances = bool(attrs.get("instances"))
-        objects, boxes = (f[k].shape[0] if isinstance(f.get(k), h5py.Dataset)
-                          and f[k].ndim else None for k in ("object_id", "box_id"))
-        expected = expected_shapes(frames, n, h, w, corrupted, instances, objects, boxes)
-        missing = [k for k in expected if not isinstance(f.get(k), h5py.Dataset)]
-        if missing:
-            return f"not a simgen shard: missing {', '.join(missing)}", attrs
-        for name, (dtype, shape) in expected.items():
-            d = f[name]
-            if d.dtype != dtype or d.shape != shape:
-                return (f"{name} is {d.dtype} {d.shape}, expected {dtype} {shape} from "
-                        "dataset.json"), attrs
-        names = (meta or attrs).get("class_names")
-        values = rules.value_problems(f, len(names) if isinstance(names, list) else 256)
+        if meta and "noisy_cameras" in meta and not any(k in f for k in CORRUPTION_DATASETS):
+            return f"not a simgen shard: missing {', '.join(CORRUPTION_DATASETS)}", attrs
+        shapes = rules.shape_problems(f, frames, n, h, w, attrs)
+        if shapes:
+            name, what = shapes[0]
+            if what.startswith("missing"):
+                return f"not a simgen shard: {name} {what}", attrs
+            return f"{name}: {what} (from dataset.json)", attrs
+        view = rules.ShardView(f, attrs, frames, n, h, w, expect)
+        if found is not None:
+            found["instances"] = view.instances
+        values = rules.value_problems(view)
         if values:
             name, what = values[0]
             return f"{name}: {what}", attrs
@@ -175,7 +169,9 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
     meta = check_manifest(path)
     paths = []
     inodes: dict[tuple[int, int], Path] = {}
-    for entry in meta["shards"]:
+    first_frame = 0
+    labelled: tuple[str, bool] | None = None  # the first shard's name, and its labels
+    for index, entry in enumerate(meta["shards"]):
         shard = path / entry["file"]
         try:
             st = shard.stat()
@@ -187,7 +183,16 @@ def check_dataset(path: str | os.PathLike, verify: bool = False) -> tuple[list[P
                                f"dataset with: {_remake(path, meta)}")
         if st is not None:
             inodes[st.st_dev, st.st_ino] = shard
-        problem = _shard_problem(shard, entry, meta, verify)
+        expect = {"shard_index": index, "first_frame": first_frame}
+        first_frame += entry["frames"]
+        found: dict[str, Any] = {}
+        problem = _shard_problem(shard, entry, meta, verify, expect, found)
+        if problem is None:
+            this = found["instances"]
+            if labelled is None:
+                labelled = (entry["file"], this)
+            elif (why := rules.labels_problem(labelled, entry["file"], this)) is not None:
+                problem = why, None
         if problem is not None:
             what, _ = problem
             redo = what.startswith("missing") or "corruption" in meta
@@ -244,3 +249,29 @@ def reading(shard: str | os.PathLike, what: str = "") -> Iterator[None]:
         yield
     except (OSError, RuntimeError) as e:
         raise damaged(shard, what, e) from None
+
+
+def check_frame(shard: str | os.PathLike, f: h5py.File, frame: int, *,
+                seg: Any = None, depth: Any = None, instance: Any = None) -> None:
+    """The pixels tier (:func:`simgen.core.checks.rules.pixel_counts`) on what a reader read of
+    in-shard frame ``frame``: every reader runs it on each frame it reads, before it uses it.
+
+    Args:
+        shard: the shard's path, for the message.
+        f: the open shard.
+        frame: the in-shard frame index.
+        seg, depth, instance: the frame's arrays that were read (None: not read).
+
+    Raises:
+        DatasetError: ``<shard>: frame <k>: seg holds 48 pixel(s) with a class index >= 11
+            ...: damaged data; check it with `simgen info DIR` and remake it with: ...``.
+    """
+    names = read_attrs(f).get("class_names")
+    lut = rules.object_classes(f) if instance is not None else None
+    problem = rules.check_labels(seg, depth, len(names) if isinstance(names, list) else 256,
+                                 instance, lut)
+    if problem is not None:
+        shard = Path(shard)
+        raise DatasetError(f"{shard}: frame {frame}: {problem}: damaged data; check it with "
+                           f"`simgen info {shard.parent}` and remake it with: "
+                           f"{_remedy_for(shard)}")

@@ -29,13 +29,14 @@ from __future__ import annotations
 import json
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 
+from simgen.core.conventions import CLASS_NAMES, SKY, intrinsics
 from simgen.core.limits import (
     EXPANSION_SLACK,
     MAX_ATTR_BYTES,
@@ -51,7 +52,17 @@ from simgen.core.limits import (
 )
 from simgen.core.limits import MAX_DECLARED_FRAMES as MAX_FRAMES
 from simgen.core.limits import MAX_IMAGE_SIDE as MAX_SIDE
-from simgen.core.schema import CORRUPTED_JSON_KEYS, DATASET_JSON_KEYS, FIELD, READABLE_VERSIONS
+from simgen.core.schema import (
+    CORRUPTED_JSON_KEYS,
+    CORRUPTION_ATTRS,
+    CORRUPTION_DATASETS,
+    DATASET_JSON_KEYS,
+    FIELD,
+    INSTANCE_DATASETS,
+    READABLE_VERSIONS,
+    REQUIRED_ATTRS,
+    expected_shapes,
+)
 
 #: HDF5 filters a simgen shard may use: deflate, shuffle, fletcher32 (h5py's ids).
 ALLOWED_FILTERS = {h5py.h5z.FILTER_DEFLATE: "deflate", h5py.h5z.FILTER_SHUFFLE: "shuffle",
@@ -345,76 +356,401 @@ def _first_line(error: BaseException) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# Values readers rely on
+# Values: one definition of each check, with its cost tier
+#
+# Every check of a shard is declared once below, with the tier that says what it costs:
+#
+# - ``manifest``: ``dataset.json`` alone (:func:`manifest_problems`);
+# - ``structure``: the HDF5 layout, dtypes and shapes, nothing read (:func:`structure_problems`,
+#   :func:`shape_problems`);
+# - ``values``: root attributes and the small datasets, read whole (poses, K, times, frame
+#   indices, the corruption flags, the object and box tables): :data:`RULES`;
+# - ``pixels``: the image datasets, a frame at a time (:func:`pixel_counts`);
+# - ``bytes``: every byte (sha256 against ``dataset.json``).
+#
+# The gate every reader runs (:func:`simgen.core.checks.gate.check_dataset`) runs the first
+# three tiers; each reader runs ``pixels`` on every frame it reads (:func:`check_labels`) and
+# ``bytes`` with ``--verify``; ``simgen info`` runs them all, from these same functions.
+
+#: The cost tiers, cheapest first.
+TIERS = ("manifest", "structure", "values", "pixels", "bytes")
+#: The tiers the gate runs before a reader reads a pixel.
+GATE_TIERS = ("manifest", "structure", "values")
+#: Intrinsics agree with ``intrinsics(fovy_deg, H, W)`` to this relative tolerance.
+INTRINSICS_RTOL = 1e-6
+#: Severity of a perturbed camera is 1..5 (imagecorruptions' scale), 0 = none.
+MAX_SEVERITY = 5
 
 
-def value_problems(f: h5py.File, num_classes: int) -> list[tuple[str, str]]:
-    """Poses, intrinsics and the object/box tables (small datasets, read whole; the structure
-    must have passed :func:`structure_problems`).
+class ShardView:
+    """What the values rules see of one open shard whose structure and shapes passed.
 
     Args:
         f: the open shard.
-        num_classes: the length of its ``class_names``.
+        attrs: its root attributes (:func:`simgen.core.shards.read_attrs`).
+        frames, cameras, height, width: F, N, H, W.
+        expect: what ``dataset.json`` says of it (``shard_index``, ``first_frame``); empty for
+            a lone shard.
+    """
+
+    def __init__(self, f: h5py.File, attrs: Mapping[str, Any], frames: int, cameras: int,
+                 height: int, width: int, expect: Mapping[str, Any] | None = None) -> None:
+        self.f, self.attrs, self.expect = f, attrs, expect or {}
+        self.frames, self.cameras, self.height, self.width = frames, cameras, height, width
+        names = attrs.get("class_names")
+        self.class_names = list(names) if isinstance(names, list) else list(CLASS_NAMES)
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def has(self, *names: str) -> bool:
+        return all(isinstance(self.f.get(n), h5py.Dataset) for n in names)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A small dataset, read whole once."""
+        if name not in self._arrays:
+            self._arrays[name] = self.f[name][()]
+        return self._arrays[name]
+
+    @property
+    def instances(self) -> bool:
+        return bool(self.attrs.get("instances")) or any(n in self.f for n in INSTANCE_DATASETS)
+
+
+class Rule:
+    """One check: its name, its tier, the datasets it needs, and the function that yields
+    ``(field, message)`` for every problem it finds."""
+
+    def __init__(self, name: str, tier: str, needs: tuple[str, ...],
+                 check: Callable[[ShardView], Iterator[tuple[str, str]]]) -> None:
+        assert tier in TIERS, tier
+        self.name, self.tier, self.needs, self.check = name, tier, needs, check
+
+    def __repr__(self) -> str:
+        return f"Rule({self.name!r}, {self.tier!r})"
+
+
+#: Every values-tier rule, in the order problems are reported.
+RULES: list[Rule] = []
+
+
+def _rule(tier: str, *needs: str):
+    def register(check):
+        RULES.append(Rule(check.__name__.lstrip("_"), tier, needs, check))
+        return check
+    return register
+
+
+def _count(field_name: str, count: int, what: str) -> Iterator[tuple[str, str]]:
+    if count:
+        yield field_name, f"{count} {what}"
+
+
+@_rule("values")
+def _attributes(s: ShardView) -> Iterator[tuple[str, str]]:
+    a = s.attrs
+    for key in REQUIRED_ATTRS:
+        if key not in a:
+            yield f"attr {key}", "missing"
+    if "schema_version" in a and a["schema_version"] not in READABLE_VERSIONS:
+        yield "attr schema_version", (f"{shown(a['schema_version'])}, this simgen reads "
+                                      f"{' and '.join(map(str, READABLE_VERSIONS))}")
+    if a.get("instances") and a.get("schema_version", 2) < 2:
+        yield "attr instances", "instance labels need schema_version 2"
+    if "class_names" in a and (why := _class_names(a["class_names"])) is not None:
+        yield "attr class_names", why
+    for key in ("num_cameras", "height", "width"):
+        if key in a and not (_is_int(a[key]) and a[key] > 0):
+            yield f"attr {key}", f"{shown(a[key])}, expected a positive integer"
+    if "shard_index" in s.expect and a.get("shard_index") != s.expect["shard_index"]:
+        yield "attr shard_index", (f"{shown(a.get('shard_index'))}, expected "
+                                   f"{s.expect['shard_index']} (its place in dataset.json)")
+    if any(k in s.f for k in CORRUPTION_DATASETS) or "corruption_names" in a:
+        for key in CORRUPTION_ATTRS:
+            if key not in a:
+                yield f"attr {key}", "missing (required in a corrupted shard)"
+
+
+@_rule("values", "pose")
+def _pose(s: ShardView) -> Iterator[tuple[str, str]]:
+    pose = s["pose"]
+    if not np.isfinite(pose).all():
+        yield "pose", f"{int((~np.isfinite(pose)).sum())} NaN/inf value(s)"
+        return
+    if not pose.size:
+        return
+    R = pose[..., :3, :3]
+    gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+    det = np.abs(np.linalg.det(R) - 1.0)
+    bad = (gram > ROTATION_TOL) | (det > ROTATION_TOL)
+    if bad.any():
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        yield "pose", (f"{int(bad.sum())} of {bad.size} rotation(s) not orthonormal with det "
+                       f"+1 (first: frame {first[0]}, camera {first[1]}, |R^T R - I| = "
+                       f"{gram[first]:.2g}, det = {np.linalg.det(R[first]):.6g})")
+    if not (pose[..., 3, :] == (0.0, 0.0, 0.0, 1.0)).all():
+        yield "pose", "last row is not (0, 0, 0, 1)"
+
+
+@_rule("values", "K")
+def _intrinsics(s: ShardView) -> Iterator[tuple[str, str]]:
+    K = s["K"]
+    if not np.isfinite(K).all():
+        yield "K", "NaN/inf value(s)"
+        return
+    if not ((K[:, 0, 0] > 0) & (K[:, 1, 1] > 0)).all():
+        yield "K", "a focal length fx or fy <= 0"
+        return
+    if not (K[:, 2] == (0, 0, 1)).all():
+        yield "K", "a last row other than (0, 0, 1)"
+    fovy = s.attrs.get("fovy_deg")
+    if isinstance(fovy, (int, float)) and not isinstance(fovy, bool) and 0 < fovy < 180:
+        expected = intrinsics(float(fovy), s.height, s.width)
+        off = [i for i in range(len(K)) if not np.allclose(K[i], expected,
+                                                           rtol=INTRINSICS_RTOL, atol=1e-9)]
+        if off:
+            yield "K", (f"camera(s) {off} differ from the pinhole of fovy_deg {fovy} at "
+                        f"{s.height} x {s.width} (fx = fy = {expected[0, 0]:.4f}, "
+                        f"cx = {expected[0, 2]}, cy = {expected[1, 2]})")
+
+
+@_rule("values", "time")
+def _time(s: ShardView) -> Iterator[tuple[str, str]]:
+    time = s["time"]
+    if not np.isfinite(time).all():
+        yield "time", "NaN/inf value(s)"
+    elif (np.diff(time) < 0).any():
+        yield "time", "decreases between frames"
+
+
+@_rule("values", "frame")
+def _frame(s: ShardView) -> Iterator[tuple[str, str]]:
+    frame = s["frame"]
+    if len(frame):
+        first = s.expect.get("first_frame", int(frame[0]))
+        if not np.array_equal(frame, np.arange(first, first + len(frame))):
+            yield "frame", (f"{frame[:4].tolist()}..., expected consecutive global indices "
+                            f"from {first}")
+
+
+@_rule("values", *CORRUPTION_DATASETS[:3])
+def _corruption(s: ShardView) -> Iterator[tuple[str, str]]:
+    noisy, kind, sev = (s[k] for k in CORRUPTION_DATASETS[:3])
+    names = s.attrs.get("corruption_names")
+    if isinstance(names, list):
+        yield from _count("corruption", int((kind >= len(names)).sum()),
+                          f"index(es) >= {len(names)} (the number of corruption_names)")
+    yield from _count("severity", int((sev > MAX_SEVERITY).sum()), f"value(s) > {MAX_SEVERITY}")
+    yield from _count("severity", int((noisy & (sev == 0)).sum()),
+                      "noisy camera-frame(s) with severity 0 (expected 1..5)")
+    yield from _count("severity", int((~noisy & (sev != 0)).sum()),
+                      "clean camera-frame(s) with severity != 0")
+    yield from _count("corruption", int((~noisy & (kind != 0)).sum()),
+                      "clean camera-frame(s) with a corruption index != 0 (\"none\")")
+    if s.has("available"):
+        available = s["available"]
+        if available.shape == noisy.shape:
+            yield from _count("available", int((~available & ~noisy).sum()),
+                              "unavailable camera-frame(s) not flagged noisy (a dropout is a "
+                              "corruption: noisy True, corruption \"dropout\")")
+            if isinstance(names, list) and "dropout" in names:
+                dropout = names.index("dropout")
+                yield from _count("available", int((~available & (kind != dropout)).sum()),
+                                  "unavailable camera-frame(s) whose corruption is not dropout")
+                yield from _count("available", int((available & (kind == dropout)).sum()),
+                                  "dropout camera-frame(s) flagged available")
+
+
+@_rule("values", "object_id", "object_class")
+def _objects_table(s: ShardView) -> Iterator[tuple[str, str]]:
+    ids, classes = s["object_id"].astype(np.int64), s["object_class"].astype(np.int64)
+    if ids.ndim != 1 or classes.shape != ids.shape:
+        yield "object_class", "not one class per object_id"
+        return
+    yield from _count("object_id", len(ids) - len(np.unique(ids)), "repeated id(s)")
+    yield from _count("object_id", int((ids == 0).sum()), "id(s) 0 (0 means no object)")
+    num_classes = len(s.class_names)
+    yield from _count("object_class", int((classes >= num_classes).sum()),
+                      f"class(es) >= {num_classes} (the number of class_names)")
+    thing = s.attrs.get("thing_classes")
+    if isinstance(thing, list) and thing:
+        idx = [s.class_names.index(c) for c in thing if c in s.class_names]
+        yield from _count("object_class", int((~np.isin(classes, idx)).sum()),
+                          "object(s) of a class not in attr thing_classes")
+
+
+@_rule("values", "object_name")
+def _object_names(s: ShardView) -> Iterator[tuple[str, str]]:
+    if any(max(n, default=0) > 127 for n in map(bytes, np.atleast_1d(s["object_name"]))):
+        yield "object_name", "non-ASCII name(s) (the schema stores ASCII)"
+
+
+@_rule("values", "object_box")
+def _object_box(s: ShardView) -> Iterator[tuple[str, str]]:
+    box = s["object_box"]
+    finite = np.isfinite(box)
+    yield from _count("object_box", int((~finite).sum()), "NaN/inf value(s)")
+    if box.ndim and box.shape[-1] >= 6:
+        yield from _count("object_box", int((np.where(finite, box, 1)[..., 3:6] <= 0).sum()),
+                          "size(s) <= 0")
+
+
+@_rule("values", "box_id", "object_id")
+def _box_ids(s: ShardView) -> Iterator[tuple[str, str]]:
+    unknown = ~np.isin(s["box_id"].astype(np.int64), s["object_id"].astype(np.int64))
+    yield from _count("box_id", int(unknown.sum()), "id(s) not in object_id")
+
+
+@_rule("values", "box_frame", "box_camera", "box_xyxy", "box_pixels", "box_truncation",
+       "box_visibility")
+def _boxes(s: ShardView) -> Iterator[tuple[str, str]]:
+    yield from _count("box_frame", int((s["box_frame"] >= s.frames).sum()),
+                      f"frame(s) >= {s.frames} (the shard's frames)")
+    yield from _count("box_camera", int((s["box_camera"] >= s.cameras).sum()),
+                      f"camera(s) >= {s.cameras}")
+    xyxy = s["box_xyxy"]
+    finite = np.isfinite(xyxy).all(axis=-1)
+    yield from _count("box_xyxy", int((~np.isfinite(xyxy)).sum()), "NaN/inf value(s)")
+    x0, y0, x1, y1 = xyxy[finite].T
+    yield from _count("box_xyxy", int(((x0 < 0) | (y0 < 0) | (x1 > s.width)
+                                       | (y1 > s.height)).sum()),
+                      f"box(es) outside the {s.width} x {s.height} image")
+    yield from _count("box_xyxy", int(((x1 <= x0) | (y1 <= y0)).sum()), "empty box(es)")
+    yield from _count("box_pixels", int((s["box_pixels"] <= 0).sum()), "box(es) of no pixel")
+    for name in ("box_truncation", "box_visibility"):
+        v = s[name]
+        yield from _count(name, int(((v < 0) | (v > 1) | ~np.isfinite(v)).sum()),
+                          "value(s) outside [0, 1]")
+
+
+def value_problems(s: ShardView) -> list[tuple[str, str]]:
+    """Every problem the values tier (:data:`RULES`) finds in one shard.
+
+    Each rule runs when the datasets it needs are there (their presence and shapes are the
+    structure tier's); a read error is the shard's damage, named.
 
     Returns:
-        ``(dataset, message)`` pairs.
+        ``(field, message)`` pairs.
     """
-    problems = []
-    if isinstance(f.get("pose"), h5py.Dataset):
-        pose = f["pose"][()]
-        if not np.isfinite(pose).all():
-            problems.append(("pose", f"{int((~np.isfinite(pose)).sum())} NaN/inf value(s)"))
-        elif pose.ndim >= 2 and pose.shape[-2:] == (4, 4) and pose.size:
-            R = pose[..., :3, :3]
-            gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
-            if gram > ROTATION_TOL or np.abs(np.linalg.det(R) - 1).max() > ROTATION_TOL:
-                problems.append(("pose", "a rotation that is not orthonormal with det +1"))
-    if isinstance(f.get("K"), h5py.Dataset):
-        K = f["K"][()]
-        if not np.isfinite(K).all():
-            problems.append(("K", "NaN/inf value(s)"))
-        elif K.ndim == 3 and K.shape[1:] == (3, 3) and not ((K[:, 0, 0] > 0)
-                                                           & (K[:, 1, 1] > 0)).all():
-            problems.append(("K", "a focal length fx or fy <= 0"))
-        elif K.ndim == 3 and K.shape[1:] == (3, 3) and not (K[:, 2] == (0, 0, 1)).all():
-            problems.append(("K", "a last row other than (0, 0, 1)"))
-    if all(isinstance(f.get(k), h5py.Dataset) for k in ("object_id", "object_class", "box_id")):
-        ids = f["object_id"][()].astype(np.int64)
-        classes = f["object_class"][()].astype(np.int64)
-        if ids.ndim != 1 or classes.shape != ids.shape:
-            return problems + [("object_class", "not one class per object_id")]
-        if (classes >= num_classes).any():
-            problems.append(("object_class", f"class(es) >= {num_classes} (the number of "
-                                             "class_names)"))
-        unknown = ~np.isin(f["box_id"][()].astype(np.int64), ids)
-        if unknown.any():
-            problems.append(("box_id", f"{int(unknown.sum())} id(s) not in object_id"))
-    for name in ("box_xyxy", "object_box"):  # box_corners may be NaN (behind the camera)
-        if isinstance(f.get(name), h5py.Dataset):
-            values = f[name][()]
-            if not np.isfinite(values).all():
-                problems.append((name, f"{int((~np.isfinite(values)).sum())} NaN/inf value(s)"))
-    if isinstance(f.get("object_name"), h5py.Dataset):
-        names = f["object_name"][()]
-        if any(max(n, default=0) > 127 for n in map(bytes, np.atleast_1d(names))):
-            problems.append(("object_name", "non-ASCII name(s) (the schema stores ASCII)"))
+    problems: list[tuple[str, str]] = []
+    for r in RULES:
+        if r.tier != "values" or not s.has(*r.needs):
+            continue
+        try:
+            problems += list(r.check(s))
+        except (OSError, RuntimeError) as e:
+            problems.append((r.needs[0] if r.needs else "attrs",
+                             f"cannot be read ({_first_line(e)}); the file is damaged"))
     return problems
 
 
-def check_labels(seg: np.ndarray, depth: np.ndarray | None, num_classes: int) -> str | None:
-    """What is wrong with one frame's labels (None: nothing): classes and finite depth.
+def labels_problem(first: tuple[str, bool], name: str, labelled: bool) -> str | None:
+    """Why shard ``name`` does not belong beside the dataset's first shard (None: it does):
+    a dataset is labelled with ``--instances`` throughout or not at all (readers take the
+    first shard's word for every frame).
 
     Args:
-        seg: (..., H, W) uint8 class indices.
+        first: the first shard's file name and whether it holds instance labels.
+        name: this shard's file name.
+        labelled: whether this one does.
+    """
+    if labelled == first[1]:
+        return None
+    this, other = ("holds", "does not") if labelled else ("holds no", "does")
+    return (f"{this} instance labels but {first[0]} {other}: a dataset mixes labelled "
+            "(--instances) and unlabelled shards")
+
+
+def shape_problems(f: h5py.File, frames: int, n: int, h: int, w: int,
+                   attrs: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """The structure tier's shapes: every dataset of the schema (and the optional ones that
+    are there) with the dtype and shape ``(F, N, H, W, ...)`` implies."""
+    corrupted = any(k in f for k in CORRUPTION_DATASETS) or "corruption_names" in attrs
+    instances = bool(attrs.get("instances")) or any(k in f for k in INSTANCE_DATASETS)
+    objects, boxes = (f[k].shape[0] if isinstance(f.get(k), h5py.Dataset) and f[k].ndim
+                      else None for k in ("object_id", "box_id"))
+    spec = expected_shapes(frames, n, h, w, corrupted, instances, objects, boxes)
+    for optional in ("rgb_clean", "available"):
+        if optional in f:
+            spec[optional] = (FIELD[optional].dtype, FIELD[optional].shape(frames, n, h, w))
+    problems = []
+    for name, (dtype, shape) in spec.items():
+        if name not in f:
+            problems.append((name, "missing dataset" + (" (required in a corrupted shard)"
+                                                        if name in CORRUPTION_DATASETS else "")))
+            continue
+        d = f[name]
+        if not isinstance(d, h5py.Dataset):
+            problems.append((name, "is a group, expected a dataset"))
+            continue
+        if d.dtype != np.dtype(dtype) or len(d.shape) != len(shape):
+            problems.append((name, f"dtype {d.dtype}, expected {np.dtype(dtype)}"))
+        elif None not in shape and d.shape != shape:
+            problems.append((name, f"shape {d.shape}, expected {shape} (F, N, H, W from the "
+                                   "attrs, K rows of object_id, M of box_id)"))
+    return problems
+
+
+# ---------------------------------------------------------------------------------------------
+# Pixels: checked by each reader on every frame it reads, and by simgen info on all
+
+
+def object_classes(f: h5py.File) -> np.ndarray | None:
+    """A lookup of a shard's instance ids to their classes (-1: no such object), or None for
+    a shard without instance labels: what :func:`pixel_counts` checks ``instance`` against."""
+    if not all(isinstance(f.get(k), h5py.Dataset) for k in ("object_id", "object_class")):
+        return None
+    lut = np.full(65536, -1, np.int64)
+    lut[f["object_id"][()].astype(np.int64) % 65536] = f["object_class"][()]
+    return lut
+
+
+def pixel_counts(seg: np.ndarray | None, depth: np.ndarray | None, num_classes: int,
+                 instance: np.ndarray | None = None, lut: np.ndarray | None = None,
+                 ) -> list[tuple[str, int, str]]:
+    """The pixels tier: every per-pixel problem of one frame (or camera image).
+
+    Args:
+        seg: (..., H, W) uint8 class indices, or None.
         depth: (..., H, W) float32 metres, or None.
         num_classes: the length of ``class_names``.
+        instance: (..., H, W) uint16 ids, or None.
+        lut: :func:`object_classes` of the shard (needed to check ``instance``).
+
+    Returns:
+        ``(field, count, what)`` for each check, counts possibly 0.
     """
-    if seg.size and int(seg.max()) >= num_classes:
-        return f"seg holds class {int(seg.max())}, beyond the {num_classes} class_names"
-    if depth is not None and not np.isfinite(depth).all():
-        return f"depth holds {int((~np.isfinite(depth)).sum())} NaN/inf pixel(s)"
-    if depth is not None and depth.size and float(depth.min()) < 0:
-        return "depth holds negative pixel(s)"
+    out: list[tuple[str, int, str]] = []
+    if depth is not None:
+        finite = np.isfinite(depth)
+        out.append(("depth", int(depth.size - np.count_nonzero(finite)), "NaN/inf pixel(s)"))
+        out.append(("depth", int(np.count_nonzero(depth < 0)), "negative pixel(s)"))
+    if seg is not None:
+        out.append(("seg", int(np.count_nonzero(seg >= num_classes)),
+                    f"pixel(s) with a class index >= {num_classes} (the number of "
+                    "class_names)"))
+        if depth is not None:
+            out.append(("depth", int(np.count_nonzero((seg == SKY) & (depth != 0))),
+                        "sky pixel(s) with depth != 0 (sky must be 0 = invalid)"))
+    if instance is not None and lut is not None:
+        labelled = instance > 0
+        cls = lut[instance[labelled]]
+        out.append(("instance", int(np.count_nonzero(cls < 0)),
+                    "pixel(s) whose id is not in object_id"))
+        if seg is not None:
+            out.append(("instance", int(np.count_nonzero((cls >= 0) & (cls != seg[labelled]))),
+                        "pixel(s) whose object's class differs from seg"))
+    return out
+
+
+def check_labels(seg: np.ndarray | None, depth: np.ndarray | None, num_classes: int,
+                 instance: np.ndarray | None = None, lut: np.ndarray | None = None,
+                 ) -> str | None:
+    """The first per-pixel problem of what a reader read (None: nothing): the pixels tier
+    (:func:`pixel_counts`) as one line, e.g. ``seg holds 16 pixel(s) with a class index >=
+    11``."""
+    for name, count, what in pixel_counts(seg, depth, num_classes, instance, lut):
+        if count:
+            highest = f", the highest {int(seg.max())}" if name == "seg" else ""
+            return f"{name} holds {count} {what}{highest}"
     return None
 
 
