@@ -104,8 +104,9 @@ def _shard_problem(path: Path, entry: Mapping[str, Any] | None, meta: Mapping[st
         shapes = rules.shape_problems(f, frames, n, h, w, attrs)
         if shapes:
             name, what = shapes[0]
-            if what.startswith("missing"):
-                return f"not a simgen shard: {name} {what}", attrs
+            if what.startswith("missing"):  # every missing dataset, in the schema's order
+                names = [n for n, why in shapes if why.startswith("missing")]
+                return f"not a simgen shard: missing {', '.join(names)}", attrs
             return f"{name}: {what} (from dataset.json)", attrs
         view = rules.ShardView(f, attrs, frames, n, h, w, expect)
         if found is not None:
