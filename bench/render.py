@@ -43,6 +43,12 @@ With ``--instances`` (or ``--instances-only``, which skips the rest), per render
 2-D boxes), alternated with the plain pipeline in the same rounds, and ``instances_cost``:
 its extra time per frame over the plain pipeline's (target <= 0.30).
 
+With ``--sensor`` (or ``--sensor-only``, which skips the rest), per renderer also the camera's
+sensor stage (:mod:`simgen.render.sensor`, its defaults, and with ``--jpeg-quality 95``) on
+the very frames the bare renderer draws, in the same rounds: ``sensor_bare_frame_s`` (the
+renderer alone), ``sensor_s`` and ``sensor_jpeg95_s`` (seconds a frame of all cameras), and
+``sensor_cost`` / ``sensor_jpeg95_cost``, their share of the bare frame.
+
 With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add
 ../simgen-main main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare
 renderer of that tree against this one's, each in a fresh process (model build excluded),
@@ -51,7 +57,7 @@ thread of the renderer's process; robust on a loaded machine), ``look_cost_wall`
 from wall time (target <= 0.15 for a change of the look). ``--baseline-only`` skips the rest.
 
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
-[--renderers filament,classic] [--instances | --instances-only]
+[--renderers filament,classic] [--instances | --instances-only] [--sensor | --sensor-only]
 [--baseline TREE [--baseline-only]]``
 """
 
@@ -170,6 +176,40 @@ def measure_instances(renderer: str, f: int, height: int, width: int, tmp: Path)
                                     3),
             "rounds_plain_fps": [round(x, 2) for x in without],
             "rounds_instances_fps": [round(x, 2) for x in with_]}
+
+
+def measure_sensor(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
+    """The bare renderer's frames and the sensor stage on each of them, timed apart."""
+    from simgen.render.sensor import SensorConfig, SensorStage
+
+    config = FormationConfig(frames=f, height=height, width=width)
+    source = FrameSource(RenderPlan(config, frames_per_shard=f, out=tmp / f"{renderer}-sensor",
+                                    renderer=renderer))
+    stages = {"sensor": SensorStage(SensorConfig(sensor="on"), seed=0),
+              "sensor_jpeg95": SensorStage(SensorConfig(sensor="on", jpeg_quality=95), seed=0)}
+    bare_fps(source, 2)  # warm-up
+    rounds: dict[str, list[float]] = {"bare": [], **{k: [] for k in stages}}
+    for _ in range(ROUNDS):
+        spent = dict.fromkeys(rounds, 0.0)
+        for g in range(f):
+            source.set_frame(g)
+            t0 = time.perf_counter()
+            rgb, _, _ = source.renderer.render(source.data)
+            spent["bare"] += time.perf_counter() - t0
+            for name, stage in stages.items():
+                t0 = time.perf_counter()
+                stage(rgb, g)
+                spent[name] += time.perf_counter() - t0
+        for name, total in spent.items():
+            rounds[name].append(total / f)
+    source.close()
+    med = {name: float(np.median(v)) for name, v in rounds.items()}
+    out = {"sensor_bare_frame_s": round(med["bare"], 4)}
+    for name in stages:
+        out[f"{name}_s"] = round(med[name], 4)
+        out[f"{name}_cost"] = round(float(np.median(np.array(rounds[name])
+                                                     / np.array(rounds["bare"]))), 3)
+    return out
 
 
 def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: int
@@ -294,6 +334,10 @@ def main() -> None:
                         help="also measure the pipeline with --instances")
     parser.add_argument("--instances-only", action="store_true",
                         help="only the --instances figures")
+    parser.add_argument("--sensor", action="store_true",
+                        help="also time the sensor stage beside the bare renderer's frames")
+    parser.add_argument("--sensor-only", action="store_true",
+                        help="only the --sensor figures")
     parser.add_argument("--baseline", type=Path, default=None,
                         help="a checkout of another simgen: compare its bare renderer's fps")
     parser.add_argument("--baseline-only", action="store_true",
@@ -311,7 +355,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["SIMGEN_CACHE"] = str(Path(tmp) / "cache")  # starts empty: builds measured
         for renderer in args.renderers.split(","):
-            skip = args.instances_only or args.baseline_only
+            skip = args.instances_only or args.baseline_only or args.sensor_only
             figures[renderer] = {} if skip else measure(
                 renderer, args.frames, args.height, args.width, Path(tmp))
             if args.baseline is not None:
@@ -320,6 +364,9 @@ def main() -> None:
             if args.instances or args.instances_only:
                 figures[renderer].update(measure_instances(renderer, args.frames, args.height,
                                                            args.width, Path(tmp)))
+            if args.sensor or args.sensor_only:
+                figures[renderer].update(measure_sensor(renderer, args.frames, args.height,
+                                                        args.width, Path(tmp)))
             print(renderer, json.dumps(figures[renderer]), file=sys.stderr, flush=True)
     if "fps_1" in figures.get("filament", {}) and "fps_1" in figures.get("classic", {}):
         figures["filament_over_classic"] = round(

@@ -74,6 +74,8 @@ def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path) -> 
     try:
         source.set_frame(frame)
         rgb, _, _ = source.renderer.render(source.data)
+        if getattr(source, "sensor", None) is not None:  # the camera's sensor stage, if any
+            rgb = source.sensor(rgb, frame)
     finally:
         source.close()
     return rgb[CAMERA]

@@ -22,6 +22,7 @@ COMMANDS: dict[str, list[tuple[str, list[str], str | None]]] = {
     "simgen.render.shard.RenderPlan": [("render", [], None)],
     "simgen.harbour.config.SceneConfig": [("render", [], None), ("scene", [], None)],
     "simgen.harbour.look.LookConfig": [("render", [], None)],
+    "simgen.render.sensor.SensorConfig": [("render", [], None)],
     "simgen.formations.FormationConfig": [("render", [], None), ("overlap", [], None)],
     "simgen.corrupt.settings.CorruptSettings": [
         ("corrupt", ["--noisy", "2"], "simgen.corrupt.cli.settings_from_args")],

@@ -18,6 +18,7 @@ from simgen.formations import add_formation_arguments, formation_config_from_arg
 from simgen.harbour.look import LOOK_GROUP, LookConfig, LookError, sun_from_hour
 from simgen.render.backend import choose_renderer
 from simgen.render.dataset import render_dataset
+from simgen.render.sensor import SensorConfig
 from simgen.render.shard import OUTPUT_GROUP, RenderPlan
 
 
@@ -27,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_formation_arguments(parser)
     add_layout_arguments(parser.add_argument_group("harbour layout (seeded by --seed)"))
     add_look_arguments(parser)
+    add_setting_arguments(parser, SensorConfig)
     groups: dict = {}
     g = groups[OUTPUT_GROUP] = parser.add_argument_group(OUTPUT_GROUP)
     add_setting_argument(g, RenderPlan, "frames_per_shard")
@@ -88,6 +90,7 @@ def look_from_args(args: argparse.Namespace) -> tuple[str, LookConfig | None, di
 
 
 def main(args: argparse.Namespace) -> int:
+    sensor = SensorConfig(**values_from_args(SensorConfig, args))  # refused before any work
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
     from simgen.harbour import SceneConfig, flight_area
@@ -97,7 +100,8 @@ def main(args: argparse.Namespace) -> int:
     scene_params = {**layout_from_args(args), **sun}
     SceneConfig(seed=formation.seed, **scene_params)  # validate before anything is written
     plan = RenderPlan(**{**values_from_args(RenderPlan, args), "renderer": renderer},
-                      formation=formation, out=out, scene_params=scene_params, look=look)
+                      formation=formation, out=out, scene_params=scene_params, look=look,
+                      sensor=sensor)
     if warning := wrap_warning(formation, flight_area(plan.scene_config())):
         print(f"simgen render: warning: {warning}", file=sys.stderr)
     t0 = time.perf_counter()

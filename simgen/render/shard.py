@@ -35,6 +35,7 @@ from simgen.render.backend import (
     share_one_heap,
 )
 from simgen.render.classic import MultiCameraRenderer
+from simgen.render.sensor import SensorConfig, SensorStage, sensor_flags
 
 if TYPE_CHECKING:
     from simgen.render.filament import ThreadedRenderer
@@ -63,6 +64,8 @@ class RenderPlan:
         camera: camera model (:data:`simgen.core.conventions.CAMERAS`): ``paper`` keeps the
             formation's fovy; ``drone`` sets it from an 84 deg diagonal field of view (K
             and the shard's ``fovy_deg`` follow).
+        sensor: the camera's sensor stage on every RGB image (:mod:`simgen.render.sensor`;
+            None: the defaults, on for Filament and off for classic).
     """
 
     formation: FormationConfig
@@ -83,6 +86,7 @@ class RenderPlan:
     camera: str = setting("paper", "paper: the formation's --fovy (90, as the paper); drone: a "
                           "mapping drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in "
                           "K and the shard (default: paper)", group="camera", choices=CAMERAS)
+    sensor: SensorConfig | None = None
 
     def __post_init__(self) -> None:
         import dataclasses
@@ -109,6 +113,8 @@ class RenderPlan:
             raise UsageError("--weather, --exposure, --haze and --randomize set the Filament "
                              "look; they need --renderer filament")
         object.__setattr__(self, "out", Path(self.out))
+        if self.sensor is None:
+            object.__setattr__(self, "sensor", SensorConfig())
 
     @property
     def num_shards(self) -> int:
@@ -118,6 +124,12 @@ class RenderPlan:
         """Global frame indices of shard ``index``."""
         start = index * self.frames_per_shard
         return range(start, min(start + self.frames_per_shard, self.formation.frames))
+
+    def sensor_stage(self) -> SensorStage | None:
+        """The sensor stage of this plan's RGB images, None where it is off."""
+        if not self.sensor.enabled(self.renderer):
+            return None
+        return SensorStage(self.sensor, self.formation.seed)
 
     def scene_config(self) -> SceneConfig:
         """The harbour of the whole dataset (its layout; the sun of an unrandomised one)."""
@@ -146,6 +158,8 @@ class RenderPlan:
             out["camera"] = self.camera
         if self.renderer == "filament":  # absent before 0.2.0, whose Filament RGB differs
             out["look_revision"] = LOOK_REVISION
+        if self.sensor.enabled(self.renderer):  # absent where off: the renderer's own pixels
+            out["sensor"] = self.sensor.to_json()
         return out
 
 
@@ -243,6 +257,7 @@ class FrameSource:
             share_one_heap()
         self._next: _Prefetch | None = None  # the next shard's renderer, opened ahead
         self._first: tuple[int, Future] | None = None  # this shard's first frame, drawn ahead
+        self.sensor = plan.sensor_stage()
         self.labeler = None
         if plan.instances:
             from simgen.render.instances import InstanceLabeler
@@ -324,13 +339,18 @@ class FrameSource:
 
     def render(self, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Move to ``frame`` and draw it: (poses (N, 4, 4), rgb, depth, seg), as
-        :meth:`set_frame` and the renderer's ``render``. A shard's first frame drawn ahead
-        (``start_shard``'s ``then``) is taken as it is."""
+        :meth:`set_frame` and the renderer's ``render``, the RGB through the plan's sensor
+        stage (:mod:`simgen.render.sensor`; depth and seg as drawn). A shard's first frame
+        drawn ahead (``start_shard``'s ``then``) is taken as it is."""
         pose = self.set_frame(frame)
         first, self._first = self._first, None
         if first is not None and first[0] == frame:
-            return (pose, *first[1].result())
-        return (pose, *self.renderer.render(self.data))
+            rgb, depth, seg = first[1].result()
+        else:
+            rgb, depth, seg = self.renderer.render(self.data)
+        if self.sensor is not None:
+            rgb = self.sensor(rgb, frame)
+        return pose, rgb, depth, seg
 
     def close(self) -> None:
         """Free the renderers, the one opened ahead too (safe to call twice)."""
@@ -416,6 +436,7 @@ def shard_attrs(plan: RenderPlan, index: int) -> dict:
         "renderer": plan.renderer, "renderer_version": renderer_version(plan.renderer),
         "render_driver": render_driver(plan.renderer),
         "look": None if look is None else look.to_json(),
+        "sensor": plan.to_json().get("sensor"),
         "render": plan.to_json(),
         "remake": render_command(plan.to_json(), REMAKE_OUT),
         **({"instances": True, "thing_classes": list(THING_CLASSES)} if plan.instances else {}),
@@ -506,6 +527,7 @@ def render_command(settings: dict, out: str | Path) -> str:
     parts += command_flags(RenderPlan, shown)
     parts += command_flags(LookConfig, settings.get("look") or {}, changed_only=True)
     parts += command_flags(RenderPlan, settings, skip=always, changed_only=True)
+    parts += sensor_flags(settings.get("sensor"), shown["renderer"])
     parts += command_flags(SceneConfig, settings.get("scene", {}), changed_only=True)
     parts += [f"--out {out}", "--resume"]
     return " ".join(parts)
