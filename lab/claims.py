@@ -42,20 +42,27 @@ class Count:
         return self.hits / self.cells if self.cells else None
 
 
-def _better(a: float | None, b: float | None, higher: bool) -> bool | None:
+def _better(a: float | None, b: float | None, higher: bool, by: float = 0.0) -> bool | None:
+    """Whether ``a`` beats ``b`` by more than ``by``; None when either is missing."""
     if a is None or b is None:
         return None
-    return a > b if higher else a < b
+    return a - b > by if higher else b - a > by
 
 
-def counts(value: Value) -> list[Count]:
-    """Claims 1 and 2 per dataset of both tables, counted on ``value``'s numbers."""
+def counts(value: Value, spread: Mapping[str, float] | None = None) -> list[Count]:
+    """Claims 1 and 2 per dataset of both tables, counted on ``value``'s numbers over the
+    cells each sentence covers: every noise level (the paper: "mp-pose outperforms the
+    baseline", with and without noise; "baseline-mp is the worst"). With ``spread``
+    (metric -> the host-to-host spread, :data:`lab.stats.HOST_SPREAD`) a cell counts only
+    when its margin exceeds it: a win by more, a worst by more than the next worst."""
     out = []
-    noisy_cells = [(k, m) for k in NOISE_LEVELS[1:] for m in METRICS]
+    spread = spread or {}
+    cells_of = [(k, m) for k in NOISE_LEVELS for m in METRICS]
     for formation, models in TABLE_I + TABLE_II:
         d = DATASET_LABELS[formation]
-        wins = [_better(value(d, "mp-pose", k, key), value(d, "baseline", k, key), higher)
-                for k, (key, _, higher) in noisy_cells]
+        wins = [_better(value(d, "mp-pose", k, key), value(d, "baseline", k, key), higher,
+                        spread.get(key, 0.0))
+                for k, (key, _, higher) in cells_of]
         out.append(Count("mp-pose beats baseline", d, sum(w is True for w in wins),
                          sum(w is not None for w in wins)))
         worst, cells = 0, 0
@@ -65,8 +72,10 @@ def counts(value: Value) -> list[Count]:
                 if any(v is None for v in vals.values()):
                     continue
                 cells += 1
+                others = [v for m, v in vals.items() if m != "baseline-mp"]
                 pick = min if higher else max
-                worst += vals["baseline-mp"] == pick(vals.values())
+                worst += bool(_better(pick(others), vals["baseline-mp"], higher,
+                                      spread.get(key, 0.0)))
         out.append(Count("baseline-mp is the worst method", d, worst, cells))
     return out
 
@@ -118,12 +127,16 @@ def overlap_follows(gains: Mapping[str, float | None],
     return (d_overlap > 0) == (d_gain > 0)
 
 
-def claims(value: Value, overlap: Mapping[str, float | None]) -> list[str]:
-    """The counts as Markdown bullets: two per dataset, then claim 3."""
+def claims(value: Value, overlap: Mapping[str, float | None],
+           spread: Mapping[str, float] | None = None, single_seed: bool = False) -> list[str]:
+    """The counts as Markdown bullets: two per dataset, then claim 3. ``spread``: see
+    :func:`counts`; ``single_seed`` marks every count as made on single-seed cells."""
     lines = []
-    for c in counts(value):
-        tail = " with 1 or 2 noisy cameras" if c.claim.startswith("mp-pose") else ""
-        lines.append(f"- {c.dataset}: {c.claim} in {c.hits} of {c.cells} cells{tail}")
+    tail = " (single-seed cells)" if single_seed else ""
+    beyond = " by more than the host spread" if spread else ""
+    for c in counts(value, spread):
+        lines.append(f"- {c.dataset}: {c.claim}{beyond} in {c.hits} of {c.cells} cells "
+                     f"(0, 1 and 2 noisy cameras){tail}")
     gains = overlap_gains(value)
     parts = []
     for formation in ("circle", "rotation"):
@@ -150,17 +163,21 @@ def _word(ours: float | None, paper: float | None) -> str:
 
 
 def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None],
-             paper_overlap: Mapping[str, float | None]) -> list[str]:
+             paper_overlap: Mapping[str, float | None],
+             spread: Mapping[str, float] | None = None,
+             single_seed: bool = False) -> list[str]:
     """Per claim, ours against the paper's: **agrees** (our count reaches 75 % of the paper's
     in every dataset), **half agrees** (above 25 % in every dataset), **disagrees**; claim 3 by
     whether both put the larger gain on the same side (**cannot tell** when either's two
     gains lie within a point, :func:`gains_tie`). Written from the numbers alone, so a
-    rerun rewrites it.
+    rerun rewrites it. ``spread`` and ``single_seed``: as for :func:`claims` (our counts
+    only; the paper's are counted as printed).
 
     Returns:
         One Markdown bullet per claim, with our and the paper's counts.
     """
-    mine, theirs = counts(ours), counts(paper)
+    mine, theirs = counts(ours, spread), counts(paper)
+    mark = " (single-seed cells)" if single_seed else ""
     lines = []
     for claim in dict.fromkeys(c.claim for c in mine):
         pairs = [(a, b) for a, b in zip(mine, theirs, strict=True) if a.claim == claim]
@@ -169,7 +186,7 @@ def verdicts(ours: Value, paper: Value, ours_overlap: Mapping[str, float | None]
         word = min(words, key=order.index)
         detail = "; ".join(f"{a.dataset.removeprefix('Industrial-')} {a.hits}/{a.cells} "
                            f"(paper {b.hits}/{b.cells})" for a, b in pairs)
-        lines.append(f"- **{word[0].upper() + word[1:]}: {claim}**: {detail}")
+        lines.append(f"- **{word[0].upper() + word[1:]}: {claim}**{mark}: {detail}")
     g_ours, g_paper = overlap_gains(ours), overlap_gains(paper)
     f_ours, f_paper = overlap_follows(g_ours, ours_overlap), overlap_follows(g_paper,
                                                                               paper_overlap)

@@ -30,6 +30,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
+from lab.control import control_runs, control_table
 from lab.failures import (
     FAILURE_FORMATION,
     FAILURE_LEVELS,
@@ -65,6 +66,7 @@ from lab.spread import (
     SPREAD_MODELS,
     ablation_table,
     columns_of,
+    common_classes_table,
     spread_table,
 )
 from lab.stages import Stages
@@ -99,12 +101,13 @@ SCALES: dict[str, Scale] = {
         budget="about 30 min on a 2-core CPU with --jobs 2 (measured)",
     ),
     # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
-    # 19 runs x 500 steps (10,920 with whole epochs) 85 min, 15 flights of 80 frames rendered
-    # and corrupted 7.6 min (two datasets at a time), tests 8 min: 1.9 h.
+    # 27 runs x 360 steps (whole epochs of both the clean and the noisy runs) 75 min, 15
+    # flights of 80 frames rendered and corrupted 7.6 min (two datasets at a time), tests
+    # 11 min: 1.8 h. (500 steps, 19 runs before the 2 x 2 control; 500 with it: 2.5 h.)
     "cpu": Scale(
         name="cpu", frames=80, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
-        film_hidden=64, steps=500, steps_per_epoch=None, batch_size=4, lr=1e-3,
+        film_hidden=64, steps=360, steps_per_epoch=None, batch_size=4, lr=1e-3,
         flights=Flights(), seeds=3, decoder="skip", warm_start=1440,
         budget="sized for 2 h on a 2-core CPU with --jobs 2",
     ),
@@ -120,6 +123,23 @@ SCALES: dict[str, Scale] = {
 OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png", "curves.png")
 
 
+def support_note(scale: Scale) -> str:
+    """Whether the scale's numbers can carry a claim, against the host-to-host spread."""
+    from lab.stats import HOST_SPREAD, HOST_SPREAD_SOURCE
+
+    host = HOST_SPREAD["miou"]
+    if scale.name in ("tiny", "quick"):
+        return (f"**None of the paper's claims can be told at the {scale.name} scale.** The "
+                f"host-to-host spread of one test mIoU is {host:.4f} here ({HOST_SPREAD_SOURCE}"
+                "); the margins the claims rest on are of that size (the seed-spread margin of "
+                "mp-pose over the baseline at 0 noisy cameras was -0.011 on one host and "
+                "+0.023 on the other, each beyond its own seeds' spread). Read these tables "
+                "as a check that the pipeline runs, not as evidence.\n")
+    return (f"A margin counts only beyond the seeds' spread (a Welch test where there are "
+            f"seeds) and the host-to-host spread, mIoU {host:.4f} ({HOST_SPREAD_SOURCE}; "
+            f"measured at the quick scale, not yet at the {scale.name} scale).\n")
+
+
 def other_decoder(scale: Scale) -> str:
     """The ablation's decoder: the one the scale does not use."""
     return next(d for d in DECODERS if d != (scale.decoder or TrainConfig.decoder))
@@ -127,12 +147,12 @@ def other_decoder(scale: Scale) -> str:
 
 def experiment_runs(scale: Scale) -> tuple[RunSpec, ...]:
     """Every run: the tables' rows, then the spread's extra seeds, then the decoder
-    ablation."""
+    ablation, then the 2 x 2 control's other cells (:mod:`lab.control`)."""
     seeds = tuple(RunSpec(SPREAD_FORMATION, m, seed=s) for s in range(1, scale.seeds)
                   for m in SPREAD_MODELS)
     ablation = tuple(RunSpec(SPREAD_FORMATION, m, decoder=other_decoder(scale))
                      for m in SPREAD_MODELS)
-    return RUNS + seeds + ablation
+    return RUNS + seeds + ablation + control_runs(scale.seeds)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -208,9 +228,16 @@ def main(args: argparse.Namespace) -> int:
     oracle = {f: stride_ceilings(ws.test_data(f, 0), split=ws.test_split) for f in FORMATIONS}
     ceilings = {f: ceiling_line(c, f"the {f} test flight") for f, c in oracle.items()}
     columns = columns_of(tables)
-    extra = [("Seed spread (beside the paper: mean ± std over training seeds)",
+    extra = [("What this scale can support", support_note(scale))]
+    extra += [("Seed spread (beside the paper: mean ± std over training seeds)",
               f"{SPREAD_FORMATION}, {scale.seeds} seeds (training seed {args.seed} + 0.."
               f"{scale.seeds - 1}; same data):\n\n" + spread_table(results, columns))]
+    extra.append(("Trained on noise x message passing (the 2 x 2 control)",
+                  f"{SPREAD_FORMATION}, {scale.seeds} seeds, every run from the same warm start "
+                  "for the same steps; the baseline and mp-pose each trained on clean data only "
+                  "and on clean + noisy data:\n\n" + control_table(results, columns)))
+    extra.append(("mIoU over the classes present in every formation",
+                  common_classes_table(tables, columns)))
     if any(spec.decoder for spec in results):
         started = ("" if init is None else
                    f"Every run started from the warm start ({scale.warm_start} steps of a "

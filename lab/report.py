@@ -11,6 +11,7 @@ from lab.overlap_figures import overlap_table
 from lab.paper import PAPER_OVERLAP_RATIO, TABLE_I, TABLE_II, paper_value, table_rows
 from lab.result import RunResult
 from lab.scale import RunSpec
+from lab.stats import HOST_SPREAD
 from lab.tables import markdown_table, results_value
 
 Value = Callable[[str, str, int, str], "float | None"]
@@ -46,6 +47,7 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
             failures).
     """
     ours = results_value(results)
+    host = ", ".join(f"{k} {v:g}" for k, v in HOST_SPREAD.items())
     ratio = {f: o["overlap_ratio"] for f, o in overlap.items()}
     table_i = "".join(ceilings.get(f, "") for f, _ in TABLE_I)
     table_ii = "".join(ceilings.get(f, "") for f, _ in TABLE_II)
@@ -64,12 +66,15 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
         "\n### Table I\n\n", side_by_side(TABLE_I, ours),
         "\n### Table II\n\n", side_by_side(TABLE_II, ours),
         "\n## The paper's claims, counted\n",
-        "\nOn our numbers:\n\n", "\n".join(claims(ours, ratio)) + "\n",
+        "\nOn our numbers (each table cell is one training seed; a cell counts only by a "
+        f"margin beyond the host-to-host spread, {host}):\n\n",
+        "\n".join(claims(ours, ratio, HOST_SPREAD, single_seed=True)) + "\n",
         "\nOn the paper's numbers:\n\n", "\n".join(claims(paper_value, PAPER_OVERLAP_RATIO)) + "\n",
         "\n## Where these numbers agree with the paper, and where not\n\n",
         "Counted from the numbers above (agrees: our count reaches 75 % of the paper's on "
         "every dataset; half agrees: above 25 %):\n\n",
-        "\n".join(verdicts(ours, paper_value, ratio, PAPER_OVERLAP_RATIO)) + "\n",
+        "\n".join(verdicts(ours, paper_value, ratio, PAPER_OVERLAP_RATIO, HOST_SPREAD,
+                           single_seed=True)) + "\n",
     ]
     return "".join(parts)
 

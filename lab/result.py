@@ -32,10 +32,19 @@ class RunResult:
         v = self.metrics.get(noisy, {}).get(key)
         return None if v is None or not math.isfinite(v) else float(v)
 
+    def class_miou(self, noisy: int | str, classes) -> float | None:
+        """mIoU over ``classes`` only (those present in every formation, say)."""
+        per = self.metrics.get(noisy, {}).get("per_class_iou") or {}
+        values = [per.get(c) for c in classes]
+        if not values or any(v is None or not math.isfinite(v) for v in values):
+            return None
+        return float(sum(values) / len(values))
+
     def to_json(self) -> dict[str, Any]:
         return {
             "formation": self.spec.formation, "model": self.spec.model,
             "seed_offset": self.spec.seed, "decoder_override": self.spec.decoder,
+            "noise_override": self.spec.noise,
             "dataset": DATASET_LABELS.get(self.spec.formation, self.spec.formation),
             "trained_on_noise_levels": list(self.spec.train_levels),
             "directory": str(self.directory), "config": self.config,
@@ -45,7 +54,7 @@ class RunResult:
     @classmethod
     def from_json(cls, obj: Mapping[str, Any]) -> RunResult:
         spec = RunSpec(obj["formation"], obj["model"], obj.get("seed_offset", 0),
-                       obj.get("decoder_override"))
+                       obj.get("decoder_override"), obj.get("noise_override"))
         return cls(spec, Path(obj["directory"]), obj["config"],
                    {int(k) if k.isdigit() else k: v for k, v in obj["metrics"].items()},
                    obj.get("seconds", {}))

@@ -24,6 +24,15 @@ DATASET_LABELS: dict[str, str] = {
 UNSEEN_HARBOUR_OFFSET = 1000
 #: The split of each flight role (``unseen`` flights are test flights over another harbour).
 ROLES: tuple[str, ...] = ("train", "val", "test", "unseen")
+#: The unseen harbour's structure (:class:`~simgen.harbour.SceneConfig` settings beside its
+#: seed): a longer terminal of 3 x 5 blocks instead of 4 x 2, its yard set 18 m back from the
+#: quay road, so its road grid, blocks and terminal buildings lie elsewhere (road-mask IoU
+#: 0.16 against the home harbour's, tests/test_lab_split.py).
+UNSEEN_SCENE: tuple[tuple[str, float], ...] = (
+    ("yard_length", 520.0), ("block_rows", 3), ("block_columns", 5), ("yard_setback", 18.0))
+#: Each formation's paths: its flights' path seeds plus this, so circle and rotation (same
+#: ring radius) fly paths of their own instead of one centre path with another yaw.
+FORMATION_PATH_OFFSET: dict[str, int] = {"pose": 0, "circle": 100, "rotation": 200}
 
 
 @dataclass(frozen=True)
@@ -34,17 +43,28 @@ class Flight:
         role: ``train | val | test | unseen``.
         index: the flight's number within its role.
         harbour_seed: seed of the harbour layout (``FormationConfig.seed``).
-        path_seed: seed of the path (``FormationConfig.path_seed``).
+        path_seed: seed of the path (``FormationConfig.path_seed``), before the formation's
+            :data:`FORMATION_PATH_OFFSET` (:meth:`path_seed_of`).
+        area: the stretch of the flight area it flies (``FormationConfig.area``; None: all).
+        scene: the harbour's settings beside its seed (``SceneConfig``), as (name, value).
+        own_paths: each formation flies its own path (:meth:`path_seed_of`).
     """
 
     role: str
     index: int
     harbour_seed: int
     path_seed: int
+    area: tuple[float, float] | None = None
+    scene: tuple[tuple[str, float], ...] = ()
+    own_paths: bool = False
 
     @property
     def name(self) -> str:
         return f"{self.role}{self.index}"
+
+    def path_seed_of(self, formation: str) -> int:
+        """The path seed ``formation`` flies this flight with."""
+        return self.path_seed + (FORMATION_PATH_OFFSET[formation] if self.own_paths else 0)
 
 
 @dataclass(frozen=True)
@@ -53,8 +73,11 @@ class Flights:
 
     Splits fall between trajectories, never inside one: ``train`` flights train (every frame),
     the ``val`` flight picks ``best.pt``, the ``test`` flight is scored; all fly different
-    paths over the same harbour. ``unseen`` flights fly over another harbour (seed + 1000)
-    and are scored only, at the noise levels ``unseen_levels``.
+    paths over the same harbour, the training flights over the stretch ``train_area`` of its
+    flight area, the validation and test flights over ``held_out_area`` (ground no training
+    camera saw: :mod:`lab.split` measures it). ``unseen`` flights fly over another harbour
+    (seed + 1000, of the structure ``unseen_scene``) and are scored only, at the noise levels
+    ``unseen_levels``. With ``own_paths`` each formation flies paths of its own.
     """
 
     train: int = 2
@@ -62,6 +85,10 @@ class Flights:
     test: int = 1
     unseen: int = 1
     unseen_levels: tuple[int, ...] = (0,)
+    train_area: tuple[float, float] | None = (0.0, 0.35)
+    held_out_area: tuple[float, float] | None = (0.65, 1.0)
+    own_paths: bool = True
+    unseen_scene: tuple[tuple[str, float], ...] = UNSEEN_SCENE
 
     def __post_init__(self) -> None:
         if self.train < 1 or self.test < 1 or min(self.val, self.unseen) < 0:
@@ -72,12 +99,20 @@ class Flights:
         home harbour (train first, then val, test), and the unseen harbour's own path."""
         out, path = [], seed
         for role in ("train", "val", "test"):
+            area = self.train_area if role == "train" else self.held_out_area
             for i in range(getattr(self, role)):
-                out.append(Flight(role, i, seed, path))
+                out.append(Flight(role, i, seed, path, area, own_paths=self.own_paths))
                 path += 1
         unseen = seed + UNSEEN_HARBOUR_OFFSET
-        out += [Flight("unseen", i, unseen, unseen + i) for i in range(self.unseen)]
+        out += [Flight("unseen", i, unseen, unseen + i, scene=self.unseen_scene,
+                       own_paths=self.own_paths) for i in range(self.unseen)]
         return tuple(out)
+
+
+#: The flight plan before issue 35: every flight over all of the flight area, circle and
+#: rotation on one centre path, the unseen harbour the home harbour's structure (kept to show
+#: that it fails the held-out test, tests/test_lab_split.py).
+SHARED_GROUND = Flights(train_area=None, held_out_area=None, own_paths=False, unseen_scene=())
 
 
 @dataclass(frozen=True)
@@ -122,6 +157,10 @@ class Scale:
         warm_start_parts: what a run takes from the warm start (``train --init-parts``):
             ``encoder+decoder`` (message passing starts fresh), or ``encoder``. A run of
             another decoder than the scale's (the decoder ablation) takes the encoder only.
+        message_init: the trainer's ``message_init`` of every run: ``identity`` (each
+            message-passing level a gated residual from 0, so a run that takes the warm
+            start's decoder starts where the baseline does: no clean-data tax from the start,
+            issue 35) or ``paper`` (eq. 9 as written, the runs before issue 35).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
 
@@ -149,6 +188,7 @@ class Scale:
     decoder: str | None = None
     warm_start: int = 0
     warm_start_parts: str = "encoder+decoder"
+    message_init: str = "identity"
     budget: str = ""
 
     def __post_init__(self) -> None:
@@ -179,14 +219,15 @@ class Scale:
         per_epoch = min(batches, self.steps_per_epoch or batches)
         return -(-(steps or self.steps) // per_epoch), per_epoch
 
-    def formation_config(self, formation: str, seed: int, path_seed: int | None = None):
+    def formation_config(self, formation: str, seed: int, path_seed: int | None = None,
+                         area: tuple[float, float] | None = None):
         """The :class:`~simgen.formations.FormationConfig` of one trajectory: harbour ``seed``,
-        path ``path_seed`` (None = the harbour's seed)."""
+        path ``path_seed`` (None = the harbour's seed), over the stretch ``area``."""
         from simgen.formations import FormationConfig
 
         return FormationConfig(formation=formation, frames=self.frames, height=self.height,
                                width=self.width, seed=seed,
-                               path_seed=None if path_seed == seed else path_seed)
+                               path_seed=None if path_seed == seed else path_seed, area=area)
 
     def train_config(self, data: Sequence[Path], model: str, out: Path, seed: int,
                      device: str, progress: bool, encoder_weights: str | None = None,
@@ -222,7 +263,7 @@ class Scale:
             test_fraction=self.test_fraction, steps_per_epoch=per_epoch,
             progress=progress, val_data=tuple(map(str, val_data)),
             test_data=tuple(map(str, test_data)), init=None if init is None else str(init),
-            **extra,
+            message_init=self.message_init, **extra,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -251,27 +292,38 @@ class RunSpec:
         formation, model: the row.
         seed: added to the workspace seed for training (0 = the table's run).
         decoder: the trainer's decoder for this run (None = the scale's).
+        noise: trained on every noise level (True) or on clean data only (False) against the
+            protocol's choice for the model (None): the 2 x 2 control's other cells.
     """
 
     formation: str
     model: str
     seed: int = 0
     decoder: str | None = None
+    noise: bool | None = None
 
     @property
     def name(self) -> str:
         seed = f"-seed{self.seed}" if self.seed else ""
         decoder = f"-{self.decoder}-decoder" if self.decoder else ""
-        return f"{self.formation}-{self.model}{seed}{decoder}"
+        noise = "" if self.noise is None else "-noise-trained" if self.noise else "-clean-trained"
+        return f"{self.formation}-{self.model}{noise}{seed}{decoder}"
 
     @property
     def in_tables(self) -> bool:
-        """A row of Tables I and II (the first seed, the scale's decoder)."""
-        return self.seed == 0 and self.decoder is None
+        """A row of Tables I and II (the first seed, the scale's decoder, the protocol's
+        training data)."""
+        return self.seed == 0 and self.decoder is None and self.noise is None
+
+    @property
+    def trained_on_noise(self) -> bool:
+        """Whether it trains on every noise level (the protocol: every model but the
+        baseline)."""
+        return self.model != "baseline" if self.noise is None else self.noise
 
     @property
     def train_levels(self) -> tuple[int, ...]:
-        return (0,) if self.model == "baseline" else NOISE_LEVELS
+        return NOISE_LEVELS if self.trained_on_noise else (0,)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ from collections.abc import Mapping, Sequence
 
 from lab.result import RunResult, unseen_key
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
+from lab.stats import HOST_SPREAD, HOST_SPREAD_SOURCE, beyond, p_text, welch
 from lab.tables import markdown_table
 
 #: The runs of the seed spread and of the decoder ablation: the formation and the models.
@@ -30,7 +31,8 @@ def seed_values(results: Mapping[RunSpec, RunResult], model: str, column: int | 
     """The figure of every seed of ``model`` on the spread's formation (scale decoder)."""
     out = []
     for spec, r in results.items():
-        if (spec.formation, spec.model, spec.decoder) == (SPREAD_FORMATION, model, None):
+        if (spec.formation, spec.model, spec.decoder, spec.noise) == (SPREAD_FORMATION, model,
+                                                                       None, None):
             v = r.value(column, key)
             if v is not None:
                 out.append(v)
@@ -56,19 +58,60 @@ def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | s
                  for key, _, _ in SPREAD_METRICS]
         lines.append("| " + " | ".join([model, str(n), *cells]) + " |")
     notes = []
+    host = HOST_SPREAD["miou"]
     for c in columns:
         a, b = (seed_values(results, m, c, "miou") for m in SPREAD_MODELS)
         if len(a) > 1 and len(b) > 1:
-            margin = statistics.fmean(b) - statistics.fmean(a)
+            margin, p = welch(a, b)
             noise = math.hypot(mean_std(a)[1], mean_std(b)[1])
             verdict = "exceeds" if abs(margin) > noise else "does not exceed"
+            host_word = "exceeds" if abs(margin) > host else "does not exceed"
+            counts = "counts" if beyond(margin, "miou", noise, p, seeds=True) else \
+                "does not count"
             notes.append(f"[{c}] {margin:+.4f} ({verdict} the seeds' spread, "
-                         f"√(σ²+σ²) = {noise:.4f})")
+                         f"√(σ²+σ²) = {noise:.4f}; {host_word} the host spread {host:.4f}; "
+                         f"Welch {p_text(p)}; {counts})")
     text = "\n".join(lines) + "\n"
     if notes:
         text += ("\nmIoU margin of mp-pose over the baseline (mean over seeds): "
-                 + "; ".join(notes) + ".\n")
+                 + "; ".join(notes) + ".\n\nA margin counts when the Welch test is "
+                 "significant (p < 0.05) and it exceeds both the seeds' spread and the "
+                 f"host-to-host spread ({HOST_SPREAD_SOURCE}).\n")
     return text
+
+
+def common_classes(results: Mapping[RunSpec, RunResult]) -> list[str]:
+    """The classes with an IoU on the clean test flight of every formation's runs (pose has
+    sky, circle and rotation may not)."""
+    present: dict[str, set[str]] = {}
+    for spec, r in results.items():
+        per = r.metrics.get(0, {}).get("per_class_iou") or {}
+        have = {c for c, v in per.items() if v is not None}
+        present[spec.formation] = present.get(spec.formation, have) & have
+    sets = list(present.values())
+    first = next(iter(results.values()), None)
+    order = list(first.metrics.get(0, {}).get("per_class_iou") or {}) if first else []
+    return [c for c in order if sets and all(c in s for s in sets)]
+
+
+def common_classes_table(results: Mapping[RunSpec, RunResult],
+                         columns: Sequence[int | str]) -> str:
+    """Markdown: per table row, mIoU over all its classes and over the classes present in
+    every formation, at each column."""
+    classes = common_classes(results)
+    head = ["dataset", "method"] + [f"{w} [{c}]" for c in columns for w in ("all", "common")]
+    lines = ["| " + " | ".join(head) + " |", "|:--|:--|" + "--:|" * (len(head) - 2)]
+
+    def f(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.4f}"
+
+    for spec, r in results.items():
+        cells = [f(x) for c in columns for x in (r.value(c, "miou"), r.class_miou(c, classes))]
+        lines.append("| " + " | ".join([DATASET_LABELS.get(spec.formation, spec.formation),
+                                        spec.model, *cells]) + " |")
+    return (f"common = the mean IoU over the {len(classes)} classes present in every "
+            f"formation's test flight ({', '.join(classes) or 'none'}); all = every class the "
+            "flight has (the tables' mIoU).\n\n" + "\n".join(lines) + "\n")
 
 
 def ablation_table(results: Mapping[RunSpec, RunResult], decoder: str | None,
@@ -78,7 +121,8 @@ def ablation_table(results: Mapping[RunSpec, RunResult], decoder: str | None,
     label = DATASET_LABELS[SPREAD_FORMATION]
     by_row = {}
     for spec, r in results.items():
-        if spec.formation != SPREAD_FORMATION or spec.model not in SPREAD_MODELS or spec.seed:
+        if spec.formation != SPREAD_FORMATION or spec.model not in SPREAD_MODELS or spec.seed \
+                or spec.noise is not None:
             continue
         name = spec.decoder or decoder or "default"
         by_row[(label, f"{spec.model} ({name} decoder)")] = r

@@ -191,6 +191,13 @@ def check_split(scale: Scale) -> None:
 # 4. Datasets
 
 
+def flight_config(scale: Scale, formation: str, flight: Flight):
+    """The :class:`~simgen.formations.FormationConfig` ``formation`` flies ``flight`` with:
+    its harbour, its formation's path seed, its stretch of the flight area."""
+    return scale.formation_config(formation, flight.harbour_seed,
+                                  flight.path_seed_of(formation), flight.area)
+
+
 def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool,
                          flight: Flight | None = None) -> tuple[Path, bool]:
     """Render a flight's clean dataset (the formation's one trajectory without flights)
@@ -203,9 +210,11 @@ def ensure_clean_dataset(ws: Workspace, formation: str, progress: bool,
     from simgen.render.dataset import rendered
 
     out = ws.dataset(formation, 0, flight)
-    seeds = (ws.seed, None) if flight is None else (flight.harbour_seed, flight.path_seed)
-    plan = RenderPlan(ws.scale.formation_config(formation, *seeds),
-                      frames_per_shard=ws.scale.frames_per_shard, out=out, renderer=ws.renderer)
+    config = ws.scale.formation_config(formation, ws.seed) if flight is None else \
+        flight_config(ws.scale, formation, flight)
+    scene = {} if flight is None else dict(flight.scene)
+    plan = RenderPlan(config, frames_per_shard=ws.scale.frames_per_shard, out=out,
+                      renderer=ws.renderer, scene_params=scene)
     if rendered(plan) is not None:
         return out, False
     # resume=True keeps finished shards of an interrupted render and redoes the rest.
@@ -246,7 +255,7 @@ def _dataset_line(ws: Workspace, formation: str, noisy: int, flight: Flight | No
     if noisy:
         return f"corrupt {out} (first {noisy} camera(s) noisy)"
     seeds = "" if flight is None else \
-        f", harbour seed {flight.harbour_seed}, path seed {flight.path_seed}"
+        f", harbour seed {flight.harbour_seed}, path seed {flight.path_seed_of(formation)}"
     return f"render {out} ({ws.scale.frames} frames, {ws.scale.height}x{ws.scale.width}{seeds})"
 
 

@@ -82,6 +82,10 @@ class FormationConfig:
         path_seed: seed of the path's shape and of the ``pose`` offsets (None = ``seed``): a
             different path over the same harbour. Left out of :meth:`to_json` when None, so
             datasets made before it existed keep their settings and bytes.
+        area: the stretch of the flight area along the quay (x) the ring centre flies over,
+            as fractions (start, end) of its length (None: all of it): flights over separate
+            stretches see separate ground (a held-out test area). Left out of
+            :meth:`to_json` when None.
     """
 
     formation: str = setting(
@@ -111,6 +115,10 @@ class FormationConfig:
     path_seed: int | None = setting(
         None, "seed of the path alone: another flight over the same harbour (default: --seed)",
         group=_GROUP, type=int, low=0, high=MAX_SEED)
+    area: tuple[float, float] | None = setting(
+        None, "the stretch of the flight area along the quay the ring centre flies over, as "
+        "fractions START END of its length (default: all of it)", group=_GROUP, low=0.0,
+        high=1.0, metavar=("START", "END"))
 
     def __post_init__(self) -> None:
         if self.formation not in FORMATIONS:
@@ -118,6 +126,10 @@ class FormationConfig:
                 f"unknown formation {self.formation!r}; valid: {', '.join(FORMATIONS)}"
             )
         check_bounds(self)
+        if self.area is not None:
+            object.__setattr__(self, "area", tuple(float(v) for v in self.area))
+            if len(self.area) != 2 or not self.area[0] < self.area[1]:
+                raise UsageError(f"--area {self.area}: give START END with START < END")
         # Unset geometry takes the formation's default; the resolved value is what is stored.
         for name, value in FORMATION_DEFAULTS[self.formation].items():
             if getattr(self, name) is None:
@@ -127,8 +139,11 @@ class FormationConfig:
         """All settings, defaults resolved (stored in every shard); ``path_seed`` only when
         set."""
         out = asdict(self)
-        if out["path_seed"] is None:
-            del out["path_seed"]
+        for name in ("path_seed", "area"):
+            if out[name] is None:
+                del out[name]
+        if "area" in out:
+            out["area"] = list(out["area"])
         return out
 
     @property
@@ -150,6 +165,7 @@ def _closed_path(
     Returns:
         curve (P, 2) metres, a closed polyline, and arclen (P,) metres from its start.
     """
+    area = flown_area(config, area)
     # Keep the whole ring inside the area, not only its centre.
     reach = config.radius + (POSE_RADIUS_JITTER if config.formation == "pose" else 0.0)
     xmin, xmax, ymin, ymax = area
@@ -163,6 +179,17 @@ def _closed_path(
     curve = np.stack([cx + ax * np.sin(u + phase_x), cy + ay * np.sin(2 * u + phase_y)], axis=1)
     seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
     return curve, np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def flown_area(config: FormationConfig,
+               area: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The part of the flight ``area`` (xmin, xmax, ymin, ymax) the ring centre flies over:
+    the stretch ``config.area`` along x, or all of it."""
+    if config.area is None:
+        return area
+    xmin, xmax, ymin, ymax = area
+    start, end = config.area
+    return (xmin + start * (xmax - xmin), xmin + end * (xmax - xmin), ymin, ymax)
 
 
 def _path_rng(config: FormationConfig) -> np.random.Generator:
@@ -190,6 +217,12 @@ def _centre_path(
     centres, nxt = at(s), at(s + 1.0)
     heading = np.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
     return centres, heading
+
+
+def centre_path(config: FormationConfig,
+                area: tuple[float, float, float, float]) -> np.ndarray:
+    """(F, 2) metres: the ring centre at every frame (the path :func:`trajectory` flies)."""
+    return _centre_path(config, area, _path_rng(config))[0]
 
 
 def loop_length(config: FormationConfig, area: tuple[float, float, float, float]) -> float:

@@ -202,7 +202,8 @@ def test_seed_spread_is_mean_and_std_over_seeds(experiment: dict) -> None:
     section = _section((out / "tables.md").read_text(), "## Seed spread")
     runs = json.loads((out / "results.json").read_text())["runs"]
     miou = [r["metrics"]["0"]["miou"] for r in runs
-            if (r["formation"], r["model"], r["decoder_override"]) == ("pose", "baseline", None)]
+            if (r["formation"], r["model"], r["decoder_override"], r["noise_override"])
+            == ("pose", "baseline", None, None)]
     assert len(miou) == SCALES["tiny"].seeds
     mean, std = mean_std(miou)
     row = next(line for line in section.splitlines() if line.startswith("| baseline |"))
@@ -300,7 +301,10 @@ def test_markdown_table_bold_best_underline_second() -> None:
 def test_claims_on_the_papers_numbers() -> None:
     text = "\n".join(claims(paper_value, PAPER_OVERLAP_RATIO))
     # by content, not by line index: each claim is counted somewhere in the text
-    assert "- Industrial-pose: mp-pose beats baseline in 8 of 8 cells" in text
+    # over every noise level, as the paper words it: 12 cells of pose, rotation's clean Abs
+    # Rel (0.1173 against the baseline's 0.1107) the one the paper loses
+    assert "- Industrial-pose: mp-pose beats baseline in 12 of 12 cells" in text
+    assert "- Industrial-rotation: mp-pose beats baseline in 11 of 12 cells" in text
     assert "baseline-mp is the worst method in 12 of 12 cells" in text
     assert "overlap more" in text
 
@@ -319,7 +323,8 @@ def test_verdicts_are_recounted_from_the_numbers() -> None:
         return v
 
     lines = verdicts(flipped, paper_value, PAPER_OVERLAP_RATIO, PAPER_OVERLAP_RATIO)
-    assert lines[0].startswith("- **Disagrees: mp-pose beats baseline**: pose 0/8 (paper 8/8)")
+    assert lines[0].startswith("- **Disagrees: mp-pose beats baseline**: pose 0/12 "
+                               "(paper 12/12)")
     assert lines[1].startswith("- **Disagrees: baseline-mp is the worst method**: pose 0/12")
 
 
@@ -427,3 +432,33 @@ def test_workspace_resumes_across_a_reworded_budget_but_not_another_scale(tmp_pa
     Workspace(root, "experiment paper", TINY, 0, False, ())  # accepted
     with pytest.raises(UsageError, match="another scale"):
         Workspace(root, "experiment paper", replace(TINY, steps=2), 0, False, ())
+
+
+def test_the_two_by_two_control_tells_message_passing_from_noise(experiment: dict) -> None:
+    """On pose at every seed, the baseline and mp-pose trained on clean data only and on every
+    noise level; the noise-trained baseline on circle and rotation at one seed; a table of the
+    four cells with each factor's margin and its Welch test; every run from the same warm
+    start for the same steps."""
+    out = experiment["out"]
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    cells = {(r["formation"], r["model"], tuple(r["trained_on_noise_levels"])) for r in runs}
+    for model in ("baseline", "mp-pose"):
+        assert ("pose", model, (0,)) in cells and ("pose", model, (0, 1, 2)) in cells
+    for formation in ("circle", "rotation"):
+        assert (formation, "baseline", (0, 1, 2)) in cells
+    seeds = SCALES["tiny"].seeds
+    pose = [r for r in runs if r["formation"] == "pose" and r["decoder_override"] is None
+            and r["model"] in ("baseline", "mp-pose")]
+    assert len(pose) == 4 * seeds
+    steps = {r["config"]["epochs"] * r["config"]["steps_per_epoch"] for r in pose}
+    assert steps == {SCALES["tiny"].steps} and len({r["config"]["init"] for r in pose}) == 1
+    section = _section((out / "tables.md").read_text(), "## Trained on noise x message passing")
+    rows = [line for line in section.splitlines() if line.startswith("| clean")]
+    assert len(rows) == 4 and all(f"| {seeds} |" in row for row in rows)
+    assert "message passing (mp-pose - baseline), trained on noise: [0] " in section
+    assert "noise exposure (noisy - clean), baseline: [0] " in section and "(p " in section
+    assert "Industrial-circle (single seed)" in section
+    text = (out / "tables.md").read_text()
+    assert "None of the paper's claims can be told at the tiny scale" in text
+    assert "host-to-host spread" in _section(text, "## Seed spread")
+    assert "common [0]" in _section(text, "## mIoU over the classes present in every formation")

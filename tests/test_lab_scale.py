@@ -17,7 +17,8 @@ FAILURES = len(FAILURE_MODELS) * len(FAILURE_LEVELS)
 def test_default_scale_fits_two_hours_on_two_cores() -> None:
     scale = SCALES["cpu"]
     runs = experiment_runs(scale)
-    assert len(runs) == 13 + 2 * (scale.seeds - 1) + 2
+    # the tables, the spread's extra seeds, the ablation, the 2 x 2 control's other cells
+    assert len(runs) == 13 + 2 * (scale.seeds - 1) + 2 + 2 * scale.seeds + 2
     estimate = estimate_seconds(scale, runs, formations=3, jobs=2, failure_evaluations=FAILURES)
     assert estimate["total"] <= 2 * 3600, estimate
 

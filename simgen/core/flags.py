@@ -254,6 +254,8 @@ def command_flags(cls: type, values: Mapping[str, Any], skip: Iterable[str] = ()
         if isinstance(f.default, bool):
             if value:
                 parts.append(flag_of(f))
+        elif isinstance(value, (list, tuple)):  # a flag of several values (--area 0 0.4)
+            parts.append(f"{flag_of(f)} {' '.join(map(str, value))}")
         else:
             parts.append(f"{flag_of(f)} {value}")
     return parts

@@ -130,6 +130,9 @@ class SceneConfig:
         sun_azimuth_deg: direction towards the sun, degrees counter-clockwise from +x
             (225 = from the south-west over the sea, an afternoon sun).
         shadow_size: shadow-map texture size in pixels (the main shadow cost on software GL).
+        yard_setback: pavement between the quay road and the first block band, metres: moves
+            the yard's road grid inland of the quay (0: the bands follow the quay road).
+            Left out of :meth:`to_json` when 0, so harbours made before it keep their settings.
     """
 
     seed: int = setting(0, "layout seed", low=0, high=2**32 - 1, cli=False)
@@ -154,6 +157,9 @@ class SceneConfig:
                                      flag="--sun-azimuth", low=-360.0, high=360.0)
     shadow_size: int = setting(1024, "shadow map size, pixels (512, 1024, 2048 or 4096)",
                                low=512, high=4096)
+    yard_setback: float = setting(0.0, "pavement between the quay road and the first block "
+                                  "band, metres (moves the yard's road grid inland)", low=0.0,
+                                  high=200.0)
 
     def __post_init__(self) -> None:
         check_bounds(self, error=SceneConfigError)
@@ -190,8 +196,12 @@ class SceneConfig:
         return (self.yard_length - (n + 1) * CROSS_ROAD_WIDTH) / n
 
     def to_json(self) -> dict:
-        """The parameters as a JSON-serialisable dict (stored in every shard's ``scene``)."""
-        return dataclasses.asdict(self)
+        """The parameters as a JSON-serialisable dict (stored in every shard's ``scene``);
+        ``yard_setback`` only when set."""
+        out = dataclasses.asdict(self)
+        if not out["yard_setback"]:
+            del out["yard_setback"]
+        return out
 
 
 # ---------------------------------------------------------------------------------------------

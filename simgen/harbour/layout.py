@@ -192,7 +192,7 @@ def plan_layout(config: SceneConfig) -> Layout:
     """The harbour's layout for ``config``: deterministic in ``config.seed``."""
     half = config.yard_length / 2
     band = BLOCK_DEPTH + ROAD_WIDTH
-    yard_start = APRON_WIDTH + ROAD_WIDTH
+    yard_start = APRON_WIDTH + ROAD_WIDTH + config.yard_setback
     yard_end = yard_start + config.block_rows * band
     terminal_end = yard_end + BUILDING_ZONE_DEPTH
     lay = Layout(terminal=(-half, 0.0, half, terminal_end), yard_end=yard_end,
@@ -216,7 +216,7 @@ def _cross_roads(config: SceneConfig) -> list[float]:
 
 def _bands(config: SceneConfig) -> list[tuple[float, float]]:
     """(y0, y1) of every block band; a road of ROAD_WIDTH follows each."""
-    y0 = APRON_WIDTH + ROAD_WIDTH
+    y0 = APRON_WIDTH + ROAD_WIDTH + config.yard_setback
     band = BLOCK_DEPTH + ROAD_WIDTH
     return [(y0 + k * band, y0 + k * band + BLOCK_DEPTH) for k in range(config.block_rows)]
 
@@ -244,6 +244,9 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
     lay.hinterland += [(-w, 0.0, x0, w), (x1, 0.0, w, w), (x0, terminal_end, x1, w)]
 
 
+    if config.yard_setback:  # between the quay road and the first band
+        y0 = APRON_WIDTH + ROAD_WIDTH
+        lay.pavement.append((x0, y0, x1, y0 + config.yard_setback))
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
     x0, _, x1, _ = lay.terminal
     sts_colour = str(rng.choice(["red", "blue", "white", "orange"]))
@@ -570,7 +573,8 @@ def flight_area(config: SceneConfig) -> tuple[float, float, float, float]:
     the quay cranes' backreach rises to 55 m.
     """
     half = config.yard_length / 2
-    yard_end = APRON_WIDTH + ROAD_WIDTH + config.block_rows * (BLOCK_DEPTH + ROAD_WIDTH)
+    yard_end = APRON_WIDTH + ROAD_WIDTH + config.yard_setback \
+        + config.block_rows * (BLOCK_DEPTH + ROAD_WIDTH)
     return (-half + 15.0, half - 15.0, APRON_WIDTH + STS_BACKREACH_CLEARANCE, yard_end)
 
 

@@ -67,6 +67,7 @@ class CollaborativeNet(nn.Module):
         depth_scale: float = TrainConfig.depth_scale,
         decoder: str = TrainConfig.decoder,
         seg_head: str = TrainConfig.seg_head,
+        message_init: str = TrainConfig.message_init,
     ) -> None:
         super().__init__()
         if decoder not in DECODERS:
@@ -90,6 +91,9 @@ class CollaborativeNet(nn.Module):
         else:
             raise ValueError(f"unknown model {model!r}")
         self.levels = nn.ModuleList(layers)
+        # message_init identity: one gate per level from 0, h + g (level(h) - h)
+        self.gates = nn.Parameter(torch.zeros(len(layers))) \
+            if message_init == "identity" and layers else None
         skips = self.encoder.skip_channels if decoder == "skip" else None
         separate = seg_head == "separate" and "seg" in tasks and "depth" in tasks
         self.decoder = Decoder(2 * c, tuple(decoder_channels),
@@ -109,8 +113,9 @@ class CollaborativeNet(nn.Module):
             h0 = self.encoder(image.flatten(0, 1))  # (B*N, C, h, w)
         h0 = h0.view(b, n, *h0.shape[1:])  # (B, N, C, h, w)
         h = h0
-        for layer in self.levels:
-            h = layer(h, p_ij, adjacency)  # (B, N, C, h, w)
+        for i, layer in enumerate(self.levels):
+            out = layer(h, p_ij, adjacency)  # (B, N, C, h, w)
+            h = out if self.gates is None else h + self.gates[i] * (out - h)
         x = torch.cat([h0, h], dim=2).flatten(0, 1)  # (B*N, 2C, h, w)
         out = self.decoder(x, image.shape[-2:], skips)
         if self.seg_decoder is not None:
@@ -128,7 +133,7 @@ def build_model(config: TrainConfig) -> CollaborativeNet:
         width_mult=config.width_mult, feature_channels=config.feature_channels,
         levels=config.levels, heads=config.heads, film_hidden=config.film_hidden,
         decoder_channels=config.decoder_channels, depth_scale=config.depth_scale,
-        decoder=config.decoder, seg_head=config.seg_head,
+        decoder=config.decoder, seg_head=config.seg_head, message_init=config.message_init,
     )
     if config.encoder_weights:
         net.encoder.load_torchvision(config.encoder_weights)

@@ -1,0 +1,98 @@
+"""The 2 x 2 control (issue 35): trained on noise x message passing, on pose at every seed of
+the spread: the baseline and mp-pose each trained on clean data only and on every noise level,
+from the same warm start for the same steps; on circle and rotation the noise-trained baseline
+at one seed. It tells how much of mp-pose's margin under noise is message passing and how much
+having seen noise."""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Mapping, Sequence
+
+from lab.result import RunResult
+from lab.scale import DATASET_LABELS, RunSpec
+from lab.spread import SPREAD_FORMATION, mean_std
+from lab.stats import HOST_SPREAD, beyond, p_text, welch
+
+CONTROL_MODELS: tuple[str, str] = ("baseline", "mp-pose")
+#: Formations with the noise-trained baseline at one seed besides pose.
+CONTROL_SINGLE: tuple[str, ...] = ("circle", "rotation")
+
+
+def control_runs(seeds: int) -> tuple[RunSpec, ...]:
+    """The control's runs beyond the tables and the spread: the other cell of each model on
+    pose at every seed, then the noise-trained baseline on circle and rotation."""
+    pose = tuple(RunSpec(SPREAD_FORMATION, m, seed=s, noise=m == "baseline")
+                 for s in range(seeds) for m in CONTROL_MODELS)
+    return pose + tuple(RunSpec(f, "baseline", noise=True) for f in CONTROL_SINGLE)
+
+
+def cell_values(results: Mapping[RunSpec, RunResult], formation: str, model: str, noise: bool,
+                column: int | str, key: str = "miou") -> list[float]:
+    """The figure of every seed of one cell (the scale's decoder)."""
+    out = []
+    for spec, r in results.items():
+        if (spec.formation, spec.model, spec.decoder) == (formation, model, None) \
+                and spec.trained_on_noise == noise:
+            v = r.value(column, key)
+            if v is not None:
+                out.append(v)
+    return out
+
+
+def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str]) -> str:
+    """Markdown: the four cells' mIoU (mean ± std over seeds) per column, then each factor's
+    margin (message passing at fixed training data; noise exposure at a fixed model) with its
+    Welch test, against the seeds' and the host spread; then circle and rotation at one
+    seed."""
+    head = ["trained on", "method", "seeds"] + [f"mIoU↑ [{c}]" for c in columns]
+    lines = ["| " + " | ".join(head) + " |", "|:--|:--|--:|" + "--:|" * len(columns)]
+    for noise in (False, True):
+        for model in CONTROL_MODELS:
+            cells = [cell_values(results, SPREAD_FORMATION, model, noise, c) for c in columns]
+            text = [("n/a" if not v else "{:.4f} ± {:.4f}".format(*mean_std(v))) for v in cells]
+            lines.append("| " + " | ".join(["clean + noisy" if noise else "clean", model,
+                                            str(len(cells[0])), *text]) + " |")
+    host = HOST_SPREAD["miou"]
+    notes = []
+    factors = [("message passing (mp-pose - baseline), trained clean", False, "mp"),
+               ("message passing (mp-pose - baseline), trained on noise", True, "mp"),
+               ("noise exposure (noisy - clean), baseline", "baseline", "noise"),
+               ("noise exposure (noisy - clean), mp-pose", "mp-pose", "noise")]
+    for label, fixed, factor in factors:
+        parts = []
+        for c in columns:
+            if factor == "mp":
+                a = cell_values(results, SPREAD_FORMATION, "baseline", fixed, c)
+                b = cell_values(results, SPREAD_FORMATION, "mp-pose", fixed, c)
+            else:
+                a = cell_values(results, SPREAD_FORMATION, fixed, False, c)
+                b = cell_values(results, SPREAD_FORMATION, fixed, True, c)
+            if not a or not b:
+                parts.append(f"[{c}] n/a")
+                continue
+            margin, p = welch(a, b)
+            seeds = len(a) > 1 and len(b) > 1
+            noise = (statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5 if seeds else 0
+            ok = beyond(margin, "miou", noise, p, seeds=seeds)
+            tag = "" if seeds else ", single seed"
+            parts.append(f"[{c}] {margin:+.4f} ({p_text(p)}{tag}; "
+                         f"{'counts' if ok else 'does not count'})")
+        notes.append(f"- {label}: " + "; ".join(parts))
+    single = []
+    for f in CONTROL_SINGLE:
+        d = DATASET_LABELS[f]
+        row = []
+        for c in columns:
+            clean = cell_values(results, f, "baseline", False, c)
+            noisy = cell_values(results, f, "baseline", True, c)
+            mp = cell_values(results, f, "mp-pose", True, c)
+            if clean and noisy and mp:
+                row.append(f"[{c}] noise {noisy[0] - clean[0]:+.4f}, "
+                           f"message passing {mp[0] - noisy[0]:+.4f}")
+        if row:
+            single.append(f"- {d} (single seed): " + "; ".join(row))
+    return ("\n".join(lines) + "\n\nEach factor's mIoU margin, mean over seeds, with a Welch "
+            f"test; it counts when it is significant (p < 0.05) and larger than the seeds' "
+            f"spread and the host-to-host spread ({host:.4f}, one sample):\n\n"
+            + "\n".join(notes + single) + "\n")
