@@ -31,7 +31,7 @@ from simgen.core.flags import (
     setting,
     values_from_args,
 )
-from simgen.core.limits import MAX_CAMERAS, MAX_FRAMES, MAX_IMAGE_SIDE, MAX_SEED
+from simgen.core.limits import MAX_CAMERAS, MAX_FRAMES, MAX_IMAGE_SIDE, MAX_SEED, check_frame_pixels
 
 FORMATIONS = ("circle", "rotation", "pose")
 
@@ -130,6 +130,7 @@ class FormationConfig:
             object.__setattr__(self, "area", tuple(float(v) for v in self.area))
             if len(self.area) != 2 or not self.area[0] < self.area[1]:
                 raise UsageError(f"--area {self.area}: give START END with START < END")
+        check_frame_pixels(self.cameras, self.height, self.width)
         # Unset geometry takes the formation's default; the resolved value is what is stored.
         for name, value in FORMATION_DEFAULTS[self.formation].items():
             if getattr(self, name) is None:
