@@ -1,4 +1,4 @@
-"""The 2 x 2 control (issue 35): trained on noise x message passing, on pose at every seed of
+"""The 2 x 2 control: trained on noise x message passing, on pose at every seed of
 the spread: the baseline and mp-pose each trained on clean data only and on every noise level,
 from the same warm start for the same steps; on circle and rotation the noise-trained baseline
 at one seed. It tells how much of mp-pose's margin under noise is message passing and how much

@@ -88,7 +88,7 @@ DECODERS: tuple[str, ...] = ("skip", "paper")
 #: Scales. Every model gets the same number of optimiser steps at a scale (see Scale). The
 #: lab's decoder is ``skip`` (lateral connections from the encoder, output stride <= 8): a
 #: 300-step A/B test on pose measured test mIoU 0.068 (paper) -> 0.161 (skip), at the same
-#: step time (issue 19), and the stride-8 oracle's ceiling is 0.56 against stride 32's 0.23.
+#: step time, and the stride-8 oracle's ceiling is 0.56 against stride 32's 0.23.
 SCALES: dict[str, Scale] = {
     # One frame per flight: a train, a test and an unseen-harbour flight, two seeds.
     "tiny": replace(TINY, frames=1, flights=Flights(train=1, val=0, test=1, unseen=1),

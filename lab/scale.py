@@ -109,7 +109,7 @@ class Flights:
         return tuple(out)
 
 
-#: The flight plan before issue 35: every flight over all of the flight area, circle and
+#: The flight plan of simgen 0.2.0 and before: every flight over all of the flight area, circle and
 #: rotation on one centre path, the unseen harbour the home harbour's structure (kept to show
 #: that it fails the held-out test, tests/test_lab_split.py).
 SHARED_GROUND = Flights(train_area=None, held_out_area=None, own_paths=False, unseen_scene=())
@@ -159,8 +159,8 @@ class Scale:
             another decoder than the scale's (the decoder ablation) takes the encoder only.
         message_init: the trainer's ``message_init`` of every run: ``identity`` (each
             message-passing level a gated residual from 0, so a run that takes the warm
-            start's decoder starts where the baseline does: no clean-data tax from the start,
-            issue 35) or ``paper`` (eq. 9 as written, the runs before issue 35).
+            start's decoder starts where the baseline does: no clean-data tax from the start)
+            or ``paper`` (eq. 9 as written, the runs of simgen 0.2.0 and before).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """
 

@@ -20,7 +20,7 @@ import numpy as np
 CELL = 5.0
 MAX_RANGE = 100.0
 PIXEL_STEP = 4
-#: What the plan must hold (issue 35): every held-out ring centre this far (metres) from every
+#: What the plan must hold: every held-out ring centre this far (metres) from every
 #: training ring centre, and at most this share of a held-out flight's seen cells seen in
 #: training.
 MIN_CENTRE_DISTANCE = 60.0

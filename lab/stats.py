@@ -1,9 +1,9 @@
 """What a margin must beat to count: the seeds' spread (a Welch test over the seeds) and the
-host-to-host spread, measured once (issue 40): the same command on another machine of the
+host-to-host spread, measured once: the same command on another machine of the
 same kind moves every figure.
 
 :data:`HOST_SPREAD` is one sample: ``simgen experiment paper --quick --jobs 2`` at commit
-e2d92c7 on a second 2-core x86-64 host (2026-12-24, ``../shared/reference/second-machine/
+e2d92c7 on a second 2-core x86-64 host (2026-12-24, ``results/second-host/
 quick-results.json``) against the committed ``results/paper-quick/results.json``
 (2026-12-22): the root mean square of the difference of each test figure between the two
 hosts over the 17 runs x 4 columns (0, 1, 2 noisy cameras and the unseen harbour) that both
@@ -23,7 +23,7 @@ from collections.abc import Sequence
 HOST_SPREAD: dict[str, float] = {"abs_rel": 0.0094, "sq_rel": 0.3652, "rmse": 0.9401,
                                  "miou": 0.0178}
 HOST_SPREAD_SOURCE = ("one sample: the quick experiment at e2d92c7 on a second host "
-                      "(2026-12-24, ../shared/reference/second-machine/quick-results.json) "
+                      "(2026-12-24, results/second-host/quick-results.json) "
                       "against results/paper-quick (2026-12-22), rms of 68 figures per metric")
 #: A Welch test below this p is significant.
 ALPHA = 0.05

@@ -46,7 +46,7 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: What a Filament shard's RGB bytes depend on beyond its settings (attr ``render``, compared on
 #: ``--resume``): 1 up to simgen 0.1.0 (recorded as absent); 2 since 0.2.0, the flat land and
 #: sea out of the shadow maps (the same depth and ids; 0.01 % of the RGB values move by more
-#: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes; 3: issue 33's
+#: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes; 3: the
 #: light with a colour (sun and sky from the sun's elevation, metered exposure, overcast
 #: without fog) and dielectric container paint.
 LOOK_REVISION = 3
