@@ -45,6 +45,7 @@ from simgen.harbour.geometry import (
     foam_mesh,
     ground_meshes,
 )
+from simgen.harbour.hinterland import add_city_tiles, add_wagon, casts_shadow
 from simgen.harbour.layout import flight_area, plan_layout, stream, sun_direction, sun_position
 from simgen.harbour.look import LookConfig, apply_lighting, apply_materials
 from simgen.harbour.materials import (
@@ -195,6 +196,7 @@ def _unlit(config: SceneConfig, physically_based: bool, palette_shift: int) -> m
 
     # ---- everything else: one atlas and one merged mesh per class
     atlases = class_atlases(tex_rng)
+    add_city_tiles(atlases["building"], stream(config, "citytex"))  # the city past the fence
     images = {name: atlas.pack() for name, atlas in atlases.items()}
     builders = {name: MeshBuilder() for name in atlases}
     tiles = {name: atlas.tiles for name, atlas in atlases.items()}
@@ -211,19 +213,26 @@ def _unlit(config: SceneConfig, physically_based: bool, palette_shift: int) -> m
         add_rtg(builders["crane"], rtg, tiles["crane"])
     for ship in lay.ships:
         add_ship(builders["ship"], ship, tiles["ship"])
+    far = MeshBuilder()  # buildings far out: out of the shadow maps
     for b in lay.buildings:
-        add_building(builders["building"], b, tiles["building"])
+        add_building(builders["building"] if casts_shadow(config, b) else far, b,
+                     tiles["building"])
     for t in lay.trucks:
         add_truck(builders["vehicle"], t, tiles["vehicle"])
     for car in lay.cars:
         add_car(builders["vehicle"], car, tiles["vehicle"])
+    for wagon in lay.wagons:
+        add_wagon(builders["vehicle"], wagon, tiles["vehicle"])
     add_clutter(builders["clutter"], lay, tiles["clutter"])
     for name, mb in builders.items():
-        if mb.empty:
+        if mb.empty and not (name == "building" and not far.empty):
             continue
         params = ATLAS_MATERIALS[name]
         material = _add_textured(spec, f"{name}_atlas", images[name], params)
-        _add_mesh_geom(spec, mb, params.cls, name, material)
+        if not mb.empty:
+            _add_mesh_geom(spec, mb, params.cls, name, material)
+    if not far.empty:
+        _add_mesh_geom(spec, far, "building", "far", "building_atlas", castshadow=False)
     if physically_based:
         apply_materials(spec, config)
     return spec

@@ -26,6 +26,7 @@ from simgen.harbour.config import (
     WATER_Z,
     WORLD_HALF,
 )
+from simgen.harbour.hinterland import add_city_building
 from simgen.harbour.layout import (
     REACH_STACKER,
     SHIP_BAY,
@@ -304,6 +305,9 @@ def _facade(mb: MeshBuilder, center: np.ndarray, right: np.ndarray, up: np.ndarr
 def add_building(mb: MeshBuilder, b: Building, tiles: dict[str, Tile]) -> None:
     x0, y0, x1, y1 = b.rect
     h = b.height
+    if b.kind in ("block", "skyline"):  # beyond the fence: simgen.harbour.hinterland
+        add_city_building(mb, b, tiles)
+        return
     if b.kind == "tank":
         r = (x1 - x0) / 2
         mb.cylinder((x0 + x1) / 2, (y0 + y1) / 2, r, 0.0, h, tiles["tank"], tiles["roof"], 16)

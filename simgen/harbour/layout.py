@@ -167,6 +167,7 @@ class Layout:
     yard: list[YardBlock] = field(default_factory=list)  # the plan of every block
     racks: list[tuple[float, float, float, float]] = field(default_factory=list)  # reefer
     # rack frames across a block at a bay gap: x, y0, y1, height
+    wagons: list = field(default_factory=list)  # rail wagons beyond the fence (hinterland)
 
 
 def _spaced(rng: np.random.Generator, lo: float, hi: float, widths: Sequence[float],
@@ -205,6 +206,9 @@ def plan_layout(config: SceneConfig) -> Layout:
     _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
     _plan_traffic(config, lay, stream(config, "traffic"), stacker)
+    from simgen.harbour.hinterland import plan_hinterland  # it builds on this module
+
+    plan_hinterland(config, lay, stream(config, "hinterland"), stacker)
     return lay
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from simgen.core.conventions import CLASS_INDEX
 from simgen.harbour.config import SceneConfig
 from simgen.harbour.geometry import add_building, add_car, add_rtg, add_ship, add_sts, add_truck
+from simgen.harbour.hinterland import add_wagon
 from simgen.harbour.layout import plan_layout
 from simgen.harbour.mesh import MeshBuilder, Tile, rot_z
 
@@ -119,7 +120,7 @@ def scene_objects(config: SceneConfig) -> tuple[SceneObject, ...]:
     """Every object of the scene's things classes, ids 1, 2, ... in a fixed order.
 
     Containers first (yard stacks, ship decks, trailers: one object per container), then
-    the quay cranes, the yard cranes, ships, buildings, trucks and cars. Drones are not
+    the quay cranes, the yard cranes, ships, buildings, trucks, cars and rail wagons. Drones are not
     scene objects; :mod:`simgen.render.instances` numbers them after these.
     """
     lay = plan_layout(config)
@@ -144,6 +145,8 @@ def scene_objects(config: SceneConfig) -> tuple[SceneObject, ...]:
         add("vehicle", f"truck-{i}", _built(add_truck, t), _unit_yaw(t.yaw))
     for i, car in enumerate(lay.cars):
         add("vehicle", f"car-{i}", _built(add_car, car), _unit_yaw(car[2]))
+    for i, wagon in enumerate(lay.wagons):
+        add("vehicle", f"wagon-{i}", _built(add_wagon, wagon))
     return tuple(objects)
 
 
