@@ -75,3 +75,21 @@ def test_the_hook_warns_on_a_link_out_of_the_repository(tmp_path):
     assert done.returncode != 0
     assert "missing.py" in done.stderr and "code.py'" not in done.stderr
     shutil.rmtree(tmp_path / "s", ignore_errors=True)
+
+
+def test_the_architecture_page_names_every_module():
+    """docs/architecture.md's tables list every module of the three packages by its path
+    inside its package (``core/limits``, ``harbour/cli``, ``runs``), so the page cannot fall
+    behind the tree."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    missing = []
+    for package in ("simgen", "train", "lab"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            name = path.relative_to(ROOT / package).with_suffix("").as_posix()
+            if name.endswith("__init__") or name == "__main__" or "/" in name and \
+                    name.startswith("scenes"):
+                continue
+            parts = name.split("/")
+            if not any(f"`{'/'.join(parts[k:])}`" in text for k in range(len(parts))):
+                missing.append(f"{package}/{name}.py")
+    assert missing == [], f"docs/architecture.md does not name: {', '.join(missing)}"

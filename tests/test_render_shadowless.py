@@ -48,14 +48,18 @@ def test_the_shadowless_geoms_are_the_flat_land_and_sea(source):
     model = source.model
     ids = shadowless_geoms(model)
     names = {model.geom(g).name for g in ids}
+    # The flat land and sea, and the skyline's far blocks (beyond 420 m, a mesh of their own
+    # that casts no shadow: the shadow maps' cost stays with the near scene).
     assert names == {"water/water", "water/foam", "ground/apron", "ground/pavement",
-                     "ground/hinterland", "road/road"}
+                     "ground/hinterland", "road/road", "building/far"}
     assert "ground/quay_wall" not in names  # it casts the quay's shadow on the water
     source.set_frame(0)
     data = source.data
-    # world z of every vertex: none rises above the land (the land's 0.5 m skirts, which close
-    # its seams, hang below it), so none can shadow what stands on it
+    # world z of every vertex of the flat ones: none rises above the land (the land's 0.5 m
+    # skirts, which close its seams, hang below it), so none can shadow what stands on it
     for g in ids:
+        if model.geom(g).name == "building/far":
+            continue
         mesh = model.geom_dataid[g]
         start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
         verts = model.mesh_vert[start:start + count]

@@ -1,4 +1,4 @@
-"""The world past the fence: a port city's edge around the terminal (issue 33, item 3).
+"""The world past the fence: a port city's edge around the terminal.
 
 :func:`plan_hinterland` lays a road grid over the land beyond the terminal and gives every
 parcel between the roads a use, all drawn from the harbour seed (its own stream):

@@ -244,13 +244,13 @@ def _plan_ground(config: SceneConfig, lay: Layout) -> None:
                 lay.blocks.append(block)
                 lay.pavement.append(block)
     lay.pavement.append((x0, lay.yard_end, x1, terminal_end))
+    if config.yard_setback:  # between the quay road and the first band
+        y0 = APRON_WIDTH + ROAD_WIDTH
+        lay.pavement.append((x0, y0, x1, y0 + config.yard_setback))
     w = WORLD_HALF
     lay.hinterland += [(-w, 0.0, x0, w), (x1, 0.0, w, w), (x0, terminal_end, x1, w)]
 
 
-    if config.yard_setback:  # between the quay road and the first band
-        y0 = APRON_WIDTH + ROAD_WIDTH
-        lay.pavement.append((x0, y0, x1, y0 + config.yard_setback))
 def _plan_cranes(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
     x0, _, x1, _ = lay.terminal
     sts_colour = str(rng.choice(["red", "blue", "white", "orange"]))

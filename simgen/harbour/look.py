@@ -48,8 +48,9 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: sea out of the shadow maps (the same depth and ids; 0.01 % of the RGB values move by more
 #: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes; 3: the
 #: light with a colour (sun and sky from the sun's elevation, metered exposure, overcast
-#: without fog) and dielectric container paint.
-LOOK_REVISION = 3
+#: without fog) and dielectric container paint; 4: the world past the fence (roads, depot,
+#: sidings, warehouses, city blocks and a skyline).
+LOOK_REVISION = 4
 #: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
 #: quarter-resolution blur) and its passes.
 BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3
