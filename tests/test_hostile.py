@@ -435,9 +435,10 @@ def _pose_last_row(f: h5py.File, outside: Path) -> None:
 
 ALL = READERS
 #: The readers of the images: each checks the pixels of every frame as it reads them
-#: (corrupt and overlap read no labels; they copy or ignore them).
-PIXEL_READERS = ("info", "train", "evaluate", "preview", "export", "view", "export-hf")
-INSTANCE_READERS = ("info", "preview", "export", "view", "export-hf")
+#: (corrupt checks every frame's labels before it copies them; overlap reads only poses and K).
+PIXEL_READERS = ("info", "train", "evaluate", "preview", "export", "view", "export-hf",
+                 "corrupt")
+INSTANCE_READERS = ("info", "preview", "export", "view", "export-hf", "corrupt")
 #: case -> (mutation, the readers that must refuse it, words the refusal names)
 CASES: dict[str, tuple[Callable[[Path, Path], None], tuple[str, ...], tuple[str, ...]]] = {
     # dataset.json: types and ranges

@@ -19,7 +19,8 @@ import numpy as np
 from tqdm import tqdm
 
 from simgen import _imagecorruptions_compat as compat
-from simgen.core.checks.gate import check_dataset, remake_command
+from simgen.core.checks.gate import check_dataset, reading, remake_command
+from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError, WorkerError
 from simgen.core.files import PartialFile
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
@@ -302,7 +303,9 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
     """Read and validate the clean dataset (read-only); nothing is written.
 
     The gate every reader runs (:func:`simgen.core.checks.gate.check_dataset`) with each shard's
-    sha256, then what corrupting needs besides: a clean dataset, images large enough.
+    sha256, the pixels tier of every frame (the labels the copy carries on:
+    :func:`simgen.core.checks.rules.check_labels`), then what corrupting needs besides: a clean
+    dataset, images large enough.
 
     Raises:
         DatasetError: naming what is missing or inconsistent.
@@ -332,6 +335,15 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
                 raise UsageError(f"{path} is already corrupted (it has {', '.join(present)})")
             frames = f["frame"][:]
             shard_index = int(f.attrs.get("shard_index", len(infos)))
+            lut = object_classes(f)
+            for k in range(len(frames)):
+                with reading(path, f"frame {k}"):
+                    instance = f["instance"][k] if lut is not None and "instance" in f else None
+                    problem = check_labels(f["seg"][k], f["depth"][k],
+                                           len(meta["class_names"]), instance, lut)
+                if problem is not None:
+                    raise DatasetError(f"{path}: frame {k}: {problem}; the labels are damaged: "
+                                       f"remake the dataset with: {remake_command(source, meta)}")
         sha = sha256_file(path)
         if entry["sha256"] != sha:
             raise DatasetError(
