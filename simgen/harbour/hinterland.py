@@ -36,6 +36,15 @@ from simgen.harbour.config import (
     SceneConfig,
 )
 from simgen.harbour.mesh import MeshBuilder, Tile, rot_z
+from simgen.harbour.parts import (
+    CAR_PAINTS,
+    Building,
+    Road,
+    Truck,
+    add_vehicle,
+    flight_area,
+    overlaps,
+)
 
 #: Buildings whose centre lies farther than this from the flight area's centre cast no
 #: shadow (their own mesh, out of the shadow maps: under the fog a shadow there shows little).
@@ -79,7 +88,6 @@ def plan_hinterland(config: SceneConfig, lay, rng: np.random.Generator, stacker)
     ``lay.pavement``, buildings, trucks, cars, wagons and containers; the land stays one
     partition at z = 0.
     """
-    from simgen.harbour.layout import CAR_PAINTS, Building, Road, Truck, _add_vehicle, flight_area
 
     x0, _, x1, te = lay.terminal
     # the sheds and tanks layout.py scatters beyond the fence give way to the planned land
@@ -196,7 +204,7 @@ def plan_hinterland(config: SceneConfig, lay, rng: np.random.Generator, stacker)
                     cx = c + t.length / 2
                     t = Truck(*((cx, ry0 + off) if along_x else (rx0 + off, cx)), yaw,
                               t.cab, trailer, "road")
-                    _add_vehicle(lay, stacker, t, rng.random() < 0.7, along_x)
+                    add_vehicle(lay, stacker, t, rng.random() < 0.7, along_x)
                     c += t.length + 8.0 + float(rng.exponential(60.0))
 
 
@@ -275,7 +283,6 @@ def _rail(rect, rng, lay, stacker, Building) -> None:
 def _industrial(rect, rng, lay, stacker, Building, avoid: Sequence[float] = (), n: int = 6
                 ) -> None:
     """Sheds and halls of 6-22 m, now and then a few tanks."""
-    from simgen.harbour.layout import _overlaps
 
     x0, y0, x1, y1 = rect
     taken: list = []
@@ -287,7 +294,7 @@ def _industrial(rect, rng, lay, stacker, Building, avoid: Sequence[float] = (), 
             continue
         x, y = float(rng.uniform(x0 + 8, x1 - 8 - wd)), float(rng.uniform(y0 + 8, y1 - 8 - dp))
         r = (x, y, x + wd, y + dp)
-        if _overlaps(r, taken, 8.0) or any(y - 4 < t < y + dp + 4 for t in avoid):
+        if overlaps(r, taken, 8.0) or any(y - 4 < t < y + dp + 4 for t in avoid):
             continue
         taken.append(r)
         lay.buildings.append(Building("industrial", r, float(rng.uniform(6, 22)),
@@ -298,14 +305,13 @@ def _industrial(rect, rng, lay, stacker, Building, avoid: Sequence[float] = (), 
             x, y = float(rng.uniform(x0 + rad + 6, x1 - rad - 6)), float(
                 rng.uniform(y0 + rad + 6, y1 - rad - 6))
             r = (x - rad, y - rad, x + rad, y + rad)
-            if x1 - x0 > 2 * rad + 12 and not _overlaps(r, taken, 5.0):
+            if x1 - x0 > 2 * rad + 12 and not overlaps(r, taken, 5.0):
                 taken.append(r)
                 lay.buildings.append(Building("tank", r, float(rng.uniform(10, 20)), 0))
 
 
 def _logistics(rect, rng, lay, stacker, Building) -> None:
     """Warehouses with trucks at their docks."""
-    from simgen.harbour.layout import Truck, _add_vehicle
 
     x0, y0, x1, y1 = rect
     x = x0 + 10.0
@@ -320,7 +326,7 @@ def _logistics(rect, rng, lay, stacker, Building) -> None:
         for dx in np.arange(x + 6.0, x + wd - 6.0, 5.0):  # trucks backed up to the docks
             if rng.random() < 0.2:
                 t = Truck(float(dx), by0 - 9.0, -math.pi / 2, int(rng.integers(6)), "40", "road")
-                _add_vehicle(lay, stacker, t, rng.random() < 0.5, False)
+                add_vehicle(lay, stacker, t, rng.random() < 0.5, False)
         x += wd + float(rng.uniform(14, 30))
 
 
@@ -472,7 +478,6 @@ def add_city_tiles(atlas, rng: np.random.Generator) -> None:
 def casts_shadow(config: SceneConfig, building) -> bool:
     """Whether ``building`` goes into the shadow maps: those within SHADOW_M of the flight
     area's centre (the rest is drawn by a mesh of its own without shadows)."""
-    from simgen.harbour.layout import flight_area
 
     fx0, fx1, fy0, fy1 = flight_area(config)
     return _far(((fx0 + fx1) / 2, (fy0 + fy1) / 2), building.rect) <= SHADOW_M

@@ -10,7 +10,7 @@ generator (:func:`stream`), so changing how one part draws never reshuffles anot
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +25,6 @@ from simgen.harbour.config import (
     ROAD_WIDTH,
     ROW_PITCH,
     ROWS_PER_BLOCK,
-    STS_BACKREACH_CLEARANCE,
     SUN_DISTANCE,
     TRUCK_LANE,
     WORLD_HALF,
@@ -33,6 +32,20 @@ from simgen.harbour.config import (
     palettes,
 )
 from simgen.harbour.mesh import rot_z
+from simgen.harbour.parts import (  # noqa: F401 - Building, Road, Truck: part of the layout
+    CAR_PAINTS,
+    REACH_STACKER,
+    TRACTOR_CAB,
+    TRAILER_DECK,
+    TRUCK_CAB,
+    VEHICLE_KINDS,
+    Building,
+    Road,
+    Truck,
+    add_vehicle,
+    flight_area,
+    overlaps,
+)
 from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: part of the layout
     Container,
     Rect,
@@ -43,19 +56,6 @@ from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: pa
     plan_yard,
     reefer_colour,
 )
-
-#: Car paints by world share (index into palettes.json "vehicle": red, blue, white, yellow,
-#: green, dark grey, black, silver, grey; the paint makers' popularity reports, see
-#: TERMINAL-FACTS): white 35 %, black 19 %, grey 16 %, silver 9 %, blue 8 %, red 6 %, the
-#: rest 7 %; four cars in five are white, black, grey or silver.
-CAR_PAINTS = np.array([0.06, 0.08, 0.35, 0.03, 0.04, 0.08, 0.19, 0.09, 0.08])
-CAR_PAINTS = CAR_PAINTS / CAR_PAINTS.sum()
-#: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
-TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
-TRAILER_DECK = 1.45  # trailer deck height: a container's floor
-TRACTOR_CAB = 4.0  # terminal tractor ahead of its chassis (fifth wheel under the deck)
-#: Reach stacker: length with the boom stowed, width, height of the raised boom (metres).
-REACH_STACKER = (11.5, 4.2, 9.0)
 
 SHIP_DECK_Z = 7.0
 SHIP_HATCH_TOP = SHIP_DECK_Z + 1.0
@@ -68,14 +68,6 @@ def stream(config: SceneConfig, name: str) -> np.random.Generator:
     name, so that changing how one part draws never reshuffles another."""
     key = int.from_bytes(name.encode()[:8].ljust(8, b"\0"), "little")
     return np.random.default_rng([config.seed, key])
-
-
-@dataclass(frozen=True)
-class Road:
-    """A road rectangle; ``axis`` is the direction of travel ("x", "y") or "plain" (junction)."""
-
-    rect: Rect
-    axis: str
 
 
 @dataclass(frozen=True)
@@ -105,42 +97,6 @@ class Ship:
     yaw: float  # 0: bow towards +x, pi: towards -x
     hull: int  # palette index
     house_height: float
-
-
-@dataclass(frozen=True)
-class Building:
-    kind: str  # "warehouse", "office", "workshop", "industrial", "tank"
-    rect: Rect
-    height: float
-    style: int
-
-
-#: Vehicle kinds: a road truck (cab and trailer), a terminal tractor (short offset cab and a
-#: skeletal 40 ft yard chassis), a parked chassis, a reach stacker.
-VEHICLE_KINDS = ("road", "tractor", "chassis", "reach")
-
-
-@dataclass(frozen=True)
-class Truck:
-    """A vehicle of the terminal (see VEHICLE_KINDS): centre of its footprint, heading."""
-
-    x: float  # centre of the footprint
-    y: float
-    yaw: float  # heading
-    cab: int  # vehicle palette index
-    trailer: str  # "40", "20" or "none"
-    kind: str = "road"
-
-    @property
-    def front(self) -> float:
-        """Length ahead of the trailer deck (cab), metres."""
-        return {"road": TRUCK_CAB, "tractor": TRACTOR_CAB, "chassis": 0.0,
-                "reach": REACH_STACKER[0]}[self.kind]
-
-    @property
-    def length(self) -> float:
-        """Footprint length, metres."""
-        return self.front + {"40": 13.0, "20": 7.2, "none": 0.0}[self.trailer]
 
 
 @dataclass
@@ -182,11 +138,6 @@ def _spaced(rng: np.random.Generator, lo: float, hi: float, widths: Sequence[flo
         centres.append(cursor + off + w / 2)
         cursor += w + gap
     return centres
-
-
-def _overlaps(r: Rect, others: Iterable[Rect], margin: float) -> bool:
-    return any(r[0] < o[2] + margin and o[0] < r[2] + margin and
-               r[1] < o[3] + margin and o[1] < r[3] + margin for o in others)
 
 
 def plan_layout(config: SceneConfig) -> Layout:
@@ -399,7 +350,7 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
         w, d = float(rng.uniform(20, 80)), float(rng.uniform(15, 50))
         x, y = float(rng.uniform(rx0, rx1 - w)), float(rng.uniform(ry0, ry1 - d))
         rect = (x, y, x + w, y + d)
-        if not _overlaps(rect, taken, 10.0):
+        if not overlaps(rect, taken, 10.0):
             taken.append(rect)
             lay.buildings.append(Building("industrial", rect, float(rng.uniform(6, 24)),
                                           int(rng.integers(5))))
@@ -408,7 +359,7 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
         r = float(rng.uniform(7, 15))
         x, y = float(rng.uniform(rx0 + r, rx1 - r)), float(rng.uniform(ry0 + r, ry0 + 250))
         rect = (x - r, y - r, x + r, y + r)
-        if not _overlaps(rect, taken, 5.0):
+        if not overlaps(rect, taken, 5.0):
             taken.append(rect)
             lay.buildings.append(Building("tank", rect, float(rng.uniform(10, 20)), 0))
 
@@ -454,7 +405,7 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
             return False
         used.setdefault(li, []).append((c, length))
         x, y = (c, off) if axis == "x" else (off, c)
-        _add_vehicle(lay, stacker, Truck(x, y, yaw, cab, trailer, kind),
+        add_vehicle(lay, stacker, Truck(x, y, yaw, cab, trailer, kind),
                      rng.random() < load, axis == "x")
         return True
 
@@ -482,7 +433,7 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
     _plan_reach_stackers(config, lay, rng)
     for x in np.arange(x0 + 12.0, x1 - 20.0, 14.5):  # chassis parked along the back road
         if rng.random() < 0.45:
-            _add_vehicle(lay, stacker, Truck(float(x) + 6.5, lay.yard_end + 3.1, 0.0, 5, "40",
+            add_vehicle(lay, stacker, Truck(float(x) + 6.5, lay.yard_end + 3.1, 0.0, 5, "40",
                                              "chassis"), rng.random() < 0.2, True)
     for _ in range(config.trucks):
         for _try in range(40):
@@ -507,17 +458,6 @@ def _plan_traffic(config: SceneConfig, lay: Layout, rng: np.random.Generator,
 def _block_of(lay: Layout, rtg: RtgCrane) -> Rect:
     """The block an RTG crane stands over."""
     return next(b for b in lay.blocks if b[0] <= rtg.x <= b[2] and abs(b[1] - rtg.y0) < 1e-6)
-
-
-def _add_vehicle(lay: Layout, stacker: Stacker, truck: Truck, loaded: bool,
-                 along_x: bool) -> None:
-    """``truck`` and, if ``loaded`` and it has a trailer, a container on its deck."""
-    lay.trucks.append(truck)
-    if loaded and truck.trailer != "none":
-        deck = np.array([-truck.front / 2, 0.0, 0.0])  # the deck's centre, behind the cab
-        p = np.array([truck.x, truck.y, 0.0]) + rot_z(truck.yaw) @ deck
-        stacker.stack(float(p[0]), float(p[1]), TRAILER_DECK, truck.trailer == "40", 1,
-                      stacker.fleet_tile(), along_x=along_x)
 
 
 def _plan_reach_stackers(config: SceneConfig, lay: Layout, rng: np.random.Generator) -> None:
@@ -567,19 +507,6 @@ def sun_position(config: SceneConfig, target: Sequence[float]) -> np.ndarray:
         (3,) float64 world position for ``data.mocap_pos`` of the sun body.
     """
     return np.asarray(target, np.float64) - SUN_DISTANCE * sun_direction(config)
-
-
-def flight_area(config: SceneConfig) -> tuple[float, float, float, float]:
-    """(xmin, xmax, ymin, ymax), metres: where the formation centre may fly.
-
-    The container yard between the quay road and the back road, kept 15 m inside the
-    terminal's ends along the quay and STS_BACKREACH_CLEARANCE inland of the apron, where
-    the quay cranes' backreach rises to 55 m.
-    """
-    half = config.yard_length / 2
-    yard_end = APRON_WIDTH + ROAD_WIDTH + config.yard_setback \
-        + config.block_rows * (BLOCK_DEPTH + ROAD_WIDTH)
-    return (-half + 15.0, half - 15.0, APRON_WIDTH + STS_BACKREACH_CLEARANCE, yard_end)
 
 
 def container_boxes(config: SceneConfig) -> np.ndarray:
