@@ -3,6 +3,7 @@ Filament look's colour grading, vignette and bloom, varied by the weathers and -
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import subprocess
@@ -134,7 +135,9 @@ def test_vignette_is_mild_and_labels_do_not_see_the_chain(tmp_path):
     source = FrameSource(plan)
     source.set_frame(40)
     source.renderer.close()
-    model = source.model
+    # A copy: the process keeps one compiled harbour for every FrameSource of it, and a flag
+    # left off here would turn the vignette off for every later render in this process.
+    model = copy.deepcopy(source.model)
     flag = model.numeric("filament.vignette.enabled").data
     luma = {}
     labels = {}
