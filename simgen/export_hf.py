@@ -61,7 +61,13 @@ from simgen import __version__
 from simgen.core.checks.gate import check_dataset, check_frame, reading, remake_command
 from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
-from simgen.core.files import partial_path, refuse_existing, write_json_atomic, write_text_atomic
+from simgen.core.files import (
+    atomic_path,
+    partial_path,
+    refuse_existing,
+    write_json_atomic,
+    write_text_atomic,
+)
 from simgen.core.flags import add_shared_argument
 from simgen.core.job import FolderLock
 from simgen.core.limits import MAX_SHARDS
@@ -405,15 +411,15 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     feats = features(content, class_names, list(attrs.get("corruption_names", [])),
                      int(meta["num_cameras"]), int(meta["height"]), int(meta["width"]), frames_as)
     per_frame = int(meta["num_cameras"]) if frames_as == "cameras" else 1
-    # (file, the planned frames of one simgen shard) of every Parquet file, in order
-    planned = [(f"data/{name}-{k:05d}-of-{len(parts):05d}.parquet", part)
+    # (split, file, the planned frames of one simgen shard) of every Parquet file, in order
+    planned = [(name, f"data/{name}-{k:05d}-of-{len(parts):05d}.parquet", part)
                for name, parts in splits.items() for k, part in enumerate(parts)]
     tmp = partial_path(out)
     recipe = {"source": str(directory), "frames_as": frames_as, "split": split,
               "frames": [frames.start, frames.stop], "num_shards": num_shards,
-              "files": [file for file, _ in planned]}
+              "files": [file for _, file, _ in planned]}
     if num_shards > 1:
-        mine = [(file, part) for file, part in planned if index[part.shard] % num_shards
+        mine = [(file, part) for _, file, part in planned if index[part.shard] % num_shards
                 == shard_index]
         return _export_slice(tmp, out, recipe, mine, planned, (shard_index, num_shards), force,
                              lambda file, part, tick: _write_part(
@@ -428,19 +434,15 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
                              "the remaining --shard-index slices, or --force to start over")
         shutil.rmtree(tmp)  # what an interrupted export left
     (tmp / "data").mkdir(parents=True)
-    counts: dict[str, list[int]] = {}  # split -> [rows, bytes of Arrow data]
-    files = []
+    done: dict[str, tuple[int, int]] = {}  # file -> (rows, bytes of Arrow data)
     total = sum(len(p.local) for p in plan)
     try:
         with tqdm(total=total, unit="frame", desc=f"export {directory}", disable=not progress,
                   dynamic_ncols=True) as bar:
-            for file, part in planned:
-                rows, size = _write_part(ParquetWriter, feats, tmp / file, part, content,
+            for _, file, part in planned:
+                done[file] = _write_part(ParquetWriter, feats, tmp / file, part, content,
                                          frames_as, per_frame, bar.update)
-                split_counts = counts.setdefault(_split_of(file), [0, 0])
-                split_counts[0] += rows
-                split_counts[1] += size
-                files.append(file)
+        counts = _tally(planned, done)
         write_text_atomic(tmp / "README.md", card(directory, out, meta, attrs, feats, counts,
                                                   frames_as))
         if out.exists():
@@ -449,9 +451,7 @@ def export_hf(path: str | os.PathLike, out: str | os.PathLike, frames_as: str = 
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    rows = {name: n for name, (n, _) in counts.items()}
-    return {"out": str(out), "rows": sum(rows.values()), "frames": total, "splits": rows,
-            "files": files, "frames_as": frames_as}
+    return _summary(out, planned, counts, frames_as)
 
 
 #: In ``.DIR2.partial``, what the slices of one export agree on (a slice of other settings is
@@ -460,9 +460,22 @@ SLICES_RECIPE = ".slices.json"
 FINISH_LOCK = ".finish.lock"
 
 
-def _split_of(file: str) -> str:
-    """``data/train-00003-of-00010.parquet`` -> ``train``."""
-    return file.removeprefix("data/").rsplit("-", 4)[0]
+def _tally(planned: list, done: Mapping[str, tuple[int, int]]) -> dict[str, list[int]]:
+    """split -> [rows, bytes of Arrow data] of the planned files, in the splits' order."""
+    counts: dict[str, list[int]] = {}
+    for name, file, _ in planned:
+        split_counts = counts.setdefault(name, [0, 0])
+        split_counts[0] += done[file][0]
+        split_counts[1] += done[file][1]
+    return counts
+
+
+def _summary(out: Path, planned: list, counts: Mapping[str, list[int]], frames_as: str) -> dict:
+    """What :func:`export_hf` returns for a complete export."""
+    rows = {name: n for name, (n, _) in counts.items()}
+    return {"out": str(out), "rows": sum(rows.values()),
+            "frames": sum(len(p.local) for _, _, p in planned), "splits": rows,
+            "files": [file for _, file, _ in planned], "frames_as": frames_as}
 
 
 def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
@@ -492,17 +505,12 @@ def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
         with tqdm(total=total, unit="frame", desc=f"export {directory} slice {part[0]}",
                   disable=not progress, dynamic_ncols=True) as bar:
             for file, shard in mine:
-                target = tmp / file
-                work = target.with_name(f".{target.name}.partial")
-                try:
+                with atomic_path(tmp / file) as work:
                     rows, size = write(work, shard, bar.update)
-                    os.replace(work, target)
-                finally:
-                    work.unlink(missing_ok=True)
                 write_json_atomic(tmp / f"{file}.counts.json", {"rows": rows, "bytes": size})
     finally:
         lock.release()
-    if not all((tmp / f"{file}.counts.json").exists() for file, _ in planned):
+    if not all((tmp / f"{file}.counts.json").exists() for _, file, _ in planned):
         return None
     fd = os.open(tmp / FINISH_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
     try:
@@ -512,14 +520,13 @@ def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
             return None  # another slice is finishing
         if not tmp.exists() or not (tmp / SLICES_RECIPE).exists():
             return None  # finished by another slice meanwhile
-        counts: dict[str, list[int]] = {}
-        for file, _ in planned:
-            done = json.loads((tmp / f"{file}.counts.json").read_text())
-            split_counts = counts.setdefault(_split_of(file), [0, 0])
-            split_counts[0] += done["rows"]
-            split_counts[1] += done["bytes"]
+        done = {}
+        for _, file, _ in planned:
+            record = json.loads((tmp / f"{file}.counts.json").read_text())
+            done[file] = (record["rows"], record["bytes"])
+        counts = _tally(planned, done)
         write_text_atomic(tmp / "README.md", make_card(counts))
-        for file, _ in planned:
+        for _, file, _ in planned:
             (tmp / f"{file}.counts.json").unlink()
         (tmp / SLICES_RECIPE).unlink()
         for stale in tmp.glob(".simgen*.lock"):
@@ -532,10 +539,7 @@ def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
         os.replace(tmp, out)
     finally:
         os.close(fd)
-    rows = {name: n for name, (n, _) in counts.items()}
-    return {"out": str(out), "rows": sum(rows.values()),
-            "frames": sum(len(p.local) for _, p in planned), "splits": rows,
-            "files": [file for file, _ in planned], "frames_as": recipe["frames_as"]}
+    return _summary(out, planned, counts, recipe["frames_as"])
 
 
 def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Mapping[str, bool],

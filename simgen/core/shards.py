@@ -56,7 +56,14 @@ NO_TIMES = {"track_times": False}
 def array_sha256(array: np.ndarray) -> str:
     """sha256 of an array's bytes in C order (what ``dataset.json``'s shard ``arrays`` hold):
     the uncompressed values, so chunking and compression settings do not change it."""
-    return hashlib.sha256(np.ascontiguousarray(array).tobytes()).hexdigest()
+    return hashlib.sha256(_c_bytes(array)).hexdigest()
+
+
+def _c_bytes(array: Any) -> np.ndarray:
+    """An array's bytes in C order as a uint8 view, without a copy where it already is
+    contiguous (hashlib reads the buffer; ``tobytes`` would copy every image of every frame
+    once more)."""
+    return np.ascontiguousarray(array).reshape(-1).view(np.uint8)
 
 
 def shard_array_sha256s(path: str | os.PathLike) -> dict[str, str]:
@@ -70,10 +77,10 @@ def shard_array_sha256s(path: str | os.PathLike) -> dict[str, str]:
                 continue
             digest = hashlib.sha256()
             if dset.ndim == 0 or dset.size == 0:
-                digest.update(np.ascontiguousarray(dset[()]).tobytes())
+                digest.update(_c_bytes(dset[()]))
             else:
                 for i in range(dset.shape[0]):
-                    digest.update(np.ascontiguousarray(dset[i]).tobytes())
+                    digest.update(_c_bytes(dset[i]))
             out[name] = digest.hexdigest()
     return out
 
@@ -214,8 +221,7 @@ class ShardWriter(PartialFile):
         write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
         self._digests = {name: hashlib.sha256() for name in (*self._images, "pose", "time",
                                                               "frame")}
-        self._digests["K"] = hashlib.sha256(np.ascontiguousarray(
-            K.astype(FIELD["K"].dtype)).tobytes())
+        self._digests["K"] = hashlib.sha256(_c_bytes(K.astype(FIELD["K"].dtype)))
 
     def add_frame(
         self,
@@ -272,10 +278,9 @@ class ShardWriter(PartialFile):
         self._time[i] = time
         self._frame[i] = frame
         for name, array in images:
-            self._digests[name].update(np.ascontiguousarray(array).tobytes())
+            self._digests[name].update(_c_bytes(array))
         for name, value in (("pose", pose), ("time", time), ("frame", frame)):
-            stored = np.asarray(value, dtype=FIELD[name].dtype)
-            self._digests[name].update(np.ascontiguousarray(stored).tobytes())
+            self._digests[name].update(_c_bytes(np.asarray(value, dtype=FIELD[name].dtype)))
         self.count += 1
 
     def add_tables(self, tables: Mapping[str, np.ndarray]) -> None:
@@ -292,7 +297,7 @@ class ShardWriter(PartialFile):
             kw = dict(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True) \
                 if array.size else {}
             self._file.create_dataset(name, data=array, **kw, **NO_TIMES)
-            self._digests[name] = hashlib.sha256(np.ascontiguousarray(array).tobytes())
+            self._digests[name] = hashlib.sha256(_c_bytes(array))
 
     def _complete(self) -> None:
         if self._file is None:
