@@ -83,20 +83,26 @@ def pose_from_mujoco(xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
     return pose
 
 
-def backproject(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> np.ndarray:
+def backproject(depth: np.ndarray, K: np.ndarray, pose: np.ndarray,
+                rays: np.ndarray | None = None) -> np.ndarray:
     """World points of every pixel from z-depth.
 
     Args:
         depth: (H, W) z-depth in metres (0 = invalid; those rows come back as NaN).
         K: (3, 3) intrinsics.
         pose: (4, 4) camera-to-world.
+        rays: (H, W, 2) each pixel's undistorted ray ``(x, y)`` (z = 1) under a lens
+            (:meth:`simgen.core.lens.Lens.rays`); None: the pinhole's, from ``K``.
 
     Returns:
         (H, W, 3) float64 world coordinates, NaN where depth is 0.
     """
     h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T  # (H, W, 3), z = 1
+    if rays is None:
+        v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+        rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T  # z = 1
+    else:
+        rays = np.concatenate([rays, np.ones((h, w, 1))], axis=-1)
     cam = rays * depth[..., None].astype(np.float64)  # (H, W, 3) camera frame
     world = cam @ pose[:3, :3].T + pose[:3, 3]
     world[depth <= 0] = np.nan
