@@ -4,7 +4,10 @@ One row per view (the three formations with Filament, then the classic renderer)
 ``before`` (the simgen checked out at ``--before TREE``, e.g. ``git worktree add
 ../simgen-main main``; rendered by this script in a subprocess with that tree first on the
 path), ``after`` (this tree), and a variant of this tree (another weather, the drone camera, a
-time of day). Prints each panel's luminance statistics as one JSON object on its last line
+time of day). Below them, crops at 2x of what gives a render away: roofs, empty bays, the
+horizon, the car park, a crane and water, each from the plain panel that shows most of it
+(a window found from the after panel's segmentation; the before crop is the same window of the
+same frame). Prints each panel's luminance statistics as one JSON object on its last line
 (mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels),
 so a look can be judged neither washed out nor crushed.
 
@@ -52,9 +55,19 @@ def luma_stats(rgb: np.ndarray) -> dict:
             "clip_lo": round(float(np.mean(rgb.max(axis=-1) <= 1)), 4)}
 
 
-def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path) -> np.ndarray:
+#: The crops: (label, class names the window should hold most of, where it may sit). "top":
+#: the upper fifth of the frame (the horizon); "yard": ground next to containers (empty bays).
+CROPS = (("roofs", ("container",), None), ("empty bays", ("ground",), "yard"),
+         ("horizon", None, "top"), ("car park", ("vehicle",), None),
+         ("crane", ("crane",), None), ("water", ("water",), None))
+#: A crop's window is this share of the frame's height and width, shown at twice its size.
+CROP_SHARE = 0.25
+
+
+def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path,
+                 with_seg: bool = False):
     """Camera CAMERA's RGB of ``frame`` for a panel spec (formation, renderer, weather, hour,
-    camera), with whatever simgen is on the path."""
+    camera), with whatever simgen is on the path (and its seg with ``with_seg``)."""
     from simgen.formations import FormationConfig
     from simgen.harbour.look import LookConfig, sun_from_hour
     from simgen.render import FrameSource, RenderPlan
@@ -73,12 +86,45 @@ def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path) -> 
     source = FrameSource(plan)
     try:
         source.set_frame(frame)
-        rgb, _, _ = source.renderer.render(source.data)
+        rgb, _, seg = source.renderer.render(source.data)
         if getattr(source, "sensor", None) is not None:  # the camera's sensor stage, if any
             rgb = source.sensor(rgb, frame)
     finally:
         source.close()
-    return rgb[CAMERA]
+    return (rgb[CAMERA], seg[CAMERA]) if with_seg else rgb[CAMERA]
+
+
+def _box_sum(mask: np.ndarray, ch: int, cw: int) -> np.ndarray:
+    """Sum of ``mask`` over every ch x cw window (top-left corners)."""
+    c = np.pad(mask.astype(np.int64), ((1, 0), (1, 0))).cumsum(0).cumsum(1)
+    return c[ch:, cw:] - c[:-ch, cw:] - c[ch:, :-cw] + c[:-ch, :-cw]
+
+
+def crop_windows(segs: list[np.ndarray]) -> list[tuple[int, int, int]]:
+    """(panel, top row, left column) of each of :data:`CROPS`: the window that holds most of
+    its classes among the panels ``segs`` (ties: the first)."""
+    from simgen.core.conventions import CLASS_INDEX
+
+    h, w = segs[0].shape
+    ch, cw = max(2, int(h * CROP_SHARE)), max(2, int(w * CROP_SHARE))
+    out = []
+    for _, classes, where in CROPS:
+        best = (-1.0, 0, 0, 0)
+        for p, seg in enumerate(segs):
+            if classes is None:  # the horizon: the middle of the frame's top
+                score = np.zeros((h - ch + 1, w - cw + 1))
+                score[0, (w - cw) // 2] = 1.0
+            else:
+                mask = np.isin(seg, [CLASS_INDEX[c] for c in classes])
+                score = _box_sum(mask, ch, cw).astype(np.float64)
+                if where == "yard":  # ground beside boxes: windows with some containers
+                    boxes = _box_sum(seg == CLASS_INDEX["container"], ch, cw)
+                    score = np.where(boxes > 0.1 * ch * cw, score, 0.0)
+            r, c = np.unravel_index(int(score.argmax()), score.shape)
+            if score[r, c] > best[0]:
+                best = (float(score[r, c]), p, int(r), int(c))
+        out.append(best[1:])
+    return out
 
 
 def _specs() -> tuple[list[dict], list[dict]]:
@@ -125,13 +171,29 @@ def main() -> None:
     if args.before is not None and (problem := checkout_problem(args.before, "--before")):
         parser.error(problem)
     plain, variants = _specs()
-    columns = [("after", [render_panel(s, args.frame, h, w, tmp) for s in plain]),
+    after = [render_panel(s, args.frame, h, w, tmp, with_seg=True) for s in plain]
+    columns = [("after", [rgb for rgb, _ in after]),
                ("", [render_panel(s, args.frame, h, w, tmp) for s in variants])]
     if args.before is not None:
         columns.insert(0, ("before", render_before(args.before.resolve(), plain, args.frame,
                                                    h, w)))
     label_h = 28
-    sheet = Image.new("RGB", (len(columns) * w, len(ROWS) * (h + label_h)), "white")
+    # the crops: from the Filament rows' plain panels, after (and before) side by side
+    lit = [k for k, (_, _, r) in enumerate(ROWS) if r == "filament"]
+    windows = crop_windows([after[k][1] for k in lit])
+    ch, cw = max(2, int(h * CROP_SHARE)), max(2, int(w * CROP_SHARE))
+    sides = [c for c in columns if c[0] in ("before", "after")]
+    tiles = []
+    for (label, _, _), (p, r0, c0) in zip(CROPS, windows, strict=True):
+        for side, panels in sides:
+            crop = panels[lit[p]][r0:r0 + ch, c0:c0 + cw]
+            tiles.append((f"{label}, {side} ({ROWS[lit[p]][0]})",
+                          Image.fromarray(crop).resize((2 * cw, 2 * ch), Image.NEAREST)))
+    per_row = max(1, (len(columns) * w) // (2 * cw))
+    crop_rows = -(-len(tiles) // per_row)
+    grid_h = len(ROWS) * (h + label_h)
+    sheet = Image.new("RGB", (len(columns) * w, grid_h + crop_rows * (2 * ch + label_h)),
+                      "white")
     draw = ImageDraw.Draw(sheet)
     stats = {}
     for c, (column, panels) in enumerate(columns):
@@ -144,6 +206,11 @@ def main() -> None:
             draw.text((x + 6, y + 6), f"{key}   luma mean {s['mean']:.2f}, p5 {s['p5']:.2f}, "
                       f"p95 {s['p95']:.2f}", fill="black")
             print(key, json.dumps(s), file=sys.stderr, flush=True)
+    for k, (label, tile) in enumerate(tiles):
+        x = (k % per_row) * 2 * cw
+        y = grid_h + (k // per_row) * (2 * ch + label_h)
+        sheet.paste(tile, (x, y + label_h))
+        draw.text((x + 6, y + 6), f"{label}, 2x", fill="black")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(args.out, optimize=True)
     print(json.dumps({"out": str(args.out), "frame": args.frame, "camera": CAMERA,
