@@ -49,12 +49,12 @@ RGB_TOLERANCE = {"mean": 0.1, "histogram": 0.002}
 BINS = 16
 
 
-def make(root: Path) -> None:
-    """Run :data:`COMMANDS` into ``root``, in order."""
+def make(root: Path, env: dict | None = None) -> None:
+    """Run :data:`COMMANDS` into ``root``, in order (with ``env`` added to the environment)."""
     for name, argv in COMMANDS.items():
         args = [a.replace("{root}", str(root)) for a in argv]
         proc = subprocess.run([sys.executable, "-m", "simgen", *args], capture_output=True,
-                              text=True, timeout=600)
+                              text=True, timeout=600, env={**os.environ, **(env or {})})
         assert proc.returncode == 0, f"{name}: simgen {' '.join(args)}\n{proc.stderr[-2000:]}"
 
 
@@ -133,6 +133,35 @@ def test_small_renders_match_the_committed_fingerprints(tmp_path):
         f"{want['record']['made']}, look revision {want['record']['look_revision']}):\n"
         + "\n".join(problems) + "\nA deliberate change of scene, look or corruptions: "
         "python tests/test_fingerprints.py --write; otherwise see docs/determinism.md")
+
+
+#: What makes an AVX-512 host compute as an AVX2-only host does (docs/determinism.md):
+#: numpy's dispatch, ATen's and oneDNN's, lavapipe's and llvmpipe's JIT.
+AVX2_HOST = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL", "GALLIUM_OVERRIDE_CPU_CAPS": "avx",
+             "ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+
+
+def _has_avx512() -> bool:
+    try:
+        return " avx512f " in Path("/proc/cpuinfo").read_text().replace("\n", " ")
+    except OSError:
+        return False
+
+
+def test_an_avx2_host_draws_the_same_fingerprints(tmp_path):
+    """The second host of the reference folder is an AVX2 host as far as numpy's dispatch
+    goes: this host drawing as one (a harbour built afresh, not read from the model cache)
+    still meets the committed fingerprints."""
+    from simgen.render.backend import filament_problem
+
+    if filament_problem() is not None:
+        pytest.skip(f"Filament cannot start here: {filament_problem()}")
+    if not _has_avx512():
+        pytest.skip("this host has no AVX-512: the test above is already an AVX2 host's")
+    want = json.loads(REFERENCE.read_text())
+    make(tmp_path, env={**AVX2_HOST, "SIMGEN_CACHE": str(tmp_path / "cache")})
+    problems = differences(fingerprint(tmp_path), want["datasets"])
+    assert not problems, "drawn as an AVX2 host:\n" + "\n".join(problems)
 
 
 def test_the_bounds_catch_a_changed_value():
