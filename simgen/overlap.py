@@ -18,6 +18,10 @@ just below it meet it arbitrarily far away, so the footprint is clipped at ``max
 ground within ``max_range`` metres horizontally of the point below the camera counts (a disk,
 approximated by a polygon of :data:`DISK_SEGMENTS` per quarter circle). A camera that sees no
 ground (looking up, or below the plane) has an empty footprint. Polygon arithmetic is shapely's.
+Under a lens (a dataset's attr ``lens``, :mod:`simgen.core.lens`) the image's edges are curves
+on the plane z = 1: the rectangle is sampled at :data:`BORDER_SAMPLES` points per side, each
+taken through :meth:`~simgen.core.lens.Lens.pixels_to_rays`, and the footprint is that
+polygon's image on the ground (not its convex hull: barrel distortion bends the edges in).
 
 Per frame: ``union_m2`` (area of the union), ``sum_m2`` (sum of the areas), the two ratios, and
 ``pairwise_iou[i][j] = |F_i & F_j| / |F_i | F_j|`` (1 on the diagonal, 0 for two empty
@@ -29,7 +33,11 @@ footprint's clip. With the stored depth, poses and K, :func:`covisibility` measu
 ordered pair (i, j) the share of camera i's valid pixels (depth > 0) whose scene point camera j
 sees: back-projected with i's depth and pose, transformed into j's frame, in front of j,
 inside its image, and passing a depth test against j's own depth at the nearest pixel
-(``|z_j - depth_j| <= tolerance * z_j``; a point j sees as sky is not seen). Not symmetric:
+(``|z_j - depth_j| <= tolerance * z_j``; a point j sees as sky is not seen). A shard with a
+lens (attr ``lens``, dataset ``distortion``; :func:`simgen.core.lens.read_lens`) is read
+through it: i's pixels are back-projected along their undistorted rays
+(:meth:`~simgen.core.lens.Lens.rays`) and the points projected into j with
+:meth:`~simgen.core.lens.Lens.project`; a pinhole shard is read through ``K`` alone. Not symmetric:
 ``covis[i][j]`` is the part of i's view that j can confirm. Means over frames (frames where i
 has no valid pixel are skipped); ``mean_pairwise`` is the mean off the diagonal.
 """
@@ -55,6 +63,7 @@ from simgen.core.checks.gate import check_dataset, reading
 from simgen.core.errors import UsageError
 from simgen.core.files import check_output, dataset_files, output_file
 from simgen.core.flags import add_shared_argument
+from simgen.core.lens import COEFFICIENT_NAMES, Lens, read_lens
 from simgen.core.limits import MAX_RANGE_LIMIT
 from simgen.core.shards import read_attrs
 from simgen.harbour import SceneConfig, flight_area
@@ -67,6 +76,10 @@ from simgen.harbour import SceneConfig, flight_area
 DEFAULT_MAX_RANGE = 1000.0
 #: Segments per quarter circle of the clipping disk: the polygon's area is within 0.02% of pi R^2.
 DISK_SEGMENTS = 64
+#: Under a lens, points per side of the image rectangle taken through the lens: a side's
+#: curve is then within 0.01 % of the image's diagonal of its chords for any lens
+#: :meth:`simgen.core.lens.Lens.check` accepts.
+BORDER_SAMPLES = 64
 #: ``--method depth``: relative depth tolerance of the visibility test: a point is seen by j
 #: when its depth in j's frame is within this share of what j measured at its nearest pixel
 #: (nearest-pixel rounding on a ground seen at 50 deg pitch changes depth by well under 5 %).
@@ -96,6 +109,20 @@ def _image_rectangle(K: np.ndarray, height: int, width: int) -> np.ndarray:
     return xy1[:, :2] / xy1[:, 2:3]
 
 
+def _image_border(K: np.ndarray, height: int, width: int, lens: Lens) -> np.ndarray:
+    """The image rectangle's pixel-edge border seen through ``lens``: (4 S, 2) undistorted
+    ``(x, y)`` on the plane z = 1, S = :data:`BORDER_SAMPLES` per side, in order around it."""
+    t = np.linspace(0.0, 1.0, BORDER_SAMPLES, endpoint=False)  # (S,)
+    u0, u1, v0, v1 = -0.5, width - 0.5, -0.5, height - 0.5
+    uv = np.concatenate([
+        np.stack([u0 + t * (u1 - u0), np.full_like(t, v0)], 1),  # top, left to right
+        np.stack([np.full_like(t, u1), v0 + t * (v1 - v0)], 1),  # right, downwards
+        np.stack([u1 - t * (u1 - u0), np.full_like(t, v1)], 1),  # bottom, right to left
+        np.stack([np.full_like(t, u0), v1 - t * (v1 - v0)], 1),  # left, upwards
+    ])  # (4 S, 2) pixels
+    return lens.pixels_to_rays(uv, K)
+
+
 def _half_plane(a: float, b: float, c: float, extent: float) -> Polygon:
     """The half-plane ``a x + b y <= c`` as a polygon covering the square ``|x|, |y| <= extent``."""
     n = np.array([a, b]) / math.hypot(a, b)
@@ -109,7 +136,7 @@ def _half_plane(a: float, b: float, c: float, extent: float) -> Polygon:
 
 def ground_footprint(
     pose: np.ndarray, K: np.ndarray, height: int, width: int,
-    max_range: float = DEFAULT_MAX_RANGE,
+    max_range: float = DEFAULT_MAX_RANGE, lens: Lens | None = None,
 ) -> Polygon:
     """The part of the ground plane z = 0 a camera sees, within ``max_range``.
 
@@ -125,16 +152,21 @@ def ground_footprint(
         K: (3, 3) intrinsics.
         height, width: image size in pixels.
         max_range: metres; ground further than this horizontally from the camera is dropped.
+        lens: the camera's lens; None (or a pinhole): the image rectangle of ``K`` alone.
 
     Returns:
-        A convex shapely polygon in world (x, y) metres, empty when no ground is in view.
+        A shapely polygon in world (x, y) metres (convex for a pinhole), empty when no ground
+        is in view.
     """
     pose = np.asarray(pose, dtype=np.float64)
     R, c = pose[:3, :3], pose[:3, 3]
     cam_height = c[2]
     if cam_height <= 0.0 or max_range <= 0.0:
         return EMPTY
-    corners = _image_rectangle(np.asarray(K, dtype=np.float64), height, width)  # (4, 2)
+    curved = lens is not None and not lens.is_pinhole
+    K = np.asarray(K, dtype=np.float64)
+    corners = (_image_border(K, height, width, lens) if curved
+               else _image_rectangle(K, height, width))  # (4 S, 2) or (4, 2)
     image = Polygon(corners)
     # d_z = r . (x, y, 1) with r the third row of R; keep -d_z >= delta.
     r = R[2]
@@ -148,6 +180,8 @@ def ground_footprint(
         below = image.intersection(_half_plane(r[0], r[1], -r[2] - delta, extent))
     if below.is_empty or below.area == 0.0:
         return EMPTY
+    if curved:
+        return _curved_footprint(below, R, c, max_range)
     xy = np.asarray(below.exterior.coords)[:-1]  # (V, 2)
     d = np.column_stack([xy, np.ones(len(xy))]) @ R.T  # (V, 3) world rays
     t = -cam_height / d[:, 2]  # (V,) > 0 by the clip
@@ -156,6 +190,29 @@ def ground_footprint(
     disk = Point(c[0], c[1]).buffer(max_range, quad_segs=DISK_SEGMENTS)
     clipped = footprint.intersection(disk)
     return clipped if isinstance(clipped, Polygon) and clipped.area > 0.0 else EMPTY
+
+
+def _curved_footprint(below, R: np.ndarray, c: np.ndarray, max_range: float) -> Polygon:
+    """The ground under the part ``below`` (a polygon, or after the horizon's clip several,
+    on the plane z = 1) of a lens's image: each vertex's ray met with z = 0 (a homography, so
+    the polygon stays simple), clipped at ``max_range``; the largest piece if it splits."""
+    parts = list(getattr(below, "geoms", [below]))
+    ground_parts = []
+    for part in parts:
+        if not isinstance(part, Polygon) or part.area == 0.0:
+            continue
+        xy = np.asarray(part.exterior.coords)[:-1]  # (V, 2)
+        d = np.column_stack([xy, np.ones(len(xy))]) @ R.T  # (V, 3) world rays
+        t = -c[2] / d[:, 2]  # (V,) > 0 by the clip
+        ground_parts.append(Polygon(c[:2] + t[:, None] * d[:, :2]))
+    if not ground_parts:
+        return EMPTY
+    disk = Point(c[0], c[1]).buffer(max_range, quad_segs=DISK_SEGMENTS)
+    clipped = unary_union(ground_parts).intersection(disk)
+    if not isinstance(clipped, Polygon):
+        pieces = [g for g in getattr(clipped, "geoms", []) if isinstance(g, Polygon)]
+        clipped = max(pieces, key=lambda g: g.area) if pieces else EMPTY
+    return clipped if clipped.area > 0.0 else EMPTY
 
 
 # ---------------------------------------------------------------------------------------------
@@ -218,6 +275,7 @@ class OverlapResult:
         poses: (F, N, 4, 4) the camera-to-world poses measured.
         K: (N, 3, 3) their intrinsics.
         height, width: image size in pixels.
+        lens: the cameras' lens (a dataset's attr ``lens``; the pinhole for a formation).
     """
 
     formation: str
@@ -230,11 +288,12 @@ class OverlapResult:
     K: np.ndarray = field(repr=False)
     height: int
     width: int
+    lens: Lens = field(default_factory=Lens)
 
     def footprints(self, frame: int) -> list[Polygon]:
         """The N footprints of one frame."""
         return footprints_of_frame(self.poses[frame], self.K, self.height, self.width,
-                                   self.max_range_m)
+                                   self.max_range_m, self.lens)
 
     def _mean(self, values: Sequence[float]) -> float:
         values = np.asarray(values, dtype=np.float64)
@@ -263,12 +322,13 @@ class OverlapResult:
             "footprint_m2": [num(a) for a in areas],
             "pairwise_iou": [[num(x) for x in row] for row in iou],
             "paper_overlap_ratio": PAPER_OVERLAP_RATIO.get(self.formation),
+            **_lens_json(self.lens),
         }
 
 
 def footprints_of_frame(
     pose: np.ndarray, K: np.ndarray, height: int, width: int,
-    max_range: float = DEFAULT_MAX_RANGE,
+    max_range: float = DEFAULT_MAX_RANGE, lens: Lens | None = None,
 ) -> list[Polygon]:
     """Footprints of the N cameras of one frame.
 
@@ -277,14 +337,17 @@ def footprints_of_frame(
         K: (N, 3, 3) intrinsics (or one (3, 3) shared by all).
         height, width: image size in pixels.
         max_range: clipping range in metres.
+        lens: the cameras' lens; None: the pinhole.
     """
     K = np.broadcast_to(np.asarray(K, dtype=np.float64), (len(pose), 3, 3))
-    return [ground_footprint(p, k, height, width, max_range) for p, k in zip(pose, K, strict=True)]
+    return [ground_footprint(p, k, height, width, max_range, lens)
+            for p, k in zip(pose, K, strict=True)]
 
 
 def overlap_of_poses(
     poses: np.ndarray, K: np.ndarray, height: int, width: int,
     max_range: float = DEFAULT_MAX_RANGE, formation: str = "unknown", source: str = "trajectory",
+    lens: Lens | None = None,
 ) -> OverlapResult:
     """Overlap figures of a trajectory.
 
@@ -295,25 +358,29 @@ def overlap_of_poses(
         max_range: clipping range in metres.
         formation: name reported with the figures.
         source: where the poses came from, reported with the figures.
+        lens: the cameras' lens; None: the pinhole.
     """
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 4 or poses.shape[2:] != (4, 4):
         raise ValueError(f"poses must be (F, N, 4, 4), got {poses.shape}")
     K = np.broadcast_to(np.asarray(K, dtype=np.float64), (poses.shape[1], 3, 3))
-    per_frame = [frame_overlap(footprints_of_frame(p, K, height, width, max_range))
+    lens = lens or Lens()
+    per_frame = [frame_overlap(footprints_of_frame(p, K, height, width, max_range, lens))
                  for p in poses]
     return OverlapResult(formation, len(poses), poses.shape[1], float(max_range), per_frame,
-                         source, poses, K, int(height), int(width))
+                         source, poses, K, int(height), int(width), lens)
 
 
-def read_poses(path: str | Path, verify: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Poses and intrinsics of a dataset directory or shard, without touching the images.
+def read_poses(path: str | Path, verify: bool = False,
+               ) -> tuple[np.ndarray, np.ndarray, dict, Lens]:
+    """Poses, intrinsics and lens of a dataset directory or shard, without touching the images.
 
     Returns:
-        poses (F, N, 4, 4), K (N, 3, 3) of the first shard, and its root attributes.
+        poses (F, N, 4, 4), K (N, 3, 3) of the first shard, its root attributes and its lens
+        (:func:`simgen.core.lens.read_lens`).
     """
     shards, _ = check_dataset(path, verify)
-    poses, K, attrs = [], None, {}
+    poses, K, attrs, lens = [], None, {}, Lens()
     for shard in shards:
         with h5py.File(shard, "r") as f:
             for name in ("pose", "K"):
@@ -323,17 +390,18 @@ def read_poses(path: str | Path, verify: bool = False) -> tuple[np.ndarray, np.n
             with reading(shard, "poses"):
                 poses.append(f["pose"][()])
                 if K is None:
-                    K, attrs = f["K"][()], read_attrs(f)
-    return np.concatenate(poses), K, attrs
+                    K, attrs, lens = f["K"][()], read_attrs(f), read_lens(f)
+    return np.concatenate(poses), K, attrs, lens
 
 
 def overlap_of_dataset(path: str | Path, max_range: float = DEFAULT_MAX_RANGE,
                        verify: bool = False) -> OverlapResult:
     """Overlap figures of a rendered dataset (directory or one shard) from its stored poses;
     ``verify`` checks every shard's sha256 first."""
-    poses, K, attrs = read_poses(path, verify)
+    poses, K, attrs, lens = read_poses(path, verify)
     return overlap_of_poses(poses, K, int(attrs["height"]), int(attrs["width"]), max_range,
-                            formation=str(attrs.get("formation", "unknown")), source=str(path))
+                            formation=str(attrs.get("formation", "unknown")), source=str(path),
+                            lens=lens)
 
 
 def overlap_of_formation(config, area: tuple[float, float, float, float],
@@ -360,35 +428,52 @@ def overlap_of_formation(config, area: tuple[float, float, float, float],
 
 def covisibility(depth_i: np.ndarray, K_i: np.ndarray, pose_i: np.ndarray,
                  depth_j: np.ndarray, K_j: np.ndarray, pose_j: np.ndarray,
-                 tolerance: float = DEFAULT_DEPTH_TOLERANCE) -> tuple[float, np.ndarray]:
+                 tolerance: float = DEFAULT_DEPTH_TOLERANCE, lens_i: Lens | None = None,
+                 lens_j: Lens | None = None, rays_i: np.ndarray | None = None,
+                 ) -> tuple[float, np.ndarray]:
     """The share of camera i's valid pixels whose scene point camera j sees.
 
     Args:
         depth_i, depth_j: (H, W) float32 metres, z-depth, 0 = invalid.
-        K_i, K_j: (3, 3) intrinsics.
+        K_i, K_j: (3, 3) intrinsics (of the distorted camera, under a lens).
         pose_i, pose_j: (4, 4) camera-to-world, OpenCV axes.
         tolerance: relative depth tolerance of the visibility test.
+        lens_i, lens_j: the cameras' lenses; None (or a pinhole): ``K`` alone.
+        rays_i: (H, W, 2) i's undistorted rays (``lens_i.rays(K_i, H, W)``) where the caller
+            has them already; None: computed from ``lens_i``.
 
     Returns:
         (share, mask): the share (NaN when i has no valid pixel) and the (H, W) bool
         co-visibility mask of i's pixels.
     """
     height, width = depth_i.shape
-    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     valid = depth_i > 0
     seen = np.zeros(depth_i.shape, dtype=bool)
     if not valid.any():
         return float("nan"), seen
     z = depth_i[valid].astype(np.float64)  # (P,)
-    uv1 = np.stack([u[valid], v[valid], np.ones_like(z)], axis=-1)  # (P, 3)
-    points_i = (uv1 @ np.linalg.inv(K_i).T) * z[:, None]  # (P, 3) camera i, metres
+    if rays_i is None and lens_i is not None and not lens_i.is_pinhole:
+        rays_i = lens_i.rays(K_i, height, width)  # (H, W, 2)
+    if rays_i is None:
+        v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+        uv1 = np.stack([u[valid], v[valid], np.ones_like(z)], axis=-1)  # (P, 3)
+        points_i = (uv1 @ np.linalg.inv(K_i).T) * z[:, None]  # (P, 3) camera i, metres
+    else:
+        xy1 = np.concatenate([rays_i[valid], np.ones((len(z), 1))], axis=-1)  # (P, 3), z = 1
+        points_i = xy1 * z[:, None]  # (P, 3) camera i, metres
     T = np.linalg.inv(pose_j) @ pose_i  # camera i -> camera j
     points_j = points_i @ T[:3, :3].T + T[:3, 3]  # (P, 3)
     zj = points_j[:, 2]
     front = zj > 1e-6
-    proj = points_j @ np.asarray(K_j, dtype=np.float64).T  # (P, 3)
-    uj = np.rint(proj[:, 0] / np.where(front, zj, 1.0)).astype(np.int64)
-    vj = np.rint(proj[:, 1] / np.where(front, zj, 1.0)).astype(np.int64)
+    if lens_j is None or lens_j.is_pinhole:
+        proj = points_j @ np.asarray(K_j, dtype=np.float64).T  # (P, 3)
+        uj = np.rint(proj[:, 0] / np.where(front, zj, 1.0)).astype(np.int64)
+        vj = np.rint(proj[:, 1] / np.where(front, zj, 1.0)).astype(np.int64)
+    else:
+        uv = lens_j.project(np.where(front[:, None], points_j, [0.0, 0.0, 1.0]),
+                            np.asarray(K_j, dtype=np.float64))  # (P, 2), through the lens
+        uv = np.clip(uv, -2.0**40, 2.0**40)  # far outside the image, still an integer
+        uj, vj = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
     hj, wj = depth_j.shape
     inside = front & (uj >= 0) & (uj < wj) & (vj >= 0) & (vj < hj)
     measured = np.zeros_like(zj)
@@ -409,6 +494,7 @@ class DepthOverlapResult:
         tolerance: the relative depth tolerance used.
         covis: (N, N) mean over frames of ``covis[i][j]`` (1 on the diagonal).
         per_frame: (F, N, N) every frame's matrix (NaN where i has no valid pixel).
+        lens: the lens the depth was read through (the first shard's).
     """
 
     formation: str
@@ -417,6 +503,7 @@ class DepthOverlapResult:
     tolerance: float
     covis: np.ndarray = field(repr=False)
     per_frame: np.ndarray = field(repr=False)
+    lens: Lens = field(default_factory=Lens)
 
     @property
     def mean_pairwise(self) -> float:
@@ -433,7 +520,24 @@ class DepthOverlapResult:
         return {"method": "depth", "formation": self.formation, "source": self.source,
                 "frames": self.frames, "depth_tolerance": self.tolerance,
                 "mean_pairwise_covisibility": num(self.mean_pairwise),
-                "covisibility": [[num(x) for x in row] for row in self.covis]}
+                "covisibility": [[num(x) for x in row] for row in self.covis],
+                **_lens_json(self.lens)}
+
+
+def _lens_json(lens: Lens) -> dict:
+    """``{"lens": {"model", "distortion"}}`` of a shard with a lens; nothing for a pinhole."""
+    return {} if lens.model == "pinhole" else {"lens": lens.to_json()}
+
+
+def _lens_words(lens: Lens) -> str:
+    """``", through its brown-conrady lens (k1 k2 p1 p2 k3 = -0.1 0.05 0 0 0)"``; empty for
+    a pinhole."""
+    if lens.model == "pinhole":
+        return ""
+    names = COEFFICIENT_NAMES[lens.model].replace("[", "").replace("]", "").split()
+    coeffs = " ".join(f"{c:g}" for c in lens.distortion)
+    return (f", through its {lens.model} lens ({' '.join(names[:len(lens.distortion)])} = "
+            f"{coeffs})")
 
 
 def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_TOLERANCE,
@@ -441,7 +545,7 @@ def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_
     """:class:`DepthOverlapResult` of a rendered dataset (directory or one shard), read one
     frame at a time; ``verify`` checks every shard's sha256 first."""
     shards, _ = check_dataset(path, verify)
-    matrices, attrs = [], {}
+    matrices, attrs, first_lens = [], {}, None
     for shard in shards:
         with h5py.File(shard, "r") as f:
             for name in ("depth", "pose", "K"):
@@ -451,6 +555,11 @@ def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_
             attrs = attrs or read_attrs(f)
             with reading(shard, "depth and poses"):
                 K, poses = f["K"][()], f["pose"][()]
+                lens = read_lens(f)
+                first_lens = first_lens or lens
+                height, width = f["depth"].shape[2:]
+                # each camera's undistorted rays, once per shard (None: the pinhole's, from K)
+                rays = [None if lens.is_pinhole else lens.rays(k, height, width) for k in K]
                 for frame in range(poses.shape[0]):
                     depth = f["depth"][frame]  # (N, H, W)
                     n = depth.shape[0]
@@ -459,7 +568,8 @@ def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_
                         for j in range(n):
                             m[i, j] = 1.0 if i == j and (depth[i] > 0).any() else (
                                 covisibility(depth[i], K[i], poses[frame, i], depth[j], K[j],
-                                             poses[frame, j], tolerance)[0]
+                                             poses[frame, j], tolerance, lens_i=lens,
+                                             lens_j=lens, rays_i=rays[i])[0]
                                 if i != j else np.nan)
                     matrices.append(m)
     per_frame = np.asarray(matrices)
@@ -467,7 +577,7 @@ def depth_overlap_of_dataset(path: str | Path, tolerance: float = DEFAULT_DEPTH_
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: no valid pixel
         covis = np.nanmean(per_frame, axis=0)
     return DepthOverlapResult(str(attrs.get("formation", "unknown")), str(path), len(per_frame),
-                              float(tolerance), covis, per_frame)
+                              float(tolerance), covis, per_frame, first_lens or Lens())
 
 
 def format_depth_table(result: DepthOverlapResult) -> str:
@@ -476,7 +586,8 @@ def format_depth_table(result: DepthOverlapResult) -> str:
     n = len(result.covis)
     lines = [
         f"co-visibility in 3-D of {j['formation']} ({j['source']}): {j['frames']} frame(s), "
-        f"depth tolerance {100 * result.tolerance:g} %; means over frames",
+        f"depth tolerance {100 * result.tolerance:g} %{_lens_words(result.lens)}; means over "
+        "frames",
         f"  mean over ordered pairs      {100 * result.mean_pairwise:5.1f}%",
         "  share of row camera's valid pixels the column camera sees:",
         "        " + "".join(f"{f'cam{i}':>7}" for i in range(n)),
@@ -499,7 +610,8 @@ def format_table(result: OverlapResult) -> str:
 
     lines = [
         f"overlap of {j['formation']} ({j['source']}): {j['frames']} frame(s), "
-        f"{j['cameras']} cameras, footprints clipped at {j['max_range_m']:g} m; means over frames",
+        f"{j['cameras']} cameras, footprints clipped at {j['max_range_m']:g} m"
+        f"{_lens_words(result.lens)}; means over frames",
         f"  union of footprints        {j['union_m2']:12.1f} m^2",
         f"  sum of footprints          {j['sum_m2']:12.1f} m^2",
         f"  union / sum                {pct(j['union_over_sum']):>12}",

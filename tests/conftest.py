@@ -51,12 +51,17 @@ def write_synthetic_dataset(
     seed: int = 0,
     formation: str = "circle",
     noisy_cameras: int = 0,
+    lens=None,
 ) -> Path:
     """Write a schema-correct dataset of ground-plane views to ``out`` and return it.
 
     With ``noisy_cameras=n`` the shards also carry what ``simgen corrupt`` adds (``noisy``,
     ``corruption``, ``severity`` with the first n cameras flagged in every frame, and the
     corruption attrs); the images themselves are not perturbed.
+
+    With ``lens`` (a :class:`simgen.core.lens.Lens`) every pixel sees along its distorted ray
+    (:meth:`~simgen.core.lens.Lens.rays`), so depth is the exact z-depth of the same poses
+    seen through that lens, and the shards carry attr ``lens`` and dataset ``distortion``.
     """
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,6 +69,9 @@ def write_synthetic_dataset(
     Kinv = np.linalg.inv(K[0])
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ Kinv.T  # (H, W, 3), z = 1
+    if lens is not None:
+        rays = np.concatenate([lens.rays(K[0], height, width), np.ones((height, width, 1))],
+                              axis=-1)  # (H, W, 3), z = 1, through the lens
     attrs = {
         "formation": formation, "num_cameras": cameras, "height": height, "width": width,
         "fovy_deg": fovy_deg, "seed": seed, "class_names": list(CLASS_NAMES),
@@ -102,8 +110,11 @@ def write_synthetic_dataset(
                     rgb[i] = np.clip(rgb[i].astype(int) + noise, 0, 255).astype(np.uint8)
                 w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
             sha = w.finalize()
+        if lens is not None:
+            _mark_lens(path, lens, cameras)
         if noisy_cameras:
             _mark_noisy(path, n, cameras, noisy_cameras)
+        if lens is not None or noisy_cameras:
             sha = sha256_file(path)
         shards.append({"file": path.name, "frames": n, "sha256": sha})
     meta = {
@@ -114,6 +125,16 @@ def write_synthetic_dataset(
         meta.update(noisy_cameras=noisy_cameras, corruption_mode="first-n", source=str(out))
     write_dataset_json(out, meta, shards)
     return out
+
+
+def _mark_lens(path: Path, lens, cameras: int) -> None:
+    """Record ``lens`` in a shard as ``simgen render --lens`` does: attr ``lens``, dataset
+    ``distortion`` (N, 5) or (N, 4) float64."""
+    with h5py.File(path, "r+") as f:
+        f.attrs["lens"] = lens.model
+        if lens.model != "pinhole":
+            f.attrs["schema_version"] = 3  # the version of a shard drawn through a lens
+            f.create_dataset("distortion", data=np.repeat(lens.opencv()[None], cameras, axis=0))
 
 
 def _mark_noisy(path: Path, frames: int, cameras: int, noisy_cameras: int) -> None:
