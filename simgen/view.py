@@ -7,7 +7,13 @@ Writes a ``.rrd`` file that the Rerun viewer (``pip install 'simgen[view]'``, th
   table as an ``AnnotationContext`` (class names, the preview's colours);
 - ``world/cam{i}``: camera i's pose per frame (``Transform3D``, camera-to-world);
 - ``world/cam{i}/image``: its pinhole (``Pinhole``: the shard's ``K``, width, height, OpenCV
-  axes ``RDF``), under which the viewer draws the frustum;
+  axes ``RDF``), under which the viewer draws the frustum; for a shard drawn through a lens
+  (attr ``lens``) the same entity also holds ``lens``, ``distortion`` and ``note``
+  (``AnyValues``: the model, its coefficients in OpenCV's order, and a sentence saying the
+  images are distorted), and ``world/cam{i}/image/lens`` (``TextDocument``) says it in the
+  viewer. Rerun's pinhole has no distortion model: it projects 3-D entities into the image
+  through ``K`` alone, so a point drawn there lands off the pixel that sees it by as much as
+  the lens bends that ray;
 - ``world/cam{i}/image/rgb`` (``Image``), ``.../depth`` (``DepthImage``, metres, 0 =
   invalid; the 3-D view back-projects it into a point cloud), ``.../seg``
   (``SegmentationImage`` of the class index);
@@ -53,6 +59,7 @@ from simgen.core.files import (
     require_space,
 )
 from simgen.core.flags import add_shared_argument
+from simgen.core.lens import COEFFICIENT_NAMES, Lens, read_lens
 from simgen.core.output import add_output_flags, report
 from simgen.core.selection import ShardFrames, parse_cameras, parse_frames, plan_frames
 from simgen.core.shards import BoxTable, read_attrs
@@ -75,6 +82,18 @@ def camera_path(camera: int) -> str:
 def image_path(camera: int) -> str:
     """Entity path of camera ``camera``'s pinhole, parent of its images."""
     return f"{camera_path(camera)}/image"
+
+
+def lens_note(lens: Lens) -> str:
+    """The sentence a distorted camera's pinhole carries: its model, coefficients, and what
+    Rerun does with them (nothing)."""
+    names = COEFFICIENT_NAMES[lens.model].replace("[", "").replace("]", "").split()
+    coeffs = ", ".join(f"{n} = {c:g}" for n, c in zip(names, lens.distortion, strict=False))
+    return (f"The images are distorted: a {lens.model} lens ({coeffs}; OpenCV's distCoeffs "
+            "in its order, beside K). Rerun's Pinhole holds K alone and has no distortion "
+            "model, so what it projects into the image lands off the pixel that sees it by as "
+            "much as the lens bends that ray; cv2.undistort with K and these coefficients "
+            "gives the pinhole image.")
 
 
 def status_path(camera: int) -> str:
@@ -203,10 +222,19 @@ class _Logger:
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("world", class_context(rr, class_names), static=True)
         K = f["K"][()]  # (N, 3, 3) float64
+        lens = read_lens(f)
         for c in self.cameras:
-            rec.log(image_path(c), rr.Pinhole(image_from_camera=K[c], width=width, height=height,
-                                              camera_xyz=rr.ViewCoordinates.RDF,
-                                              image_plane_distance=FRUSTUM_M), static=True)
+            pinhole = rr.Pinhole(image_from_camera=K[c], width=width, height=height,
+                                 camera_xyz=rr.ViewCoordinates.RDF,
+                                 image_plane_distance=FRUSTUM_M)
+            if lens.model == "pinhole":
+                rec.log(image_path(c), pinhole, static=True)
+            else:  # Rerun draws K alone: the lens rides beside it, said in words too
+                note = lens_note(lens)
+                rec.log(image_path(c), pinhole,
+                        rr.AnyValues(lens=lens.model, distortion=list(lens.distortion),
+                                     note=note), static=True)
+                rec.log(f"{image_path(c)}/lens", rr.TextDocument(note), static=True)
             if len(objects[0]):
                 rec.log(f"{image_path(c)}/instance", instance_context(rr, *objects), static=True)
 

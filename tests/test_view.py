@@ -182,3 +182,34 @@ def test_spawn_without_a_display_says_how_to_open_it(synthetic_dataset, tmp_path
     assert cli.main(["view", str(clean), "--out", str(tmp_path / "w.rrd"), "--spawn"]) == 2
     assert "pip install 'simgen[view]'" in capsys.readouterr().err
     assert not (tmp_path / "w.rrd").exists()
+
+
+def test_a_lens_rides_beside_the_pinhole(synthetic_dataset, tmp_path):
+    """Rerun's Pinhole takes the shard's K as it is (it has no distortion model); the lens,
+    its coefficients and a note that the images are distorted sit on the same entity and in
+    a text document under it. A pinhole shard has neither."""
+    from simgen.core.lens import Lens
+
+    lens = Lens("fisheye", (0.05, -0.01, 0.002, 0.0))
+    lensed = synthetic_dataset("lens", frames=2, frames_per_shard=2, lens=lens)
+    out = tmp_path / "lens.rrd"
+    assert cli.main(["view", str(lensed), "--out", str(out), "--no-progress", "--quiet"]) == 0
+    rec, ds = read_rrd(out), shard_arrays(lensed)
+    for c in range(5):
+        base = f"world/cam{c}/image"
+        row = rec[base][0]
+        K = np.array(row["Pinhole:image_from_camera"][0], np.float32).reshape(3, 3).T
+        np.testing.assert_array_equal(K, ds["K"][c].astype(np.float32))
+        values = {name.split(":")[-1]: value for name, value in row.items()
+                  if name.split(":")[-1] in ("lens", "distortion", "note")}
+        assert values["lens"] == ["fisheye"]
+        assert values["distortion"] == pytest.approx(list(lens.distortion))
+        assert "images are distorted: a fisheye lens (k1 = 0.05, k2 = -0.01" in values["note"][0]
+        text = rec[f"{base}/lens"][0]["TextDocument:text"][0]
+        assert text == values["note"][0]
+    plain = synthetic_dataset("pinhole", frames=2, frames_per_shard=2)
+    assert cli.main(["view", str(plain), "--out", str(tmp_path / "p.rrd"), "--no-progress",
+                     "--quiet"]) == 0
+    rec = read_rrd(tmp_path / "p.rrd")
+    assert "world/cam0/image/lens" not in rec
+    assert not any(name.endswith((":lens", ":note")) for name in rec["world/cam0/image"][0])
