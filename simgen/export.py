@@ -9,7 +9,12 @@ rendered with ``simgen render --instances`` (schema version 2):
   the shard), ``global_frame`` (the shard's ``frame`` dataset) and ``camera``. ``file_name``
   is ``shard-00003.h5#frame=4&camera=2`` (the shard, then the sample as a URL fragment; the
   image is ``rgb[4, 2]`` of that shard), or, with ``images_dir``, the PNG written there,
-  relative to it: ``shard-00003/f0004_c2.png``.
+  relative to it: ``shard-00003/f0004_c2.png``. An image of a shard drawn through a lens
+  (attr ``lens`` other than ``pinhole``) also has ``lens``: ``{"model", "distortion", "K"}``,
+  the model, its coefficients in OpenCV's order (``distCoeffs``: ``k1 k2 p1 p2 k3`` or
+  ``k1 k2 k3 k4``) and the camera's 3 x 3 ``K``, float64 as stored, so ``cv2.undistort``
+  (``cv2.fisheye.undistortImage``) takes them as they are; its pixels, masks and boxes are
+  the distorted image's. An image without ``lens`` is a pinhole's.
 - ``categories``: the shards' ``thing_classes``, each with the id of its index in
   ``class_names`` (so ``category_id`` equals the ``seg`` value of the object's pixels).
 - ``annotations``: one per row of a shard's 2-D box table with ``box_pixels > 0``, ids 1, 2,
@@ -22,9 +27,9 @@ rendered with ``simgen render --instances`` (schema version 2):
   8 corners projected to pixels ``[u, v]``, ``null`` for a corner behind the camera).
 - ``info`` (simgen's version, the dataset, the date) and ``licenses`` ``[]``.
 
-Floats are written with float32's shortest exact digits. Every output goes through a hidden
-temporary name and a rename (:mod:`simgen.core.files`): an interrupted or failed export leaves
-neither the JSON nor any PNG it had written.
+Floats are written with float32's shortest exact digits (the lens's with float64's). Every
+output goes through a hidden temporary name and a rename (:mod:`simgen.core.files`): an
+interrupted or failed export leaves neither the JSON nor any PNG it had written.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ from simgen.core.files import (
     write_text_atomic,
 )
 from simgen.core.flags import add_shared_argument
+from simgen.core.lens import read_lens
 from simgen.core.output import add_output_flags, report
 from simgen.core.schema import INSTANCE_DATASETS
 from simgen.core.shards import read_attrs
@@ -262,6 +268,17 @@ def _disk(path: Path) -> Iterator[None]:
                             "free); free space and run the export again") from None
 
 
+def _lenses(f: h5py.File) -> list[dict]:
+    """Per camera, the ``lens`` key of its images (module docstring); ``{}`` for a pinhole."""
+    lens = read_lens(f)
+    cameras = f["K"].shape[0]
+    if lens.model == "pinhole":
+        return [{} for _ in range(cameras)]
+    return [{"lens": {"model": lens.model, "distortion": [float(c) for c in row],
+                      "K": np.asarray(k, np.float64).tolist()}}
+            for row, k in zip(f["distortion"][()], f["K"][()], strict=True)]
+
+
 def _export_shard(shard: Path, first_image: int, first_annotation: int,
                   writer: _PngWriter | None, tick) -> tuple[list[dict], list[dict]]:
     """(images, annotations) of one shard, ids counted on from the given ones."""
@@ -272,6 +289,7 @@ def _export_shard(shard: Path, first_image: int, first_annotation: int,
             boxes = {n: f[n][()] for n in INSTANCE_DATASETS if n.startswith("box_")}
             objects = {n: f[n][()] for n in INSTANCE_DATASETS if n.startswith("object_")}
             global_frames = f["frame"][()]
+            lenses = _lenses(f)
         frames, cameras, height, width = f["instance"].shape
         row_of = {int(i): k for k, i in enumerate(objects["object_id"])}
         image_rows: dict[tuple[int, int], list[int]] = {}
@@ -292,7 +310,8 @@ def _export_shard(shard: Path, first_image: int, first_annotation: int,
                     writer.write(name, rgb[camera])
                 images.append({"id": image_id, "width": int(width), "height": int(height),
                                "file_name": name, "shard": shard.name, "frame": frame,
-                               "global_frame": int(global_frames[frame]), "camera": camera})
+                               "global_frame": int(global_frames[frame]), "camera": camera,
+                               **lenses[camera]})
                 rows = np.array(image_rows.get((frame, camera), []), dtype=np.int64)
                 for ann in _annotations(instance[camera], rows, boxes, objects, row_of, frame):
                     annotations.append({"id": first_annotation + len(annotations),

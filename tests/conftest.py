@@ -137,6 +137,21 @@ def _mark_lens(path: Path, lens, cameras: int) -> None:
             f.create_dataset("distortion", data=np.repeat(lens.opencv()[None], cameras, axis=0))
 
 
+def mark_lens(directory: Path, lens) -> Path:
+    """Record ``lens`` in every shard of a dataset (its images left as they are) and its
+    shards' new sha256 in ``dataset.json``: the readers' view of a lens shard, for tests of
+    what a reader does with the lens rather than with distorted pixels."""
+    meta = json.loads((directory / "dataset.json").read_text())
+    for entry in meta["shards"]:
+        path = directory / entry["file"]
+        with h5py.File(path, "r") as f:
+            cameras = f["K"].shape[0]
+        _mark_lens(path, lens, cameras)
+        entry["sha256"] = sha256_file(path)
+    (directory / "dataset.json").write_text(json.dumps(meta, indent=2))
+    return directory
+
+
 def _mark_noisy(path: Path, frames: int, cameras: int, noisy_cameras: int) -> None:
     """Add the datasets and attrs of a corrupted shard, first ``noisy_cameras`` flagged."""
     noisy = np.zeros((frames, cameras), bool)

@@ -208,3 +208,36 @@ def test_a_failed_export_leaves_nothing(dataset, tmp_path, monkeypatch, failure)
         export_coco(dataset, tmp_path / "coco.json", images_dir=tmp_path / "images")
     assert len(calls) == 3
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_image_of_a_lens_shard_carries_its_lens_as_opencv_reads_it(dataset, coco_json,
+                                                                        tmp_path):
+    """Every image of a shard drawn through a lens says so: model, coefficients and K as the
+    shard stores them (cv2.projectPoints takes them as they are); a pinhole's says nothing,
+    and the lens changes no other key."""
+    import shutil
+
+    import cv2
+    from conftest import mark_lens
+
+    from simgen.core.lens import Lens
+
+    lens = Lens("brown-conrady", (-0.2, 0.04, 0.0005, -0.0004, 0.0))
+    lensed = mark_lens(Path(shutil.copytree(dataset, tmp_path / "lens")), lens)
+    out = tmp_path / "lens.json"
+    assert cli.main(["export", "coco", str(lensed), "--out", str(out), "--no-progress"]) == 0
+    coco, plain = json.loads(out.read_text()), json.loads(coco_json.read_text())
+    arrays = shards(lensed)
+    assert len(coco["images"]) == len(plain["images"])
+    for image, before in zip(coco["images"], plain["images"], strict=True):
+        assert "lens" not in before
+        got = image.pop("lens")
+        assert image == before
+        K = arrays[image["shard"]]["K"][image["camera"]]
+        assert got == {"model": "brown-conrady", "distortion": list(lens.opencv()),
+                       "K": K.tolist()}
+        point = np.array([[-3.0, 2.0, 5.0]])  # camera frame, metres
+        uv, _ = cv2.projectPoints(point, np.zeros(3), np.zeros(3), np.array(got["K"]),
+                                  np.array(got["distortion"]))
+        np.testing.assert_allclose(uv[0, 0], lens.project(point[0], K), atol=1e-9)
+    assert coco["annotations"] == plain["annotations"]
