@@ -18,6 +18,9 @@ Rows (``--frames-as``):
   index, ``seg_classes`` ``List(ClassLabel)`` (the classes in ``seg``, with their names),
   ``pose`` ``Array2D((4, 4), float64)`` camera-to-world, ``K`` ``Array2D((3, 3), float64)``,
   ``time`` (s), ``frame`` (global index), ``camera``, ``shard`` and ``index`` (in-shard frame);
+  a dataset drawn through a lens (attr ``lens`` other than ``pinhole``) adds ``lens`` (the
+  model's name) and ``distortion`` ``List(float64, length=D)`` beside ``K`` (OpenCV's
+  ``distCoeffs``: D = 5 ``k1 k2 p1 p2 k3`` or 4 ``k1 k2 k3 k4``), and the card names them;
   a corrupted dataset adds ``noisy``, ``corruption`` (``ClassLabel`` of ``corruption_names``),
   ``severity`` and ``available`` (and ``rgb_clean`` where kept); one rendered with
   ``--instances`` adds ``instance`` ``Array2D((H, W), uint16)`` and ``objects`` (a list of the
@@ -70,6 +73,7 @@ from simgen.core.files import (
 )
 from simgen.core.flags import add_shared_argument
 from simgen.core.job import FolderLock
+from simgen.core.lens import COEFFICIENT_NAMES, COEFFICIENTS, read_lens
 from simgen.core.limits import MAX_SHARDS
 from simgen.core.output import add_output_flags, report
 from simgen.core.selection import ShardFrames, parse_frames, plan_frames, split_shards
@@ -106,14 +110,17 @@ def require_datasets():
 # Features
 
 
-def _content(f: h5py.File) -> dict[str, bool]:
-    """Which optional parts a shard holds."""
+def _content(f: h5py.File) -> dict[str, Any]:
+    """Which optional parts a shard holds (``lens``: the model other than the pinhole it is
+    drawn through, or None)."""
+    model = read_lens(f).model
     return {"corrupted": "noisy" in f, "available": "available" in f,
             "clean": "rgb_clean" in f,
-            "instances": bool(read_attrs(f).get("instances")) and "instance" in f}
+            "instances": bool(read_attrs(f).get("instances")) and "instance" in f,
+            "lens": None if model == "pinhole" else model}
 
 
-def camera_features(content: Mapping[str, bool], class_names: list[str],
+def camera_features(content: Mapping[str, Any], class_names: list[str],
                     corruption_names: list[str], height: int, width: int) -> dict[str, Any]:
     """The per-camera columns (``--frames-as cameras``), as ``datasets`` feature types."""
     from datasets import Array2D, ClassLabel, Image, List, Value
@@ -127,6 +134,9 @@ def camera_features(content: Mapping[str, bool], class_names: list[str],
         "pose": Array2D((4, 4), "float64"),
         "K": Array2D((3, 3), "float64"),
     }
+    if content.get("lens"):
+        cols["lens"] = Value("string")
+        cols["distortion"] = List(Value("float64"), length=max(COEFFICIENTS[content["lens"]]))
     if content["corrupted"]:
         cols["noisy"] = Value("bool")
         cols["corruption"] = ClassLabel(names=corruption_names)
@@ -144,7 +154,7 @@ def camera_features(content: Mapping[str, bool], class_names: list[str],
     return cols
 
 
-def features(content: Mapping[str, bool], class_names: list[str], corruption_names: list[str],
+def features(content: Mapping[str, Any], class_names: list[str], corruption_names: list[str],
              cameras: int, height: int, width: int, frames_as: str):
     """The :class:`datasets.Features` of an export.
 
@@ -186,11 +196,14 @@ def _objects(boxes: BoxTable, extra: Mapping[str, np.ndarray], local: int,
              "visibility": float(extra["visibility"][m])} for m in rows]
 
 
-def _frame_examples(f: h5py.File, part: ShardFrames, local: int, content: Mapping[str, bool],
+def _frame_examples(f: h5py.File, part: ShardFrames, local: int, content: Mapping[str, Any],
                     boxes: tuple[BoxTable, dict] | None, frames_as: str) -> Iterator[dict]:
     """The example(s) of one frame: one (``rows``) or one per camera (``cameras``)."""
     arrays = {"rgb": f["rgb"][local], "depth": f["depth"][local],  # (N, H, W[, 3])
               "seg": f["seg"][local], "pose": f["pose"][local], "K": f["K"][()]}
+    if content.get("lens"):
+        arrays["lens"] = np.array([content["lens"]] * len(arrays["K"]))  # (N,)
+        arrays["distortion"] = f["distortion"][()]  # (N, D) float64
     if content["corrupted"]:
         for name in ("noisy", "corruption", "severity"):
             arrays[name] = f[name][local]  # (N,)
@@ -220,6 +233,8 @@ def _frame_examples(f: h5py.File, part: ShardFrames, local: int, content: Mappin
         for name in ("corruption", "severity"):
             if name in ex:
                 ex[name] = int(ex[name])
+        if "lens" in ex:
+            ex["lens"] = str(ex["lens"])
         ex["seg_classes"] = np.unique(ex["seg"]).tolist()
         if boxes is not None:
             ex["objects"] = _objects(boxes[0], boxes[1], local, c)
@@ -320,6 +335,8 @@ def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapp
              f"vertical field of view {attrs.get('fovy_deg', '?')} deg",
              f"- seed: {attrs.get('seed', '?')} (same seed, same flags: the same bytes)",
              f"- render: `{render_cmd}`"]
+    if "lens" in feats and meta.get("shards"):
+        lines.append(_card_lens(directory / meta["shards"][0]["file"]))
     if "corruption" in meta:
         lines.append(f"- corrupt: `{remake_command(directory, meta)}`")
     elif "noisy_cameras" in meta:
@@ -337,6 +354,19 @@ def card(directory: Path, out: Path, meta: Mapping[str, Any] | None, attrs: Mapp
               "pixel-centre intrinsics, depth along the optical axis, 0 = invalid) are those "
               "of simgen's docs/schema.md.", ""]
     return "\n".join(lines)
+
+
+def _card_lens(shard: Path) -> str:
+    """The card's line of a dataset drawn through a lens: model and coefficients."""
+    with h5py.File(shard, "r") as f:
+        lens = read_lens(f)
+    names = COEFFICIENT_NAMES[lens.model].replace("[", "").replace("]", "").split()
+    coeffs = ", ".join(f"{n} = {c!r}" for n, c in zip(names, lens.opencv().tolist(),
+                                                      strict=False))
+    return (f"- lens: {lens.model} ({coeffs}; OpenCV's `distCoeffs` in its order, the "
+            "columns `lens` and `distortion` beside `K`): the images and labels are the "
+            "distorted camera's, `depth` the z-depth of the point each pixel sees along its "
+            "undistorted ray")
 
 
 def _render_command(render: Mapping[str, Any], out: str | Path) -> str:
@@ -542,7 +572,7 @@ def _export_slice(tmp: Path, out: Path, recipe: dict, mine: list, planned: list,
     return _summary(out, planned, counts, recipe["frames_as"])
 
 
-def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Mapping[str, bool],
+def _write_part(writer_class, feats, file: Path, part: ShardFrames, content: Mapping[str, Any],
                 frames_as: str, per_frame: int, tick) -> tuple[int, int]:
     """One Parquet file: the planned frames of one shard, a frame read at a time.
 

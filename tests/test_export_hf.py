@@ -174,3 +174,39 @@ def test_split_rule_is_the_trainers():
     for shards in range(2, 12):
         for val, test in ((0.2, 0.2), (0.1, 0.3), (0.0, 0.25)):
             assert split_shards(shards, val, test) == data.split_shards(shards, val, test)
+
+
+@pytest.mark.parametrize("frames_as", ["rows", "cameras"])
+def test_a_lens_dataset_carries_its_lens_beside_K(synthetic_dataset, tmp_path, frames_as):
+    """Columns ``lens`` and ``distortion`` (OpenCV's distCoeffs, float64 exactly) beside K,
+    and a card line naming them; a pinhole dataset has neither column."""
+    from simgen.core.lens import Lens
+
+    lens = Lens("fisheye", (0.05, -0.01, 0.002, 0.0))
+    src = synthetic_dataset("lens", frames=2, frames_per_shard=2, lens=lens)
+    out = tmp_path / "lens-hf"
+    assert export(str(src), "--out", str(out), "--split", "train", "--frames-as",
+                  frames_as) == 0
+    ds = datasets.load_dataset(str(out), split="train")
+    with h5py.File(src / "shard-00000.h5", "r") as f:
+        distortion, K = f["distortion"][()], f["K"][()]
+    per_camera = ds.features["distortion"]
+    if frames_as == "rows":  # a list over the cameras of each camera's list
+        per_camera = per_camera.feature
+    assert per_camera.length == 4 and per_camera.feature.dtype == "float64"
+    for row in ds:
+        if frames_as == "rows":
+            assert row["lens"] == ["fisheye"] * 5
+            exact(row["distortion"], distortion)
+            exact(row["K"], K)
+        else:
+            assert row["lens"] == "fisheye"
+            exact(row["distortion"], distortion[row["camera"]])
+            exact(row["K"], K[row["camera"]])
+    card = (out / "README.md").read_text()
+    assert "- lens: fisheye (k1 = 0.05, k2 = -0.01, k3 = 0.002, k4 = 0.0;" in card
+    plain = synthetic_dataset("plain", frames=2, frames_per_shard=2)
+    assert export(str(plain), "--out", str(tmp_path / "plain-hf"), "--split", "train") == 0
+    ds = datasets.load_dataset(str(tmp_path / "plain-hf"), split="train")
+    assert "lens" not in ds.features and "distortion" not in ds.features
+    assert "- lens:" not in (tmp_path / "plain-hf" / "README.md").read_text()
