@@ -16,6 +16,11 @@ One PNG a person can read at a glance: a row per camera with
   pixels than :func:`min_box_pixels` (0.2 % of the image, at least 16) are left out.
   ``--no-boxes`` keeps the instance panel and leaves the boxes off.
 
+The picture's title names the shard, frame, time and formation, and for a shard drawn through
+a lens (attr ``lens``) the lens and its coefficients: its panels are the distorted images as
+stored, and the boxes drawn on them are the stored pixel boxes of those images (nothing is
+projected through ``K``).
+
 ``--gif`` writes every frame of a shard the same way, as an animated GIF (depth scaled over the
 whole shard so colours do not flicker).
 
@@ -43,6 +48,7 @@ from simgen.core.conventions import CLASS_NAMES
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.files import check_output, dataset_files, output_file
 from simgen.core.flags import add_shared_argument
+from simgen.core.lens import COEFFICIENT_NAMES, Lens, read_lens
 from simgen.core.limits import MAX_FPS
 from simgen.core.palette import PALETTE, class_colour, colorize_seg, instance_colours
 from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, sha256_file
@@ -192,6 +198,16 @@ def _labels(f: h5py.File, frame: int, num_cameras: int) -> list[str]:
     return labels
 
 
+def lens_words(lens: Lens) -> str:
+    """The title's second line under a lens, ``"\\nfisheye lens k1 k2 k3 k4 = 0.05 -0.01
+    0.002 0 (distorted images)"``; empty for a pinhole."""
+    if lens.model == "pinhole":
+        return ""
+    names = COEFFICIENT_NAMES[lens.model].replace("[", "").replace("]", "").split()
+    return (f"\n{lens.model} lens {' '.join(names[:len(lens.distortion)])} = "
+            f"{' '.join(f'{c:g}' for c in lens.distortion)} (distorted images)")
+
+
 def has_instances(f: h5py.File) -> bool:
     """Whether a shard holds instance labels (``simgen render --instances``)."""
     return bool(read_attrs(f).get("instances", False)) and "instance" in f
@@ -226,7 +242,7 @@ def read_frame(f: h5py.File, shard: Path, frame: int, clean_file: h5py.File | No
     time = float(f["time"][frame]) if "time" in f else float("nan")
     global_frame = int(f["frame"][frame]) if "frame" in f else frame
     title = (f"{shard.name}  frame {frame} (dataset frame {global_frame}), t = {time:.2f} s, "
-             f"formation {attrs.get('formation', '?')}")
+             f"formation {attrs.get('formation', '?')}{lens_words(read_lens(f))}")
     view = FrameView(rgb, clean, f["depth"][frame], f["seg"][frame], _labels(f, frame, n), title)
     if has_instances(f):
         view.instance = f["instance"][frame]

@@ -125,3 +125,26 @@ def test_rerun_replaces_own_preview_but_not_other_files(synthetic_dataset, tmp_p
 def test_not_a_dataset_is_exit_2(tmp_path, capsys):
     assert cli_main(["preview", str(tmp_path)]) == 2
     assert "not a simgen dataset" in capsys.readouterr().err
+
+
+def test_the_title_names_a_shards_lens(synthetic_dataset, tmp_path):
+    """A shard drawn through a lens says so in the picture's title, with its coefficients;
+    a pinhole shard's title names none."""
+    import h5py
+
+    from simgen.core.lens import Lens
+    from simgen.preview import read_frame
+
+    lens = Lens("brown-conrady", (-0.2, 0.04, 0.0005, -0.0004, 0.0))
+    lensed = synthetic_dataset("lens", height=H, width=W, lens=lens)
+    plain = synthetic_dataset("plain", height=H, width=W)
+    with h5py.File(lensed / "shard-00000.h5") as f:
+        title = read_frame(f, lensed / "shard-00000.h5", 1, None).title
+    assert title.endswith("formation circle\nbrown-conrady lens k1 k2 p1 p2 k3 = -0.2 0.04 "
+                          "0.0005 -0.0004 0 (distorted images)")
+    with h5py.File(plain / "shard-00000.h5") as f:
+        assert read_frame(f, plain / "shard-00000.h5", 1, None).title.endswith(
+            "formation circle")
+    out = preview_frame(lensed / "shard-00000.h5", 1, tmp_path / "lens.png")
+    with Image.open(out) as im:
+        assert im.size == preview_size(5, H, W, with_clean=False)
