@@ -139,3 +139,64 @@ def test_bad_datasets(synthetic_dataset, tmp_path):
             f.attrs["class_names"] = f.attrs["class_names"].replace('"clutter"', '"tree"')
     with pytest.raises(UsageError, match="class table"):
         open_datasets([str(a), str(other)])
+
+
+def test_rays_are_the_lens_rays_and_put_depth_on_the_ground(synthetic_dataset):
+    """``rays=True``: each pixel's undistorted ray through the shard's lens. On the synthetic
+    ground views, depth along those rays lands every valid pixel on z = 0; the pinhole rays
+    of the same K (the lens ignored) do not. A sample without ``rays`` has no such key."""
+    from simgen.core.lens import Lens
+
+    lens = Lens("brown-conrady", (-0.2, 0.04, 0.0005, -0.0004, 0.0))
+    lensed = synthetic_dataset("lens", frames=2, frames_per_shard=2, lens=lens)
+    plain = synthetic_dataset("plain", frames=2, frames_per_shard=2)
+    s = FrameDataset(open_datasets([str(lensed)]), "all", rays=True)[1]
+    p = FrameDataset(open_datasets([str(plain)]), "all", rays=True)[1]
+    with h5py.File(lensed / "shard-00000.h5") as f:
+        K = f["K"][()]
+    assert s["rays"].shape == (5, 2, 24, 32) and s["rays"].dtype == torch.float32
+    for c in range(5):
+        expected = lens.rays(K[c], 24, 32).transpose(2, 0, 1).astype(np.float32)
+        assert torch.equal(s["rays"][c], torch.from_numpy(expected))
+        v, u = np.mgrid[0:24, 0:32].astype(np.float64)
+        pinhole = (np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K[c]).T)[..., :2]
+        np.testing.assert_allclose(p["rays"][c].numpy(), pinhole.transpose(2, 0, 1),
+                                   atol=1e-6)
+        assert (s["rays"][c] - p["rays"][c]).abs().max() > 0.1  # the lens bends them
+    for sample in (s, p):
+        d = sample["depth"].double()  # (N, H, W)
+        x = torch.cat([sample["rays"].double() * d[:, None], d[:, None]], dim=1)  # (N, 3, H, W)
+        world = torch.einsum("nij,njhw->nihw", sample["pose"][:, :3, :3], x) \
+            + sample["pose"][:, :3, 3, None, None]
+        assert world[:, 2][d > 0].abs().max() < 1e-3  # metres: on the ground
+    ignored = torch.cat([p["rays"].double() * s["depth"].double()[:, None],
+                         s["depth"].double()[:, None]], dim=1)
+    world = torch.einsum("nij,njhw->nihw", s["pose"][:, :3, :3], ignored) \
+        + s["pose"][:, :3, 3, None, None]
+    assert world[:, 2][s["depth"] > 0].abs().max() > 1.0  # so the test can fail
+    assert "rays" not in FrameDataset(open_datasets([str(lensed)]), "all")[1]
+
+
+def test_rays_of_a_resized_sample_are_those_of_its_pixel_centres(synthetic_dataset):
+    """At ``size`` (H', W') the pinhole's rays are those of K scaled to the new size
+    (``f' = f W'/W``, ``c' = (c + 0.5) W'/W - 0.5``), and a lens's those of the stored
+    image's points under each resized pixel centre."""
+    from simgen.core.lens import Lens
+    from train.data import pixel_rays
+
+    plain = synthetic_dataset("plain", frames=2, frames_per_shard=2)
+    s = FrameDataset(open_datasets([str(plain)]), "all", size=(12, 16), rays=True)[0]
+    with h5py.File(plain / "shard-00000.h5") as f:
+        K = f["K"][()]
+    scaled = K[0].copy()
+    scaled[0] *= 16 / 32
+    scaled[1] *= 12 / 24
+    scaled[0, 2] = (K[0, 0, 2] + 0.5) * 16 / 32 - 0.5
+    scaled[1, 2] = (K[0, 1, 2] + 0.5) * 12 / 24 - 0.5
+    v, u = np.mgrid[0:12, 0:16].astype(np.float64)
+    expected = (np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(scaled).T)[..., :2]
+    np.testing.assert_allclose(s["rays"][0].numpy(), expected.transpose(2, 0, 1), atol=1e-6)
+    lens = Lens("fisheye", (0.05, -0.01, 0.002, 0.0))
+    rays = pixel_rays(K, lens, (24, 32), (12, 16))  # (N, 2, 12, 16)
+    centre = np.array([(3 + 0.5) * 2 - 0.5, (5 + 0.5) * 2 - 0.5])  # pixel (v 5, u 3)
+    np.testing.assert_allclose(rays[0, :, 5, 3], lens.pixels_to_rays(centre, K[0]), atol=1e-6)

@@ -19,6 +19,24 @@ available   bool     N             robot sent data (False: ``dropout``; True whe
 An unavailable robot sends nothing: its outgoing edges are removed from ``adjacency`` (so no
 model receives a message from it), and the loop leaves it out of the loss and the metrics.
 
+With ``rays=True`` a sample also holds each pixel's viewing ray, the geometry a model that
+encodes where a pixel looks needs besides ``pose``:
+
+==========  =======  ============  =========================================================
+key         dtype    shape         meaning
+==========  =======  ============  =========================================================
+rays        float32  N, 2, H, W    undistorted ray ``(x, y)`` (z = 1, camera frame) of each
+                                   pixel centre of the (resized) image: a world point is
+                                   ``pose @ (d x, d y, d, 1)`` for z-depth d
+==========  =======  ============  =========================================================
+
+The rays come from the shard's ``K`` and its lens (attr ``lens``, dataset ``distortion``;
+:meth:`simgen.core.lens.Lens.pixels_to_rays`): through a Brown-Conrady or fisheye lens they
+are the true rays of the distorted pixels, not ``K^-1 [u, v, 1]``. A resized pixel centre
+``u'`` sits at ``(u' + 0.5) W / W' - 0.5`` of the stored image (the bilinear resize's
+convention), and its ray is that point's, exactly (not interpolated). They are computed once
+per shard and process.
+
 With ``instances=True`` (shards rendered with ``simgen render --instances``) a sample also
 holds the instance map and the 2-D boxes, padded to ``max_boxes`` B per robot so that the
 default collate stacks samples:
@@ -62,6 +80,7 @@ from simgen.core import selection
 from simgen.core.checks.gate import check_dataset, damaged, remake_command
 from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError
+from simgen.core.lens import Lens, read_lens
 from simgen.core.schema import INSTANCE_DATASETS
 from simgen.core.shards import BoxTable, read_attrs, read_dataset_json
 
@@ -287,6 +306,31 @@ def relative_poses(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([T[..., :3, 3], T[..., :3, 0], T[..., :3, 1]], axis=-1)
 
 
+def pixel_rays(K: np.ndarray, lens: Lens, native: tuple[int, int],
+               size: tuple[int, int] | None = None) -> np.ndarray:
+    """Each pixel centre's undistorted ray, for every camera (the ``rays`` of a sample).
+
+    A pixel centre ``(u', v')`` of the image resized from ``native`` (H, W) to ``size``
+    (H', W') lies at ``u = (u' + 0.5) W / W' - 0.5`` (and likewise ``v``) of the stored
+    image; its ray is :meth:`simgen.core.lens.Lens.pixels_to_rays` of that point.
+
+    Args:
+        K: (N, 3, 3) float64 intrinsics of the stored (distorted) images.
+        lens: the shard's lens (:func:`simgen.core.lens.read_lens`).
+        native: (H, W) of the stored images.
+        size: (H', W') of the sample; None: ``native``.
+
+    Returns:
+        (N, 2, H', W') float32 ``(x, y)`` with z = 1, camera frame (OpenCV axes).
+    """
+    (h, w), (hs, ws) = native, size or native
+    u = (np.arange(ws, dtype=np.float64) + 0.5) * (w / ws) - 0.5  # (W',) stored pixels
+    v = (np.arange(hs, dtype=np.float64) + 0.5) * (h / hs) - 0.5  # (H',)
+    uv = np.stack(np.meshgrid(u, v), axis=-1)  # (H', W', 2)
+    rays = np.stack([lens.pixels_to_rays(uv, k) for k in np.asarray(K, np.float64)])
+    return np.ascontiguousarray(rays.transpose(0, 3, 1, 2), dtype=np.float32)  # (N, 2, H', W')
+
+
 def adjacency(pose: np.ndarray, comm_range: float | None,
               available: np.ndarray | None = None) -> np.ndarray:
     """Communication graph: every pair of distinct robots, or those within ``comm_range``;
@@ -348,6 +392,8 @@ class FrameDataset(Dataset):
         instances: also return the instance map and the padded 2-D boxes (module docstring);
             every shard of the split must hold them (:func:`check_instances`).
         max_boxes: B, boxes per robot a sample is padded to (with ``instances``).
+        rays: also return each pixel's undistorted ray (``rays``, module docstring), through
+            the shard's lens.
 
     Raises:
         UsageError: an unknown split or a ``max_boxes`` below 1.
@@ -364,12 +410,14 @@ class FrameDataset(Dataset):
         comm_range: float | None = None,
         instances: bool = False,
         max_boxes: int = MAX_BOXES,
+        rays: bool = False,
     ) -> None:
         if split not in SPLITS:
             raise UsageError(f"split {split!r} is not one of: {', '.join(SPLITS)}")
         if instances and (not isinstance(max_boxes, int) or max_boxes < 1):
             raise UsageError(f"max_boxes must be a positive integer, got {max_boxes!r}")
         self.instances = instances
+        self.rays = rays
         self.max_boxes = max_boxes
         self._warned_boxes = False
         self.specs = specs
@@ -395,6 +443,10 @@ class FrameDataset(Dataset):
         self._files: OrderedDict[str, h5py.File] = OrderedDict()
         #: per open file, its box table (:class:`simgen.core.shards.BoxTable`), read once
         self._box_tables: dict[str, BoxTable] = {}
+        #: (N, 2, H, W) pixel rays at ``size`` (``rays=True``) per (K, lens, native size),
+        #: which the shards of one dataset share, and the key of each shard read
+        self._rays: dict[tuple, torch.Tensor] = {}
+        self._ray_key: dict[str, tuple] = {}
         #: per open file, its datasets by name (looking one up by name costs more than the
         #: read of a small one)
         self._handles: dict[str, dict[str, h5py.Dataset]] = {}
@@ -475,6 +527,8 @@ class FrameDataset(Dataset):
             seg = F.interpolate(seg[:, None].float(), size=self.size, mode="nearest")[:, 0].long()
         image = (image - self._mean) / self._std
         extra = self._instances(path, f, i, arrays["instance"]) if self.instances else {}
+        if self.rays:
+            extra["rays"] = self._shard_rays(path, f, tuple(arrays["depth"].shape[-2:]))
         return {
             "image": image.contiguous(),
             "depth": depth.contiguous(),
@@ -487,6 +541,20 @@ class FrameDataset(Dataset):
             "available": torch.from_numpy(np.asarray(available, dtype=bool)),
             **extra,
         }
+
+    def _shard_rays(self, path: str, f: h5py.File, native: tuple[int, int]) -> torch.Tensor:
+        """The shard's (N, 2, H, W) pixel rays at ``size`` (:func:`pixel_rays`), computed
+        once for all shards of the same K, lens and size."""
+        key = self._ray_key.get(path)
+        if key is None:
+            try:
+                K, lens = f["K"][()], read_lens(f)
+            except (OSError, RuntimeError, ValueError) as e:
+                raise damaged(Path(path), "its K or lens", e) from None
+            key = self._ray_key[path] = (K.tobytes(), K.shape, lens, native)
+            if key not in self._rays:
+                self._rays[key] = torch.from_numpy(pixel_rays(K, lens, native, self.size))
+        return self._rays[key]
 
     def _instances(self, path: str, f: h5py.File, i: int,
                    instance: np.ndarray) -> dict[str, torch.Tensor]:
