@@ -319,3 +319,69 @@ def test_each_depth_corruption_through_a_dataset_uses_the_shard_geometry(synthet
                 want = corrupt_image(g["rgb"][local, 0], name, 4,
                                      np.random.default_rng(plan.noise), context)
                 np.testing.assert_array_equal(f["rgb"][local, 0], want, err_msg=name)
+
+
+def test_through_a_lens_fog_and_motion_follow_its_rays(synthetic_dataset):
+    """A shard drawn through a lens: fog's distance is the one along each pixel's true ray
+    (the camera's distance to the ground point it sees) and motion reprojects the moved
+    points as cv2.projectPoints does with the shard's K and coefficients. With the lens
+    ignored (K alone) both come out wrong, so the test can fail."""
+    import cv2
+
+    from simgen.core.conventions import backproject
+    from simgen.core.lens import Lens
+
+    lens = Lens("brown-conrady", (-0.2, 0.04, 0.0005, -0.0004, 0.0))
+    data = synthetic_dataset("lens", frames=2, frames_per_shard=2, height=48, width=64,
+                             lens=lens)
+    with h5py.File(data / "shard-00000.h5") as f:
+        depth, k, poses = f["depth"][1, 0], f["K"][0], f["pose"][()]
+    pose = poses[:, 0]  # (F, 4, 4) camera 0
+    valid = depth > 0
+    world = backproject(depth, k, pose[1], lens.rays(k, 48, 64))  # (H, W, 3) on the ground
+    distance = np.linalg.norm(world - pose[1][:3, 3], axis=-1)[valid]  # metres
+    beta = depth_aware.KOSCHMIEDER / depth_aware.FOG_VISIBILITY_M[2]
+    t = depth_aware.fog_transmission(depth, k, 3, lens)[valid]
+    np.testing.assert_allclose(t, np.exp(-beta * distance), rtol=1e-5)
+    ignored = depth_aware.fog_transmission(depth, k, 3)[valid]
+    assert np.abs(ignored - np.exp(-beta * distance)).max() > 0.05
+
+    motion = camera_motion(poses, 1, 0)  # this frame's camera frame -> the previous frame's
+    d = depth_aware.motion_displacement(depth, k, motion, 1.0, lens)[valid]  # (P, 2)
+    previous = np.linalg.inv(pose[0]) @ np.concatenate([world[valid], np.ones((valid.sum(),
+                                                        1))], axis=-1).T  # (4, P)
+    uv, _ = cv2.projectPoints(previous[:3].T, np.zeros(3), np.zeros(3), k, lens.opencv())
+    v, u = np.nonzero(valid)
+    np.testing.assert_allclose(d, uv[:, 0] - np.stack([u, v], axis=-1), atol=1e-3)
+    ignored = depth_aware.motion_displacement(depth, k, motion, 1.0)[valid]
+    assert np.abs(ignored - d).max() > 1.0  # pixels
+    context = CameraContext(depth, k, motion, lens=lens)
+    image = _texture(shape=(48, 64))
+    assert not np.array_equal(depth_aware.fog_3d(image, 3, np.random.default_rng(0), context),
+                              depth_aware.fog_3d(image, 3, np.random.default_rng(0),
+                                                 context._replace(lens=None)))
+
+
+def test_a_lens_shard_is_corrupted_through_its_lens(synthetic_dataset, tmp_path):
+    """The dataset path hands the shard's lens to the depth-aware corruptions."""
+    from simgen.core.lens import Lens
+    from simgen.corrupt.image import plan_frame
+
+    lens = Lens("fisheye", (0.05, -0.01, 0.002, 0.0))
+    clean = synthetic_dataset(frames=2, frames_per_shard=2, height=48, width=64, lens=lens)
+    for name in ("fog_3d", "motion_blur_3d"):
+        settings = CorruptSettings(noisy=1, seed=2, corruptions=(name,), severity=4)
+        out = tmp_path / name
+        corrupt_dataset(clean, out, settings)
+        with h5py.File(out / "shard-00000.h5") as f, h5py.File(clean / "shard-00000.h5") as g:
+            assert f.attrs["lens"] == "fisheye" and np.array_equal(f["distortion"],
+                                                                   g["distortion"])
+            plan = plan_frame(settings, 0, int(g["frame"][1]), 5)[0]
+            context = CameraContext(g["depth"][1, 0], g["K"][0], camera_motion(g["pose"], 1, 0),
+                                    lens=lens)
+            want = corrupt_image(g["rgb"][1, 0], name, 4, np.random.default_rng(plan.noise),
+                                 context)
+            np.testing.assert_array_equal(f["rgb"][1, 0], want, err_msg=name)
+            pinhole = corrupt_image(g["rgb"][1, 0], name, 4, np.random.default_rng(plan.noise),
+                                    context._replace(lens=None))
+            assert not np.array_equal(f["rgb"][1, 0], pinhole), name

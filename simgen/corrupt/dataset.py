@@ -24,6 +24,7 @@ from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError, WorkerError
 from simgen.core.files import PartialFile
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
+from simgen.core.lens import read_lens
 from simgen.core.limits import check_workers
 from simgen.core.parallel import death_of, process_pool
 from simgen.core.schema import ADDED_DATASETS, REMAKE_OUT, REMAKE_SOURCE
@@ -110,7 +111,7 @@ def _context(f: h5py.File, local_frame: int, camera: int, plan: CameraPlan) -> C
         past = f["rgb"][frozen_source(local_frame, plan.severity), camera]
         return CameraContext(np.zeros(0, np.float32), np.eye(3), np.eye(4), past)
     return CameraContext(f["depth"][local_frame, camera], f["K"][camera],
-                         camera_motion(f["pose"], local_frame, camera), past)
+                         camera_motion(f["pose"], local_frame, camera), past, read_lens(f))
 
 
 def _corrupt_frame(task: _FrameTask) -> _FrameResult:

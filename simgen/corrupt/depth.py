@@ -27,6 +27,11 @@ Everything mixes radiance, so it happens in linear light (:mod:`simgen.corrupt.l
   (beyond 1: as if the drone flew that much faster); at 240 x 320 one frame's motion moves
   the median pixel about 2 px (rotation of the ring and 0.6 m of flight). Zero motion gives
   the image unchanged.
+
+Under a lens (a shard's attr ``lens``, :mod:`simgen.core.lens`) a pixel's ray is its
+undistorted one (:meth:`~simgen.core.lens.Lens.rays`), not ``K^-1 [u, v, 1]``: fog's distance
+along it, and motion's back-projection and reprojection (:meth:`~simgen.core.lens.Lens.project`),
+follow the lens; a pinhole's are ``K``'s, to the bit.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from simgen.core.lens import Lens
 from simgen.corrupt.light import to_linear, to_srgb
 
 #: fog_3d: meteorological visibility per severity, metres (contrast 2 % at V).
@@ -73,16 +79,26 @@ class CameraContext(NamedTuple):
         motion: (4, 4) float64, this frame's camera frame -> the previous frame's camera frame
             (``inv(pose[f - 1]) @ pose[f]``; see :mod:`simgen.corrupt.dataset` for frame 0).
         past: (H, W, 3) uint8, the clean image ``frozen`` repeats, or None.
+        lens: the shard's lens (:func:`simgen.core.lens.read_lens`); None: the pinhole.
     """
 
     depth: np.ndarray
     K: np.ndarray
     motion: np.ndarray
     past: np.ndarray | None = None
+    lens: Lens | None = None
 
 
-def _rays(K: np.ndarray, height: int, width: int) -> np.ndarray:
-    """(H, W, 3) float64 ``K^-1 [u, v, 1]``: the ray of each pixel centre per unit z-depth."""
+def _distorted(lens: Lens | None) -> bool:
+    return lens is not None and not lens.is_pinhole
+
+
+def _rays(K: np.ndarray, height: int, width: int, lens: Lens | None = None) -> np.ndarray:
+    """(H, W, 3) float64: the ray of each pixel centre per unit z-depth, ``K^-1 [u, v, 1]``
+    (through ``lens``, its undistorted ray ``(x, y, 1)``)."""
+    if _distorted(lens):
+        return np.concatenate([lens.rays(K, height, width), np.ones((height, width, 1))],
+                              axis=-1)
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     return np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T
 
@@ -91,14 +107,16 @@ def _rays(K: np.ndarray, height: int, width: int) -> np.ndarray:
 # fog
 
 
-def fog_transmission(depth: np.ndarray, K: np.ndarray, severity: int) -> np.ndarray:
-    """``t = exp(-beta r)`` per pixel, r the ray distance in metres; 0 where depth is 0 (sky).
+def fog_transmission(depth: np.ndarray, K: np.ndarray, severity: int,
+                     lens: Lens | None = None) -> np.ndarray:
+    """``t = exp(-beta r)`` per pixel, r the ray distance in metres (along the ray through
+    ``lens``, None: the pinhole); 0 where depth is 0 (sky).
 
     Shapes:
         depth (H, W) metres, K (3, 3) -> (H, W) float32 in [0, 1].
     """
     beta = KOSCHMIEDER / FOG_VISIBILITY_M[severity - 1]  # 1/m
-    rays = _rays(K, *depth.shape)
+    rays = _rays(K, *depth.shape, lens)
     distance = depth * np.linalg.norm(rays, axis=-1)  # (H, W) metres along the ray
     t = np.exp(-beta * distance)
     return np.where(depth > 0, t, 0.0).astype(np.float32)
@@ -107,7 +125,7 @@ def fog_transmission(depth: np.ndarray, K: np.ndarray, severity: int) -> np.ndar
 def fog_3d(image: np.ndarray, severity: int, rng: np.random.Generator,
            context: CameraContext) -> np.ndarray:
     """Koschmieder fog: ``I = I0 t + A (1 - t)`` in linear light ((H, W, 3) uint8 both)."""
-    t = fog_transmission(context.depth, context.K, severity)[..., None]  # (H, W, 1)
+    t = fog_transmission(context.depth, context.K, severity, context.lens)[..., None]  # (H, W, 1)
     airlight = rng.uniform(*FOG_AIRLIGHT)
     return to_srgb(to_linear(image) * t + airlight * (1.0 - t))
 
@@ -206,25 +224,30 @@ def _rotation_power(R: np.ndarray, alpha: float) -> np.ndarray:
     return Rotation.from_rotvec(alpha * Rotation.from_matrix(R).as_rotvec()).as_matrix()
 
 
-def _points(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Homogeneous camera-frame points (H, W, 4): ``[z K^-1 uv1, 1]``; sky as ``[ray, 0]``."""
-    rays = _rays(K, *depth.shape)  # (H, W, 3)
+def _points(depth: np.ndarray, K: np.ndarray, lens: Lens | None = None) -> np.ndarray:
+    """Homogeneous camera-frame points (H, W, 4): ``[z K^-1 uv1, 1]`` (``[z ray, 1]`` through
+    ``lens``); sky as ``[ray, 0]``."""
+    rays = _rays(K, *depth.shape, lens)  # (H, W, 3)
     valid = (depth > 0)[..., None]
     xyz = np.where(valid, rays * depth[..., None], rays)
     return np.concatenate([xyz, valid.astype(np.float64)], axis=-1)
 
 
 def _displacement(points: np.ndarray, here: np.ndarray, K: np.ndarray, motion: np.ndarray,
-                  alpha: float) -> np.ndarray:
+                  alpha: float, lens: Lens | None = None) -> np.ndarray:
     """(H, W, 2) float32 pixel displacement of ``points`` (H, W, 4) after ``alpha`` of
-    ``motion``; 0 for points that would pass behind the camera."""
+    ``motion`` (reprojected through ``lens``); 0 for points that would pass behind the
+    camera."""
     R = _rotation_power(motion[:3, :3], alpha)
     t = alpha * motion[:3, 3]
     moved = points[..., :3] @ R.T + points[..., 3:] * t  # (H, W, 3); directions ignore t
     z = moved[..., 2]
     front = z > 1e-6
-    uvw = moved @ K.T  # (H, W, 3)
-    uv = uvw[..., :2] / np.where(front, z, 1.0)[..., None]
+    if _distorted(lens):
+        uv = lens.project(np.where(front[..., None], moved, [0.0, 0.0, 1.0]), K)  # (H, W, 2)
+    else:
+        uvw = moved @ K.T  # (H, W, 3)
+        uv = uvw[..., :2] / np.where(front, z, 1.0)[..., None]
     return np.where(front[..., None], uv - here, 0.0).astype(np.float32)
 
 
@@ -235,16 +258,17 @@ def _pixel_grid(height: int, width: int) -> np.ndarray:
 
 
 def motion_displacement(depth: np.ndarray, K: np.ndarray, motion: np.ndarray,
-                        alpha: float) -> np.ndarray:
-    """Where each pixel's scene point appears after ``alpha`` of ``motion``, minus where it is.
+                        alpha: float, lens: Lens | None = None) -> np.ndarray:
+    """Where each pixel's scene point appears after ``alpha`` of ``motion``, minus where it is
+    (both through ``lens``; None: the pinhole).
 
     Shapes:
         depth (H, W) metres, K (3, 3), motion (4, 4) -> (H, W, 2) float32 pixels (u, v); 0
         for points that would pass behind the camera.
     """
     K = np.asarray(K, dtype=np.float64)
-    return _displacement(_points(depth, K), _pixel_grid(*depth.shape), K,
-                         np.asarray(motion, dtype=np.float64), alpha)
+    return _displacement(_points(depth, K, lens), _pixel_grid(*depth.shape), K,
+                         np.asarray(motion, dtype=np.float64), alpha, lens)
 
 
 def motion_blur_3d(image: np.ndarray, severity: int, rng: np.random.Generator,
@@ -261,14 +285,15 @@ def motion_blur_3d(image: np.ndarray, severity: int, rng: np.random.Generator,
     depth = context.depth
     K = np.asarray(context.K, dtype=np.float64)
     motion = np.asarray(context.motion, dtype=np.float64)
-    points, here = _points(depth, K), _pixel_grid(*depth.shape)  # computed once
-    longest = float(np.abs(_displacement(points, here, K, motion, scale)).max())
+    lens = context.lens
+    points, here = _points(depth, K, lens), _pixel_grid(*depth.shape)  # computed once
+    longest = float(np.abs(_displacement(points, here, K, motion, scale, lens)).max())
     n = int(np.clip(math.ceil(SAMPLES_PER_PIXEL * longest) + 1, MIN_SAMPLES, MAX_SAMPLES))
     u, v = here[..., 0].astype(np.float32), here[..., 1].astype(np.float32)
     linear = to_linear(image)
     total = np.zeros_like(linear)
     for alpha in np.linspace(0.0, scale, n):
-        d = _displacement(points, here, K, motion, float(alpha))
+        d = _displacement(points, here, K, motion, float(alpha), lens)
         total += cv2.remap(linear, u - d[..., 0], v - d[..., 1], cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)
     return to_srgb(total / n)
