@@ -50,6 +50,7 @@ nav:
       - Generate: generate.md
       - Scale out: scale.md
       - Look and weather: look.md
+      - Lenses: lens.md
       - Instances and COCO: instances.md
       - Corrupt: corrupt.md
       - Tools: tools.md

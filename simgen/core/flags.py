@@ -104,7 +104,8 @@ def setting_argument(cls: type, f: dataclasses.Field,
 
     A bool is a switch (``store_false`` when it defaults to True, as ``--no-progress``); a
     ``tuple[str, ...]`` a repeated flag (``--data a --data b``); a ``tuple[int, ...]`` one
-    comma-separated flag (``--decoder-channels 8,8,8,8,4``); a ``tuple[int, int]`` a flag of
+    comma-separated flag (``--decoder-channels 8,8,8,8,4``); a ``tuple[float, ...]`` one flag
+    of several values (``--distortion -0.1 0.06 0 0``); a ``tuple[int, int]`` a flag of
     two values (``--resize H W``); anything else one value of the field's :func:`setting`
     ``type``, else its annotation's, else its default's. ``overrides`` replace keyword
     arguments (another command's help or default).
@@ -124,6 +125,8 @@ def setting_argument(cls: type, f: dataclasses.Field,
         if meta["type"] is None and typing.get_origin(hint) is tuple and args[-1] is Ellipsis:
             if args[0] is str:
                 kw.update(action="append", required=required, default=None)
+            elif args[0] is float:  # several floats after one flag (--distortion k1 k2 p1 p2)
+                kw.update(type=float, nargs="+", default=default)
             else:
                 kw.update(type=_ints, default=",".join(map(str, default)) if default else None)
         elif meta["type"] is None and typing.get_origin(hint) is tuple:

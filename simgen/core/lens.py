@@ -95,9 +95,10 @@ class Lens:
     # ---- what OpenCV takes
     @property
     def is_pinhole(self) -> bool:
-        """True where the lens draws the pinhole's pixels: the pinhole, or every
-        coefficient 0."""
-        return not any(self.distortion)
+        """True where the lens draws the pinhole's pixels: the pinhole, or Brown-Conrady
+        with every coefficient 0 (a fisheye of zero coefficients is the equidistant
+        ``theta_d = theta``, not a pinhole)."""
+        return self.model != "fisheye" and not any(self.distortion)
 
     def opencv(self) -> np.ndarray:
         """The ``distCoeffs`` OpenCV takes: (5,) ``k1 k2 p1 p2 k3`` (Brown-Conrady, ``k3``

@@ -5,11 +5,13 @@ trainer's reader all take the schema from here; ``docs/schema.md`` is the contra
 holds :func:`markdown_table` verbatim (a test checks that it does).
 
 Dimensions are named: ``F`` frames in the shard, ``N`` cameras, ``H`` x ``W`` pixels, ``K``
-objects in the shard's object table, ``M`` 2-D boxes in the shard; numbers are fixed sizes.
+objects in the shard's object table, ``M`` 2-D boxes in the shard, ``D`` a lens model's
+coefficients; numbers are fixed sizes.
 
 Version 2 only adds datasets (the instance labels of ``simgen render --instances``) and keeps
-every version-1 dataset as it was, so a version-1 reader reads version-2 shards, and this
-simgen reads both (:data:`READABLE_VERSIONS`).
+every version-1 dataset as it was, so a version-1 reader reads version-2 shards. Version 3 is
+a shard drawn through a lens other than the pinhole (attr ``lens``, dataset ``distortion``);
+every other shard stays version 2. This simgen reads all three (:data:`READABLE_VERSIONS`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 
 SCHEMA_VERSION = 2
+#: The version of a shard whose lens is not the pinhole (attr ``lens``, dataset
+#: ``distortion``): a version-2 reader would take its distorted pixels for a pinhole's, so
+#: such a shard says 3 and older readers refuse it; a pinhole shard stays version 2.
+LENS_SCHEMA_VERSION = 3
 #: Schema versions this simgen reads.
-READABLE_VERSIONS: tuple[int, ...] = (1, 2)
+READABLE_VERSIONS: tuple[int, ...] = (1, 2, 3)
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,8 @@ class Field:
               objects: int | None = None, boxes: int | None = None) -> tuple[int, ...]:
         """The concrete shape in a shard of ``frames`` x ``cameras`` images of H x W (with
         ``objects`` rows in its object table and ``boxes`` 2-D boxes; None: any)."""
-        sizes = {"F": frames, "N": cameras, "H": height, "W": width, "K": objects, "M": boxes}
+        sizes = {"F": frames, "N": cameras, "H": height, "W": width, "K": objects, "M": boxes,
+                 "D": None}
         return tuple(sizes[d] if isinstance(d, str) else d for d in self.dims)
 
 
@@ -70,7 +77,12 @@ FIELDS: tuple[Field, ...] = (
        "z-depth along the optical axis in metres (not ray length), 0 = invalid"),
     _f("seg", np.uint8, ("F", "N", "H", "W"), "semantic class index, table in attr `class_names`"),
     _f("pose", np.float64, ("F", "N", 4, 4), "camera-to-world, OpenCV camera axes"),
-    _f("K", np.float64, ("N", 3, 3), "pinhole intrinsics, OpenCV pixel-centre convention"),
+    _f("K", np.float64, ("N", 3, 3), "intrinsics (of the distorted camera under a lens), "
+       "OpenCV pixel-centre convention"),
+    _f("distortion", np.float64, ("N", "D"),
+       "OpenCV's `distCoeffs` per camera, where attr `lens` is not `pinhole`: D = 5 "
+       "(`brown-conrady`: k1 k2 p1 p2 k3) or 4 (`fisheye`: k1 k2 k3 k4); schema version 3",
+       required=False),
     _f("time", np.float64, ("F",), "seconds since the trajectory's start"),
     _f("frame", np.int64, ("F",), "global frame index in the dataset"),
     _f("noisy", np.bool_, ("F", "N"), "camera perturbed in this frame", writer="corrupt"),
@@ -118,7 +130,8 @@ FIELDS: tuple[Field, ...] = (
 FIELD: Mapping[str, Field] = {f.name: f for f in FIELDS}
 
 #: Datasets every shard holds, clean or corrupted.
-CLEAN_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS if f.writer == "render")
+CLEAN_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
+                                        if f.writer == "render" and f.required)
 #: Per-pixel datasets ``simgen render`` writes (chunked one camera image per chunk).
 IMAGE_DATASETS: tuple[str, ...] = tuple(f.name for f in FIELDS
                                         if f.writer == "render" and f.image)
@@ -147,6 +160,11 @@ REQUIRED_ATTRS: Mapping[str, str] = {
     "scene": "JSON: the harbour's layout parameters",
     "simgen_version": "the simgen that wrote it",
     "mujoco_version": "the MuJoCo that rendered it",
+}
+#: Root attributes of every shard a render makes -> meaning (absent from older shards: the
+#: pinhole).
+LENS_ATTRS: Mapping[str, str] = {
+    "lens": "pinhole, brown-conrady or fisheye: the model of `distortion` (docs/lens.md)",
 }
 #: Where a recorded ``remake`` command names the dataset's own folder, and a corrupted one its
 #: clean source (``dataset.json``'s ``source``): folders may move, and a shard's bytes must not

@@ -32,9 +32,11 @@ from simgen.core.checks.rules import load_manifest_text, manifest_problems
 from simgen.core.errors import DatasetError
 from simgen.core.files import PartialFile, write_json_atomic
 from simgen.core.files import sha256_file as sha256_file  # where readers have always found it
+from simgen.core.lens import Lens
 from simgen.core.schema import (
     FIELD,
     IMAGE_DATASETS,
+    LENS_SCHEMA_VERSION,
     READABLE_VERSIONS,
     SCHEMA_VERSION,
     expected_shapes,
@@ -183,6 +185,9 @@ class ShardWriter(PartialFile):
         attrs: root attributes (see :data:`REQUIRED_ATTRS`); lists/dicts are stored as JSON.
         instances: also write the ``instance`` image dataset (``simgen render --instances``;
             each frame's map goes to :meth:`add_frame`, the tables to :meth:`add_tables`).
+        lens: the cameras' lens (None: the pinhole): attr ``lens``, and where it is not the
+            pinhole the ``distortion`` dataset (N, 5 or 4), one row of OpenCV's
+            ``distCoeffs`` per camera, and schema version :data:`LENS_SCHEMA_VERSION`.
     """
 
     def __init__(
@@ -194,6 +199,7 @@ class ShardWriter(PartialFile):
         width: int,
         attrs: Mapping[str, Any],
         instances: bool = False,
+        lens: Lens | None = None,
     ) -> None:
         self.num_frames = int(num_frames)
         self.count = 0
@@ -218,10 +224,16 @@ class ShardWriter(PartialFile):
             f.create_dataset(name, shapes[name][1], shapes[name][0], **NO_TIMES)
             for name in ("pose", "time", "frame"))
         f.create_dataset("K", data=K.astype(FIELD["K"].dtype), **NO_TIMES)
-        write_attrs(f, {"schema_version": SCHEMA_VERSION, **attrs})
+        lens = lens or Lens()
+        version = SCHEMA_VERSION if lens.model == "pinhole" else LENS_SCHEMA_VERSION
+        write_attrs(f, {"schema_version": version, **attrs, "lens": lens.model})
         self._digests = {name: hashlib.sha256() for name in (*self._images, "pose", "time",
                                                               "frame")}
         self._digests["K"] = hashlib.sha256(_c_bytes(K.astype(FIELD["K"].dtype)))
+        if lens.model != "pinhole":
+            rows = np.repeat(lens.opencv()[None], n, axis=0).astype(FIELD["distortion"].dtype)
+            f.create_dataset("distortion", data=rows, **NO_TIMES)
+            self._digests["distortion"] = hashlib.sha256(_c_bytes(rows))
 
     def add_frame(
         self,

@@ -14,7 +14,7 @@ from simgen.core.errors import WorkerError
 from simgen.core.job import DatasetJob, PlannedShard, complete_dataset
 from simgen.core.limits import check_workers
 from simgen.core.parallel import death_of, process_pool, spawn_context
-from simgen.core.schema import REMAKE_OUT
+from simgen.core.schema import LENS_SCHEMA_VERSION, REMAKE_OUT
 from simgen.core.shards import shard_name
 from simgen.render.backend import VULKAN_PACKAGES, RenderError, filament_problem, render_driver
 from simgen.render.shard import FrameSource, RenderPlan, render_command, render_shard
@@ -206,4 +206,6 @@ def _manifest(plan: RenderPlan) -> dict:
         "render": plan.to_json(),
         "remake": render_command(plan.to_json(), REMAKE_OUT),
         "instances": plan.instances,
+        # a lens's shards are version 3 (simgen.core.schema.LENS_SCHEMA_VERSION), as is it
+        **({} if plan.lens == "pinhole" else {"schema_version": LENS_SCHEMA_VERSION}),
     }

@@ -12,6 +12,13 @@ its object's class).
 the object's silhouette outside the image (truncation) and the visible share of its silhouette
 inside the image (visibility); the silhouette is the object's own surface polygons filled
 with OpenCV, without anything in front.
+
+Under a lens (:mod:`simgen.core.lens`) a pixel is put back into the world along its own
+undistorted ray (:meth:`~simgen.core.lens.Lens.rays`), and the box corners and the silhouette
+polygons' vertices are projected with :meth:`~simgen.core.lens.Lens.project`
+(``cv2.projectPoints``); the polygons' edges are filled straight between those vertices, so a
+lens's silhouette is its polygons' vertices' (truncation and visibility are within the
+curvature of the edges).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import cv2
 import numpy as np
 
 from simgen.core.conventions import CLASS_INDEX
+from simgen.core.lens import Lens
 from simgen.harbour.mesh import rot_z
 from simgen.harbour.objects import THING_CLASSES, SceneObject, box_polygons, scene_objects
 
@@ -193,14 +201,18 @@ class InstanceLabeler:
         return out
 
     def label(self, depth: np.ndarray, seg: np.ndarray, pose: np.ndarray, K: np.ndarray,
-              body_pos: np.ndarray, body_yaw: np.ndarray) -> FrameInstances:
+              body_pos: np.ndarray, body_yaw: np.ndarray, lens: Lens | None = None,
+              ) -> FrameInstances:
         """Instance maps and 2-D boxes of one frame of all cameras.
 
         Args:
             depth, seg: (N, H, W) the frame's z-depth (metres, 0 = none) and classes.
             pose: (N, 4, 4) camera-to-world (OpenCV axes); K: (N, 3, 3).
             body_pos, body_yaw: (N, 3) and (N,) the drones' body positions and yaws.
+            lens: the cameras' lens (None: the pinhole).
         """
+        if lens is not None and lens.is_pinhole:
+            lens = None  # the pinhole's own arithmetic, to the bit
         n, h, w = seg.shape
         drones = self.drone_boxes(body_pos, body_yaw)
         drone_set = _Boxes(np.arange(self.drone_first_id, self.drone_first_id + n),
@@ -211,9 +223,10 @@ class InstanceLabeler:
         rows: list[tuple] = []
         boxes: dict[int, np.ndarray] = {}
         for cam in range(n):
+            rays = None if lens is None else self._rays(lens, K[cam], h, w)
             unassigned += self._label_image(instance[cam], depth[cam], seg[cam], pose[cam],
-                                            K[cam], drone_set)
-            for row in self._boxes_2d(instance[cam], pose[cam], K[cam], drones):
+                                            K[cam], drone_set, rays)
+            for row in self._boxes_2d(instance[cam], pose[cam], K[cam], drones, lens):
                 rows.append((cam, *row))
                 boxes[row[0]] = self._box_of(row[0], drones)
         m = len(rows)
@@ -237,9 +250,18 @@ class InstanceLabeler:
             return drones[oid - self.drone_first_id]
         return self._box7[oid - 1]
 
+    def _rays(self, lens: Lens, K: np.ndarray, h: int, w: int) -> np.ndarray:
+        """(H, W, 2) the lens's undistorted ray of every pixel (kept: the same every frame)."""
+        key = (lens, K.tobytes(), h, w)
+        if getattr(self, "_ray_key", None) != key:
+            self._ray_key, self._ray_cache = key, lens.rays(K, h, w)
+        return self._ray_cache
+
     def _label_image(self, out: np.ndarray, depth: np.ndarray, seg: np.ndarray,
-                     pose: np.ndarray, K: np.ndarray, drone_set: _Boxes) -> int:
-        """Fill ``out`` (H, W) with the ids of one image; return the pixels left at 0."""
+                     pose: np.ndarray, K: np.ndarray, drone_set: _Boxes,
+                     rays: np.ndarray | None = None) -> int:
+        """Fill ``out`` (H, W) with the ids of one image; return the pixels left at 0.
+        ``rays``: (H, W, 2) each pixel's undistorted ray under a lens (None: K's)."""
         missed = 0
         valid = depth > 0
         for cls, (boxes, grid) in [*self._classes.items(), (CLASS_INDEX["drone"], (None, None))]:
@@ -247,7 +269,12 @@ class InstanceLabeler:
             if not len(rows):
                 continue
             z = depth[rows, cols].astype(np.float64)
-            cam = np.stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z, z], 1)
+            if rays is None:
+                cam = np.stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z,
+                                z], 1)
+            else:
+                xy = rays[rows, cols]
+                cam = np.stack([xy[:, 0] * z, xy[:, 1] * z, z], 1)
             world = cam @ pose[:3, :3].T + pose[:3, 3]
             if grid is None:  # the drones: a handful of boxes, every one a candidate
                 boxes, cells = drone_set, np.zeros(len(z), np.int64)
@@ -273,7 +300,7 @@ class InstanceLabeler:
         return missed
 
     def _boxes_2d(self, instance: np.ndarray, pose: np.ndarray, K: np.ndarray,
-                  drones: np.ndarray):
+                  drones: np.ndarray, lens: Lens | None = None):
         """Rows (id, xyxy, pixels, truncation, visibility, corners) of one image's objects."""
         h, w = instance.shape
         flat = instance.ravel()
@@ -291,16 +318,16 @@ class InstanceLabeler:
         np.maximum.at(x1, inverse, c + 1)
         np.maximum.at(y1, inverse, r + 1)
         world_to_cam = np.linalg.inv(pose)
-        scene = _Projected(self._scene_verts, self._scene_starts, world_to_cam, K)
+        scene = _Projected(self._scene_verts, self._scene_starts, world_to_cam, K, lens)
         drone_verts = [(self._verts - self._drone_center) @ rot_z(b[6]).T + b[:3] for b in drones]
         drone = _Projected(np.concatenate(drone_verts),
                            np.concatenate([self._starts[:-1] + i * len(self._verts)
                                            for i in range(len(drones))]
                                           + [[len(drones) * len(self._verts)]]),
-                           world_to_cam, K)
+                           world_to_cam, K, lens)
         per_drone = len(self._starts) - 1
         corners = project_corners(np.array([self._box_of(oid, drones) for oid in ids.tolist()]),
-                                  world_to_cam, K)
+                                  world_to_cam, K, lens)
         # A container is its box: seen whole, its silhouette is the projected box, whose area
         # is half the summed areas of its six projected faces (each silhouette point lies on
         # one front and one back face). Exact, and no fill needed.
@@ -338,13 +365,17 @@ class _Projected:
     SHIFT = 4
 
     def __init__(self, verts: np.ndarray, starts: np.ndarray, world_to_cam: np.ndarray,
-                 K: np.ndarray) -> None:
+                 K: np.ndarray, lens: Lens | None = None) -> None:
         self.cam = verts @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-        self.starts, self.K = starts, K
+        self.starts, self.K, self.lens = starts, K, lens
         z = self.cam[:, 2]
         self.nearest = np.minimum.reduceat(z, starts[:-1])
         self.farthest = np.maximum.reduceat(z, starts[:-1])
-        self.uv = (self.cam @ K.T)[:, :2] / np.maximum(z, NEAR)[:, None]
+        if lens is None:
+            self.uv = (self.cam @ K.T)[:, :2] / np.maximum(z, NEAR)[:, None]
+        else:  # (only polygons wholly in front of NEAR use these)
+            self.uv = lens.project(np.concatenate([self.cam[:, :2], np.maximum(z, NEAR)[:, None]],
+                                                  axis=1), K)
 
     def silhouette(self, first: int, last: int, h: int, w: int) -> tuple[float, float]:
         """(pixels inside the image, pixels in all) of polygons ``first:last`` filled.
@@ -363,7 +394,8 @@ class _Projected:
             for i in np.flatnonzero(cut) + first:  # through the near plane: clipped
                 p = _clip_near(self.cam[st[i]:st[i + 1]])
                 if len(p) >= 3:
-                    polys.append((p @ self.K.T)[:, :2] / p[:, 2:3])
+                    polys.append((p @ self.K.T)[:, :2] / p[:, 2:3] if self.lens is None
+                                 else self.lens.project(p, self.K))
             if not polys:
                 return 0, 0
             every = np.concatenate(polys)
@@ -399,12 +431,14 @@ def box_corners(boxes: np.ndarray) -> np.ndarray:
     return boxes[..., None, :3] + np.stack([x, y, local[..., 2]], axis=-1)
 
 
-def project_corners(boxes: np.ndarray, world_to_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(..., 8, 2) pixels (u, v) of the boxes' corners; NaN for corners behind the camera."""
+def project_corners(boxes: np.ndarray, world_to_cam: np.ndarray, K: np.ndarray,
+                    lens: Lens | None = None) -> np.ndarray:
+    """(..., 8, 2) pixels (u, v) of the boxes' corners (through ``lens``: as
+    ``cv2.projectPoints``); NaN for corners behind the camera."""
     cam = box_corners(boxes) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
     z = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        uv = (cam @ K.T)[..., :2] / z[..., None]
+        uv = (cam @ K.T)[..., :2] / z[..., None] if lens is None else lens.project(cam, K)
     uv[z <= NEAR] = np.nan
     return uv
 

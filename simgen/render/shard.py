@@ -15,6 +15,7 @@ from simgen import __version__
 from simgen.core.conventions import CAMERAS, CLASS_NAMES, camera_fovy, intrinsics, pose_from_mujoco
 from simgen.core.errors import UsageError
 from simgen.core.flags import check_bounds, command_flags, setting, settings_field
+from simgen.core.lens import DRONE_LENS, LENSES, Lens
 from simgen.core.limits import MAX_FRAMES, MAX_SHARDS
 from simgen.core.schema import REMAKE_OUT
 from simgen.core.shards import ShardWriter, shard_name
@@ -66,6 +67,11 @@ class RenderPlan:
             and the shard's ``fovy_deg`` follow).
         sensor: the camera's sensor stage on every RGB image (:mod:`simgen.render.sensor`;
             None: the defaults, on for Filament and off for classic).
+        lens: the lens model (:data:`simgen.core.lens.LENSES`); None: the camera's
+            (``paper``: the pinhole; ``drone``: :data:`simgen.core.lens.DRONE_LENS`). Set to
+            the model used once the plan is made.
+        distortion: its coefficients in OpenCV's order (``k1 k2 p1 p2 [k3]`` or ``k1..k4``);
+            with ``lens`` None, the camera's.
     """
 
     formation: FormationConfig
@@ -87,6 +93,14 @@ class RenderPlan:
                           "mapping drone's 84 deg diagonal field of view (fovy 56.7 at 4:3), in "
                           "K and the shard (default: paper)", group="camera", choices=CAMERAS)
     sensor: SensorConfig | None = None
+    lens: str | None = setting(None, "the lens: pinhole, brown-conrady (--distortion k1 k2 p1 "
+                               "p2 [k3]) or fisheye (k1 k2 k3 k4), OpenCV's models; every "
+                               "channel and label is drawn through it (default: the camera's: "
+                               "pinhole for paper, a survey drone's mild barrel for drone; "
+                               "docs/lens.md)", group="camera", choices=LENSES)
+    distortion: tuple[float, ...] = setting((), "the lens's coefficients in OpenCV's order, "
+                                            "as cv2.projectPoints takes them (default: the "
+                                            "camera's)", group="camera", metavar="K")
 
     def __post_init__(self) -> None:
         import dataclasses
@@ -101,6 +115,7 @@ class RenderPlan:
                                  f"deg at {f.height}x{f.width}); drop --fovy {f.fovy_deg:g}")
             object.__setattr__(self, "formation", dataclasses.replace(f, fovy_deg=fovy))
             f = self.formation
+        self._resolve_lens()
         check_bounds(self)
         fps = self.frames_per_shard
         if self.num_shards > MAX_SHARDS:
@@ -115,6 +130,37 @@ class RenderPlan:
         object.__setattr__(self, "out", Path(self.out))
         if self.sensor is None:
             object.__setattr__(self, "sensor", SensorConfig())
+
+    def _resolve_lens(self) -> None:
+        """Set ``lens`` and ``distortion`` to the lens used (the camera's where None) and
+        refuse, in one line, one the renderer cannot draw (:meth:`Lens.check`)."""
+        f = self.formation
+        model, coeffs = self.lens, tuple(self.distortion or ())
+        if model is None:
+            if coeffs:
+                raise UsageError(f"--distortion {' '.join(f'{c:g}' for c in coeffs)}: give "
+                                 "the lens it belongs to, --lens brown-conrady or fisheye")
+            model, coeffs = DRONE_LENS if self.camera == "drone" else ("pinhole", ())
+        lens = Lens(model, coeffs)
+        lens.check(intrinsics(f.fovy_deg, f.height, f.width), f.height, f.width)
+        object.__setattr__(self, "lens", lens.model)
+        object.__setattr__(self, "distortion", lens.distortion)
+
+    def camera_lens(self) -> Lens:
+        """The lens every frame is drawn through."""
+        return Lens(self.lens, self.distortion)
+
+    def source_formation(self) -> FormationConfig:
+        """The formation whose cameras the renderer draws: this plan's, or under a lens that
+        is not the pinhole the wider pinhole of :meth:`Lens.source` (its fovy and size) that
+        the lens's image is resampled from (:mod:`simgen.render.distort`)."""
+        import dataclasses
+
+        f, lens = self.formation, self.camera_lens()
+        if lens.is_pinhole:
+            return f
+        fovy, h, w = lens.source(intrinsics(f.fovy_deg, f.height, f.width), f.height, f.width)
+        return dataclasses.replace(f, fovy_deg=fovy, height=h, width=w)
 
     @property
     def num_shards(self) -> int:
@@ -160,6 +206,8 @@ class RenderPlan:
             out["look_revision"] = LOOK_REVISION
         if self.sensor.enabled(self.renderer):  # absent where off: the renderer's own pixels
             out["sensor"] = self.sensor.to_json()
+        if self.lens != "pinhole" or self.camera != "paper":  # absent for the paper's pinhole
+            out["lens"] = self.camera_lens().to_json()
         return out
 
 
@@ -181,7 +229,7 @@ def build_model(plan: RenderPlan, index: int = 0):
         (model, geom_class (ngeom,) uint8).
     """
     scene, look = plan.shard_look(index)
-    return _compiled(scene, look, drones_of(plan.formation), per_shard=plan.randomize)
+    return _compiled(scene, look, drones_of(plan.source_formation()), per_shard=plan.randomize)
 
 
 def drones_of(f: FormationConfig) -> FormationConfig:
@@ -251,6 +299,16 @@ class FrameSource:
         f = plan.formation
         self.poses, self.times = trajectory(f, flight_area(plan.scene_config()))
         self.K = np.repeat(intrinsics(f.fovy_deg, f.height, f.width)[None], f.cameras, axis=0)
+        # Under a lens the renderer draws the wider source pinhole, resampled by one map.
+        self.lens = plan.camera_lens()
+        src = plan.source_formation()
+        self.render_size = (src.height, src.width)
+        self.lens_map = None
+        if not self.lens.is_pinhole:
+            from simgen.render.distort import LensMap
+
+            self.lens_map = LensMap(self.lens, self.K[0], f.height, f.width,
+                                    (src.fovy_deg, src.height, src.width))
         self.model = self.renderer = None
         self.shard: int | None = None
         if prefetches(plan):  # two renderers at once: one heap, or their frees stay apart
@@ -271,7 +329,7 @@ class FrameSource:
         rendered after it) and :func:`prefetches`, open that shard's renderer meanwhile."""
         import mujoco
 
-        plan, f = self.plan, self.plan.formation
+        plan = self.plan
         if self.shard != index:
             fresh_model = self.model is None or plan.randomize
             if fresh_model or plan.renderer == "filament":
@@ -289,10 +347,10 @@ class FrameSource:
                 if plan.renderer == "filament":
                     from simgen.render.filament import FilamentRenderer
 
-                    self.renderer = FilamentRenderer(self.model, f.height, f.width,
+                    self.renderer = FilamentRenderer(self.model, *self.render_size,
                                                      self.geom_class)
                 else:
-                    self.renderer = MultiCameraRenderer(self.model, f.height, f.width,
+                    self.renderer = MultiCameraRenderer(self.model, *self.render_size,
                                                         self.geom_class)
             self.shard = index
         ahead = then if then is not None and then != index and prefetches(plan) else None
@@ -339,15 +397,19 @@ class FrameSource:
 
     def render(self, frame: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Move to ``frame`` and draw it: (poses (N, 4, 4), rgb, depth, seg), as
-        :meth:`set_frame` and the renderer's ``render``, the RGB through the plan's sensor
-        stage (:mod:`simgen.render.sensor`; depth and seg as drawn). A shard's first frame
-        drawn ahead (``start_shard``'s ``then``) is taken as it is."""
+        :meth:`set_frame` and the renderer's ``render``, resampled through the plan's lens
+        where it is not the pinhole (:mod:`simgen.render.distort`: optics come first), then
+        the RGB through the plan's sensor stage (:mod:`simgen.render.sensor`; depth and seg
+        as drawn). A shard's first frame drawn ahead (``start_shard``'s ``then``) is taken
+        as it is."""
         pose = self.set_frame(frame)
         first, self._first = self._first, None
         if first is not None and first[0] == frame:
             rgb, depth, seg = first[1].result()
         else:
             rgb, depth, seg = self.renderer.render(self.data)
+        if self.lens_map is not None:
+            rgb, depth, seg = self.lens_map(rgb, depth, seg)
         if self.sensor is not None:
             rgb = self.sensor(rgb, frame)
         return pose, rgb, depth, seg
@@ -398,11 +460,10 @@ class _Prefetch:
 
         from simgen.render.filament import ThreadedRenderer
 
-        f = source.plan.formation
         frame = source.plan.shard_frames(shard)[0]
         data = mujoco.MjData(source.model)  # its own: the source's moves on meanwhile
         source.set_frame(frame, data)
-        renderer = ThreadedRenderer(source.model, f.height, f.width, source.geom_class)
+        renderer = ThreadedRenderer(source.model, *source.render_size, source.geom_class)
         return cls(shard, renderer, (frame, renderer.submit(data)))
 
 
@@ -467,13 +528,15 @@ def render_shard(
     f = plan.formation
     labels = [] if source.labeler is not None else None
     with ShardWriter(path, len(frames), source.K, f.height, f.width,
-                     shard_attrs(plan, index), instances=labels is not None) as writer:
+                     shard_attrs(plan, index), instances=labels is not None,
+                     lens=source.lens) as writer:
         for g in frames:
             pose, rgb, depth, seg = source.render(g)
             instance = None
             if labels is not None:
                 body, yaw = drone_bodies(pose)
-                labels.append(source.labeler.label(depth, seg, pose, source.K, body, yaw))
+                labels.append(source.labeler.label(depth, seg, pose, source.K, body, yaw,
+                                                   lens=source.lens))
                 instance = labels[-1].instance
             writer.add_frame(rgb, depth, seg, pose, time=source.times[g], frame=g,
                              instance=instance)
@@ -526,7 +589,12 @@ def render_command(settings: dict, out: str | Path) -> str:
     parts = ["simgen render", *formation_flags(settings.get("formation", {}))]
     parts += command_flags(RenderPlan, shown)
     parts += command_flags(LookConfig, settings.get("look") or {}, changed_only=True)
-    parts += command_flags(RenderPlan, settings, skip=always, changed_only=True)
+    parts += command_flags(RenderPlan, settings, skip=(*always, "lens", "distortion"),
+                           changed_only=True)
+    if isinstance(lens := settings.get("lens"), dict):
+        parts.append(f"--lens {lens['model']}")
+        if lens.get("distortion"):
+            parts.append(f"--distortion {' '.join(map(str, lens['distortion']))}")
     parts += sensor_flags(settings.get("sensor"), shown["renderer"])
     parts += command_flags(SceneConfig, settings.get("scene", {}), changed_only=True)
     parts += [f"--out {out}", "--resume"]

@@ -124,6 +124,8 @@ class Report:
         row("frames", f"{s.get('frames', '?')} in {s.get('shards', '?')} shard(s) ({per_shard})")
         row("cameras", f"{s.get('num_cameras', '?')}, {s.get('height', '?')} x "
                        f"{s.get('width', '?')} px, fovy {s.get('fovy_deg', '?')} deg")
+        if "lens" in s:
+            row("lens", s["lens"])
         row("size", f"{s.get('bytes', 0) / 1e6:.1f} MB on disk")
         shares = s.get("class_shares", {})
         if shares:
@@ -417,6 +419,24 @@ def inspect(path: str | os.PathLike) -> Report:
     return report
 
 
+def _lens_summary(attrs: dict, files: list[Path]) -> str:
+    """``pinhole``, or the model and its coefficients as OpenCV takes them
+    (``brown-conrady k1 k2 p1 p2 k3 = -0.105 0.065 0.0004 -0.0003 -0.015``), from the first
+    shard (its problems are the lens rule's, :mod:`simgen.core.checks.rules`)."""
+    from simgen.core.lens import COEFFICIENT_NAMES
+
+    model = attrs.get("lens", "pinhole")
+    if model == "pinhole" or model not in COEFFICIENT_NAMES or not files:
+        return str(model)
+    try:
+        with h5py.File(files[0], "r") as f:
+            row = np.asarray(f["distortion"][0], np.float64)
+    except (OSError, KeyError, TypeError, ValueError, IndexError):
+        return f"{model} (coefficients unreadable)"
+    names = COEFFICIENT_NAMES[model].replace("[", "").replace("]", "")
+    return f"{model} {names} = {' '.join(f'{c:.6g}' for c in row)}"
+
+
 def _summarise(report: Report, meta: dict | None, checkers: list[_ShardChecker],
                files: list[Path]) -> None:
     """Fill ``report.summary`` from dataset.json (if any) and the shards' attrs and counts."""
@@ -426,6 +446,7 @@ def _summarise(report: Report, meta: dict | None, checkers: list[_ShardChecker],
     for key in ("schema_version", "formation", "seed", "num_cameras", "height", "width"):
         s[key] = source.get(key, attrs.get(key))
     s["fovy_deg"] = attrs.get("fovy_deg")
+    s["lens"] = _lens_summary(attrs, files)
     s["shards"] = len(files)
     s["frames_per_shard"] = [c.frames for c in checkers]
     s["frames"] = (meta.get("frames") if meta is not None

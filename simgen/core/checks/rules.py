@@ -18,7 +18,9 @@ refuses, and why (a dataset may come from anyone):
   of all cameras small enough to hold (:data:`MAX_FRAME_PIXELS`). Nothing a reader then does
   allocates more than a few hundred MB, whatever the header says.
 - Values a reader relies on (:func:`value_problems`): finite poses, finite K with positive
-  focal lengths, box ids in the object table, object classes within ``class_names``.
+  focal lengths, a known lens whose ``distortion`` is there (finite, one row of the model's
+  length per camera) exactly where it is not the pinhole, box ids in the object table,
+  object classes within ``class_names``.
 
 The per-pixel values (class ids, finite depth) are checked by the readers as they read them
 (:func:`check_labels`), and fully by ``simgen info``.
@@ -37,6 +39,7 @@ import h5py
 import numpy as np
 
 from simgen.core.conventions import CLASS_NAMES, SKY, intrinsics
+from simgen.core.lens import COEFFICIENT_NAMES, COEFFICIENTS, LENSES
 from simgen.core.limits import (
     EXPANSION_SLACK,
     MAX_ATTR_BYTES,
@@ -59,6 +62,7 @@ from simgen.core.schema import (
     DATASET_JSON_KEYS,
     FIELD,
     INSTANCE_DATASETS,
+    LENS_SCHEMA_VERSION,
     READABLE_VERSIONS,
     REQUIRED_ATTRS,
     expected_shapes,
@@ -510,6 +514,35 @@ def _intrinsics(s: ShardView) -> Iterator[tuple[str, str]]:
             yield "K", (f"camera(s) {off} differ from the pinhole of fovy_deg {fovy} at "
                         f"{s.height} x {s.width} (fx = fy = {expected[0, 0]:.4f}, "
                         f"cx = {expected[0, 2]}, cy = {expected[1, 2]})")
+
+
+@_rule("values")
+def _lens(s: ShardView) -> Iterator[tuple[str, str]]:
+    """Attr ``lens`` and dataset ``distortion``: the model is one simgen knows, and its
+    coefficients are there (one finite row of the model's length per camera) exactly where it
+    is not the pinhole (docs/lens.md)."""
+    model = s.attrs.get("lens", "pinhole")
+    d = s.f.get("distortion")
+    if model not in LENSES:
+        yield "attr lens", f"{shown(model)}, expected one of: {', '.join(LENSES)}"
+        return
+    if model == "pinhole":
+        if d is not None:
+            yield "distortion", "present, but attr lens is pinhole (a pinhole has none)"
+        return
+    if not isinstance(d, h5py.Dataset):
+        yield "distortion", f"missing dataset (attr lens is {model}, whose coefficients it holds)"
+        return
+    width = max(COEFFICIENTS[model])
+    if d.dtype != FIELD["distortion"].dtype or d.shape != (s.cameras, width):
+        yield "distortion", (f"{d.dtype} {d.shape}, expected float64 ({s.cameras}, {width}) "
+                             f"(a row of {COEFFICIENT_NAMES[model]} per camera for {model})")
+        return
+    if not np.isfinite(d[()]).all():
+        yield "distortion", "NaN/inf value(s)"
+    elif s.attrs.get("schema_version", 0) < LENS_SCHEMA_VERSION:
+        yield "attr schema_version", (f"{shown(s.attrs.get('schema_version'))}, a {model} "
+                                      f"lens needs schema_version {LENS_SCHEMA_VERSION}")
 
 
 @_rule("values", "time")
