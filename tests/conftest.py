@@ -24,6 +24,7 @@ select_gl_backend()
 
 from simgen import __version__  # noqa: E402
 from simgen.core.conventions import CLASS_INDEX, CLASS_NAMES, intrinsics  # noqa: E402
+from simgen.core.schema import LENS_SCHEMA_VERSION  # noqa: E402
 from simgen.core.shards import ShardWriter, sha256_file, shard_name, write_dataset_json  # noqa: E402
 
 
@@ -61,7 +62,8 @@ def write_synthetic_dataset(
 
     With ``lens`` (a :class:`simgen.core.lens.Lens`) every pixel sees along its distorted ray
     (:meth:`~simgen.core.lens.Lens.rays`), so depth is the exact z-depth of the same poses
-    seen through that lens, and the shards carry attr ``lens`` and dataset ``distortion``.
+    seen through that lens, and the shard writer records it (attr ``lens``, dataset
+    ``distortion``).
     """
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
@@ -82,7 +84,8 @@ def write_synthetic_dataset(
     for s in range(num_shards):
         n = min(frames_per_shard, frames - s * frames_per_shard)
         path = out / shard_name(s)
-        with ShardWriter(path, n, K, height, width, {**attrs, "shard_index": s}) as w:
+        with ShardWriter(path, n, K, height, width, {**attrs, "shard_index": s},
+                         lens=lens) as w:
             for f in range(n):
                 g = s * frames_per_shard + f
                 centre = np.array([0.5 * g, 0.0, 0.0])
@@ -110,11 +113,8 @@ def write_synthetic_dataset(
                     rgb[i] = np.clip(rgb[i].astype(int) + noise, 0, 255).astype(np.uint8)
                 w.add_frame(rgb, depth, seg, pose, time=g / 10.0, frame=g)
             sha = w.finalize()
-        if lens is not None:
-            _mark_lens(path, lens, cameras)
         if noisy_cameras:
             _mark_noisy(path, n, cameras, noisy_cameras)
-        if lens is not None or noisy_cameras:
             sha = sha256_file(path)
         shards.append({"file": path.name, "frames": n, "sha256": sha})
     meta = {
@@ -123,6 +123,8 @@ def write_synthetic_dataset(
     }
     if noisy_cameras:
         meta.update(noisy_cameras=noisy_cameras, corruption_mode="first-n", source=str(out))
+    if lens is not None and lens.model != "pinhole":
+        meta["schema_version"] = LENS_SCHEMA_VERSION
     write_dataset_json(out, meta, shards)
     return out
 
@@ -133,7 +135,7 @@ def _mark_lens(path: Path, lens, cameras: int) -> None:
     with h5py.File(path, "r+") as f:
         f.attrs["lens"] = lens.model
         if lens.model != "pinhole":
-            f.attrs["schema_version"] = 3  # the version of a shard drawn through a lens
+            f.attrs["schema_version"] = LENS_SCHEMA_VERSION
             f.create_dataset("distortion", data=np.repeat(lens.opencv()[None], cameras, axis=0))
 
 
@@ -148,6 +150,8 @@ def mark_lens(directory: Path, lens) -> Path:
             cameras = f["K"].shape[0]
         _mark_lens(path, lens, cameras)
         entry["sha256"] = sha256_file(path)
+    if lens.model != "pinhole":
+        meta["schema_version"] = LENS_SCHEMA_VERSION
     (directory / "dataset.json").write_text(json.dumps(meta, indent=2))
     return directory
 

@@ -161,3 +161,54 @@ def test_footprint_is_the_ground_the_lens_sees(synthetic_dataset, lens):
     assert result.lens == lens
     assert result.footprints(1)[0].equals_exact(ground_footprint(pose[0], K[0], H, W, lens=lens),
                                                 1e-9)
+
+
+#: A small real render, the same poses with and without the lens.
+RENDER = ["render", "--formation", "circle", "--frames", "2", "--frames-per-shard", "2",
+          "--height", "96", "--width", "128", "--renderer", "classic", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def renders(tmp_path_factory):
+    """(lens render, pinhole render) of the same poses, 96 x 128, 2 frames."""
+    root = tmp_path_factory.mktemp("lens-render")
+    coefficients = [f"{c:g}" for c in BARREL.distortion]
+    assert cli.main([*RENDER, "--lens", "brown-conrady", "--distortion", *coefficients,
+                     "--out", str(root / "lens")]) == 0
+    assert cli.main([*RENDER, "--out", str(root / "pinhole")]) == 0
+    return root / "lens", root / "pinhole"
+
+
+def test_a_lens_render_agrees_with_the_pinhole_render_of_its_poses(renders):
+    """On a real render (containers, cranes, occlusion): a lens pixel's co-visibility against
+    a pinhole camera is the one of the pinhole pixel on the same ray, and the whole figures
+    agree within what the wider field changes; the same depth read as a pinhole's does
+    not."""
+    lensed, plain = renders
+    with_lens, pinhole = depth_overlap_of_dataset(lensed), depth_overlap_of_dataset(plain)
+    assert with_lens.lens == BARREL
+    off = ~np.eye(5, dtype=bool)
+    assert np.abs(with_lens.covis - pinhole.covis)[off].max() < 0.1
+    assert np.abs(with_lens.covis - pinhole.covis)[off].mean() < 0.06
+    depth_l, K, pose = _frame(lensed)
+    depth_p, K_p, pose_p = _frame(plain)
+    np.testing.assert_array_equal(K, K_p)
+    np.testing.assert_array_equal(pose, pose_p)
+    h, w = depth_l.shape[1:]
+    rays = BARREL.rays(K[0], h, w)
+    u = np.rint(K[0, 0, 0] * rays[..., 0] + K[0, 0, 2]).astype(int)
+    v = np.rint(K[0, 1, 1] * rays[..., 1] + K[0, 1, 2]).astype(int)
+    common = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    ignored = np.zeros((5, 5))
+    for i in range(5):
+        for j in range(5):
+            if i == j:
+                continue
+            ref = covisibility(depth_p[i], K[i], pose[i], depth_p[j], K[j], pose[j])[1]
+            ref = ref[v[common], u[common]]  # the pinhole pixel on (nearest) the same ray
+            seen = covisibility(depth_l[i], K[i], pose[i], depth_p[j], K[j], pose[j],
+                                lens_i=BARREL)[1]
+            assert np.mean(seen[common] == ref) > 0.95, (i, j)
+            as_pinhole = covisibility(depth_l[i], K[i], pose[i], depth_p[j], K[j], pose[j])[1]
+            ignored[i, j] = np.mean(as_pinhole[common] == ref)
+    assert ignored[off].mean() < 0.9  # so the test can fail
