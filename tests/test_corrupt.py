@@ -425,6 +425,21 @@ def test_keep_clean_fixed_severity_and_names(synthetic_dataset, tmp_path):
         assert f["noisy"][:].all()
 
 
+def test_recorded_array_hashes_are_the_copys_bytes(synthetic_dataset, tmp_path, instance_render):
+    """dataset.json's ``arrays`` of a corrupted copy (the kept datasets' hashed while the
+    input checks read them, the rest read back) are what a full re-read of each shard gives."""
+    from simgen.core.shards import shard_array_sha256s
+
+    synthetic = synthetic_dataset(frames=4, frames_per_shard=2, height=64, width=80)
+    for clean, keep in ((synthetic, True), (instance_render, False)):
+        out = tmp_path / f"copy-{keep}"
+        corrupt_dataset(clean, out, CorruptSettings(noisy=2, keep_clean=keep))
+        meta = json.loads((out / "dataset.json").read_text())
+        for entry in meta["shards"]:
+            assert entry["arrays"] == shard_array_sha256s(out / entry["file"])
+        assert "seg" in entry["arrays"] and ("rgb_clean" in entry["arrays"]) == keep
+
+
 def test_noisy_zero_copies_the_images(synthetic_dataset, tmp_path):
     clean = synthetic_dataset(frames=2, frames_per_shard=2)
     corrupt_dataset(clean, tmp_path / "zero", CorruptSettings(noisy=0))

@@ -19,7 +19,7 @@ import hashlib
 import json
 import os
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,14 +68,16 @@ def _c_bytes(array: Any) -> np.ndarray:
     return np.ascontiguousarray(array).reshape(-1).view(np.uint8)
 
 
-def shard_array_sha256s(path: str | os.PathLike) -> dict[str, str]:
-    """name -> sha256 (:func:`array_sha256`) of every dataset of one shard, read one frame
-    (first index) at a time, in name order."""
+def shard_array_sha256s(path: str | os.PathLike,
+                        skip: Iterable[str] = ()) -> dict[str, str]:
+    """name -> sha256 (:func:`array_sha256`) of every dataset of one shard but ``skip``, read
+    one frame (first index) at a time, in name order."""
     out: dict[str, str] = {}
+    skip = set(skip)
     with h5py.File(path, "r") as f:
         for name in sorted(f):
             dset = f[name]
-            if not isinstance(dset, h5py.Dataset):
+            if not isinstance(dset, h5py.Dataset) or name in skip:
                 continue
             digest = hashlib.sha256()
             if dset.ndim == 0 or dset.size == 0:

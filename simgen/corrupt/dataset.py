@@ -5,6 +5,7 @@ shard, the input checks. The output folder is a :class:`simgen.core.job.DatasetJ
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import signal
@@ -34,6 +35,7 @@ from simgen.core.shards import (
     has_standard_image_layout,
     read_dataset_json,
     sha256_file,
+    shard_array_sha256s,
     write_attrs,
 )
 from simgen.corrupt.depth import CameraContext
@@ -284,11 +286,18 @@ class _CorruptedShardWriter(PartialFile):
 # A whole dataset
 
 
+#: The label images the input checks read frame by frame (and hash on the way).
+LABEL_IMAGES = ("seg", "depth", "instance")
+
+
 class _ShardInfo(NamedTuple):
     path: Path
     frames: np.ndarray  # (F,) int64 global frame indices
     shard_index: int
     sha256: str
+    #: sha256 of the datasets its corrupted copy keeps as they are (all but ``rgb``), from
+    #: the bytes the input checks read (:func:`simgen.core.shards.shard_array_sha256s`'s)
+    arrays: dict[str, str]
 
 
 def default_output(source: Path, settings: CorruptSettings) -> Path:
@@ -337,11 +346,16 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
             frames = f["frame"][:]
             shard_index = int(f.attrs.get("shard_index", len(infos)))
             lut = object_classes(f)
+            # the label images are read here anyway: hashed on the way (the copy keeps them)
+            digests = {name: hashlib.sha256() for name in LABEL_IMAGES if name in f}
             for k in range(len(frames)):
                 with reading(path, f"frame {k}"):
-                    instance = f["instance"][k] if lut is not None and "instance" in f else None
-                    problem = check_labels(f["seg"][k], f["depth"][k],
+                    images = {name: f[name][k] for name in digests}
+                    instance = images.get("instance") if lut is not None else None
+                    problem = check_labels(images["seg"], images["depth"],
                                            len(meta["class_names"]), instance, lut)
+                for name, image in images.items():
+                    digests[name].update(np.ascontiguousarray(image).reshape(-1).view(np.uint8))
                 if problem is not None:
                     raise DatasetError(f"{path}: frame {k}: {problem}; the labels are damaged: "
                                        f"remake the dataset with: {remake_command(source, meta)}")
@@ -352,7 +366,9 @@ def _check_input(source: Path, settings: CorruptSettings) -> tuple[dict, list[_S
                 f"{entry['sha256'][:12]}...: the shard changed after it was written; delete it, "
                 f"then remake it with: {remake_command(source, meta)}"
             )
-        infos.append(_ShardInfo(path, frames, shard_index, sha))
+        arrays = {name: d.hexdigest() for name, d in digests.items()}
+        arrays.update(shard_array_sha256s(path, skip=("rgb", *arrays)))
+        infos.append(_ShardInfo(path, frames, shard_index, sha, arrays))
     return meta, infos
 
 
@@ -480,5 +496,9 @@ def corrupt_dataset(
                     for local in range(len(info.frames)):
                         writer.write_frame(local, next(results))
                         bar.update(1)
-                    job.finished(info.path.name, writer.finalize())
+                    sha = writer.finalize()
+                    # what the copy kept has the clean shard's hashes; the rest is read back
+                    kept = {k: v for k, v in info.arrays.items() if k not in ADDED_DATASETS}
+                    job.finished(info.path.name, sha, {
+                        **kept, **shard_array_sha256s(out / info.path.name, skip=kept)})
         return job.finish(out_meta)
