@@ -117,8 +117,8 @@ class SceneConfig:
         max_tier: highest container stack, in containers (the stacking height of the yard
             cranes, "1 over max_tier"); export blocks reach it.
         fill: mean fraction of the yard's bays in use (a bay: one 20 ft or 40 ft slot
-            across all six rows of a block); the empty bays gather at each block's working
-            face.
+            across all six rows of a block); of the empty bays, a run lies at each block's
+            working face and the rest are single bays spread along the block.
         sts_cranes: ship-to-shore gantry cranes on the quay.
         rtg_cranes: rubber-tyred gantry cranes over the container blocks.
         ships: moored container ships at the quay.
@@ -141,8 +141,8 @@ class SceneConfig:
     block_rows: int = setting(4, "container blocks across the yard", low=1, high=8)
     block_columns: int = setting(2, "container blocks along the quay", low=1, high=12)
     max_tier: int = setting(5, "highest container stack", low=1, high=6)
-    fill: float = setting(0.7, "share of the yard's bays in use (the empty ones gather at "
-                          "each block's working face)", low=0.0, high=1.0)
+    fill: float = setting(0.7, "share of the yard's bays in use (the empty ones: a run at "
+                          "each block's working face, single bays along it)", low=0.0, high=1.0)
     sts_cranes: int = setting(4, "ship-to-shore cranes on the quay", low=0)
     rtg_cranes: int = setting(6, "yard gantry cranes over the blocks", low=0)
     ships: int = setting(2, "moored container ships", low=0)

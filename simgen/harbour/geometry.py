@@ -46,6 +46,7 @@ from simgen.harbour.layout import (
 )
 from simgen.harbour.materials import strip_tile
 from simgen.harbour.mesh import BOX_FACES, MeshBuilder, Tile, rot_z
+from simgen.harbour.parts import CAR_BAY_M, parking_columns
 
 #: Lashing bridges between a ship's bays stand this high above the hatch covers (2 tiers).
 LASHING_BRIDGE = 5.4
@@ -575,6 +576,47 @@ def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
 FLAT_GROUND: tuple[str, ...] = ("water", "apron", "pavement", "hinterland", "road")
 
 
+def hatch_zones(lay: Layout) -> list[Rect]:
+    """The yellow hatched no-stop zones on the apron: under every quay crane, a zone of
+    textures.HATCH_ZONE_M along each of its two rails, centred on the crane (its legs and
+    bogies, 8 m either side of its centre, stand in it)."""
+    from simgen.harbour.textures import HATCH_ZONE_M
+
+    zx, zy = HATCH_ZONE_M
+    return [(c.x - zx / 2, ry - zy / 2, c.x + zx / 2, ry + zy / 2)
+            for c in lay.sts for ry in STS_RAILS_Y]
+
+
+def parking_bays(rect: Rect) -> tuple[float, float]:
+    """(x0, x1): the stretch of car park ``rect`` its painted bays cover, from the first
+    bay's west line to the last bay's east line (the park's ends are bare asphalt)."""
+    cols = parking_columns(rect)
+    half = CAR_BAY_M[0] / 2
+    return float(cols[0] - half), float(cols[-1] + half)
+
+
+def _parking_sides(park: Rect, depth: float) -> list[Rect]:
+    """The two long sides of car park ``park`` that hold its bays, ``depth`` metres each
+    (the near side first): the painted stretch of :func:`parking_bays` along x."""
+    bx0, bx1 = parking_bays(park)
+    return [(bx0, park[1], bx1, park[1] + depth), (bx0, park[3] - depth, bx1, park[3])]
+
+
+def _partition(rect: Rect, holes: Sequence[Rect]) -> list[tuple[Rect, int]]:
+    """``rect`` cut at the edges of ``holes`` (inside it, disjoint): every piece with the
+    index of the hole it lies in, -1 outside them all."""
+    x0, y0, x1, y1 = rect
+    xs = sorted({x0, x1, *(v for h in holes for v in (h[0], h[2]) if x0 < v < x1)})
+    ys = sorted({y0, y1, *(v for h in holes for v in (h[1], h[3]) if y0 < v < y1)})
+    out = []
+    for a, b in zip(xs[:-1], xs[1:], strict=True):
+        for c, d in zip(ys[:-1], ys[1:], strict=True):
+            mx, my = (a + b) / 2, (c + d) / 2
+            inside = [k for k, h in enumerate(holes) if h[0] < mx < h[2] and h[1] < my < h[3]]
+            out.append(((a, c, b, d), inside[0] if inside else -1))
+    return out
+
+
 def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     """Water, apron, pavement, hinterland, quay wall and roads, with repeating texcoords.
 
@@ -584,13 +626,33 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     is cut at the same x lines. Yard blocks take the marked half of the pavement texture,
     aligned to their slots and rows; other pavement takes its plain half.
     """
-    from simgen.harbour.textures import TILE_M, YARD_TILE_M  # metres per texture copy
+    from simgen.harbour.textures import (  # metres per texture copy, tiles of a texture
+        APRON_ROWS,
+        HATCH_ROWS,
+        PARK_ROWS,
+        PARK_SIDE_M,
+        PARK_TILE_M,
+        TILE_M,
+        YARD_TILE_M,
+    )
 
     x0, _, x1, _ = lay.terminal
     w = WORLD_HALF
     out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
                                             "quay_wall", "road")}
-    land = ([("apron", (x0, 0.0, x1, APRON_WIDTH))] + [("pavement", r) for r in lay.pavement]
+    # the apron around its hatched zones; the pavement around the car parks, which are
+    # asphalt with painted bays (in the road mesh: the road texture's car park tile)
+    zones = hatch_zones(lay)
+    apron_rect = (x0, 0.0, x1, APRON_WIDTH)
+    apron_parts = _partition(apron_rect, zones)
+    parks = [(r[0], r[1], r[2], r[3]) for r in lay.parking]
+    pavement_parts = [(rect, piece, k) for rect in lay.pavement
+                      for piece, k in _partition(rect, parks)]
+    park_parts = [(park, piece, side) for park in parks for piece, side in _partition(
+        park, _parking_sides(park, PARK_SIDE_M))]
+    land = ([("apron", piece) for piece, _ in apron_parts]
+            + [("pavement", piece) for _, piece, k in pavement_parts if k < 0]
+            + [("road", piece) for _, piece, _ in park_parts]
             + [("hinterland", r) for r in lay.hinterland] + [("road", r.rect) for r in lay.roads])
     ground = _Ground(land)
 
@@ -611,7 +673,9 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
         ground.add(out["hinterland"], "hinterland", rect, repeat(TILE_M["hinterland"]))
     half = 0.5 - 2 * UV_INSET
     blocks = {tuple(round(v, 6) for v in b) for b in lay.blocks}
-    for rect in lay.pavement:
+    for rect, piece, k in pavement_parts:
+        if k >= 0:  # under a car park
+            continue
         rx0, ry0, rx1, ry1 = rect
         if tuple(round(v, 6) for v in rect) in blocks:  # slots and lanes across the block
             sx0 = slot_origin(rect)
@@ -620,27 +684,56 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
         else:  # plain pavement: the lower half, stretched across the rectangle
             uv = _affine_uv(0.0, 1 / YARD_TILE_M, 0.0,
                             0.5 + UV_INSET - ry0 * half / (ry1 - ry0), 0.0, half / (ry1 - ry0))
-        ground.add(out["pavement"], "pavement", rect, uv)
+        ground.add(out["pavement"], "pavement", piece, uv)
     apron, quay, road_m = TILE_M["apron"], TILE_M["quay_wall"], TILE_M["road"]
-    ground.add(out["apron"], "apron", (x0, 0.0, x1, APRON_WIDTH),
-               _affine_uv(0.0, 1 / apron, 0.0, 0.0, 0.0, 1 / APRON_WIDTH))
+    strip_v = APRON_ROWS / (APRON_ROWS + HATCH_ROWS)  # the apron strip's share of the rows
+    for piece, k in apron_parts:
+        if k < 0:
+            uv = _affine_uv(0.0, 1 / apron, 0.0, 0.0, 0.0, strip_v / APRON_WIDTH)
+        else:  # the zone's own tile, inset so filtering keeps the strip out
+            zx0, zy0, zx1, zy1 = zones[k]
+            v0, v1 = strip_v + UV_INSET, 1.0 - UV_INSET
+            uv = _affine_uv(UV_INSET - zx0 * (1 - 2 * UV_INSET) / (zx1 - zx0),
+                            (1 - 2 * UV_INSET) / (zx1 - zx0), 0.0,
+                            v0 - zy0 * (v1 - v0) / (zy1 - zy0), 0.0, (v1 - v0) / (zy1 - zy0))
+        ground.add(out["apron"], "apron", piece, uv)
+    # road texture: v in [0, 0.5] = the marked road across its width, [0.5, 1] = plain
+    # asphalt, of its first 512 rows (road_uv); then the car park tile (v from park_v)
+    park_v = 512 / (512 + PARK_ROWS)
+
+    def road_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
+                dv_dy: float) -> UvMap:
+        return _affine_uv(u0, du_dx, du_dy, park_v * v0, park_v * dv_dx, park_v * dv_dy)
+
+    for park, piece, side in park_parts:
+        py0, py1 = park[1], park[3]
+        bx0, _ = parking_bays(park)
+        k = (1 - park_v) / PARK_SIDE_M  # v per metre across the tile (asphalt at both
+        if side == 0:  # the near side's bays                      ends: no inset needed)
+            uv = _affine_uv(-bx0 / PARK_TILE_M, 1 / PARK_TILE_M, 0.0, park_v - py0 * k, 0.0, k)
+        elif side == 1:  # the far side's, mirrored
+            uv = _affine_uv(-bx0 / PARK_TILE_M, 1 / PARK_TILE_M, 0.0, park_v + py1 * k, 0.0, -k)
+        else:  # the aisle and the ends: plain asphalt, as a junction
+            qy0, qy1 = piece[1], piece[3]
+            uv = road_uv(0.0, 1 / road_m, 0.0, 0.5 + 4 * UV_INSET - qy0 * (0.5 - 8 * UV_INSET)
+                         / (qy1 - qy0), 0.0, (0.5 - 8 * UV_INSET) / (qy1 - qy0))
+        ground.add(out["road"], "road", piece, uv)
     for a, b in zip(ground.xs[:-1], ground.xs[1:], strict=True):  # cut where the land is
         out["quay_wall"].polygon(
             np.array([[a, 0, WATER_Z - 0.5], [b, 0, WATER_Z - 0.5], [b, 0, 0.0], [a, 0, 0.0]]),
             np.array([[a / quay, 1.0], [b / quay, 1.0], [b / quay, 0.0], [a / quay, 0.0]]))
-    # road texture: v in [0, 0.5] = the marked road across its width, [0.5, 1] = plain asphalt
     eps = UV_INSET
     for road in lay.roads:
         rx0, ry0, rx1, ry1 = road.rect
         if road.axis == "x":  # u along x, v across y
-            uv = _affine_uv(0.0, 1 / road_m, 0.0, eps - ry0 * (0.5 - 2 * eps) / (ry1 - ry0),
-                            0.0, (0.5 - 2 * eps) / (ry1 - ry0))
+            uv = road_uv(0.0, 1 / road_m, 0.0, eps - ry0 * (0.5 - 2 * eps) / (ry1 - ry0),
+                         0.0, (0.5 - 2 * eps) / (ry1 - ry0))
         elif road.axis == "y":  # travel along y: u runs along y, v across x (from rx1)
-            uv = _affine_uv(0.0, 0.0, 1 / road_m, eps + rx1 * (0.5 - 2 * eps) / (rx1 - rx0),
-                            -(0.5 - 2 * eps) / (rx1 - rx0), 0.0)
+            uv = road_uv(0.0, 0.0, 1 / road_m, eps + rx1 * (0.5 - 2 * eps) / (rx1 - rx0),
+                         -(0.5 - 2 * eps) / (rx1 - rx0), 0.0)
         else:
-            uv = _affine_uv(0.0, 1 / road_m, 0.0, 0.5 + 4 * eps - ry0 * (0.5 - 8 * eps)
-                            / (ry1 - ry0), 0.0, (0.5 - 8 * eps) / (ry1 - ry0))
+            uv = road_uv(0.0, 1 / road_m, 0.0, 0.5 + 4 * eps - ry0 * (0.5 - 8 * eps)
+                         / (ry1 - ry0), 0.0, (0.5 - 8 * eps) / (ry1 - ry0))
         ground.add(out["road"], "road", road.rect, uv)
     return out
 

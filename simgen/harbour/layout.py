@@ -45,6 +45,8 @@ from simgen.harbour.parts import (  # noqa: F401 - Building, Road, Truck: part o
     add_vehicle,
     flight_area,
     overlaps,
+    parking_columns,
+    parking_rows,
 )
 from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: part of the layout
     Container,
@@ -117,6 +119,7 @@ class Layout:
     buildings: list[Building] = field(default_factory=list)
     trucks: list[Truck] = field(default_factory=list)
     cars: list[tuple[float, float, float, int]] = field(default_factory=list)  # x, y, yaw, col
+    parking: list[Rect] = field(default_factory=list)  # staff car parks (painted bays)
     masts: list[tuple[float, float]] = field(default_factory=list)  # 30 m floodlight masts
     lamps: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, arm direction
     pallets: list[tuple[float, float, int]] = field(default_factory=list)  # x, y, layers
@@ -152,7 +155,8 @@ def plan_layout(config: SceneConfig) -> Layout:
     stacker = Stacker(lay.strip, lay.containers, stream(config, "paint"),
                       fleet=stream(config, "trailers"))
     _plan_ground(config, lay)
-    lay.yard, lay.racks = plan_yard(config, lay.blocks, stream(config, "yard"), stacker)
+    lay.yard, lay.racks = plan_yard(config, lay.blocks, stream(config, "yard"), stacker,
+                                    empties=stream(config, "empties"))
     _plan_cranes(config, lay, stream(config, "cranes"))
     _plan_ships(config, lay, stream(config, "ships"), stacker)
     _plan_buildings(config, lay, stream(config, "building"))
@@ -324,9 +328,10 @@ def _plan_buildings(config: SceneConfig, lay: Layout, rng: np.random.Generator) 
         depth = min(depth, zy1 - zy0)
         y0 = zy0 + float(rng.uniform(0, zy1 - zy0 - depth))
         rect = (cursor, y0, cursor + length, y0 + depth)
-        if kind == "parking":
-            for gx in np.arange(rect[0] + 2.5, rect[2] - 2.0, 2.7):
-                for gy in (rect[1] + 3.0, rect[1] + 9.0, rect[3] - 9.0, rect[3] - 3.0):
+        if kind == "parking":  # bays of CAR_BAY_M: geometry.parking_bays paints them
+            lay.parking.append(rect)
+            for gx in parking_columns(rect):
+                for gy in parking_rows(rect):
                     if rng.random() < 0.7:
                         lay.cars.append((float(gx), float(gy), np.pi / 2, int(paints.choice(
                             len(CAR_PAINTS), p=CAR_PAINTS))))
@@ -465,7 +470,13 @@ def _plan_reach_stackers(config: SceneConfig, lay: Layout, rng: np.random.Genera
     length, width, _ = REACH_STACKER
     spots = []
     for block in lay.yard:
-        free = [k for k in range(len(block.bays)) if k not in block.used]
+        ends = range(len(block.bays)) if block.face == -1 else range(len(block.bays) - 1,
+                                                                      -1, -1)
+        free = []  # the run of empty bays at the working face
+        for k in ends:
+            if k in block.used:
+                break
+            free.append(k)
         if not free:
             continue
         xs = [block.bays[k][0] for k in free]

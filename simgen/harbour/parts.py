@@ -27,6 +27,13 @@ from simgen.harbour.yard import Rect, Stacker
 #: rest 7 %; four cars in five are white, black, grey or silver.
 CAR_PAINTS = np.array([0.06, 0.08, 0.35, 0.03, 0.04, 0.08, 0.19, 0.09, 0.08])
 CAR_PAINTS = CAR_PAINTS / CAR_PAINTS.sum()
+#: A car park's bay, metres: width (along x, between the white lines) and depth; a car park
+#: has two rows of bays along each long side, their centres PARKING_ROWS_M from that side.
+CAR_BAY_M = (2.7, 5.0)
+PARKING_ROWS_M = (3.0, 9.0)
+#: Metres from a car park's west end to its first bay's centre, and the least room left
+#: at its east end.
+PARKING_END_M = (2.5, 2.0)
 #: Trucks: cab length plus the gap to the trailer; the trailer deck is a container's floor.
 TRUCK_CAB = 2.8  # cab length plus the gap to the trailer
 TRAILER_DECK = 1.45  # trailer deck height: a container's floor
@@ -95,6 +102,17 @@ def add_vehicle(lay: Any, stacker: Stacker, truck: Truck, loaded: bool,
         p = np.array([truck.x, truck.y, 0.0]) + rot_z(truck.yaw) @ deck
         stacker.stack(float(p[0]), float(p[1]), TRAILER_DECK, truck.trailer == "40", 1,
                       stacker.fleet_tile(), along_x=along_x)
+
+
+def parking_columns(rect: Rect) -> np.ndarray:
+    """(n,) float64 x of the bay centres of a car park ``rect`` along its long sides."""
+    return np.arange(rect[0] + PARKING_END_M[0], rect[2] - PARKING_END_M[1], CAR_BAY_M[0])
+
+
+def parking_rows(rect: Rect) -> tuple[float, ...]:
+    """y of the centres of a car park's four rows of bays (two along each long side)."""
+    near, far = PARKING_ROWS_M
+    return (rect[1] + near, rect[1] + far, rect[3] - far, rect[3] - near)
 
 
 def flight_area(config: SceneConfig) -> tuple[float, float, float, float]:

@@ -37,7 +37,9 @@ import numpy as np
 
 from simgen.harbour.config import APRON_WIDTH, STRIP_LEN, STS_RAILS_Y, TEXTURE_CELL
 from simgen.harbour.textures import (
+    APRON_ROWS,
     APRON_SLAB_M,
+    HATCH_ZONE_M,
     TILE_M,
     _noise,
     _smooth01,
@@ -163,16 +165,20 @@ def _pavement(albedo, rng):
 
 def _apron(albedo, rng):
     h, w = albedo.shape[:2]
+    ha = APRON_ROWS  # the apron strip's rows; below them the hatched zone's tile
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    ry = APRON_SLAB_M[0] * h / APRON_WIDTH
+    ry = APRON_SLAB_M[0] * ha / APRON_WIDTH
     rx = int(APRON_SLAB_M[1] * w / TILE_M["apron"])
     joints = np.maximum(_grooves(yy + 1, int(ry), 2.0), _grooves(xx + 1, rx, 2.0))
+    joints[ha:] = 0.0  # the painted zone has no slab joints
     maps = _concrete_maps(albedo, rng, joints)
     # rail heads (polished steel, as textures.apron_texture paints them): smooth and metallic
-    y_m = (np.arange(h, dtype=np.float32) + 0.5) * APRON_WIDTH / h
+    y_m = (np.arange(h, dtype=np.float32) + 0.5) * APRON_WIDTH / ha
     rail = np.zeros(h, bool)
     for ry in STS_RAILS_Y:
-        rail |= np.abs(y_m - ry) < 0.07
+        rail[:ha] |= np.abs(y_m[:ha] - ry) < 0.07
+    zone_y = (np.arange(h - ha, dtype=np.float32) + 0.5) * HATCH_ZONE_M[1] / max(1, h - ha)
+    rail[ha:] = np.abs(zone_y - HATCH_ZONE_M[1] / 2) < 0.07  # the rail through the zone
     orm = maps["orm"]
     orm[rail, :, 1], orm[rail, :, 2] = 90, 230
     return maps

@@ -26,6 +26,7 @@ from simgen.harbour.config import (
     TRUCK_LANE,
     WATER_Z,
 )
+from simgen.harbour.parts import CAR_BAY_M, PARKING_ROWS_M
 
 #: Metres one copy of each ground texture covers (along u; the apron and road also across v).
 #: Large enough that no repeat is visible from the drones (35-45 m up, ~0.1-1 m per pixel):
@@ -44,8 +45,21 @@ RTG_TRACKS_M = (0.6, BLOCK_DEPTH - 0.6)
 TRUCK_LANE_M = (LEG_LANE, LEG_LANE + TRUCK_LANE)
 #: First row's edge: the layout's rows start 0.25 m past the truck lane.
 ROWS_START_M = LEG_LANE + TRUCK_LANE + 0.25
-#: Apron slabs: 5 m across (rows) x 6 m along (columns) of its 1024 x 1024 texture.
+#: Apron slabs: 5 m across (rows) x 6 m along (columns) of its 1024 x 1024 strip.
 APRON_SLAB_M = (5.0, 6.0)
+#: The apron texture: APRON_ROWS rows of the strip across APRON_WIDTH, then HATCH_ROWS rows
+#: of one hatched no-stop zone (geometry.hatch_zones: along each rail under each quay
+#: crane's legs and bogies), HATCH_ZONE_M (along x, across y) metres, the rail in its middle.
+APRON_ROWS, HATCH_ROWS = 1024, 256
+HATCH_ZONE_M = (30.0, 6.0)
+#: Metres between the hatched zone's 45-degree stripes (half yellow, half bare).
+HATCH_PITCH_M = 1.2
+#: The road texture's car park tile: PARK_ROWS rows below its 512 rows of road and plain
+#: asphalt, PARK_TILE_M (ten bays) along u x PARK_SIDE_M across (one long side of a park).
+PARK_ROWS = 256
+PARK_TILE_M, PARK_SIDE_M = 10 * CAR_BAY_M[0], 12.5
+#: Width of a car park's painted lines, metres (bay lines are 0.1-0.15 m).
+PARK_LINE_M = 0.15
 
 
 def _noise(rng: np.random.Generator, h: int, w: int, beta: float = 2.0,
@@ -359,6 +373,72 @@ def _patches(rng: np.random.Generator, h: int, w: int, n: int, size_px: tuple[in
     return out
 
 
+#: A container's footprint on the ground, metres (a 20 ft box; a 40 ft bay's corners fall
+#: 0.2 m from the same slot ends): where it stood, the ground keeps its outline.
+FOOTPRINT_M = (6.058, 2.438)
+#: Grime of a slot footprint (rain-shadowed dust, rust run-off), sRGB.
+_FOOTPRINT_GRIME = (104, 92, 80)
+
+
+def _paint_wear(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """(h, w) in [0, 1]: how much of a painted line is left: broad faded stretches (sun,
+    traffic) and chipped speckle."""
+    broad = 0.25 + 0.75 * (1.0 - _smooth01(_noise(rng, h, w, beta=2.6), -0.8, 1.0))
+    chips = _smooth01(_noise(rng, h, w, beta=0.6), -1.6, 0.4)
+    return np.clip(broad * chips, 0, 1).astype(np.float32)
+
+
+def _slot_footprints(rng: np.random.Generator, img: np.ndarray, x: np.ndarray,
+                     y: np.ndarray) -> np.ndarray:
+    """The yard pavement's slot footprints, where boxes have stood for years: a grimy,
+    slightly darker rectangle per slot and row (its strength drawn per footprint), drip
+    lines along the long edges where rain runs off the roofs, and rust rings under the four
+    corner castings. ``x``, ``y``: (h, w) metres along and across the block."""
+    h, w = x.shape
+    per_slot = int(round(YARD_TILE_M / SLOT_PITCH))
+    hx, hy = FOOTPRINT_M[0] / 2, FOOTPRINT_M[1] / 2
+    s = np.clip(np.floor(x / SLOT_PITCH).astype(int), 0, per_slot - 1)
+    r = np.floor((y - ROWS_START_M) / ROW_PITCH).astype(int)
+    inside_rows = (r >= 0) & (r < ROWS_PER_BLOCK)
+    r = np.clip(r, 0, ROWS_PER_BLOCK - 1)
+    dx = np.abs(x - (s + 0.5) * SLOT_PITCH)  # from the footprint's centre
+    dy = np.abs(y - (ROWS_START_M + (r + 0.5) * ROW_PITCH))
+    strength = rng.uniform(0.25, 1.0, (ROWS_PER_BLOCK, per_slot)).astype(np.float32)[r, s]
+    strength = strength * inside_rows
+    mottle = 0.7 + 0.3 * _smooth01(_noise(rng, h, w, beta=2.0), -1.0, 1.0)
+    soft = 0.12  # the stain's edge blurs over ~0.1 m
+    area = np.clip((hx - dx) / soft + 0.5, 0, 1) * np.clip((hy - dy) / soft + 0.5, 0, 1)
+    img = _mix(img, _FOOTPRINT_GRIME, 0.4 * strength * mottle * area)
+    drip = np.exp(-((dy - hy - 0.08) / 0.08) ** 2) * (dx < hx) * strength * mottle
+    img = _mix(img, (70, 66, 60), 0.55 * drip)
+    # each corner casting its own: some leave a rust ring, most a faint smudge
+    corner = rng.uniform(0.0, 1.0, (ROWS_PER_BLOCK, per_slot, 2, 2)).astype(np.float32) ** 1.5
+    cx = (x > (s + 0.5) * SLOT_PITCH).astype(int)
+    cy = (y > ROWS_START_M + (r + 0.5) * ROW_PITCH).astype(int)
+    ring = np.hypot(dx - (hx - 0.12), dy - (hy - 0.12))  # from the nearest corner casting
+    rust = np.exp(-(ring / 0.14) ** 2) + 0.5 * np.exp(-((ring - 0.24) / 0.07) ** 2)
+    rough = _smooth01(_noise(rng, h, w, beta=1.2), -1.5, 1.0)
+    return _mix(img, _RUST, np.clip(0.9 * rust * rough * corner[r, s, cx, cy], 0, 1)
+                * inside_rows)
+
+
+def _blackouts(rng: np.random.Generator, img: np.ndarray, x: np.ndarray, y: np.ndarray,
+               lines: np.ndarray, n: int = 5) -> np.ndarray:
+    """``n`` stretches of marking painted out in dark grey (a re-marked yard), each 2-7 m
+    long, over rows where ``lines`` ((h, w) bool) holds; wrapped along the tile."""
+    cover = 0.6 + 0.3 * _smooth01(_noise(rng, *x.shape, beta=1.0), -1.0, 1.0)
+    for _ in range(n):
+        x0 = rng.uniform(0, YARD_TILE_M)
+        run = rng.uniform(2.0, 7.0)
+        rows = np.flatnonzero(lines.any(1))
+        if len(rows) == 0:
+            return img
+        y0 = y[int(rng.choice(rows)), 0]
+        along = ((x - x0) % YARD_TILE_M) < run
+        img = _mix(img, (88, 87, 85), cover * (along & (np.abs(y - y0) < 0.2)))
+    return img
+
+
 def pavement_texture(rng: np.random.Generator) -> np.ndarray:
     """Yard pavement: YARD_TILE_M (52 m, eight slots) along u, tileable along u.
 
@@ -371,7 +451,7 @@ def pavement_texture(rng: np.random.Generator) -> np.ndarray:
     """
     w, h = 1024, 512
     px_u = w / YARD_TILE_M  # pixels per metre along
-    top = concrete(rng, h, w, (146, 144, 139), None, stains=0.06)
+    top = concrete(rng, h, w, (161, 159, 154), None, stains=0.06)
     y = (np.arange(h, dtype=np.float32)[:, None] + 0.5) * BLOCK_DEPTH / h + np.zeros((1, w))
     x = (np.arange(w, dtype=np.float32)[None, :] + 0.5) / px_u + np.zeros((h, 1))
     top *= ground_wear(rng, h, w, 0.8)[..., None]
@@ -389,13 +469,13 @@ def pavement_texture(rng: np.random.Generator) -> np.ndarray:
     top = _mix(top, top * 0.86, lane)
     centre = (lane_lo + lane_hi) / 2
     tracks = sum(np.exp(-((y - centre - off) / 0.3) ** 2) for off in (-0.95, 0.95))
-    top = _mix(top, (70, 70, 72), 0.35 * tracks * _smooth01(_noise(rng, h, w, 2.0, (1.0, 0.3)),
-                                                             -1.2, 1.0))
+    top = _mix(top, (58, 58, 60), 0.6 * tracks * _smooth01(_noise(rng, h, w, 2.0, (1.0, 0.3)),
+                                                            -1.2, 1.0))
     oil = _blobs(rng, h, w, 60, (4.0, 14.0), np.abs(y - centre) < 0.6)
     top = _mix(top, (44, 42, 40), 0.7 * oil)
-    paint_wear = np.clip(1.0 - 0.6 * _smooth01(_noise(rng, h, w, beta=1.0), 0.3, 1.8), 0, 1)
+    paint_wear = _paint_wear(rng, h, w)
     for edge in (lane_lo + 0.1, lane_hi - 0.1):
-        top = _mix(top, (214, 172, 46), 0.9 * (np.abs(y - edge) < 0.075) * paint_wear)
+        top = _mix(top, (204, 166, 50), 0.9 * (np.abs(y - edge) < 0.075) * paint_wear)
     # stacking area: slot markings (row edges along x, a tick every slot) and drips under boxes
     rows_lo, rows_hi = ROWS_START_M, ROWS_START_M + ROWS_PER_BLOCK * ROW_PITCH
     in_rows = (y > rows_lo - 0.1) & (y < rows_hi + 0.1)
@@ -404,9 +484,12 @@ def pavement_texture(rng: np.random.Generator) -> np.ndarray:
         edges |= np.abs(y - (rows_lo + k * ROW_PITCH)) < 0.06
     slot = (x % SLOT_PITCH)
     ticks = (np.minimum(slot, SLOT_PITCH - slot) < 0.06) & in_rows
-    top = _mix(top, (222, 222, 214), 0.85 * ((edges & in_rows) | ticks) * paint_wear)
+    top = _slot_footprints(rng, top, x, y)  # where boxes stood: stains, drip lines, rust
+    top = _mix(top, (208, 206, 196), 0.8 * ((edges & in_rows) | ticks) * paint_wear)
+    top = _blackouts(rng, top, x, y, edges & in_rows)
     drips = _blobs(rng, h, w, 90, (2.0, 8.0), in_rows)
     top = _mix(top, (60, 58, 54), 0.55 * drips)
+    top = _mix(top, (40, 38, 36), 0.6 * _blobs(rng, h, w, 8, (10.0, 24.0), in_rows))  # oil
     # plain yard concrete for the rest of the pavement
     plain = concrete(rng, h, w, (150, 148, 142), None)
     marks = np.maximum(tyre_marks(rng, h, w, True), tyre_marks(rng, h, w, False))
@@ -423,11 +506,12 @@ def _asphalt(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
 
 
 def road_texture(rng: np.random.Generator) -> np.ndarray:
-    """Road strip, TILE_M["road"] (48 m) along (u) x 12 m across; top half with markings,
-    bottom half plain.
+    """Road strip, TILE_M["road"] (48 m) along (u) x 12 m across, plain asphalt, and a
+    car park's side.
 
     Rows 0..255: a two-lane road across its width (edge lines, dashed centre line, tyre
-    tracks); rows 256..511: plain asphalt for intersections.
+    tracks); rows 256..511: plain asphalt for intersections; rows 512..767: one long side of
+    a car park with its painted bays (:func:`_car_park`).
     """
     w, h = 1024, 512
     img = _asphalt(rng, h, w) * ground_wear(rng, h, w, 0.8)[..., None]
@@ -446,17 +530,45 @@ def road_texture(rng: np.random.Generator) -> np.ndarray:
     paint += (np.abs(yy - ROAD_WIDTH / 2) < 0.075) & ((xx % 6.0) < 3.0)
     wear = np.clip(1.0 - 0.35 * _smooth01(_noise(rng, 256, w, beta=1.0), 0.5, 2.0), 0, 1)
     img[:256] = _mix(img[:256], (228, 228, 220), np.clip(paint, 0, 1) * wear)
-    return u8(img)
+    return u8(np.concatenate([img, _car_park(rng, w)]))
+
+
+def _car_park(rng: np.random.Generator, w: int) -> np.ndarray:
+    """(PARK_ROWS, w, 3) float: one long side of a car park, PARK_TILE_M along (ten bays)
+    x PARK_SIDE_M across (row 0 at the park's edge): asphalt, two rows of bays (CAR_BAY_M)
+    centred PARKING_ROWS_M from the edge, outlined by worn white lines, an oil drip under
+    each engine and tyre scuffs at the bay mouths. Tileable along u."""
+    h = PARK_ROWS
+    img = _asphalt(rng, h, w) * ground_wear(rng, h, w, 0.6)[..., None]
+    y = (np.arange(h, dtype=np.float32)[:, None] + 0.5) * PARK_SIDE_M / h + np.zeros((1, w),
+                                                                                   np.float32)
+    x = (np.arange(w, dtype=np.float32)[None, :] + 0.5) * PARK_TILE_M / w + np.zeros((h, 1),
+                                                                                   np.float32)
+    bay_w, bay_d = CAR_BAY_M
+    lines = np.zeros((h, w), bool)
+    for row in PARKING_ROWS_M:
+        inside = np.abs(y - row) < bay_d / 2 + PARK_LINE_M / 2
+        divider = np.minimum(x % bay_w, bay_w - x % bay_w) < PARK_LINE_M / 2
+        lines |= inside & divider
+        lines |= (np.abs(np.abs(y - row) - bay_d / 2) < PARK_LINE_M / 2)
+        mouth = np.exp(-((np.abs(y - row) - bay_d / 2 + 0.8) / 0.7) ** 2)
+        img *= (1 - 0.12 * mouth * _smooth01(_noise(rng, h, w, 2.0, (1.0, 0.3)), -1.0, 1.0)
+                )[..., None]
+    drips = _blobs(rng, h, w, 40, (3.0, 9.0), np.abs(((y - PARKING_ROWS_M[0]) % 6.0) - 1.0)
+                   < 0.3)
+    img = _mix(img, (30, 30, 32), 0.5 * drips)
+    return _mix(img, (226, 226, 218), 0.9 * lines * (0.5 + 0.5 * _paint_wear(rng, h, w)))
 
 
 def apron_texture(rng: np.random.Generator) -> np.ndarray:
-    """Quay apron strip: TILE_M["apron"] (60 m) along (u) x APRON_WIDTH across (v, row 0 at
-    the quay edge).
+    """Quay apron strip: TILE_M["apron"] (60 m) along (u) x APRON_WIDTH across (rows
+    0..APRON_ROWS - 1, row 0 at the quay edge), then the tile of one hatched no-stop zone
+    (rows APRON_ROWS.., :func:`_hatch_zone`).
 
     Concrete slabs, a yellow safety line at the edge, the two STS crane rails in their
     channels, dashed white truck lanes between them, stains and tyre marks along the lanes.
     """
-    w, h = 1024, 1024
+    w, h = 1024, APRON_ROWS
     px = h / APRON_WIDTH
     img = concrete(rng, h, w, (150, 150, 146),
                    (int(APRON_SLAB_M[0] * px), int(APRON_SLAB_M[1] * w / TILE_M["apron"])))
@@ -472,7 +584,27 @@ def apron_texture(rng: np.random.Generator) -> np.ndarray:
     for ly in (12.0, 18.0, 24.0, 30.0):
         img = _mix(img, (226, 226, 220), (np.abs(y - ly) < 0.08) & ((x % 5.0) < 2.5))
     img = _mix(img, (226, 226, 220), np.abs(y - (APRON_WIDTH - 0.5)) < 0.08)
-    return u8(img)
+    return u8(np.concatenate([img, _hatch_zone(rng, w)]))
+
+
+def _hatch_zone(rng: np.random.Generator, w: int) -> np.ndarray:
+    """(HATCH_ROWS, w, 3) float: the tile of one no-stop zone (HATCH_ZONE_M, the rail
+    along its middle): a worn yellow outline and 45-degree yellow hatching on apron concrete,
+    the rail channel and its head left bare."""
+    h = HATCH_ROWS
+    zx, zy = HATCH_ZONE_M
+    img = concrete(rng, h, w, (150, 150, 146), None)
+    img *= ground_wear(rng, h, w, 0.8)[..., None]
+    y = (np.arange(h, dtype=np.float32)[:, None] + 0.5) * zy / h + np.zeros((1, w), np.float32)
+    x = (np.arange(w, dtype=np.float32)[None, :] + 0.5) * zx / w + np.zeros((h, 1), np.float32)
+    edge = np.minimum(np.minimum(x, zx - x), np.minimum(y, zy - y))  # metres from the rim
+    rail = np.abs(y - zy / 2)
+    outline = (edge > 0.08) & (edge < 0.23)
+    stripes = (((x + y) % HATCH_PITCH_M) < HATCH_PITCH_M / 2) & (edge >= 0.23) & (rail > 0.5)
+    wear = _paint_wear(rng, h, w)
+    img = _mix(img, (222, 178, 30), 0.92 * (outline | stripes) * (0.6 + 0.4 * wear))
+    img = _mix(img, (70, 68, 66), rail < 0.35)  # rail channel
+    return _mix(img, (168, 168, 172), rail < 0.07)  # polished rail head
 
 
 def water_texture(rng: np.random.Generator) -> np.ndarray:

@@ -77,7 +77,8 @@ class YardBlock:
             crane leg lanes).
         target: the stack height most stacks reach, tiers.
         reefer: a racked reefer block.
-        face: +1 or -1, the side (along x) of the working face; the empty bays lie there.
+        face: +1 or -1, the side (along x) of the working face; a run of empty bays lies
+            there (more empty bays are spread along the block).
         bays: (x centre, forty) of every bay, in order along x.
         used: indices into ``bays`` of the bays in use.
     """
@@ -177,12 +178,14 @@ Rack = tuple[float, float, float, float]
 
 
 def plan_yard(config: SceneConfig, blocks: list[Rect], rng: np.random.Generator,
-              stacker: Stacker) -> tuple[list[YardBlock], list[Rack]]:
+              stacker: Stacker, empties: np.random.Generator | None = None
+              ) -> tuple[list[YardBlock], list[Rack]]:
     """Every block planned as an RTG block of a terminal; the stacks go to ``stacker``.
 
     A block is a row of bays across its six rows, each bay one length (20 ft in one slot,
-    40 ft in two), in runs of several bays of one length. ``fill`` of the bays are used,
-    from the block's far end up to its working face; the empty bays lie beyond the face.
+    40 ft in two), in runs of several bays of one length. ``fill`` of the bays are used;
+    the empty ones are a run at the block's working face and single bays spread along it
+    (:func:`_spread_empties`, drawn from ``empties``, by default ``rng``).
     Each block has a target height (export blocks ``max_tier``, import blocks one lower)
     that most stacks reach, give or take one or two tiers, and the stacks step down
     at the working face. Reefer blocks hold 40 ft high cubes, white, in racks at most
@@ -211,7 +214,7 @@ def plan_yard(config: SceneConfig, blocks: list[Rect], rng: np.random.Generator,
         order = list(range(len(bays))) if face == 1 else list(range(len(bays)))[::-1]
         slots = np.cumsum([bays[k][1] for k in order])  # slots of the first k + 1 bays
         used = int(np.searchsorted(slots, fill * n_slots - 0.5)) + 1 if fill > 0 else 0
-        in_use = order[:used]  # from the far end up to the working face (fill of the length)
+        in_use = _spread_empties(rng if empties is None else empties, order, bays, used)
         yard.append(YardBlock((bx0, by0, bx1, by1), target, is_reefer, face,
                                   tuple((sx0 + (s + w / 2) * SLOT_PITCH, w == 2)
                                         for s, w in bays), frozenset(in_use)))
@@ -238,6 +241,44 @@ def plan_yard(config: SceneConfig, blocks: list[Rect], rng: np.random.Generator,
             for gx in gaps:
                 racks.append((gx, y0, y0 + ROWS_PER_BLOCK * ROW_PITCH, height))
     return yard, racks
+
+
+#: Share of a block's empty slots that lie in the run at its working face (at least
+#: FACE_RUN_SLOTS, room for a reach stacker); the rest are single bays along the block,
+#: where a vessel's boxes have left (a real yard's empties are spread, not one bare end).
+FACE_SHARE, FACE_RUN_SLOTS = 0.6, 3
+
+
+def _spread_empties(rng: np.random.Generator, order: list[int],
+                    bays: list[tuple[int, int]], used: int) -> list[int]:
+    """Which bays are in use, in ``order`` (from the far end to the working face): as many
+    slots as the first ``used`` bays of ``order`` hold, the empties split between a run at
+    the face (FACE_SHARE of the empty slots, at least FACE_RUN_SLOTS) and single empty
+    bays spread along the block, never two side by side, nor next to the face run, nor at
+    the far end."""
+    n = len(bays)
+    empty_slots = sum(bays[k][1] for k in order[used:])
+    face, slots = n, 0  # the face run: order[face:]
+    while face > 0 and slots < max(FACE_SHARE * empty_slots, min(FACE_RUN_SLOTS,
+                                                                  empty_slots)):
+        face -= 1
+        slots += bays[order[face]][1]
+    spare = empty_slots - slots
+    empty: set[int] = set()
+    for i in rng.permutation(np.arange(1, face - 1)) if face > 2 else []:
+        if spare <= 0:
+            break
+        width = bays[order[int(i)]][1]
+        if width <= spare and int(i) - 1 not in empty and int(i) + 1 not in empty:
+            empty.add(int(i))
+            spare -= width
+    while spare > 0 and face > 0:  # no room for more single gaps: a longer run at the face
+        face -= 1
+        if face in empty:
+            empty.discard(face)
+        else:
+            spare -= bays[order[face]][1]
+    return [order[i] for i in range(face) if i not in empty]
 
 
 def _bays(rng: np.random.Generator, n_slots: int, reefer: bool) -> list[tuple[int, int]]:
