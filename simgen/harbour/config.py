@@ -58,6 +58,11 @@ APRON_WIDTH = 45.0
 #: Drones keep this far inland of the apron: the STS cranes' backreach overhangs it.
 STS_BACKREACH_CLEARANCE = 15.0
 STS_RAILS_Y = (6.0, 36.0)  # ship-to-shore crane rails (30 m gauge) on the apron
+#: Straddle carrier (1-over-3): length over its 40 ft spreader, width, height.
+STRADDLE_CARRIER = (12.24, 4.9, 14.6)
+#: Empty-container handler: length (counterweight to spreader), width of its 40 ft
+#: side-lift spreader, height of its outer mast.
+EMPTY_HANDLER = (6.2, 12.24, 11.5)
 BUILDING_ZONE_DEPTH = 70.0
 #: The sea surface lies below the quay; the quay wall shows between.
 WATER_Z = -3.0

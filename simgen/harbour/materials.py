@@ -15,6 +15,7 @@ from importlib import resources
 import numpy as np
 
 from simgen.harbour.config import ATLAS_WIDTH, STRIP_COLOURS, STRIP_LEN, TEXTURE_CELL, palettes
+from simgen.harbour.machinery import add_crane_tiles
 from simgen.harbour.mesh import Tile
 from simgen.harbour.textures import (
     apron_texture,
@@ -89,6 +90,7 @@ def class_atlases(rng: np.random.Generator) -> dict[str, Atlas]:
         a.add(name, steel_paint(rng, rgb))
     a.add("cabin", cab(rng, pal["crane"]["white"]))
     a.add("house", cladding(rng, pal["crane"]["white"]))
+    add_crane_tiles(a, rng.spawn(1)[0])  # wear, tyres, stairs: a stream of their own
     a = out["building"]
     for k, rgb in enumerate(pal["cladding"]):
         a.add(f"clad{k}", cladding(rng, rgb))

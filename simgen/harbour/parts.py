@@ -14,7 +14,9 @@ import numpy as np
 from simgen.harbour.config import (
     APRON_WIDTH,
     BLOCK_DEPTH,
+    EMPTY_HANDLER,
     ROAD_WIDTH,
+    STRADDLE_CARRIER,
     STS_BACKREACH_CLEARANCE,
     SceneConfig,
 )
@@ -59,8 +61,9 @@ class Building:
 
 
 #: Vehicle kinds: a road truck (cab and trailer), a terminal tractor (short offset cab and a
-#: skeletal 40 ft yard chassis), a parked chassis, a reach stacker.
-VEHICLE_KINDS = ("road", "tractor", "chassis", "reach")
+#: skeletal 40 ft yard chassis), a parked chassis, a reach stacker, a straddle carrier, an
+#: empty-container handler (the last two drawn by :mod:`simgen.harbour.machinery`).
+VEHICLE_KINDS = ("road", "tractor", "chassis", "reach", "straddle", "handler")
 
 
 @dataclass(frozen=True)
@@ -73,12 +76,15 @@ class Truck:
     cab: int  # vehicle palette index
     trailer: str  # "40", "20" or "none"
     kind: str = "road"
+    lift: float = 0.0  # a straddle carrier's or handler's spreader height, metres
 
     @property
     def front(self) -> float:
-        """Length ahead of the trailer deck (cab), metres."""
+        """Length ahead of the trailer deck (cab), metres; a straddle carrier's or an empty
+        handler's whole length."""
         return {"road": TRUCK_CAB, "tractor": TRACTOR_CAB, "chassis": 0.0,
-                "reach": REACH_STACKER[0]}[self.kind]
+                "reach": REACH_STACKER[0], "straddle": STRADDLE_CARRIER[0],
+                "handler": EMPTY_HANDLER[0]}[self.kind]
 
     @property
     def length(self) -> float:
