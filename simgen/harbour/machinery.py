@@ -114,8 +114,8 @@ def rtg_wheels(r) -> list[tuple[np.ndarray, float, float]]:
 
 def rtg_cab(r) -> tuple[np.ndarray, np.ndarray]:
     """(lo (3,), hi (3,)) corners of an RTG's operator cab: below the girder on the side
-    ``r.cab_side`` of the trolley, its floor above the spreader's lowest travel (so above
-    every stack the crane spans)."""
+    ``r.cab_side`` of the trolley, its floor at most a metre below the spreader (which the
+    layout hangs at least a metre above the stacks: so above every stack the crane spans)."""
     s = r.cab_side
     top = RTG_GIRDER[0] - RTG_CAB_GAP
     floor = max(top - RTG_CAB_H, r.spreader_z - 1.0)
