@@ -49,6 +49,14 @@ the very frames the bare renderer draws, in the same rounds: ``sensor_bare_frame
 renderer alone), ``sensor_s`` and ``sensor_jpeg95_s`` (seconds a frame of all cameras), and
 ``sensor_cost`` / ``sensor_jpeg95_cost``, their share of the bare frame.
 
+With ``--lens`` (or ``--lens-only``, which skips the rest), per renderer also the lenses'
+cost (:mod:`simgen.render.distort`) on the ``--camera drone`` camera, in alternating rounds:
+``lens_pinhole_frame_s`` (its pinhole: the renderer alone, seconds a frame of all cameras)
+and per lens (``drone``: the camera's Brown-Conrady preset; ``fisheye``: ``0.02 -0.01 0 0``)
+``lens_<name>_source_s`` (the wider source pinhole drawn), ``lens_<name>_remap_s`` (its
+resampling, every channel) and ``lens_<name>_cost``, their extra time over the pinhole's
+frame.
+
 With ``--baseline TREE`` (a checkout of another version, e.g. ``git worktree add
 ../simgen-main main``), per renderer also ``baseline_bare_fps`` and ``look_cost``: the bare
 renderer of that tree against this one's, each in a fresh process (model build excluded),
@@ -58,6 +66,7 @@ from wall time (target <= 0.15 for a change of the look). ``--baseline-only`` sk
 
 Usage: ``python bench/render.py [--frames 40] [--height 240] [--width 320]
 [--renderers filament,classic] [--instances | --instances-only] [--sensor | --sensor-only]
+[--lens | --lens-only]
 [--baseline TREE [--baseline-only]]``
 """
 
@@ -212,6 +221,55 @@ def measure_sensor(renderer: str, f: int, height: int, width: int, tmp: Path) ->
     return out
 
 
+#: The lenses ``--lens`` times beside the drone camera's pinhole.
+BENCH_LENSES = {"drone": None, "fisheye": ("fisheye", (0.02, -0.01, 0.0, 0.0))}
+
+
+def measure_lens(renderer: str, f: int, height: int, width: int, tmp: Path) -> dict:
+    """The drone camera's pinhole frame, and each lens's source render and remap, timed
+    apart in alternating rounds (model builds and the renderers' first frames excluded)."""
+    config = FormationConfig(frames=f, height=height, width=width)
+    sources = {}
+    for name, lens in {"pinhole": ("pinhole", ()), **BENCH_LENSES}.items():
+        kw = {} if lens is None else {"lens": lens[0], "distortion": lens[1]}
+        sources[name] = FrameSource(RenderPlan(config, frames_per_shard=f, camera="drone",
+                                               out=tmp / f"{renderer}-lens-{name}",
+                                               renderer=renderer, **kw))
+    rounds: dict[str, list[float]] = {"pinhole": []}
+    for name in BENCH_LENSES:
+        rounds[f"{name}_source"], rounds[f"{name}_remap"] = [], []
+    for source in sources.values():
+        bare_fps(source, 2)  # warm-up
+    for _ in range(ROUNDS):
+        for name, source in sources.items():
+            render = remap = 0.0
+            for g in range(f):
+                source.set_frame(g)
+                t0 = time.perf_counter()
+                frame = source.renderer.render(source.data)
+                t1 = time.perf_counter()
+                if source.lens_map is not None:
+                    source.lens_map(*frame)
+                render, remap = render + t1 - t0, remap + time.perf_counter() - t1
+            if name == "pinhole":
+                rounds["pinhole"].append(render / f)
+            else:
+                rounds[f"{name}_source"].append(render / f)
+                rounds[f"{name}_remap"].append(remap / f)
+    for source in sources.values():
+        source.close()
+    med = {name: float(np.median(v)) for name, v in rounds.items()}
+    out: dict = {"lens_pinhole_frame_s": round(med["pinhole"], 4)}
+    for name in BENCH_LENSES:
+        shape = sources[name].render_size
+        out[f"lens_{name}_source_px"] = f"{shape[0]}x{shape[1]}"
+        out[f"lens_{name}_source_s"] = round(med[f"{name}_source"], 4)
+        out[f"lens_{name}_remap_s"] = round(med[f"{name}_remap"], 4)
+        out[f"lens_{name}_cost"] = round(
+            (med[f"{name}_source"] + med[f"{name}_remap"]) / med["pinhole"] - 1, 3)
+    return out
+
+
 def tree_bare_fps(tree: Path, renderer: str, frames: int, height: int, width: int
                   ) -> tuple[float, float]:
     """(Bare-renderer frames/s, CPU seconds per frame) of the simgen in ``tree``, in a fresh
@@ -338,6 +396,9 @@ def main() -> None:
                         help="also time the sensor stage beside the bare renderer's frames")
     parser.add_argument("--sensor-only", action="store_true",
                         help="only the --sensor figures")
+    parser.add_argument("--lens", action="store_true",
+                        help="also time the lenses (source render + remap) beside the pinhole")
+    parser.add_argument("--lens-only", action="store_true", help="only the --lens figures")
     parser.add_argument("--baseline", type=Path, default=None,
                         help="a checkout of another simgen: compare its bare renderer's fps")
     parser.add_argument("--baseline-only", action="store_true",
@@ -355,7 +416,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["SIMGEN_CACHE"] = str(Path(tmp) / "cache")  # starts empty: builds measured
         for renderer in args.renderers.split(","):
-            skip = args.instances_only or args.baseline_only or args.sensor_only
+            skip = args.instances_only or args.baseline_only or args.sensor_only \
+                or args.lens_only
             figures[renderer] = {} if skip else measure(
                 renderer, args.frames, args.height, args.width, Path(tmp))
             if args.baseline is not None:
@@ -367,6 +429,9 @@ def main() -> None:
             if args.sensor or args.sensor_only:
                 figures[renderer].update(measure_sensor(renderer, args.frames, args.height,
                                                         args.width, Path(tmp)))
+            if args.lens or args.lens_only:
+                figures[renderer].update(measure_lens(renderer, args.frames, args.height,
+                                                      args.width, Path(tmp)))
             print(renderer, json.dumps(figures[renderer]), file=sys.stderr, flush=True)
     if "fps_1" in figures.get("filament", {}) and "fps_1" in figures.get("classic", {}):
         figures["filament_over_classic"] = round(

@@ -10,20 +10,23 @@ ray, so every output pixel has a source pixel and its four neighbours: a distort
 no invalid pixels that its pinhole would not have (depth 0 stays the sky's and beyond the far
 plane's only).
 
-- ``rgb``: bilinear on a map :data:`SUPERSAMPLE` times finer each way, then the mean of each
+- ``rgb``: bicubic on a map :data:`SUPERSAMPLE` times finer each way, then the mean of each
   ``SUPERSAMPLE x SUPERSAMPLE`` block (antialiased where the lens squeezes the source, at the
-  edges of a barrel or fisheye image).
+  edges of a barrel or fisheye image; bicubic keeps 1-2 dB more of the pinhole's detail than
+  bilinear, ``tests/test_lens.py``'s undistortion).
 - ``seg`` (and the instance ids drawn from it): the nearest source pixel, so no label is
   mixed.
 - ``depth``: z-depth along the optical axis, which the source shares with the output (same
   camera frame), at the output pixel's own ray. A surface's inverse z-depth is affine in
-  pinhole pixel coordinates over a plane, so it is taken from the nearest source pixel and
-  two of its neighbours of the same class and nearly the same depth (one along each axis, on
-  the side of the output point where both qualify): exact over planes, with the nearest
-  source pixel's class. Where no such pair exists (a one-pixel sliver, a depth edge) the
-  nearest pixel's depth is taken. So ``backproject(depth, K, pose, Lens.rays(K))`` puts a
-  ground pixel on the ground as exactly as the pinhole's depth does
-  (``tests/test_lens.py``).
+  pinhole pixel coordinates over a plane, so it is taken from the plane through the nearest
+  source pixel and two more of its class and nearly its depth (:data:`SAME_SURFACE`): its
+  neighbours along each axis on the output point's side where they qualify, else any two of
+  its 5 x 5 window not in line with it: exact over planes, with the nearest source pixel's
+  class. On a surface one source pixel wide the depth follows that line (exact along it);
+  a pixel alone of its surface keeps its own depth. So
+  ``backproject(depth, K, pose, Lens.rays(K))`` puts a ground pixel on the ground as exactly
+  as the pinhole's depth does but on those slivers, off by the depth's change over half a
+  source pixel (``tests/test_lens.py``).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ import numpy as np
 from simgen.core.conventions import intrinsics
 from simgen.core.lens import Lens
 
-#: Sub-samples per output pixel each way of the RGB map (2: four bilinear samples averaged).
+#: Sub-samples per output pixel each way of the RGB map (2: four bicubic samples averaged).
 SUPERSAMPLE = 2
 #: Neighbours whose inverse depth differs from the nearest pixel's by more than this share
 #: are another surface (a depth edge): not interpolated across.
@@ -74,7 +77,7 @@ class LensMap:
             hx, vy = sx * fx, sy * fy
             self._pairs.append((self._flat + hx, self._flat + vy * ws,
                                 hx * self._off[..., 0], vy * self._off[..., 1]))
-        # the RGB map: SUPERSAMPLE^2 samples per output pixel, bilinear in fixed point
+        # the RGB map: SUPERSAMPLE^2 samples per output pixel, in OpenCV's fixed point
         k = SUPERSAMPLE
         sub = (np.arange(k) + 0.5) / k - 0.5
         v, u = np.mgrid[0:height * k, 0:width * k].astype(np.float64)
@@ -100,90 +103,87 @@ class LensMap:
         out_depth = np.empty((n, h, w), np.float32)
         out_seg = np.empty((n, h, w), np.uint8)
         for i in range(n):
-            fine = cv2.remap(rgb[i], *self._rgb_map, cv2.INTER_LINEAR,
+            fine = cv2.remap(rgb[i], *self._rgb_map, cv2.INTER_CUBIC,
                              borderMode=cv2.BORDER_REPLICATE)
             out_rgb[i] = cv2.resize(fine, (w, h), interpolation=cv2.INTER_AREA)
             out_seg[i] = seg[i].reshape(-1)[self._flat]
             out_depth[i] = self._depth(depth[i].reshape(-1), seg[i].reshape(-1))
         return out_rgb, out_depth, out_seg
 
-    def nearest(self, image: np.ndarray) -> np.ndarray:
-        """(..., H, W) the nearest source pixel of every output pixel of ``image`` (...,
-        H_src, W_src): labels as they are."""
-        flat = image.reshape(*image.shape[:-2], -1)
-        return flat[..., self._flat]
-
     def _depth(self, depth: np.ndarray, seg: np.ndarray) -> np.ndarray:
         """(H, W) z-depth at every output ray from one flattened source image's depth and
-        classes (module docstring: inverse depth, affine through three same-surface pixels)."""
+        classes (module docstring: inverse depth on the plane of three same-surface pixels).
+        Each step handles only the pixels the steps before left."""
         inv = np.zeros(depth.shape, np.float64)
         valid = depth > 0
         inv[valid] = 1.0 / depth[valid].astype(np.float64)
-        q0, c0 = inv[self._flat], seg[self._flat]
-        est = q0.copy()
-        done = q0 <= 0
+        flat = self._flat.reshape(-1)
+        q0, c0 = inv[flat], seg[flat]
+        est = q0.copy()  # the nearest pixel's: kept where no step below applies
+        rest = np.flatnonzero(q0 > 0)
+
+        def same(at: np.ndarray, q: np.ndarray, c: np.ndarray) -> np.ndarray:
+            return (seg[at] == c) & (np.abs(inv[at] - q) <= SAME_SURFACE * q)
+
+        # 1. the neighbours along each axis, the output point's side first
         for a, b, ta, tb in self._pairs:
-            qa, qb = inv[a], inv[b]
-            ok = (~done & (seg[a] == c0) & (seg[b] == c0)
-                  & (np.abs(qa - q0) <= SAME_SURFACE * q0) & (np.abs(qb - q0) <= SAME_SURFACE * q0))
-            est = np.where(ok, q0 + (qa - q0) * ta + (qb - q0) * tb, est)
-            done |= ok
-        # the few left (a sliver, a corner): any two of the eight neighbours that span a plane
-        # with the nearest pixel, the closest pairs first
-        est = est.reshape(-1)
-        rest = np.flatnonzero(~done)
-        for (ax, ay), (bx, by) in _NEIGHBOUR_PAIRS:
             if not len(rest):
                 break
-            n0, q, c = self._flat.reshape(-1)[rest], q0.reshape(-1)[rest], c0.reshape(-1)[rest]
+            a, b = a.reshape(-1)[rest], b.reshape(-1)[rest]
+            q, c = q0[rest], c0[rest]
+            ok = same(a, q, c) & same(b, q, c)
+            r, q = rest[ok], q[ok]
+            est[r] = q + (inv[a[ok]] - q) * ta.reshape(-1)[r] + (inv[b[ok]] - q) * tb.reshape(-1)[r]
+            rest = rest[~ok]
+        # 2. the few left (a sliver, a corner): the first pair of its window's pixels of its
+        # surface that spans a plane with it; 3. a surface one pixel wide: along the line
+        if len(rest):
+            n0, q, c = flat[rest], q0[rest], c0[rest]
             ny, nx = np.divmod(n0, self._ws)
-            inside = ((nx + min(ax, bx) >= 0) & (nx + max(ax, bx) < self._ws)
-                      & (ny + min(ay, by) >= 0) & (ny + max(ay, by) < len(inv) // self._ws))
-            a = np.where(inside, n0 + ay * self._ws + ax, n0)
-            b = np.where(inside, n0 + by * self._ws + bx, n0)
-            qa, qb = inv[a], inv[b]
-            ok = (inside & (seg[a] == c) & (seg[b] == c) & (np.abs(qa - q) <= SAME_SURFACE * q)
-                  & (np.abs(qb - q) <= SAME_SURFACE * q))
-            off = self._off.reshape(-1, 2)[rest[ok]]
-            det = ax * by - bx * ay  # the offset is alpha a + beta b
-            alpha = (off[:, 0] * by - bx * off[:, 1]) / det
-            beta = (ax * off[:, 1] - ay * off[:, 0]) / det
-            est[rest[ok]] = q[ok] + (qa[ok] - q[ok]) * alpha + (qb[ok] - q[ok]) * beta
-            rest = rest[~ok]
-        # a one-pixel line of its surface: along the line (exact in its direction)
-        for ax, ay in _N8:
-            if not len(rest):
-                break
-            n0, q, c = self._flat.reshape(-1)[rest], q0.reshape(-1)[rest], c0.reshape(-1)[rest]
-            qa, ca = inv[n0 + ay * self._ws + ax], seg[n0 + ay * self._ws + ax]
-            ok = (ca == c) & (np.abs(qa - q) <= SAME_SURFACE * q)
-            off = self._off.reshape(-1, 2)[rest[ok]]
-            t = (off[:, 0] * ax + off[:, 1] * ay) / (ax * ax + ay * ay)
-            est[rest[ok]] = q[ok] + (qa[ok] - q[ok]) * t
-            rest = rest[~ok]
-        est = est.reshape(q0.shape)
+            x, y = nx[:, None] + _AROUND[:, 0], ny[:, None] + _AROUND[:, 1]  # (n, 24)
+            inside = (x >= 0) & (x < self._ws) & (y >= 0) & (y < len(inv) // self._ws)
+            at = np.where(inside, y * self._ws + x, n0[:, None])
+            ok = inside & (seg[at] == c[:, None]) \
+                & (np.abs(inv[at] - q[:, None]) <= SAME_SURFACE * q[:, None])  # (n, 24)
+            pair = ok[:, _PAIR_A] & ok[:, _PAIR_B]  # (n, pairs)
+            first = pair.argmax(axis=1)
+            planar = pair[np.arange(len(rest)), first]
+            i, k = np.flatnonzero(planar), first[planar]
+            a, b = _AROUND[_PAIR_A[k]], _AROUND[_PAIR_B[k]]  # (m, 2) offsets
+            o = self._off.reshape(-1, 2)[rest[i]]
+            det = a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]  # the offset is alpha a + beta b
+            alpha = (o[:, 0] * b[:, 1] - b[:, 0] * o[:, 1]) / det
+            beta = (a[:, 0] * o[:, 1] - a[:, 1] * o[:, 0]) / det
+            qa, qb = inv[at[i, _PAIR_A[k]]], inv[at[i, _PAIR_B[k]]]
+            est[rest[i]] = q[i] + (qa - q[i]) * alpha + (qb - q[i]) * beta
+            line = ok[:, _NEXT] & ~planar[:, None]  # (n, 8): the neighbours, axes first
+            j = np.flatnonzero(line.any(axis=1))
+            k = line[j].argmax(axis=1)
+            d = _AROUND[_NEXT[k]]
+            o = self._off.reshape(-1, 2)[rest[j]]
+            t = (o * d).sum(axis=1) / (d * d).sum(axis=1)
+            est[rest[j]] = q[j] + (inv[at[j, _NEXT[k]]] - q[j]) * t
         out = np.zeros(est.shape, np.float32)
         pos = est > 0
         out[pos] = 1.0 / est[pos]
-        return out
+        return out.reshape(self._flat.shape)
 
 
 #: How far (source pixels) the few depths no neighbour pair serves look for two more pixels of
 #: their surface: the 5 x 5 window of the nearest pixel.
 REACH = 2
-_AROUND = [(x, y) for y in range(-REACH, REACH + 1) for x in range(-REACH, REACH + 1)
-           if (x, y) != (0, 0)]
-#: Pairs of the window's pixels (dx, dy) not in line with the centre, the closest first.
-_NEIGHBOUR_PAIRS = sorted(
-    ((a, b) for i, a in enumerate(_AROUND) for b in _AROUND[i + 1:]
-     if a[0] * b[1] - b[0] * a[1] != 0),
-    key=lambda p: (max(abs(p[0][0]), abs(p[0][1]), abs(p[1][0]), abs(p[1][1])),
-                   abs(p[0][0]) + abs(p[0][1]) + abs(p[1][0]) + abs(p[1][1])))
-
-
-#: The eight neighbours (dx, dy), along the axes first.
-_N8 = sorted(((x, y) for y in (-1, 0, 1) for x in (-1, 0, 1) if (x, y) != (0, 0)),
-             key=lambda d: abs(d[0]) + abs(d[1]))
+#: (24, 2) the window's offsets (dx, dy) but the centre.
+_AROUND = np.array([(x, y) for y in range(-REACH, REACH + 1) for x in range(-REACH, REACH + 1)
+                    if (x, y) != (0, 0)])
+#: The pairs of window offsets (indices into _AROUND) not in line with the centre, the
+#: nearest first.
+_PAIR_A, _PAIR_B = np.array(sorted(
+    ((i, j) for i in range(len(_AROUND)) for j in range(i + 1, len(_AROUND))
+     if _AROUND[i, 0] * _AROUND[j, 1] - _AROUND[j, 0] * _AROUND[i, 1] != 0),
+    key=lambda p: (np.abs(_AROUND[list(p)]).max(), np.abs(_AROUND[list(p)]).sum()))).T
+#: The eight neighbours (indices into _AROUND), along the axes first.
+_NEXT = np.array(sorted((i for i in range(len(_AROUND)) if np.abs(_AROUND[i]).max() == 1),
+                        key=lambda i: np.abs(_AROUND[i]).sum()))
 
 
 def _to_source(rays: np.ndarray, Ks: np.ndarray) -> np.ndarray:
