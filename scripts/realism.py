@@ -85,10 +85,13 @@ def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path,
                       scene_params=scene, renderer=spec["renderer"], look=look, **extra)
     source = FrameSource(plan)
     try:
-        source.set_frame(frame)
-        rgb, _, seg = source.renderer.render(source.data)
-        if getattr(source, "sensor", None) is not None:  # the camera's sensor stage, if any
-            rgb = source.sensor(rgb, frame)
+        if hasattr(source, "lens_map"):  # the lens (the drone camera's), then the sensor
+            _, rgb, _, seg = source.render(frame)
+        else:  # a simgen of --before that predates lenses
+            source.set_frame(frame)
+            rgb, _, seg = source.renderer.render(source.data)
+            if getattr(source, "sensor", None) is not None:  # the camera's sensor stage
+                rgb = source.sensor(rgb, frame)
     finally:
         source.close()
     return (rgb[CAMERA], seg[CAMERA]) if with_seg else rgb[CAMERA]
