@@ -295,3 +295,36 @@ def test_a_lens_shard_drawn_ahead_has_the_bytes_of_one_drawn_alone(tmp_path):
     with h5py.File(run.out / "shard-00001.h5") as a, h5py.File(alone.out / "shard-00001.h5") as b:
         for name in ("rgb", "depth", "seg"):
             assert np.array_equal(a[name][()], b[name][()]), name
+
+
+@pytest.mark.parametrize("name", DISTORTED)
+def test_box_corners_are_opencvs_projection(renders, name):
+    """box_corners of every 2-D box: cv2.projectPoints (cv2.fisheye's) of its 3-D box's
+    corners, wherever those lie within the image's field of view (far outside it, where a
+    lens's polynomial folds back, OpenCV's projection turns back inward and the corners
+    continue outward instead: simgen.core.lens)."""
+    from simgen.render.instances import box_corners
+
+    lens, K = renders[name]["lens"], renders[name]["K"][0]
+    field = np.hypot(*lens.rays(K, H, W).reshape(-1, 2).T).max()  # the widest ray, x/z
+    with h5py.File(renders["root"] / name / "shard-00000.h5") as f:
+        t, c, ids = f["box_frame"][()], f["box_camera"][()], f["box_id"][()]
+        corners, boxes, pose = f["box_corners"][()], f["object_box"][()], f["pose"][()]
+        row = {int(i): k for k, i in enumerate(f["object_id"][()])}
+    checked = 0
+    for m in range(len(ids)):
+        w2c = np.linalg.inv(pose[t[m], c[m]])
+        world = box_corners(boxes[t[m], row[int(ids[m])]].astype(np.float64))
+        cam = world @ w2c[:3, :3].T + w2c[:3, 3]
+        rvec, _ = cv2.Rodrigues(w2c[:3, :3])
+        if lens.model == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(world.reshape(-1, 1, 3), rvec, w2c[:3, 3], K,
+                                              lens.opencv())
+        else:
+            uv, _ = cv2.projectPoints(world, rvec, w2c[:3, 3], K, lens.opencv())
+        uv = uv.reshape(-1, 2)
+        front = cam[:, 2] > 0.5
+        near = front & (np.hypot(cam[:, 0], cam[:, 1]) <= field * np.where(front, cam[:, 2], 0))
+        np.testing.assert_allclose(corners[m][near], uv[near], atol=2e-3)
+        checked += int(near.sum())
+    assert checked > 50, checked
