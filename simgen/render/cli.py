@@ -93,6 +93,8 @@ def main(args: argparse.Namespace) -> int:
     sensor = SensorConfig(**values_from_args(SensorConfig, args))  # refused before any work
     formation = formation_config_from_args(args)
     out = args.out if args.out is not None else Path("data") / formation.formation
+    # the camera's lens, refused before the renderer is probed (simgen.core.lens.Lens.check)
+    RenderPlan(formation, camera=args.camera, lens=args.lens, distortion=args.distortion)
     from simgen.harbour import SceneConfig, flight_area
     from simgen.harbour.cli import layout_from_args
 
