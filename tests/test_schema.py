@@ -24,7 +24,7 @@ def test_docs_schema_holds_the_declared_table():
 def test_every_required_attribute_is_documented():
     text = DOC.read_text()
     for name in [*schema.REQUIRED_ATTRS, *schema.CORRUPTION_ATTRS, *schema.DATASET_JSON_KEYS,
-                 *schema.RECORDED_ATTRS]:
+                 *schema.RECORDED_ATTRS, *schema.LENS_ATTRS]:
         assert f"`{name}`" in text, name
 
 
