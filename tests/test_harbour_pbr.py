@@ -88,7 +88,7 @@ def test_water_smoother_than_asphalt_and_concrete():
     pave = material_maps("pavement", pavement_texture(_rng(2)), _rng(0))
     rough = {k: m["orm"][..., 1].mean() / 255 for k, m in
              (("water", water), ("road", road), ("pavement", pave))}
-    assert rough["water"] < 0.12 < 0.8 < rough["road"]
+    assert rough["water"] < 0.35 < 0.8 < rough["road"]  # ripples under a texel: 0.2-0.3
     assert rough["pavement"] > 0.7
     assert water["orm"][..., 2].max() == 0  # water and asphalt are dielectrics
 

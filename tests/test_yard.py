@@ -23,7 +23,14 @@ from simgen.harbour.config import (
     STS_RAILS_Y,
     palettes,
 )
-from simgen.harbour.layout import SHIP_HATCH_TOP, Layout, fleet_shares, ship_bays, ship_frame
+from simgen.harbour.layout import (
+    BERTH_GAP,
+    SHIP_HATCH_TOP,
+    Layout,
+    fleet_shares,
+    ship_bays,
+    ship_frame,
+)
 from simgen.harbour.materials import class_atlases, container_strip
 from simgen.harbour.objects import scene_objects
 
@@ -180,7 +187,7 @@ def test_a_mainliner_lies_under_the_quay_cranes_stowed_bay_by_bay() -> None:
     big = [s for s in lay.ships if s.beam >= 40.0]
     assert big and 280.0 <= big[0].length <= 400.0 and big[0].beam <= 60.0
     ship = big[0]
-    assert -4.0 - ship.beam >= STS_RAILS_Y[0] - 58.0  # within the cranes' outreach
+    assert -BERTH_GAP - ship.beam >= STS_RAILS_Y[0] - 58.0  # within the cranes' outreach
     rot, origin = ship_frame(ship)
     on_deck = [c for c in lay.containers if c.z >= SHIP_HATCH_TOP - 1e-6 and c.y < 0]
     local = np.array([rot.T @ (np.array([c.x, c.y, 0.0]) - origin) for c in on_deck])

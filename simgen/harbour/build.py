@@ -178,6 +178,7 @@ def _unlit(config: SceneConfig, physically_based: bool, palette_shift: int) -> m
     spec.compiler.degree = False
     _setup_visual(spec, config)
     tex_rng = stream(config, "textures")
+    water_rng = stream(config, "water")  # the water and its foam: their own stream
 
     # ---- ground, water, roads: repeating textures. With the physically based look the flat
     # land and the sea (and the foam on it), which can shadow nothing, stay out of Filament's
@@ -186,11 +187,13 @@ def _unlit(config: SceneConfig, physically_based: bool, palette_shift: int) -> m
     flat_casts = look is None
     for name, mb in ground_meshes(lay).items():
         params = GROUND_MATERIALS[name]
-        material = _add_textured(spec, name, GROUND_TEXTURES[name](tex_rng), params)
+        rng = water_rng if name == "water" else tex_rng
+        material = _add_textured(spec, name, GROUND_TEXTURES[name](rng), params)
         _add_mesh_geom(spec, mb, params.cls, name, material,
                        castshadow=flat_casts or name not in FLAT_GROUND)
     foam = foam_mesh(lay)  # on the water along the quay wall and the hulls: class water
-    material = _add_textured(spec, "water_foam", foam_texture(tex_rng), GROUND_MATERIALS["water"])
+    material = _add_textured(spec, "water_foam", foam_texture(water_rng),
+                             GROUND_MATERIALS["water"])
     _add_mesh_geom(spec, foam, GROUND_MATERIALS["water"].cls, "foam", material,
                    castshadow=flat_casts)
 

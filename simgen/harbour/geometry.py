@@ -43,6 +43,20 @@ from simgen.harbour.layout import (
     Truck,
     ship_bays,
     ship_frame,
+    under_way,
+)
+from simgen.harbour.machinery import (
+    MACHINE_KINDS,
+    RTG_BOGIE_TOP,
+    RTG_GIRDER,
+    RTG_HOUSE_TOP,
+    RTG_LEG_INSET,
+    RTG_LEG_X,
+    STS_PARKED_TROLLEY_Y,
+    add_machine,
+    rtg_machinery,
+    sts_machinery,
+    worn,
 )
 from simgen.harbour.materials import strip_tile
 from simgen.harbour.mesh import BOX_FACES, MeshBuilder, Tile, rot_z
@@ -132,15 +146,18 @@ def _covered_tiers(face: str, box: np.ndarray, same: np.ndarray, tiers: int,
 
 
 def add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
-    """Ship-to-shore gantry: portal on the apron rails, boom over the water, A-frame, stays."""
+    """Ship-to-shore gantry: portal on the apron rails, boom over the water, A-frame, stays
+    (its machinery, ties and trolley: :func:`simgen.harbour.machinery.sts_machinery`)."""
     xc = crane.x
-    main, white, dark = tiles[crane.colour], tiles["white"], tiles["dark"]
+    main, white, dark = worn(tiles, crane.colour), tiles["white"], tiles["dark"]  # rust, grime
+    boom = worn(tiles, "white")
     sea, land = STS_RAILS_Y
     top = 46.0
     for sx in (-8.0, 8.0):
         x = xc + sx
         for y in (sea, land):
-            mb.span((x - 3.0, y - 0.8, 0.0), (x + 3.0, y + 0.8, 1.6), dark)  # bogie
+            mb.span((x - 3.0, y - 0.8, 0.0), (x + 3.0, y + 0.8, 1.6),
+                    {"*": dark, "+y": tiles["bogie"], "-y": tiles["bogie"]})  # bogie
             mb.span((x - 0.8, y - 0.8, 1.6), (x + 0.8, y + 0.8, top), main)  # leg
         mb.span((x - 0.7, sea + 0.4, 12.0), (x + 0.7, land - 0.4, 14.5), main)  # sill beam
         mb.beam((x, sea + 0.4, 14.5), (x, land - 0.4, top - 2.0), 0.8, main)  # portal brace
@@ -164,73 +181,48 @@ def add_sts(mb: MeshBuilder, crane: StsCrane, tiles: dict[str, Tile]) -> None:
         reach = 62.0
         tip_y = hinge - reach * math.cos(math.radians(80))
         tip_z = (boom_lo + boom_hi) / 2 + reach * math.sin(math.radians(80))
-        trolley_y, spreader_z = 42.0, 40.0
+        trolley_y = STS_PARKED_TROLLEY_Y
     else:
         tip_y, tip_z = -58.0, boom_hi
-        trolley_y, spreader_z = crane.trolley_y, crane.spreader_z
+        trolley_y = crane.trolley_y
     for bx in (-4.0, 4.0):
         x = xc + bx
-        mb.span((x - 0.7, hinge, boom_lo), (x + 0.7, 52.0, boom_hi), white)  # backreach
+        mb.span((x - 0.7, hinge, boom_lo), (x + 0.7, 52.0, boom_hi), boom)  # backreach
         if crane.boom_raised:
             mb.beam((x, hinge + 0.5, (boom_lo + boom_hi) / 2), (x, tip_y, tip_z), 1.4, white,
                     depth=3.0)
         else:
-            mb.span((x - 0.7, tip_y, boom_lo), (x + 0.7, hinge, boom_hi), white)  # outreach
+            mb.span((x - 0.7, tip_y, boom_lo), (x + 0.7, hinge, boom_hi), boom)  # outreach
         apex = (x, 30.0, 73.0)
         mb.beam((xc + 2 * bx, sea, top), apex, 1.1, main)  # A-frame front post
         mb.beam((xc + 2 * bx, land, top), apex, 1.1, main)  # A-frame rear strut
-        mb.beam(apex, (x, tip_y + 1.0, tip_z), 0.35, dark)  # forestays
-        if not crane.boom_raised:
-            mb.beam(apex, (x, -22.0, boom_hi), 0.35, dark)
-        mb.beam(apex, (x, 51.0, boom_hi), 0.4, dark)  # backstay
     mb.span((xc - 4.8, 29.2, 72.2), (xc + 4.8, 30.8, 74.0), main)  # apex tie
     ys = np.arange(-54.0 if not crane.boom_raised else 8.0, 50.0, 8.0)
     for y in ys:
         if abs(y - trolley_y) > 5.0:
             mb.span((xc - 3.4, y - 0.3, boom_lo), (xc + 3.4, y + 0.3, boom_lo + 0.6), white)
-    mb.span((xc - 5.5, 38.0, boom_hi), (xc + 5.5, 51.0, boom_hi + 5.5), tiles["house"])
-    mb.span((xc - 5.5, 38.0, boom_hi + 5.5), (xc + 5.5, 51.0, boom_hi + 5.8), tiles["grey"],
-            faces=("+x", "-x", "+y", "-y", "+z"))  # machinery house roof
-    mb.span((xc - 2.5, 44.0, boom_hi + 5.8), (xc + 2.5, 49.0, boom_hi + 7.2), main)  # fans
-    mb.span((xc - 4.8, trolley_y - 3.5, boom_lo - 1.2), (xc + 4.8, trolley_y + 3.5, boom_hi - 1.0),
-            white)  # trolley
-    mb.span((xc + 0.6, trolley_y - 1.6, boom_lo - 4.4), (xc + 3.6, trolley_y + 1.6, boom_lo - 1.2),
-            tiles["cabin"], faces=("+x", "-x", "+y", "-y", "-z"))
-    mb.span((xc - 6.1, trolley_y - 1.3, spreader_z), (xc + 6.1, trolley_y + 1.3, spreader_z + 0.8),
-            tiles["yellow"])
-    for rx in (-3.0, 3.0):
-        for ry in (-1.0, 1.0):
-            mb.beam((xc + rx, trolley_y + ry, spreader_z + 0.7),
-                    (xc + rx * 0.8, trolley_y + ry, boom_lo - 1.1), 0.12, dark)
+    sts_machinery(mb, crane, tiles, (boom_lo, boom_hi), (tip_y, tip_z), (30.0, 73.0))
 
 
 def add_rtg(mb: MeshBuilder, r: RtgCrane, tiles: dict[str, Tile]) -> None:
-    """Rubber-tyred gantry over a block: two leg frames on tyres, girders, trolley."""
-    main, white, dark = tiles[r.colour], tiles["white"], tiles["dark"]
-    ya, yb = r.y0 + 0.6, r.y1 - 0.6
+    """Rubber-tyred gantry over a block: two leg frames on tyred bogies, girders (tyres,
+    engine house, stairs, trolley and cab: :func:`simgen.harbour.machinery.rtg_machinery`)."""
+    main = worn(tiles, r.colour)  # rust streaks, grime
+    ya, yb = r.y0 + RTG_LEG_INSET, r.y1 - RTG_LEG_INSET
     for y in (ya, yb):
-        for sx in (-3.2, 3.2):
+        for sx in (-RTG_LEG_X, RTG_LEG_X):
             x = r.x + sx
-            mb.span((x - 1.8, y - 0.45, 0.0), (x + 1.8, y + 0.45, 1.1), dark)
-            mb.span((x - 0.45, y - 0.45, 1.1), (x + 0.45, y + 0.45, 19.0), main)
-        mb.span((r.x - 3.5, y - 0.4, 2.0), (r.x + 3.5, y + 0.4, 2.8), main)
+            mb.span((x - 0.45, y - 0.45, RTG_BOGIE_TOP), (x + 0.45, y + 0.45, 19.0), main)
+        mb.span((r.x - 3.5, y - 0.4, 2.0), (r.x + 3.5, y + 0.4, 2.8), main)  # sill beam
         mb.span((r.x - 3.5, y - 0.4, 10.2), (r.x + 3.5, y + 0.4, 10.9), main)  # mid tie
         mb.span((r.x - 3.5, y - 0.5, 18.2), (r.x + 3.5, y + 0.5, 19.6), main)
-        mb.beam((r.x - 3.2, y, 3.0), (r.x + 3.2, y, 17.8), 0.35, main)  # leg frame: an X
-        mb.beam((r.x + 3.2, y, 3.0), (r.x - 3.2, y, 17.8), 0.35, main)
-    for sx in (-3.2, 3.2):
-        mb.span((r.x + sx - 0.5, ya - 0.4, 19.6), (r.x + sx + 0.5, yb + 0.4, 21.0), main)
-    mb.span((r.x - 3.8, r.trolley_y - 2.0, 21.0), (r.x + 3.8, r.trolley_y + 2.0, 22.8), white)
-    mb.span((r.x + 0.6, r.trolley_y - 1.2, 18.0), (r.x + 2.4, r.trolley_y + 1.2, 20.6),
-            tiles["cabin"])
-    mb.span((r.x - 2.6, yb - 0.5, 2.9), (r.x + 2.6, yb + 0.55, 5.8), tiles["house"])  # engine
-    mb.span((r.x + 1.4, yb - 0.3, 5.8), (r.x + 1.8, yb + 0.1, 7.0), dark)  # exhaust
-    mb.span((r.x - 6.1, r.trolley_y - 1.25, r.spreader_z),
-            (r.x + 6.1, r.trolley_y + 1.25, r.spreader_z + 0.6), tiles["yellow"])
-    for rx in (-2.5, 2.5):
-        for ry in (-0.9, 0.9):
-            mb.beam((r.x + rx, r.trolley_y + ry, r.spreader_z + 0.5),
-                    (r.x + rx, r.trolley_y + ry, 21.1), 0.1, dark)
+        z0 = 3.0 if y == ya else RTG_HOUSE_TOP + 0.5  # above the engine house on yb's sill
+        mb.beam((r.x - 3.2, y, z0), (r.x + 3.2, y, 17.8), 0.35, main)  # leg frame: an X
+        mb.beam((r.x + 3.2, y, z0), (r.x - 3.2, y, 17.8), 0.35, main)
+    for sx in (-RTG_LEG_X, RTG_LEG_X):
+        mb.span((r.x + sx - 0.5, ya - 0.4, RTG_GIRDER[0]),
+                (r.x + sx + 0.5, yb + 0.4, RTG_GIRDER[1]), main)  # girder
+    rtg_machinery(mb, r, tiles)
 
 
 def _local_box(mb: MeshBuilder, rot: np.ndarray, origin: np.ndarray, lo: Sequence[float],
@@ -251,9 +243,8 @@ def add_ship(mb: MeshBuilder, ship: Ship, tiles: dict[str, Tile]) -> None:
 
     lh, bh = ship.length / 2, ship.beam / 2
     hull, plain = tiles[f"hull{ship.hull}"].sized(20.0), tiles[f"hullplain{ship.hull}"]
+    outline = hull_outline(ship)
     if ship.house_height == 0.0:  # tug
-        outline = [(-lh + 1, -bh), (lh - 5, -bh), (lh, 0), (lh - 5, bh), (-lh + 1, bh),
-                   (-lh, bh - 1), (-lh, -bh + 1)]
         mb.prism(world(outline), WATER_Z - 1.5, WATER_Z + 2.0, plain, tiles["deck"])
         _local_box(mb, rot, origin, (-7, -3, WATER_Z + 2.0), (2, 3, WATER_Z + 4.5),
                    tiles["super"].sized(6.0, 2.5))
@@ -261,9 +252,7 @@ def add_ship(mb: MeshBuilder, ship: Ship, tiles: dict[str, Tile]) -> None:
                    tiles["bridge"])
         return
     bow = 0.18 * ship.length
-    outline = [(-lh + 3, -bh), (lh - bow, -bh), (lh, 0), (lh - bow, bh), (-lh + 3, bh),
-               (-lh, bh - 3), (-lh, -bh + 3)]
-    mb.prism(world(outline), -6.0, SHIP_DECK_Z, hull, tiles["deck"])
+    mb.prism(world(outline), WATER_Z - 3.0, SHIP_DECK_Z, hull, tiles["deck"])
     fore = [(lh - bow - 10, -bh + 0.3), (lh - bow, -bh + 0.3), (lh - 0.6, 0.0),
             (lh - bow, bh - 0.3), (lh - bow - 10, bh - 0.3)]
     mb.prism(world(fore), SHIP_DECK_Z, SHIP_DECK_Z + 2.5, plain, tiles["deck"])
@@ -345,6 +334,9 @@ def add_truck(mb: MeshBuilder, t: Truck, tiles: dict[str, Tile]) -> None:
     """A vehicle of ``t.kind``: a road truck (cab and flat trailer), a terminal tractor
     (low body, single offset cab, skeletal chassis), a parked chassis (landing legs) or a
     reach stacker. Local x runs to the front; the footprint is ``t.length`` long."""
+    if t.kind in MACHINE_KINDS:  # straddle carriers, empty handlers
+        add_machine(mb, t, tiles)
+        return
     rot, origin = rot_z(t.yaw), np.array([t.x, t.y, 0.0])
     if t.kind == "reach":
         _reach_stacker(mb, rot, origin, tiles)
@@ -464,9 +456,9 @@ def add_clutter(mb: MeshBuilder, lay: Layout, tiles: dict[str, Tile]) -> None:
                                                              0.15 * layers + 1.1), tiles["wrap"])
 
 
-#: Spacing of the regular grid lines of the land and the sea, metres: large areas are split
-#: into cells this size so per-vertex fog and specular stay smooth.
-GROUND_CELL, SEA_CELL = 300.0, 150.0
+#: Spacing of the regular grid lines of the land, metres: large areas are split into cells
+#: this size so per-vertex fog and specular stay smooth (the sea: SEA_UV_CELL).
+GROUND_CELL = 300.0
 #: Inset of texcoords from the edge of a half-texture (roads, yard pavement), so filtering
 #: does not bleed the other half in.
 UV_INSET = 0.004
@@ -637,7 +629,6 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     )
 
     x0, _, x1, _ = lay.terminal
-    w = WORLD_HALF
     out = {name: MeshBuilder() for name in ("water", "apron", "pavement", "hinterland",
                                             "quay_wall", "road")}
     # the apron around its hatched zones; the pavement around the car parks, which are
@@ -659,16 +650,7 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     def repeat(tile_m: float) -> UvMap:
         return _affine_uv(0.0, 1 / tile_m, 0.0, 0.0, 0.0, 1 / tile_m)
 
-    # the sea: its own plane below the quay, in cells
-    sea = MeshBuilder()
-    xs = np.linspace(-w, w, round(2 * w / SEA_CELL) + 1)
-    ys = np.linspace(-w, 0.0, round(w / SEA_CELL) + 1)
-    water_m = TILE_M["water"]
-    for a, b in zip(xs[:-1], xs[1:], strict=True):
-        for c, d in zip(ys[:-1], ys[1:], strict=True):
-            sea.quad_uv((a, c), (b, d), WATER_Z, (a / water_m, c / water_m),
-                        (b / water_m, d / water_m))
-    out["water"] = sea
+    out["water"] = sea_mesh()  # the sea: its own plane below the quay
     for rect in lay.hinterland:
         ground.add(out["hinterland"], "hinterland", rect, repeat(TILE_M["hinterland"]))
     half = 0.5 - 2 * UV_INSET
@@ -738,38 +720,146 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     return out
 
 
-#: Foam strips on the water, metres wide: along the quay wall and around every hull.
-FOAM_QUAY_M, FOAM_HULL_M = 2.0, 2.5
-#: Heights of the foam above the water surface, metres (apart, so they never fight).
-FOAM_QUAY_DZ, FOAM_HULL_DZ = 0.03, 0.06
+#: The sea's texcoords are warped (:func:`sea_uv`): (amplitude m, wavelength m, direction
+#: rad, phase rad) of the sinusoids displacing u and v. Long ones shift neighbouring copies
+#: of the 160 m water tile by tens of metres against each other, short ones by a few metres
+#: where the long ones are flat, so no copy lines up with the next: the tile shows no
+#: repeat. The warp's slope (its Jacobian's distance from the identity) stays under 0.5,
+#: 0.26 in the median: the waves stretch a little from place to place and never fold.
+SEA_WARP_U = ((26.0, 1130.0, 0.35, 0.4), (17.0, 770.0, 2.2, 2.1), (4.0, 215.0, 1.1, 4.4),
+              (3.0, 163.0, 2.9, 0.9))
+SEA_WARP_V = ((24.0, 1010.0, 1.4, 5.2), (18.0, 690.0, 2.9, 1.3), (4.0, 197.0, 0.2, 3.0),
+              (3.0, 151.0, 1.9, 5.9))
+#: The sea mesh's cells, metres: small enough that its piecewise-linear texcoords follow the
+#: warp (its shortest wavelength over nearly four cells, a metre off the sinusoid at most),
+#: out to SEA_NEAR_M from the origin along x and y (the terminal and the water the drones
+#: see); beyond it, where the short sinusoids have faded out (over SEA_TAPER_M), cells of
+#: SEA_FAR_CELL. The lines run across the whole sea, so cells meet without T-junctions.
+SEA_UV_CELL, SEA_FAR_CELL = 40.0, 300.0
+SEA_NEAR_M, SEA_TAPER_M = 600.0, 150.0
+#: Sinusoids shorter than this fade out towards the coarse cells.
+_SHORT_WARP_M = 300.0
+
+
+def _warp(x: np.ndarray, y: np.ndarray, terms) -> np.ndarray:
+    reach = np.maximum(np.abs(x), np.abs(y))
+    near = 1.0 - np.clip((reach - (SEA_NEAR_M - SEA_TAPER_M)) / SEA_TAPER_M, 0.0, 1.0)
+    near = near * near * (3 - 2 * near)  # smoothstep: 1 inside, 0 from SEA_NEAR_M out
+    out = np.zeros(np.broadcast(x, y).shape)
+    for amp, lam, angle, phase in terms:
+        wave = amp * np.sin(2 * np.pi * (x * np.cos(angle) + y * np.sin(angle)) / lam + phase)
+        out += wave * near if lam < _SHORT_WARP_M else wave
+    return out
+
+
+def sea_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Texcoords of the sea at world (x, y) metres: the water tile (TILE_M["water"]) laid
+    over the warped plane (x + du, y + dv) (:data:`SEA_WARP_U`, :data:`SEA_WARP_V`).
+
+    Returns:
+        (..., 2) float64 (u, v), in copies of the tile.
+    """
+    from simgen.harbour.textures import TILE_M
+
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    tile = TILE_M["water"]
+    return np.stack([(x + _warp(x, y, SEA_WARP_U)) / tile,
+                     (y + _warp(x, y, SEA_WARP_V)) / tile], -1)
+
+
+def sea_mesh() -> MeshBuilder:
+    """The sea: the plane z = WATER_Z in front of the quay (y < 0) out to WORLD_HALF, in
+    cells whose corners carry :func:`sea_uv` (SEA_UV_CELL near, SEA_FAR_CELL far)."""
+    w, near = WORLD_HALF, SEA_NEAR_M
+    far = np.linspace(near, w, round((w - near) / SEA_FAR_CELL) + 1)
+    fine = np.linspace(-near, near, round(2 * near / SEA_UV_CELL) + 1)
+    xs = np.unique(np.concatenate([-far, fine, far]))
+    ys = xs[xs <= 0.0]
+    uv = sea_uv(xs[:, None], ys[None, :])  # (nx, ny, 2)
+    sea = MeshBuilder()
+    for i in range(len(xs) - 1):
+        for j in range(len(ys) - 1):
+            a, b, c, d = xs[i], xs[i + 1], ys[j], ys[j + 1]
+            sea.polygon(np.array([[a, c, WATER_Z], [b, c, WATER_Z], [b, d, WATER_Z],
+                                  [a, d, WATER_Z]]),
+                        np.array([uv[i, j], uv[i + 1, j], uv[i + 1, j + 1], uv[i, j + 1]]))
+    return sea
+
+
+#: Heights of the foam above the water surface, metres (apart, so they never fight): the
+#: wash along the quay wall, the rings around the hulls, a wake's Kelvin arms, its trail.
+FOAM_QUAY_DZ, FOAM_HULL_DZ, WAKE_ARM_DZ, WAKE_TRAIL_DZ = 0.03, 0.06, 0.045, 0.075
+#: The arms of a Kelvin wake run 19.47 degrees off the boat's track (arcsin 1/3, for any speed
+#: in deep water); the trail and arms' sizes: textures.WAKE_LENGTH_M and the lines after it.
+KELVIN_ANGLE = math.asin(1.0 / 3.0)
+#: Inset of the wake's u from the texture's ends (its u runs once along the strip; the
+#: texture repeats, so filtering would bleed the stern's foam into the far end).
+WAKE_U_INSET = 0.002
+
+
+def hull_outline(ship: Ship) -> np.ndarray:
+    """(n, 2) local (x to the bow, y to port) waterline outline of a hull, counter-clockwise:
+    a tug's short bow, or a ship's raked bow over 18 % of its length and chamfered stern."""
+    lh, bh = ship.length / 2, ship.beam / 2
+    if ship.house_height == 0.0:  # tug
+        outline = [(-lh + 1, -bh), (lh - 5, -bh), (lh, 0), (lh - 5, bh), (-lh + 1, bh),
+                   (-lh, bh - 1), (-lh, -bh + 1)]
+    else:
+        bow = 0.18 * ship.length
+        outline = [(-lh + 3, -bh), (lh - bow, -bh), (lh, 0), (lh - bow, bh), (-lh + 3, bh),
+                   (-lh, bh - 3), (-lh, -bh + 3)]
+    return np.asarray(outline, np.float64)
+
+
+def _wake_strip(mb: MeshBuilder, strip: str, start: np.ndarray, direction: np.ndarray,
+                length: float, widths: tuple[float, float], z: float) -> None:
+    """A wake strip from ``start`` (world xy) along unit ``direction``: the foam texture's
+    ``strip`` rows across it, its columns once along it (u 0..1 from the boat)."""
+    from simgen.harbour.textures import foam_v
+
+    side = np.array([-direction[1], direction[0]])
+    end = start + length * direction
+    corners = [start - widths[0] / 2 * side, end - widths[1] / 2 * side,
+               end + widths[1] / 2 * side, start + widths[0] / 2 * side]
+    lo, hi = WAKE_U_INSET, 1.0 - WAKE_U_INSET
+    v0, v1 = foam_v(strip)
+    mb.polygon(np.array([[*c, z] for c in corners]),
+               np.array([[lo, v0], [hi, v0], [hi, v1], [lo, v1]]))
 
 
 def foam_mesh(lay: Layout) -> MeshBuilder:
-    """Foam on the water (its own material, class water): a strip along the quay wall the
-    length of the terminal and a ring around every hull at the waterline, texcoords u along
-    the edge (metres / FOAM_TILE_M), v from 0 at the wall or hull to 1 at the outer edge."""
-    from simgen.harbour.textures import FOAM_TILE_M
+    """Foam on the water (its own material, class water), on the foam texture's two strips
+    (:func:`simgen.harbour.textures.foam_texture`):
+
+    * wash along the quay wall the length of the terminal and a ring around every hull at
+      the waterline, FOAM_ACROSS_M wide: u along the edge (metres / FOAM_TILE_M), v from the
+      wash strip's row 0 at the wall or hull outwards;
+    * the wake of every boat under way (the tugs): a trail astern and two Kelvin arms from
+      the bow, each its strip's rows across, u 0..1 along.
+    """
+    from simgen.harbour.textures import (
+        FOAM_ACROSS_M,
+        FOAM_TILE_M,
+        WAKE_ARM_M,
+        WAKE_LENGTH_M,
+        WAKE_STERN_M,
+        WAKE_WIDTH_M,
+        foam_v,
+    )
 
     mb = MeshBuilder()
     x0, _, x1, _ = lay.terminal
     z = WATER_Z + FOAM_QUAY_DZ
+    v1 = foam_v("wash")[1]
     xs = np.linspace(x0 - 60.0, x1 + 60.0, max(2, math.ceil((x1 - x0 + 120.0) / 150.0)) + 1)
     for a, b in zip(xs[:-1], xs[1:], strict=True):
-        mb.polygon(np.array([[a, -FOAM_QUAY_M, z], [b, -FOAM_QUAY_M, z], [b, 0.0, z],
+        mb.polygon(np.array([[a, -FOAM_ACROSS_M, z], [b, -FOAM_ACROSS_M, z], [b, 0.0, z],
                              [a, 0.0, z]]),
-                   np.array([[a / FOAM_TILE_M, 1.0], [b / FOAM_TILE_M, 1.0],
+                   np.array([[a / FOAM_TILE_M, v1], [b / FOAM_TILE_M, v1],
                              [b / FOAM_TILE_M, 0.0], [a / FOAM_TILE_M, 0.0]]))
     for ship in lay.ships:
         rot, origin = ship_frame(ship)
-        lh, bh = ship.length / 2, ship.beam / 2
-        if ship.house_height == 0.0:
-            outline = [(-lh + 1, -bh), (lh - 5, -bh), (lh, 0), (lh - 5, bh), (-lh + 1, bh),
-                       (-lh, bh - 1), (-lh, -bh + 1)]
-        else:
-            bow = 0.18 * ship.length
-            outline = [(-lh + 3, -bh), (lh - bow, -bh), (lh, 0), (lh - bow, bh),
-                       (-lh + 3, bh), (-lh, bh - 3), (-lh, -bh + 3)]
-        pts = np.asarray(outline, np.float64) @ rot[:2, :2].T + origin[:2]
+        pts = hull_outline(ship) @ rot[:2, :2].T + origin[:2]
         zh = WATER_Z + FOAM_HULL_DZ
         along = 0.0
         for p, q in zip(pts, np.roll(pts, -1, axis=0), strict=True):
@@ -777,8 +867,19 @@ def foam_mesh(lay: Layout) -> MeshBuilder:
             length = float(np.hypot(*edge))
             out = np.array([edge[1], -edge[0]]) / length  # outward for a CCW outline
             u0, u1 = along / FOAM_TILE_M, (along + length) / FOAM_TILE_M
-            po, qo = p + FOAM_HULL_M * out, q + FOAM_HULL_M * out
+            po, qo = p + FOAM_ACROSS_M * out, q + FOAM_ACROSS_M * out
             mb.polygon(np.array([[*p, zh], [*po, zh], [*qo, zh], [*q, zh]]),
-                       np.array([[u0, 0.0], [u0, 1.0], [u1, 1.0], [u1, 0.0]]))
+                       np.array([[u0, 0.0], [u0, v1], [u1, v1], [u1, 0.0]]))
             along += length
+        if not under_way(ship):
+            continue
+        ahead = rot[:2, 0]  # the bow's direction
+        lh = ship.length / 2
+        _wake_strip(mb, "trail", origin[:2] - (lh - 1.0) * ahead, -ahead, WAKE_LENGTH_M,
+                    (WAKE_STERN_M, WAKE_WIDTH_M), WATER_Z + WAKE_TRAIL_DZ)
+        for sign in (-1.0, 1.0):
+            c, s = math.cos(sign * KELVIN_ANGLE), math.sin(sign * KELVIN_ANGLE)
+            arm = np.array([[c, -s], [s, c]]) @ -ahead
+            _wake_strip(mb, "arm", origin[:2] + (lh - 0.5) * ahead, arm, WAKE_ARM_M[0],
+                        (WAKE_ARM_M[1], WAKE_ARM_M[1]), WATER_Z + WAKE_ARM_DZ)
     return mb

@@ -60,6 +60,10 @@ from simgen.harbour.yard import (  # noqa: F401 - Container, YardBlock, Rect: pa
 )
 
 SHIP_DECK_Z = 7.0
+#: Metres of water between the quay wall (y = 0) and a berthed hull's side: the fenders
+#: stand 0.9 m proud of the wall, so about 4 m of open water shows between them and the
+#: hull, from above and from the quay side.
+BERTH_GAP = 5.0
 SHIP_HATCH_TOP = SHIP_DECK_Z + 1.0
 SHIP_BAY = 13.6  # one 40 ft bay plus the gap between hatch covers
 SHIP_ROW = 2.55
@@ -89,6 +93,8 @@ class RtgCrane:
     colour: str
     trolley_y: float
     spreader_z: float
+    wheels: int = 8  # 8 or 16 tyres (simgen.harbour.machinery.plan_machinery)
+    cab_side: int = 1  # the cab hangs below the girder at x + 1 or x - 1
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,9 @@ def plan_layout(config: SceneConfig) -> Layout:
     from simgen.harbour.hinterland import plan_hinterland  # it builds on this module
 
     plan_hinterland(config, lay, stream(config, "hinterland"), stacker)
+    from simgen.harbour.machinery import plan_machinery  # it builds on this module
+
+    plan_machinery(config, lay, stream(config, "machinery"), stacker)
     return lay
 
 
@@ -238,8 +247,9 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
     """Container ships along the quay and their deck cargo, stowed bay by bay.
 
     The first ship is a mainliner of the size the quay cranes serve (280-340 m, beam
-    40-48 m: 15-17 rows under the cranes' 58 m outreach), the others feeders; the quay runs
-    on past the terminal's ends, so a long ship may overhang them. Each loaded bay is
+    40-47 m: 14-16 rows, its far side within the cranes' 58 m outreach past the BERTH_GAP of
+    water at the quay), the others feeders; the quay runs on past the terminal's ends, so a
+    long ship may overhang them. Each loaded bay is
     stowed to one height set by its lashing bridges (4-7 tiers on the hatch covers), the
     outer rows sometimes one lower.
     """
@@ -256,7 +266,7 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
     centres = _spaced(rng, lo, hi, [lengths[k] for k in order], 20.0) if n else []
     for k, cx in zip(order, centres, strict=True):
         length = lengths[k]
-        beam = float(rng.uniform(40.0, 48.0)) if k == 0 else float(np.clip(
+        beam = float(rng.uniform(40.0, 47.0)) if k == 0 else float(np.clip(
             length * 0.16, 22.0, 28.0))
         ship = Ship(cx, length, beam, float(rng.choice([0.0, np.pi])),
                     int(rng.integers(len(palettes()["hull"]))), float(rng.uniform(16, 24)))
@@ -272,7 +282,8 @@ def _plan_ships(config: SceneConfig, lay: Layout, rng: np.random.Generator,
                 stacker.stack(x, y, SHIP_HATCH_TOP, True, tiers - low)
     # tug boats off the quay, apart
     for x in _spaced(rng, x0, x1, [30.0] * int(rng.integers(1, 3)), 10.0):
-        lay.ships.append(Ship(x, 26.0, 9.0, float(rng.uniform(0, 2 * np.pi)),
+        # under way out or along the quay, so the wake astern trails away from it
+        lay.ships.append(Ship(x, 26.0, 9.0, float(rng.uniform(-0.1, np.pi + 0.1)),
                               int(rng.integers(4)), 0.0))
 
 
@@ -281,7 +292,12 @@ def ship_frame(ship: Ship) -> tuple[np.ndarray, np.ndarray]:
     if ship.house_height == 0.0:  # tug: anywhere off the quay
         y = -70.0 - 40.0 * ((ship.x * 7.31) % 1.0)
         return rot_z(ship.yaw), np.array([ship.x, y, 0.0])
-    return rot_z(ship.yaw), np.array([ship.x, -4.0 - ship.beam / 2, 0.0])
+    return rot_z(ship.yaw), np.array([ship.x, -BERTH_GAP - ship.beam / 2, 0.0])
+
+
+def under_way(ship: Ship) -> bool:
+    """Whether ``ship`` moves (and so draws a wake): the tugs do; the berthed ships lie still."""
+    return ship.house_height == 0.0
 
 
 def ship_bays(ship: Ship) -> list[float]:

@@ -324,10 +324,12 @@ def apply_materials(spec, config: SceneConfig) -> None:
             material.roughness = params[material.name].roughness
     # Normal and occlusion/roughness/metallic maps, texel-aligned with each colour texture.
     rng = np.random.default_rng([config.seed, PBR_STREAM])
+    water_rng = np.random.default_rng([config.seed, PBR_STREAM, 1])  # the water's own stream
     for name in pbr.MATERIALS:
         if spec.material(name) is not None:
             albedo = texture_image(spec.texture(name))
-            pbr.attach(spec, name, pbr.material_maps(name, albedo, rng))
+            draw = water_rng if name in pbr.WATER_MATERIALS else rng
+            pbr.attach(spec, name, pbr.material_maps(name, albedo, draw))
 
 
 def apply_lighting(spec, look: LookConfig, config: SceneConfig) -> None:

@@ -39,6 +39,7 @@ from simgen.harbour.config import APRON_WIDTH, STRIP_LEN, STS_RAILS_Y, TEXTURE_C
 from simgen.harbour.textures import (
     APRON_ROWS,
     APRON_SLAB_M,
+    FOAM_STRIP_M,
     HATCH_ZONE_M,
     TILE_M,
     _noise,
@@ -214,48 +215,128 @@ def _quay_wall(albedo, rng):
     return maps
 
 
+#: Harbour water under a light wind (about 3 m/s, sheltered): Cox and Munk (1954) give a total
+#: slope variance of 0.003 + 0.00512 U, about 0.018 (0.095 per axis). The normal map carries
+#: the waves it resolves (WAVE_BAND_M: four texels of the water map up to a short chop),
+#: WAVE_SLOPE per axis; the ripples under a texel go into the roughness as GGX
+#: alpha = sqrt(2) * RIPPLE_SLOPE (Filament's roughness is sqrt(alpha)), so the sun's glint
+#: spreads into a glitter zone as on real water. Slicks (calm streaks) carry less of both.
+WAVE_SLOPE, RIPPLE_SLOPE = 0.06, 0.05
+WAVE_BAND_M = (0.62, 14.0)
+#: Per axis slope of the ripples inside a slick, as a fraction of RIPPLE_SLOPE.
+SLICK_CALM = 0.35
+
+
+def _wave_slopes(rng: np.random.Generator, shape: tuple[int, int], texel_m: tuple[float, float],
+                 band_m: tuple[float, float] = WAVE_BAND_M, wind: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Tileable slopes of a wind sea: spectral synthesis with an equilibrium-range spectrum
+    (elevation power ~ k^-4, so every octave of the band adds the same slope variance) and a
+    cos^2 spread about the wind.
+
+    Args:
+        rng: phases.
+        shape: (rows, columns) pixels.
+        texel_m: metres per pixel along rows and along columns (may differ: foam strips).
+        band_m: shortest and longest wavelength, metres (soft edges, an octave wide).
+        wind: wind direction, radians from the column axis.
+
+    Returns:
+        (dh/drow, dh/dcol), each (rows, columns) float32 in metres per metre, zero mean,
+        together of per-axis std 1 (scale them to the slope wanted).
+    """
+    h, w = shape
+    fr = np.fft.fftfreq(h, d=texel_m[0])[:, None]  # cycles per metre along rows
+    fc = np.fft.rfftfreq(w, d=texel_m[1])[None, :]
+    f = np.hypot(fr, fc)
+    f[0, 0] = 1.0
+    lo, hi = 1.0 / band_m[1], 1.0 / band_m[0]
+    window = _smooth01(np.log2(f / lo), -1.0, 0.0) * (1.0 - _smooth01(np.log2(f / hi), -1.0, 0.0))
+    spread = 0.35 + np.cos(np.arctan2(fr, fc) - wind) ** 2
+    amp = window * np.sqrt(spread) * f ** -2.0
+    amp[0, 0] = 0.0
+    spec = (rng.standard_normal(f.shape) + 1j * rng.standard_normal(f.shape)) * amp
+    s_row = np.fft.irfft2(2j * np.pi * fr * spec, s=shape).astype(np.float32)
+    s_col = np.fft.irfft2(2j * np.pi * fc * spec, s=shape).astype(np.float32)
+    norm = np.sqrt(0.5 * (s_row.var() + s_col.var())) + 1e-12
+    return s_row / norm, s_col / norm
+
+
+def _encode_slopes(s_row: np.ndarray, s_col: np.ndarray) -> np.ndarray:
+    """Normal map (module convention, as :func:`normal_from_height`) of metric slopes."""
+    n = np.stack([s_row, s_col, np.ones_like(s_row)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return np.clip(np.round((n * 0.5 + 0.5) * 255.0), 0, 255).astype(np.uint8)
+
+
+def _sea_state(rng: np.random.Generator, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """(gust, slick) fields of a water tile, (h, w) float32: gust ~ 1 (0.6..1.5, the wave
+    energy under passing gusts), slick in [0, 1] (calm streaks along the wind)."""
+    gust = np.exp(0.25 * _noise(rng, h, w, beta=3.2)).astype(np.float32)
+    slick = _smooth01(_noise(rng, h, w, beta=2.8, stretch=(1.0, 0.3)), 0.9, 1.9)
+    return gust / gust.mean(), slick.astype(np.float32)
+
+
 def water_normal(rng: np.random.Generator, size: int, tile_m: float) -> np.ndarray:
-    """Tileable wind-sea normal map: several octaves of waves, longer crests across the wind.
+    """Tileable wind-sea normal map: an equilibrium-range wave field of WAVE_SLOPE per axis
+    over WAVE_BAND_M, stronger under gusts and calm in slicks.
 
     Args:
         rng: phases.
         size: pixels per side.
-        tile_m: metres the map covers (sets the wavelengths: 0.4 .. 12 m).
+        tile_m: metres the map covers.
 
     Returns:
         (size, size, 3) uint8 normal map (module convention).
     """
-    px_m = size / tile_m
-    height = np.zeros((size, size), np.float32)
-    # octaves: (wavelength m, amplitude m, crest stretch); amplitude ~ wavelength / 30 (gentle)
-    for lam, amp, stretch in ((12.0, 0.25, 0.35), (4.0, 0.10, 0.45), (1.5, 0.04, 0.6),
-                              (0.5, 0.012, 0.8)):
-        f0 = 1.0 / (lam * px_m)  # cycles per pixel
-        fy = np.fft.fftfreq(size)[:, None]
-        fx = np.fft.rfftfreq(size)[None, :] * stretch
-        f = np.sqrt(fx * fx + fy * fy)
-        band = np.exp(-0.5 * (np.log(np.maximum(f, 1e-6) / f0) / 0.35) ** 2)
-        spec = (rng.standard_normal(f.shape) + 1j * rng.standard_normal(f.shape)) * band
-        spec[0, 0] = 0.0
-        octave = np.fft.irfft2(spec, s=(size, size)).astype(np.float32)
-        height += amp * px_m * octave / (octave.std() + 1e-12)
-    return normal_from_height(height, 1.0)
+    maps = _water_maps(rng, size, tile_m)
+    return maps["normal"]
+
+
+def _water_maps(rng: np.random.Generator, size: int, tile_m: float) -> dict[str, np.ndarray]:
+    texel = tile_m / size
+    band = (max(WAVE_BAND_M[0], 4.0 * texel), WAVE_BAND_M[1])
+    s_row, s_col = _wave_slopes(rng, (size, size), (texel, texel), band, wind=0.4)
+    gust, slick = _sea_state(rng, size, size)
+    calm = gust * (1.0 - (1.0 - SLICK_CALM) * slick)
+    normal = _encode_slopes(WAVE_SLOPE * calm * s_row, WAVE_SLOPE * calm * s_col)
+    rough = np.sqrt(np.sqrt(2.0) * RIPPLE_SLOPE * calm)  # Filament roughness = sqrt(alpha)
+    return {"normal": normal, "orm": _orm(1.0, rough, 0.0)}
+
+
+#: Open water's roughness (no gust, no slick): what the foam strips blend into.
+WATER_ROUGHNESS = float(np.sqrt(np.sqrt(2.0) * RIPPLE_SLOPE))
 
 
 def _water(albedo, rng):
     h, w = albedo.shape[:2]
-    normal = water_normal(rng, h, TILE_M["water"]) if h == w else normal_from_height(
-        np.zeros((h, w)), 1.0)
-    rough = ROUGH_METAL["water"][0] + 0.03 * _smooth01(_noise(rng, h, w, beta=3.0), 0.0, 2.0)
-    return {"normal": normal, "orm": _orm(1.0, rough, 0.0)}
+    if h == w:
+        return _water_maps(rng, h, TILE_M["water"])
+    return {"normal": normal_from_height(np.zeros((h, w)), 1.0),
+            "orm": _orm(1.0, WATER_ROUGHNESS, 0.0)}
 
 
 def _foam(albedo, rng):
+    """Foam (textures.foam_texture: its strips of FOAM_STRIP_M, rows across and columns along
+    each): rough, bumpy foam where the albedo is white; around it the open water's waves (at
+    each strip's own scale) and roughness, so a strip's outer edge reads as the water beside
+    it."""
     h, w = albedo.shape[:2]
-    foam = _smooth01(_lum(albedo), 0.25, 0.6)  # white foam on dark water
-    height = 0.6 * foam + 0.1 * _noise(rng, h, w, beta=1.5)
-    rough = ROUGH_METAL["water"][0] + (0.7 - ROUGH_METAL["water"][0]) * foam
-    return {"normal": normal_from_height(height, 1.0), "orm": _orm(1.0, rough, 0.0)}
+    foam = _smooth01(_lum(albedo), 0.06, 0.45)  # white foam on dark water (linear luminance)
+    rows = h // len(FOAM_STRIP_M)
+    s_row, s_col = [], []
+    for across_m, along_m in FOAM_STRIP_M.values():
+        texel = (across_m / rows, along_m / w)
+        band = (max(WAVE_BAND_M[0], 4.0 * max(texel)), WAVE_BAND_M[1])
+        a, b = _wave_slopes(rng, (rows, w), texel, band)
+        s_row.append(a)
+        s_col.append(b)
+    bumps = normal_from_height(2.0 * foam + 0.4 * _noise(rng, h, w, beta=1.5), 1.0)
+    waves = _encode_slopes(WAVE_SLOPE * np.concatenate(s_row), WAVE_SLOPE * np.concatenate(s_col))
+    t = foam[..., None]
+    normal = np.clip(np.round((1 - t) * waves + t * bumps), 0, 255).astype(np.uint8)
+    rough = WATER_ROUGHNESS + (0.85 - WATER_ROUGHNESS) * foam
+    return {"normal": normal, "orm": _orm(1.0, rough, 0.0)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -441,6 +522,8 @@ _ATLASES = {"container_atlas": "container", "crane_atlas": "crane",
             "building_atlas": "building", "ship_atlas": "ship", "vehicle_atlas": "vehicle",
             "clutter_atlas": "clutter"}
 MATERIALS = tuple(_GROUND) + tuple(_ATLASES)
+#: The water's materials: their maps draw from a stream of their own (look.apply_materials).
+WATER_MATERIALS = ("water", "water_foam")
 
 
 def material_maps(name: str, albedo: np.ndarray, rng: np.random.Generator

@@ -34,8 +34,33 @@ from simgen.harbour.parts import CAR_BAY_M, PARKING_ROWS_M
 #: wear, so neighbouring copies do not read as a grid. geometry.ground_meshes uses these.
 TILE_M = {"water": 160.0, "apron": 60.0, "hinterland": 150.0, "quay_wall": 40.0,
           "road": 48.0}
-#: Metres along one copy of the foam texture (geometry.foam_mesh).
-FOAM_TILE_M = 40.0
+#: Metres along one copy of the foam texture (geometry.foam_mesh), and across its strip of
+#: wash along the quay wall and the hulls; rows of each of its two strips (wash, wake).
+FOAM_TILE_M, FOAM_ACROSS_M, FOAM_ROWS = 40.0, 2.0, 128
+#: A moving boat's wake (geometry.foam_mesh): the trail of churned water astern, WAKE_LENGTH_M
+#: long (the texture's whole width), WAKE_STERN_M wide at the stern widening to WAKE_WIDTH_M,
+#: and the two arms of its Kelvin wave pattern from the bow, WAKE_ARM_M (long, wide).
+WAKE_LENGTH_M, WAKE_STERN_M, WAKE_WIDTH_M = 90.0, 10.0, 16.0
+WAKE_ARM_M = (50.0, 5.0)
+#: The foam texture's strips, FOAM_ROWS rows each, top to bottom, and the metres (across,
+#: along) one copy of each covers (pbr._foam draws their waves at that scale).
+FOAM_STRIP_M = {"wash": (FOAM_ACROSS_M, FOAM_TILE_M),
+                "trail": ((WAKE_STERN_M + WAKE_WIDTH_M) / 2, WAKE_LENGTH_M),
+                "arm": (WAKE_ARM_M[1], WAKE_ARM_M[0])}
+#: Rows of open water a wake strip's texcoords stay inside its rows by: filtering at drone
+#: range (mip level 3) blends 8 rows, and never reaches the next strip's foam.
+FOAM_MARGIN_ROWS = 8
+
+
+def foam_v(strip: str) -> tuple[float, float]:
+    """(v0, v1) texcoords of the foam texture's ``strip`` (:data:`FOAM_STRIP_M`): the wash from
+    its row 0 (the wall or hull), a wake strip FOAM_MARGIN_ROWS inside its rows."""
+    k, n = list(FOAM_STRIP_M).index(strip), len(FOAM_STRIP_M) * FOAM_ROWS
+    margin = 0.5 if strip == "wash" else FOAM_MARGIN_ROWS
+    v0 = (k * FOAM_ROWS + (0.0 if strip == "wash" else margin)) / n
+    return v0, ((k + 1) * FOAM_ROWS - margin) / n
+
+
 #: Metres along x one copy of the pavement texture covers: eight yard slots, so its slot
 #: markings repeat at SLOT_PITCH; across, its upper half spans one block (BLOCK_DEPTH).
 YARD_TILE_M = 8 * SLOT_PITCH
@@ -607,33 +632,70 @@ def _hatch_zone(rng: np.random.Generator, w: int) -> np.ndarray:
     return _mix(img, (168, 168, 172), rail < 0.07)  # polished rail head
 
 
+#: Harbour water's body colour (sRGB): turbid olive-grey, silt and plankton; its silt tint.
+WATER_RGB, SILT_RGB = (30, 46, 44), (50, 56, 44)
+#: Foam, sRGB: slightly grey-green, as dirty harbour foam is.
+FOAM_RGB = (196, 200, 194)
+
+
 def water_texture(rng: np.random.Generator) -> np.ndarray:
     """Harbour water, TILE_M["water"] (160 m) square: dark, turbid olive-grey (silt and
-    plankton: dock water is not open-sea blue), broad patches of murk and wind slicks, and
-    faint baked glints (PBR adds the real ones through the normal map)."""
+    plankton: dock water is not open-sea blue) with broad, faint patches of murk and silt.
+    Waves, glints and the sky's reflection come from the material (pbr.water_normal), not
+    from this colour."""
     n = 1024
-    waves = _noise(rng, n, n, beta=1.6, stretch=(1.0, 0.35))
     murk = _noise(rng, n, n, beta=3.0)
-    slicks = _smooth01(_noise(rng, n, n, beta=2.6, stretch=(0.3, 1.0)), 0.8, 2.0)
-    f = 1.0 + 0.07 * waves + 0.10 * murk - 0.12 * slicks
-    img = _shade((30, 46, 44), f)
-    img = _mix(img, (50, 56, 44), 0.25 * _smooth01(murk, 0.2, 1.6))  # silt
-    glint = _smooth01(waves, 2.0, 3.2)
-    return u8(_mix(img, (150, 162, 160), 0.2 * glint))
+    fine = _noise(rng, n, n, beta=1.8)
+    img = _shade(WATER_RGB, 1.0 + 0.07 * murk + 0.02 * fine)
+    return u8(_mix(img, SILT_RGB, 0.25 * _smooth01(murk, 0.2, 1.6)))
+
+
+def _water_rows(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """(h, w, 3) float water colour for the foam texture's rows: as :func:`water_texture`
+    looks over a few metres (its murk is 10-100 m across)."""
+    return _shade(WATER_RGB, 1.0 + 0.02 * _noise(rng, h, w, beta=1.8))
+
+
+def _wake_strip(rng: np.random.Generator, h: int, w: int, width0: float, spread: float,
+                fade: tuple[float, float]) -> np.ndarray:
+    """(h, w) foam amount of a wake strip, rows across (the track in the middle), columns
+    along from the boat: churned foam ``width0`` of the strip wide at the boat, ``spread``
+    more at the end, breaking into streaks and fading out over ``fade`` (fractions of the
+    length); its outer rows open water."""
+    across = (np.arange(h, dtype=np.float32)[:, None] + 0.5) / h
+    along = (np.arange(w, dtype=np.float32)[None, :] + 0.5) / w  # 0 at the boat
+    centre = np.abs(across - 0.5) * 2  # 0 on the track, 1 at the strip's edges
+    width = width0 + spread * np.sqrt(along)  # the churned water spreads behind the boat
+    churn = _smooth01(_noise(rng, h, w, beta=1.8, stretch=(0.2, 1.0)) + 1.8 * (1 - along)
+                      - 0.6 * _noise(rng, h, w, beta=2.4), 0.4, 1.6)
+    return (np.clip(1.0 - centre / width, 0, 1) ** 0.7 * churn
+            * (1 - _smooth01(along, *fade)) * (1 - _smooth01(centre, 0.55, 0.8)))
 
 
 def foam_texture(rng: np.random.Generator) -> np.ndarray:
-    """Foam along the quay wall and around hulls: 1024 px along (FOAM_TILE_M) x 128 px
-    across the strip, row 0 at the wall or hull, fading into the water colour of
-    :func:`water_texture` at the outer rows."""
-    w, h = 1024, 128
-    water = water_texture(rng)[:h].astype(np.float32)
-    across = (np.arange(h, dtype=np.float32)[:, None] + 0.5) / h
-    streaks = _noise(rng, h, w, beta=1.4, stretch=(0.25, 1.0))
-    clumps = _noise(rng, h, w, beta=2.2)
-    amount = (_smooth01(streaks + 1.6 * (1 - across) ** 2 - 0.2 * clumps, 0.6, 1.8)
-              * (1 - _smooth01(across, 0.55, 0.95)))
-    return u8(_mix(water, (196, 200, 194), 0.85 * amount))
+    """Foam on the water, (3 * FOAM_ROWS, 1024, 3) uint8, the strips of :data:`FOAM_STRIP_M`
+    (rows across each, columns along; :func:`foam_v` gives their texcoords):
+
+    * ``wash`` along the quay wall and the hulls, FOAM_TILE_M along (u repeats), row 0 at
+      the wall or hull: a line of foam where the wavelets break on the steel or concrete,
+      patches and streaks of wash beyond it, open water from 60 % of the way out;
+    * ``trail``, a wake astern, the whole strip once along (column 0 at the stern): churned
+      white water behind the propeller that spreads, breaks into streaks and fades out;
+    * ``arm``, a Kelvin arm from the bow: a thin broken line of white caps that fades sooner.
+
+    The strips' outer rows carry the water's colour (:data:`WATER_RGB`).
+    """
+    w, h = 1024, FOAM_ROWS
+    across = (np.arange(h, dtype=np.float32)[:, None] + 0.5) / h  # 0 at the wall or hull
+    streaks = _noise(rng, h, w, beta=2.0, stretch=(0.25, 1.0))
+    clumps = _noise(rng, h, w, beta=2.6)
+    line = np.exp(-(across / 0.13) ** 2) * (0.75 + 0.25 * _smooth01(clumps, -1.5, 1.0))
+    wash = _smooth01(streaks - 0.4 * clumps + 1.4 * (1 - across) ** 3, 0.5, 1.8)
+    edge = np.clip(0.9 * line + 0.55 * wash * (1 - _smooth01(across, 0.3, 0.6)), 0, 1)
+    strips = [edge, _wake_strip(rng, h, w, 0.35, 0.45, (0.35, 1.0)),
+              0.8 * _wake_strip(rng, h, w, 0.25, 0.2, (0.1, 0.8))]
+    return u8(np.concatenate([_mix(_water_rows(rng, h, w), FOAM_RGB, 0.9 * a) for a in strips],
+                             0))
 
 
 def quay_wall_texture(rng: np.random.Generator) -> np.ndarray:
