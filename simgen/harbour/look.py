@@ -49,8 +49,12 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: than 8 levels), so a dataset begun by 0.1.0 is not finished with other bytes; 3: the
 #: light with a colour (sun and sky from the sun's elevation, metered exposure, overcast
 #: without fog) and dielectric container paint; 4: the world past the fence (roads, depot,
-#: sidings, warehouses, city blocks and a skyline).
-LOOK_REVISION = 4
+#: sidings, warehouses, city blocks and a skyline); 5: used yard ground (stained footprints,
+#: worn markings, hatched zones under the quay cranes, painted car bays, empties spread along
+#: the blocks), machinery (RTG bogies, cabs and engine houses, quay-crane machinery houses and
+#: stays, empty handlers, straddle carriers) and water (waves, glitter and the sky's
+#: reflection, foam and wakes, hulls off the quay wall).
+LOOK_REVISION = 5
 #: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
 #: quarter-resolution blur) and its passes.
 BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3
