@@ -405,8 +405,8 @@ class DatasetJob:
         """Record that shard ``name`` is finished under its final name, with this sha256 (and
         its datasets' sha256s, :attr:`simgen.core.shards.ShardWriter.arrays`, if known)."""
         self._hashes[name] = sha256
-        if arrays:
-            self._arrays[name] = dict(arrays)
+        if arrays:  # in name order, as a shard read back gives them (dataset.json's bytes)
+            self._arrays[name] = dict(sorted(arrays.items()))
 
     def finish(self, manifest: Mapping[str, Any]) -> dict | None:
         """Write ``dataset.json`` if every shard is there; return it (None: other slices'
