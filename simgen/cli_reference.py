@@ -207,8 +207,10 @@ def _value(action: argparse.Action, known: _Known) -> str:
         what = " ".join(w for w in (kind, _bounds(known.low, known.high)) if w)
         name = _escape(_metavar(action)) if action.option_strings else ""  # a positional's is
         text = ": ".join(w for w in (name, what) if w)                    # in the flag column
-    if action.nargs in ("*", "+") or isinstance(action, argparse._AppendAction):
+    if isinstance(action, argparse._AppendAction):
         text += " (repeatable)"
+    elif action.nargs in ("*", "+"):
+        text += " (one or more)" if action.nargs == "+" else " (any number)"
     return text
 
 
@@ -217,7 +219,8 @@ def _default(action: argparse.Action) -> str:
         return "required"
     if not _takes_value(action):
         return "off"
-    if action.default is None or action.default is argparse.SUPPRESS:
+    if action.default is None or action.default is argparse.SUPPRESS or (
+            isinstance(action.default, (tuple, list)) and not action.default):
         return ""
     return _code(_default_text(action.default))
 
