@@ -5,7 +5,7 @@ One row per view (the three formations with Filament, then the classic renderer)
 ../simgen-main main``; rendered by this script in a subprocess with that tree first on the
 path), ``after`` (this tree), and a variant of this tree (another weather, the drone camera, a
 time of day). Below them, crops at 2x of what gives a render away: roofs, empty bays, the
-horizon, the car park, a crane and water, each from the plain panel that shows most of it
+far edge, vehicles, a crane and water, each from the plain panel that shows most of it
 (a window found from the after panel's segmentation; the before crop is the same window of the
 same frame). Prints each panel's luminance statistics as one JSON object on its last line
 (mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels),
@@ -56,9 +56,10 @@ def luma_stats(rgb: np.ndarray) -> dict:
 
 
 #: The crops: (label, class names the window should hold most of, where it may sit). "top":
-#: the upper fifth of the frame (the horizon); "yard": ground next to containers (empty bays).
+#: the top of the frame with most sky (the far edge); "yard": ground next to containers (empty
+#: bays); "asphalt": vehicles in a window mostly road (trucks, cars, a car park where seen).
 CROPS = (("roofs", ("container",), None), ("empty bays", ("ground",), "yard"),
-         ("horizon", None, "top"), ("car park", ("vehicle",), None),
+         ("far edge", None, "top"), ("vehicles", ("vehicle",), "asphalt"),
          ("crane", ("crane",), None), ("water", ("water",), None))
 #: A crop's window is this share of the frame's height and width, shown at twice its size.
 CROP_SHARE = 0.25
@@ -114,12 +115,16 @@ def crop_windows(segs: list[np.ndarray]) -> list[tuple[int, int, int]]:
     for _, classes, where in CROPS:
         best = (-1.0, 0, 0, 0)
         for p, seg in enumerate(segs):
-            if classes is None:  # the horizon: the middle of the frame's top
+            if classes is None:  # the horizon: the middle of the top of the frame with most sky
                 score = np.zeros((h - ch + 1, w - cw + 1))
-                score[0, (w - cw) // 2] = 1.0
+                top = seg[:ch, (w - cw) // 2:(w - cw) // 2 + cw]
+                score[0, (w - cw) // 2] = 1.0 + float((top == CLASS_INDEX["sky"]).sum())
             else:
                 mask = np.isin(seg, [CLASS_INDEX[c] for c in classes])
                 score = _box_sum(mask, ch, cw).astype(np.float64)
+                if where == "asphalt":  # cars on asphalt: windows mostly road
+                    road = _box_sum(seg == CLASS_INDEX["road"], ch, cw)
+                    score = np.where(road > 0.3 * ch * cw, score, 0.0)
                 if where == "yard":  # ground beside boxes: windows with some containers
                     boxes = _box_sum(seg == CLASS_INDEX["container"], ch, cw)
                     score = np.where(boxes > 0.1 * ch * cw, score, 0.0)
