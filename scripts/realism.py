@@ -5,7 +5,7 @@ One row per view (the three formations with Filament, then the classic renderer)
 ../simgen-main main``; rendered by this script in a subprocess with that tree first on the
 path), ``after`` (this tree), and a variant of this tree (another weather, the drone camera, a
 time of day). Below them, crops at 2x of what gives a render away: roofs, empty bays, the
-far edge, vehicles, a crane and water, each from the plain panel that shows most of it
+horizon, vehicles, a crane and water, each from the plain panel and camera that shows most of it
 (a window found from the after panel's segmentation; the before crop is the same window of the
 same frame). Prints each panel's luminance statistics as one JSON object on its last line
 (mean and 5th/50th/95th percentiles of Rec. 709 luma, 0..1, and the share of clipped pixels),
@@ -56,19 +56,20 @@ def luma_stats(rgb: np.ndarray) -> dict:
 
 
 #: The crops: (label, class names the window should hold most of, where it may sit). "top":
-#: the top of the frame with most sky (the far edge); "yard": ground next to containers (empty
+#: the top of the frame with most sky (the horizon); "yard": ground next to containers (empty
 #: bays); "asphalt": vehicles in a window mostly road (trucks, cars, a car park where seen).
 CROPS = (("roofs", ("container",), None), ("empty bays", ("ground",), "yard"),
-         ("far edge", None, "top"), ("vehicles", ("vehicle",), "asphalt"),
+         ("horizon", None, "top"), ("vehicles", ("vehicle",), "asphalt"),
          ("crane", ("crane",), None), ("water", ("water",), None))
 #: A crop's window is this share of the frame's height and width, shown at twice its size.
 CROP_SHARE = 0.25
 
 
 def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path,
-                 with_seg: bool = False):
+                 every_camera: bool = False):
     """Camera CAMERA's RGB of ``frame`` for a panel spec (formation, renderer, weather, hour,
-    camera), with whatever simgen is on the path (and its seg with ``with_seg``)."""
+    camera), with whatever simgen is on the path; with ``every_camera`` every camera's RGB
+    and seg, (N, H, W, 3) and (N, H, W)."""
     from simgen.formations import FormationConfig
     from simgen.harbour.look import LookConfig, sun_from_hour
     from simgen.render import FrameSource, RenderPlan
@@ -95,7 +96,7 @@ def render_panel(spec: dict, frame: int, height: int, width: int, tmp: Path,
                 rgb = source.sensor(rgb, frame)
     finally:
         source.close()
-    return (rgb[CAMERA], seg[CAMERA]) if with_seg else rgb[CAMERA]
+    return (rgb, seg) if every_camera else rgb[CAMERA]
 
 
 def _box_sum(mask: np.ndarray, ch: int, cw: int) -> np.ndarray:
@@ -104,17 +105,19 @@ def _box_sum(mask: np.ndarray, ch: int, cw: int) -> np.ndarray:
     return c[ch:, cw:] - c[:-ch, cw:] - c[ch:, :-cw] + c[:-ch, :-cw]
 
 
-def crop_windows(segs: list[np.ndarray]) -> list[tuple[int, int, int]]:
-    """(panel, top row, left column) of each of :data:`CROPS`: the window that holds most of
-    its classes among the panels ``segs`` (ties: the first)."""
+def crop_windows(segs: list[np.ndarray]) -> list[tuple[int, int, int, int]]:
+    """(panel, camera, top row, left column) of each of :data:`CROPS`: the window that holds
+    most of its classes among every camera of the panels ``segs`` ((N, H, W) each; ties:
+    the first)."""
     from simgen.core.conventions import CLASS_INDEX
 
-    h, w = segs[0].shape
+    h, w = segs[0].shape[1:]
+    segs = [(p, cam, seg) for p, cams in enumerate(segs) for cam, seg in enumerate(cams)]
     ch, cw = max(2, int(h * CROP_SHARE)), max(2, int(w * CROP_SHARE))
     out = []
     for _, classes, where in CROPS:
-        best = (-1.0, 0, 0, 0)
-        for p, seg in enumerate(segs):
+        best = (-1.0, 0, 0, 0, 0)
+        for p, cam, seg in segs:
             if classes is None:  # the horizon: the middle of the top of the frame with most sky
                 score = np.zeros((h - ch + 1, w - cw + 1))
                 top = seg[:ch, (w - cw) // 2:(w - cw) // 2 + cw]
@@ -130,7 +133,7 @@ def crop_windows(segs: list[np.ndarray]) -> list[tuple[int, int, int]]:
                     score = np.where(boxes > 0.1 * ch * cw, score, 0.0)
             r, c = np.unravel_index(int(score.argmax()), score.shape)
             if score[r, c] > best[0]:
-                best = (float(score[r, c]), p, int(r), int(c))
+                best = (float(score[r, c]), p, cam, int(r), int(c))
         out.append(best[1:])
     return out
 
@@ -173,13 +176,14 @@ def main() -> None:
     h, w = args.height, args.width
     tmp = Path(tempfile.mkdtemp(prefix="simgen-realism-"))
     if args.emit is not None:  # the before tree's half of the work
-        panels = [render_panel(s, args.frame, h, w, tmp) for s in json.loads(args.specs)]
+        panels = [render_panel(s, args.frame, h, w, tmp, every_camera=True)[0]
+                  for s in json.loads(args.specs)]
         np.savez(args.emit, **{f"p{i}": p for i, p in enumerate(panels)})
         return
     if args.before is not None and (problem := checkout_problem(args.before, "--before")):
         parser.error(problem)
     plain, variants = _specs()
-    after = [render_panel(s, args.frame, h, w, tmp, with_seg=True) for s in plain]
+    after = [render_panel(s, args.frame, h, w, tmp, every_camera=True) for s in plain]
     columns = [("after", [rgb for rgb, _ in after]),
                ("", [render_panel(s, args.frame, h, w, tmp) for s in variants])]
     if args.before is not None:
@@ -192,10 +196,10 @@ def main() -> None:
     ch, cw = max(2, int(h * CROP_SHARE)), max(2, int(w * CROP_SHARE))
     sides = [c for c in columns if c[0] in ("before", "after")]
     tiles = []
-    for (label, _, _), (p, r0, c0) in zip(CROPS, windows, strict=True):
+    for (label, _, _), (p, cam, r0, c0) in zip(CROPS, windows, strict=True):
         for side, panels in sides:
-            crop = panels[lit[p]][r0:r0 + ch, c0:c0 + cw]
-            tiles.append((f"{label}, {side} ({ROWS[lit[p]][0]})",
+            crop = panels[lit[p]][cam, r0:r0 + ch, c0:c0 + cw]
+            tiles.append((f"{label}, {side} ({ROWS[lit[p]][0]}, camera {cam})",
                           Image.fromarray(crop).resize((2 * cw, 2 * ch), Image.NEAREST)))
     per_row = max(1, (len(columns) * w) // (2 * cw))
     crop_rows = -(-len(tiles) // per_row)
@@ -206,6 +210,7 @@ def main() -> None:
     stats = {}
     for c, (column, panels) in enumerate(columns):
         for r, rgb in enumerate(panels):
+            rgb = rgb[CAMERA] if rgb.ndim == 4 else rgb  # a plain panel holds every camera
             label = column or VARIANTS[r][0]
             key = f"{ROWS[r][0]}: {label}"
             x, y = c * w, r * (h + label_h)
