@@ -229,10 +229,11 @@ class Lens:
         return self.undistort(np.stack([xd, yd], axis=-1))
 
     def rays(self, K: np.ndarray, height: int, width: int) -> np.ndarray:
-        """(H, W, 2) float64: the undistorted ray ``(x, y)`` (``z`` = 1) of every pixel
-        centre, so the point a pixel of z-depth ``d`` sees is ``d (x, y, 1)``."""
-        v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-        return self.pixels_to_rays(np.stack([u, v], axis=-1), K)
+        """(H, W, 2) float64, read-only: the undistorted ray ``(x, y)`` (``z`` = 1) of every
+        pixel centre, so the point a pixel of z-depth ``d`` sees is ``d (x, y, 1)``. Kept for
+        the last few lenses, intrinsics and sizes asked (every frame of a shard asks the same;
+        the inversion takes up to a third of a second at 480 x 640)."""
+        return _pixel_rays(self, np.asarray(K, np.float64).tobytes(), int(height), int(width))
 
     # ---- what a render needs
     def check(self, K: np.ndarray, height: int, width: int) -> None:
@@ -289,6 +290,14 @@ class Lens:
         w_src, h_src = int(math.ceil(2 * half_w + 1)), int(math.ceil(2 * half_h + 1))
         fovy = 2 * math.degrees(math.atan((h_src / 2) / K[1, 1]))
         return fovy, h_src, w_src
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_rays(lens: Lens, K: bytes, height: int, width: int) -> np.ndarray:
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    rays = lens.pixels_to_rays(np.stack([u, v], axis=-1), np.frombuffer(K).reshape(3, 3))
+    rays.setflags(write=False)
+    return rays
 
 
 def _search_end(model: str) -> float:

@@ -223,7 +223,7 @@ class InstanceLabeler:
         rows: list[tuple] = []
         boxes: dict[int, np.ndarray] = {}
         for cam in range(n):
-            rays = None if lens is None else self._rays(lens, K[cam], h, w)
+            rays = None if lens is None else lens.rays(K[cam], h, w)
             unassigned += self._label_image(instance[cam], depth[cam], seg[cam], pose[cam],
                                             K[cam], drone_set, rays)
             for row in self._boxes_2d(instance[cam], pose[cam], K[cam], drones, lens):
@@ -249,13 +249,6 @@ class InstanceLabeler:
         if oid >= self.drone_first_id:
             return drones[oid - self.drone_first_id]
         return self._box7[oid - 1]
-
-    def _rays(self, lens: Lens, K: np.ndarray, h: int, w: int) -> np.ndarray:
-        """(H, W, 2) the lens's undistorted ray of every pixel (kept: the same every frame)."""
-        key = (lens, K.tobytes(), h, w)
-        if getattr(self, "_ray_key", None) != key:
-            self._ray_key, self._ray_cache = key, lens.rays(K, h, w)
-        return self._ray_cache
 
     def _label_image(self, out: np.ndarray, depth: np.ndarray, seg: np.ndarray,
                      pose: np.ndarray, K: np.ndarray, drone_set: _Boxes,
