@@ -122,9 +122,9 @@ class TrainConfig:
         levels: message-passing levels L (paper: at most 2).
         heads: attention heads D of ``mp-att``.
         film_hidden: hidden width of the two-layer FiLM network of ``mp-pose``.
-        message_init: ``paper`` (eq. 9 as written) or ``identity`` (a gated residual
-            ``h + g (mean - h)`` per level, g a learned scalar from 0: the network starts
-            as the baseline whose decoder it takes).
+        message_init: ``paper`` (eq. 9 as written) or ``identity`` (a residual
+            ``h + P (mean - h)`` per level, P a learned 1x1 convolution from zero: the network
+            starts as the baseline whose decoder it takes).
         comm_range: metres; keep only edges between robots closer than this (None = all).
         decoder_channels: output channels of the 5 transposed-conv stages.
         decoder: ``paper`` (five transposed convolutions from the stride-32 node feature) or
@@ -205,9 +205,9 @@ class TrainConfig:
                                low=1, high=4096)
     message_init: str = setting(
         "paper", "paper: each message-passing level replaces a robot's feature by the mean "
-        "of what comes in (eq. 9); identity: h + g (mean - h) with a learned gate g per level "
-        "that starts at 0, so the network starts as its warm start's baseline (at g = 1 it "
-        "is the paper's level)", group=_MODEL, choices=("paper", "identity"))
+        "of what comes in (eq. 9); identity: h + P (mean - h) with a learned 1x1 convolution P "
+        "per level that starts at zero, so the network starts as its warm start's baseline "
+        "(at P = I it is the paper's level)", group=_MODEL, choices=("paper", "identity"))
     comm_range: float | None = setting(
         None, "keep only edges between robots closer than this (default: all)", group=_MODEL,
         metavar="METRES", low=0, high=1e6)
