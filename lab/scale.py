@@ -158,8 +158,9 @@ class Scale:
             ``encoder+decoder`` (message passing starts fresh), or ``encoder``. A run of
             another decoder than the scale's (the decoder ablation) takes the encoder only.
         message_init: the trainer's ``message_init`` of every run: ``identity`` (each
-            message-passing level a residual through a 1x1 convolution from zero, so a run that takes the warm
-            start's decoder starts where the baseline does: no clean-data tax from the start)
+            message-passing level a residual through a 1x1 convolution from zero, so a run
+            that takes the warm start's decoder starts where the baseline does: no clean-data
+            tax from the start)
             or ``paper`` (eq. 9 as written, the runs of simgen 0.2.0 and before).
         budget: the wall time this scale is sized for, in words (printed at the start).
     """

@@ -68,7 +68,7 @@ def test_control_table_recomputes_from_results_json(folder: Path) -> None:
         cell = [r for r in runs if r["formation"] == "pose" and r["model"] == model
                 and r["decoder_override"] is None and r["trained_on_noise_levels"] == noise]
         assert len(cell) == int(seeds) == 3
-        for c, shown in zip(COLUMNS, cells):
+        for c, shown in zip(COLUMNS, cells, strict=True):
             values = [r["metrics"][c]["miou"] for r in cell]
             mean, std = (float(x) for x in shown.split(" ± "))
             assert mean == pytest.approx(statistics.fmean(values), abs=5e-5)
