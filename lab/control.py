@@ -40,59 +40,71 @@ def cell_values(results: Mapping[RunSpec, RunResult], formation: str, model: str
     return out
 
 
+#: The control's metrics: (results key, column label).
+CONTROL_METRICS: tuple[tuple[str, str], ...] = (("miou", "mIoU↑"), ("abs_rel", "Abs Rel↓"))
+
+
 def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str]) -> str:
-    """Markdown: the four cells' mIoU (mean ± std over seeds) per column, then each factor's
-    margin (message passing at fixed training data; noise exposure at a fixed model) with its
-    Welch test, against the seeds' and the host spread; then circle and rotation at one
-    seed."""
-    head = ["trained on", "method", "seeds"] + [f"mIoU↑ [{c}]" for c in columns]
-    lines = ["| " + " | ".join(head) + " |", "|:--|:--|--:|" + "--:|" * len(columns)]
+    """Markdown: the four cells' mIoU and Abs Rel (mean ± std over seeds) per column, then each
+    factor's margin (message passing at fixed training data; noise exposure at a fixed model)
+    with its Welch test, against the seeds' and the host spread of that metric; then circle
+    and rotation at one seed."""
+    head = ["trained on", "method", "seeds"] + [f"{label} [{c}]" for _, label in CONTROL_METRICS
+                                                for c in columns]
+    width = len(CONTROL_METRICS) * len(columns)
+    lines = ["| " + " | ".join(head) + " |", "|:--|:--|--:|" + "--:|" * width]
     for noise in (False, True):
         for model in CONTROL_MODELS:
-            cells = [cell_values(results, SPREAD_FORMATION, model, noise, c) for c in columns]
+            cells = [cell_values(results, SPREAD_FORMATION, model, noise, c, key)
+                     for key, _ in CONTROL_METRICS for c in columns]
             text = [("n/a" if not v else "{:.4f} ± {:.4f}".format(*mean_std(v))) for v in cells]
             lines.append("| " + " | ".join(["clean + noisy" if noise else "clean", model,
                                             str(len(cells[0])), *text]) + " |")
-    host = HOST_SPREAD["miou"]
     notes = []
     factors = [("message passing (mp-pose - baseline), trained clean", False, "mp"),
                ("message passing (mp-pose - baseline), trained on noise", True, "mp"),
                ("noise exposure (noisy - clean), baseline", "baseline", "noise"),
                ("noise exposure (noisy - clean), mp-pose", "mp-pose", "noise")]
-    for label, fixed, factor in factors:
-        parts = []
-        for c in columns:
-            if factor == "mp":
-                a = cell_values(results, SPREAD_FORMATION, "baseline", fixed, c)
-                b = cell_values(results, SPREAD_FORMATION, "mp-pose", fixed, c)
-            else:
-                a = cell_values(results, SPREAD_FORMATION, fixed, False, c)
-                b = cell_values(results, SPREAD_FORMATION, fixed, True, c)
-            if not a or not b:
-                parts.append(f"[{c}] n/a")
-                continue
-            margin, p = welch(a, b)
-            seeds = len(a) > 1 and len(b) > 1
-            noise = (statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5 if seeds else 0
-            ok = beyond(margin, "miou", noise, p, seeds=seeds)
-            tag = "" if seeds else ", single seed"
-            parts.append(f"[{c}] {margin:+.4f} ({p_text(p)}{tag}; "
-                         f"{'counts' if ok else 'does not count'})")
-        notes.append(f"- {label}: " + "; ".join(parts))
+    for key, label in CONTROL_METRICS:
+        name = label.rstrip("↑↓")
+        for text, fixed, factor in factors:
+            parts = []
+            for c in columns:
+                if factor == "mp":
+                    a = cell_values(results, SPREAD_FORMATION, "baseline", fixed, c, key)
+                    b = cell_values(results, SPREAD_FORMATION, "mp-pose", fixed, c, key)
+                else:
+                    a = cell_values(results, SPREAD_FORMATION, fixed, False, c, key)
+                    b = cell_values(results, SPREAD_FORMATION, fixed, True, c, key)
+                if not a or not b:
+                    parts.append(f"[{c}] n/a")
+                    continue
+                margin, p = welch(a, b)
+                seeds = len(a) > 1 and len(b) > 1
+                noise = ((statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5
+                         if seeds else 0)
+                ok = beyond(margin, key, noise, p, seeds=seeds)
+                tag = "" if seeds else ", single seed"
+                parts.append(f"[{c}] {margin:+.4f} ({p_text(p)}{tag}; "
+                             f"{'counts' if ok else 'does not count'})")
+            notes.append(f"- {name}, {text}: " + "; ".join(parts))
     single = []
     for f in CONTROL_SINGLE:
         d = DATASET_LABELS[f]
-        row = []
-        for c in columns:
-            clean = cell_values(results, f, "baseline", False, c)
-            noisy = cell_values(results, f, "baseline", True, c)
-            mp = cell_values(results, f, "mp-pose", True, c)
-            if clean and noisy and mp:
-                row.append(f"[{c}] noise {noisy[0] - clean[0]:+.4f}, "
-                           f"message passing {mp[0] - noisy[0]:+.4f}")
-        if row:
-            single.append(f"- {d} (single seed): " + "; ".join(row))
-    return ("\n".join(lines) + "\n\nEach factor's mIoU margin, mean over seeds, with a Welch "
-            f"test; it counts when it is significant (p < 0.05) and larger than the seeds' "
-            f"spread and the host-to-host spread ({host:.4f}, one sample):\n\n"
-            + "\n".join(notes + single) + "\n")
+        for key, label in CONTROL_METRICS:
+            row = []
+            for c in columns:
+                clean = cell_values(results, f, "baseline", False, c, key)
+                noisy = cell_values(results, f, "baseline", True, c, key)
+                mp = cell_values(results, f, "mp-pose", True, c, key)
+                if clean and noisy and mp:
+                    row.append(f"[{c}] noise {noisy[0] - clean[0]:+.4f}, "
+                               f"message passing {mp[0] - noisy[0]:+.4f}")
+            if row:
+                single.append(f"- {d} (single seed), {label.rstrip('↑↓')}: " + "; ".join(row))
+    spread = ", ".join(f"{label.rstrip('↑↓')} {HOST_SPREAD[key]:.4f}"
+                       for key, label in CONTROL_METRICS)
+    return ("\n".join(lines) + "\n\nEach factor's margin, mean over seeds, with a Welch test "
+            "(mIoU: positive is better; Abs Rel: negative is better); it counts when it is "
+            "significant (p < 0.05) and larger than the seeds' spread and the host-to-host "
+            f"spread ({spread}, one sample):\n\n" + "\n".join(notes + single) + "\n")

@@ -60,16 +60,20 @@ def test_tables_recompute_from_results_json(folder: Path) -> None:
 def test_control_table_recomputes_from_results_json(folder: Path) -> None:
     text = _section((folder / "tables.md").read_text(), "(the 2 x 2 control)")
     runs = json.loads((folder / "results.json").read_text())["runs"]
+    head = next(line for line in text.splitlines() if line.startswith("| trained on"))
+    labels = [c.strip() for c in head.strip("|").split("|")][3:]
+    keys = {"mIoU↑": "miou", "Abs Rel↓": "abs_rel"}
     lines = [line for line in text.splitlines() if line.startswith("| clean")]
-    assert len(lines) == 4
+    assert len(lines) == 4 and labels
     for line in lines:
         trained, model, seeds, *cells = [c.strip() for c in line.strip("|").split("|")]
         noise = [0] if trained == "clean" else [0, 1, 2]
         cell = [r for r in runs if r["formation"] == "pose" and r["model"] == model
                 and r["decoder_override"] is None and r["trained_on_noise_levels"] == noise]
         assert len(cell) == int(seeds) == 3
-        for c, shown in zip(COLUMNS, cells, strict=True):
-            values = [r["metrics"][c]["miou"] for r in cell]
+        for label, shown in zip(labels, cells, strict=True):
+            metric, column = label.rsplit(" ", 1)
+            values = [r["metrics"][column.strip("[]")][keys[metric]] for r in cell]
             mean, std = (float(x) for x in shown.split(" ± "))
             assert mean == pytest.approx(statistics.fmean(values), abs=5e-5)
             assert std == pytest.approx(statistics.stdev(values), abs=5e-5)

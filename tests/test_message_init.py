@@ -37,7 +37,7 @@ def test_identity_start_gives_the_baselines_outputs(model: str) -> None:
     base, net = _from_baseline(model)
     paper = CollaborativeNet(model, **KW).eval()
     assert paper.mixers is None and net.mixers is not None
-    assert all(float(m.weight.abs().sum()) == 0.0 for m in net.mixers)
+    assert all(float(m.weight.detach().abs().sum()) == 0.0 for m in net.mixers)
     with torch.no_grad():
         want, got = (m(*_inputs()) for m in (base, net))
     for key in ("depth", "seg"):

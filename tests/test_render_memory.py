@@ -68,10 +68,12 @@ def test_filament_rss_after_6_shards_within_100_mb_of_rss_after_2(tmp_path):
     run = json.loads(done.stdout.splitlines()[-1])["runs"]["filament --workers 1"]
     # A shard's peak, not RSS at the moment its file appears: that lands at a random phase of
     # the shard's fresh renderer (open: ~+300 MB at this size, or just closed). The highest of
-    # shards 3-6: the last one peaks lower, with no next shard's renderer opened ahead.
+    # shards 3-6 against the higher of shards 1-2 (one shard's peak moves by ~100 MB with the
+    # phase at which the next renderer opens: 1544, 1454, then at most 1624 in a CI run under
+    # load); the last one peaks lower, with no next shard's renderer opened ahead.
     peaks = run["shard_peak_mb"]
     assert len(peaks) == 6
-    assert max(peaks[2:]) - peaks[1] <= 100, f"peak RSS of each shard: {peaks}"
+    assert max(peaks[2:]) - max(peaks[:2]) <= 100, f"peak RSS of each shard: {peaks}"
 
 
 @pytest.mark.slow
