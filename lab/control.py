@@ -40,8 +40,31 @@ def cell_values(results: Mapping[RunSpec, RunResult], formation: str, model: str
     return out
 
 
-#: The control's metrics: (results key, column label).
-CONTROL_METRICS: tuple[tuple[str, str], ...] = (("miou", "mIoU↑"), ("abs_rel", "Abs Rel↓"))
+#: The control's metrics: (results key, name, which way is better).
+CONTROL_METRICS: tuple[tuple[str, str, str], ...] = (("miou", "mIoU", "↑"),
+                                                     ("abs_rel", "Abs Rel", "↓"))
+#: Each factor's margin: (label, the cell subtracted, the cell it is subtracted from), a cell
+#: being (model, trained on noise).
+FACTORS: tuple[tuple[str, tuple[str, bool], tuple[str, bool]], ...] = (
+    ("message passing (mp-pose - baseline), trained clean", ("baseline", False),
+     ("mp-pose", False)),
+    ("message passing (mp-pose - baseline), trained on noise", ("baseline", True),
+     ("mp-pose", True)),
+    ("noise exposure (noisy - clean), baseline", ("baseline", False), ("baseline", True)),
+    ("noise exposure (noisy - clean), mp-pose", ("mp-pose", False), ("mp-pose", True)),
+)
+
+
+def _margin(a: list[float], b: list[float], column: int | str, key: str) -> str:
+    """``[c] margin (p; counts or not)`` of ``b`` over ``a``."""
+    if not a or not b:
+        return f"[{column}] n/a"
+    margin, p = welch(a, b)
+    seeds = len(a) > 1 and len(b) > 1
+    noise = (statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5 if seeds else 0
+    ok = beyond(margin, key, noise, p, seeds=seeds)
+    tag = "" if seeds else ", single seed"
+    return f"[{column}] {margin:+.4f} ({p_text(p)}{tag}; {'counts' if ok else 'does not count'})"
 
 
 def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str]) -> str:
@@ -49,62 +72,37 @@ def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | 
     factor's margin (message passing at fixed training data; noise exposure at a fixed model)
     with its Welch test, against the seeds' and the host spread of that metric; then circle
     and rotation at one seed."""
-    head = ["trained on", "method", "seeds"] + [f"{label} [{c}]" for _, label in CONTROL_METRICS
+    head = ["trained on", "method", "seeds"] + [f"{name}{arrow} [{c}]"
+                                                for _, name, arrow in CONTROL_METRICS
                                                 for c in columns]
-    width = len(CONTROL_METRICS) * len(columns)
-    lines = ["| " + " | ".join(head) + " |", "|:--|:--|--:|" + "--:|" * width]
+    lines = ["| " + " | ".join(head) + " |", "|:--|:--|--:|" + "--:|" * (len(head) - 3)]
     for noise in (False, True):
         for model in CONTROL_MODELS:
             cells = [cell_values(results, SPREAD_FORMATION, model, noise, c, key)
-                     for key, _ in CONTROL_METRICS for c in columns]
+                     for key, _, _ in CONTROL_METRICS for c in columns]
             text = [("n/a" if not v else "{:.4f} ± {:.4f}".format(*mean_std(v))) for v in cells]
             lines.append("| " + " | ".join(["clean + noisy" if noise else "clean", model,
                                             str(len(cells[0])), *text]) + " |")
     notes = []
-    factors = [("message passing (mp-pose - baseline), trained clean", False, "mp"),
-               ("message passing (mp-pose - baseline), trained on noise", True, "mp"),
-               ("noise exposure (noisy - clean), baseline", "baseline", "noise"),
-               ("noise exposure (noisy - clean), mp-pose", "mp-pose", "noise")]
-    for key, label in CONTROL_METRICS:
-        name = label.rstrip("↑↓")
-        for text, fixed, factor in factors:
-            parts = []
-            for c in columns:
-                if factor == "mp":
-                    a = cell_values(results, SPREAD_FORMATION, "baseline", fixed, c, key)
-                    b = cell_values(results, SPREAD_FORMATION, "mp-pose", fixed, c, key)
-                else:
-                    a = cell_values(results, SPREAD_FORMATION, fixed, False, c, key)
-                    b = cell_values(results, SPREAD_FORMATION, fixed, True, c, key)
-                if not a or not b:
-                    parts.append(f"[{c}] n/a")
-                    continue
-                margin, p = welch(a, b)
-                seeds = len(a) > 1 and len(b) > 1
-                noise = ((statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5
-                         if seeds else 0)
-                ok = beyond(margin, key, noise, p, seeds=seeds)
-                tag = "" if seeds else ", single seed"
-                parts.append(f"[{c}] {margin:+.4f} ({p_text(p)}{tag}; "
-                             f"{'counts' if ok else 'does not count'})")
-            notes.append(f"- {name}, {text}: " + "; ".join(parts))
-    single = []
+    for key, name, _ in CONTROL_METRICS:
+        for label, a, b in FACTORS:
+            parts = [_margin(cell_values(results, SPREAD_FORMATION, *a, c, key),
+                             cell_values(results, SPREAD_FORMATION, *b, c, key), c, key)
+                     for c in columns]
+            notes.append(f"- {name}, {label}: " + "; ".join(parts))
     for f in CONTROL_SINGLE:
-        d = DATASET_LABELS[f]
-        for key, label in CONTROL_METRICS:
+        for key, name, _ in CONTROL_METRICS:
             row = []
             for c in columns:
-                clean = cell_values(results, f, "baseline", False, c, key)
-                noisy = cell_values(results, f, "baseline", True, c, key)
-                mp = cell_values(results, f, "mp-pose", True, c, key)
+                clean, noisy, mp = (cell_values(results, f, m, n, c, key) for m, n in
+                                    (("baseline", False), ("baseline", True), ("mp-pose", True)))
                 if clean and noisy and mp:
                     row.append(f"[{c}] noise {noisy[0] - clean[0]:+.4f}, "
                                f"message passing {mp[0] - noisy[0]:+.4f}")
             if row:
-                single.append(f"- {d} (single seed), {label.rstrip('↑↓')}: " + "; ".join(row))
-    spread = ", ".join(f"{label.rstrip('↑↓')} {HOST_SPREAD[key]:.4f}"
-                       for key, label in CONTROL_METRICS)
+                notes.append(f"- {DATASET_LABELS[f]} (single seed), {name}: " + "; ".join(row))
+    spread = ", ".join(f"{name} {HOST_SPREAD[key]:.4f}" for key, name, _ in CONTROL_METRICS)
     return ("\n".join(lines) + "\n\nEach factor's margin, mean over seeds, with a Welch test "
             "(mIoU: positive is better; Abs Rel: negative is better); it counts when it is "
             "significant (p < 0.05) and larger than the seeds' spread and the host-to-host "
-            f"spread ({spread}, one sample):\n\n" + "\n".join(notes + single) + "\n")
+            f"spread ({spread}, one sample):\n\n" + "\n".join(notes) + "\n")
