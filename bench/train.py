@@ -27,6 +27,14 @@ experiment scale (width 0.5, C = 256, batch 4):
   worker processes, nothing else running (every frame once after one warm batch), beside
   ``bare_samples_per_s``, the step rate it must feed: ``loader_to_step`` below 1 means the
   loader bounds training;
+- with ``--paired N`` (and ``--data DIR``, real shards: the way a user trains), N pairs in
+  one process on one network, optimiser and loader (:func:`train.loop.train_one_epoch`, the
+  trainer's own epoch, ``--steps`` steps), each epoch between two 12-step bare loops of the
+  same network: ``paired_trainer_to_bare`` is the median of the N ratios, each against the
+  mean of its two neighbouring bare loops, so a drift of the host's speed cancels; and where a
+  step's time goes: ``step_ms`` (forward, loss forward and backward, backward, Adam; medians
+  over 10 steps on one batch) and ``read_batch_ms``, the trainer's reading of one batch on one
+  thread (what its prefetch thread does beside the step);
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
   a dataset and for one 4x larger, same number of steps (target: within 10%).
 
@@ -175,6 +183,96 @@ def loader_rate(config, workers: int, frames: int) -> float:
     return n / seconds
 
 
+def paired(config, pairs: int, steps: int) -> dict:
+    """``pairs`` trainer epochs of ``steps`` steps, each between two bare loops of the same
+    network and optimiser (module docstring, ``--paired``), and a step's parts."""
+    import statistics
+
+    import torch
+
+    from train.loop import (
+        TRAIN_KEYS,
+        build_parts,
+        complete_config,
+        forward,
+        get_data,
+        loss_of,
+        train_one_epoch,
+    )
+
+    class _Bar:  # the epoch's progress bar, silent
+        def set_postfix(self, **kw):
+            pass
+
+        def update(self, n):
+            pass
+
+        def close(self):
+            pass
+
+    config, specs = complete_config(config)
+    device = torch.device(config.device if config.device != "auto" else "cpu")
+    data = get_data(config, specs, 0, 1, device)
+    parts = build_parts(config, data, Path(config.out), 1, device)
+    batch = {k: v.to(device) for k, v in next(iter(data.loader)).items() if k in TRAIN_KEYS}
+    net, optimizer = parts.net, parts.optimizer
+
+    def step(times: dict | None = None) -> None:
+        marks = [time.perf_counter()]
+        out = forward(net, batch, device, config.precision)
+        marks.append(time.perf_counter())
+        loss = loss_of(out, batch, config)
+        marks.append(time.perf_counter())
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        marks.append(time.perf_counter())
+        optimizer.step()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        marks.append(time.perf_counter())
+        if times is not None:
+            for k, a, b in zip(times, marks, marks[1:], strict=False):
+                times[k].append(1e3 * (b - a))
+
+    def bare(n: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            out = forward(net, batch, device, config.precision)
+            loss = sum(v.float().mean() for v in out.values())
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        return n * config.batch_size / (time.perf_counter() - t0)
+
+    bare(2)  # warm
+    ratios = []
+    for epoch in range(1, pairs + 1):
+        data.sampler.set_epoch(epoch)
+        before = bare(12)
+        stats = train_one_epoch(net, data.loader, optimizer, parts.scaler, config, device,
+                                epoch, min(steps, data.steps), 1, _Bar(), "")
+        after = bare(12)
+        ratios.append(stats.frames / stats.seconds / ((before + after) / 2))
+    times: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "adam": []}
+    for _ in range(10):
+        step(times)
+    # the reading of a batch as the prefetch thread does it: one intra-op thread
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    it, reads = iter(data.loader), []
+    for _ in range(min(8, len(data.loader))):
+        t0 = time.perf_counter()
+        next(it)
+        reads.append(1e3 * (time.perf_counter() - t0))
+    torch.set_num_threads(threads)
+    data.train_set.close()
+    return {"paired_trainer_to_bare": statistics.median(ratios), "paired_ratios": ratios,
+            "step_ms": {k: statistics.median(v) for k, v in times.items()},
+            "read_batch_ms": statistics.median(reads)}
+
+
 def child(args: argparse.Namespace) -> None:
     """One training run in this process, between two bare loops of the same work; prints
     their figures and peak memory as JSON."""
@@ -194,7 +292,10 @@ def child(args: argparse.Namespace) -> None:
     best = max(layouts, key=lambda m: max(bare[m]))
     loader = {str(w): loader_rate(config, w, args.loader_frames) for w in args.loader_workers}
     last = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
+    pairs = paired(config.replace(out=str(Path(args.out) / "paired"), force=True), args.paired,
+                   args.steps) if args.paired else {}
     print(json.dumps({
+        **pairs,
         "train_samples_per_s": last["train_samples_per_s"],
         "bare_samples_per_s": max(bare[best]),
         "bare_layout": best,
@@ -219,6 +320,8 @@ def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
            "--size", str(args.size[0]), str(args.size[1])]
     if args.feature_channels:
         cmd += ["--feature-channels", str(args.feature_channels)]
+    if args.paired:
+        cmd += ["--paired", str(args.paired)]
     if args.loader_workers:
         cmd += ["--loader-frames", str(args.loader_frames), "--loader-workers",
                 *map(str, args.loader_workers)]
@@ -255,6 +358,9 @@ def main() -> None:
                         help="also the DataLoader's frames/s alone with these worker counts")
     parser.add_argument("--loader-frames", type=int, default=64,
                         help="frames each loader measurement reads (whole passes)")
+    parser.add_argument("--paired", type=int, default=0, metavar="N",
+                        help="also N trainer epochs each between two bare loops, and a step's "
+                             "parts (module docstring)")
     parser.add_argument("--tiny", action="store_true",
                         help="8 frames at 32 x 40, a tiny network, 2 steps: seconds (CI)")
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
@@ -263,6 +369,7 @@ def main() -> None:
     if args.tiny:
         args.frames, args.steps, args.batch_size, args.size = 8, 2, 2, [32, 40]
         args.width_mult, args.feature_channels, args.decoder_channels = 0.25, 16, [8] * 5
+        args.paired = args.paired or 2
     size = tuple(args.size)
     if args.child:
         child(args)
@@ -318,6 +425,10 @@ def main() -> None:
         "loader_samples_per_s": {k: round(v, 2) for k, v in fig["loader_samples_per_s"].items()},
         "loader_to_step": {k: round(v / fig["bare_samples_per_s"], 2)
                            for k, v in fig["loader_samples_per_s"].items()},
+        **({"paired_trainer_to_bare": round(fig["paired_trainer_to_bare"], 3),
+            "paired_ratios": [round(r, 3) for r in fig["paired_ratios"]],
+            "step_ms": {k: round(v, 1) for k, v in fig["step_ms"].items()},
+            "read_batch_ms": round(fig["read_batch_ms"], 1)} if args.paired else {}),
         "peak_rss_mb": {"1x": round(fig["peak_rss_mb"], 1),
                         f"{SCALE}x": round(big["peak_rss_mb"], 1)},
         "worker_peak_rss_mb": {"1x": round(fig["worker_peak_rss_mb"], 1),

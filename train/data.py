@@ -82,7 +82,7 @@ from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.lens import Lens, read_lens
 from simgen.core.schema import INSTANCE_DATASETS
-from simgen.core.shards import BoxTable, read_attrs, read_dataset_json
+from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, read_images
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
@@ -499,7 +499,8 @@ class FrameDataset(Dataset):
             handles = self._handles[path] = {n: f[n] for n in SAMPLE_DATASETS if n in f}
         names = ("rgb", "depth", "seg", "pose") + (("instance",) if self.instances else ())
         try:
-            arrays = {name: handles[name][i] for name in names}
+            arrays = {name: read_images(handles[name], i) if name != "pose"
+                      else handles[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
         instance = arrays.get("instance")
@@ -517,7 +518,9 @@ class FrameDataset(Dataset):
                  else np.zeros(n, dtype=np.uint8))
         available = (handles["available"][i] if "available" in handles
                      else np.ones(n, dtype=bool))
-        image = rgb.permute(0, 3, 1, 2).float() / 255.0  # (N, 3, H, W) in [0, 1]
+        # (N, 3, H, W) in [0, 1]: transposed while still bytes, then scaled in place (the
+        # same values as scaling the permuted view, in a tenth of the time)
+        image = rgb.permute(0, 3, 1, 2).contiguous().float().div_(255.0)
         if tuple(image.shape[-2:]) != self.size:
             image = F.interpolate(image, size=self.size, mode="bilinear", align_corners=False,
                                   antialias=True)
@@ -525,7 +528,7 @@ class FrameDataset(Dataset):
             # with the 0 of invalid pixels.
             depth = F.interpolate(depth[:, None], size=self.size, mode="nearest")[:, 0]
             seg = F.interpolate(seg[:, None].float(), size=self.size, mode="nearest")[:, 0].long()
-        image = (image - self._mean) / self._std
+        image = image.sub_(self._mean).div_(self._std)
         extra = self._instances(path, f, i, arrays["instance"]) if self.instances else {}
         if self.rays:
             extra["rays"] = self._shard_rays(path, f, tuple(arrays["depth"].shape[-2:]))

@@ -103,10 +103,10 @@ def seg_loss(logits: torch.Tensor, gt: torch.Tensor,
         logits (B, N, K, H, W), gt (B, N, H, W) int64, class_weights (K,) -> scalar.
     """
     x, y = logits.flatten(0, 1), gt.flatten(0, 1)  # (B', K, H, W), (B', H, W)
-    if x.is_contiguous(memory_format=torch.channels_last):
-        # Channels-last logits lie in memory as (B', H, W, K): as rows of K classes (a free
-        # view) the softmax reads contiguous memory, 1.2-1.8x faster than over dim 1.
-        x, y = x.permute(0, 2, 3, 1).reshape(-1, x.shape[1]), y.reshape(-1)
+    # Over dim 1 in whatever layout the logits come (channels-last included): torch 2.13's
+    # log-softmax over rows of K = 11 classes, the (B' H W, K) view of channels-last logits,
+    # takes 3.7x as long forward and backward (63 against 17 ms for 20 images of 128 x 160
+    # on 2 cores; bench/train.py's loss_share).
     return F.cross_entropy(x, y, weight=class_weights, ignore_index=IGNORE_INDEX)
 
 

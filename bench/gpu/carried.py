@@ -255,7 +255,8 @@ def check(python: str | None) -> None:
                       "bytes": sizes, "mib": round(sizes["total"] / 2**20, 1),
                       "problems": problems}))
     if problems:
-        sys.exit("the carried set would fail on the device:\n  " + "\n  ".join(problems))
+        sys.exit("the carried set would fail on the device:\n  " + "\n  ".join(problems)
+                 + "\nrun `bash bench/gpu.sh --prepare` to download what the wheel folder lacks")
 
 
 def main() -> None:

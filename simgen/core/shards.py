@@ -27,6 +27,7 @@ from typing import Any
 
 import h5py
 import numpy as np
+from isal import isal_zlib
 
 from simgen.core.checks.rules import load_manifest_text, manifest_problems
 from simgen.core.errors import DatasetError
@@ -132,6 +133,76 @@ def has_standard_image_layout(dset: h5py.Dataset) -> bool:
         and not dset.fletcher32
         and dset.scaleoffset is None
     )
+
+
+def _chunk_filters(dset: h5py.Dataset) -> tuple[int, ...] | None:
+    """The filter pipeline of an image dataset chunked one camera image per chunk, in the
+    order HDF5 applies it on writing, when :func:`read_images` can undo it (deflate, after an
+    optional shuffle); None otherwise."""
+    if dset.chunks != (1, 1, *dset.shape[2:]):
+        return None
+    plist = dset.id.get_create_plist()
+    pipeline = tuple(plist.get_filter(k)[0] for k in range(plist.get_nfilters()))
+    known = ((h5py.h5z.FILTER_DEFLATE,), (h5py.h5z.FILTER_SHUFFLE, h5py.h5z.FILTER_DEFLATE))
+    return pipeline if pipeline in known else None
+
+
+def decode_chunk(raw: bytes, dtype: np.dtype, shape: tuple[int, ...],
+                 shuffled: bool) -> np.ndarray:
+    """The array of one stored chunk: :func:`encode_chunk` undone (inflate, then unshuffle).
+
+    Inflates with ISA-L (``isal``), 1.5x zlib's speed on image chunks, the same bytes.
+
+    Raises:
+        OSError: the chunk does not inflate to ``shape`` (a damaged file), as h5py's own read
+            of it raises.
+    """
+    try:
+        data = isal_zlib.decompress(raw)
+    except isal_zlib.error as e:
+        raise OSError(f"chunk does not inflate: {e}") from None
+    dtype = np.dtype(dtype)
+    count = int(np.prod(shape))
+    if len(data) != count * dtype.itemsize:
+        raise OSError(f"chunk inflates to {len(data)} bytes, not {count * dtype.itemsize}")
+    src = np.frombuffer(data, np.uint8)
+    out = np.empty(shape, dtype)
+    if shuffled and dtype.itemsize > 1:
+        dst = out.reshape(-1).view(np.uint8)
+        for k in range(dtype.itemsize):  # strided writes: 4.5x a transposed copy's speed
+            dst[k::dtype.itemsize] = src[k * count:(k + 1) * count]
+    else:
+        out.reshape(-1).view(np.uint8)[:] = src
+    return out
+
+
+def read_images(dset: h5py.Dataset, frame: int) -> np.ndarray:
+    """``dset[frame]`` of an image dataset (every camera of one frame), its chunks read raw
+    and inflated by :func:`decode_chunk`, releasing the GIL while they inflate (h5py holds it
+    through a whole read); the same array as h5py's read, from 0.7x its time (5.6 -> 3.9 ms a
+    frame of rgb, depth and seg at 128 x 160 x 5 cameras). A dataset of another layout or
+    filters, or a chunk stored with a filter skipped or never written, is read through h5py.
+
+    Raises:
+        OSError: a damaged chunk (as h5py's read raises).
+    """
+    pipeline = _chunk_filters(dset)
+    if pipeline is None:
+        return dset[frame]
+    shuffled = h5py.h5z.FILTER_SHUFFLE in pipeline
+    image = dset.shape[2:]
+    out = np.empty(dset.shape[1:], dset.dtype)
+    for camera in range(dset.shape[1]):
+        offset = (frame, camera, *(0,) * len(image))
+        try:
+            mask, raw = dset.id.read_direct_chunk(offset)
+        except (KeyError, RuntimeError, OSError):  # not written: h5py gives the fill value
+            mask, raw = None, None
+        if mask != 0:
+            out[camera] = dset[frame, camera]
+        else:
+            out[camera] = decode_chunk(raw, dset.dtype, image, shuffled)
+    return out
 
 
 def _attr_value(value: Any) -> Any:
