@@ -106,7 +106,7 @@ def seg_loss(logits: torch.Tensor, gt: torch.Tensor,
     # Over dim 1 in whatever layout the logits come (channels-last included): torch 2.13's
     # log-softmax over rows of K = 11 classes, the (B' H W, K) view of channels-last logits,
     # takes 3.7x as long forward and backward (63 against 17 ms for 20 images of 128 x 160
-    # on 2 cores; bench/train.py's loss_share).
+    # on 2 cores; bench/train.py --paired prints the loss in `step_ms`).
     return F.cross_entropy(x, y, weight=class_weights, ignore_index=IGNORE_INDEX)
 
 

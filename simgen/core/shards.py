@@ -72,7 +72,8 @@ def _c_bytes(array: Any) -> np.ndarray:
 def shard_array_sha256s(path: str | os.PathLike,
                         skip: Iterable[str] = ()) -> dict[str, str]:
     """name -> sha256 (:func:`array_sha256`) of every dataset of one shard but ``skip``, read
-    one frame (first index) at a time, in name order."""
+    one frame (first index) at a time (image chunks through :func:`read_images`), in name
+    order."""
     out: dict[str, str] = {}
     skip = set(skip)
     with h5py.File(path, "r") as f:
@@ -85,7 +86,7 @@ def shard_array_sha256s(path: str | os.PathLike,
                 digest.update(_c_bytes(dset[()]))
             else:
                 for i in range(dset.shape[0]):
-                    digest.update(_c_bytes(dset[i]))
+                    digest.update(_c_bytes(read_images(dset, i)))
             out[name] = digest.hexdigest()
     return out
 
