@@ -32,9 +32,9 @@ experiment scale (width 0.5, C = 256, batch 4):
   trainer's own epoch, ``--steps`` steps), each epoch between two 12-step bare loops of the
   same network: ``paired_trainer_to_bare`` is the median of the N ratios, each against the
   mean of its two neighbouring bare loops, so a drift of the host's speed cancels; and where a
-  step's time goes: ``step_ms`` (forward, loss forward and backward, backward, Adam; medians
-  over 10 steps on one batch) and ``read_batch_ms``, the trainer's reading of one batch on one
-  thread (what its prefetch thread does beside the step);
+  step's time goes: ``step_ms`` (forward, the loss's forward, backward with the loss's, Adam;
+  medians over 10 steps on one batch) and ``read_batch_ms``, the trainer's reading of one
+  batch on one thread (what its prefetch thread does beside the step);
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
   a dataset and for one 4x larger, same number of steps (target: within 10%).
 
@@ -86,46 +86,51 @@ def _config(args: argparse.Namespace):
     )
 
 
-def bare_loop(config, steps: int, same_loss: bool = False) -> float:
-    """Samples/s of forward + backward + Adam on one batch held in memory (no loader, no
-    bookkeeping): the ceiling the trainer is measured against."""
-    import time
-
+def train_steps(net, optimizer, batch: dict, config, device, steps: int,
+                same_loss: bool = False) -> float:
+    """Samples/s of ``steps`` forward + backward + Adam steps on one batch held in memory, the
+    loss the sum of the outputs' means (``same_loss``: the trainer's loss)."""
     import torch
-    from torch.utils.data import default_collate
 
-    from train.data import FrameDataset
-    from train.device import autocast, memory_format
-    from train.loop import TRAIN_KEYS, complete_config, loss_of
-    from train.models import build_model
+    from train.loop import forward, loss_of
 
-    config, specs = complete_config(config)
-    data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
-                        size=config.image_size)
-    batch = default_collate([data[i] for i in range(config.batch_size)])
-    device = torch.device(config.device if config.device != "auto" else "cpu")
-    batch = {k: batch[k].to(device) for k in TRAIN_KEYS}
-    data.close()
-    torch.manual_seed(config.seed)
-    model = build_model(config).to(device, memory_format=memory_format(config.memory_format))
-    model.train()
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    warm = 2
-    for i in range(warm + steps):
-        if i == warm:
-            t0 = time.perf_counter()
-        with autocast(device, config.precision):
-            out = model(batch["image"], batch["p_ij"], batch["adjacency"])
-        if same_loss:
-            loss = loss_of(out, batch, config)
-        else:
-            loss = sum(v.float().mean() for v in out.values())
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        out = forward(net, batch, device, config.precision)
+        loss = loss_of(out, batch, config) if same_loss else sum(
+            v.float().mean() for v in out.values())
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
     if device.type == "cuda":
         torch.cuda.synchronize()
     return steps * config.batch_size / (time.perf_counter() - t0)
+
+
+def bare_loop(config, steps: int, same_loss: bool = False) -> float:
+    """Samples/s of forward + backward + Adam on one batch held in memory (no loader, no
+    bookkeeping): the ceiling the trainer is measured against."""
+    import torch
+    from torch.utils.data import default_collate
+
+    from train.data import FrameDataset
+    from train.device import memory_format, resolve_device
+    from train.loop import TRAIN_KEYS, complete_config
+    from train.models import build_model
+
+    config, specs = complete_config(config)
+    data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
+                        size=config.image_size)
+    batch = default_collate([data[i] for i in range(config.batch_size)])
+    device = resolve_device(config.device)
+    batch = {k: batch[k].to(device) for k in TRAIN_KEYS}
+    data.close()
+    torch.manual_seed(config.seed)
+    model = build_model(config).to(device, memory_format=memory_format(config.memory_format))
+    model.train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    train_steps(model, optimizer, batch, config, device, 2, same_loss)  # warm
+    return train_steps(model, optimizer, batch, config, device, steps, same_loss)
 
 
 def bare_eval(checkpoint: Path, data: Path, batch_size: int, device: str, frames: int) -> float:
@@ -160,15 +165,15 @@ def bare_eval(checkpoint: Path, data: Path, batch_size: int, device: str, frames
 def loader_rate(config, workers: int, frames: int) -> float:
     """Frames/s the trainer's DataLoader delivers with ``workers`` processes (after one warm
     batch: the workers' start and the first shard's open stay out of it)."""
-    import torch
 
     from train.data import FrameDataset
+    from train.device import resolve_device
     from train.loop import complete_config, make_loader
 
     config, specs = complete_config(config)
     data = FrameDataset(specs, "train", config.val_fraction, config.test_fraction,
                         size=config.image_size)
-    device = torch.device(config.device if config.device != "auto" else "cpu")
+    device = resolve_device(config.device)
     loader = make_loader(data, config.batch_size, workers, device)
     n, t0 = 0, None
     for _ in range(max(1, -(-frames // len(data)))):  # whole passes, at least `frames` frames
@@ -189,7 +194,9 @@ def paired(config, pairs: int, steps: int) -> dict:
     import statistics
 
     import torch
+    from tqdm import tqdm
 
+    from train.device import resolve_device
     from train.loop import (
         TRAIN_KEYS,
         build_parts,
@@ -200,18 +207,8 @@ def paired(config, pairs: int, steps: int) -> dict:
         train_one_epoch,
     )
 
-    class _Bar:  # the epoch's progress bar, silent
-        def set_postfix(self, **kw):
-            pass
-
-        def update(self, n):
-            pass
-
-        def close(self):
-            pass
-
     config, specs = complete_config(config)
-    device = torch.device(config.device if config.device != "auto" else "cpu")
+    device = resolve_device(config.device)
     data = get_data(config, specs, 0, 1, device)
     parts = build_parts(config, data, Path(config.out), 1, device)
     batch = {k: v.to(device) for k, v in next(iter(data.loader)).items() if k in TRAIN_KEYS}
@@ -235,16 +232,7 @@ def paired(config, pairs: int, steps: int) -> dict:
                 times[k].append(1e3 * (b - a))
 
     def bare(n: int) -> float:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            out = forward(net, batch, device, config.precision)
-            loss = sum(v.float().mean() for v in out.values())
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        return n * config.batch_size / (time.perf_counter() - t0)
+        return train_steps(net, optimizer, batch, config, device, n)
 
     bare(2)  # warm
     ratios = []
@@ -252,7 +240,7 @@ def paired(config, pairs: int, steps: int) -> dict:
         data.sampler.set_epoch(epoch)
         before = bare(12)
         stats = train_one_epoch(net, data.loader, optimizer, parts.scaler, config, device,
-                                epoch, min(steps, data.steps), 1, _Bar(), "")
+                                epoch, min(steps, data.steps), 1, tqdm(disable=True), "")
         after = bare(12)
         ratios.append(stats.frames / stats.seconds / ((before + after) / 2))
     times: dict[str, list[float]] = {"forward": [], "loss": [], "backward": [], "adam": []}

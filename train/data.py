@@ -82,7 +82,7 @@ from simgen.core.checks.rules import check_labels, object_classes
 from simgen.core.errors import DatasetError, UsageError
 from simgen.core.lens import Lens, read_lens
 from simgen.core.schema import INSTANCE_DATASETS
-from simgen.core.shards import BoxTable, read_attrs, read_dataset_json, read_images
+from simgen.core.shards import BoxTable, FrameReader, read_attrs, read_dataset_json
 
 #: torchvision's ImageNet statistics: ``--encoder-weights`` expects inputs normalised by them.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)
@@ -447,9 +447,9 @@ class FrameDataset(Dataset):
         #: which the shards of one dataset share, and the key of each shard read
         self._rays: dict[tuple, torch.Tensor] = {}
         self._ray_key: dict[str, tuple] = {}
-        #: per open file, its datasets by name (looking one up by name costs more than the
-        #: read of a small one)
-        self._handles: dict[str, dict[str, h5py.Dataset]] = {}
+        #: per open file, a reader of each of its datasets by name (looking one up by name
+        #: costs more than the read of a small one)
+        self._handles: dict[str, dict[str, FrameReader]] = {}
         self._pid = os.getpid()
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
@@ -496,11 +496,11 @@ class FrameDataset(Dataset):
         f = self._file(path)
         handles = self._handles.get(path)
         if handles is None:
-            handles = self._handles[path] = {n: f[n] for n in SAMPLE_DATASETS if n in f}
+            handles = self._handles[path] = {n: FrameReader(f[n]) for n in SAMPLE_DATASETS
+                                             if n in f}
         names = ("rgb", "depth", "seg", "pose") + (("instance",) if self.instances else ())
         try:
-            arrays = {name: read_images(handles[name], i) if name != "pose"
-                      else handles[name][i] for name in names}
+            arrays = {name: handles[name][i] for name in names}
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
         instance = arrays.get("instance")

@@ -72,7 +72,7 @@ def _c_bytes(array: Any) -> np.ndarray:
 def shard_array_sha256s(path: str | os.PathLike,
                         skip: Iterable[str] = ()) -> dict[str, str]:
     """name -> sha256 (:func:`array_sha256`) of every dataset of one shard but ``skip``, read
-    one frame (first index) at a time (image chunks through :func:`read_images`), in name
+    one frame (first index) at a time (image chunks through :class:`FrameReader`), in name
     order."""
     out: dict[str, str] = {}
     skip = set(skip)
@@ -85,8 +85,9 @@ def shard_array_sha256s(path: str | os.PathLike,
             if dset.ndim == 0 or dset.size == 0:
                 digest.update(_c_bytes(dset[()]))
             else:
+                reader = FrameReader(dset)
                 for i in range(dset.shape[0]):
-                    digest.update(_c_bytes(read_images(dset, i)))
+                    digest.update(_c_bytes(reader[i]))
             out[name] = digest.hexdigest()
     return out
 
@@ -138,7 +139,7 @@ def has_standard_image_layout(dset: h5py.Dataset) -> bool:
 
 def _chunk_filters(dset: h5py.Dataset) -> tuple[int, ...] | None:
     """The filter pipeline of an image dataset chunked one camera image per chunk, in the
-    order HDF5 applies it on writing, when :func:`read_images` can undo it (deflate, after an
+    order HDF5 applies it on writing, when :class:`FrameReader` can undo it (deflate, after an
     optional shuffle); None otherwise."""
     if dset.chunks != (1, 1, *dset.shape[2:]):
         return None
@@ -148,9 +149,10 @@ def _chunk_filters(dset: h5py.Dataset) -> tuple[int, ...] | None:
     return pipeline if pipeline in known else None
 
 
-def decode_chunk(raw: bytes, dtype: np.dtype, shape: tuple[int, ...],
-                 shuffled: bool) -> np.ndarray:
-    """The array of one stored chunk: :func:`encode_chunk` undone (inflate, then unshuffle).
+def decode_chunk(raw: bytes, dtype: np.dtype, shape: tuple[int, ...], shuffled: bool,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """The array of one stored chunk: :func:`encode_chunk` undone (inflate, then unshuffle),
+    written into ``out`` (a C-contiguous array of ``shape`` and ``dtype``) when given.
 
     Inflates with ISA-L (``isal``), 1.5x zlib's speed on image chunks, the same bytes.
 
@@ -167,43 +169,54 @@ def decode_chunk(raw: bytes, dtype: np.dtype, shape: tuple[int, ...],
     if len(data) != count * dtype.itemsize:
         raise OSError(f"chunk inflates to {len(data)} bytes, not {count * dtype.itemsize}")
     src = np.frombuffer(data, np.uint8)
-    out = np.empty(shape, dtype)
+    if out is None:
+        out = np.empty(shape, dtype)
+    dst = out.reshape(-1).view(np.uint8)
     if shuffled and dtype.itemsize > 1:
-        dst = out.reshape(-1).view(np.uint8)
         for k in range(dtype.itemsize):  # strided writes: 4.5x a transposed copy's speed
             dst[k::dtype.itemsize] = src[k * count:(k + 1) * count]
     else:
-        out.reshape(-1).view(np.uint8)[:] = src
+        dst[:] = src
     return out
+
+
+class FrameReader:
+    """``reader[frame]`` is ``dset[frame]``; for an image dataset (every camera of one frame)
+    its chunks are read raw and inflated by :func:`decode_chunk`, releasing the GIL while they
+    inflate (h5py holds it through a whole read): the same array as h5py's read, in 0.7x its
+    time (3.8 -> 2.7 ms a frame of rgb, depth and seg at 128 x 160 x 5 cameras). The filters
+    are looked up once, when the reader is made. A dataset of another layout or filters, or a
+    chunk stored with a filter skipped or never written, is read through h5py.
+    """
+
+    def __init__(self, dset: h5py.Dataset) -> None:
+        self.dset = dset
+        pipeline = _chunk_filters(dset)
+        self._shuffled = None if pipeline is None else h5py.h5z.FILTER_SHUFFLE in pipeline
+
+    def __getitem__(self, frame: int) -> np.ndarray:
+        """Raises: OSError: a damaged chunk (as h5py's read raises)."""
+        dset = self.dset
+        if self._shuffled is None:
+            return dset[frame]
+        image = dset.shape[2:]
+        out = np.empty(dset.shape[1:], dset.dtype)
+        for camera in range(dset.shape[1]):
+            try:
+                mask, raw = dset.id.read_direct_chunk((frame, camera, *(0,) * len(image)))
+            except (KeyError, RuntimeError, OSError):  # not written: h5py gives the fill value
+                mask, raw = None, None
+            if mask != 0:
+                out[camera] = dset[frame, camera]
+            else:
+                decode_chunk(raw, dset.dtype, image, self._shuffled, out=out[camera])
+        return out
 
 
 def read_images(dset: h5py.Dataset, frame: int) -> np.ndarray:
-    """``dset[frame]`` of an image dataset (every camera of one frame), its chunks read raw
-    and inflated by :func:`decode_chunk`, releasing the GIL while they inflate (h5py holds it
-    through a whole read); the same array as h5py's read, from 0.7x its time (5.6 -> 3.9 ms a
-    frame of rgb, depth and seg at 128 x 160 x 5 cameras). A dataset of another layout or
-    filters, or a chunk stored with a filter skipped or never written, is read through h5py.
-
-    Raises:
-        OSError: a damaged chunk (as h5py's read raises).
-    """
-    pipeline = _chunk_filters(dset)
-    if pipeline is None:
-        return dset[frame]
-    shuffled = h5py.h5z.FILTER_SHUFFLE in pipeline
-    image = dset.shape[2:]
-    out = np.empty(dset.shape[1:], dset.dtype)
-    for camera in range(dset.shape[1]):
-        offset = (frame, camera, *(0,) * len(image))
-        try:
-            mask, raw = dset.id.read_direct_chunk(offset)
-        except (KeyError, RuntimeError, OSError):  # not written: h5py gives the fill value
-            mask, raw = None, None
-        if mask != 0:
-            out[camera] = dset[frame, camera]
-        else:
-            out[camera] = decode_chunk(raw, dset.dtype, image, shuffled)
-    return out
+    """``dset[frame]`` through a :class:`FrameReader` (one read; a reader of many frames
+    keeps one)."""
+    return FrameReader(dset)[frame]
 
 
 def _attr_value(value: Any) -> Any:
