@@ -116,4 +116,4 @@ def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_b
         assert "look_revision" not in read_attrs(f)["render"]
     classic = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "c",
                          renderer="classic")
-    assert "look_revision" not in classic.to_json()  # its pixels did not change
+    assert classic.to_json()["look_revision"] == LOOK_REVISION  # its land changed at 6

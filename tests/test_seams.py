@@ -1,9 +1,12 @@
-"""No sky inside the ground (issue 19, item 4): the land's merged meshes leave no cracks.
+"""The land's seams: no sky inside the ground, and no pixel that two land meshes share.
 
-On main, isolated single ``sky`` pixels (depth 0) leaked through seams between the ground
-meshes: 22 in 40 frames of a 240 x 320 circle render with the classic renderer, 60 in
-circle's 200 frames with Filament. Two causes (T-junctions, and MuJoCo storing every mesh in
-its own float32 inertial frame) and their fixes are in :class:`simgen.harbour.geometry._Ground`.
+Isolated single ``sky`` pixels (depth 0) leaked through seams between the ground meshes (22
+in 40 frames of a 240 x 320 circle render with the classic renderer, 60 in circle's 200
+frames with Filament). Two causes (T-junctions, and MuJoCo storing every mesh in its own
+float32 inertial frame) and their fixes are in :class:`simgen.harbour.geometry._Ground`. A
+third: where two meshes' tops, or their skirts, lay in one plane, the float32 copies of a
+shared edge overlapped, and the renderer's draw order (which varies from run to run) chose
+the pixel's depth and class; tops at different heights and skirts apart remove it.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import pytest
 
 from simgen.core.conventions import CLASS_INDEX, SKY
 from simgen.harbour import SceneConfig
-from simgen.harbour.geometry import SKIRT_M, ground_meshes
+from simgen.harbour.geometry import LAND_Z, SKIRT_INSET, SKIRT_M, ground_meshes
 from simgen.harbour.layout import plan_layout
 from simgen.render.backend import filament_problem
 
@@ -51,14 +54,34 @@ def test_isolated_sky_counts_a_lone_pixel_in_a_surface_only():
     assert isolated_sky(seg) == 1
 
 
-def _land_polygons() -> list[np.ndarray]:
-    meshes = ground_meshes(plan_layout(SceneConfig(seed=0)))
-    return [p for name in LAND for p in meshes[name].polygons()]
+def _land(seed: int = 0) -> dict[str, list[np.ndarray]]:
+    """Each land mesh's polygons (world metres, float64) for harbour ``seed``."""
+    meshes = ground_meshes(plan_layout(SceneConfig(seed=seed)))
+    return {name: meshes[name].polygons() for name in LAND}
+
+
+def _tops(polys: list[np.ndarray], name: str) -> list[np.ndarray]:
+    return [p for p in polys if np.ptp(p[:, 2]) == 0 and p[0, 2] == LAND_Z[name]]
+
+
+def _key(a: np.ndarray, b: np.ndarray) -> tuple:
+    return tuple(sorted([tuple(np.round(a[:2], 6)), tuple(np.round(b[:2], 6))]))
+
+
+def shared_edges(land: dict[str, list[np.ndarray]]) -> dict[tuple, set[str]]:
+    """Top-quad edges ((x, y), (x, y)) that two meshes have in common, with the two names."""
+    edges: dict[tuple, set[str]] = {}
+    for name, polys in land.items():
+        for p in _tops(polys, name):
+            for a, b in zip(p, np.roll(p, -1, 0), strict=True):
+                edges.setdefault(_key(a, b), set()).add(name)
+    return {k: v for k, v in edges.items() if len(v) > 1}
 
 
 def test_land_has_no_t_junctions():
     """No vertex of one land quad lies inside an edge of another (the first cause)."""
-    flat = [p for p in _land_polygons() if np.allclose(p[:, 2], 0.0)]
+    land = _land()
+    flat = [p for name, polys in land.items() for p in _tops(polys, name)]
     verts = np.unique(np.round(np.concatenate(flat)[:, :2], 6), axis=0)
     edges = np.concatenate([np.stack([p[:, :2], np.roll(p[:, :2], -1, 0)], 1) for p in flat])
     a, b = edges[:, 0], edges[:, 1]
@@ -71,18 +94,102 @@ def test_land_has_no_t_junctions():
         assert not inside.any(), f"T-junction at {chunk[np.nonzero(inside)[0][0]]}"
 
 
-def test_land_edges_carry_skirts():
-    """Every inland edge of a land rectangle has a skirt below it (the second cause)."""
-    polys = _land_polygons()
-    skirts = [p for p in polys if np.ptp(p[:, 2]) > 0]
-    assert skirts and all(p[:, 2].min() == pytest.approx(-SKIRT_M) for p in skirts)
-    assert all(np.ptp(p[:, 0]) < 1e-9 or np.ptp(p[:, 1]) < 1e-9 for p in skirts)  # vertical
-    # the road grid's edges (inland, away from the world's edge) are all skirted
-    tops = {tuple(np.round(sorted(map(tuple, p[p[:, 2] == 0][:, :2])), 4).ravel())
-            for p in skirts}
-    roads = ground_meshes(plan_layout(SceneConfig(seed=0)))["road"].polygons()
-    flat = [p for p in roads if np.allclose(p[:, 2], 0.0)]
-    assert len(tops) >= len(flat)
+def _skirt_planes(polys: list[np.ndarray], name: str) -> list[tuple[int, float, float, float]]:
+    """Each skirt of a mesh as (axis it is constant in, that coordinate, span start, end)."""
+    out = []
+    for p in polys:
+        if np.ptp(p[:, 2]) == 0:
+            continue
+        axis = 0 if np.ptp(p[:, 0]) < 1e-9 else 1
+        along = p[:, 1 - axis]
+        out.append((axis, float(p[0, axis]), float(along.min()), float(along.max())))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1000])
+def test_land_edges_carry_skirts(seed):
+    """Every edge where two land meshes meet has a skirt of each below it (the second
+    cause), hanging from its mesh's top SKIRT_M down, vertical, and the two skirts of an
+    edge in planes SKIRT_INSET apart (the third cause: back to back in one plane, a ray
+    through the hairline crack met both at one depth)."""
+    land = _land(seed)
+    for name, polys in land.items():
+        skirts = [p for p in polys if np.ptp(p[:, 2]) > 0]
+        assert skirts, name
+        for p in skirts:
+            assert p[:, 2].max() == pytest.approx(LAND_Z[name], abs=1e-12)
+            assert p[:, 2].min() == pytest.approx(LAND_Z[name] - SKIRT_M, abs=1e-12)
+            assert np.ptp(p[:, 0]) < 1e-9 or np.ptp(p[:, 1]) < 1e-9  # vertical
+    planes = {name: _skirt_planes(polys, name) for name, polys in land.items()}
+    edges = shared_edges(land)
+    assert len(edges) > 500
+    for ((ax, ay), (bx, by)), names in edges.items():
+        axis = 0 if abs(ax - bx) < 1e-9 else 1  # the coordinate the edge is constant in
+        at, lo, hi = (ax, ay, by) if axis == 0 else (ay, ax, bx)
+        offsets = []
+        for name in names:  # each mesh has a skirt under the whole edge, within the inset
+            under = [c - at for ax_, c, s0, s1 in planes[name] if ax_ == axis
+                     and abs(c - at) <= SKIRT_INSET + 1e-6 and s0 <= lo + 1e-6
+                     and s1 >= hi - 1e-6]  # (the edge's key is rounded to 1e-6)
+            assert under, f"no skirt of {name} under the edge {(ax, ay)}-{(bx, by)}"
+            offsets.append(under[0])
+        assert abs(offsets[0] - offsets[1]) >= SKIRT_INSET - 2e-6, (names, offsets)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 1000])
+def test_neighbouring_land_tops_lie_at_different_heights(seed):
+    """Two land meshes that share an edge have their tops at least a millimetre apart (the
+    third cause: tops in one plane overlapped in float32 slivers)."""
+    edges = shared_edges(_land(seed))
+    pairs = {tuple(sorted(names)) for names in edges.values()}
+    assert pairs
+    for a, b in pairs:
+        assert abs(LAND_Z[a] - LAND_Z[b]) >= 1e-3, (a, b)
+
+
+def test_rays_through_the_seams_meet_no_two_surfaces_in_one_plane():
+    """The third cause, on the compiled float32 meshes the renderers draw: a ray aimed at a
+    seam (on it, or a few micrometres either side) that meets two land meshes at one depth
+    (within 10 um) meets them where they cross at an angle (a top against a skirt), never in
+    two surfaces of one orientation. Two surfaces in one plane at one depth were the pixels
+    whose depth and class the renderer's draw order chose, from run to run."""
+    import mujoco
+
+    from simgen.harbour.build import _add_mesh_geom
+
+    land = ground_meshes(plan_layout(SceneConfig(seed=0)))
+    spec = mujoco.MjSpec()
+    for name in LAND:
+        spec.add_material(name=name)
+        _add_mesh_geom(spec, land[name], "road" if name == "road" else "ground", name, name)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    edges = list(shared_edges({n: land[n].polygons() for n in LAND}))
+    rng = np.random.default_rng(0)
+    ties = close = 0
+    normal = np.zeros(3)
+    for k in rng.choice(len(edges), 600, replace=False):
+        (ax, ay), (bx, by) = edges[k]
+        t = rng.uniform(0.05, 0.95)
+        across = np.array([-(by - ay), bx - ax]) / np.hypot(bx - ax, by - ay)
+        for off in (-3e-5, -1e-5, -3e-6, 0.0, 3e-6, 1e-5, 3e-5):
+            tilt, azimuth = np.radians(rng.uniform(20, 80)), rng.uniform(0, 2 * np.pi)
+            vec = -np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
+                             np.cos(tilt)])
+            target = np.array([ax + t * (bx - ax), ay + t * (by - ay), -0.001])
+            target[:2] += off * across
+            hits = []
+            for g in range(model.ngeom):
+                dist = mujoco.mj_rayMesh(model, data, g, target - 30 * vec, vec, normal)
+                if dist >= 0:
+                    hits.append((dist, normal.copy()))
+            hits.sort(key=lambda h: h[0])
+            if len(hits) > 1 and hits[1][0] - hits[0][0] < 1e-5:
+                close += 1
+                ties += abs(hits[0][1] @ hits[1][1]) > 0.999
+    assert close > 0  # the seams are hit (top against skirt), so the check has cases
+    assert ties == 0, f"{ties} rays met two land meshes in one plane at one depth"
 
 
 @pytest.mark.parametrize("renderer", ["classic", "filament"])

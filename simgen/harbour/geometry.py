@@ -488,6 +488,19 @@ def _snap(lines: np.ndarray, value: float) -> int:
 #: Depth of the skirt every land rectangle hangs below its edges, metres.
 SKIRT_M = 0.5
 
+#: Height of each land mesh's top, metres. No two meshes that share an edge lie in one plane:
+#: MuJoCo stores each mesh re-centred in float32, so two meshes' copies of a shared edge differ
+#: by ~1e-5 m, and where two tops at one height overlapped in a sliver the order in which the
+#: renderer drew them (its job threads' timing) chose the pixel's depth, class and colour. A
+#: step of a millimetre or two gives every pixel of a seam one nearest surface.
+LAND_Z: dict[str, float] = {"apron": 0.0, "pavement": 0.0, "hinterland": -0.001,
+                            "road": -0.002}
+
+#: How far the lower mesh's skirt stands in under its own rectangle at a shared edge, metres
+#: (the upper mesh's skirt hangs on the edge itself): two skirts in one vertical plane met a
+#: ray through the hairline crack at one depth.
+SKIRT_INSET = 0.001
+
 
 class _Ground:
     """Land rectangles cut on one global grid, each with a skirt hanging below its edges.
@@ -501,7 +514,10 @@ class _Ground:
     below the edge of one of the two rectangles, so a vertical skirt under every edge where
     two meshes meet (part of its rectangle's mesh, so watertight with its quads) stops it
     there. Edges inside one mesh, on the quay line (y = 0, the quay wall hangs there) and on
-    the world's edge get none.
+    the world's edge get none. Neighbouring meshes' tops lie at different heights
+    (:data:`LAND_Z`) and their skirts in different planes, so no pixel of a seam sees two
+    surfaces at one depth (which the renderer's draw order, varying from run to run, would
+    decide).
     """
 
     def __init__(self, rects: Sequence[tuple[str, Rect]]) -> None:
@@ -519,15 +535,15 @@ class _Ground:
                 _snap(self.ys, rect[3]))
 
     def add(self, mb: MeshBuilder, name: str, rect: Rect, uv: UvMap) -> None:
-        """``rect`` of mesh ``name`` at z = 0, cut at the grid, texcoords ``uv(x, y)`` (an
-        affine map), with skirts where it borders another mesh."""
+        """``rect`` of mesh ``name`` at its :data:`LAND_Z`, cut at the grid, texcoords
+        ``uv(x, y)`` (an affine map), with skirts where it borders another mesh."""
         i0, j0, i1, j1 = self._cells(rect)
         for i in range(i0, i1):
             for j in range(j0, j1):
                 a, b, c, d = self.xs[i], self.xs[i + 1], self.ys[j], self.ys[j + 1]
                 x = np.array([a, b, b, a])
                 y = np.array([c, c, d, d])
-                mb.polygon(np.stack([x, y, np.zeros(4)], -1), uv(x, y))
+                mb.polygon(np.stack([x, y, np.full(4, LAND_Z[name])], -1), uv(x, y))
         self._skirts(mb, name, (i0, j0, i1, j1), uv)
 
     def _other(self, name: str, i: int, j: int) -> bool:
@@ -535,25 +551,46 @@ class _Ground:
         inside = 0 <= i < self.owner.shape[0] and 0 <= j < self.owner.shape[1]
         return inside and self.owner[i, j] not in ("", name)
 
+    def _upper(self, name: str, i: int, j: int) -> bool:
+        """Whether ``name``'s top lies above that of the mesh owning cell (i, j) (by
+        :data:`LAND_Z`, the name breaking a tie)."""
+        other = self.owner[i, j]
+        return (LAND_Z[name], name) > (LAND_Z[other], other)
+
     def _skirts(self, mb: MeshBuilder, name: str, cells: tuple[int, int, int, int],
                 uv: UvMap) -> None:
-        """Outward-facing vertical quads from z = 0 down to -SKIRT_M under the edges of
+        """Outward-facing vertical quads from the mesh's top down SKIRT_M under the edges of
         ``cells`` that border another mesh (inside one mesh the shared vertices are the same
-        numbers, so no crack opens there)."""
+        numbers, so no crack opens there). At each such edge the upper mesh's skirt hangs on
+        the edge, with a floor at its foot reaching under the lower mesh, and the lower
+        mesh's skirt stands SKIRT_INSET in under its own rectangle, one inset longer at
+        each end: no two surfaces of a seam lie at one depth, and a ray down the slot
+        between the skirts meets the floor."""
         i0, j0, i1, j1 = cells
-        xs, ys, s = self.xs, self.ys, -SKIRT_M
-        runs = []  # (start, end) corners along each edge, ordered so the face looks outward
-        runs += [((xs[i], ys[j0]), (xs[i + 1], ys[j0])) for i in range(i0, i1)
+        xs, ys, z = self.xs, self.ys, LAND_Z[name]
+        s = z - SKIRT_M
+        runs = []  # (start, end, neighbour cell), ordered so the face looks outward
+        runs += [((xs[i], ys[j0]), (xs[i + 1], ys[j0]), (i, j0 - 1)) for i in range(i0, i1)
                  if self._other(name, i, j0 - 1)]  # south edge, facing -y
-        runs += [((xs[i + 1], ys[j1]), (xs[i], ys[j1])) for i in range(i0, i1)
+        runs += [((xs[i + 1], ys[j1]), (xs[i], ys[j1]), (i, j1)) for i in range(i0, i1)
                  if self._other(name, i, j1)]  # north edge, facing +y
-        runs += [((xs[i0], ys[j + 1]), (xs[i0], ys[j])) for j in range(j0, j1)
+        runs += [((xs[i0], ys[j + 1]), (xs[i0], ys[j]), (i0 - 1, j)) for j in range(j0, j1)
                  if self._other(name, i0 - 1, j)]  # west edge, facing -x
-        runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1])) for j in range(j0, j1)
+        runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1]), (i1, j)) for j in range(j0, j1)
                  if self._other(name, i1, j)]  # east edge, facing +x
-        for (ax, ay), (bx, by) in runs:
+        e = SKIRT_INSET
+        for (ax, ay), (bx, by), cell in runs:
+            length = math.hypot(bx - ax, by - ay)
+            tx, ty = (bx - ax) / length * e, (by - ay) / length * e
+            nx, ny = -ty, tx  # inward, under this rectangle
+            if self._upper(name, *cell):  # the floor: from the edge to 2e past it
+                x = np.array([ax - 2 * nx - tx, bx - 2 * nx + tx, bx + tx, ax - tx])
+                y = np.array([ay - 2 * ny - ty, by - 2 * ny + ty, by + ty, ay - ty])
+                mb.polygon(np.stack([x, y, np.full(4, s)], -1), uv(x, y))
+            else:  # the lower mesh's skirt, e in under its own rectangle
+                ax, ay, bx, by = ax + nx - tx, ay + ny - ty, bx + nx + tx, by + ny + ty
             x, y = np.array([ax, bx, bx, ax]), np.array([ay, by, by, ay])
-            mb.polygon(np.stack([x, y, np.array([s, s, 0.0, 0.0])], -1), uv(x, y))
+            mb.polygon(np.stack([x, y, np.array([s, s, z, z])], -1), uv(x, y))
 
 
 def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
@@ -564,7 +601,7 @@ def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
 
 
 #: The meshes of :func:`ground_meshes` that rise nowhere above z = 0 (all but the quay wall):
-#: the land (its top at z = 0, skirts below it) and the sea below that.
+#: the land (its top at z = 0 or just below, skirts below it) and the sea below that.
 FLAT_GROUND: tuple[str, ...] = ("water", "apron", "pavement", "hinterland", "road")
 
 
@@ -613,10 +650,11 @@ def ground_meshes(lay: Layout) -> dict[str, MeshBuilder]:
     """Water, apron, pavement, hinterland, quay wall and roads, with repeating texcoords.
 
     Texcoords are world metres over each texture's tile size, so the textures repeat
-    seamlessly. The land (apron, pavement, roads, hinterland at z = 0) is cut on one global
-    grid (:class:`_Ground`), so neighbouring meshes share their edge vertices; the quay wall
-    is cut at the same x lines. Yard blocks take the marked half of the pavement texture,
-    aligned to their slots and rows; other pavement takes its plain half.
+    seamlessly. The land (apron, pavement, roads, hinterland at z = 0 or a millimetre or two
+    below: :data:`LAND_Z`) is cut on one global grid (:class:`_Ground`), so neighbouring
+    meshes share their edge vertices; the quay wall is cut at the same x lines. Yard blocks
+    take the marked half of the pavement texture, aligned to their slots and rows; other
+    pavement takes its plain half.
     """
     from simgen.harbour.textures import (  # metres per texture copy, tiles of a texture
         APRON_ROWS,

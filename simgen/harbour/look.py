@@ -53,8 +53,10 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: worn markings, hatched zones under the quay cranes, painted car bays, empties spread along
 #: the blocks), machinery (RTG bogies, cabs and engine houses, quay-crane machinery houses and
 #: stays, empty handlers, straddle carriers) and water (waves, glitter and the sky's
-#: reflection, foam and wakes, hulls off the quay wall).
-LOOK_REVISION = 5
+#: reflection, foam and wakes, hulls off the quay wall); 6: the land's seams (hinterland 1 mm
+#: and roads 2 mm below the apron and pavement, the skirts of a shared edge apart: no pixel two
+#: land meshes share at one depth, whose depth, class and colour the draw order chose).
+LOOK_REVISION = 6
 #: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
 #: quarter-resolution blur) and its passes.
 BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3

@@ -202,8 +202,9 @@ class RenderPlan:
             out["instances"] = True
         if self.camera != "paper":  # likewise
             out["camera"] = self.camera
-        if self.renderer == "filament":  # absent before 0.2.0, whose Filament RGB differs
-            out["look_revision"] = LOOK_REVISION
+        # absent in Filament shards before simgen 0.2.0 and in classic ones before look
+        # revision 6 (the land's seams), whose bytes differ: --resume does not mix them
+        out["look_revision"] = LOOK_REVISION
         if self.sensor.enabled(self.renderer):  # absent where off: the renderer's own pixels
             out["sensor"] = self.sensor.to_json()
         if self.lens != "pinhole" or self.camera != "paper":  # absent for the paper's pinhole
