@@ -27,11 +27,12 @@ FRAME, H, W = 40, 120, 160
 #: Measured with the pins of constraints.txt (mujoco 4.0.1, lavapipe / llvmpipe) on the
 #: terminal of issue 20 (liner paints, high cubes, used ground), 2026-12-17; re-measured for
 #: issue 33 (LOOK_REVISION 3: roofs in their own paint, not pale grey, which lowers p95 with
-#: both renderers; dielectric paint; the sun's colour from its elevation). Before:
-#: filament 0.441 / 0.139 / 0.779, classic 0.460 / 0.133 / 0.888.
+#: both renderers; dielectric paint; the sun's colour from its elevation): filament 0.416 /
+#: 0.139 / 0.697, classic 0.418 / 0.136 / 0.748; and at LOOK_REVISION 6 (the world past the
+#: fence, used ground, machinery, water, the land's seams), 2026-12-24.
 REFERENCE = {
-    "filament": {"mean": 0.416, "p5": 0.139, "p95": 0.697},
-    "classic": {"mean": 0.418, "p5": 0.136, "p95": 0.748},
+    "filament": {"mean": 0.405, "p5": 0.134, "p95": 0.679},
+    "classic": {"mean": 0.413, "p5": 0.125, "p95": 0.729},
 }
 #: Half-widths of the bands. 0.7 EV darker moves the mean by ~0.15 and p95 by ~0.2.
 BAND = {"mean": 0.03, "p5": 0.03, "p95": 0.03}

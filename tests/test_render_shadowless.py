@@ -91,9 +91,10 @@ def test_the_renderer_honours_the_names(source):
     assert brighter.mean() > 0.01, f"only {brighter.mean():.2%} of pixels lit up"
 
 
-def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_bytes(tmp_path):
+def test_a_dataset_begun_before_the_change_is_not_finished_with_other_bytes(tmp_path):
     """Its RGB bytes changed (0.2.0), so a Filament shard records ``look_revision`` in its
-    ``render`` settings, and ``--resume`` refuses a shard without it instead of mixing."""
+    ``render`` settings, and ``--resume`` refuses a shard without it instead of mixing; a
+    classic one too since revision 6."""
     import h5py
 
     from simgen.core.errors import UsageError
@@ -114,6 +115,14 @@ def test_a_filament_dataset_begun_before_the_change_is_not_finished_with_other_b
         render_dataset(plan, resume=True, progress=False)
     with h5py.File(shard, "r") as f:  # and left it as it was
         assert "look_revision" not in read_attrs(f)["render"]
+    # classic shards record it since revision 6 (the land's seams moved its depth by mm)
     classic = RenderPlan(FormationConfig(frames=2, height=24, width=32), 1, tmp_path / "c",
                          renderer="classic")
-    assert classic.to_json()["look_revision"] == LOOK_REVISION  # its land changed at 6
+    render_dataset(classic, progress=False)
+    with h5py.File(tmp_path / "c" / "shard-00000.h5", "r+") as f:
+        settings = read_attrs(f)["render"]
+        assert settings["look_revision"] == LOOK_REVISION
+        del settings["look_revision"]  # what simgen wrote before revision 6
+        write_attrs(f, {"render": settings})
+    with pytest.raises(UsageError, match="shard-00000.h5 was made with other settings"):
+        render_dataset(classic, resume=True, progress=False)
