@@ -76,6 +76,54 @@ def test_training_stopped_by_sigterm_says_so(synthetic_dataset, tmp_path):
     assert not list(run.glob("*.tmp*")) and not list(run.glob(".*partial*"))
 
 
+POOL_SCRIPT = """
+import os, sys, time
+from simgen.cli import signals_as_interrupt
+from simgen.core.parallel import process_pool
+
+def work(path):
+    with open(path + ".tmp", "w") as f:
+        f.write(str(os.getpid()))
+    os.replace(path + ".tmp", path)
+    time.sleep(300)
+
+if __name__ == "__main__":
+    with signals_as_interrupt(), process_pool(2) as pool:
+        for future in [pool.submit(work, os.path.join(sys.argv[1], str(i))) for i in range(2)]:
+            future.result()
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_pool_s_workers_stop_with_their_parent(signum, tmp_path):
+    """A signal reaches only the process it is sent to (``kill`` and ``scancel`` send it to the
+    command, not to its workers): the workers of a pool the command leaves on it stop too,
+    instead of running on as orphans that keep writing into the output."""
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path)], cwd=REPO,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(tmp_path.glob("[01]"))) < 2:
+        time.sleep(0.05)
+    pids = [int(p.read_text()) for p in tmp_path.glob("[01]")]
+    assert len(pids) == 2 and all(map(_alive, pids))
+    proc.send_signal(signum)
+    proc.communicate(timeout=60)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(map(_alive, pids)):
+        time.sleep(0.05)
+    assert not any(map(_alive, pids)), f"workers {pids} outlived their parent"
+
+
 def test_the_handlers_come_back_after_the_block():
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(Terminated) as caught, signals_as_interrupt():

@@ -24,16 +24,47 @@ def spawn_context() -> SpawnContext:
     return multiprocessing.get_context("spawn")
 
 
+class _Pool(ProcessPoolExecutor):
+    """A process pool whose workers stop with the command.
+
+    A signal reaches only the process it is sent to: ``kill`` and SLURM's ``scancel`` stop the
+    command, not its workers, and the pool's own exit waits for their tasks to finish. So when
+    its block is left by Ctrl-C, SIGTERM or SIGHUP (a KeyboardInterrupt:
+    :class:`simgen.cli.Terminated` is one), the pool cancels what is queued and terminates its
+    workers, and the command's clean-up then removes what they left half-written.
+    """
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            self.stop_workers()
+        return super().__exit__(exc_type, exc, tb)
+
+    def stop_workers(self, grace: float = 5.0) -> None:
+        """Cancel the queued tasks and terminate every worker (SIGKILL after ``grace`` s)."""
+        processes = list((getattr(self, "_processes", None) or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace
+        for p in processes:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join()
+
+
 def process_pool(workers: int, initializer: Callable[..., None] | None = None,
                  initargs: tuple = ()) -> ProcessPoolExecutor:
     """A pool of ``workers`` spawned processes, each set up by ``initializer(*initargs)``.
 
     A worker that dies (a signal, the OOM killer) breaks the pool: the pending futures raise
     :class:`concurrent.futures.process.BrokenProcessPool`, which callers turn into a one-line
-    error naming what was lost.
+    error naming what was lost. Left by Ctrl-C, SIGTERM or SIGHUP, the pool terminates its
+    workers rather than wait for their tasks (:class:`_Pool`).
     """
-    return ProcessPoolExecutor(workers, mp_context=spawn_context(), initializer=initializer,
-                               initargs=initargs)
+    return _Pool(workers, mp_context=spawn_context(), initializer=initializer,
+                 initargs=initargs)
 
 
 def as_jobs_free(todo: list[T], jobs: int,
