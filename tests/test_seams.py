@@ -18,7 +18,7 @@ import pytest
 
 from simgen.core.conventions import CLASS_INDEX, SKY
 from simgen.harbour import SceneConfig
-from simgen.harbour.geometry import LAND_Z, SKIRT_INSET, SKIRT_M, ground_meshes
+from simgen.harbour.geometry import LAND_Z, SKIRT_LEAN, SKIRT_M, ground_meshes
 from simgen.harbour.layout import plan_layout
 from simgen.render.backend import filament_problem
 
@@ -94,11 +94,11 @@ def test_land_has_no_t_junctions():
         assert not inside.any(), f"T-junction at {chunk[np.nonzero(inside)[0][0]]}"
 
 
-def _skirt_planes(polys: list[np.ndarray], name: str) -> list[tuple[int, float, float, float]]:
-    """Each skirt of a mesh as (axis it is constant in, that coordinate, span start, end)."""
+def _walls(polys: list[np.ndarray]) -> list[tuple[int, float, float, float]]:
+    """Each vertical quad of a mesh as (axis it is constant in, that coordinate, span)."""
     out = []
     for p in polys:
-        if np.ptp(p[:, 2]) == 0:
+        if np.ptp(p[:, 2]) == 0 or min(np.ptp(p[:, 0]), np.ptp(p[:, 1])) > 1e-9:
             continue
         axis = 0 if np.ptp(p[:, 0]) < 1e-9 else 1
         along = p[:, 1 - axis]
@@ -106,34 +106,51 @@ def _skirt_planes(polys: list[np.ndarray], name: str) -> list[tuple[int, float, 
     return out
 
 
+def _has_wall(walls: list[tuple[int, float, float, float]], axis: int, at: float,
+              span: tuple[float, float]) -> bool:
+    """Whether a vertical quad stands at ``axis`` = ``at`` over all of ``span``."""
+    return any(a == axis and abs(c - at) < 2e-6 and s0 <= span[0] + 2e-6
+               and s1 >= span[1] - 2e-6 for a, c, s0, s1 in walls)
+
+
 @pytest.mark.parametrize("seed", [0, 1000])
 def test_land_edges_carry_skirts(seed):
     """Every edge where two land meshes meet has a skirt of each below it (the second
-    cause), hanging from its mesh's top SKIRT_M down, vertical, and the two skirts of an
-    edge in planes SKIRT_INSET apart (the third cause: back to back in one plane, a ray
-    through the hairline crack met both at one depth)."""
+    cause), down to SKIRT_M below its mesh's top: the upper mesh's hangs on the edge, the
+    lower mesh's slopes SKIRT_LEAN out under the upper one and hangs there (the third cause:
+    two skirts back to back in one plane met a ray through the hairline crack at one depth)."""
     land = _land(seed)
     for name, polys in land.items():
-        skirts = [p for p in polys if np.ptp(p[:, 2]) > 0]
-        assert skirts, name
-        for p in skirts:
-            assert p[:, 2].max() == pytest.approx(LAND_Z[name], abs=1e-12)
-            assert p[:, 2].min() == pytest.approx(LAND_Z[name] - SKIRT_M, abs=1e-12)
-            assert np.ptp(p[:, 0]) < 1e-9 or np.ptp(p[:, 1]) < 1e-9  # vertical
-    planes = {name: _skirt_planes(polys, name) for name, polys in land.items()}
+        top = LAND_Z[name]
+        sides = [p for p in polys if np.ptp(p[:, 2]) > 0]
+        assert sides, name
+        for p in sides:
+            if min(np.ptp(p[:, 0]), np.ptp(p[:, 1])) > 1e-9:  # a slope, from the top, facing up
+                assert p[:, 2].max() == pytest.approx(top, abs=1e-12)
+                assert np.ptp(p[:, 2]) == pytest.approx(SKIRT_LEAN, abs=1e-12)
+                d1, d2 = p[1] - p[0], p[2] - p[0]
+                assert d1[0] * d2[1] - d1[1] * d2[0] > 0  # its normal's z
+            else:
+                assert p[:, 2].max() in (pytest.approx(top, abs=1e-12),
+                                         pytest.approx(top - SKIRT_LEAN, abs=1e-12))
+                assert p[:, 2].min() == pytest.approx(top - SKIRT_M, abs=1e-12)
+    walls = {name: _walls(polys) for name, polys in land.items()}
     edges = shared_edges(land)
     assert len(edges) > 500
     for ((ax, ay), (bx, by)), names in edges.items():
+        upper, lower = sorted(names, key=lambda n: (LAND_Z[n], n), reverse=True)
         axis = 0 if abs(ax - bx) < 1e-9 else 1  # the coordinate the edge is constant in
-        at, lo, hi = (ax, ay, by) if axis == 0 else (ay, ax, bx)
-        offsets = []
-        for name in names:  # each mesh has a skirt under the whole edge, within the inset
-            under = [c - at for ax_, c, s0, s1 in planes[name] if ax_ == axis
-                     and abs(c - at) <= SKIRT_INSET + 1e-6 and s0 <= lo + 1e-6
-                     and s1 >= hi - 1e-6]  # (the edge's key is rounded to 1e-6)
-            assert under, f"no skirt of {name} under the edge {(ax, ay)}-{(bx, by)}"
-            offsets.append(under[0])
-        assert abs(offsets[0] - offsets[1]) >= SKIRT_INSET - 2e-6, (names, offsets)
+        at, span = (ax, (ay, by)) if axis == 0 else (ay, (ax, bx))
+        assert _has_wall(walls[upper], axis, at, span), (upper, (ax, ay), (bx, by))
+        # the lower mesh's stands SKIRT_LEAN out under the upper's top, past both ends
+        quad = next(p for p in _tops(land[upper], upper)
+                    if np.isclose(p[:, axis], at, atol=2e-6).sum() == 2
+                    and p[:, 1 - axis].min() <= span[0] + 2e-6
+                    and p[:, 1 - axis].max() >= span[1] - 2e-6)
+        side = np.sign(quad[:, axis].mean() - at)
+        longer = (span[0] - SKIRT_LEAN, span[1] + SKIRT_LEAN)
+        assert _has_wall(walls[lower], axis, at + side * SKIRT_LEAN, longer), (
+            lower, upper, (ax, ay), (bx, by))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 1000])

@@ -496,10 +496,12 @@ SKIRT_M = 0.5
 LAND_Z: dict[str, float] = {"apron": 0.0, "pavement": 0.0, "hinterland": -0.001,
                             "road": -0.002}
 
-#: How far the lower mesh's skirt stands in under its own rectangle at a shared edge, metres
-#: (the upper mesh's skirt hangs on the edge itself): two skirts in one vertical plane met a
-#: ray through the hairline crack at one depth.
-SKIRT_INSET = 0.001
+#: How far the lower mesh's skirt leans out under the upper one at a shared edge, metres: from
+#: its top's edge it slopes this far out and down, then hangs straight (the upper mesh's skirt
+#: hangs on the edge itself). Two skirts back to back in one plane met a ray through the
+#: hairline crack at one depth; a skirt set in from its top's edge instead left a gap that the
+#: rasteriser's snapping opened to the sky now and then.
+SKIRT_LEAN = 0.001
 
 
 class _Ground:
@@ -515,9 +517,9 @@ class _Ground:
     two meshes meet (part of its rectangle's mesh, so watertight with its quads) stops it
     there. Edges inside one mesh, on the quay line (y = 0, the quay wall hangs there) and on
     the world's edge get none. Neighbouring meshes' tops lie at different heights
-    (:data:`LAND_Z`) and their skirts in different planes, so no pixel of a seam sees two
-    surfaces at one depth (which the renderer's draw order, varying from run to run, would
-    decide).
+    (:data:`LAND_Z`) and the lower one's skirt leans out under the upper (:data:`SKIRT_LEAN`),
+    so no pixel of a seam sees two surfaces at one depth (which the renderer's draw order,
+    varying from run to run, would decide).
     """
 
     def __init__(self, rects: Sequence[tuple[str, Rect]]) -> None:
@@ -559,13 +561,17 @@ class _Ground:
 
     def _skirts(self, mb: MeshBuilder, name: str, cells: tuple[int, int, int, int],
                 uv: UvMap) -> None:
-        """Outward-facing vertical quads from the mesh's top down SKIRT_M under the edges of
-        ``cells`` that border another mesh (inside one mesh the shared vertices are the same
-        numbers, so no crack opens there). At each such edge the upper mesh's skirt hangs on
-        the edge, with a floor at its foot reaching under the lower mesh, and the lower
-        mesh's skirt stands SKIRT_INSET in under its own rectangle, one inset longer at
-        each end: no two surfaces of a seam lie at one depth, and a ray down the slot
-        between the skirts meets the floor."""
+        """Outward-facing quads from the mesh's top down SKIRT_M under the edges of ``cells``
+        that border another mesh (inside one mesh the shared vertices are the same numbers,
+        so no crack opens there).
+
+        Where this mesh is the upper of the two, its skirt hangs straight down from the edge.
+        Where it is the lower, its skirt slopes from the edge SKIRT_LEAN out and down under the
+        upper mesh (its foot SKIRT_LEAN longer at each end, so the slopes of a corner meet),
+        then hangs straight. Either way a skirt's top is its top's edge, vertex for vertex, so
+        whatever the rasteriser's snapping opens between two meshes' edges shows a skirt, from
+        either side; and no two surfaces of a seam lie in one plane.
+        """
         i0, j0, i1, j1 = cells
         xs, ys, z = self.xs, self.ys, LAND_Z[name]
         s = z - SKIRT_M
@@ -578,19 +584,22 @@ class _Ground:
                  if self._other(name, i0 - 1, j)]  # west edge, facing -x
         runs += [((xs[i1], ys[j]), (xs[i1], ys[j + 1]), (i1, j)) for j in range(j0, j1)
                  if self._other(name, i1, j)]  # east edge, facing +x
-        e = SKIRT_INSET
+        e = SKIRT_LEAN
         for (ax, ay), (bx, by), cell in runs:
+            if self._upper(name, *cell):
+                x, y = np.array([ax, bx, bx, ax]), np.array([ay, by, by, ay])
+                mb.polygon(np.stack([x, y, np.array([s, s, z, z])], -1), uv(x, y))
+                continue
             length = math.hypot(bx - ax, by - ay)
-            tx, ty = (bx - ax) / length * e, (by - ay) / length * e
-            nx, ny = -ty, tx  # inward, under this rectangle
-            if self._upper(name, *cell):  # the floor: from the edge to 2e past it
-                x = np.array([ax - 2 * nx - tx, bx - 2 * nx + tx, bx + tx, ax - tx])
-                y = np.array([ay - 2 * ny - ty, by - 2 * ny + ty, by + ty, ay - ty])
-                mb.polygon(np.stack([x, y, np.full(4, s)], -1), uv(x, y))
-            else:  # the lower mesh's skirt, e in under its own rectangle
-                ax, ay, bx, by = ax + nx - tx, ay + ny - ty, bx + nx + tx, by + ny + ty
-            x, y = np.array([ax, bx, bx, ax]), np.array([ay, by, by, ay])
-            mb.polygon(np.stack([x, y, np.array([s, s, z, z])], -1), uv(x, y))
+            tx, ty = (bx - ax) / length * e, (by - ay) / length * e  # along the edge
+            ox, oy = ty, -tx  # outward, under the upper mesh
+            # the slope's top is the edge itself, its foot reaches e past either end
+            top_x, top_y = np.array([bx, ax]), np.array([by, ay])
+            foot_x, foot_y = np.array([ax - tx, bx + tx]) + ox, np.array([ay - ty, by + ty]) + oy
+            x, y = np.concatenate([foot_x, top_x]), np.concatenate([foot_y, top_y])
+            mb.polygon(np.stack([x, y, np.array([z - e, z - e, z, z])], -1), uv(x, y))
+            x, y = np.concatenate([foot_x, foot_x[::-1]]), np.concatenate([foot_y, foot_y[::-1]])
+            mb.polygon(np.stack([x, y, np.array([s, s, z - e, z - e])], -1), uv(x, y))
 
 
 def _affine_uv(u0: float, du_dx: float, du_dy: float, v0: float, dv_dx: float,
