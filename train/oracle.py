@@ -28,11 +28,10 @@ import torch
 import torch.nn.functional as F
 
 from simgen.core.shards import read_dataset_json
+from train.losses import IGNORE_INDEX  # the label the metrics ignore
 
 #: Output strides the oracle reports by default: the paper's decoder (32), and skips to 16, 8.
 ORACLE_STRIDES: tuple[int, ...] = (32, 16, 8)
-#: Label the metrics ignore (train.losses.IGNORE_INDEX; simgen's table has 11 classes).
-IGNORE_INDEX = 255
 
 
 def cell_shares(seg: torch.Tensor, stride: int, num_classes: int) -> torch.Tensor:
