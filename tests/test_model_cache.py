@@ -99,6 +99,21 @@ def test_off_and_unwritable_caches_are_skipped(tmp_path, monkeypatch):
     assert not model_cache.store("k", tiny_model()) and model_cache.load("k") is None
 
 
+def test_a_process_whose_build_sources_changed_neither_reads_nor_writes(cache, monkeypatch):
+    """Its code may be older than the files the key hashes: an entry it wrote would hold
+    another build under the key of the new sources."""
+    assert model_cache.store("k", tiny_model())
+    import time
+
+    assert time.time() - 3600 * 24 * 30 < model_cache._process_start() <= time.time()
+    assert not model_cache.sources_changed()  # nothing edited since this process started
+    monkeypatch.setattr(model_cache, "_process_start", lambda: 0.0)  # every file is newer
+    assert model_cache.sources_changed()
+    assert model_cache.load("k") is None
+    assert not model_cache.store("k2", tiny_model())
+    assert not (cache / "k2.mjb").exists()
+
+
 def test_the_default_place_follows_xdg(tmp_path, monkeypatch):
     monkeypatch.delenv(model_cache.CACHE_ENV, raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))

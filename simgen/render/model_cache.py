@@ -11,7 +11,9 @@ for both renderers).
 An entry is found by the sha256 of what the build depends on: the scene, the look, of the
 formation only what the model holds (drones, fovy, image size), the versions of simgen,
 MuJoCo and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an
-edited texture or a new release never reads an old harbour. Each entry ``KEY.mjb`` has a
+edited texture or a new release never reads an old harbour. A process whose build sources
+changed after it started (an edit while renders run) neither reads nor writes the cache: its
+code may be older than the files the key hashes (:func:`sources_changed`). Each entry ``KEY.mjb`` has a
 record ``KEY.json`` beside it that binds it to what the build read: the key itself, the
 entry's size and its sha256. The record is read with a size bound and must name the key it
 is read for; the entry's size and sha256 must be the record's. An entry that fails any of
@@ -77,6 +79,36 @@ def source_hash() -> str:
     return digest.hexdigest()
 
 
+def _process_start() -> float | None:
+    """When this process started (epoch seconds, from Linux's ``/proc``), None where unknown."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        boot = next(int(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
+                    if line.startswith("btime "))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def sources_changed() -> bool:
+    """Whether a file of :data:`BUILD_SOURCES` changed after this process started: the code
+    it runs may then be older than the files the key hashes, and an entry it wrote under that
+    key would hold another build (a developer editing the harbour while renders run). The
+    cache is then neither read nor written."""
+    start = _process_start()
+    if start is None:
+        return False
+    for name in BUILD_SOURCES:
+        path = _PACKAGE / name
+        files = path.rglob("*.py") if path.is_dir() else [path]
+        try:
+            if any(f.stat().st_mtime > start + 1.0 for f in files):  # btime is whole seconds
+                return True
+        except OSError:
+            return True
+    return False
+
+
 def model_key(scene: dict, look: dict | None, formation: dict) -> str:
     """The entry's name: sha256 of what the compiled model depends on."""
     import mujoco
@@ -92,7 +124,7 @@ def load(key: str):
     import mujoco
 
     root = cache_dir()
-    if root is None:
+    if root is None or sources_changed():
         return None
     path = root / f"{key}.mjb"
     record = _record(root, key)
@@ -127,7 +159,7 @@ def store(key: str, model) -> bool:
     import numpy as np
 
     root = cache_dir()
-    if root is None:
+    if root is None or sources_changed():
         return False
     try:
         root.mkdir(parents=True, exist_ok=True)
