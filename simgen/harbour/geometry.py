@@ -492,7 +492,8 @@ SKIRT_M = 0.5
 #: MuJoCo stores each mesh re-centred in float32, so two meshes' copies of a shared edge differ
 #: by ~1e-5 m, and where two tops at one height overlapped in a sliver the order in which the
 #: renderer drew them (its job threads' timing) chose the pixel's depth, class and colour. A
-#: step of a millimetre or two gives every pixel of a seam one nearest surface.
+#: step of a millimetre or two gives a seam's pixels one nearest surface (bar the few ties
+#: docs/notes/renderer-race.md lists).
 LAND_Z: dict[str, float] = {"apron": 0.0, "pavement": 0.0, "hinterland": -0.001,
                             "road": -0.002}
 
