@@ -9,19 +9,18 @@ one. The model read back is the model compiled: renders from it are byte-identic
 for both renderers).
 
 An entry is found by the sha256 of what the build depends on: the scene, the look, of the
-formation only what the model holds (drones, fovy, image size), the versions of simgen,
-MuJoCo and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an
-edited texture or a new release never reads an old harbour. A process whose build sources
-changed after it started (an edit while renders run) neither reads nor writes the cache: its
-code may be older than the files the key hashes (:func:`sources_changed`). Each entry ``KEY.mjb`` has a
-record ``KEY.json`` beside it that binds it to what the build read: the key itself, the
-entry's size and its sha256. The record is read with a size bound and must name the key it
-is read for; the entry's size and sha256 must be the record's. An entry that fails any of
-these, or that MuJoCo cannot read, is deleted and the harbour rebuilt, so a file dropped into a
-shared ``$SIMGEN_CACHE`` under another entry's name is never loaded. Entries are written
-under a temporary name and renamed, so two processes building the same harbour at once leave
-one whole file. The cache keeps its
-:data:`MAX_ENTRIES` newest entries.
+formation only what the model holds (drones, fovy, image size), the versions of simgen, MuJoCo
+and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an edited
+texture or a new release never reads an old harbour. A process whose build sources changed
+after it started (an edit while renders run) neither reads nor writes the cache: its code may
+be older than the files the key hashes (:func:`sources_changed`). Each entry ``KEY.mjb`` has a
+record ``KEY.json`` beside it that binds it to what the build read: the key itself, the entry's
+size and its sha256. The record is read with a size bound and must name the key it is read for;
+the entry's size and sha256 must be the record's. An entry that fails any of these, or that
+MuJoCo cannot read, is deleted and the harbour rebuilt, so a file dropped into a shared
+``$SIMGEN_CACHE`` under another entry's name is never loaded. Entries are written under a
+temporary name and renamed, so two processes building the same harbour at once leave one whole
+file. The cache keeps its :data:`MAX_ENTRIES` newest entries.
 
 Where: ``$SIMGEN_CACHE/models``, else ``$XDG_CACHE_HOME/simgen/models``, else
 ``~/.cache/simgen/models``. ``SIMGEN_CACHE=off`` turns it off. A cache that cannot be written
