@@ -53,7 +53,8 @@ class _Sampler:
     def __init__(self, mesh, image: np.ndarray) -> None:
         verts, _, uvs, faces = mesh.arrays()
         p = verts[faces]  # (T, 3, 3)
-        top = (np.ptp(p[..., 2], axis=1) < 1e-9) & (np.abs(p[:, 0, 2]) < 1e-9)  # no skirts
+        top = (np.ptp(p[..., 2], axis=1) < 1e-9) & (np.abs(p[:, 0, 2] - p[..., 2].max()) < 1e-9)
+        # (its top only: the land lies at its LAND_Z, the skirts below it)
         self.p, self.uv = p[top][..., :2], uvs[faces[top]]
         self.image = image
 
