@@ -24,6 +24,11 @@ def spawn_context() -> SpawnContext:
     return multiprocessing.get_context("spawn")
 
 
+def _workers(pool: ProcessPoolExecutor) -> list:
+    """The pool's worker processes (its private table; empty once it is shut down)."""
+    return list((getattr(pool, "_processes", None) or {}).values())
+
+
 class _Pool(ProcessPoolExecutor):
     """A process pool whose workers stop with the command.
 
@@ -41,7 +46,7 @@ class _Pool(ProcessPoolExecutor):
 
     def stop_workers(self, grace: float = 5.0) -> None:
         """Cancel the queued tasks and terminate every worker (SIGKILL after ``grace`` s)."""
-        processes = list((getattr(self, "_processes", None) or {}).values())
+        processes = _workers(self)
         self.shutdown(wait=False, cancel_futures=True)
         for p in processes:
             if p.is_alive():
@@ -94,7 +99,7 @@ def death_of(pool: ProcessPoolExecutor, grace: float = 2.0) -> str:
     before the process can be reaped; so the exit codes are polled for up to ``grace``
     seconds. The SIGTERMs the pool sends the survivors are named only when nothing else is.
     """
-    processes = list((getattr(pool, "_processes", None) or {}).values())
+    processes = _workers(pool)
     deadline = time.monotonic() + grace
     while True:
         codes = [p.exitcode for p in processes if p.exitcode not in (None, 0)]

@@ -68,14 +68,20 @@ def cache_dir() -> Path | None:
 def source_hash() -> str:
     """sha256 of every file of :data:`BUILD_SOURCES` (names and bytes, sorted)."""
     digest = hashlib.sha256()
+    for f in _source_files():
+        digest.update(str(f.relative_to(_PACKAGE)).encode() + b"\0")
+        digest.update(f.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _source_files() -> list[Path]:
+    """Every file of :data:`BUILD_SOURCES`, sorted within each entry (no ``.pyc``)."""
+    files: list[Path] = []
     for name in BUILD_SOURCES:
         path = _PACKAGE / name
-        files = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix != ".pyc") \
+        files += sorted(p for p in path.rglob("*") if p.is_file() and p.suffix != ".pyc") \
             if path.is_dir() else [path]
-        for f in files:
-            digest.update(str(f.relative_to(_PACKAGE)).encode() + b"\0")
-            digest.update(f.read_bytes() + b"\0")
-    return digest.hexdigest()
+    return files
 
 
 def _process_start() -> float | None:
@@ -97,15 +103,10 @@ def sources_changed() -> bool:
     start = _process_start()
     if start is None:
         return False
-    for name in BUILD_SOURCES:
-        path = _PACKAGE / name
-        files = path.rglob("*.py") if path.is_dir() else [path]
-        try:
-            if any(f.stat().st_mtime > start + 1.0 for f in files):  # btime is whole seconds
-                return True
-        except OSError:
-            return True
-    return False
+    try:  # btime is whole seconds: a second's margin
+        return any(f.stat().st_mtime > start + 1.0 for f in _source_files())
+    except OSError:
+        return True
 
 
 def model_key(scene: dict, look: dict | None, formation: dict) -> str:
