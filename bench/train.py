@@ -36,7 +36,9 @@ experiment scale (width 0.5, C = 256, batch 4):
   medians over 10 steps on one batch) and ``read_batch_ms``, the trainer's reading of one
   batch on one thread (what its prefetch thread does beside the step);
 - ``peak_rss_mb``: peak resident memory of the training process (and of its largest worker) for
-  a dataset and for one 4x larger, same number of steps (target: within 10%).
+  a dataset and for one 4x larger, same number of steps (target: within 10% with
+  ``--cache-mb 0``; with the trainer's frame cache, the default, the larger run also holds the
+  frames it keeps, up to ``--cache-mb``).
 
 The datasets are synthetic shards written with :class:`simgen.core.shards.ShardWriter` (smooth
 patterns, so gzip is quick), or ``--data DIR`` for the throughput figures on real renders.
@@ -44,7 +46,7 @@ Each training measurement runs in a fresh process so peak memory is its own.
 
 Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 4]
 [--precision fp32|bf16] [--memory-format channels_last|contiguous] [--workers 0]
-[--decoder paper|skip]``; ``--tiny`` runs every part on 32 x 40 images in seconds (CI).
+[--decoder paper|skip] [--cache-mb MB]``; ``--tiny`` runs every part on 32 x 40 images in seconds (CI).
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ def _config(args: argparse.Namespace):
         resize=tuple(args.size), width_mult=args.width_mult,
         feature_channels=args.feature_channels, precision=args.precision,
         memory_format=args.memory_format, decoder=args.decoder,
-        decoder_channels=tuple(args.decoder_channels),
+        decoder_channels=tuple(args.decoder_channels), cache_mb=args.cache_mb,
     )
 
 
@@ -303,7 +305,7 @@ def run_child(data: Path, out: Path, args: argparse.Namespace) -> dict:
            "--workers", str(args.workers), "--threads", str(args.threads),
            "--width-mult", str(args.width_mult), "--precision", args.precision,
            "--memory-format", args.memory_format, "--device", args.device,
-           "--decoder", args.decoder,
+           "--decoder", args.decoder, "--cache-mb", str(args.cache_mb),
            "--decoder-channels", *map(str, args.decoder_channels),
            "--size", str(args.size[0]), str(args.size[1])]
     if args.feature_channels:
@@ -342,6 +344,8 @@ def main() -> None:
     parser.add_argument("--decoder", default="skip", choices=("paper", "skip"))
     parser.add_argument("--decoder-channels", type=int, nargs=5, default=[128, 64, 32, 16, 16],
                         help="widths of the 5 decoder stages (the default scale's)")
+    parser.add_argument("--cache-mb", type=int, default=None,
+                        help="the trainer's --cache-mb (default: the trainer's)")
     parser.add_argument("--loader-workers", type=int, nargs="*", default=[],
                         help="also the DataLoader's frames/s alone with these worker counts")
     parser.add_argument("--loader-frames", type=int, default=64,
@@ -358,6 +362,10 @@ def main() -> None:
         args.frames, args.steps, args.batch_size, args.size = 8, 2, 2, [32, 40]
         args.width_mult, args.feature_channels, args.decoder_channels = 0.25, 16, [8] * 5
         args.paired = args.paired or 2
+    if args.cache_mb is None:
+        from train.config import TrainConfig
+
+        args.cache_mb = TrainConfig.cache_mb
     size = tuple(args.size)
     if args.child:
         child(args)
@@ -398,6 +406,7 @@ def main() -> None:
         "width_mult": args.width_mult, "feature_channels": args.feature_channels,
         "decoder": args.decoder, "decoder_channels": args.decoder_channels,
         "precision": args.precision, "memory_format": args.memory_format,
+        "cache_mb": args.cache_mb,
         "data": "real" if args.data else "synthetic",
         "train_samples_per_s": round(fig["train_samples_per_s"], 3),
         "bare_samples_per_s": round(fig["bare_samples_per_s"], 3),

@@ -22,7 +22,8 @@ from simgen.core.files import write_json_atomic
 from simgen.core.parallel import as_jobs_free, process_pool
 
 #: TrainConfig fields that do not change what a run computes (ignored when resuming).
-_RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers", "memory_format")
+_RUN_KEY_IGNORED = ("progress", "resume", "force", "device", "workers", "memory_format",
+                    "cache_mb")
 
 
 def run_key(config: Mapping[str, Any]) -> dict[str, Any]:

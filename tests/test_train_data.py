@@ -200,3 +200,51 @@ def test_rays_of_a_resized_sample_are_those_of_its_pixel_centres(synthetic_datas
     rays = pixel_rays(K, lens, (24, 32), (12, 16))  # (N, 2, 12, 16)
     centre = np.array([(3 + 0.5) * 2 - 0.5, (5 + 0.5) * 2 - 0.5])  # pixel (v 5, u 3)
     np.testing.assert_allclose(rays[0, :, 5, 3], lens.pixels_to_rays(centre, K[0]), atol=1e-6)
+
+
+def _samples(data: FrameDataset) -> list[dict[str, torch.Tensor]]:
+    return [data[k] for k in range(len(data))]
+
+
+def test_kept_frames_are_not_read_again_and_give_the_same_samples(synthetic_dataset, tmp_path):
+    ds = synthetic_dataset(frames=4, frames_per_shard=2, noisy_cameras=1, height=24, width=32)
+    read = _samples(FrameDataset(open_datasets([str(ds)]), "all", size=(12, 16)))
+    data = FrameDataset(open_datasets([str(ds)]), "all", size=(12, 16), cache_bytes=1 << 30)
+    first = _samples(data)
+    data.close()
+    ds.rename(tmp_path / "gone")  # the shards are no longer there: kept frames still are
+    again = _samples(data)
+    for a, b, c in zip(read, first, again, strict=True):
+        assert a.keys() == b.keys() == c.keys()
+        for key in a:
+            assert torch.equal(a[key], b[key]) and torch.equal(a[key], c[key]), key
+    again[0]["depth"].fill_(-1.0)  # what a caller gets is its own
+    assert torch.equal(data[0]["depth"], first[0]["depth"])
+
+
+def test_frames_are_kept_in_the_order_read_until_the_budget(synthetic_dataset, tmp_path):
+    ds = synthetic_dataset(frames=4, frames_per_shard=2, height=24, width=32)
+    one = sum(a.nbytes for a in FrameDataset(open_datasets([str(ds)]), "all")._read(
+        str(ds / "shard-00000.h5"), 0).values())
+    data = FrameDataset(open_datasets([str(ds)]), "all", cache_bytes=2 * one + one // 2)
+    _samples(data)
+    data.close()
+    ds.rename(tmp_path / "gone")
+    assert data[0]["depth"].shape == data[1]["depth"].shape == (5, 24, 32)
+    with pytest.raises(FileNotFoundError):
+        data[2]  # not kept: read from its shard, which is gone
+    off = FrameDataset(open_datasets([str(tmp_path / "gone")]), "all", cache_bytes=0)
+    _samples(off)
+    off.close()
+    (tmp_path / "gone").rename(tmp_path / "gone-too")
+    with pytest.raises(FileNotFoundError):
+        off[0]
+
+
+def test_a_worker_keeps_its_own_frames(synthetic_dataset):
+    ds = synthetic_dataset(frames=2)
+    data = FrameDataset(open_datasets([str(ds)]), "all", cache_bytes=1 << 30)
+    first = data[0]
+    clone = pickle.loads(pickle.dumps(data))  # what a DataLoader worker gets: nothing kept
+    assert len(pickle.dumps(clone)) < 100_000  # a frame of 5 cameras is about 1.1 MB
+    assert torch.equal(clone[0]["image"], first["image"])

@@ -37,9 +37,10 @@ def weights(path, prefix: str = "") -> dict[str, torch.Tensor]:
 
 
 def test_training_is_bit_deterministic(dataset, tmp_path):
-    # the prefetch thread reads ahead, but the batches and their order are a serial loop's
+    # the prefetch thread reads ahead, but the batches and their order are a serial loop's;
+    # and frames kept in memory (the default --cache-mb) are the frames read again (b)
     kw = dict(model="mp-pose", decoder="skip", class_weights="sqrt-inv", epochs=2)
-    a, b = run(dataset, tmp_path / "a", **kw), run(dataset, tmp_path / "b", **kw)
+    a, b = run(dataset, tmp_path / "a", **kw), run(dataset, tmp_path / "b", cache_mb=0, **kw)
     lines = [[{k: v for k, v in json.loads(line).items() if "second" not in k
                and "per_s" not in k and "wait" not in k}
               for line in (r / "metrics.jsonl").read_text().splitlines()] for r in (a, b)]

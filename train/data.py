@@ -58,7 +58,9 @@ recomputed from the resized instance map.
 
 Files are opened lazily, in the process that reads (a DataLoader worker), and at most
 :data:`MAX_OPEN_FILES` at a time, so neither pickling to workers nor a larger dataset costs
-memory. Splits are by shard (a shard is a contiguous trajectory segment), never by frame:
+memory beyond the frames a dataset keeps (``cache_bytes``, the trainer's ``--cache-mb``):
+up to that budget each frame is kept as read, in the process that read it, and later
+epochs take it from memory instead of reading and inflating it again. Splits are by shard (a shard is a contiguous trajectory segment), never by frame:
 neighbouring frames are near-duplicates and would leak across a random split.
 """
 
@@ -366,7 +368,8 @@ def split_datasets(config, specs: list[DatasetSpec]) -> dict[str, FrameDataset |
     Returns:
         ``{"train", "val", "test"}`` -> a dataset, None for a split with nothing in it.
     """
-    kw = dict(size=config.image_size, comm_range=config.comm_range)
+    kw = dict(size=config.image_size, comm_range=config.comm_range,
+              cache_bytes=config.cache_mb << 20)
     if config.explicit_split:
         sets = {"train": FrameDataset(specs, "all", **kw)}
         for split, dirs in (("val", config.val_data), ("test", config.test_data)):
@@ -394,6 +397,10 @@ class FrameDataset(Dataset):
         max_boxes: B, boxes per robot a sample is padded to (with ``instances``).
         rays: also return each pixel's undistorted ray (``rays``, module docstring), through
             the shard's lens.
+        cache_bytes: how many bytes of frames, as read from the shards (checked, before any
+            resize), this dataset keeps in memory in the process that reads them; a kept frame
+            is not read again. Frames are kept in the order they are first read until the
+            next would pass the budget (0 = none kept; each DataLoader worker keeps its own).
 
     Raises:
         UsageError: an unknown split or a ``max_boxes`` below 1.
@@ -411,6 +418,7 @@ class FrameDataset(Dataset):
         instances: bool = False,
         max_boxes: int = MAX_BOXES,
         rays: bool = False,
+        cache_bytes: int = 0,
     ) -> None:
         if split not in SPLITS:
             raise UsageError(f"split {split!r} is not one of: {', '.join(SPLITS)}")
@@ -451,6 +459,10 @@ class FrameDataset(Dataset):
         #: costs more than the read of a small one)
         self._handles: dict[str, dict[str, FrameReader]] = {}
         self._pid = os.getpid()
+        #: sample index -> the arrays read for it (``cache_bytes``), and their bytes in all
+        self.cache_bytes = max(int(cache_bytes), 0)
+        self._cache: dict[int, dict[str, np.ndarray]] = {}
+        self._cached_bytes = 0
         self._mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
 
@@ -463,6 +475,7 @@ class FrameDataset(Dataset):
         state["_files"] = OrderedDict()
         state["_box_tables"] = {}
         state["_handles"] = {}
+        state["_cache"], state["_cached_bytes"] = {}, 0  # each process keeps what it reads
         return state
 
     def close(self) -> None:
@@ -491,8 +504,8 @@ class FrameDataset(Dataset):
             self._files.move_to_end(path)
         return f
 
-    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
-        path, i = self.index[k]
+    def _read(self, path: str, i: int) -> dict[str, np.ndarray]:
+        """Frame ``i`` of the shard ``path`` as stored, its labels checked."""
         f = self._file(path)
         handles = self._handles.get(path)
         if handles is None:
@@ -501,6 +514,8 @@ class FrameDataset(Dataset):
         names = ("rgb", "depth", "seg", "pose") + (("instance",) if self.instances else ())
         try:
             arrays = {name: handles[name][i] for name in names}
+            arrays.update({name: handles[name][i] for name in ("noisy", "corruption",
+                                                                "available") if name in handles})
         except (OSError, RuntimeError) as e:  # a damaged compressed chunk
             raise damaged_sample(path, f, i, e) from None
         instance = arrays.get("instance")
@@ -508,16 +523,32 @@ class FrameDataset(Dataset):
                                None if instance is None else object_classes(f))
         if problem is not None:
             raise bad_labels(path, f, i, problem)
+        return arrays
+
+    def _arrays(self, k: int) -> dict[str, np.ndarray]:
+        """Sample ``k``'s arrays: kept ones copied (a caller may write into what it gets),
+        others read and, within ``cache_bytes``, kept."""
+        kept = self._cache.get(k)
+        if kept is not None:
+            return {name: a.copy() for name, a in kept.items()}
+        arrays = self._read(*self.index[k])
+        size = sum(a.nbytes for a in arrays.values())
+        if self._cached_bytes + size <= self.cache_bytes:
+            self._cache[k] = {name: a.copy() for name, a in arrays.items()}
+            self._cached_bytes += size
+        return arrays
+
+    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
+        path, i = self.index[k]
+        arrays = self._arrays(k)
         rgb = torch.from_numpy(arrays["rgb"])  # (N, H, W, 3) uint8
         depth = torch.from_numpy(arrays["depth"])  # (N, H, W) float32 metres
         seg = torch.from_numpy(arrays["seg"].astype(np.int64))  # (N, H, W)
         pose = arrays["pose"]  # (N, 4, 4) float64
         n = pose.shape[0]
-        noisy = handles["noisy"][i] if "noisy" in handles else np.zeros(n, dtype=bool)
-        codes = (handles["corruption"][i] if "corruption" in handles
-                 else np.zeros(n, dtype=np.uint8))
-        available = (handles["available"][i] if "available" in handles
-                     else np.ones(n, dtype=bool))
+        noisy = arrays.get("noisy", np.zeros(n, dtype=bool))
+        codes = arrays.get("corruption", np.zeros(n, dtype=np.uint8))
+        available = arrays.get("available", np.ones(n, dtype=bool))
         # (N, 3, H, W) in [0, 1]: transposed while still bytes, then scaled in place (the
         # same values as scaling the permuted view, in a tenth of the time)
         image = rgb.permute(0, 3, 1, 2).contiguous().float().div_(255.0)
@@ -529,9 +560,11 @@ class FrameDataset(Dataset):
             depth = F.interpolate(depth[:, None], size=self.size, mode="nearest")[:, 0]
             seg = F.interpolate(seg[:, None].float(), size=self.size, mode="nearest")[:, 0].long()
         image = image.sub_(self._mean).div_(self._std)
-        extra = self._instances(path, f, i, arrays["instance"]) if self.instances else {}
+        extra = (self._instances(path, self._file(path), i, arrays["instance"])
+                 if self.instances else {})
         if self.rays:
-            extra["rays"] = self._shard_rays(path, f, tuple(arrays["depth"].shape[-2:]))
+            extra["rays"] = self._shard_rays(path, self._file(path),
+                                             tuple(arrays["depth"].shape[-2:]))
         return {
             "image": image.contiguous(),
             "depth": depth.contiguous(),
