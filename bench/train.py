@@ -46,7 +46,8 @@ Each training measurement runs in a fresh process so peak memory is its own.
 
 Usage: ``python bench/train.py [--data DIR] [--frames 40] [--steps 10] [--batch-size 4]
 [--precision fp32|bf16] [--memory-format channels_last|contiguous] [--workers 0]
-[--decoder paper|skip] [--cache-mb MB]``; ``--tiny`` runs every part on 32 x 40 images in seconds (CI).
+[--decoder paper|skip] [--cache-mb MB]``; ``--tiny`` runs every part on 32 x 40 images in
+seconds (CI).
 """
 
 from __future__ import annotations

@@ -60,7 +60,9 @@ Files are opened lazily, in the process that reads (a DataLoader worker), and at
 :data:`MAX_OPEN_FILES` at a time, so neither pickling to workers nor a larger dataset costs
 memory beyond the frames a dataset keeps (``cache_bytes``, the trainer's ``--cache-mb``):
 up to that budget each frame is kept as read, in the process that read it, and later
-epochs take it from memory instead of reading and inflating it again. Splits are by shard (a shard is a contiguous trajectory segment), never by frame:
+epochs take it from memory instead of reading and inflating it again.
+
+Splits are by shard (a shard is a contiguous trajectory segment), never by frame:
 neighbouring frames are near-duplicates and would leak across a random split.
 """
 
