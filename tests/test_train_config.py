@@ -56,7 +56,7 @@ def test_every_setting_has_one_flag_and_round_trips():
             "--warmup-steps", "4", "--select", "val_miou", "--sync-bn", "--verify",
             "--decoder", "paper", "--class-weights", "sqrt-inv",
             "--init", "other.pt", "--init-parts", "encoder+decoder",
-            "--message-init", "identity"]
+            "--message-init", "identity", "--cache-mb", "64"]
     config = config_from_args(parse(*argv))
     assert config == TrainConfig(
         data=("a", "b"), model="mp-att", task="seg", out="o", epochs=3, batch_size=2, lr=0.01,
@@ -67,7 +67,7 @@ def test_every_setting_has_one_flag_and_round_trips():
         test_fraction=0.3, steps_per_epoch=5, progress=False, precision="bf16",
         memory_format="contiguous", schedule="cosine", warmup_steps=4, select="val_miou",
         sync_bn=True, verify=True, decoder="paper", class_weights="sqrt-inv", init="other.pt",
-        init_parts="encoder+decoder", message_init="identity",
+        init_parts="encoder+decoder", message_init="identity", cache_mb=64,
     )
     # every field but those the data fills in was set from a flag above
     unset = {f.name for f in dataclasses.fields(TrainConfig)

@@ -248,3 +248,15 @@ def test_a_worker_keeps_its_own_frames(synthetic_dataset):
     clone = pickle.loads(pickle.dumps(data))  # what a DataLoader worker gets: nothing kept
     assert len(pickle.dumps(clone)) < 100_000  # a frame of 5 cameras is about 1.1 MB
     assert torch.equal(clone[0]["image"], first["image"])
+
+
+def test_the_splits_read_every_epoch_keep_frames_the_test_split_none(synthetic_dataset):
+    from train.config import TrainConfig
+    from train.data import split_datasets
+
+    ds = synthetic_dataset(frames=10, frames_per_shard=2)
+    config = TrainConfig(data=(str(ds),), cache_mb=3)
+    sets = split_datasets(config, open_datasets([str(ds)]))
+    assert [sets[s].cache_bytes for s in ("train", "val", "test")] == [3 << 20, 3 << 20, 0]
+    assert split_datasets(config.replace(cache_mb=0), open_datasets([str(ds)]))["train"] \
+        .cache_bytes == 0

@@ -112,9 +112,10 @@ class TrainConfig:
         weight_decay: Adam weight decay.
         seed: seeds model initialisation and the sampler order.
         workers: DataLoader worker processes (0 = read in the main process).
-        cache_mb: megabytes of frames, as read from the shards, that each split keeps in
-            memory after their first read, so that later epochs do not read and inflate them
-            again (0 = read every time; each DataLoader worker keeps its own).
+        cache_mb: megabytes of frames, as read from the shards, that the training and the
+            validation split each keep in memory after their first read, so that later epochs
+            do not read and inflate them again (0 = read every time; each DataLoader worker
+            keeps its own; the test split, read once, keeps none).
         device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
         resume: continue from ``out/last.pt``.
         force: overwrite an existing run folder.
@@ -191,8 +192,9 @@ class TrainConfig:
     weight_decay: float = setting(0.0, low=0, high=10.0)
     seed: int = setting(0, low=0, high=2**63 - 1)
     workers: int = setting(0, "DataLoader worker processes", low=0, high=256)
-    cache_mb: int = setting(1024, "MB of read frames each split keeps in memory for later "
-                            "epochs (0 = read every time)", group=_SPEED, low=0, high=1 << 30)
+    cache_mb: int = setting(1024, "MB of read frames the training and the validation split "
+                            "each keep in memory for later epochs (0 = read every time)",
+                            group=_SPEED, low=0, high=1 << 30)
     device: str = setting("auto", choices=DEVICES)
     resume: bool = setting(False, "continue from OUT/last.pt")
     force: bool = setting(False, "overwrite an existing run folder")

@@ -370,19 +370,21 @@ def split_datasets(config, specs: list[DatasetSpec]) -> dict[str, FrameDataset |
     Returns:
         ``{"train", "val", "test"}`` -> a dataset, None for a split with nothing in it.
     """
-    kw = dict(size=config.image_size, comm_range=config.comm_range,
-              cache_bytes=config.cache_mb << 20)
+    kw = dict(size=config.image_size, comm_range=config.comm_range)
+    # the splits read every epoch keep their frames; the test split is read once
+    kept = {"train": config.cache_mb << 20, "val": config.cache_mb << 20, "test": 0}
     if config.explicit_split:
-        sets = {"train": FrameDataset(specs, "all", **kw)}
+        sets = {"train": FrameDataset(specs, "all", cache_bytes=kept["train"], **kw)}
         for split, dirs in (("val", config.val_data), ("test", config.test_data)):
             # Opened beside the training datasets: the same class table and camera count.
             opened = open_datasets([*config.data, *dirs], config.verify)[len(config.data):]
-            sets[split] = FrameDataset(opened, "all", **kw) if dirs else None
+            sets[split] = (FrameDataset(opened, "all", cache_bytes=kept[split], **kw) if dirs
+                           else None)
         return sets
     kw.update(val_fraction=config.val_fraction, test_fraction=config.test_fraction)
-    return {"train": FrameDataset(specs, "train", **kw),
-            "val": FrameDataset(specs, "val", **kw) if config.val_fraction > 0 else None,
-            "test": FrameDataset(specs, "test", **kw)}
+    return {split: FrameDataset(specs, split, cache_bytes=kept[split], **kw)
+            if split != "val" or config.val_fraction > 0 else None
+            for split in ("train", "val", "test")}
 
 
 class FrameDataset(Dataset):
