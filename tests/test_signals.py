@@ -132,3 +132,47 @@ def test_the_handlers_come_back_after_the_block():
     assert caught.value.signum == signal.SIGTERM
     assert isinstance(caught.value, KeyboardInterrupt)
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def _open_hdf5_objects() -> int:
+    import h5py
+
+    return h5py.h5f.get_obj_count(h5py.h5f.OBJ_ALL, h5py.h5f.OBJ_ALL)
+
+
+def test_a_shard_writer_stopped_while_it_opens_leaves_no_file_open(tmp_path, monkeypatch):
+    # A signal that lands while a writer creates its datasets (its partial file exists, the
+    # caller's `with` has not begun): HDF5 would close the file at exit, through Python's file
+    # object after the interpreter is gone, and the process would end in SIGSEGV.
+    import numpy as np
+
+    import simgen.core.shards as shards
+
+    def stop(*args, **kwargs):
+        raise Terminated(signal.SIGTERM)
+
+    monkeypatch.setattr(shards, "create_image_dataset", stop)
+    path = tmp_path / "shard-00000.h5"
+    before = _open_hdf5_objects()
+    with pytest.raises(Terminated) as caught:  # kept: its traceback holds the writer's frame
+        shards.ShardWriter(path, 2, np.tile(np.eye(3), (5, 1, 1)), 8, 8, {"formation": "circle"})
+    assert caught.value.signum == signal.SIGTERM
+    assert _open_hdf5_objects() == before
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_corrupted_copy_stopped_while_it_opens_leaves_no_file_open(synthetic_dataset,
+                                                                      tmp_path, monkeypatch):
+    import simgen.corrupt.dataset as corrupt
+
+    clean = synthetic_dataset("clean", frames=2, frames_per_shard=2)
+    monkeypatch.setattr(corrupt, "_create_like", lambda *a, **k: (_ for _ in ()).throw(
+        KeyboardInterrupt()))
+    out = tmp_path / "noisy"
+    out.mkdir()
+    before = _open_hdf5_objects()
+    with pytest.raises(KeyboardInterrupt):
+        corrupt._CorruptedShardWriter(clean / "shard-00000.h5", out / "shard-00000.h5", {},
+                                      keep_clean=False)
+    assert _open_hdf5_objects() == before
+    assert list(out.iterdir()) == []

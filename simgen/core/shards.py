@@ -300,8 +300,17 @@ class ShardWriter(PartialFile):
         #: name -> sha256 of each dataset's C-order bytes, filled by :meth:`finalize`.
         self.arrays: dict[str, str] = {}
         super().__init__(path)
-        self._file = h5py.File(self.guard, "w")
-        f = self._file
+        try:
+            self._file = h5py.File(self.guard, "w")
+            self._create(K, attrs, instances, lens)
+        except BaseException:  # Ctrl-C or a signal here too: no HDF5 file left open at exit
+            self.abort()
+            raise
+
+    def _create(self, K: np.ndarray, attrs: Mapping[str, Any], instances: bool,
+                lens: Lens | None) -> None:
+        """The shard's datasets and attributes, before the first frame."""
+        f, n = self._file, self.num_cameras
         self._images = {
             name: create_image_dataset(f, name, self.num_frames, n, self.height, self.width)
             for name in IMAGE_DATASETS + (("instance",) if instances else ())

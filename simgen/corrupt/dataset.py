@@ -219,7 +219,15 @@ class _CorruptedShardWriter(PartialFile):
         except BaseException:
             self._src.close()
             raise
-        self._dst = h5py.File(self.guard, "w")
+        try:
+            self._dst = h5py.File(self.guard, "w")
+            self._copy(source, attrs, keep_clean)
+        except BaseException:  # Ctrl-C or a signal here too: no HDF5 file left open at exit
+            self.abort()
+            raise
+
+    def _copy(self, source: Path, attrs: dict[str, Any], keep_clean: bool) -> None:
+        """Everything of the clean shard but the perturbed images, before the first frame."""
         self._expected = source.stat().st_size * (2 if keep_clean else 1)
         src, dst = self._src, self._dst
         for name in src:
