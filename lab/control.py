@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from lab.result import RunResult
 from lab.scale import DATASET_LABELS, RunSpec
 from lab.spread import SPREAD_FORMATION, mean_std
-from lab.stats import HOST_SPREAD, beyond, p_text, welch
+from lab.stats import HostSpread, beyond, p_text, welch
 
 CONTROL_MODELS: tuple[str, str] = ("baseline", "mp-pose")
 #: Formations with the noise-trained baseline at one seed besides pose.
@@ -55,23 +55,25 @@ FACTORS: tuple[tuple[str, tuple[str, bool], tuple[str, bool]], ...] = (
 )
 
 
-def _margin(a: list[float], b: list[float], column: int | str, key: str) -> str:
+def _margin(a: list[float], b: list[float], column: int | str, key: str,
+            host: HostSpread) -> str:
     """``[c] margin (p; counts or not)`` of ``b`` over ``a``."""
     if not a or not b:
         return f"[{column}] n/a"
     margin, p = welch(a, b)
     seeds = len(a) > 1 and len(b) > 1
     noise = (statistics.stdev(a) ** 2 + statistics.stdev(b) ** 2) ** 0.5 if seeds else 0
-    ok = beyond(margin, key, noise, p, seeds=seeds)
+    ok = beyond(margin, key, host, noise, p, seeds=seeds)
     tag = "" if seeds else ", single seed"
     return f"[{column}] {margin:+.4f} ({p_text(p)}{tag}; {'counts' if ok else 'does not count'})"
 
 
-def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str]) -> str:
+def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str],
+                  host: HostSpread, source: str) -> str:
     """Markdown: the four cells' mIoU and Abs Rel (mean ± std over seeds) per column, then each
     factor's margin (message passing at fixed training data; noise exposure at a fixed model)
-    with its Welch test, against the seeds' and the host spread of that metric; then circle
-    and rotation at one seed."""
+    with its Welch test, against the seeds' and the host spread ``host`` of that metric
+    (``source``: where it comes from); then circle and rotation at one seed."""
     head = ["trained on", "method", "seeds"] + [f"{name}{arrow} [{c}]"
                                                 for _, name, arrow in CONTROL_METRICS
                                                 for c in columns]
@@ -87,7 +89,8 @@ def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | 
     for key, name, _ in CONTROL_METRICS:
         for label, a, b in FACTORS:
             parts = [_margin(cell_values(results, SPREAD_FORMATION, *a, c, key),
-                             cell_values(results, SPREAD_FORMATION, *b, c, key), c, key)
+                             cell_values(results, SPREAD_FORMATION, *b, c, key), c, key,
+                             host)
                      for c in columns]
             notes.append(f"- {name}, {label}: " + "; ".join(parts))
     for f in CONTROL_SINGLE:
@@ -101,8 +104,8 @@ def control_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | 
                                f"message passing {mp[0] - noisy[0]:+.4f}")
             if row:
                 notes.append(f"- {DATASET_LABELS[f]} (single seed), {name}: " + "; ".join(row))
-    spread = ", ".join(f"{name} {HOST_SPREAD[key]:.4f}" for key, name, _ in CONTROL_METRICS)
+    spread = ", ".join(f"{name} {host[key]:.4f}" for key, name, _ in CONTROL_METRICS)
     return ("\n".join(lines) + "\n\nEach factor's margin, mean over seeds, with a Welch test "
             "(mIoU: positive is better; Abs Rel: negative is better); it counts when it is "
             "significant (p < 0.05) and larger than the seeds' spread and the host-to-host "
-            f"spread ({spread}, one sample):\n\n" + "\n".join(notes) + "\n")
+            f"spread ({spread}; {source}):\n\n" + "\n".join(notes) + "\n")

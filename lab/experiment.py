@@ -27,8 +27,11 @@ Outputs in ``--out`` (default ``experiments/paper-<scale>``): ``tables.md``, ``r
 from __future__ import annotations
 
 import argparse
+import json
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from lab.control import control_runs, control_table
 from lab.failures import (
@@ -46,6 +49,7 @@ from lab.overlap_figures import overlap_figures
 from lab.paper import TABLE_I, TABLE_II, paper_json
 from lab.provenance import provenance
 from lab.report import tables_markdown
+from lab.result import RunResult
 from lab.runs import run_all
 from lab.scale import (
     TINY,
@@ -70,8 +74,11 @@ from lab.spread import (
     spread_table,
 )
 from lab.stages import Stages
+from lab.stats import host_spread, host_spread_words
 from lab.warm import ensure_warm_start, warm_start_summary
 from lab.workspace import Workspace, check_split, dataset_stages, prepare_datasets
+from simgen import __version__
+from simgen.core.errors import UsageError
 from simgen.core.files import write_json_atomic, write_text_atomic
 from simgen.core.flags import add_shared_argument
 from train.config import TrainConfig
@@ -100,16 +107,16 @@ SCALES: dict[str, Scale] = {
         flights=Flights(), seeds=2, decoder="skip", warm_start=600,
         budget="about 30 min on a 2-core CPU with --jobs 2 (measured)",
     ),
-    # Sized by estimate_seconds (measured per-step and per-frame costs): the warm start 14 min,
-    # 27 runs x 360 steps (whole epochs of both the clean and the noisy runs) 75 min, 15
-    # flights of 80 frames rendered and corrupted 7.6 min (two datasets at a time), tests
-    # 11 min: 1.8 h. (500 steps, 19 runs before the 2 x 2 control; 500 with it: 2.5 h.)
+    # What estimate_seconds gives (its costs are measured on this scale's committed run,
+    # results/paper-cpu): 39 datasets 7.6 min (two at a time), the warm start 7.5 min, 27 runs
+    # of 360 steps (whole epochs of both the clean and the noisy runs) 41 min, tests 3.3 min:
+    # 1.0 h; the committed run took 60.1 min.
     "cpu": Scale(
         name="cpu", frames=80, frames_per_shard=20, height=128, width=160, resize=None,
         width_mult=0.5, feature_channels=256, decoder_channels=(128, 64, 32, 16, 16),
         film_hidden=64, steps=360, steps_per_epoch=None, batch_size=4, lr=1e-3,
         flights=Flights(), seeds=3, decoder="skip", warm_start=1440,
-        budget="sized for 2 h on a 2-core CPU with --jobs 2",
+        budget="about 1 h on a 2-core CPU with --jobs 2 (measured)",
     ),
     # 256x256, MobileNetV2 at full width, the trainer's default Adam at 2e-4 and batch 4; the
     # paper gives no schedule.
@@ -125,19 +132,17 @@ OUTPUTS: tuple[str, ...] = ("tables.md", "results.json", "chart.png", "curves.pn
 
 def support_note(scale: Scale) -> str:
     """Whether the scale's numbers can carry a claim, against the host-to-host spread."""
-    from lab.stats import HOST_SPREAD, HOST_SPREAD_SOURCE
-
-    host = HOST_SPREAD["miou"]
+    spread = host_spread(scale.name)
+    host, source = spread["miou"], host_spread_words(spread, scale.name)
     if scale.name in ("tiny", "quick"):
         return (f"**None of the paper's claims can be told at the {scale.name} scale.** The "
-                f"host-to-host spread of one test mIoU is {host:.4f} here ({HOST_SPREAD_SOURCE}"
+                f"host-to-host spread of one test mIoU is {host:.4f} here ({source}"
                 "); the margins the claims rest on are of that size (the seed-spread margin of "
                 "mp-pose over the baseline at 0 noisy cameras was -0.011 on one host and "
                 "+0.023 on the other, each beyond its own seeds' spread). Read these tables "
                 "as a check that the pipeline runs, not as evidence.\n")
     return (f"A margin counts only beyond the seeds' spread (a Welch test where there are "
-            f"seeds) and the host-to-host spread, mIoU {host:.4f} ({HOST_SPREAD_SOURCE}; "
-            f"measured at the quick scale, not yet at the {scale.name} scale).\n")
+            f"seeds) and the host-to-host spread, mIoU {host:.4f} ({source}).\n")
 
 
 def other_decoder(scale: Scale) -> str:
@@ -163,7 +168,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``simgen experiment``."""
     parser.add_argument("name", choices=EXPERIMENTS, help="the experiment (paper: Tables I, II)")
     size = parser.add_mutually_exclusive_group()
-    # Without a size flag: the CPU scale (about 1.9 h on a 2-core CPU). SUPPRESS keeps the
+    # Without a size flag: the CPU scale (about 1 h on a 2-core CPU). SUPPRESS keeps the
     # help free of "(default: None)"; main() fills in what is absent.
     size.add_argument("--tiny", action="store_const", const="tiny", dest="scale",
                       default=argparse.SUPPRESS, help="a few frames and steps: seconds (tests)")
@@ -180,6 +185,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start the workspace over; without it, what is finished is kept")
     parser.add_argument("--encoder-weights", default=argparse.SUPPRESS,
                         help="torchvision MobileNetV2 state dict to start every encoder from")
+    parser.add_argument("--report", action="store_true", default=argparse.SUPPRESS,
+                        help="rewrite tables.md and chart.png (curves.png too where the runs' "
+                        "folders are kept) from --out's results.json alone, with this "
+                        "version's claim rules and host-to-host spread; renders and trains "
+                        "nothing")
     add_common_arguments(parser)
 
 
@@ -191,6 +201,8 @@ def main(args: argparse.Namespace) -> int:
     scale = SCALES[getattr(args, "scale", "cpu")]
     check_split(scale)
     out = getattr(args, "out", None) or Path("experiments") / f"paper-{scale.name}"
+    if getattr(args, "report", False):
+        return report_from_results(out, args.name, getattr(args, "scale", None))
     ws = Workspace(out, f"experiment {args.name}", scale, args.seed, args.force, OUTPUTS,
                    renderer=args.renderer)
     ws.open()
@@ -226,20 +238,59 @@ def main(args: argparse.Namespace) -> int:
     stages.begin(f"oracle, overlap, tables, chart -> {out}")
     overlap = overlap_figures(ws, FORMATIONS)
     oracle = {f: stride_ceilings(ws.test_data(f, 0), split=ws.test_split) for f in FORMATIONS}
-    ceilings = {f: ceiling_line(c, f"the {f} test flight") for f, c in oracle.items()}
+    seconds = stages.elapsed()
+    doc = results_document(ws, results, seconds)
+    doc.update(overlap=overlap, paper=paper_json(),
+               failures={m: {str(k): v for k, v in by.items()} for m, by in failed.items()},
+               oracle={f: {str(k): v for k, v in c.items()} for f, c in oracle.items()},
+               estimate_seconds={k: round(v) for k, v in estimate.items()},
+               decoder={"scale": scale.decoder},
+               warm_start=warm_start_summary(ws, FORMATIONS),
+               host_spread=host_spread(scale.name).to_json(),
+               report_torch_threads=torch.get_num_threads(),
+               provenance=provenance(sorted(p for p in (out / "data").iterdir() if p.is_dir()),
+                                     ws.renderer))
+    # The thread count changes torch's float sums (bench/rerun.py): record it beside the data.
+    doc["provenance"]["training"] = {
+        "jobs": args.jobs,
+        "torch_threads_per_job": job_threads(args) if args.jobs > 1 else torch.get_num_threads()}
+    doc = ws.relative(doc)
+    text = write_report(out, args.name, scale, results, doc)
+    write_json_atomic(out / "results.json", doc)
+    print(text)
+    print(f"wrote {', '.join(str(out / name) for name in OUTPUTS)} in {seconds / 60:.1f} min")
+    return 0
+
+
+def write_report(out: Path, name: str, scale: Scale, results: Mapping[RunSpec, RunResult],
+                 doc: Mapping[str, Any], rewritten: bool = False) -> str:
+    """Write ``tables.md`` and ``chart.png`` into ``out`` from the runs and ``doc`` (what
+    ``results.json`` holds), and ``curves.png`` where the runs' folders are there; returns
+    the text of ``tables.md``. The claims count against this simgen's host spread of the
+    scale (:func:`lab.stats.host_spread`); ``rewritten`` says so in the header (``--report``).
+    Sections whose runs ``doc`` lacks (a results.json of an older plan) are left out."""
+    tables = {spec: r for spec, r in results.items() if spec.in_tables}
+    failed = {m: {int(k): v for k, v in by.items()} for m, by in doc["failures"].items()}
+    ceilings = {f: ceiling_line({int(k): v for k, v in c.items()}, f"the {f} test flight")
+                for f, c in doc["oracle"].items()}
+    host = host_spread(scale.name)
+    source = host_spread_words(host, scale.name)
     columns = columns_of(tables)
     extra = [("What this scale can support", support_note(scale))]
     extra += [("Seed spread (beside the paper: mean ± std over training seeds)",
-              f"{SPREAD_FORMATION}, {scale.seeds} seeds (training seed {args.seed} + 0.."
-              f"{scale.seeds - 1}; same data):\n\n" + spread_table(results, columns))]
-    extra.append(("Trained on noise x message passing (the 2 x 2 control)",
-                  f"{SPREAD_FORMATION}, {scale.seeds} seeds, every run from the same warm start "
-                  "for the same steps; the baseline and mp-pose each trained on clean data only "
-                  "and on clean + noisy data:\n\n" + control_table(results, columns)))
+              f"{SPREAD_FORMATION}, {scale.seeds} seeds (training seed {doc['seed']} + 0.."
+              f"{scale.seeds - 1}; same data):\n\n"
+               + spread_table(results, columns, host, source))]
+    if any(spec.noise is not None for spec in results):
+        extra.append(("Trained on noise x message passing (the 2 x 2 control)",
+                      f"{SPREAD_FORMATION}, {scale.seeds} seeds, every run from the same warm "
+                      "start for the same steps; the baseline and mp-pose each trained on "
+                      "clean data only and on clean + noisy data:\n\n"
+                      + control_table(results, columns, host, source)))
     extra.append(("mIoU over the classes present in every formation",
                   common_classes_table(tables, columns)))
     if any(spec.decoder for spec in results):
-        started = ("" if init is None else
+        started = ("" if not doc.get("warm_start") else
                    f"Every run started from the warm start ({scale.warm_start} steps of a "
                    f"{scale.decoder}-decoder baseline): the {scale.decoder}-decoder rows took "
                    f"its {scale.warm_start_parts.replace('+', ' and ')}, the "
@@ -251,29 +302,51 @@ def main(args: argparse.Namespace) -> int:
                   "[k] = number of failed cameras (each image: blackout, frozen, occlusion or "
                   "dropout); figures over the cameras that sent data.\n\n"
                   + failure_tables(failed, FAILURE_FORMATION)))
-    seconds = stages.elapsed()
     flag = {"tiny": " --tiny", "quick": " --quick", "paper": " --paper-scale"}.get(scale.name, "")
-    header = report_header(f"experiment {args.name}{flag}", scale, seconds, results)
-    text = tables_markdown(tables, overlap, header, ceilings, columns, extra)
+    header = report_header(f"experiment {name}{flag}", scale, doc["wall_seconds"], results,
+                           made=doc)
+    if rewritten:
+        header += ("\nThese tables were rewritten from results.json by `simgen experiment "
+                   f"{name} --report` (simgen {__version__}): the claims count against its "
+                   "host-to-host spread.\n")
+    text = tables_markdown(tables, doc["overlap"], header, ceilings, columns, host, extra)
     write_text_atomic(out / "tables.md", text)
-    doc = results_document(ws, results, seconds)
-    doc.update(overlap=overlap, paper=paper_json(),
-               failures={m: {str(k): v for k, v in by.items()} for m, by in failed.items()},
-               oracle={f: {str(k): v for k, v in c.items()} for f, c in oracle.items()},
-               estimate_seconds={k: round(v) for k, v in estimate.items()},
-               decoder={"scale": scale.decoder},
-               warm_start=warm_start_summary(ws, FORMATIONS),
-               provenance=provenance(sorted(p for p in (out / "data").iterdir() if p.is_dir()),
-                                     ws.renderer))
-    # The thread count changes torch's float sums (bench/rerun.py): record it beside the data.
-    doc["provenance"]["training"] = {
-        "jobs": args.jobs,
-        "torch_threads_per_job": job_threads(args) if args.jobs > 1 else torch.get_num_threads()}
-    write_json_atomic(out / "results.json", ws.relative(doc))
     chart(tables, FORMATIONS, out / "chart.png")
-    learning_curves(tables, FORMATIONS, out / "curves.png")
+    if all((r.directory / "metrics.jsonl").is_file() for r in tables.values()):
+        learning_curves(tables, FORMATIONS, out / "curves.png")
+    return text
+
+
+def report_from_results(out: Path, name: str, scale_flag: str | None = None) -> int:
+    """``simgen experiment paper --report``: rewrite ``tables.md`` and ``chart.png`` (and
+    ``curves.png`` where the runs' folders are kept) from ``out/results.json`` alone, with
+    this simgen's claim rules and host spread; trains and renders nothing. ``scale_flag``:
+    the size flag given, which must name the scale of the results. Returns the exit status."""
+    path = out / "results.json"
+    if not path.is_file():
+        raise UsageError(f"--report: {path} does not exist; run the experiment into {out} "
+                         "first, or name the folder that holds its results.json with --out")
+    try:
+        doc = json.loads(path.read_text())
+        scale = Scale.from_json(doc["scale"])
+        results = {}
+        for obj in doc["runs"]:
+            r = RunResult.from_json(obj)
+            r.directory = out / r.directory
+            results[r.spec] = r
+        missing = [k for k in ("failures", "oracle", "overlap", "wall_seconds", "date",
+                               "machine", "seed") if k not in doc]
+        if missing:
+            raise KeyError(", ".join(missing))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise UsageError(f"--report: {path} is not a results.json of simgen experiment "
+                         f"({type(e).__name__}: {e}); rerun the experiment into {out}") from e
+    if scale_flag is not None and scale_flag != scale.name:
+        raise UsageError(f"--report: {path} holds the {scale.name} scale, not the {scale_flag} "
+                         "scale; drop the size flag (--report reads the scale from the file)")
+    text = write_report(out, name, scale, results, doc, rewritten=True)
     print(text)
-    print(f"wrote {', '.join(str(out / name) for name in OUTPUTS)} in {seconds / 60:.1f} min")
+    print(f"rewrote {out / 'tables.md'} and {out / 'chart.png'} from {path}")
     return 0
 
 

@@ -11,7 +11,7 @@ from lab.overlap_figures import overlap_table
 from lab.paper import PAPER_OVERLAP_RATIO, TABLE_I, TABLE_II, paper_value, table_rows
 from lab.result import RunResult
 from lab.scale import RunSpec
-from lab.stats import HOST_SPREAD
+from lab.stats import HostSpread
 from lab.tables import markdown_table, results_value
 
 Value = Callable[[str, str, int, str], "float | None"]
@@ -34,7 +34,7 @@ def side_by_side(table: Sequence[tuple[str, Sequence[str]]], ours: Value) -> str
 
 def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, dict],
                     header: str, ceilings: Mapping[str, str], columns: Sequence[int | str],
-                    extra: Sequence[tuple[str, str]] = ()) -> str:
+                    host: HostSpread, extra: Sequence[tuple[str, str]] = ()) -> str:
     """The whole ``tables.md``.
 
     Args:
@@ -43,11 +43,12 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
         header: the command, date, machine and scale lines.
         ceilings: per formation, its :func:`lab.oracle.ceiling_line`.
         columns: the column groups of the tables (noise levels, then ``unseen``).
+        host: the host-to-host spread a claim's cell must beat.
         extra: (section title, Markdown) placed after the tables (spread, ablation,
             failures).
     """
     ours = results_value(results)
-    host = ", ".join(f"{k} {v:g}" for k, v in HOST_SPREAD.items())
+    spread = ", ".join(f"{k} {v:g}" for k, v in host.values.items())
     ratio = {f: o["overlap_ratio"] for f, o in overlap.items()}
     table_i = "".join(ceilings.get(f, "") for f, _ in TABLE_I)
     table_ii = "".join(ceilings.get(f, "") for f, _ in TABLE_II)
@@ -67,13 +68,13 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
         "\n### Table II\n\n", side_by_side(TABLE_II, ours),
         "\n## The paper's claims, counted\n",
         "\nOn our numbers (each table cell is one training seed; a cell counts only by a "
-        f"margin beyond the host-to-host spread, {host}):\n\n",
-        "\n".join(claims(ours, ratio, HOST_SPREAD, single_seed=True)) + "\n",
+        f"margin beyond the host-to-host spread, {spread}):\n\n",
+        "\n".join(claims(ours, ratio, host.values, single_seed=True)) + "\n",
         "\nOn the paper's numbers:\n\n", "\n".join(claims(paper_value, PAPER_OVERLAP_RATIO)) + "\n",
         "\n## Where these numbers agree with the paper, and where not\n\n",
         "Counted from the numbers above (agrees: our count reaches 75 % of the paper's on "
         "every dataset; half agrees: above 25 %):\n\n",
-        "\n".join(verdicts(ours, paper_value, ratio, PAPER_OVERLAP_RATIO, HOST_SPREAD,
+        "\n".join(verdicts(ours, paper_value, ratio, PAPER_OVERLAP_RATIO, host.values,
                            single_seed=True)) + "\n",
     ]
     return "".join(parts)

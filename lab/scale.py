@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -270,6 +270,31 @@ class Scale:
     def to_json(self) -> dict[str, Any]:
         return json.loads(json.dumps(asdict(self)))
 
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any]) -> Scale:
+        """The scale :meth:`to_json` wrote (``results.json``'s ``scale``); fields a later
+        simgen added take their defaults."""
+        def pairs(v: Any) -> tuple:
+            return tuple(tuple(x) for x in v)
+
+        def maybe_tuple(v: Any) -> tuple | None:
+            return None if v is None else tuple(v)
+
+        known = {f.name for f in fields(cls)}
+        args = {k: v for k, v in obj.items() if k in known}
+        args["resize"] = maybe_tuple(args.get("resize"))
+        args["decoder_channels"] = tuple(args["decoder_channels"])
+        flights = args.get("flights")
+        if flights is not None:
+            names = {f.name for f in fields(Flights)}
+            f = {k: v for k, v in flights.items() if k in names}
+            f.update({k: maybe_tuple(f[k]) for k in ("unseen_levels", "train_area",
+                                                     "held_out_area") if k in f})
+            if "unseen_scene" in f:
+                f["unseen_scene"] = pairs(f["unseen_scene"])
+            args["flights"] = Flights(**f)
+        return cls(**args)
+
 
 #: Seconds per command, for the tests: 2 one-frame shards (train / test) of 32x40 images (the
 #: smallest ``simgen corrupt`` takes), a tiny network, one optimiser step.
@@ -331,21 +356,21 @@ class RunSpec:
 # What a workspace costs
 
 #: Measured for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256, batch 4) on a
-#: 2-core x86_64 VM, two jobs of one torch thread:
+#: 2-core x86_64 VM, two jobs of one torch thread, from the committed default-scale run
+#: (results/paper-cpu/results.json, 2026-12-24, 60.1 min, nothing else running):
 #: seconds of one optimiser step of one run while another trains beside it, its validation
-#: passes included (0.92, 0.91 and 0.96 in the first three runs of the default-scale rerun of
-#: 2026-12-18, nothing else running; the run of 2026-12-15, busy with other work part of the
-#: time, measured 1.2), ...
-STEP_SECONDS = 0.93
+#: passes included (4,973 s of training summed over the 27 runs for their 9,720 steps), ...
+STEP_SECONDS = 0.51
 #: ... seconds per clean frame rendered with Filament, its two corrupted copies included, one
 #: dataset at a time (the default-scale runs of 2026-12-22: 10.0 and 11.1 min for 15 flights
-#: of 80 frames, 39 datasets; 2026-12-15: 270 s for 3 x 200 frames, 15 datasets), ...
+#: of 80 frames, 39 datasets; 2026-12-24, two at a time: 6.6 min), ...
 RENDER_SECONDS_PER_FRAME = 0.5
 #: ... ``--jobs 2`` makes the datasets 1.32x sooner on 2 cores (bench/jobs.py, 2026-12-22: one
 #: formation's 13 datasets of 80 frames in 327 s one at a time, 248 s two at a time), ...
 DATASET_JOBS_SPEEDUP = 1.32
-#: ... and seconds per frame evaluated (224 s for 13 runs x 3 noise levels x 40 frames).
-EVALUATE_SECONDS_PER_FRAME = 0.14
+#: ... and seconds per frame evaluated while another run trains or evaluates beside it (375 s
+#: summed over the 27 runs for their 8,640 frames: 4 passes of 80 frames each).
+EVALUATE_SECONDS_PER_FRAME = 0.043
 #: ``--jobs 2`` on 2 cores finishes 1.22x sooner than one run at a time with two threads
 #: (bench/jobs.py, docs/paper.md "The cost model").
 JOBS_SPEEDUP = 1.22

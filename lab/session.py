@@ -126,23 +126,33 @@ def _warm_words(scale: Scale) -> str:
 
 
 def report_header(command: str, scale: Scale, seconds: float,
-                  results: Mapping[RunSpec, RunResult]) -> str:
+                  results: Mapping[RunSpec, RunResult], made: Mapping[str, Any] | None = None,
+                  ) -> str:
     """Markdown lines: the command, the date, the machine, the scale, the times.
 
     ``seconds`` is this invocation's wall time; a resumed workspace also reports the training
-    and evaluation time its runs recorded when they were made.
+    and evaluation time its runs recorded when they were made. ``made``: the ``date``,
+    ``machine`` and ``report_torch_threads`` of the ``results.json`` the tables are rewritten
+    from (:func:`lab.experiment.report_from_results`); without it, now and this machine.
     """
     import torch
 
-    m = machine_description()
-    when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    if made is None:
+        m = machine_description()
+        when = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        threads: Any = torch.get_num_threads()
+    else:
+        m = made["machine"]
+        when = datetime.strptime(made["date"], "%Y-%m-%dT%H:%M:%SZ").strftime(
+            "%Y-%m-%d %H:%M UTC")
+        threads = made.get("report_torch_threads", "not recorded")
     hw = f"{m['cpu_count']} CPU cores" + (f", GPU {m['gpu']}" if m.get("gpu") else ", no GPU")
     run_seconds = sum(sum(r.seconds.values()) for r in results.values())
     return (
         f"Command: `simgen {command}`  \n"
         f"Date: {when}; machine: {m['platform']}, {hw}, torch threads "
-        f"{torch.get_num_threads()}; simgen {__version__}, torch {m.get('torch_version', '?')}"
-        "  \n"
+        f"{threads}; simgen {m.get('simgen_version', __version__) if made else __version__}, "
+        f"torch {m.get('torch_version', '?')}  \n"
         f"Scale `{scale.name}`: {_split_words(scale)}; networks at "
         f"{'x'.join(map(str, scale.resize)) if scale.resize else 'that size'}, width "
         f"{scale.width_mult}, {scale.steps} optimiser steps of {scale.batch_size} frames "

@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 
 from lab.result import RunResult, unseen_key
 from lab.scale import DATASET_LABELS, NOISE_LEVELS, RunSpec
-from lab.stats import HOST_SPREAD, HOST_SPREAD_SOURCE, beyond, p_text, welch
+from lab.stats import HostSpread, beyond, p_text, welch
 from lab.tables import markdown_table
 
 #: The runs of the seed spread and of the decoder ablation: the formation and the models.
@@ -39,10 +39,11 @@ def seed_values(results: Mapping[RunSpec, RunResult], model: str, column: int | 
     return out
 
 
-def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str]) -> str:
+def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | str],
+                 host_spread: HostSpread, source: str) -> str:
     """Markdown: per model, mean ± std over its seeds of Abs Rel and mIoU at each column
     (noise level or unseen harbour), then mp-pose's margin over the baseline against the
-    noise of its seeds."""
+    noise of its seeds and ``host_spread`` (``source``: where it comes from)."""
     def cell(values: list[float]) -> str:
         if not values:
             return "n/a"
@@ -58,7 +59,7 @@ def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | s
                  for key, _, _ in SPREAD_METRICS]
         lines.append("| " + " | ".join([model, str(n), *cells]) + " |")
     notes = []
-    host = HOST_SPREAD["miou"]
+    host = host_spread["miou"]
     for c in columns:
         a, b = (seed_values(results, m, c, "miou") for m in SPREAD_MODELS)
         if len(a) > 1 and len(b) > 1:
@@ -66,7 +67,7 @@ def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | s
             noise = math.hypot(mean_std(a)[1], mean_std(b)[1])
             verdict = "exceeds" if abs(margin) > noise else "does not exceed"
             host_word = "exceeds" if abs(margin) > host else "does not exceed"
-            counts = "counts" if beyond(margin, "miou", noise, p, seeds=True) else \
+            counts = "counts" if beyond(margin, "miou", host_spread, noise, p, seeds=True) else \
                 "does not count"
             notes.append(f"[{c}] {margin:+.4f} ({verdict} the seeds' spread, "
                          f"√(σ²+σ²) = {noise:.4f}; {host_word} the host spread {host:.4f}; "
@@ -76,7 +77,7 @@ def spread_table(results: Mapping[RunSpec, RunResult], columns: Sequence[int | s
         text += ("\nmIoU margin of mp-pose over the baseline (mean over seeds): "
                  + "; ".join(notes) + ".\n\nA margin counts when the Welch test is "
                  "significant (p < 0.05) and it exceeds both the seeds' spread and the "
-                 f"host-to-host spread ({HOST_SPREAD_SOURCE}).\n")
+                 f"host-to-host spread ({source}).\n")
     return text
 
 

@@ -63,6 +63,8 @@ PROGRAMS: dict[str, list[str]] = {
                            "--width", "32"],
     "bench/rerun.py": ["--steps", "1"],
     "bench/metadata.py": ["--tiny"],
+    "scripts/host_spread.py": ["results/paper-quick/results.json",
+                               "results/second-host/quick-results.json"],
 }
 #: smoke-run by their own module's tests
 #: (tests/test_render_memory.py; tests/test_docs.py builds the docs with the mkdocs hook)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from lab.stats import HOST_SPREADS, measure_host_spread
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = sorted(p.parent for p in (ROOT / "results").glob("paper-*/tables.md")
                  if (p.parent / "results.json").is_file())
@@ -77,3 +79,23 @@ def test_control_table_recomputes_from_results_json(folder: Path) -> None:
             mean, std = (float(x) for x in shown.split(" ± "))
             assert mean == pytest.approx(statistics.fmean(values), abs=5e-5)
             assert std == pytest.approx(statistics.stdev(values), abs=5e-5)
+
+
+@pytest.mark.parametrize("scale", sorted(HOST_SPREADS))
+def test_each_host_spread_is_measured_from_its_committed_files(scale: str) -> None:
+    spread = HOST_SPREADS[scale]
+    a, b = (json.loads((ROOT / f).read_text()) for f in spread.files)
+    measured = measure_host_spread(a, b)
+    assert {m: round(s["rms"], 4) for m, s in measured.items()} == dict(spread.values)
+    assert a["scale"]["name"] == scale
+
+
+@pytest.mark.parametrize("folder", RESULTS, ids=lambda p: p.name)
+def test_tables_are_what_report_writes_from_results_json(folder: Path, tmp_path: Path) -> None:
+    """Every committed tables.md is what ``simgen experiment paper --report`` writes from its
+    results.json with this simgen's rules (after a change to them: rerun ``--report``)."""
+    from simgen.cli import main
+
+    (tmp_path / "results.json").write_bytes((folder / "results.json").read_bytes())
+    assert main(["experiment", "paper", "--report", "--out", str(tmp_path), "--quiet"]) == 0
+    assert (tmp_path / "tables.md").read_text() == (folder / "tables.md").read_text()

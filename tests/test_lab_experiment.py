@@ -462,3 +462,79 @@ def test_the_two_by_two_control_tells_message_passing_from_noise(experiment: dic
     assert "None of the paper's claims can be told at the tiny scale" in text
     assert "host-to-host spread" in _section(text, "## Seed spread")
     assert "common [0]" in _section(text, "## mIoU over the classes present in every formation")
+
+
+def test_report_rewrites_the_tables_from_results_json_alone(experiment: dict, tmp_path,
+                                                            capsys) -> None:
+    """``--report`` on a folder holding only ``results.json`` writes the tables the run wrote
+    (the header says they were rewritten), and the chart; no curves without the runs."""
+    out = tmp_path / "copy"
+    out.mkdir()
+    (out / "results.json").write_bytes((experiment["out"] / "results.json").read_bytes())
+    assert main(["experiment", "paper", "--report", "--out", str(out)]) == 0
+    assert f"rewrote {out / 'tables.md'}" in capsys.readouterr().out
+    ran = (experiment["out"] / "tables.md").read_text()
+    rewritten = (out / "tables.md").read_text()
+    note = "These tables were rewritten from results.json by `simgen experiment paper --report`"
+    assert note in rewritten and note not in ran
+    line = next(x for x in rewritten.splitlines() if x.startswith(note))
+    assert rewritten.replace("\n" + line + "\n", "", 1) == ran
+    assert (out / "chart.png").stat().st_size > 10_000
+    assert not (out / "curves.png").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["chart.png", "results.json", "tables.md"]
+
+
+def test_report_in_the_workspace_draws_the_curves_and_keeps_results_json(experiment: dict,
+                                                                        tmp_path) -> None:
+    import shutil
+
+    out = tmp_path / "ws"
+    shutil.copytree(experiment["out"], out, ignore=shutil.ignore_patterns("data"))
+    (out / "curves.png").unlink()
+    before = (out / "results.json").read_bytes()
+    assert main(["experiment", "paper", "--report", "--out", str(out), "--quiet"]) == 0
+    assert (out / "curves.png").stat().st_size > 10_000
+    assert (out / "results.json").read_bytes() == before
+
+
+def test_report_names_a_missing_or_broken_results_json(tmp_path: Path, capsys) -> None:
+    missing = tmp_path / "none"
+    assert main(["experiment", "paper", "--report", "--out", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert f"{missing / 'results.json'} does not exist" in err and len(err.splitlines()) == 1
+    assert not missing.exists()
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "results.json").write_text('{"scale": {"name": "tiny"}')
+    assert main(["experiment", "paper", "--report", "--out", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert f"{broken / 'results.json'} is not a results.json of simgen experiment" in err
+    assert sorted(p.name for p in broken.iterdir()) == ["results.json"]
+
+
+def test_report_with_another_scale_flag_is_a_usage_error(experiment: dict, capsys) -> None:
+    out = experiment["out"]
+    before = (out / "tables.md").read_bytes()
+    assert main(["experiment", "paper", "--quick", "--report", "--out", str(out)]) == 2
+    assert "holds the tiny scale, not the quick scale; drop the size flag" in \
+        capsys.readouterr().err
+    assert (out / "tables.md").read_bytes() == before
+
+
+def test_scales_round_trip_through_results_json() -> None:
+    from lab.scale import Scale
+
+    for name, scale in SCALES.items():
+        assert Scale.from_json(json.loads(json.dumps(scale.to_json()))) == scale, name
+
+
+def test_a_scale_without_its_own_host_spread_says_whose_it_borrows() -> None:
+    from lab.experiment import support_note
+    from lab.stats import HOST_SPREADS, host_spread
+
+    for name, scale in SCALES.items():
+        spread = host_spread(name)
+        note = support_note(scale)
+        assert f"{spread['miou']:.4f}" in note
+        borrowed = f"measured at the {spread.scale} scale, not yet at the {name} scale"
+        assert (borrowed in note) == (name not in HOST_SPREADS), name

@@ -1,42 +1,37 @@
-"""The default CPU scale fits its budget by the cost model, and the cost model reproduces the
-committed default-scale run it was measured on."""
+"""The cost model reproduces the committed default-scale run it was measured on, and every
+model of a scale gets the scale's optimiser steps."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
-from lab.experiment import RUNS, SCALES, experiment_runs
+from lab.experiment import SCALES, experiment_runs
 from lab.failures import FAILURE_LEVELS, FAILURE_MODELS
-from lab.scale import RunSpec, estimate_seconds
+from lab.scale import RunSpec, Scale, estimate_seconds
 
 REPO = Path(__file__).resolve().parents[1]
 FAILURES = len(FAILURE_MODELS) * len(FAILURE_LEVELS)
+#: The committed default-scale run the costs are measured on (lab/scale.py).
+COMMITTED = REPO / "results" / "paper-cpu" / "results.json"
 
 
-def test_default_scale_fits_two_hours_on_two_cores() -> None:
-    scale = SCALES["cpu"]
+def test_cost_model_reproduces_the_committed_default_scale_run() -> None:
+    doc = json.loads(COMMITTED.read_text())
+    scale = Scale.from_json(doc["scale"])
+    assert dataclasses.replace(scale, budget="") == dataclasses.replace(SCALES["cpu"], budget="")
     runs = experiment_runs(scale)
     # the tables, the spread's extra seeds, the ablation, the 2 x 2 control's other cells
-    assert len(runs) == 13 + 2 * (scale.seeds - 1) + 2 + 2 * scale.seeds + 2
-    estimate = estimate_seconds(scale, runs, formations=3, jobs=2, failure_evaluations=FAILURES)
-    assert estimate["total"] <= 2 * 3600, estimate
-
-
-#: Wall seconds of the run the render and evaluation costs were measured on (the default scale
-#: of 2026-12-15: 13 runs of 800 steps on one 200-frame trajectory per formation; its
-#: results.json is in git history, results/paper-cpu/results.json at commit 96748eb), and the
-#: step cost it measured (the machine busy with other work part of the time).
-MEASURED_RUN_SECONDS = 6830.4
-MEASURED_STEP_SECONDS = 1.2
-
-
-def test_cost_model_reproduces_the_run_it_was_measured_on() -> None:
-    old = dataclasses.replace(SCALES["cpu"], frames=200, flights=None, steps=800, seeds=1,
-                              warm_start=0)
-    estimate = estimate_seconds(old, RUNS, formations=3, jobs=2, failure_evaluations=FAILURES,
-                                step_seconds=MEASURED_STEP_SECONDS, dataset_jobs=1)
-    assert abs(estimate["total"] - MEASURED_RUN_SECONDS) < 0.1 * MEASURED_RUN_SECONDS, estimate
+    assert len(runs) == len(doc["runs"]) == 13 + 2 * (scale.seeds - 1) + 2 + 2 * scale.seeds + 2
+    jobs = doc["provenance"]["training"]["jobs"]
+    estimate = estimate_seconds(scale, runs, formations=3, jobs=jobs,
+                                failure_evaluations=FAILURES)
+    wall = doc["wall_seconds"]
+    assert abs(estimate["total"] - wall) < 0.1 * wall, (estimate, wall)
+    # and the training part alone: the runs' own seconds, two at a time, and the warm start
+    trained = sum(r["seconds"]["train"] for r in doc["runs"]) / 2 + doc["warm_start"]["seconds"]
+    assert abs(estimate["train"] - trained) < 0.1 * trained, (estimate, trained)
 
 
 def test_every_model_gets_the_scales_steps(tmp_path) -> None:
