@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simgen.core import portable
 from simgen.core.errors import UsageError
 from simgen.core.flags import (
     add_setting_arguments,
@@ -216,7 +217,7 @@ def _centre_path(
 
     s = np.arange(config.frames) / config.fps * config.speed  # (F,) distance travelled, m
     centres, nxt = at(s), at(s + 1.0)
-    heading = np.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
+    heading = portable.arctan2(nxt[:, 1] - centres[:, 1], nxt[:, 0] - centres[:, 0])
     return centres, heading
 
 
@@ -358,7 +359,8 @@ def drone_bodies(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) positions and (N,) yaws of the drone bodies above cameras at ``pose`` (N, 4, 4):
     ``GIMBAL_DROP`` above each camera, level, yawed along its view."""
     forward = pose[:, :3, 2]
-    return pose[:, :3, 3] + [0.0, 0.0, GIMBAL_DROP], np.arctan2(forward[:, 1], forward[:, 0])
+    return (pose[:, :3, 3] + [0.0, 0.0, GIMBAL_DROP],
+            portable.arctan2(forward[:, 1], forward[:, 0]))
 
 
 def drone_mocap_poses(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -384,7 +386,7 @@ def drone_mocap_poses(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
         r_mj = pose[i, :3, :3] @ np.diag([1.0, -1.0, -1.0])
         mujoco.mju_mat2Quat(cam_quat[i], r_mj.reshape(-1))
         forward = pose[i, :3, 2]
-        yaw = np.arctan2(forward[1], forward[0])
+        yaw = math.atan2(forward[1], forward[0])
         body_quat[i] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
     return body_pos, body_quat, cam_pos, cam_quat
 

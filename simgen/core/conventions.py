@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Semantic classes, index -> name. Stored in every shard; add classes only at the end.
@@ -54,8 +56,9 @@ def camera_fovy(camera: str, height: int, width: int, fovy_deg: float = 90.0) ->
         raise ValueError(f"camera {camera!r} is not one of: {', '.join(CAMERAS)}")
     if camera == "paper":
         return float(fovy_deg)
-    t = np.tan(np.deg2rad(DRONE_DIAGONAL_FOV_DEG) / 2.0) * height / np.hypot(height, width)
-    return float(np.rad2deg(2.0 * np.arctan(t)))
+    # math, not numpy: the same bits on every host (simgen.core.portable)
+    t = math.tan(math.radians(DRONE_DIAGONAL_FOV_DEG) / 2.0) * height / math.hypot(height, width)
+    return math.degrees(2.0 * math.atan(t))
 
 
 def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
@@ -68,7 +71,7 @@ def intrinsics(fovy_deg: float, height: int, width: int) -> np.ndarray:
     Returns:
         (3, 3) float64.
     """
-    f = height / (2.0 * np.tan(np.deg2rad(fovy_deg) / 2.0))
+    f = height / (2.0 * math.tan(math.radians(fovy_deg) / 2.0))
     return np.array(
         [[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]],
         dtype=np.float64,

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simgen.core import portable
 from simgen.core.errors import UsageError
 
 #: Lens models of ``simgen render --lens``.
@@ -132,10 +133,10 @@ class Lens:
         return _fold(self.model, self.distortion)
 
     def _rho_of(self, r: np.ndarray) -> np.ndarray:
-        return np.arctan(r) if self.model == "fisheye" else r
+        return portable.arctan(r) if self.model == "fisheye" else r
 
     def _radius_of(self, rho: np.ndarray) -> np.ndarray:
-        return np.tan(rho) if self.model == "fisheye" else rho
+        return portable.tan(rho) if self.model == "fisheye" else rho
 
     def _radial_continued(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The radial mapping, continued past its fold along its tangent there (a slope of at

@@ -346,7 +346,7 @@ def _city(rect, rng, lay, stacker, Building, far: bool = False) -> None:
             if r[3] - r[1] < 10.0:
                 continue
             floors = int(rng.integers(4, 22)) if far else int(
-                np.clip(rng.lognormal(np.log(4.5), 0.6), 2, 14))
+                np.clip(rng.lognormal(math.log(4.5), 0.6), 2, 14))
             style = int(rng.integers(CITY_FACADES * CITY_ROOFS))
             lay.buildings.append(Building("skyline" if far else "block", r, floors * FLOOR_M,
                                           style))

@@ -69,6 +69,7 @@ an older lavapipe (or one whose version cannot be read) a process renders at mos
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -230,7 +231,7 @@ class FilamentRenderer:
         pose = pose_from_mujoco(data.cam_xpos[i], data.cam_xmat[i])
         c = self._mjrf.Camera()
         c.pos, c.forward, c.up = pose[:3, 3], pose[:3, 2], -pose[:3, 1]
-        half = self.near * np.tan(np.deg2rad(self.model.cam_fovy[i]) / 2.0)
+        half = self.near * math.tan(math.radians(float(self.model.cam_fovy[i])) / 2.0)
         c.frustum_near, c.frustum_far = self.near, self.far
         c.frustum_top, c.frustum_bottom = half, -half
         c.frustum_center, c.frustum_width = 0.0, 0.0  # width from the viewport's aspect

@@ -1,0 +1,99 @@
+"""Geometry is the same bits whatever numpy's CPU dispatch: the cameras' poses, the
+intrinsics and a fisheye's mapping computed as an AVX-512 host and as an AVX2 host compute
+them (``simgen.core.portable``; docs/determinism.md)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simgen.core import portable
+
+REPO = Path(__file__).resolve().parents[1]
+#: numpy's dispatch of an AVX2-only host, on a host with AVX-512.
+AVX2_NUMPY = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL"}
+
+GEOMETRY = r"""
+import hashlib, json
+import numpy as np
+from simgen.core.conventions import camera_fovy, intrinsics
+from simgen.core.lens import Lens
+from simgen.formations import FormationConfig, drone_bodies, trajectory
+
+def h(a):
+    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
+
+out = {}
+area = (-180.0, 160.0, -120.0, 90.0)
+for formation in ("pose", "circle", "rotation"):
+    for path_seed in range(4):
+        config = FormationConfig(formation=formation, frames=120, path_seed=path_seed)
+        poses, times = trajectory(config, area)
+        out[f"{formation}-{path_seed}"] = h(poses)
+        out[f"{formation}-{path_seed}-bodies"] = h(np.concatenate(
+            [np.concatenate(drone_bodies(p), axis=None) for p in poses[::7]]))
+for height, width in ((96, 128), (240, 320), (480, 640), (1080, 1920)):
+    fovy = camera_fovy("drone", height, width)
+    out[f"K-{height}"] = h(np.concatenate([[fovy], intrinsics(fovy, height, width).ravel()]))
+grid = np.stack(np.meshgrid(np.linspace(-1.6, 1.6, 301), np.linspace(-1.2, 1.2, 201)), -1)
+for model, k in (("fisheye", (0.05, -0.01, 0.002, 0.0)),
+                 ("brown-conrady", (-0.12, 0.03, 0.0, 0.0))):
+    lens = Lens(model, k)
+    distorted = lens.distort(grid.reshape(-1, 2))
+    out[model] = h(distorted)
+    out[model + "-back"] = h(lens.undistort(distorted))
+print(json.dumps(out))
+"""
+
+
+def _geometry(env: dict[str, str] | None = None) -> dict[str, str]:
+    done = subprocess.run([sys.executable, "-c", GEOMETRY], cwd=REPO, capture_output=True,
+                          text=True, env={**os.environ, **(env or {})}, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _has_avx512() -> bool:
+    try:
+        return " avx512f " in Path("/proc/cpuinfo").read_text().replace("\n", " ")
+    except OSError:
+        return False
+
+
+def test_geometry_is_the_same_bits_with_an_avx2_hosts_numpy() -> None:
+    if not _has_avx512():
+        pytest.skip("this host has no AVX-512: numpy dispatches as an AVX2 host already")
+    ours, theirs = _geometry(), _geometry(AVX2_NUMPY)
+    assert ours.keys() == theirs.keys() and len(ours) == 32
+    assert [k for k in ours if ours[k] != theirs[k]] == []
+
+
+def test_numpys_own_dispatch_would_move_the_headings() -> None:
+    """What the module guards against: with AVX-512, np.arctan2 is not the C library's (the
+    headings of the paths differed in the last bit in 11 of 80 frames)."""
+    if not _has_avx512():
+        pytest.skip("this host has no AVX-512: np.arctan2 is the C library's here")
+    rng = np.random.default_rng(0)
+    y, x = rng.uniform(-50, 50, (2, 5000))
+    assert (np.arctan2(y, x) != portable.arctan2(y, x)).sum() > 100
+
+
+def test_portable_functions_are_the_c_librarys_value_by_value() -> None:
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-1.5, 1.5, (7, 9))
+    y = rng.uniform(-3, 3, (9,))
+    got = portable.arctan2(y, x)  # broadcast like numpy
+    assert got.shape == (7, 9) and got.dtype == np.float64
+    assert all(got[i, j] == math.atan2(y[j], x[i, j]) for i in range(7) for j in range(9))
+    assert all(a == math.tan(v) for a, v in zip(portable.tan(x).ravel(), x.ravel(), strict=True))
+    assert all(a == math.atan(v) for a, v in zip(portable.arctan(x).ravel(), x.ravel(),
+                                                    strict=True))
+    assert portable.arctan2(1.0, 1.0).shape == () and float(portable.tan(0.0)) == 0.0
+    np.testing.assert_allclose(portable.arctan2(y, x), np.arctan2(y, x), rtol=0, atol=1e-15)
