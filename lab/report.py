@@ -48,7 +48,7 @@ def tables_markdown(results: Mapping[RunSpec, RunResult], overlap: Mapping[str, 
             failures).
     """
     ours = results_value(results)
-    spread = ", ".join(f"{k} {v:g}" for k, v in host.values.items())
+    spread = ", ".join(f"{k} {v:.4f}" for k, v in host.values.items())
     ratio = {f: o["overlap_ratio"] for f, o in overlap.items()}
     table_i = "".join(ceilings.get(f, "") for f, _ in TABLE_I)
     table_ii = "".join(ceilings.get(f, "") for f, _ in TABLE_II)
