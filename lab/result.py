@@ -53,8 +53,13 @@ class RunResult:
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any]) -> RunResult:
-        spec = RunSpec(obj["formation"], obj["model"], obj.get("seed_offset", 0),
-                       obj.get("decoder_override"), obj.get("noise_override"))
-        return cls(spec, Path(obj["directory"]), obj["config"],
+        return cls(spec_from_json(obj), Path(obj["directory"]), obj["config"],
                    {int(k) if k.isdigit() else k: v for k, v in obj["metrics"].items()},
                    obj.get("seconds", {}))
+
+
+def spec_from_json(obj: Mapping[str, Any]) -> RunSpec:
+    """The :class:`RunSpec` of one run of ``results.json``: formation, model, seed offset,
+    decoder and training data (the keys every version of the file holds)."""
+    return RunSpec(obj["formation"], obj["model"], obj.get("seed_offset", 0),
+                   obj.get("decoder_override"), obj.get("noise_override"))

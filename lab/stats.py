@@ -14,6 +14,8 @@ import statistics
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from lab.result import spec_from_json
+
 
 @dataclass(frozen=True)
 class HostSpread:
@@ -83,20 +85,13 @@ SPREAD_COLUMNS: tuple[str, ...] = ("0", "1", "2", "unseen")
 SPREAD_METRICS: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "miou")
 
 
-def run_identity(run: Mapping) -> tuple:
-    """What makes two runs of two ``results.json`` the same run: formation, model, seed
-    offset, decoder and training data (the keys every version of the file holds)."""
-    return (run["formation"], run["model"], run.get("seed_offset", 0),
-            run.get("decoder_override"), run.get("noise_override"))
-
-
 def measure_host_spread(a: Mapping, b: Mapping) -> dict[str, dict[str, float]]:
     """The host-to-host spread of two ``results.json`` of one command: per metric, the root
     mean square and the largest difference of each test figure over the runs both hold
-    (:func:`run_identity`) and the columns :data:`SPREAD_COLUMNS` both hold, and how many
-    figures that is. Raises ValueError when they share no run."""
-    runs_a = {run_identity(r): r["metrics"] for r in a["runs"]}
-    runs_b = {run_identity(r): r["metrics"] for r in b["runs"]}
+    (:func:`lab.result.spec_from_json`) and the columns :data:`SPREAD_COLUMNS` both hold,
+    and how many figures that is. Raises ValueError when they share no run."""
+    runs_a = {spec_from_json(r): r["metrics"] for r in a["runs"]}
+    runs_b = {spec_from_json(r): r["metrics"] for r in b["runs"]}
     shared = [k for k in runs_a if k in runs_b]
     if not shared:
         raise ValueError("the two results share no run (another experiment or plan?)")
