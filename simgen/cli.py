@@ -15,6 +15,9 @@ flags); a :class:`simgen.core.errors.ResourceError` (no GL backend, a full disk,
 another process writing the output) the same way with exit status 1. Ctrl-C exits with
 130 after the command has removed its partial files; SIGTERM and SIGHUP (what ``kill``,
 SLURM, systemd and docker send) are handled as Ctrl-C, with exit status 143 and 129.
+
+numpy's CPU dispatch is pinned to an AVX2 host's before any command imports numpy, so every
+x86-64 host computes a dataset's bytes alike (:mod:`simgen.core.dispatch`).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
 from simgen import __version__
+from simgen.core.dispatch import pin_numpy_dispatch
 from simgen.core.errors import ResourceError, UsageError
 from simgen.core.files import os_error_message
 
@@ -216,6 +220,7 @@ def exit_status(prog: str, command, *args: object) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simgen`` console script; returns the exit status."""
+    pin_numpy_dispatch()  # before any command imports numpy (simgen.core.dispatch)
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv:
         print(f"simgen: error: a command is required ({', '.join(COMMANDS)}); run "

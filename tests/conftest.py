@@ -13,11 +13,17 @@ import json
 import os
 from pathlib import Path
 
-import h5py
-import numpy as np
-import pytest
+from simgen.core.dispatch import pin_numpy_dispatch
 
-from simgen.render.backend import select_gl_backend
+# numpy's dispatch as the simgen command pins it, so the library's renders in this process
+# have the bytes of the command's (simgen.core.dispatch); set before numpy is imported.
+pin_numpy_dispatch()
+
+import h5py  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from simgen.render.backend import select_gl_backend  # noqa: E402
 
 # The GL backend is chosen where the CLI chooses it, before anything imports mujoco.
 select_gl_backend()

@@ -63,6 +63,7 @@ PROGRAMS: dict[str, list[str]] = {
                            "--width", "32"],
     "bench/rerun.py": ["--steps", "1"],
     "bench/metadata.py": ["--tiny"],
+    "bench/dispatch.py": ["--tiny"],
     "scripts/host_spread.py": ["results/paper-quick/results.json",
                                "results/second-host/quick-results.json"],
 }

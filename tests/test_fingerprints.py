@@ -26,6 +26,8 @@ import h5py
 import numpy as np
 import pytest
 
+from simgen.core.dispatch import AVX512_TARGETS, DISPATCH_ENV
+
 REFERENCE = Path(__file__).resolve().parent / "fingerprints" / "reference.json"
 #: name -> the simgen command that makes it (``{root}``: the folder the datasets go to).
 COMMANDS: dict[str, list[str]] = {
@@ -50,11 +52,13 @@ BINS = 16
 
 
 def make(root: Path, env: dict | None = None) -> None:
-    """Run :data:`COMMANDS` into ``root``, in order (with ``env`` added to the environment)."""
+    """Run :data:`COMMANDS` into ``root``, in order, as a user runs them: numpy's dispatch
+    left to the command (simgen.core.dispatch), ``env`` added to the environment."""
+    base = {k: v for k, v in os.environ.items() if k != DISPATCH_ENV}
     for name, argv in COMMANDS.items():
         args = [a.replace("{root}", str(root)) for a in argv]
         proc = subprocess.run([sys.executable, "-m", "simgen", *args], capture_output=True,
-                              text=True, timeout=600, env={**os.environ, **(env or {})})
+                              text=True, timeout=600, env={**base, **(env or {})})
         assert proc.returncode == 0, f"{name}: simgen {' '.join(args)}\n{proc.stderr[-2000:]}"
 
 
@@ -120,14 +124,21 @@ def _record() -> dict:
             "commands": {k: "simgen " + " ".join(v) for k, v in COMMANDS.items()}}
 
 
-def test_small_renders_match_the_committed_fingerprints(tmp_path):
+@pytest.fixture(scope="module")
+def renders(tmp_path_factory) -> Path:
+    """:data:`COMMANDS` rendered here, as a user runs them."""
     from simgen.render.backend import filament_problem
 
     if filament_problem() is not None:
         pytest.skip(f"Filament cannot start here: {filament_problem()}")
+    root = tmp_path_factory.mktemp("fingerprints")
+    make(root, env={"SIMGEN_CACHE": str(root / "cache")})  # the harbour built here
+    return root
+
+
+def test_small_renders_match_the_committed_fingerprints(renders):
     want = json.loads(REFERENCE.read_text())
-    make(tmp_path)
-    problems = differences(fingerprint(tmp_path), want["datasets"])
+    problems = differences(fingerprint(renders), want["datasets"])
     assert not problems, (
         "the small reference renders drifted from tests/fingerprints/reference.json (made "
         f"{want['record']['made']}, look revision {want['record']['look_revision']}):\n"
@@ -137,7 +148,7 @@ def test_small_renders_match_the_committed_fingerprints(tmp_path):
 
 #: What makes an AVX-512 host compute as an AVX2-only host does (docs/determinism.md):
 #: numpy's dispatch, ATen's and oneDNN's, lavapipe's and llvmpipe's JIT.
-AVX2_HOST = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL", "GALLIUM_OVERRIDE_CPU_CAPS": "avx",
+AVX2_HOST = {DISPATCH_ENV: AVX512_TARGETS, "GALLIUM_OVERRIDE_CPU_CAPS": "avx",
              "ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
 
 
@@ -148,20 +159,30 @@ def _has_avx512() -> bool:
         return False
 
 
-def test_an_avx2_host_draws_the_same_fingerprints(tmp_path):
-    """The second host of the reference folder is an AVX2 host as far as numpy's dispatch
-    goes: this host drawing as one (a harbour built afresh, not read from the model cache)
-    still meets the committed fingerprints."""
-    from simgen.render.backend import filament_problem
+def _sha256s(root: Path) -> dict:
+    return {(name, shard, array): a["sha256"] for name, shards in fingerprint(root).items()
+            for shard, arrays in shards.items() for array, a in arrays.items()}
 
-    if filament_problem() is not None:
-        pytest.skip(f"Filament cannot start here: {filament_problem()}")
+
+def _models(root: Path) -> dict[str, str]:
+    """The harbours a run left in its model cache: entry name -> sha256 of the entry."""
+    from simgen.core.files import sha256_file
+
+    return {p.name: sha256_file(p) for p in sorted((root / "cache" / "models").glob("*.mjb"))}
+
+
+def test_an_avx2_host_draws_the_same_bytes(renders, tmp_path):
+    """The simgen command computes numpy's maths as an AVX2 host does, so this host drawing
+    as one (every dispatcher switched down, the harbour built afresh) gives every array the
+    same bytes, RGB and the corrupted RGB included, and builds the same harbour (its normal,
+    roughness and sky textures differ in places under this host's own dispatch)."""
     if not _has_avx512():
         pytest.skip("this host has no AVX-512: the test above is already an AVX2 host's")
-    want = json.loads(REFERENCE.read_text())
     make(tmp_path, env={**AVX2_HOST, "SIMGEN_CACHE": str(tmp_path / "cache")})
-    problems = differences(fingerprint(tmp_path), want["datasets"])
-    assert not problems, "drawn as an AVX2 host:\n" + "\n".join(problems)
+    ours, theirs = _sha256s(renders), _sha256s(tmp_path)
+    assert ours.keys() == theirs.keys() and len(ours) > 20
+    assert [key for key in ours if ours[key] != theirs[key]] == []
+    assert len(_models(renders)) == 2 and _models(renders) == _models(tmp_path)
 
 
 def test_the_bounds_catch_a_changed_value():

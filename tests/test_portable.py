@@ -15,10 +15,14 @@ import numpy as np
 import pytest
 
 from simgen.core import portable
+from simgen.core.dispatch import AVX512_TARGETS, DISPATCH_ENV
 
 REPO = Path(__file__).resolve().parents[1]
 #: numpy's dispatch of an AVX2-only host, on a host with AVX-512.
-AVX2_NUMPY = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL"}
+AVX2_NUMPY = {DISPATCH_ENV: AVX512_TARGETS}
+#: numpy's own dispatch of this host, every target kept (the test suite runs pinned, as the
+#: simgen command does: tests/conftest.py).
+OWN_NUMPY = {DISPATCH_ENV: ""}
 
 GEOMETRY = r"""
 import hashlib, json
@@ -70,7 +74,7 @@ def _has_avx512() -> bool:
 def test_geometry_is_the_same_bits_with_an_avx2_hosts_numpy() -> None:
     if not _has_avx512():
         pytest.skip("this host has no AVX-512: numpy dispatches as an AVX2 host already")
-    ours, theirs = _geometry(), _geometry(AVX2_NUMPY)
+    ours, theirs = _geometry(OWN_NUMPY), _geometry(AVX2_NUMPY)
     assert ours.keys() == theirs.keys() and len(ours) == 32
     assert [k for k in ours if ours[k] != theirs[k]] == []
 
@@ -80,9 +84,16 @@ def test_numpys_own_dispatch_would_move_the_headings() -> None:
     headings of the paths differed in the last bit in 11 of 80 frames)."""
     if not _has_avx512():
         pytest.skip("this host has no AVX-512: np.arctan2 is the C library's here")
-    rng = np.random.default_rng(0)
-    y, x = rng.uniform(-50, 50, (2, 5000))
-    assert (np.arctan2(y, x) != portable.arctan2(y, x)).sum() > 100
+    code = ("import numpy as np; from simgen.core import portable; "
+            "y, x = np.random.default_rng(0).uniform(-50, 50, (2, 5000)); "
+            "print(int((np.arctan2(y, x) != portable.arctan2(y, x)).sum()))")
+    counts = {}
+    for name, env in (("own", OWN_NUMPY), ("avx2", AVX2_NUMPY)):
+        done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                              text=True, env={**os.environ, **env}, timeout=120)
+        assert done.returncode == 0, done.stderr[-2000:]
+        counts[name] = int(done.stdout.split()[-1])
+    assert counts["own"] > 100 and counts["avx2"] == 0
 
 
 def test_portable_functions_are_the_c_librarys_value_by_value() -> None:

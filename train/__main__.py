@@ -7,8 +7,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from simgen.cli import exit_status
-from train.cli import add_evaluate_arguments, add_train_arguments, evaluate_main, train_main
+from simgen.core.dispatch import pin_numpy_dispatch
+
+pin_numpy_dispatch()  # as the simgen command does, before numpy is imported
+
+from simgen.cli import exit_status  # noqa: E402
+from train.cli import (  # noqa: E402
+    add_evaluate_arguments,
+    add_train_arguments,
+    evaluate_main,
+    train_main,
+)
 
 
 def main(argv: list[str]) -> int:

@@ -10,7 +10,8 @@ for both renderers).
 
 An entry is found by the sha256 of what the build depends on: the scene, the look, of the
 formation only what the model holds (drones, fovy, image size), the versions of simgen, MuJoCo
-and NumPy, and the source of the code that builds it (:data:`BUILD_SOURCES`), so an edited
+and NumPy, numpy's CPU dispatch (its textures' last bits follow it: :mod:`simgen.core.dispatch`),
+and the source of the code that builds it (:data:`BUILD_SOURCES`), so an edited
 texture or a new release never reads an old harbour. A process whose build sources changed
 after it started (an edit while renders run) neither reads nor writes the cache: its code may
 be older than the files the key hashes (:func:`sources_changed`). Each entry ``KEY.mjb`` has a
@@ -114,8 +115,11 @@ def model_key(scene: dict, look: dict | None, formation: dict) -> str:
     import mujoco
     import numpy
 
+    from simgen.core.dispatch import numpy_dispatch
+
     what = {"scene": scene, "look": look, "formation": formation, "simgen": __version__,
-            "mujoco": mujoco.__version__, "numpy": numpy.__version__, "source": source_hash()}
+            "mujoco": mujoco.__version__, "numpy": numpy.__version__,
+            "numpy_dispatch": numpy_dispatch(), "source": source_hash()}
     return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
 
 
