@@ -108,3 +108,44 @@ def test_portable_functions_are_the_c_librarys_value_by_value() -> None:
                                                     strict=True))
     assert portable.arctan2(1.0, 1.0).shape == () and float(portable.tan(0.0)) == 0.0
     np.testing.assert_allclose(portable.arctan2(y, x), np.arctan2(y, x), rtol=0, atol=1e-15)
+
+
+BOTH_PATHS = r"""
+import json, math
+import numpy as np
+from simgen.core import portable
+
+rng = np.random.default_rng(2)
+special = [0.0, -0.0, 5e-324, -1e-300, 1e-8, 1.0, -1.0, math.pi / 2, -math.pi / 2, 1e15,
+           -1e300, math.inf, -math.inf, math.nan]
+x = np.concatenate([rng.uniform(-4, 4, 50000), rng.uniform(-1e6, 1e6, 5000), special])
+y = np.concatenate([rng.uniform(-4, 4, 50000), rng.uniform(-1e6, 1e6, 5000), special[::-1]])
+
+def same(got, want):
+    got, want = np.asarray(got), np.asarray(want)
+    nan = np.isnan(want)
+    return bool(np.array_equal(np.isnan(got), nan) and np.array_equal(
+        got[~nan].view(np.int64), want[~nan].view(np.int64)))
+
+libm_tan = [math.tan(v) if math.isfinite(v) else math.nan for v in x]
+print(json.dumps({"numpy": portable.numpy_is_c_library(),
+                  "arctan2": same(portable.arctan2(y, x), [math.atan2(b, a) for a, b in zip(x, y)]),
+                  "arctan": same(portable.arctan(x), [math.atan(v) for v in x]),
+                  "tan": same(portable.tan(x), libm_tan)}))
+"""
+
+
+def test_both_paths_give_the_c_librarys_bits() -> None:
+    """numpy's loop where it is the C library's (the command's dispatch), :mod:`math` value by
+    value where it is not (this host's own dispatch, with AVX-512): the same bits either way,
+    signed zeros, infinities and NaN included."""
+    for name, env in (("avx2", AVX2_NUMPY), ("own", OWN_NUMPY)):
+        done = subprocess.run([sys.executable, "-c", BOTH_PATHS], cwd=REPO, capture_output=True,
+                              text=True, env={**os.environ, **env}, timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        got = json.loads(done.stdout.strip().splitlines()[-1])
+        assert got["arctan2"] and got["arctan"] and got["tan"], (name, got)
+        if name == "avx2":
+            assert got["numpy"] is True
+        elif _has_avx512():
+            assert got["numpy"] is False
