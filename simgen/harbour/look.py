@@ -55,8 +55,12 @@ BLOOM_FLAG = "simgen.bloom.strength"
 #: stays, empty handlers, straddle carriers) and water (waves, glitter and the sky's
 #: reflection, foam and wakes, hulls off the quay wall); 6: the land's seams (hinterland 1 mm
 #: and roads 2 mm below the apron and pavement, the skirts of a shared edge apart: no pixel two
-#: land meshes share at one depth, whose depth, class and colour the draw order chose).
-LOOK_REVISION = 6
+#: land meshes share at one depth, whose depth, class and colour the draw order chose); 7: a
+#: fixed draw order (the renderables' material instances made in geom order and kept across
+#: the frame's two render calls: simgen.render.filament, *Draw order*), which redraws the
+#: noise of the lit colour (PSNR about 49 dB against revision 6; depth and ids the same bar
+#: the ties the draw order decided).
+LOOK_REVISION = 7
 #: Bloom: sRGB level above which a pixel glows, the glow's scale (pixels per step of the
 #: quarter-resolution blur) and its passes.
 BLOOM_THRESHOLD, BLOOM_DOWNSAMPLE, BLOOM_PASSES = 0.78, 4, 3

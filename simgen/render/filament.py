@@ -7,7 +7,8 @@ flags, see :mod:`simgen.harbour.look`). It runs headless on Vulkan (Mesa's lavap
 machine); :func:`simgen.render.backend.filament_problem` checks that before anything starts.
 
 Three draw modes per camera, into two render targets that stack the cameras' views
-vertically (mjrf takes one read-back per render call, so a frame is two calls):
+vertically (mjrf takes one read-back per render call, so a frame is two calls), each with a
+one-row strip below the views for the *Draw order*'s spare requests:
 
 - RGB8 target: the lit colour views, then the ``DRAW_MODE_SEGMENTATION_BY_ID`` views;
 - R32F target: the ``DRAW_MODE_DEPTH`` views.
@@ -32,6 +33,19 @@ the same poses: median error 0.18 mm, 99.99 % of pixels within 1 % (tests/test_r
 
 Segmentation: each geom's renderable carries a segmentation id (geom id + 1 in MuJoCo 4.0.1;
 read from the renderables here, not assumed), packed ``r + 256 g + 65536 b``; 0 = nothing.
+
+Draw order: where two renderables' surfaces meet a pixel at one depth, the one Filament draws
+later or first decides the pixel, and Filament orders the draws of one depth bucket by their
+material instances, in the order mjrf made them. mjrf makes them in its scene's iteration
+order, a hash set of the renderables' addresses, and each render call destroys the instances
+it did not use, so that the frame's two calls (below) made every instance again, call after
+call, in an order that moved with the heap from process to process: one depth or id in about
+one shard in twenty came out either way (docs/notes/renderer-race.md). Here each call also
+draws one pixel of every draw mode it lacks (``spare`` requests), so no instance is destroyed
+after the first, and before the first frame the renderables leave the scene and come back one
+at a time in geom order, each followed by a one-pixel render of every mode: the instances,
+and with them the order of the draws, follow the model. That costs about 0.5 s when a
+renderer opens (49 renderables) and nothing measurable a frame.
 
 Determinism: depth and ids are byte-identical between renders. RGB is not: every render
 draws its noise (dithering, the ambient-occlusion and shadow sampling) from the Filament
@@ -119,6 +133,12 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+#: Draw mode name -> its ``mjrf.DrawMode`` (a function of the module, imported late).
+_MODES = {"rgb": lambda mjrf: mjrf.DrawMode.DRAW_MODE_DEFAULT,
+          "seg": lambda mjrf: mjrf.DrawMode.DRAW_MODE_SEGMENTATION_BY_ID,
+          "depth": lambda mjrf: mjrf.DrawMode.DRAW_MODE_DEPTH}
+
+
 def _bloom_strength(model) -> float:
     """The look's bloom strength (:data:`simgen.harbour.look.BLOOM_FLAG`), 0 without one."""
     import mujoco
@@ -167,6 +187,7 @@ class FilamentRenderer:
             self._renderables = mjrf.ModelRenderables(self._scene, self._resources)
             self._id_lut()
             self._targets()
+            self._ordered = False
             self._bloom = _bloom_strength(model)
         except BaseException:
             # Freed here, in the context's thread: the error's traceback keeps this object,
@@ -191,17 +212,36 @@ class FilamentRenderer:
         for g in np.flatnonzero(ids >= 0):
             self._id_class[ids[g]] = self.geom_class[g]
 
-    def _targets(self) -> None:
-        """The two stacked targets and one render request per (camera, draw mode)."""
+    def _requests(self, target, mode: str, row: int, height: int, spare: bool = False):
+        """A render request of draw ``mode`` into rows ``row`` (from the bottom) to
+        ``row + height`` of ``target``: the lit colour with every effect, or an exact data pass
+        (no post-processing, sky, haze, shadows or reflections). A ``spare`` request only
+        keeps its mode's material instances in use (module docstring, *Draw order*): one
+        pixel, and the lit colour without the effects, which leave the instances as they are."""
         mjrf = self._mjrf
-        modes = {"rgb": mjrf.DrawMode.DRAW_MODE_DEFAULT,
-                 "seg": mjrf.DrawMode.DRAW_MODE_SEGMENTATION_BY_ID,
-                 "depth": mjrf.DrawMode.DRAW_MODE_DEPTH}
+        rq = mjrf.RenderRequest()
+        rq.scene, rq.target, rq.draw_mode = self._scene, target, _MODES[mode](mjrf)
+        rq.viewport.left, rq.viewport.bottom = 0, row
+        rq.viewport.width, rq.viewport.height = (1 if spare else self.width), height
+        if mode != "rgb":  # exact ids and depths: no tone mapping, sky, haze or shadows
+            rq.post_processing = False
+            rq.skybox = rq.haze = rq.shadows = rq.reflections = False
+        elif spare:  # reflections stay: they choose a box's material instance
+            rq.post_processing = False
+            rq.skybox = rq.haze = rq.shadows = False
+        return rq
+
+    def _targets(self) -> None:
+        """The two stacked targets and one render request per (camera, draw mode), and below
+        each target's views one-row strips of the draw modes its call lacks (module docstring,
+        *Draw order*)."""
+        mjrf = self._mjrf
         h, w, n = self.height, self.width, self.num_cameras
         for fmt, passes in ((mjrf.PixelFormat.PIXEL_FORMAT_RGB8, ("rgb", "seg")),
                             (mjrf.PixelFormat.PIXEL_FORMAT_R32F, ("depth",))):
             views = [(p, i) for p in passes for i in range(n)]
-            rows = len(views) * h
+            spare = [m for m in _MODES if m not in passes]
+            rows = len(spare) + len(views) * h
             colour = fmt == mjrf.PixelFormat.PIXEL_FORMAT_RGB8
             buffer = np.zeros((rows, w, 3) if colour else (rows, w),
                               np.uint8 if colour else np.float32)
@@ -213,18 +253,42 @@ class FilamentRenderer:
             read.set_buffer(buffer)
             requests, where = [], {}
             for j, (p, i) in enumerate(views):
-                rq = mjrf.RenderRequest()
-                rq.scene, rq.target, rq.draw_mode = self._scene, target, modes[p]
-                rq.viewport.left, rq.viewport.bottom = 0, j * h
-                rq.viewport.width, rq.viewport.height = w, h
-                if p != "rgb":  # exact ids and depths: no tone mapping, sky, haze or shadows
-                    rq.post_processing = False
-                    rq.skybox = rq.haze = rq.shadows = rq.reflections = False
-                requests.append((i, rq))
+                requests.append((i, self._requests(target, p, len(spare) + j * h, h)))
                 top = (len(views) - 1 - j) * h  # viewport j from the bottom; read-back top first
                 where[(p, i)] = slice(top, top + h)
+            requests += [(0, self._requests(target, m, k, 1, spare=True))
+                         for k, m in enumerate(spare)]
             self._keep += [target, read]
             self._calls.append((requests, read, buffer, where))
+
+    def _order_materials(self, data) -> None:
+        """Create every renderable's material instances in geom order (module docstring,
+        *Draw order*): each renderable taken out of the scene, then put back one at a time,
+        each time followed by a render of every draw mode into a small target of its own."""
+        import mujoco
+
+        mjrf = self._mjrf
+        target = self._ctx.create_render_target(mjrf.RenderTargetConfig(
+            width=1, height=len(_MODES), color_format=mjrf.PixelFormat.PIXEL_FORMAT_RGB8,
+            depth_format=mjrf.PixelFormat.PIXEL_FORMAT_DEPTH32F))
+        target.resize(1, len(_MODES))
+        read = mjrf.ReadRequest(target=target)
+        buffer = np.zeros((len(_MODES), 1, 3), np.uint8)  # kept while mjrf writes it
+        read.set_buffer(buffer)
+        self._keep += [target, read]
+        camera = self._camera(data, 0)
+        requests = [self._requests(target, m, k, 1, spare=True) for k, m in enumerate(_MODES)]
+        for rq in requests:
+            rq.camera = camera
+        kinds = ((mujoco.mjtObj.mjOBJ_GEOM, self.model.ngeom),
+                 (mujoco.mjtObj.mjOBJ_SITE, self.model.nsite))
+        renderables = [r for kind, count in kinds for i in range(count)
+                       if (r := self._renderables.get_renderable(kind, i, -1)) is not None]
+        for r in renderables:
+            self._scene.remove_renderable(r)
+        for r in renderables:
+            self._scene.add_renderable(r)
+            self._ctx.wait_for_frame(self._ctx.render(requests, [read]))
 
     def _camera(self, data, i: int):
         """``mjrf.Camera`` of model camera ``i``: OpenCV pose -> position, forward, up."""
@@ -244,6 +308,9 @@ class FilamentRenderer:
             raise RuntimeError("the Filament renderer is closed")
         self._lights.update(data)
         self._renderables.update(data)
+        if not self._ordered:
+            self._order_materials(data)
+            self._ordered = True
         cameras = [self._camera(data, i) for i in range(self.num_cameras)]
         views: dict[tuple[str, int], np.ndarray] = {}
         for requests, read, buffer, where in self._calls:
