@@ -66,5 +66,5 @@ nav:
       - Determinism: determinism.md
   - Notes:
       - The Mesa shader leak: notes/mesa-leak.md
-      - The Filament renderer race: notes/renderer-race.md
+      - "Ties in Filament's draw order": notes/renderer-race.md
       - Seams in the ground: notes/seams.md
