@@ -491,9 +491,9 @@ SKIRT_M = 0.5
 #: Height of each land mesh's top, metres. No two meshes that share an edge lie in one plane:
 #: MuJoCo stores each mesh re-centred in float32, so two meshes' copies of a shared edge differ
 #: by ~1e-5 m, and where two tops at one height overlapped in a sliver the order in which the
-#: renderer drew them (its job threads' timing) chose the pixel's depth, class and colour. A
-#: step of a millimetre or two gives a seam's pixels one nearest surface (bar the few ties
-#: docs/notes/renderer-race.md lists).
+#: renderer drew them chose the pixel's depth, class and colour. A step of a millimetre or two
+#: gives a seam's pixels one nearest surface; the few ties left where two surfaces meet go the
+#: same way every time (simgen.render.filament, *Draw order*).
 LAND_Z: dict[str, float] = {"apron": 0.0, "pavement": 0.0, "hinterland": -0.001,
                             "road": -0.002}
 
@@ -519,8 +519,8 @@ class _Ground:
     there. Edges inside one mesh, on the quay line (y = 0, the quay wall hangs there) and on
     the world's edge get none. Neighbouring meshes' tops lie at different heights
     (:data:`LAND_Z`) and the lower one's skirt leans out under the upper (:data:`SKIRT_LEAN`),
-    so no pixel of a seam sees two surfaces at one depth (which the renderer's draw order,
-    varying from run to run, would decide).
+    so hardly a pixel of a seam sees two surfaces at one depth (which the renderer's draw
+    order decides).
     """
 
     def __init__(self, rects: Sequence[tuple[str, Rect]]) -> None:
