@@ -357,7 +357,8 @@ class RunSpec:
 
 #: Measured for the cpu scale's sizes (128x160, MobileNetV2 width 0.5, C = 256, batch 4) on a
 #: 2-core x86_64 VM, two jobs of one torch thread, from the committed default-scale run
-#: (results/paper-cpu/results.json, 2026-12-24, 60.1 min, nothing else running):
+#: at look revision 6 (results/avx2-dispatch/paper-cpu-rev6.json, 2026-12-24, 60.1 min, nothing
+#: else running):
 #: seconds of one optimiser step of one run while another trains beside it, its validation
 #: passes included (4,973 s of training summed over the 27 runs for their 9,720 steps), ...
 STEP_SECONDS = 0.51

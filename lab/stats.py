@@ -60,9 +60,10 @@ HOST_SPREADS: dict[str, HostSpread] = {
         {"abs_rel": 0.0084, "sq_rel": 0.4713, "rmse": 0.7055, "miou": 0.009}, "cpu",
         "one sample: the default scale at 0fe41d4 on another VM of the same kind with an AVX2 "
         "host's CPU dispatch (numpy, ATen, oneDNN, MKL, OpenBLAS; 2026-12-24, "
-        "results/avx2-dispatch/results.json) against results/paper-cpu (df33f2e, 2026-12-24), "
-        "rms of 108 figures per metric",
-        ("results/paper-cpu/results.json", "results/avx2-dispatch/results.json")),
+        "results/avx2-dispatch/results.json) against results/paper-cpu at look revision 6 "
+        "(df33f2e, 2026-12-24, results/avx2-dispatch/paper-cpu-rev6.json), rms of 108 figures "
+        "per metric",
+        ("results/avx2-dispatch/paper-cpu-rev6.json", "results/avx2-dispatch/results.json")),
 }
 
 

@@ -13,8 +13,9 @@ from lab.scale import RunSpec, Scale, estimate_seconds
 
 REPO = Path(__file__).resolve().parents[1]
 FAILURES = len(FAILURE_MODELS) * len(FAILURE_LEVELS)
-#: The committed default-scale run the costs are measured on (lab/scale.py).
-COMMITTED = REPO / "results" / "paper-cpu" / "results.json"
+#: The committed default-scale run the costs are measured on (lab/scale.py): results/paper-cpu
+#: at look revision 6, kept beside the host spread it pairs with.
+COMMITTED = REPO / "results" / "avx2-dispatch" / "paper-cpu-rev6.json"
 
 
 def test_cost_model_reproduces_the_committed_default_scale_run() -> None:
