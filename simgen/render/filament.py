@@ -133,10 +133,9 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-#: Draw mode name -> its ``mjrf.DrawMode`` (a function of the module, imported late).
-_MODES = {"rgb": lambda mjrf: mjrf.DrawMode.DRAW_MODE_DEFAULT,
-          "seg": lambda mjrf: mjrf.DrawMode.DRAW_MODE_SEGMENTATION_BY_ID,
-          "depth": lambda mjrf: mjrf.DrawMode.DRAW_MODE_DEPTH}
+#: Draw mode name -> the name of its ``mjrf.DrawMode`` member (mjrf is imported late).
+_MODES = {"rgb": "DRAW_MODE_DEFAULT", "seg": "DRAW_MODE_SEGMENTATION_BY_ID",
+          "depth": "DRAW_MODE_DEPTH"}
 
 
 def _bloom_strength(model) -> float:
@@ -212,7 +211,7 @@ class FilamentRenderer:
         for g in np.flatnonzero(ids >= 0):
             self._id_class[ids[g]] = self.geom_class[g]
 
-    def _requests(self, target, mode: str, row: int, height: int, spare: bool = False):
+    def _request(self, target, mode: str, row: int, height: int, spare: bool = False):
         """A render request of draw ``mode`` into rows ``row`` (from the bottom) to
         ``row + height`` of ``target``: the lit colour with every effect, or an exact data pass
         (no post-processing, sky, haze, shadows or reflections). A ``spare`` request only
@@ -220,7 +219,8 @@ class FilamentRenderer:
         pixel, and the lit colour without the effects, which leave the instances as they are."""
         mjrf = self._mjrf
         rq = mjrf.RenderRequest()
-        rq.scene, rq.target, rq.draw_mode = self._scene, target, _MODES[mode](mjrf)
+        rq.scene, rq.target = self._scene, target
+        rq.draw_mode = getattr(mjrf.DrawMode, _MODES[mode])
         rq.viewport.left, rq.viewport.bottom = 0, row
         rq.viewport.width, rq.viewport.height = (1 if spare else self.width), height
         if mode != "rgb":  # exact ids and depths: no tone mapping, sky, haze or shadows
@@ -253,10 +253,10 @@ class FilamentRenderer:
             read.set_buffer(buffer)
             requests, where = [], {}
             for j, (p, i) in enumerate(views):
-                requests.append((i, self._requests(target, p, len(spare) + j * h, h)))
+                requests.append((i, self._request(target, p, len(spare) + j * h, h)))
                 top = (len(views) - 1 - j) * h  # viewport j from the bottom; read-back top first
                 where[(p, i)] = slice(top, top + h)
-            requests += [(0, self._requests(target, m, k, 1, spare=True))
+            requests += [(0, self._request(target, m, k, 1, spare=True))
                          for k, m in enumerate(spare)]
             self._keep += [target, read]
             self._calls.append((requests, read, buffer, where))
@@ -277,7 +277,7 @@ class FilamentRenderer:
         read.set_buffer(buffer)
         self._keep += [target, read]
         camera = self._camera(data, 0)
-        requests = [self._requests(target, m, k, 1, spare=True) for k, m in enumerate(_MODES)]
+        requests = [self._request(target, m, k, 1, spare=True) for k, m in enumerate(_MODES)]
         for rq in requests:
             rq.camera = camera
         kinds = ((mujoco.mjtObj.mjOBJ_GEOM, self.model.ngeom),
